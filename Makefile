@@ -1,0 +1,66 @@
+# aina-pipe — every target sets itself up (venv, pinned packages, Debian libraries when root).
+# Make variables map onto Hydra overrides: TASK=drawer -> task=drawer; ARGS="track.num_points=300" passes more.
+
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+TASK   ?= aria_sample
+JOBS   ?= 2
+STAGE  ?=
+ITEM   ?=
+DEMO   ?= $(ITEM)
+ARGS   ?=
+OVERRIDES = task=$(TASK) $(ARGS)
+# Debian libraries the pinned wheels load at run time (checked with dpkg, installed when root).
+DEBIAN_LIBS ?= libgl1 libegl1 libgomp1
+
+.PHONY: setup system-libs dataset stage inspect train eval status test bench clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt pyproject.toml
+	@$(MAKE) --no-print-directory system-libs
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --disable-pip-version-check -r requirements.txt
+	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@touch $(STAMP)
+
+system-libs:
+	@missing=""; for p in $(DEBIAN_LIBS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -z "$$missing" ]; then exit 0; fi; \
+	if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  echo "installing Debian packages:$$missing"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing >/dev/null; \
+	else \
+	  echo "missing Debian packages:$$missing — install them with: sudo apt-get install$$missing" >&2; exit 1; \
+	fi
+
+dataset: setup            ## every stage up to the training set, cached
+	$(BIN)/aina run dataset $(OVERRIDES) -j $(JOBS)
+
+stage: setup              ## recompute one stage (STAGE=...), and only what depends on it
+	@test -n "$(STAGE)" || { echo "usage: make stage STAGE=<stage> TASK=<task> [ITEM=<glob>]" >&2; exit 2; }
+	$(BIN)/aina run $(STAGE) --force $(STAGE) $(if $(ITEM),--items '$(ITEM)') $(OVERRIDES) -j $(JOBS)
+
+inspect: setup            ## log STAGE for DEMO=<recording> to Rerun (.rrd file; SPAWN=1 opens the viewer)
+	@test -n "$(STAGE)" -a -n "$(DEMO)" || { echo "usage: make inspect STAGE=<stage> DEMO=<recording> TASK=<task>" >&2; exit 2; }
+	$(BIN)/aina inspect $(STAGE) $(DEMO) $(OVERRIDES) $(if $(SPAWN),--spawn)
+
+train: setup
+	$(BIN)/aina run train $(OVERRIDES) -j $(JOBS)
+
+eval: setup
+	$(BIN)/aina run evaluate $(OVERRIDES) -j $(JOBS)
+
+status: setup
+	$(BIN)/aina status $(OVERRIDES)
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+bench: setup              ## figures to bench/results/bench.json
+	$(BIN)/python -m bench.run --out bench/results/bench.json
+
+clean:                    ## the venv and the default cache (not a shared cache.dir elsewhere)
+	rm -rf $(VENV) .aina-cache .pytest_cache .hypothesis

@@ -1,0 +1,385 @@
+"""`aina` — run, inspect and maintain the cached pipeline.
+
+    aina run [TARGET] [key=value ...] [-j N] [--force STAGE] [--items GLOB]
+    aina status [key=value ...] [--json]
+    aina explain STAGE ITEM [key=value ...]
+    aina ls [STAGE] | aina show STAGE ITEM | aina verify | aina gc | aina history STAGE
+    aina inspect STAGE ITEM [--spawn | --serve] [--out FILE.rrd]
+
+Overrides are Hydra's (`task=drawer`, `track.num_points=300`, `cache.dir=/data/aina`).
+Heavy libraries are imported only by the commands that need them.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+
+class Context:
+    """Project root, composed config, pipeline and store for one invocation."""
+
+    def __init__(self, overrides: list[str]):
+        from aina_pipe.engine.config import compose_config, find_project_root
+        from aina_pipe.engine.dag import Pipeline
+        from aina_pipe.engine.store import Store
+
+        self.root = find_project_root()
+        if str(self.root) not in sys.path:
+            sys.path.insert(0, str(self.root))
+        self.cfg = compose_config(self.root, overrides)
+        self.pipeline = Pipeline.from_config(self.cfg)
+        cache_dir = Path(os.path.expanduser(str(self.cfg.get("cache", {}).get("dir", ".aina-cache"))))
+        self.store = Store(cache_dir if cache_dir.is_absolute() else self.root / cache_dir)
+
+    @property
+    def task(self) -> str:
+        return self.pipeline.task_name
+
+
+def _split_positional(values: list[str], max_names: int, names: tuple[str, ...]) -> tuple[list[str], list[str]]:
+    plain = [v for v in values if "=" not in v]
+    overrides = [v for v in values if "=" in v]
+    if len(plain) > max_names:
+        raise SystemExit(f"aina: expected at most {max_names} name(s) ({', '.join(names)}), got {plain}")
+    return plain, overrides
+
+
+def _console():
+    from rich.console import Console
+
+    return Console(highlight=False)
+
+
+# -- run ---------------------------------------------------------------------------------
+def cmd_run(args) -> int:
+    from aina_pipe.engine.executors import make_executor
+    from aina_pipe.engine.runner import run_pipeline
+
+    plain, overrides = _split_positional(args.args, 1, ("TARGET",))
+    ctx = Context(overrides)
+    named = ctx.cfg.get("targets") or {}
+    targets = list(named[plain[0]]) if plain and plain[0] in named else plain
+    ex_cfg = dict(ctx.cfg.get("executor") or {})
+    jobs = args.jobs or int(ex_cfg.pop("jobs", 1) or 1)
+    ex_cfg.pop("jobs", None)
+    executor = make_executor(ex_cfg.pop("name", "local"), jobs, **ex_cfg)
+    quiet = args.quiet or args.json or bool(os.environ.get("CI"))
+    summary = run_pipeline(ctx.pipeline, ctx.store, ctx.root, executor, targets=targets or None, items=args.items,
+                           force=args.force or [], verify_all=args.verify,
+                           codec=str((ctx.cfg.get("cache") or {}).get("codec", "lz4")), quiet=quiet)
+    if args.json:
+        print(json.dumps({"run_id": summary.run_id, "task": summary.task, "wall_seconds": summary.wall_seconds,
+                          "corrupt": summary.corrupt, "outcomes": [o.__dict__ for o in summary.outcomes]}, indent=1))
+    else:
+        _print_summary(summary, quiet)
+    return summary.exit_code
+
+
+def _print_summary(summary, quiet: bool) -> None:
+    from rich.markup import escape
+
+    out = _console()
+    if summary.corrupt:
+        out.print(f"[yellow]{len(summary.corrupt)} corrupt cached file(s) found; their entries were set aside "
+                  "and recomputed:[/yellow]")
+        for p in summary.corrupt[:20]:
+            out.print(f"  {escape(p)}")
+    counts = summary.counts()
+    total = sum(sum(c.values()) for c in counts.values())
+    if not summary.executed and not summary.skipped:
+        out.print(f"task {summary.task}: all {total} entries cached ({summary.wall_seconds:.2f} s)")
+        return
+    if not quiet or summary.failed:
+        from rich.table import Table
+
+        table = Table(title=f"task {summary.task} · run {summary.run_id} · {summary.wall_seconds:.2f} s")
+        for col in ("stage", "cached", "done", "failed", "skipped"):
+            table.add_column(col, justify="left" if col == "stage" else "right")
+        for stage, c in counts.items():
+            table.add_row(stage, str(c["cached"]), str(c["done"]), f"[red]{c['failed']}[/red]" if c["failed"] else "0",
+                          str(c["skipped"]))
+        out.print(table)
+    else:
+        done = sum(c["done"] for c in counts.values())
+        out.print(f"task {summary.task}: {done} computed, {total - done} cached ({summary.wall_seconds:.2f} s)")
+    for o in summary.failed:
+        where = f" (log: {o.log})" if o.log else ""
+        out.print(f"[red]FAILED[/red] {escape(f'{o.stage}[{o.item}]: {o.error}{where}')}", soft_wrap=True)
+    if summary.failed:
+        out.print(f"[red]{len(summary.failed)} failed[/red], {len(summary.skipped)} skipped because of them; "
+                  "everything else is done and cached.")
+
+
+# -- status / explain / history ----------------------------------------------------------
+def cmd_status(args) -> int:
+    from aina_pipe.engine.status import node_states
+
+    _, overrides = _split_positional(args.args, 0, ())
+    ctx = Context(overrides)
+    states = node_states(ctx.pipeline, ctx.store, ctx.root)
+    if args.json:
+        print(json.dumps({"task": ctx.task, "cache": str(ctx.store.root),
+                          "entries": [s.__dict__ for s in states]}, indent=1))
+        return 0
+    from rich.table import Table
+
+    items = list(dict.fromkeys(s.item for s in states))
+    stages = list(dict.fromkeys(s.stage for s in states))
+    grid = {(s.stage, s.item): s.state for s in states}
+    style = {"cached": "green", "stale": "yellow", "missing": "dim", "failed": "red", "invalid": "red"}
+    short = {"cached": "✓", "stale": "stale", "missing": "·", "failed": "FAIL", "invalid": "BAD"}
+    table = Table(title=f"task {ctx.task} · cache {ctx.store.root}")
+    table.add_column("item")
+    for st in stages:
+        table.add_column(st, justify="center")
+    for item in items:
+        table.add_row(item, *[f"[{style[grid[(st, item)]]}]{short[grid[(st, item)]]}[/]" if (st, item) in grid else ""
+                              for st in stages])
+    out = _console()
+    out.print(table)
+    totals = {k: sum(1 for s in states if s.state == k) for k in style}
+    out.print("  ".join(f"{k} {v}" for k, v in totals.items() if v))
+    from rich.markup import escape
+
+    for s in states:
+        if s.state in ("failed", "invalid"):
+            out.print(f"[red]{s.state}[/red] {escape(f'{s.stage}[{s.item}]: {s.detail}')}", soft_wrap=True)
+    return 0
+
+
+def cmd_explain(args) -> int:
+    from aina_pipe.engine.status import explain
+
+    plain, overrides = _split_positional(args.args, 2, ("STAGE", "ITEM"))
+    if len(plain) != 2:
+        raise SystemExit("aina explain: give STAGE and ITEM (see `aina status`)")
+    ctx = Context(overrides)
+    print("\n".join(explain(ctx.pipeline, ctx.store, ctx.root, *plain)))
+    return 0
+
+
+def cmd_history(args) -> int:
+    from aina_pipe.engine.ledger import read_rows
+
+    plain, overrides = _split_positional(args.args, 1, ("STAGE",))
+    ctx = Context(overrides)
+    rows = read_rows(ctx.store.layout.ledger, plain[0] if plain else None)
+    if args.json:
+        print(json.dumps(rows, indent=1, default=str))
+        return 0
+    import time as _t
+
+    from rich.table import Table
+
+    table = Table(title=f"executions{' of ' + plain[0] if plain else ''} · {ctx.store.root}")
+    for col in ("time", "run", "stage", "item", "status", "seconds", "peak MB", "host"):
+        table.add_column(col)
+    for r in rows[-args.last:]:
+        table.add_row(_t.strftime("%Y-%m-%d %H:%M:%S", _t.localtime(r["time"])), r["run_id"], r["stage"], r["item"],
+                      r["status"], f"{r['seconds']:.3f}", f"{r['peak_rss_mb']:.0f}", r["host"])
+    _console().print(table)
+    return 0
+
+
+# -- ls / show / verify / gc -------------------------------------------------------------
+def cmd_ls(args) -> int:
+    plain, overrides = _split_positional(args.args, 1, ("STAGE",))
+    ctx = Context(overrides)
+    for task, stage, item, ref in ctx.store.iter_refs():
+        if (task != ctx.task and not args.all) or (plain and stage != plain[0]):
+            continue
+        m = ctx.store.read_manifest(stage, ref["key"])
+        if m is None:
+            print(f"{task}/{stage}/{item}  {ref['key'][:12]}  missing")
+            continue
+        arrays = ", ".join(f"{n}{tuple(a['shape'])}:{a['dtype']}" for n, a in m["arrays"].items())
+        size = sum(s for s, _ in m["files"].values())
+        print(f"{task}/{stage}/{item}  {ref['key'][:12]}  {size / 1e6:8.2f} MB  "
+              f"{ctx.store.layout.entry_dir(stage, ref['key'])}  {arrays}")
+    return 0
+
+
+def _resolve_entry(ctx: Context, stage: str, item: str) -> str:
+    ref = ctx.store.read_ref(ctx.task, stage, item)
+    if ref is None:
+        raise SystemExit(f"aina: no entry for {stage}[{item}] in task {ctx.task}; run `aina run {stage} task={ctx.task}`")
+    return ref["key"]
+
+
+def cmd_show(args) -> int:
+    plain, overrides = _split_positional(args.args, 2, ("STAGE", "ITEM"))
+    if len(plain) != 2:
+        raise SystemExit("aina show: give STAGE and ITEM")
+    ctx = Context(overrides)
+    key = _resolve_entry(ctx, *plain)
+    m = ctx.store.read_manifest(plain[0], key)
+    if m is None:
+        raise SystemExit(f"aina: entry {plain[0]}/{key[:12]} has no valid manifest (run `aina verify`)")
+    if args.json:
+        print(json.dumps(m, indent=1))
+        return 0
+    from rich.table import Table
+
+    out = _console()
+    out.print(f"{plain[0]}\\[{plain[1]}]  key {key}", soft_wrap=True)
+    out.print(f"path   {ctx.store.layout.entry_dir(plain[0], key)}", soft_wrap=True)
+    t = m.get("timings", {})
+    out.print(f"made   {m.get('host')} · {t.get('seconds', 0):.3f} s · peak {m.get('peak_rss_mb', 0):.0f} MB · "
+              f"for {m.get('produced_for')}")
+    table = Table()
+    for col in ("array", "shape", "dtype", "chunks", "frame", "units", "other attrs"):
+        table.add_column(col)
+    for name, a in m["arrays"].items():
+        attrs = dict(a.get("attrs", {}))
+        frame, units = attrs.pop("frame", ""), attrs.pop("units", "")
+        table.add_row(name, str(tuple(a["shape"])), a["dtype"], str(tuple(a["chunks"])), str(frame), str(units),
+                      json.dumps(attrs) if attrs else "")
+    out.print(table)
+    if m.get("attrs"):
+        out.print("attrs  " + json.dumps(m["attrs"]))
+    out.print("record " + json.dumps(m["record"], indent=1))
+    return 0
+
+
+def cmd_verify(args) -> int:
+    _, overrides = _split_positional(args.args, 0, ())
+    ctx = Context(overrides)
+    out = _console()
+    n, bad = 0, 0
+    for e in ctx.store.iter_entries():
+        n += 1
+        problems = ctx.store.verify_entry(e.stage, e.key)
+        if problems:
+            bad += 1
+            for p in problems:
+                out.print(f"[red]corrupt[/red] {p}")
+            if not args.keep:
+                moved = ctx.store.quarantine(e.stage, e.key)
+                out.print(f"  set aside as {moved}; the next run recomputes it")
+    out.print(f"verified {n} entries: {n - bad} intact, {bad} corrupt")
+    return 1 if bad else 0
+
+
+def _parse_duration(text: str) -> float:
+    units = {"s": 1, "m": 60, "h": 3600, "d": 86400}
+    try:
+        return float(text[:-1]) * units[text[-1]] if text[-1] in units else float(text)
+    except (ValueError, IndexError):
+        raise SystemExit(f"aina gc: bad --grace {text!r} (e.g. 30m, 2h, 0)") from None
+
+
+def cmd_gc(args) -> int:
+    _, overrides = _split_positional(args.args, 0, ())
+    ctx = Context(overrides)
+    removed = ctx.store.gc(grace_seconds=_parse_duration(args.grace), dry_run=args.dry_run)
+    verb = "would remove" if args.dry_run else "removed"
+    for reason, path, size in removed:
+        print(f"{verb} {path} ({size / 1e6:.2f} MB, {reason})")
+    print(f"{verb} {len(removed)} item(s), {sum(s for *_, s in removed) / 1e6:.2f} MB")
+    return 0
+
+
+# -- inspect -----------------------------------------------------------------------------
+def cmd_inspect(args) -> int:
+    from aina_pipe.engine.executors import make_executor
+    from aina_pipe.engine.job import open_inputs
+    from aina_pipe.engine.runner import run_pipeline
+    from aina_pipe.engine.status import plan_task
+    from aina_pipe.engine.dag import Node
+    from aina_pipe.viz.entries import inspect_entry
+    from aina_pipe.viz.session import close_recording, how_to_open, open_recording
+
+    plain, overrides = _split_positional(args.args, 2, ("STAGE", "ITEM"))
+    if len(plain) != 2:
+        raise SystemExit("aina inspect: give STAGE and ITEM")
+    stage, item = plain
+    ctx = Context(overrides)
+    if stage not in ctx.pipeline.stages or item not in ctx.pipeline.items(stage):
+        raise SystemExit(f"aina: no {stage}[{item}] in task {ctx.task}")
+    summary = run_pipeline(ctx.pipeline, ctx.store, ctx.root, make_executor("local", 1), targets=[stage],
+                           items=item, quiet=True)
+    if summary.failed:
+        _print_summary(summary, True)
+        return 1
+    p = plan_task(ctx.pipeline, ctx.store, ctx.root)[Node(stage, item)]
+    entry = ctx.store.open_entry(stage, p.key)
+    inputs = open_inputs(ctx.store, p.inputs)
+    mode = "spawn" if args.spawn else "serve" if args.serve else "save"
+    rrd = Path(args.out) if args.out else ctx.store.root / "inspect" / ctx.task / f"{stage}-{item}.rrd"
+    rec = open_recording(f"aina/{ctx.task}/{stage}", mode=mode, rrd_path=rrd if mode == "save" else None)
+    written = inspect_entry(rec, ctx.pipeline.stages[stage], item, entry, inputs)
+    close_recording(rec) if mode != "serve" else None
+    print(f"logged {len(written)} entit{'y' if len(written) == 1 else 'ies'} of {stage}[{item}]: {', '.join(written)}")
+    if mode == "save":
+        print(f"wrote {rrd}\n{how_to_open(rrd)}")
+    elif mode == "serve":
+        print("serving; press Ctrl-C to stop")
+        try:
+            import time
+
+            while True:
+                time.sleep(3600)
+        except KeyboardInterrupt:
+            close_recording(rec)
+    return 0
+
+
+# -- main --------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="aina", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def add(name, fn, help_, nargs_help):
+        sp = sub.add_parser(name, help=help_, description=help_)
+        sp.add_argument("args", nargs="*", metavar="ARG", help=nargs_help)
+        sp.set_defaults(fn=fn)
+        return sp
+
+    r = add("run", cmd_run, "compute TARGET (default: every stage) and whatever upstream is missing",
+            "[TARGET] [key=value overrides]")
+    r.add_argument("-j", "--jobs", type=int, default=0, help="worker processes (default: executor.jobs)")
+    r.add_argument("--force", action="append", metavar="STAGE", help="recompute this stage even when cached (repeatable)")
+    r.add_argument("--items", metavar="GLOB", help="only these recordings of the target / forced stage")
+    r.add_argument("--verify", action="store_true", help="re-check the checksums of every cached entry used")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress bars (default when $CI is set)")
+    r.add_argument("--json", action="store_true", help="print the run summary as JSON")
+    s = add("status", cmd_status, "stage × item table: cached / stale / missing / failed", "[key=value overrides]")
+    s.add_argument("--json", action="store_true")
+    add("explain", cmd_explain, "why an entry is stale: params, code, packages, upstream", "STAGE ITEM [overrides]")
+    h = add("history", cmd_history, "past executions from the run ledger", "[STAGE] [overrides]")
+    h.add_argument("--json", action="store_true")
+    h.add_argument("--last", type=int, default=50)
+    ls = add("ls", cmd_ls, "entries the task's refs point to", "[STAGE] [overrides]")
+    ls.add_argument("--all", action="store_true", help="every task's refs")
+    sh = add("show", cmd_show, "one entry: path, arrays, attrs, manifest", "STAGE ITEM [overrides]")
+    sh.add_argument("--json", action="store_true", help="print the whole manifest")
+    v = add("verify", cmd_verify, "re-check every entry's checksums", "[overrides]")
+    v.add_argument("--keep", action="store_true", help="report corrupt entries but leave them in place")
+    g = add("gc", cmd_gc, "remove staging leftovers and entries no ref points to", "[overrides]")
+    g.add_argument("--grace", default="1h", help="only what is older than this (default 1h; 0 = everything)")
+    g.add_argument("--dry-run", action="store_true")
+    i = add("inspect", cmd_inspect, "log an entry and its upstream context to Rerun", "STAGE ITEM [overrides]")
+    i.add_argument("--spawn", action="store_true", help="open the native viewer")
+    i.add_argument("--serve", action="store_true", help="serve the web viewer")
+    i.add_argument("--out", help="where to write the .rrd (default: <cache>/inspect/<task>/<stage>-<item>.rrd)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from aina_pipe.engine.config import ConfigError
+    from aina_pipe.engine.dag import PipelineError
+    from aina_pipe.engine.layout import InvalidName
+
+    try:
+        return args.fn(args)
+    except (ConfigError, PipelineError, InvalidName) as exc:
+        print(f"aina {args.command}: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

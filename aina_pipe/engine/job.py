@@ -1,0 +1,160 @@
+"""Execution of one (stage, item) node: the only place a stage function is called.
+
+`run_job` runs wherever the executor puts it (this process, a pool worker, a
+Dask worker): it opens the upstream entries read-only, calls the stage, writes
+the result into staging, seals and publishes it, and returns a small picklable
+`JobResult` — never arrays.
+"""
+from __future__ import annotations
+
+import importlib
+import shutil
+import socket
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+
+from aina_pipe.engine.layout import check_name
+from aina_pipe.engine.store import Store
+from aina_pipe.engine.writer import EntryWriter
+
+
+@dataclass
+class JobSpec:
+    stage: str
+    item: str
+    task: str
+    key: str
+    fn: str
+    params: dict
+    inputs: dict            # name -> ["one", stage, key] | ["many", stage, {item: key}]
+    context: dict           # extra keyword arguments: recording / task records
+    wants_out: bool
+    record: dict            # the key record, stored in the manifest
+    cache_root: str
+    codec: str = "lz4"
+    run_id: str = "manual"
+    replace: bool = False   # --force: replace an existing entry with the same key
+    project_root: str | None = None  # put on sys.path so stage modules import in any worker
+
+    @property
+    def label(self) -> str:
+        return f"{self.stage}[{self.item}]"
+
+
+@dataclass
+class JobResult:
+    stage: str
+    item: str
+    key: str
+    status: str             # "done" | "failed"
+    seconds: float = 0.0
+    peak_rss_mb: float = float("nan")
+    host: str = field(default_factory=socket.gethostname)
+    error: str | None = None
+    log: str | None = None
+    published: bool = False  # False for "done" means an identical entry was published first
+    nbytes: int = 0
+
+
+class StageOutputError(TypeError):
+    pass
+
+
+def _reset_peak_rss() -> None:
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+    except OSError:
+        pass
+
+
+def _peak_rss_mb() -> float:
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def load_function(path: str):
+    module, _, name = path.partition(":")
+    fn = getattr(importlib.import_module(module), name, None)
+    if fn is None:
+        raise ImportError(f"{module} has no function {name!r}")
+    return fn
+
+
+def open_inputs(store: Store, inputs: dict) -> dict:
+    opened = {}
+    for name, (kind, stage, ref) in inputs.items():
+        if kind == "one":
+            opened[name] = store.open_entry(stage, ref)
+        else:
+            opened[name] = {item: store.open_entry(stage, key) for item, key in ref.items()}
+    return opened
+
+
+def _store_result(writer: EntryWriter, result, label: str) -> None:
+    if result is None:
+        return
+    attrs = {}
+    if isinstance(result, tuple) and len(result) == 2 and isinstance(result[0], dict):
+        result, attrs = result
+    if not isinstance(result, dict):
+        raise StageOutputError(f"{label} returned {type(result).__name__}; a stage returns "
+                               "{name: array | (array, attrs)}, optionally with a dict of attrs: (arrays, attrs)")
+    for name, value in result.items():
+        check_name("array", name)
+        if isinstance(value, tuple) and len(value) == 2 and isinstance(value[1], dict):
+            writer.write(name, value[0], **value[1])
+        else:
+            writer.write(name, value)
+    writer.set_attrs(**(attrs or {}))
+
+
+def run_job(spec: JobSpec) -> JobResult:
+    store = Store(spec.cache_root)
+    started = time.time()
+    t0 = time.perf_counter()
+    _reset_peak_rss()
+    staging = None
+    try:
+        if spec.project_root and spec.project_root not in sys.path:
+            sys.path.insert(0, spec.project_root)
+        fn = load_function(spec.fn)
+        kwargs = dict(open_inputs(store, spec.inputs))
+        kwargs.update(spec.params)
+        kwargs.update(spec.context)
+        staging = store.new_staging_dir()
+        writer = EntryWriter(staging, codec=spec.codec)
+        if spec.wants_out:
+            kwargs["out"] = writer
+        _store_result(writer, fn(**kwargs), spec.label)
+        writer.finish()
+        seconds = time.perf_counter() - t0
+        manifest = store.seal(staging, {
+            "stage": spec.stage, "key": spec.key, "record": spec.record,
+            "produced_for": {"task": spec.task, "item": spec.item, "run_id": spec.run_id},
+            "arrays": writer.arrays, "attrs": writer.attrs,
+            "timings": {"started": started, "seconds": seconds}, "peak_rss_mb": _peak_rss_mb(),
+        })
+        published = store.publish(staging, spec.stage, spec.key, replace=spec.replace)
+        staging = None
+        return JobResult(spec.stage, spec.item, spec.key, "done", seconds=seconds, peak_rss_mb=manifest["peak_rss_mb"],
+                         published=published, nbytes=sum(s for s, _ in manifest["files"].values()))
+    except Exception as exc:  # a failing stage must not stop the other items
+        log = store.layout.log_path(spec.run_id, spec.stage, spec.item)
+        log.parent.mkdir(parents=True, exist_ok=True)
+        log.write_text(f"stage {spec.stage}, item {spec.item}, key {spec.key}\n\n{traceback.format_exc()}")
+        return JobResult(spec.stage, spec.item, spec.key, "failed", seconds=time.perf_counter() - t0,
+                         peak_rss_mb=_peak_rss_mb(), error=f"{type(exc).__name__}: {exc}", log=str(log))
+    finally:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)

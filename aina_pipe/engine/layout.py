@@ -1,0 +1,82 @@
+"""On-disk layout of a cache root, defined in one place.
+
+    objects/<stage>/<key[:2]>/<key>/   one Zarr v3 group per entry, manifest.json inside
+    staging/<uuid>/                    entries being written (garbage after a crash)
+    refs/<task>/<stage>/<item>.json    last successful key (+ its key record) per item
+    failures/<task>/<stage>/<item>.json last failure of an item, removed on success
+    ledger/<run_id>.parquet            one row per stage execution
+    logs/<run_id>/<stage>/<item>.log   tracebacks of failed executions
+    memo/                              memoised source hashes and code fingerprints
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
+_KEY = re.compile(r"^[0-9a-f]{64}$")
+
+
+class InvalidName(ValueError):
+    """A stage, item, task or key name that could escape the cache root."""
+
+
+def check_name(kind: str, name: str) -> str:
+    """Return `name` if it is a safe path component, else raise InvalidName."""
+    if not isinstance(name, str) or not _NAME.match(name) or ".." in name:
+        raise InvalidName(
+            f"invalid {kind} name {name!r}: use letters, digits, '.', '_' or '-' "
+            "(at most 128 characters, not starting with '.' or '-', no '..')"
+        )
+    return name
+
+
+def check_key(key: str) -> str:
+    if not isinstance(key, str) or not _KEY.match(key):
+        raise InvalidName(f"invalid cache key {key!r}: expected 64 lowercase hex digits")
+    return key
+
+
+class CacheLayout:
+    """Paths inside one cache root. Every path handed out is validated."""
+
+    MANIFEST = "manifest.json"
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root).expanduser().resolve()
+
+    @property
+    def objects(self) -> Path:
+        return self.root / "objects"
+
+    @property
+    def staging(self) -> Path:
+        return self.root / "staging"
+
+    @property
+    def ledger(self) -> Path:
+        return self.root / "ledger"
+
+    @property
+    def memo(self) -> Path:
+        return self.root / "memo"
+
+    def entry_dir(self, stage: str, key: str) -> Path:
+        check_name("stage", stage)
+        check_key(key)
+        return self.objects / stage / key[:2] / key
+
+    def manifest_path(self, stage: str, key: str) -> Path:
+        return self.entry_dir(stage, key) / self.MANIFEST
+
+    def ref_path(self, task: str, stage: str, item: str) -> Path:
+        return self.root / "refs" / check_name("task", task) / check_name("stage", stage) / f"{check_name('item', item)}.json"
+
+    def refs_dir(self) -> Path:
+        return self.root / "refs"
+
+    def failure_path(self, task: str, stage: str, item: str) -> Path:
+        return self.root / "failures" / check_name("task", task) / check_name("stage", stage) / f"{check_name('item', item)}.json"
+
+    def log_path(self, run_id: str, stage: str, item: str) -> Path:
+        return self.root / "logs" / check_name("run", run_id) / check_name("stage", stage) / f"{check_name('item', item)}.log"

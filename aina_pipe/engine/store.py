@@ -1,0 +1,280 @@
+"""The content-addressed entry store on a local disk.
+
+An entry is a Zarr v3 group at `objects/<stage>/<key[:2]>/<key>/` with a
+`manifest.json` that lists every file with its size and crc32c. Entries are
+written under `staging/<uuid>/`, sealed (checksums, then the manifest), and
+published with one atomic directory rename; readers trust only directories that
+hold a manifest. See layout.py for the whole tree.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+from aina_pipe.engine.layout import CacheLayout
+
+MANIFEST_FORMAT = 1
+
+
+class CorruptEntry(RuntimeError):
+    """An entry whose files do not match its manifest."""
+
+
+def file_crc32c(path: Path, block: int = 1 << 24) -> str:
+    import google_crc32c
+
+    crc = 0
+    with open(path, "rb") as fh:
+        while chunk := fh.read(block):
+            crc = google_crc32c.extend(crc, chunk)
+    return f"{crc:08x}"
+
+
+def checksum_tree(root: Path, skip: tuple[str, ...] = (CacheLayout.MANIFEST,)) -> dict[str, list]:
+    """{relative posix path: [size, crc32c]} of every file below `root`."""
+    out = {}
+    for dirpath, _, files in os.walk(root):
+        for f in files:
+            p = Path(dirpath) / f
+            rel = p.relative_to(root).as_posix()
+            if rel in skip:
+                continue
+            out[rel] = [p.stat().st_size, file_crc32c(p)]
+    return dict(sorted(out.items()))
+
+
+def _manifest_checksum(body: dict) -> str:
+    from aina_pipe.engine.keys import canonical_json
+    import hashlib
+
+    return hashlib.sha256(canonical_json({k: v for k, v in body.items() if k != "checksum"}).encode()).hexdigest()
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True, default=str))
+    os.replace(tmp, path)
+
+
+def read_json(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError):
+        return None
+
+
+@dataclass(frozen=True)
+class EntryRef:
+    stage: str
+    key: str
+
+
+class Entry:
+    """Read-only, lazy view of a published entry: `entry["depth"]` is a zarr Array,
+    `entry.attrs` the group attributes; no array data is read until sliced."""
+
+    def __init__(self, path: Path, manifest: dict):
+        self.path = path
+        self.manifest = manifest
+        self._group = None
+
+    @property
+    def group(self):
+        if self._group is None:
+            import zarr
+
+            self._group = zarr.open_group(str(self.path), mode="r")
+        return self._group
+
+    @property
+    def attrs(self) -> dict:
+        return dict(self.manifest.get("attrs", {}))
+
+    def keys(self) -> list[str]:
+        return list(self.manifest.get("arrays", {}))
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.manifest.get("arrays", {})
+
+    def __getitem__(self, name: str):
+        if name not in self:
+            raise KeyError(f"entry {self.manifest.get('stage')}/{self.manifest.get('key', '')[:12]} has no array "
+                           f"{name!r}; it has {self.keys()}")
+        return self.group[name]
+
+    def array_attrs(self, name: str) -> dict:
+        return dict(self.manifest["arrays"][name].get("attrs", {}))
+
+    def __repr__(self) -> str:
+        return f"Entry({self.manifest.get('stage')}, {self.manifest.get('key', '')[:12]}, arrays={self.keys()})"
+
+
+class Store:
+    """One local cache root."""
+
+    def __init__(self, root: str | Path):
+        self.layout = CacheLayout(root)
+        self.root = self.layout.root
+
+    # -- entries -------------------------------------------------------------------------
+    def has_entry(self, stage: str, key: str) -> bool:
+        return self.layout.manifest_path(stage, key).is_file()
+
+    def read_manifest(self, stage: str, key: str) -> dict | None:
+        m = read_json(self.layout.manifest_path(stage, key))
+        if m is None or m.get("format") != MANIFEST_FORMAT or m.get("checksum") != _manifest_checksum(m):
+            return None
+        return m
+
+    def open_entry(self, stage: str, key: str) -> Entry:
+        manifest = self.read_manifest(stage, key)
+        if manifest is None:
+            raise CorruptEntry(f"{stage}/{key[:12]}: no valid manifest at {self.layout.entry_dir(stage, key)}")
+        return Entry(self.layout.entry_dir(stage, key), manifest)
+
+    def verify_entry(self, stage: str, key: str) -> list[str]:
+        """Problems found by re-reading every file of an entry (empty list: intact)."""
+        d = self.layout.entry_dir(stage, key)
+        manifest = self.read_manifest(stage, key)
+        if manifest is None:
+            return [f"{stage}/{key[:12]}: manifest missing, unreadable or altered"]
+        problems = []
+        found = checksum_tree(d)
+        for rel, (size, crc) in manifest["files"].items():
+            got = found.get(rel)
+            if got is None:
+                problems.append(f"{stage}/{key[:12]}: file {rel} is missing")
+            elif got[0] != size:
+                problems.append(f"{stage}/{key[:12]}: file {rel} has {got[0]} bytes, manifest says {size}")
+            elif got[1] != crc:
+                problems.append(f"{stage}/{key[:12]}: file {rel} fails its checksum (crc32c {got[1]} != {crc})")
+        for rel in sorted(set(found) - set(manifest["files"])):
+            problems.append(f"{stage}/{key[:12]}: unexpected file {rel}")
+        return problems
+
+    def iter_entries(self) -> Iterator[EntryRef]:
+        if not self.layout.objects.is_dir():
+            return
+        for stage_dir in sorted(self.layout.objects.iterdir()):
+            for shard in sorted(p for p in stage_dir.iterdir() if p.is_dir()):
+                for d in sorted(shard.iterdir()):
+                    if (d / CacheLayout.MANIFEST).is_file():
+                        yield EntryRef(stage_dir.name, d.name)
+
+    def quarantine(self, stage: str, key: str) -> Path | None:
+        """Move a corrupt entry out of objects/ (gc deletes it later); return where it went."""
+        d = self.layout.entry_dir(stage, key)
+        if not d.exists():
+            return None
+        dest = self.layout.staging / f"corrupt-{stage}-{key[:12]}-{uuid.uuid4().hex[:8]}"
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        os.rename(d, dest)
+        return dest
+
+    # -- writing -------------------------------------------------------------------------
+    def new_staging_dir(self) -> Path:
+        d = self.layout.staging / uuid.uuid4().hex
+        d.mkdir(parents=True)
+        return d
+
+    def seal(self, staging: Path, body: dict) -> dict:
+        """Checksum every file in `staging` and write the manifest last; return it."""
+        manifest = {"format": MANIFEST_FORMAT, **body, "files": checksum_tree(staging),
+                    "host": socket.gethostname(), "sealed_at": time.time()}
+        manifest["checksum"] = _manifest_checksum(json.loads(json.dumps(manifest, default=str)))
+        (staging / CacheLayout.MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True, default=str))
+        return manifest
+
+    def publish(self, staging: Path, stage: str, key: str, *, replace: bool = False) -> bool:
+        """Atomically move a sealed staging dir into place. Returns False (and discards the
+        staging dir) when an entry with this key already exists and `replace` is False:
+        the first publish of a key wins."""
+        dest = self.layout.entry_dir(stage, key)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        old = None
+        if replace and dest.exists():
+            old = self.layout.staging / f"replaced-{uuid.uuid4().hex}"
+            os.rename(dest, old)
+        try:
+            os.rename(staging, dest)
+        except OSError:
+            if not dest.is_dir():
+                raise
+            shutil.rmtree(staging, ignore_errors=True)
+            return False
+        finally:
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+        return True
+
+    # -- refs and failures ----------------------------------------------------------------
+    def read_ref(self, task: str, stage: str, item: str) -> dict | None:
+        return read_json(self.layout.ref_path(task, stage, item))
+
+    def write_ref(self, task: str, stage: str, item: str, ref: dict) -> None:
+        write_json_atomic(self.layout.ref_path(task, stage, item), ref)
+
+    def read_failure(self, task: str, stage: str, item: str) -> dict | None:
+        return read_json(self.layout.failure_path(task, stage, item))
+
+    def write_failure(self, task: str, stage: str, item: str, failure: dict) -> None:
+        write_json_atomic(self.layout.failure_path(task, stage, item), failure)
+
+    def clear_failure(self, task: str, stage: str, item: str) -> None:
+        try:
+            self.layout.failure_path(task, stage, item).unlink()
+        except FileNotFoundError:
+            pass
+
+    def iter_refs(self) -> Iterator[tuple[str, str, str, dict]]:
+        """(task, stage, item, ref) for every ref in the cache."""
+        base = self.layout.refs_dir()
+        if not base.is_dir():
+            return
+        for path in sorted(base.glob("*/*/*.json")):
+            ref = read_json(path)
+            if ref and "key" in ref:
+                yield path.parts[-3], path.parts[-2], path.stem, ref
+
+    # -- garbage collection ---------------------------------------------------------------
+    def gc(self, *, grace_seconds: float = 3600.0, dry_run: bool = False) -> list[tuple[str, Path, int]]:
+        """Remove staging leftovers and entries no ref points to, if older than the grace
+        period. Returns (reason, path, bytes) for everything removed (or, dry, removable)."""
+        now = time.time()
+        removed = []
+
+        def size_of(p: Path) -> int:
+            return sum(f.stat().st_size for f in p.rglob("*") if f.is_file()) if p.is_dir() else p.stat().st_size
+
+        def drop(reason: str, p: Path) -> None:
+            removed.append((reason, p, size_of(p)))
+            if not dry_run:
+                shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+
+        if self.layout.staging.is_dir():
+            for p in sorted(self.layout.staging.iterdir()):
+                if now - p.stat().st_mtime >= grace_seconds:
+                    drop("staging leftover", p)
+        reachable = {(stage, ref["key"]) for _, stage, _, ref in self.iter_refs()}
+        if self.layout.objects.is_dir():
+            for stage_dir in sorted(self.layout.objects.iterdir()):
+                for shard in sorted(p for p in stage_dir.iterdir() if p.is_dir()):
+                    for d in sorted(shard.iterdir()):
+                        if (stage_dir.name, d.name) in reachable:
+                            continue
+                        marker = d / CacheLayout.MANIFEST
+                        age = now - (marker.stat().st_mtime if marker.exists() else d.stat().st_mtime)
+                        if age >= grace_seconds:
+                            drop("unreachable from refs" if marker.exists() else "entry without manifest", d)
+        return removed
+

@@ -1,0 +1,141 @@
+"""The writer a stage receives as `out`: arrays go into the staging Zarr group,
+large per-frame arrays can be streamed frame by frame with bounded memory.
+
+Chunking: arrays are chunked along their first (time) axis into ~4 MB chunks, so
+one frame or a few frames make a chunk and readers can slice frames cheaply.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+CHUNK_BYTES = 4 << 20
+
+
+def jsonable(value: Any) -> Any:
+    """Attribute values as plain JSON types (numpy scalars/arrays to Python)."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if hasattr(value, "tolist") and hasattr(value, "dtype"):
+        return value.tolist()
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    raise TypeError(f"attribute value {value!r} ({type(value).__name__}) is not JSON-serialisable")
+
+
+def frame_chunks(shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
+    if len(shape) == 0:
+        return ()
+    frame = max(1, math.prod(shape[1:]) * itemsize)
+    n = max(1, min(shape[0], CHUNK_BYTES // frame)) if shape[0] else 1
+    return (n, *[max(1, s) for s in shape[1:]])
+
+
+class FrameStream:
+    """Append frames of a (T, ...) array in order; writes a chunk whenever one is full."""
+
+    def __init__(self, array, shape: tuple[int, ...], dtype):
+        import numpy as np
+
+        self._array = array
+        self._shape = shape
+        self._n = 0
+        self._chunk = array.chunks[0] if shape else 1
+        self._buf = np.empty((self._chunk, *shape[1:]), dtype=dtype)
+        self._fill = 0
+
+    def append(self, frame) -> None:
+        if self._n + self._fill >= self._shape[0]:
+            raise IndexError(f"stream {self._array.name!r} is full: it was declared with {self._shape[0]} frames")
+        self._buf[self._fill] = frame
+        self._fill += 1
+        if self._fill == self._chunk:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._fill:
+            self._array[self._n:self._n + self._fill] = self._buf[: self._fill]
+            self._n += self._fill
+            self._fill = 0
+
+    def close(self) -> None:
+        self._flush()
+        if self._n != self._shape[0]:
+            raise ValueError(f"stream {self._array.name!r} got {self._n} of its {self._shape[0]} frames")
+
+    def __enter__(self) -> "FrameStream":
+        return self
+
+    def __exit__(self, exc_type, *_):
+        if exc_type is None:
+            self.close()
+
+
+class EntryWriter:
+    """Writes one entry's arrays into a staging directory (engine-owned)."""
+
+    def __init__(self, directory: Path, codec: str = "lz4"):
+        import zarr
+
+        self.directory = Path(directory)
+        self._group = zarr.open_group(str(self.directory), mode="w")
+        self._codec = codec
+        self._streams: list[FrameStream] = []
+        self.arrays: dict[str, dict] = {}
+        self.attrs: dict = {}
+
+    def _compressors(self):
+        if self._codec in (None, "none"):
+            return None
+        from zarr.codecs import BloscCodec
+
+        cname, _, level = self._codec.partition(":")
+        return BloscCodec(cname=cname, clevel=int(level or 3), shuffle="shuffle")
+
+    def _create(self, name: str, shape, dtype, attrs: dict):
+        import numpy as np
+
+        if name in self.arrays:
+            raise ValueError(f"array {name!r} written twice")
+        dtype = np.dtype(dtype)
+        if dtype.kind not in "biufc":
+            raise TypeError(f"array {name!r}: dtype {dtype} is not numeric/bool; put text in attrs")
+        shape = tuple(int(s) for s in shape)
+        attrs = jsonable(attrs)
+        arr = self._group.create_array(name, shape=shape, dtype=dtype, chunks=frame_chunks(shape, dtype.itemsize),
+                                       compressors=self._compressors(), attributes=attrs, fill_value=0)
+        self.arrays[name] = {"shape": list(shape), "dtype": dtype.str, "chunks": list(arr.chunks), "attrs": attrs}
+        return arr
+
+    def write(self, name: str, data, **attrs) -> None:
+        """Write a whole array. Keyword arguments become the array's attrs (frame, units, ...)."""
+        import numpy as np
+
+        data = np.asarray(data)
+        arr = self._create(name, data.shape, data.dtype, attrs)
+        if data.size:
+            arr[...] = data
+
+    def stream(self, name: str, shape, dtype, **attrs) -> FrameStream:
+        """Open a (T, ...) array to be filled frame by frame with `.append(frame)`."""
+        import numpy as np
+
+        if len(shape) < 1:
+            raise ValueError(f"stream {name!r} needs a leading frame axis, got shape {shape}")
+        s = FrameStream(self._create(name, shape, dtype, attrs), tuple(shape), np.dtype(dtype))
+        self._streams.append(s)
+        return s
+
+    def set_attrs(self, **attrs) -> None:
+        self.attrs.update(jsonable(attrs))
+
+    def finish(self) -> None:
+        """Flush open streams and write the group attributes."""
+        for s in self._streams:
+            s.close()
+        self._group.attrs.update(self.attrs)

@@ -1,0 +1,1 @@
+"""Visualisation helpers for aina-pipe (Rerun recordings)."""

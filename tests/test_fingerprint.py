@@ -1,0 +1,65 @@
+"""Code fingerprints: comments and docstrings do not count; logic does, transitively,
+and only for the modules that import the edited one."""
+import shutil
+from pathlib import Path
+
+from aina_pipe.engine.fingerprint import CodeFingerprinter, normalised_ast_hash
+
+TOY = Path(__file__).resolve().parent / "toy_project"
+
+
+def _copy(tmp_path):
+    root = tmp_path / "proj"
+    shutil.copytree(TOY / "toystages", root / "toystages")
+    return root
+
+
+def _fp(root, module):
+    return CodeFingerprinter(root).module_hashes(module)
+
+
+def test_comments_docstrings_and_layout_do_not_change_the_hash():
+    a = 'def f(x):\n    """Doc."""\n    return x + 1\n'
+    b = '# a comment\ndef f( x ):\n    # another\n    return (x +\n            1)\n'
+    c = 'def f(x):\n    return x + 2\n'
+    assert normalised_ast_hash(a) == normalised_ast_hash(b)
+    assert normalised_ast_hash(a) != normalised_ast_hash(c)
+
+
+def test_transitive_closure_follows_project_imports_only(tmp_path):
+    root = _copy(tmp_path)
+    assert set(_fp(root, "toystages.smooth")) == {"toystages.smooth", "toystages.helpers"}
+    assert set(_fp(root, "toystages.lift")) == {"toystages.lift", "toystages.helpers"}  # `from toystages import helpers`
+    assert set(_fp(root, "toystages.pool")) == {"toystages.pool"}
+
+
+def test_helper_edit_changes_only_its_importers(tmp_path):
+    root = _copy(tmp_path)
+    before = {m: _fp(root, m) for m in ("toystages.smooth", "toystages.lift", "toystages.pool", "toystages.ingest")}
+    helper = root / "toystages/helpers.py"
+    helper.write_text(helper.read_text().replace('"""Moving average', '"""A moving average') + "\n# note\n")
+    assert {m: _fp(root, m) for m in before} == before  # docstring + comment: nothing changes
+    helper.write_text(helper.read_text().replace("mean(axis=0)", "sum(axis=0) / window"))
+    after = {m: _fp(root, m) for m in before}
+    assert after["toystages.smooth"] != before["toystages.smooth"]
+    assert after["toystages.lift"] != before["toystages.lift"]
+    assert after["toystages.pool"] == before["toystages.pool"]
+    assert after["toystages.ingest"] == before["toystages.ingest"]
+
+
+def test_memo_is_invalidated_by_an_edit(tmp_path):
+    root = _copy(tmp_path)
+    memo = tmp_path / "memo.json"
+    fp = CodeFingerprinter(root, memo)
+    first = fp.module_hashes("toystages.pool")
+    fp.save()
+    assert memo.is_file()
+    pool = root / "toystages/pool.py"
+    pool.write_text(pool.read_text().replace("sorted(lift)", "sorted(lift, reverse=True)"))
+    assert CodeFingerprinter(root, memo).module_hashes("toystages.pool") != first
+
+
+def test_function_arguments_are_read_from_source(tmp_path):
+    root = _copy(tmp_path)
+    assert CodeFingerprinter(root).function_args("toystages.smooth", "smooth") == [
+        "ingest", "recording", "out", "window", "fail_items", "sleep_s"]

@@ -1,0 +1,149 @@
+"""The runner on a real Zarr cache: caching, invalidation, --force, fan-in, failures."""
+import json
+
+import numpy as np
+import zarr
+
+from conftest import RECORDINGS
+
+WILD = RECORDINGS  # every recording runs the toy chain
+CHAIN = [(s, r) for s in ("ingest", "smooth", "lift") for r in WILD] + [("pool", "demo")]
+
+
+def _entry(toy, stage, item):
+    ref = json.loads((toy.cache / "refs" / "demo" / stage / f"{item}.json").read_text())
+    return zarr.open_group(str(toy.cache / "objects" / stage / ref["key"][:2] / ref["key"]), mode="r"), ref["key"]
+
+
+def test_second_run_executes_nothing(toy):
+    first = toy.run_json()
+    assert toy.executed(first) == set(CHAIN)
+    second = toy.run_json()
+    assert toy.executed(second) == set()
+    assert {o["status"] for o in second["outcomes"]} == {"cached"}
+
+
+def test_mid_chain_param_recomputes_that_stage_and_downstream_only(toy):
+    toy.run_json()
+    summary = toy.run_json("smooth.window=5")
+    assert toy.executed(summary) == {(s, r) for s, r in CHAIN if s != "ingest"}
+    # going back to the old value is a cache hit all the way
+    assert toy.executed(toy.run_json()) == set()
+
+
+def test_outputs_are_right_and_fan_in_sees_every_recording(toy):
+    toy.run_json()
+    raw = {r: np.load(toy.root / "raw" / f"{r}.npy") for r in WILD}
+    for r in WILD:
+        g, _ = _entry(toy, "lift", r)
+        x = raw[r]
+        xp = np.pad(x, [(1, 1), (0, 0), (0, 0)], mode="edge")
+        expected = (xp[:-2] + xp[1:-1] + xp[2:]) / 3 + 0.5
+        np.testing.assert_allclose(g["points"][:], expected, rtol=1e-5, atol=1e-6)
+        assert g["points"].attrs["frame"] == "world" and g["points"].attrs["units"] == "m"
+    pool, _ = _entry(toy, "pool", "demo")
+    assert pool.attrs["items"] == sorted(WILD)
+    expected = np.stack([_entry(toy, "lift", r)[0]["centroid"][:].mean(axis=0) for r in sorted(WILD)])
+    np.testing.assert_allclose(pool["centroids"][:], expected, rtol=1e-6)
+
+
+def test_force_recomputes_only_the_forced_stage(toy):
+    toy.run_json()
+    _, key_before = _entry(toy, "smooth", "rec-1")
+    summary = toy.run_json("--force", "smooth", "--items", "rec-1")
+    assert toy.executed(summary) == {("smooth", "rec-1")}  # same key downstream: cached
+    _, key_after = _entry(toy, "smooth", "rec-1")
+    assert key_after == key_before
+    assert toy.executed(toy.run_json("--force", "smooth")) == {("smooth", r) for r in WILD}
+
+
+def test_target_runs_only_its_upstream(toy):
+    summary = toy.run_json("smooth", "--items", "rec-2")
+    assert toy.executed(summary) == {("ingest", "rec-2"), ("smooth", "rec-2")}
+
+
+def test_a_failing_item_leaves_the_others_done_and_exits_nonzero(toy):
+    summary = toy.run_json("smooth.fail_items=[rec-1]", expect_rc=1)
+    by = {(o["stage"], o["item"]): o for o in summary["outcomes"]}
+    assert by[("smooth", "rec-1")]["status"] == "failed"
+    assert "broken on purpose" in by[("smooth", "rec-1")]["error"]
+    assert "rec-1" in open(by[("smooth", "rec-1")]["log"]).read()
+    assert by[("lift", "rec-1")]["status"] == "skipped" and by[("pool", "demo")]["status"] == "skipped"
+    for r in ("rec-0", "rec-2", "scene-0"):
+        assert by[("lift", r)]["status"] == "done"
+    # nothing of the failed item was published, and the human summary names stage, item and error
+    assert not list((toy.cache / "objects").glob("smooth/*/*/")) or all(
+        (p / "manifest.json").exists() for p in (toy.cache / "objects").glob("smooth/*/*"))
+    assert not any((toy.cache / "staging").iterdir())
+    out = toy.aina("run", "smooth.fail_items=[rec-1]", check=False)
+    assert out.returncode == 1 and "smooth[rec-1]" in out.stdout and "broken on purpose" in out.stdout
+    status = json.loads(toy.aina("status", "--json", "smooth.fail_items=[rec-1]").stdout)
+    states = {(e["stage"], e["item"]): e["state"] for e in status["entries"]}
+    assert states[("smooth", "rec-1")] == "failed" and states[("smooth", "rec-0")] == "cached"
+
+
+def test_fixing_a_bad_recording_recomputes_only_what_failed_or_was_skipped(toy):
+    good = np.load(toy.root / "raw" / "rec-1.npy")
+    np.save(toy.root / "raw" / "rec-1.npy", good[:, :, 0])  # (T, N): not points
+    summary = toy.run_json(expect_rc=1)
+    failed = [o for o in summary["outcomes"] if o["status"] == "failed"]
+    assert [(o["stage"], o["item"]) for o in failed] == [("ingest", "rec-1")]
+    assert "expected (T, N, 3) points" in failed[0]["error"]
+    np.save(toy.root / "raw" / "rec-1.npy", good)
+    assert toy.executed(toy.run_json()) == {("ingest", "rec-1"), ("smooth", "rec-1"), ("lift", "rec-1"), ("pool", "demo")}
+
+
+def test_a_missing_source_is_a_per_recording_error(toy):
+    (toy.root / "raw" / "rec-2.npy").unlink()
+    summary = toy.run_json(expect_rc=1)
+    by = {(o["stage"], o["item"]): o for o in summary["outcomes"]}
+    assert by[("ingest", "rec-2")]["status"] == "failed"
+    assert "rec-2" in by[("ingest", "rec-2")]["error"] and "not found" in by[("ingest", "rec-2")]["error"]
+    assert by[("lift", "rec-0")]["status"] == "done"
+
+
+def test_a_changed_source_invalidates_its_recording_only(toy):
+    toy.run_json()
+    np.save(toy.root / "raw" / "rec-0.npy", np.zeros((12, 40, 3), np.float32))
+    assert toy.executed(toy.run_json()) == {("ingest", "rec-0"), ("smooth", "rec-0"), ("lift", "rec-0"), ("pool", "demo")}
+
+
+def test_a_comment_edit_invalidates_nothing_and_a_helper_edit_only_its_importers(toy):
+    toy.run_json()
+    toy.edit("toystages/helpers.py", '"""Moving average', '# tweaked\n    """Moving average, edge-padded')
+    assert toy.executed(toy.run_json()) == set()
+    toy.edit("toystages/helpers.py", ").mean(axis=0)", ").mean(axis=0) * 1.0")
+    executed = toy.executed(toy.run_json())
+    assert {s for s, _ in executed} == {"smooth", "lift", "pool"}
+    explain = toy.aina("explain", "smooth", "rec-0").stdout  # refs now point at the new keys: up to date
+    assert "up to date" in explain
+
+
+def test_explain_names_the_param_code_and_upstream(toy):
+    toy.run_json()
+    out = toy.aina("explain", "lift", "rec-0", "smooth.window=7").stdout
+    assert "upstream smooth[rec-0] changed" in out and "param window: 3 -> 7" in out
+    toy.edit("toystages/lift.py", "+ np.float32(offset)", "+ np.float32(offset) * 1")
+    out = toy.aina("explain", "lift", "rec-0").stdout
+    assert "code: module toystages.lift changed" in out and "smooth" not in out
+
+
+def test_parallel_run_gives_the_same_keys_and_data(toy, tmp_path):
+    toy.run_json("-j", "2", "cache.dir=" + str(tmp_path / "par"))
+    toy.run_json("-j", "1")
+    par = {p.name for p in (tmp_path / "par" / "objects").glob("*/*/*")}
+    seq = {p.name for p in (toy.cache / "objects").glob("*/*/*")}
+    assert par == seq and len(seq) == len(CHAIN)
+    for p in (toy.cache / "objects").glob("*/*/*"):
+        a = json.loads((p / "manifest.json").read_text())["files"]
+        b = json.loads((tmp_path / "par" / "objects" / p.relative_to(toy.cache / "objects") / "manifest.json").read_text())["files"]
+        assert a == b
+
+
+def test_unknown_param_and_unknown_stage_are_clear_errors(toy):
+    out = toy.aina("run", "smooth.windw=5", check=False)
+    assert out.returncode == 2 and "windw" in out.stderr
+    out = toy.aina("run", "nosuchstage", check=False)
+    assert out.returncode == 2 and "unknown stage 'nosuchstage'" in out.stderr
+    out = toy.aina("run", "task=nosuchtask", check=False)
+    assert out.returncode == 2 and "demo" in out.stderr

@@ -1,0 +1,1 @@
+"""Toy stages for the engine tests."""
