@@ -915,13 +915,19 @@ def _vrs_trajectory(provider, path: Path, targets: np.ndarray):
     return None
 
 
-def _vrs_hands(provider):
-    """All on-device hand tracking samples as MpsHandTracking, or None if the VRS has none."""
+def _vrs_hands(provider, targets: np.ndarray):
+    """On-device hand tracking samples nearest to ``targets`` (only those are decoded) and the
+    stream's median sample period in ns; None if the VRS has no hand tracking."""
+    from projectaria_tools.core.sensor_data import TimeDomain
+
     sid = provider.get_stream_id_from_label(HAND_TRACKING_LABEL)
     if sid is None or provider.get_num_data(sid) == 0:
         return None
-    results = [provider.get_hand_pose_data_by_index(sid, i) for i in range(provider.get_num_data(sid))]
-    return _hands_to_arrays(results, f"vrs:{HAND_TRACKING_LABEL}")
+    ts = np.asarray(provider.get_timestamps_ns(sid, TimeDomain.DEVICE_TIME), dtype=np.int64)
+    wanted = np.unique(_nearest(ts, targets)[0])
+    results = [provider.get_hand_pose_data_by_index(sid, int(i)) for i in wanted]
+    period = int(np.median(np.diff(ts))) if ts.size > 1 else 0
+    return _hands_to_arrays(results, f"vrs:{HAND_TRACKING_LABEL}"), period
 
 
 def read_aria_recording(
@@ -1073,7 +1079,7 @@ def read_aria_recording(
         )
 
     # ---- right hand
-    hands = None
+    hands, hand_period_ns = None, 0
     if mps_path is not None and prefer_mps:
         mps_hands = _find_mps_file(
             mps_path, ["hand_tracking/hand_tracking_results.csv", "hand_tracking_results.csv"],
@@ -1082,13 +1088,14 @@ def read_aria_recording(
         if mps_hands is not None:
             hands = read_mps_hand_tracking(mps_hands)
             _check_overlap(mps_hands, "MPS hand tracking", hands.timestamps_ns, targets, path)
-    if hands is None:
-        hands = _vrs_hands(provider)
+            d = np.diff(hands.timestamps_ns)
+            hand_period_ns = int(np.median(d)) if d.size else 0
+    if hands is None and (found := _vrs_hands(provider, targets)) is not None:
+        hands, hand_period_ns = found
     if hands is not None:
         idx, off = _nearest(hands.timestamps_ns, targets)
         if hand_max_dt_ns is None:
-            d = np.diff(hands.timestamps_ns)
-            hand_max_dt_ns = max(int(0.6 * np.median(d)) if d.size else 0, 1_000_000)
+            hand_max_dt_ns = max(int(0.6 * hand_period_ns), 1_000_000)
         ok = hands.right_valid[idx] & (np.abs(off) <= hand_max_dt_ns)
         lm = hands.right_landmarks_device[idx].copy()
         lm[~ok] = np.nan

@@ -1,0 +1,115 @@
+"""Store layout safety, gc, and the read-only CLI commands (show, ls, history, status, inspect)."""
+import json
+import os
+import time
+
+import numpy as np
+import pytest
+
+from aina_pipe.engine.layout import CacheLayout, InvalidName
+from aina_pipe.engine.store import Store
+from aina_pipe.viz.session import read_rrd, read_rrd_column
+
+
+@pytest.mark.parametrize("name", ["../etc", "a/b", "..", ".hidden", "", "x" * 200, "a\\b", "-rf", "a..b"])
+def test_names_that_could_escape_the_cache_are_refused(tmp_path, name):
+    layout = CacheLayout(tmp_path)
+    with pytest.raises(InvalidName):
+        layout.ref_path("demo", "stage", name)
+    with pytest.raises(InvalidName):
+        layout.entry_dir(name, "ab" * 32)
+
+
+def test_keys_must_be_hex(tmp_path):
+    with pytest.raises(InvalidName):
+        CacheLayout(tmp_path).entry_dir("stage", "../../" + "a" * 58)
+
+
+def test_gc_honours_refs_grace_and_dry_run(toy):
+    toy.run_json()
+    toy.run_json("lift.offset=0.9")  # refs of lift/pool now point at the new keys; the old ones are unreachable
+    store = Store(toy.cache)
+    n_before = len(list(store.iter_entries()))
+    dry = toy.aina("gc", "--grace", "0", "--dry-run").stdout
+    assert dry.count("unreachable from refs") == 5 and len(list(store.iter_entries())) == n_before
+    assert "removed 0 item" in toy.aina("gc").stdout  # default grace (1 h) protects fresh entries
+    toy.aina("gc", "--grace", "0")
+    assert len(list(store.iter_entries())) == n_before - 5
+    assert toy.executed(toy.run_json("lift.offset=0.9")) == set()
+    assert toy.aina("verify").returncode == 0
+
+
+def test_show_ls_history_and_status(toy):
+    toy.run_json()
+    show = toy.aina("show", "lift", "rec-0").stdout
+    assert "centroid" in show and "(12, 40, 3)" in show and "world" in show and '"offset": 0.5' in show
+    manifest = json.loads(toy.aina("show", "lift", "rec-0", "--json").stdout)
+    assert manifest["arrays"]["points"]["attrs"] == {"frame": "world", "units": "m"}
+    assert manifest["record"]["inputs"]["smooth"] == json.loads(
+        (toy.cache / "refs/demo/smooth/rec-0.json").read_text())["key"]
+    ls = toy.aina("ls").stdout.splitlines()
+    assert len(ls) == 13 and any(line.startswith("demo/pool/demo") for line in ls)
+    hist = json.loads(toy.aina("history", "smooth", "--json").stdout)
+    assert len(hist) == 4 and all(r["status"] == "done" and r["peak_rss_mb"] > 10 for r in hist)
+    status = toy.aina("status").stdout
+    assert "cached 13" in status
+    stale = json.loads(toy.aina("status", "--json", "smooth.window=5").stdout)
+    states = {(e["stage"], e["item"]): e["state"] for e in stale["entries"]}
+    assert states[("ingest", "rec-0")] == "cached" and states[("smooth", "rec-0")] == "stale"
+    assert states[("pool", "demo")] == "stale"
+
+
+def test_inspect_writes_an_rrd_with_the_entry_and_its_upstream(toy, tmp_path):
+    rrd = tmp_path / "lift.rrd"
+    out = toy.aina("inspect", "lift", "rec-1", "--out", str(rrd)).stdout
+    assert str(rrd) in out and "rerun" in out
+    entities = read_rrd(rrd)
+    assert {"/lift/rec-1/points", "/lift/rec-1/inputs/smooth/points"} <= set(entities)
+    assert any("Points3D" in c for c in entities["/lift/rec-1/points"])
+    logged = read_rrd_column(rrd, "/lift/rec-1/points", "positions")
+    import zarr
+
+    ref = json.loads((toy.cache / "refs/demo/lift/rec-1.json").read_text())
+    stored = zarr.open_group(str(toy.cache / "objects/lift" / ref["key"][:2] / ref["key"]), mode="r")["points"][:]
+    assert len(logged) == stored.shape[0]
+    np.testing.assert_allclose(logged[3], stored[3])
+
+
+def test_stage_writer_rejects_bad_outputs(toy):
+    toy.edit("toystages/pool.py", 'return {"centroids"', 'return ["not", "a", "dict"]\n    return {"centroids"')
+    summary = toy.run_json(expect_rc=1)
+    err = next(o["error"] for o in summary["outcomes"] if o["stage"] == "pool")
+    assert "pool[demo] returned list" in err
+
+
+def test_ledger_is_parquet_and_records_failures(toy):
+    toy.run_json("smooth.fail_items=[rec-2]", expect_rc=1)
+    import pyarrow.parquet as pq
+
+    files = list((toy.cache / "ledger").glob("*.parquet"))
+    assert len(files) == 1
+    rows = pq.read_table(files[0]).to_pylist()
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert [(r["stage"], r["item"]) for r in failed] == [("smooth", "rec-2")] and "on purpose" in failed[0]["error"]
+    assert all(r["host"] and r["seconds"] >= 0 for r in rows)
+
+
+def test_compose_memo_is_invalidated_by_a_registry_edit(toy):
+    toy.run_json()
+    reg = toy.root / "data_registry/demo.yaml"
+    reg.write_text(reg.read_text() + "  - {id: rec-3, role: wild, path: raw/rec-0.npy}\n")
+    summary = toy.run_json()
+    assert ("ingest", "rec-3") in toy.executed(summary)
+    # rec-3 has the same raw content as rec-0 but another registry record: its own key
+    keys = {(o["stage"], o["item"]): o["key"] for o in summary["outcomes"]}
+    assert keys[("ingest", "rec-3")] != keys[("ingest", "rec-0")]
+
+
+def test_staging_older_than_grace_is_collected(tmp_path):
+    store = Store(tmp_path / "c")
+    d = store.new_staging_dir()
+    (d / "junk").write_bytes(b"x" * 100)
+    old = time.time() - 7200
+    os.utime(d, (old, old))
+    removed = store.gc(grace_seconds=3600)
+    assert [(r, p) for r, p, _ in removed] == [("staging leftover", d)] and not d.exists()
