@@ -19,10 +19,11 @@ DEBIAN_LIBS ?= libgl1 libegl1 libgomp1
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt pyproject.toml
+$(STAMP): requirements.txt requirements-nodeps.txt pyproject.toml
 	@$(MAKE) --no-print-directory system-libs
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --disable-pip-version-check -r requirements.txt
+	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps -r requirements-nodeps.txt
 	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
 	@touch $(STAMP)
 
@@ -59,8 +60,8 @@ status: setup
 test: setup
 	$(BIN)/python -m pytest -q
 
-bench: setup              ## figures to bench/results/bench.json
-	$(BIN)/python -m bench.run --out bench/results/bench.json
+bench: setup              ## figures to tests/benchmarks/results.json
+	$(BIN)/python tests/benchmarks/run.py --out tests/benchmarks/results.json
 
 clean:                    ## the venv and the default cache (not a shared cache.dir elsewhere)
 	rm -rf $(VENV) .aina-cache .pytest_cache .hypothesis

@@ -69,7 +69,7 @@ def cmd_run(args) -> int:
     quiet = args.quiet or args.json or bool(os.environ.get("CI"))
     summary = run_pipeline(ctx.pipeline, ctx.store, ctx.root, executor, targets=targets or None, items=args.items,
                            force=args.force or [], verify_all=args.verify,
-                           codec=str((ctx.cfg.get("cache") or {}).get("codec", "lz4")), quiet=quiet)
+                           codec=str((ctx.cfg.get("cache") or {}).get("codec", "auto")), quiet=quiet)
     if args.json:
         print(json.dumps({"run_id": summary.run_id, "task": summary.task, "wall_seconds": summary.wall_seconds,
                           "corrupt": summary.corrupt, "outcomes": [o.__dict__ for o in summary.outcomes]}, indent=1))
@@ -221,26 +221,24 @@ def cmd_show(args) -> int:
     if args.json:
         print(json.dumps(m, indent=1))
         return 0
-    from rich.table import Table
-
-    out = _console()
-    out.print(f"{plain[0]}\\[{plain[1]}]  key {key}", soft_wrap=True)
-    out.print(f"path   {ctx.store.layout.entry_dir(plain[0], key)}", soft_wrap=True)
     t = m.get("timings", {})
-    out.print(f"made   {m.get('host')} · {t.get('seconds', 0):.3f} s · peak {m.get('peak_rss_mb', 0):.0f} MB · "
-              f"for {m.get('produced_for')}")
-    table = Table()
-    for col in ("array", "shape", "dtype", "chunks", "frame", "units", "other attrs"):
-        table.add_column(col)
+    lines = [f"{plain[0]}[{plain[1]}]  key {key}",
+             f"path    {ctx.store.layout.entry_dir(plain[0], key)}",
+             f"made    on {m.get('host')} in {t.get('seconds', 0):.3f} s, peak {m.get('peak_rss_mb', 0):.0f} MB, "
+             f"for {m.get('produced_for')}",
+             f"size    {sum(s for s, _ in m['files'].values()) / 1e6:.2f} MB in {len(m['files'])} files", ""]
+    rows = [("array", "shape", "dtype", "chunks", "frame", "units", "other attrs")]
     for name, a in m["arrays"].items():
         attrs = dict(a.get("attrs", {}))
         frame, units = attrs.pop("frame", ""), attrs.pop("units", "")
-        table.add_row(name, str(tuple(a["shape"])), a["dtype"], str(tuple(a["chunks"])), str(frame), str(units),
-                      json.dumps(attrs) if attrs else "")
-    out.print(table)
+        rows.append((name, str(tuple(a["shape"])), a["dtype"], str(tuple(a["chunks"])), str(frame), str(units),
+                     json.dumps(attrs) if attrs else ""))
+    widths = [max(len(r[i]) for r in rows) for i in range(6)]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) + "  " + r[6] for r in rows]
     if m.get("attrs"):
-        out.print("attrs  " + json.dumps(m["attrs"]))
-    out.print("record " + json.dumps(m["record"], indent=1))
+        lines += ["", "attrs   " + json.dumps(m["attrs"])]
+    lines += ["", "record  " + json.dumps(m["record"], indent=1)]
+    print("\n".join(lines))
     return 0
 
 

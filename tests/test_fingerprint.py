@@ -63,3 +63,11 @@ def test_function_arguments_are_read_from_source(tmp_path):
     root = _copy(tmp_path)
     assert CodeFingerprinter(root).function_args("toystages.smooth", "smooth") == [
         "ingest", "recording", "out", "window", "fail_items", "sleep_s"]
+
+
+def test_a_stage_visualize_function_does_not_count(tmp_path):
+    root = _copy(tmp_path)
+    before = _fp(root, "toystages.pool")
+    pool = root / "toystages/pool.py"
+    pool.write_text(pool.read_text() + "\n\ndef visualize(rec, entry):\n    from toystages import helpers\n    return []\n")
+    assert _fp(root, "toystages.pool") == before

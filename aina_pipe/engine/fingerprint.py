@@ -2,7 +2,8 @@
 imports, transitively (lazy imports inside functions included).
 
 Docstrings, comments and formatting do not change a fingerprint; any change to
-logic does. Per-file results are memoised on (size, mtime_ns) so a cached check
+logic does. Top-level functions named `visualize` (a stage's Rerun view) are
+left out, with the imports inside them: they change no result. Per-file results are memoised on (size, mtime_ns) so a cached check
 parses nothing.
 """
 from __future__ import annotations
@@ -28,9 +29,18 @@ def _strip_docstrings(tree: ast.AST) -> ast.AST:
     return tree
 
 
+DISPLAY_ONLY_FUNCTIONS = frozenset({"visualize"})
+
+
+def _result_relevant(tree: ast.Module) -> ast.Module:
+    tree.body = [n for n in tree.body
+                 if not (isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.name in DISPLAY_ONLY_FUNCTIONS)]
+    return tree
+
+
 def normalised_ast_hash(source: str, filename: str = "<src>") -> str:
-    """sha256 of the module's AST without docstrings, comments or layout."""
-    tree = _strip_docstrings(ast.parse(source, filename=filename))
+    """sha256 of the module's AST without docstrings, comments, layout or display-only functions."""
+    tree = _result_relevant(_strip_docstrings(ast.parse(source, filename=filename)))
     return hashlib.sha256(ast.dump(tree, annotate_fields=False, include_attributes=False).encode()).hexdigest()
 
 
@@ -88,7 +98,12 @@ class CodeFingerprinter:
         tree = ast.parse(source, filename=str(path))
         is_package = path.name == "__init__.py"
         deps = set()
-        for base, names in _imported_names(tree, module, is_package):
+        functions = {
+            n.name: [a.arg for a in (*n.args.posonlyargs, *n.args.args, *n.args.kwonlyargs)]
+            + (["**"] if n.args.kwarg else [])
+            for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
+        }
+        for base, names in _imported_names(_result_relevant(tree), module, is_package):
             for name in names:
                 if self.module_file(f"{base}.{name}") is not None:
                     deps.add(f"{base}.{name}")
@@ -101,11 +116,6 @@ class CodeFingerprinter:
                     if cand and self.module_file(cand) is not None:
                         deps.add(cand)
                         break
-        functions = {
-            n.name: [a.arg for a in (*n.args.posonlyargs, *n.args.args, *n.args.kwonlyargs)]
-            + (["**"] if n.args.kwarg else [])
-            for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
-        }
         info = {
             "size": st.st_size, "mtime_ns": st.st_mtime_ns,
             "hash": normalised_ast_hash(source, str(path)),

@@ -7,13 +7,16 @@ the result into staging, seals and publishes it, and returns a small picklable
 """
 from __future__ import annotations
 
+import contextlib
 import importlib
+import os
 import shutil
 import socket
 import sys
 import time
 import traceback
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from aina_pipe.engine.layout import check_name
 from aina_pipe.engine.store import Store
@@ -33,7 +36,7 @@ class JobSpec:
     wants_out: bool
     record: dict            # the key record, stored in the manifest
     cache_root: str
-    codec: str = "lz4"
+    codec: str = "auto"
     run_id: str = "manual"
     replace: bool = False   # --force: replace an existing entry with the same key
     project_root: str | None = None  # put on sys.path so stage modules import in any worker
@@ -83,6 +86,28 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+@contextlib.contextmanager
+def captured_output(log: Path):
+    """Send everything written to file descriptors 1 and 2 (Python and native
+    libraries alike) to `log` while the stage runs."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with open(log, "ab") as fh:
+        os.dup2(fh.fileno(), 1)
+        os.dup2(fh.fileno(), 2)
+        try:
+            yield
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+
+
 def load_function(path: str):
     module, _, name = path.partition(":")
     fn = getattr(importlib.import_module(module), name, None)
@@ -120,39 +145,44 @@ def _store_result(writer: EntryWriter, result, label: str) -> None:
 
 
 def run_job(spec: JobSpec) -> JobResult:
+    """Run one node; the stage's own output (stdout/stderr, native libraries included)
+    goes to logs/<run>/<stage>/<item>.log, which is kept when non-empty or on failure."""
     store = Store(spec.cache_root)
+    log = store.layout.log_path(spec.run_id, spec.stage, spec.item)
     started = time.time()
     t0 = time.perf_counter()
     _reset_peak_rss()
     staging = None
     try:
-        if spec.project_root and spec.project_root not in sys.path:
-            sys.path.insert(0, spec.project_root)
-        fn = load_function(spec.fn)
-        kwargs = dict(open_inputs(store, spec.inputs))
-        kwargs.update(spec.params)
-        kwargs.update(spec.context)
-        staging = store.new_staging_dir()
-        writer = EntryWriter(staging, codec=spec.codec)
-        if spec.wants_out:
-            kwargs["out"] = writer
-        _store_result(writer, fn(**kwargs), spec.label)
-        writer.finish()
+        with captured_output(log):
+            if spec.project_root and spec.project_root not in sys.path:
+                sys.path.insert(0, spec.project_root)
+            fn = load_function(spec.fn)
+            kwargs = dict(open_inputs(store, spec.inputs))
+            kwargs.update(spec.params)
+            kwargs.update(spec.context)
+            staging = store.new_staging_dir()
+            writer = EntryWriter(staging, codec=spec.codec)
+            if spec.wants_out:
+                kwargs["out"] = writer
+            _store_result(writer, fn(**kwargs), spec.label)
+            written = writer.finish()
         seconds = time.perf_counter() - t0
         manifest = store.seal(staging, {
             "stage": spec.stage, "key": spec.key, "record": spec.record,
             "produced_for": {"task": spec.task, "item": spec.item, "run_id": spec.run_id},
             "arrays": writer.arrays, "attrs": writer.attrs,
             "timings": {"started": started, "seconds": seconds}, "peak_rss_mb": _peak_rss_mb(),
-        })
+        }, written)
         published = store.publish(staging, spec.stage, spec.key, replace=spec.replace)
         staging = None
+        if log.stat().st_size == 0:
+            log.unlink()
         return JobResult(spec.stage, spec.item, spec.key, "done", seconds=seconds, peak_rss_mb=manifest["peak_rss_mb"],
                          published=published, nbytes=sum(s for s, _ in manifest["files"].values()))
     except Exception as exc:  # a failing stage must not stop the other items
-        log = store.layout.log_path(spec.run_id, spec.stage, spec.item)
-        log.parent.mkdir(parents=True, exist_ok=True)
-        log.write_text(f"stage {spec.stage}, item {spec.item}, key {spec.key}\n\n{traceback.format_exc()}")
+        with open(log, "a") as fh:
+            fh.write(f"\nstage {spec.stage}, item {spec.item}, key {spec.key}\n\n{traceback.format_exc()}")
         return JobResult(spec.stage, spec.item, spec.key, "failed", seconds=time.perf_counter() - t0,
                          peak_rss_mb=_peak_rss_mb(), error=f"{type(exc).__name__}: {exc}", log=str(log))
     finally:

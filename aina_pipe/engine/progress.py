@@ -2,6 +2,7 @@
 Quiet mode (CI, --quiet) prints only failures as they happen."""
 from __future__ import annotations
 
+import os
 import sys
 from collections import Counter
 
@@ -13,12 +14,17 @@ class StageProgress:
         self.totals = totals
         self._progress = None
         self._tasks = {}
+        self._fd = os.dup(sys.stderr.fileno())
         if not quiet:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+            from rich.console import Console
+
+            # a duplicate of the terminal's fd: stages' output is redirected away from fd 1/2 while they run
+            console = Console(file=os.fdopen(os.dup(sys.stderr.fileno()), "w"), stderr=True)
             self._progress = Progress(TextColumn("{task.fields[stage]:<12}"), BarColumn(), MofNCompleteColumn(),
                                       TextColumn("{task.fields[detail]}"), TimeRemainingColumn(),
-                                      transient=False, redirect_stderr=False)
+                                      transient=False, redirect_stdout=False, redirect_stderr=False, console=console)
             for s, n in totals.items():
                 self._tasks[s] = self._progress.add_task("", total=n, stage=s, detail="")
 
@@ -30,6 +36,8 @@ class StageProgress:
     def __exit__(self, *_):
         if self._progress:
             self._progress.stop()
+            self._progress.console.file.close()
+        os.close(self._fd)
 
     def _update(self, stage: str, advance: int = 0) -> None:
         if not self._progress:
@@ -58,4 +66,4 @@ class StageProgress:
 
                 self._progress.console.print(f"[red]{escape(msg)}[/red]", highlight=False)
             else:
-                print(msg, file=sys.stderr, flush=True)
+                os.write(self._fd, (msg + "\n").encode())

@@ -68,7 +68,7 @@ class RunSummary:
 
 def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor: Executor, *,
                  targets: list[str] | None = None, items: str | None = None, force: list[str] = (),
-                 verify_all: bool = False, codec: str = "lz4", quiet: bool = False) -> RunSummary:
+                 verify_all: bool = False, codec: str = "auto", quiet: bool = False) -> RunSummary:
     from aina_pipe.engine.progress import StageProgress
 
     t0 = time.perf_counter()

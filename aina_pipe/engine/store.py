@@ -187,9 +187,18 @@ class Store:
         d.mkdir(parents=True)
         return d
 
-    def seal(self, staging: Path, body: dict) -> dict:
-        """Checksum every file in `staging` and write the manifest last; return it."""
-        manifest = {"format": MANIFEST_FORMAT, **body, "files": checksum_tree(staging),
+    def seal(self, staging: Path, body: dict, written: dict[str, list] | None = None) -> dict:
+        """Write the manifest (the commit marker) into `staging`, listing every file with
+        its size and crc32c: taken from `written` (checksums recorded while writing) where
+        it covers a file at its current size, computed from disk otherwise."""
+        files = {}
+        for dirpath, _, names in os.walk(staging):
+            for f in names:
+                p = Path(dirpath) / f
+                rel = p.relative_to(staging).as_posix()
+                known = (written or {}).get(rel)
+                files[rel] = known if known and known[0] == p.stat().st_size else [p.stat().st_size, file_crc32c(p)]
+        manifest = {"format": MANIFEST_FORMAT, **body, "files": dict(sorted(files.items())),
                     "host": socket.gethostname(), "sealed_at": time.time()}
         manifest["checksum"] = _manifest_checksum(json.loads(json.dumps(manifest, default=str)))
         (staging / CacheLayout.MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True, default=str))

@@ -76,25 +76,48 @@ class FrameStream:
             self.close()
 
 
+def checksumming_store(directory: Path):
+    """A zarr LocalStore that records (size, crc32c) of every object as it is written,
+    so sealing an entry need not read its files back."""
+    import google_crc32c
+    from zarr.storage import LocalStore
+
+    class ChecksummingStore(LocalStore):
+        written: dict[str, list]
+
+        async def _set(self, key, value, exclusive: bool = False):
+            view = memoryview(value.as_buffer_like()).cast("B")
+            self.written[key] = [view.nbytes, f"{google_crc32c.value(view):08x}"]
+            await super()._set(key, value, exclusive=exclusive)
+
+    store = ChecksummingStore(str(directory))
+    store.written = {}
+    return store
+
+
 class EntryWriter:
     """Writes one entry's arrays into a staging directory (engine-owned)."""
 
-    def __init__(self, directory: Path, codec: str = "lz4"):
+    def __init__(self, directory: Path, codec: str = "auto"):
         import zarr
 
         self.directory = Path(directory)
-        self._group = zarr.open_group(str(self.directory), mode="w")
+        self._store = checksumming_store(self.directory)
+        self._group = zarr.open_group(self._store, mode="w")
         self._codec = codec
         self._streams: list[FrameStream] = []
         self.arrays: dict[str, dict] = {}
         self.attrs: dict = {}
 
-    def _compressors(self):
-        if self._codec in (None, "none"):
+    def _compressors(self, dtype):
+        codec = self._codec
+        if codec == "auto":  # see README: float sensor data gains little from lz4 and halves throughput
+            codec = "none" if dtype.kind in "fc" else "lz4:3"
+        if codec in (None, "none"):
             return None
         from zarr.codecs import BloscCodec
 
-        cname, _, level = self._codec.partition(":")
+        cname, _, level = codec.partition(":")
         return BloscCodec(cname=cname, clevel=int(level or 3), shuffle="shuffle")
 
     def _create(self, name: str, shape, dtype, attrs: dict):
@@ -108,7 +131,7 @@ class EntryWriter:
         shape = tuple(int(s) for s in shape)
         attrs = jsonable(attrs)
         arr = self._group.create_array(name, shape=shape, dtype=dtype, chunks=frame_chunks(shape, dtype.itemsize),
-                                       compressors=self._compressors(), attributes=attrs, fill_value=0)
+                                       compressors=self._compressors(dtype), attributes=attrs, fill_value=0)
         self.arrays[name] = {"shape": list(shape), "dtype": dtype.str, "chunks": list(arr.chunks), "attrs": attrs}
         return arr
 
@@ -134,8 +157,10 @@ class EntryWriter:
     def set_attrs(self, **attrs) -> None:
         self.attrs.update(jsonable(attrs))
 
-    def finish(self) -> None:
-        """Flush open streams and write the group attributes."""
+    def finish(self) -> dict[str, list]:
+        """Flush open streams, write the group attributes; return {file: [size, crc32c]}
+        of everything written."""
         for s in self._streams:
             s.close()
         self._group.attrs.update(self.attrs)
+        return dict(sorted(self._store.written.items()))

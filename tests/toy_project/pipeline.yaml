@@ -6,7 +6,7 @@ defaults:
 
 cache:
   dir: .aina-cache
-  codec: lz4
+  codec: auto
 
 executor:
   name: local

@@ -1,0 +1,30 @@
+# The AINA pipeline as a declarative DAG (composed with Hydra).
+#   stages.<name>: fn (module:function), per (recording | task), inputs, params,
+#                  roles (which recordings), source (registry field of the raw input),
+#                  versions (third-party packages whose version changes results).
+# Override params as <stage>.<param>=value (e.g. ingest.rate_hz=5); pick the task with task=<name>
+# (a file in data_registry/). Stages of later issues (rectify ... evaluate) are added here as they land.
+defaults:
+  - data_registry@task: aria_sample
+  - _self_
+
+cache:
+  dir: .aina-cache        # local tier, relative to this file unless absolute
+  codec: auto             # auto (lz4 for integer/bool arrays, none for float), none, or blosc codec[:level]
+
+executor:
+  name: local
+  jobs: 1
+
+targets:                  # named groups for `aina run <target>` / make
+  dataset: [ingest]
+
+stages:
+  ingest:
+    fn: stages.ingest:ingest
+    per: recording
+    source: path
+    versions: [projectaria-tools]
+    params:
+      rate_hz: 10.0
+      max_frames: null

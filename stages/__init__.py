@@ -1,0 +1,1 @@
+"""Pipeline stages: thin, pure functions binding library code to the stage contract."""

@@ -1,0 +1,190 @@
+"""`make bench`: engine figures written to a JSON file (default tests/benchmarks/results.json).
+
+- no-op `aina run` / `aina status` on a fully cached pipeline shaped like the dataset
+  (7 per-recording stages x R recordings + 2 per-task stages), R = 51 and larger,
+  wall time of the whole command (interpreter start included), median of repeats;
+- store throughput: a ~200 MB float32 entry written (write + checksums + publish) and
+  read back through the store vs numpy.save / numpy.load on the same disk, as ratios.
+Compare ratios, not absolute numbers: machines are noisy.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+PER_RECORDING = ["ingest", "rectify", "disparity", "depth", "segment", "track", "unproject"]
+
+STAGES_PY = '''"""Cheap stand-in stages with the real pipeline's shape."""
+import numpy as np
+
+
+def source(recording):
+    return {"x": np.load(recording["path"])}
+
+
+def step(prev):
+    return {"x": np.asarray(prev["x"]) + 1}
+
+
+def gather(prev):
+    return {"x": np.stack([np.asarray(prev[k]["x"]) for k in sorted(prev)])}
+
+
+def single(prev):
+    return {"x": np.asarray(prev["x"]) * 2}
+'''
+
+
+def make_project(root: Path, recordings: int) -> None:
+    (root / "benchstages").mkdir(parents=True)
+    (root / "benchstages" / "__init__.py").write_text("")
+    (root / "benchstages" / "chain.py").write_text(STAGES_PY)
+    (root / "data_registry").mkdir()
+    (root / "raw").mkdir()
+    recs = []
+    for i in range(recordings):
+        np.save(root / "raw" / f"r{i:04d}.npy", np.full(16, i, np.float32))
+        recs.append(f"  - {{id: wild-{i:04d}, role: wild, path: raw/r{i:04d}.npy}}")
+    (root / "data_registry" / "bench.yaml").write_text("name: bench\nrecordings:\n" + "\n".join(recs) + "\n")
+    lines = ["defaults:", "  - data_registry@task: bench", "  - _self_", "cache: {dir: .aina-cache}", "stages:"]
+    prev = None
+    for s in PER_RECORDING:
+        fn = "source" if prev is None else "step"
+        lines += [f"  {s}:", f"    fn: benchstages.chain:{fn}", "    per: recording"]
+        lines += ["    source: path"] if prev is None else [f"    inputs: [{{stage: {prev}, as: prev}}]"]
+        lines += ["    params: {}"] if prev is None else []
+        prev = s
+    lines += ["  align_all:", "    fn: benchstages.chain:gather", "    per: task", f"    inputs: [{{stage: {prev}, as: prev}}]",
+              "  train:", "    fn: benchstages.chain:single", "    per: task", "    inputs: [{stage: align_all, as: prev}]"]
+    (root / "pipeline.yaml").write_text("\n".join(lines) + "\n")
+
+
+def timed(cmd: list[str], env: dict, cwd: Path, repeats: int) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        subprocess.run(cmd, env=env, cwd=cwd, check=True, capture_output=True)
+        out.append(time.perf_counter() - t)
+    return out
+
+
+def bench_noop(recordings: int, repeats: int, workdir: Path) -> dict:
+    root = workdir / f"noop-{recordings}"
+    make_project(root, recordings)
+    env = {**os.environ, "AINA_PROJECT": str(root), "XDG_CACHE_HOME": str(root / "xdg"), "CI": "1",
+           "PYTHONPATH": str(REPO)}
+    aina = [sys.executable, "-m", "aina_pipe.cli"]
+    t = time.perf_counter()
+    subprocess.run([*aina, "run", "-q", "-j", "2"], env=env, cwd=root, check=True, capture_output=True)
+    cold = time.perf_counter() - t
+    entries = recordings * len(PER_RECORDING) + 2
+    # first cached run composes the config once more only if the memo is missing; drop it to measure that too
+    shutil.rmtree(root / "xdg", ignore_errors=True)
+    first_noop = timed([*aina, "run", "-q"], env, root, 1)[0]
+    run = timed([*aina, "run", "-q"], env, root, repeats)
+    status = timed([*aina, "status"], env, root, repeats)
+    status_json = timed([*aina, "status", "--json"], env, root, repeats)
+    return {"recordings": recordings, "entries": entries, "cold_run_j2_s": cold,
+            "noop_run_first_after_config_change_s": first_noop,
+            "noop_run_s": statistics.median(run), "status_s": statistics.median(status),
+            "status_json_s": statistics.median(status_json), "noop_run_all_s": run, "status_all_s": status}
+
+
+def bench_store(workdir: Path, mb: int = 200, codec: str = "auto", repeats: int = 3) -> dict:
+    """Median over `repeats` interleaved rounds of numpy.save/load and store write/read."""
+    sys.path.insert(0, str(REPO))
+    from aina_pipe.engine.store import Store
+    from aina_pipe.engine.writer import EntryWriter
+
+    frames = mb * (1 << 20) // (512 * 512 * 4)
+    rng = np.random.default_rng(0)
+    # depth-like: a smooth surface plus sensor noise, metres
+    yy, xx = np.mgrid[0:512, 0:512].astype(np.float32) / 512
+    base = 0.8 + 0.3 * xx + 0.1 * np.sin(6 * yy)
+    data = (base[None] + rng.normal(0, 0.004, (frames, 512, 512))).astype(np.float32)
+    nbytes = data.nbytes
+    times: dict[str, list[float]] = {k: [] for k in ("numpy_save", "numpy_load", "store_write", "store_read", "store_verify")}
+    for rep in range(repeats):
+        npy = workdir / f"plain-{rep}.npy"
+        t = time.perf_counter(); np.save(npy, data); times["numpy_save"].append(time.perf_counter() - t)
+        t = time.perf_counter(); np.load(npy); times["numpy_load"].append(time.perf_counter() - t)
+        npy.unlink()
+        store = Store(workdir / f"cache-{codec}-{rep}")
+        key = "ee" * 32
+        t = time.perf_counter()
+        staging = store.new_staging_dir()
+        w = EntryWriter(staging, codec=codec)
+        w.write("depth", data, frame="rectified_left", units="m")
+        written = w.finish()
+        store.seal(staging, {"stage": "depth", "key": key, "record": {}, "arrays": w.arrays, "attrs": w.attrs}, written)
+        store.publish(staging, "depth", key)
+        times["store_write"].append(time.perf_counter() - t)
+        t = time.perf_counter()
+        back = store.open_entry("depth", key)["depth"][:]
+        times["store_read"].append(time.perf_counter() - t)
+        assert np.array_equal(back, data)
+        t = time.perf_counter(); assert not store.verify_entry("depth", key); times["store_verify"].append(time.perf_counter() - t)
+        on_disk = sum(f.stat().st_size for f in store.layout.entry_dir("depth", key).rglob("*")) / 1e6
+        shutil.rmtree(store.root)
+    res = {"array": f"{frames}x512x512 float32 (depth-like)", "megabytes": nbytes / 1e6, "codec": codec,
+           "repeats": repeats, "store_bytes_on_disk_mb": on_disk}
+    for k, v in times.items():
+        res[k + "_s"] = statistics.median(v)
+        res[k + "_MBps"] = nbytes / 1e6 / res[k + "_s"]
+    res["write_ratio_store_over_numpy"] = res["store_write_MBps"] / res["numpy_save_MBps"]
+    res["read_ratio_store_over_numpy"] = res["store_read_MBps"] / res["numpy_load_MBps"]
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", default=str(REPO / "tests" / "benchmarks" / "results.json"))
+    ap.add_argument("--recordings", default="51,150,500")
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    results = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "host": platform.node()},
+               "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+               "reference": {"dvc_repro_noop_s": 3.8, "dvc_status_s": 1.8,
+                             "note": "DVC on a DAG of the 51-recording shape, measured on this machine kind "
+                                     "(shared/DESIGN.md)"}}
+    with tempfile.TemporaryDirectory(prefix="aina-bench-") as tmp:
+        tmp = Path(tmp)
+        results["noop"] = []
+        for r in [int(x) for x in args.recordings.split(",")]:
+            row = bench_noop(r, args.repeats, tmp)
+            results["noop"].append(row)
+            print(f"no-op R={r:4d} ({row['entries']} entries): run {row['noop_run_s']:.3f} s, "
+                  f"status {row['status_s']:.3f} s (cold run -j2 {row['cold_run_j2_s']:.1f} s)", flush=True)
+        if len(results["noop"]) > 1:
+            a, b = results["noop"][0], results["noop"][-1]
+            results["noop_growth"] = {
+                "entries_ratio": b["entries"] / a["entries"],
+                "run_time_ratio": b["noop_run_s"] / a["noop_run_s"],
+                "status_time_ratio": b["status_s"] / a["status_s"],
+                "run_ms_per_entry_marginal": 1e3 * (b["noop_run_s"] - a["noop_run_s"]) / (b["entries"] - a["entries"]),
+                "status_ms_per_entry_marginal": 1e3 * (b["status_s"] - a["status_s"]) / (b["entries"] - a["entries"]),
+            }
+        results["store"] = [bench_store(tmp, codec=c) for c in ("auto", "lz4:1")]
+        for s in results["store"]:
+            print(f"store ({s['codec']}): write {s['store_write_MBps']:.0f} MB/s vs numpy {s['numpy_save_MBps']:.0f} "
+                  f"(ratio {s['write_ratio_store_over_numpy']:.2f}); read {s['store_read_MBps']:.0f} vs "
+                  f"{s['numpy_load_MBps']:.0f} (ratio {s['read_ratio_store_over_numpy']:.2f})", flush=True)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(results, indent=1))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
