@@ -13,7 +13,7 @@ DEMO   ?= $(ITEM)
 ARGS   ?=
 OVERRIDES = task=$(TASK) $(ARGS)
 # Debian libraries the pinned wheels load at run time (checked with dpkg, installed when root).
-DEBIAN_LIBS ?= libgl1 libegl1 libgomp1
+DEBIAN_LIBS ?= libgomp1
 
 .PHONY: setup system-libs dataset stage inspect train eval status test bench clean
 

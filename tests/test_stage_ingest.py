@@ -1,0 +1,58 @@
+"""The ingest stage on the real Aria Gen 2 sample, through the engine, and its errors."""
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zarr
+
+REPO = Path(__file__).resolve().parents[1]
+VRS = REPO.parent / "shared/data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
+pytestmark = pytest.mark.skipif(not VRS.is_file(), reason=f"Aria sample not found at {VRS}")
+pytest.importorskip("projectaria_tools.core", reason="projectaria-tools is not installed")
+
+
+@pytest.fixture
+def project(tmp_path):
+    root = tmp_path / "proj"
+    root.mkdir()
+    shutil.copy(REPO / "pipeline.yaml", root)
+    for d in ("stages", "aina_pipe"):
+        (root / d).symlink_to(REPO / d)
+    (root / "data_registry").mkdir()
+    cut = tmp_path / "cut.vrs"
+    cut.write_bytes(VRS.read_bytes()[: VRS.stat().st_size // 2])
+    (root / "data_registry" / "aria_sample.yaml").write_text(
+        "name: aria_sample\nrecordings:\n"
+        f"  - {{id: good, role: wild, kind: aria_vrs, path: {VRS}}}\n"
+        f"  - {{id: truncated, role: wild, kind: aria_vrs, path: {cut}}}\n")
+    env = {**os.environ, "AINA_PROJECT": str(root), "XDG_CACHE_HOME": str(tmp_path / "xdg"), "CI": "1"}
+    return root, env
+
+
+def test_ingest_reads_the_real_recording_and_names_the_bad_one(project):
+    root, env = project
+    proc = subprocess.run([sys.executable, "-m", "aina_pipe.cli", "run", "--json", "ingest"], cwd=root, env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1, proc.stderr
+    by = {o["item"]: o for o in json.loads(proc.stdout)["outcomes"]}
+    assert by["good"]["status"] == "done"
+    assert by["truncated"]["status"] == "failed"
+    assert "cut.vrs" in by["truncated"]["error"] and "RecordingError" in by["truncated"]["error"]
+    ref = json.loads((root / ".aina-cache/refs/aria_sample/ingest/good.json").read_text())
+    g = zarr.open_group(str(root / ".aina-cache/objects/ingest" / ref["key"][:2] / ref["key"]), mode="r")
+    T = g["timestamps_ns"].shape[0]
+    assert T == 3 and g["slam_left"].shape == (T, 512, 512) and g["slam_left"].dtype == np.uint8
+    assert np.all(np.diff(g["timestamps_ns"][:]) == 100_000_000)  # 10 Hz on the device clock
+    assert g["T_world_device"].attrs["frame"] == "world<-device"
+    R = g["T_world_device"][0][:3, :3]
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-9)
+    assert g["hand_landmarks"].shape == (T, 21, 3) and g["hand_landmarks"].attrs["frame"] == "device"
+    assert abs(g.attrs["baseline_m"] - 0.1357) < 1e-3
+    # the native library's console output went to the job log, not the terminal
+    assert "VrsDataProvider" not in proc.stdout
+    assert list((root / ".aina-cache/logs").rglob("good.log"))
