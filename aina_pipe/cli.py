@@ -124,29 +124,30 @@ def cmd_status(args) -> int:
         print(json.dumps({"task": ctx.task, "cache": str(ctx.store.root),
                           "entries": [s.__dict__ for s in states]}, indent=1))
         return 0
-    from rich.table import Table
-
+    # a plain grid (rich's table renderer costs ~0.5 ms per cell: too slow for 500 recordings)
     items = list(dict.fromkeys(s.item for s in states))
     stages = list(dict.fromkeys(s.stage for s in states))
     grid = {(s.stage, s.item): s.state for s in states}
-    style = {"cached": "green", "stale": "yellow", "missing": "dim", "failed": "red", "invalid": "red"}
-    short = {"cached": "✓", "stale": "stale", "missing": "·", "failed": "FAIL", "invalid": "BAD"}
-    table = Table(title=f"task {ctx.task} · cache {ctx.store.root}")
-    table.add_column("item")
-    for st in stages:
-        table.add_column(st, justify="center")
-    for item in items:
-        table.add_row(item, *[f"[{style[grid[(st, item)]]}]{short[grid[(st, item)]]}[/]" if (st, item) in grid else ""
-                              for st in stages])
-    out = _console()
-    out.print(table)
-    totals = {k: sum(1 for s in states if s.state == k) for k in style}
-    out.print("  ".join(f"{k} {v}" for k, v in totals.items() if v))
-    from rich.markup import escape
+    short = {"cached": "ok", "stale": "stale", "missing": ".", "failed": "FAIL", "invalid": "BAD"}
+    colour = sys.stdout.isatty() and not os.environ.get("NO_COLOR")
+    ansi = {"cached": "32", "stale": "33", "missing": "2", "failed": "31", "invalid": "31"}
+    w_item = max(len("item"), *(len(i) for i in items))
+    widths = [max(len(st), 5) for st in stages]
 
+    def cell(state: str | None, width: int) -> str:
+        text = short.get(state, "").center(width)
+        return f"\033[{ansi[state]}m{text}\033[0m" if colour and state else text
+
+    lines = [f"task {ctx.task} · cache {ctx.store.root}",
+             "item".ljust(w_item) + "  " + "  ".join(st.center(w) for st, w in zip(stages, widths))]
+    for item in items:
+        lines.append(item.ljust(w_item) + "  " + "  ".join(cell(grid.get((st, item)), w) for st, w in zip(stages, widths)))
+    totals = {k: sum(1 for s in states if s.state == k) for k in short}
+    lines.append("  ".join(f"{k} {v}" for k, v in totals.items() if v) + "   (ok = cached, . = missing)")
     for s in states:
         if s.state in ("failed", "invalid"):
-            out.print(f"[red]{s.state}[/red] {escape(f'{s.stage}[{s.item}]: {s.detail}')}", soft_wrap=True)
+            lines.append(f"{s.state} {s.stage}[{s.item}]: {s.detail}")
+    print("\n".join(lines))
     return 0
 
 
