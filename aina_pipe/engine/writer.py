@@ -131,7 +131,9 @@ class EntryWriter:
         shape = tuple(int(s) for s in shape)
         attrs = jsonable(attrs)
         arr = self._group.create_array(name, shape=shape, dtype=dtype, chunks=frame_chunks(shape, dtype.itemsize),
-                                       compressors=self._compressors(dtype), attributes=attrs, fill_value=0)
+                                       compressors=self._compressors(dtype), attributes=attrs, fill_value=0,
+                                       # skip zarr's per-chunk "all equal to fill value?" scan (~40% of write time)
+                                       config={"write_empty_chunks": True})
         self.arrays[name] = {"shape": list(shape), "dtype": dtype.str, "chunks": list(arr.chunks), "attrs": attrs}
         return arr
 

@@ -90,6 +90,11 @@ def bench_noop(recordings: int, repeats: int, workdir: Path) -> dict:
     subprocess.run([*aina, "run", "-q", "-j", "2"], env=env, cwd=root, check=True, capture_output=True)
     cold = time.perf_counter() - t
     entries = recordings * len(PER_RECORDING) + 2
+    sys.path.insert(0, str(REPO))
+    from aina_pipe.engine.ledger import read_rows
+
+    ledger = read_rows(root / ".aina-cache" / "ledger")  # what the cold run executed, from the run ledger
+    assert len(ledger) == entries and all(r["status"] == "done" for r in ledger)
     # first cached run composes the config once more only if the memo is missing; drop it to measure that too
     shutil.rmtree(root / "xdg", ignore_errors=True)
     first_noop = timed([*aina, "run", "-q"], env, root, 1)[0]
@@ -97,6 +102,7 @@ def bench_noop(recordings: int, repeats: int, workdir: Path) -> dict:
     status = timed([*aina, "status"], env, root, repeats)
     status_json = timed([*aina, "status", "--json"], env, root, repeats)
     return {"recordings": recordings, "entries": entries, "cold_run_j2_s": cold,
+            "cold_mean_job_ms_from_ledger": 1e3 * statistics.mean(r["seconds"] for r in ledger),
             "noop_run_first_after_config_change_s": first_noop,
             "noop_run_s": statistics.median(run), "status_s": statistics.median(status),
             "status_json_s": statistics.median(status_json), "noop_run_all_s": run, "status_all_s": status}
