@@ -38,6 +38,12 @@ class Context:
     def task(self) -> str:
         return self.pipeline.task_name
 
+    def remote(self):
+        """The remote tier named by cache.remote, or None."""
+        from aina_pipe.engine.remote import remote_from_config
+
+        return remote_from_config(self.cfg.get("cache") or {})
+
 
 def _split_positional(values: list[str], max_names: int, names: tuple[str, ...]) -> tuple[list[str], list[str]]:
     plain = [v for v in values if "=" not in v]
@@ -69,10 +75,13 @@ def cmd_run(args) -> int:
     quiet = args.quiet or args.json or bool(os.environ.get("CI"))
     summary = run_pipeline(ctx.pipeline, ctx.store, ctx.root, executor, targets=targets or None, items=args.items,
                            force=args.force or [], verify_all=args.verify,
-                           codec=str((ctx.cfg.get("cache") or {}).get("codec", "auto")), quiet=quiet)
+                           codec=str((ctx.cfg.get("cache") or {}).get("codec", "auto")), quiet=quiet,
+                           remote=ctx.remote())
     if args.json:
         print(json.dumps({"run_id": summary.run_id, "task": summary.task, "wall_seconds": summary.wall_seconds,
-                          "corrupt": summary.corrupt, "outcomes": [o.__dict__ for o in summary.outcomes]}, indent=1))
+                          "corrupt": summary.corrupt, "warnings": summary.warnings,
+                          "fetched_bytes": summary.fetched_bytes,
+                          "outcomes": [o.__dict__ for o in summary.outcomes]}, indent=1))
     else:
         _print_summary(summary, quiet)
     return summary.exit_code
@@ -87,8 +96,13 @@ def _print_summary(summary, quiet: bool) -> None:
                   "and recomputed:[/yellow]")
         for p in summary.corrupt[:20]:
             out.print(f"  {escape(p)}")
+    for w in summary.warnings:
+        out.print(f"[yellow]warning:[/yellow] {escape(w)}", soft_wrap=True)
     counts = summary.counts()
     total = sum(sum(c.values()) for c in counts.values())
+    fetched = sum(c["fetched"] for c in counts.values())
+    if fetched:
+        out.print(f"{fetched} entries ({summary.fetched_bytes / 1e6:.1f} MB) fetched from the remote cache")
     if not summary.executed and not summary.skipped:
         out.print(f"task {summary.task}: all {total} entries cached ({summary.wall_seconds:.2f} s)")
         return
@@ -96,11 +110,11 @@ def _print_summary(summary, quiet: bool) -> None:
         from rich.table import Table
 
         table = Table(title=f"task {summary.task} · run {summary.run_id} · {summary.wall_seconds:.2f} s")
-        for col in ("stage", "cached", "done", "failed", "skipped"):
+        for col in ("stage", "cached", "fetched", "done", "failed", "skipped"):
             table.add_column(col, justify="left" if col == "stage" else "right")
         for stage, c in counts.items():
-            table.add_row(stage, str(c["cached"]), str(c["done"]), f"[red]{c['failed']}[/red]" if c["failed"] else "0",
-                          str(c["skipped"]))
+            table.add_row(stage, str(c["cached"]), str(c["fetched"]), str(c["done"]),
+                          f"[red]{c['failed']}[/red]" if c["failed"] else "0", str(c["skipped"]))
         out.print(table)
     else:
         done = sum(c["done"] for c in counts.values())

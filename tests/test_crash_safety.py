@@ -91,14 +91,41 @@ def test_two_publishes_of_one_key_first_wins_atomically(tmp_path):
     assert not dirs[1].exists() and store.verify_entry("s", key) == []
 
 
-def test_two_runs_on_one_cache_at_once_both_succeed(toy):
-    cmd = [sys.executable, "-m", "aina_pipe.cli", "run", "--json", "smooth.sleep_s=0.01"]
+def test_two_runs_on_one_cache_at_once_both_succeed_and_compute_each_entry_once(toy):
+    cmd = [sys.executable, "-m", "aina_pipe.cli", "run", "--json", "smooth.sleep_s=0.02"]
     procs = [subprocess.Popen(cmd, cwd=toy.root, env=toy.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(2)]
     outs = [p.communicate(timeout=120) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs
     assert toy.aina("verify").returncode == 0
-    assert toy.executed(toy.run_json("smooth.sleep_s=0.01")) == set()
+    import pyarrow.parquet as pq
+
+    rows = [r for f in (toy.cache / "ledger").glob("*.parquet") for r in pq.read_table(f).to_pylist()]
+    published = [(r["stage"], r["item"]) for r in rows if r["published"]]
+    assert sorted(published) == sorted(set(published)) and len(published) == 13  # the per-key lease: once each
+    assert toy.executed(toy.run_json("smooth.sleep_s=0.02")) == set()
+
+
+def test_a_dead_holders_lease_is_broken(toy):
+    from aina_pipe.engine.lease import Lease
+
+    toy.run_json()
+    summary = toy.run_json("lift.offset=0.25")
+    key = next(o["key"] for o in summary["outcomes"] if o["stage"] == "lift" and o["item"] == "rec-0")
+    # a lease left by a process that no longer exists, for an entry that must be recomputed
+    store = Store(toy.cache)
+    store.quarantine("lift", key)
+    lease = store.layout.lease_path("lift", key)
+    lease.parent.mkdir(parents=True, exist_ok=True)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    import socket
+
+    lease.write_text(json.dumps({"host": socket.gethostname(), "pid": int(dead.stdout), "run_id": "gone"}))
+    assert Lease(lease).is_stale()
+    t = time.time()
+    again = toy.run_json("lift.offset=0.25")
+    assert ("lift", "rec-0") in toy.executed(again) and time.time() - t < 20
+    assert not lease.exists()
 
 
 def test_a_tampered_manifest_is_not_trusted(tmp_path):

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from aina_pipe.engine.layout import check_name
+from aina_pipe.engine.lease import Lease
 from aina_pipe.engine.store import Store
 from aina_pipe.engine.writer import EntryWriter
 
@@ -40,6 +41,8 @@ class JobSpec:
     run_id: str = "manual"
     replace: bool = False   # --force: replace an existing entry with the same key
     project_root: str | None = None  # put on sys.path so stage modules import in any worker
+    remote: dict | None = None       # remote tier spec: upload what this job publishes
+    lease_ttl_s: float = 30.0        # see lease.py
 
     @property
     def label(self) -> str:
@@ -59,6 +62,7 @@ class JobResult:
     log: str | None = None
     published: bool = False  # False for "done" means an identical entry was published first
     nbytes: int = 0
+    remote_error: str | None = None  # the upload failed (the local entry is fine)
 
 
 class StageOutputError(TypeError):
@@ -144,11 +148,47 @@ def _store_result(writer: EntryWriter, result, label: str) -> None:
     writer.set_attrs(**(attrs or {}))
 
 
+def _upload(spec: JobSpec, store: Store) -> str | None:
+    """Write-through to the remote tier; returns the error text if it failed."""
+    if not spec.remote:
+        return None
+    from aina_pipe.engine.remote import tier_from_spec
+
+    try:
+        tier = tier_from_spec(spec.remote)
+        if not tier.available:
+            return tier.warning
+        tier.upload(spec.stage, spec.key, store)
+        return None
+    except Exception as exc:  # the entry is safe locally; the runner warns once
+        return f"upload of {spec.label} to the remote cache failed: {type(exc).__name__}: {exc}"
+
+
 def run_job(spec: JobSpec) -> JobResult:
     """Run one node; the stage's own output (stdout/stderr, native libraries included)
     goes to logs/<run>/<stage>/<item>.log, which is kept when non-empty or on failure."""
     store = Store(spec.cache_root)
     log = store.layout.log_path(spec.run_id, spec.stage, spec.item)
+    t0 = time.perf_counter()
+    lease = Lease(store.layout.lease_path(spec.stage, spec.key), ttl=spec.lease_ttl_s, run_id=spec.run_id)
+    while not lease.try_acquire():  # someone else is computing this key: wait for their entry
+        if store.has_entry(spec.stage, spec.key) and not spec.replace:
+            return JobResult(spec.stage, spec.item, spec.key, "done", seconds=time.perf_counter() - t0,
+                             published=False, remote_error=_upload(spec, store))
+        if lease.is_stale():
+            lease.break_stale()
+            continue
+        time.sleep(0.05)
+    try:
+        if store.has_entry(spec.stage, spec.key) and not spec.replace:  # published while we waited
+            return JobResult(spec.stage, spec.item, spec.key, "done", seconds=time.perf_counter() - t0,
+                             published=False, remote_error=_upload(spec, store))
+        return _compute(spec, store, log)
+    finally:
+        lease.release()
+
+
+def _compute(spec: JobSpec, store: Store, log: Path) -> JobResult:
     started = time.time()
     t0 = time.perf_counter()
     _reset_peak_rss()
@@ -179,7 +219,8 @@ def run_job(spec: JobSpec) -> JobResult:
         if log.stat().st_size == 0:
             log.unlink()
         return JobResult(spec.stage, spec.item, spec.key, "done", seconds=seconds, peak_rss_mb=manifest["peak_rss_mb"],
-                         published=published, nbytes=sum(s for s, _ in manifest["files"].values()))
+                         published=published, nbytes=sum(s for s, _ in manifest["files"].values()),
+                         remote_error=_upload(spec, store))
     except Exception as exc:  # a failing stage must not stop the other items
         with open(log, "a") as fh:
             fh.write(f"\nstage {spec.stage}, item {spec.item}, key {spec.key}\n\n{traceback.format_exc()}")

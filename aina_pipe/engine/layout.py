@@ -6,6 +6,7 @@
     failures/<task>/<stage>/<item>.json last failure of an item, removed on success
     ledger/<run_id>.parquet            one row per stage execution
     logs/<run_id>/<stage>/<item>.log   tracebacks of failed executions
+    locks/<stage>/<key>.lease          who is computing an entry right now (lease.py)
     memo/                              memoised source hashes and code fingerprints
 """
 from __future__ import annotations
@@ -68,6 +69,9 @@ class CacheLayout:
 
     def manifest_path(self, stage: str, key: str) -> Path:
         return self.entry_dir(stage, key) / self.MANIFEST
+
+    def lease_path(self, stage: str, key: str) -> Path:
+        return self.root / "locks" / check_name("stage", stage) / f"{check_key(key)}.lease"
 
     def ref_path(self, task: str, stage: str, item: str) -> Path:
         return self.root / "refs" / check_name("task", task) / check_name("stage", stage) / f"{check_name('item', item)}.json"

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-COLUMNS = ("run_id", "time", "task", "stage", "item", "key", "status", "seconds", "peak_rss_mb", "host", "error", "nbytes")
+COLUMNS = ("run_id", "time", "task", "stage", "item", "key", "status", "published", "seconds", "peak_rss_mb", "host",
+           "error", "nbytes")
 
 
 def append_rows(ledger_dir: Path, run_id: str, rows: list[dict]) -> Path | None:
@@ -16,7 +17,7 @@ def append_rows(ledger_dir: Path, run_id: str, rows: list[dict]) -> Path | None:
     ledger_dir.mkdir(parents=True, exist_ok=True)
     table = pa.table({c: [r.get(c) for r in rows] for c in COLUMNS}, schema=pa.schema([
         ("run_id", pa.string()), ("time", pa.float64()), ("task", pa.string()), ("stage", pa.string()),
-        ("item", pa.string()), ("key", pa.string()), ("status", pa.string()), ("seconds", pa.float64()),
+        ("item", pa.string()), ("key", pa.string()), ("status", pa.string()), ("published", pa.bool_()), ("seconds", pa.float64()),
         ("peak_rss_mb", pa.float64()), ("host", pa.string()), ("error", pa.string()), ("nbytes", pa.int64())]))
     path = ledger_dir / f"{run_id}.parquet"
     tmp = path.with_suffix(".parquet.tmp")

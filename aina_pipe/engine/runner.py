@@ -10,6 +10,7 @@ import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from aina_pipe.engine.dag import Node, Pipeline, PipelineError
 from aina_pipe.engine.executors import Executor
@@ -17,6 +18,9 @@ from aina_pipe.engine.job import JobResult, JobSpec
 from aina_pipe.engine.ledger import append_rows
 from aina_pipe.engine.plan import Planner, PlannedNode, match_items
 from aina_pipe.engine.store import Store
+
+if TYPE_CHECKING:
+    from aina_pipe.engine.remote import RemoteTier
 
 
 def new_run_id() -> str:
@@ -28,7 +32,7 @@ class Outcome:
     stage: str
     item: str
     key: str | None
-    status: str                  # cached | done | failed | skipped
+    status: str                  # cached | fetched | done | failed | skipped
     seconds: float = 0.0
     error: str | None = None
     log: str | None = None
@@ -40,6 +44,8 @@ class RunSummary:
     task: str
     outcomes: list[Outcome] = field(default_factory=list)
     corrupt: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    fetched_bytes: int = 0
     wall_seconds: float = 0.0
 
     @property
@@ -61,14 +67,15 @@ class RunSummary:
     def counts(self) -> dict[str, dict[str, int]]:
         table: dict[str, dict[str, int]] = {}
         for o in self.outcomes:
-            row = table.setdefault(o.stage, {"cached": 0, "done": 0, "failed": 0, "skipped": 0})
+            row = table.setdefault(o.stage, {"cached": 0, "fetched": 0, "done": 0, "failed": 0, "skipped": 0})
             row[o.status] += 1
         return table
 
 
 def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor: Executor, *,
                  targets: list[str] | None = None, items: str | None = None, force: list[str] = (),
-                 verify_all: bool = False, codec: str = "auto", quiet: bool = False) -> RunSummary:
+                 verify_all: bool = False, codec: str = "auto", quiet: bool = False,
+                 remote: "RemoteTier | None" = None) -> RunSummary:
     from aina_pipe.engine.progress import StageProgress
 
     t0 = time.perf_counter()
@@ -84,25 +91,48 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
         if stage not in pipeline.stages:
             raise PipelineError(f"--force names unknown stage {stage!r}; stages are: {', '.join(pipeline.stages)}")
         forced |= match_items(nodes, stage, items)
-    to_run = {n for n, p in planned.items() if p.error is None and (not p.cached or n in forced)}
+    wanted = {n for t in targets for n in match_items(nodes, t, items if pipeline.stages[t].per == "recording" else None)}
+    remote_keys = _remote_keys(remote, nodes, summary)
 
-    # Cached entries that this run reads (or all, with --verify) are checked first; a corrupt
-    # entry is moved aside, reported, and recomputed.
-    read_by_run = {d for n in to_run for d in planned[n].deps}
-    for n in sorted((read_by_run if not verify_all else set(planned)) - to_run, key=nodes.index):
-        p = planned[n]
-        if p.cached and (problems := store.verify_entry(n.stage, p.key)):
-            store.quarantine(n.stage, p.key)
-            summary.corrupt.extend(problems)
-            p.cached = False
-            to_run.add(n)
+    # Work out what to compute and what to fetch, then fetch remote hits (verified) and verify the
+    # cached entries the computation will read; a corrupt entry (either tier) is set aside,
+    # reported and recomputed, so repeat until nothing changes.
+    fetched: set[Node] = set()
+    verified: set[Node] = set()
+    while True:
+        to_run, to_fetch = _work(nodes, planned, wanted | forced, forced, remote_keys)
+        changed = False
+        for n, result in _fetch_all(remote, store, planned, to_fetch):
+            if isinstance(result, Exception):
+                from aina_pipe.engine.remote import RemoteCorrupt
+
+                if isinstance(result, RemoteCorrupt):
+                    summary.corrupt.append(str(result))
+                elif not isinstance(result, FileNotFoundError):
+                    summary.warnings.append(f"{type(result).__name__}: {result}")
+                remote_keys.get(n.stage, set()).discard(planned[n].key)
+                changed = True
+            else:
+                planned[n].cached = True
+                fetched.add(n)
+                summary.fetched_bytes += result
+        check = {d for n in to_run for d in planned[n].deps} | (set(planned) if verify_all else set())
+        for n in sorted(check - to_run - fetched - verified, key=nodes.index):
+            verified.add(n)
+            p = planned[n]
+            if p.cached and (problems := store.verify_entry(n.stage, p.key)):
+                store.quarantine(n.stage, p.key)
+                summary.corrupt.extend(problems)
+                p.cached = False
+                changed = True
+        if not changed:
+            break
 
     totals = {s: sum(1 for n in nodes if n.stage == s) for s in pipeline.upstream_stages(targets)}
-    jobs: dict[str, JobSpec] = {}
-    for n in nodes:
-        p = planned[n]
-        if n in to_run:
-            jobs[f"{n.stage}/{n.item}"] = _job_spec(pipeline, store, project_root, p, run_id, codec, replace=n in forced)
+    remote_spec = remote.spec if remote is not None and remote.available else None
+    jobs: dict[str, JobSpec] = {f"{n.stage}/{n.item}": _job_spec(pipeline, store, project_root, planned[n], run_id,
+                                                               codec, replace=n in forced, remote=remote_spec)
+                                for n in nodes if n in to_run}
     deps = {f"{n.stage}/{n.item}": {f"{d.stage}/{d.item}" for d in planned[n].deps if d in to_run} for n in to_run}
 
     outcomes: dict[Node, Outcome] = {}
@@ -116,11 +146,11 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
                 outcomes[n] = Outcome(n.stage, n.item, None, "failed", error=p.error)
                 store.write_failure(task, n.stage, n.item, {"key": None, "error": p.error, "run_id": run_id, "time": time.time()})
                 progress.finished(n.stage, n.item, "failed", p.error, was_running=False)
-            elif n not in to_run:
-                outcomes[n] = Outcome(n.stage, n.item, p.key, "cached")
+            elif n not in to_run and p.cached:
+                outcomes[n] = Outcome(n.stage, n.item, p.key, "fetched" if n in fetched else "cached")
                 _record_success(store, task, n, p, run_id)
         for stage in totals:
-            progress.cached(stage, sum(1 for o in outcomes.values() if o.stage == stage and o.status == "cached"))
+            progress.cached(stage, sum(1 for o in outcomes.values() if o.stage == stage and o.status in ("cached", "fetched")))
 
         def on_start(spec: JobSpec) -> None:
             running.add(spec.label)
@@ -136,9 +166,15 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
             elif result.status == "failed":
                 store.write_failure(task, n.stage, n.item, {"key": result.key, "error": result.error, "log": result.log,
                                                           "run_id": run_id, "time": time.time()})
+            if result.remote_error and remote is not None and remote.available:
+                remote.available = False  # one warning; jobs not yet started stay local
+                summary.warnings.append(result.remote_error)
+                for spec in jobs.values():
+                    spec.remote = None
             if was_running:
                 ledger_rows.append({"run_id": run_id, "time": time.time(), "task": task, "stage": n.stage, "item": n.item,
-                                    "key": result.key, "status": result.status, "seconds": result.seconds,
+                                    "key": result.key, "status": result.status, "published": result.published,
+                                    "seconds": result.seconds,
                                     "peak_rss_mb": result.peak_rss_mb, "host": result.host, "error": result.error,
                                     "nbytes": result.nbytes})
             progress.finished(n.stage, n.item, result.status, result.error, was_running)
@@ -148,9 +184,66 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
         finally:
             append_rows(store.layout.ledger, run_id, ledger_rows)
 
+    if remote is not None and remote.warning and remote.warning not in summary.warnings:
+        summary.warnings.append(remote.warning)
     summary.outcomes = [outcomes[n] for n in nodes if n in outcomes]
     summary.wall_seconds = time.perf_counter() - t0
     return summary
+
+
+def _work(nodes: list[Node], planned: dict[Node, PlannedNode], need: set[Node], forced: set[Node],
+          remote_keys: dict[str, set[str]]) -> tuple[set[Node], list[Node]]:
+    """Walk from the wanted nodes upstream: a node that is cached needs nothing; one the
+    remote has is fetched; anything else is computed, and its inputs are needed."""
+    need = set(need)
+    to_run: set[Node] = set()
+    to_fetch: list[Node] = []
+    for n in reversed(nodes):
+        p = planned[n]
+        if n not in need or p.error is not None:
+            continue
+        if n not in forced:
+            if p.cached:
+                continue
+            if p.key in remote_keys.get(n.stage, ()):
+                to_fetch.append(n)
+                continue
+        to_run.add(n)
+        need.update(p.deps)
+    return to_run, to_fetch[::-1]
+
+
+def _remote_keys(remote, nodes: list[Node], summary: RunSummary) -> dict[str, set[str]]:
+    if remote is None:
+        return {}
+    from aina_pipe.engine.remote import RemoteUnavailable
+
+    out = {}
+    try:
+        for stage in dict.fromkeys(n.stage for n in nodes):
+            out[stage] = remote.keys(stage)
+    except RemoteUnavailable as exc:
+        summary.warnings.append(str(exc))
+        return {}
+    return out
+
+
+def _fetch_all(remote, store: Store, planned: dict[Node, PlannedNode], to_fetch: list[Node]):
+    """(node, bytes fetched | exception) for each node, downloaded by a few threads."""
+    if not to_fetch:
+        return []
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(n: Node):
+        if store.has_entry(n.stage, planned[n].key):  # another run published it meanwhile
+            return n, 0
+        try:
+            return n, remote.fetch(n.stage, planned[n].key, store)
+        except Exception as exc:  # reported by the caller; the node is computed instead
+            return n, exc
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        return list(pool.map(one, to_fetch))
 
 
 def _record_success(store: Store, task: str, node: Node, p: PlannedNode, run_id: str) -> None:
@@ -162,9 +255,9 @@ def _record_success(store: Store, task: str, node: Node, p: PlannedNode, run_id:
 
 
 def _job_spec(pipeline: Pipeline, store: Store, project_root: Path, p: PlannedNode, run_id: str, codec: str,
-              replace: bool) -> JobSpec:
+              replace: bool, remote: dict | None) -> JobSpec:
     spec = pipeline.stages[p.node.stage]
     return JobSpec(stage=spec.name, item=p.node.item, task=pipeline.task_name, key=p.key, fn=spec.fn,
                    params=dict(spec.params), inputs=p.inputs, context=p.context, wants_out=p.wants_out,
                    record=p.record, cache_root=str(store.root), codec=codec, run_id=run_id, replace=replace,
-                   project_root=str(project_root))
+                   project_root=str(project_root), remote=remote)

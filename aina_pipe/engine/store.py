@@ -274,6 +274,10 @@ class Store:
             for p in sorted(self.layout.staging.iterdir()):
                 if now - p.stat().st_mtime >= grace_seconds:
                     drop("staging leftover", p)
+        locks = self.root / "locks"
+        for p in sorted(locks.glob("*/*.lease")) if locks.is_dir() else []:
+            if now - p.stat().st_mtime >= max(grace_seconds, 120.0):  # live holders refresh theirs every few s
+                drop("abandoned lease", p)
         reachable = {(stage, ref["key"]) for _, stage, _, ref in self.iter_refs()}
         if self.layout.objects.is_dir():
             for stage_dir in sorted(self.layout.objects.iterdir()):
