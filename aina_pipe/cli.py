@@ -134,30 +134,46 @@ def cmd_status(args) -> int:
     _, overrides = _split_positional(args.args, 0, ())
     ctx = Context(overrides)
     states = node_states(ctx.pipeline, ctx.store, ctx.root)
+    remote = ctx.remote()
+    warning = None
+    if remote is not None:
+        from aina_pipe.engine.remote import RemoteUnavailable
+
+        try:
+            keys = {st: remote.keys(st) for st in dict.fromkeys(s.stage for s in states)}
+            for s in states:
+                if s.state in ("missing", "stale") and s.key in keys.get(s.stage, ()):
+                    s.state = "remote"
+        except RemoteUnavailable as exc:
+            warning = str(exc)
     if args.json:
         print(json.dumps({"task": ctx.task, "cache": str(ctx.store.root),
+                          "remote": remote.display if remote else None, "remote_warning": warning,
                           "entries": [s.__dict__ for s in states]}, indent=1))
         return 0
     # a plain grid (rich's table renderer costs ~0.5 ms per cell: too slow for 500 recordings)
     items = list(dict.fromkeys(s.item for s in states))
     stages = list(dict.fromkeys(s.stage for s in states))
     grid = {(s.stage, s.item): s.state for s in states}
-    short = {"cached": "ok", "stale": "stale", "missing": ".", "failed": "FAIL", "invalid": "BAD"}
+    short = {"cached": "ok", "remote": "remote", "stale": "stale", "missing": ".", "failed": "FAIL", "invalid": "BAD"}
     colour = sys.stdout.isatty() and not os.environ.get("NO_COLOR")
-    ansi = {"cached": "32", "stale": "33", "missing": "2", "failed": "31", "invalid": "31"}
+    ansi = {"cached": "32", "remote": "36", "stale": "33", "missing": "2", "failed": "31", "invalid": "31"}
     w_item = max(len("item"), *(len(i) for i in items))
-    widths = [max(len(st), 5) for st in stages]
+    widths = [max(len(st), 6) for st in stages]
 
     def cell(state: str | None, width: int) -> str:
         text = short.get(state, "").center(width)
         return f"\033[{ansi[state]}m{text}\033[0m" if colour and state else text
 
-    lines = [f"task {ctx.task} · cache {ctx.store.root}",
+    lines = [f"task {ctx.task} · cache {ctx.store.root}" + (f" · remote {remote.display}" if remote else ""),
              "item".ljust(w_item) + "  " + "  ".join(st.center(w) for st, w in zip(stages, widths))]
     for item in items:
         lines.append(item.ljust(w_item) + "  " + "  ".join(cell(grid.get((st, item)), w) for st, w in zip(stages, widths)))
     totals = {k: sum(1 for s in states if s.state == k) for k in short}
-    lines.append("  ".join(f"{k} {v}" for k, v in totals.items() if v) + "   (ok = cached, . = missing)")
+    lines.append("  ".join(f"{k} {v}" for k, v in totals.items() if v)
+                 + "   (ok = cached here, remote = in the remote cache only, . = missing)")
+    if warning:
+        lines.append(f"warning: {warning}")
     for s in states:
         if s.state in ("failed", "invalid"):
             lines.append(f"{s.state} {s.stage}[{s.item}]: {s.detail}")
@@ -287,12 +303,67 @@ def _parse_duration(text: str) -> float:
 def cmd_gc(args) -> int:
     _, overrides = _split_positional(args.args, 0, ())
     ctx = Context(overrides)
-    removed = ctx.store.gc(grace_seconds=_parse_duration(args.grace), dry_run=args.dry_run)
+    grace = _parse_duration(args.grace)
+    removed = ctx.store.gc(grace_seconds=grace, dry_run=args.dry_run)
+    remote = ctx.remote()
+    if remote is not None:
+        from aina_pipe.engine.remote import RemoteUnavailable
+
+        try:
+            removed += remote.gc(grace_seconds=grace, dry_run=args.dry_run)
+        except RemoteUnavailable as exc:
+            print(f"warning: {exc}", file=sys.stderr)
     verb = "would remove" if args.dry_run else "removed"
     for reason, path, size in removed:
         print(f"{verb} {path} ({size / 1e6:.2f} MB, {reason})")
     print(f"{verb} {len(removed)} item(s), {sum(s for *_, s in removed) / 1e6:.2f} MB")
     return 0
+
+
+def cmd_cache(args) -> int:
+    """push: upload the entries the task's refs point to; pull: download them."""
+    from aina_pipe.engine.remote import RemoteCorrupt, RemoteUnavailable
+
+    plain, overrides = _split_positional(args.args, 1, ("push|pull",))
+    if not plain or plain[0] not in ("push", "pull"):
+        raise SystemExit("aina cache: say push or pull, e.g. `aina cache push task=toaster cache.remote=s3://…`")
+    ctx = Context(overrides)
+    remote = ctx.remote()
+    if remote is None:
+        raise SystemExit("aina cache: no remote configured (cache.remote=<fsspec URL>)")
+    moved = skipped = nbytes = 0
+    problems = []
+    try:
+        for task, stage, item, ref in ctx.store.iter_refs():
+            if task != ctx.task:
+                continue
+            key = ref["key"]
+            try:
+                if plain[0] == "push":
+                    if not ctx.store.has_entry(stage, key):
+                        problems.append(f"{stage}[{item}]: not in the local cache")
+                        continue
+                    n = remote.upload(stage, key, ctx.store)
+                else:
+                    if ctx.store.has_entry(stage, key):
+                        skipped += 1
+                        continue
+                    n = remote.fetch(stage, key, ctx.store)
+            except (RemoteCorrupt, FileNotFoundError) as exc:
+                problems.append(f"{stage}[{item}]: {exc}")
+                continue
+            moved += bool(n) or plain[0] == "pull"
+            skipped += plain[0] == "push" and not n
+            nbytes += n
+    except RemoteUnavailable as exc:
+        print(f"aina cache: {exc}", file=sys.stderr)
+        return 1
+    verb = "uploaded" if plain[0] == "push" else "downloaded"
+    print(f"{verb} {moved} entries ({nbytes / 1e6:.2f} MB) {'to' if plain[0] == 'push' else 'from'} {remote.display}; "
+          f"{skipped} already there")
+    for p in problems:
+        print(f"  {p}")
+    return 1 if problems else 0
 
 
 # -- inspect -----------------------------------------------------------------------------
@@ -374,6 +445,7 @@ def build_parser() -> argparse.ArgumentParser:
     g = add("gc", cmd_gc, "remove staging leftovers and entries no ref points to", "[overrides]")
     g.add_argument("--grace", default="1h", help="only what is older than this (default 1h; 0 = everything)")
     g.add_argument("--dry-run", action="store_true")
+    add("cache", cmd_cache, "sync the entries of a task's refs with the remote cache", "push|pull [overrides]")
     i = add("inspect", cmd_inspect, "log an entry and its upstream context to Rerun", "STAGE ITEM [overrides]")
     i.add_argument("--spawn", action="store_true", help="open the native viewer")
     i.add_argument("--serve", action="store_true", help="serve the web viewer")

@@ -7,6 +7,9 @@ defaults:
 cache:
   dir: .aina-cache
   codec: auto
+  remote: null
+  remote_options: {}
+  remote_timeout_s: 20
 
 executor:
   name: local
