@@ -464,6 +464,10 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, PipelineError, InvalidName) as exc:
         print(f"aina {args.command}: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"\naina {args.command}: interrupted. Everything published so far is kept; half-written entries "
+              "stay in staging until `aina gc`.", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

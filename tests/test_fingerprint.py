@@ -71,3 +71,17 @@ def test_a_stage_visualize_function_does_not_count(tmp_path):
     pool = root / "toystages/pool.py"
     pool.write_text(pool.read_text() + "\n\ndef visualize(rec, entry):\n    from toystages import helpers\n    return []\n")
     assert _fp(root, "toystages.pool") == before
+
+
+def test_every_submodule_named_in_one_import_counts(tmp_path):
+    root = tmp_path / "proj"
+    (root / "pkg").mkdir(parents=True)
+    (root / "pkg" / "__init__.py").write_text("")
+    (root / "pkg" / "a.py").write_text("X = 1\n")
+    (root / "pkg" / "b.py").write_text("Y = 2\n")
+    (root / "pkg" / "c.py").write_text("def f():\n    return 3\n")
+    (root / "pkg" / "stage.py").write_text("from pkg import a, b as bb\nfrom .c import f\nimport pkg.a as again\n")
+    assert set(_fp(root, "pkg.stage")) == {"pkg.stage", "pkg.a", "pkg.b", "pkg.c"}
+    before = _fp(root, "pkg.stage")
+    (root / "pkg" / "b.py").write_text("Y = 3\n")
+    assert _fp(root, "pkg.stage")["pkg.b"] != before["pkg.b"]

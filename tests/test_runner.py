@@ -147,3 +147,53 @@ def test_unknown_param_and_unknown_stage_are_clear_errors(toy):
     assert out.returncode == 2 and "unknown stage 'nosuchstage'" in out.stderr
     out = toy.aina("run", "task=nosuchtask", check=False)
     assert out.returncode == 2 and "demo" in out.stderr
+
+
+def test_a_worker_killed_under_j2_fails_only_its_own_item(toy):
+    toy.edit("toystages/smooth.py", '    if recording["id"] in fail_items:',
+             '    if recording["id"] == "rec-1" and "kill" in fail_items:\n'
+             '        import os, signal\n        os.kill(os.getpid(), signal.SIGKILL)\n'
+             '    if recording["id"] in fail_items:')
+    summary = toy.run_json("-j", "2", "smooth.fail_items=[kill]", "smooth.sleep_s=0.05", expect_rc=1)
+    by = {(o["stage"], o["item"]): o for o in summary["outcomes"]}
+    assert by[("smooth", "rec-1")]["status"] == "failed" and "worker process died" in by[("smooth", "rec-1")]["error"]
+    assert [k for k, o in by.items() if o["status"] == "failed"] == [("smooth", "rec-1")]
+    for r in ("rec-0", "rec-2", "scene-0"):
+        assert by[("lift", r)]["status"] == "done"
+
+
+def test_explain_survives_a_recording_removed_from_the_registry(toy):
+    toy.run_json()
+    reg = toy.root / "data_registry/demo.yaml"
+    reg.write_text("\n".join(line for line in reg.read_text().splitlines() if "rec-2" not in line) + "\n")
+    out = toy.aina("explain", "pool", "demo").stdout
+    assert "upstream lift[rec-2] is no longer part of the task" in out
+
+
+def test_int_and_float_spellings_share_a_key_and_the_stage_sees_the_same_type(toy):
+    toy.edit("toystages/lift.py", "def lift(smooth, *, offset: float = 0.5):",
+             "def lift(smooth, *, offset: float = 0.5):\n    assert isinstance(offset, float), type(offset)")
+    a = toy.run_json("lift.offset=1")
+    b = toy.run_json("lift.offset=1.0")
+    assert toy.executed(b) == set()
+    assert {o["key"] for o in a["outcomes"] if o["stage"] == "lift"} == {o["key"] for o in b["outcomes"] if o["stage"] == "lift"}
+
+
+def test_code_edited_during_a_run_is_not_cached_under_the_old_key(toy):
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "aina_pipe.cli", "run", "--json", "smooth.sleep_s=0.1"],
+                            cwd=toy.root, env=toy.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not list((toy.cache / "objects").glob("smooth/*/*")):
+        time.sleep(0.02)
+    toy.edit("toystages/lift.py", "+ np.float32(offset)", "+ np.float32(offset) + 1000")
+    out, _ = proc.communicate(timeout=120)
+    lift = [o for o in json.loads(out)["outcomes"] if o["stage"] == "lift"]
+    assert all(o["status"] == "failed" and "changed on disk" in o["error"] for o in lift)
+    toy.edit("toystages/lift.py", "+ np.float32(offset) + 1000", "+ np.float32(offset)")
+    toy.run_json("smooth.sleep_s=0.1")
+    g, _ = _entry(toy, "lift", "rec-0")
+    assert float(np.asarray(g["points"]).mean()) < 10

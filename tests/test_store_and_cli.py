@@ -2,6 +2,7 @@
 import json
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,7 +28,10 @@ def test_keys_must_be_hex(tmp_path):
 
 def test_gc_honours_refs_grace_and_dry_run(toy):
     toy.run_json()
-    toy.run_json("lift.offset=0.9")  # refs of lift/pool now point at the new keys; the old ones are unreachable
+    for offset in (0.1, 0.2, 0.3, 0.4):  # refs keep 4 earlier keys: the default-offset lift/pool entries stay
+        toy.run_json(f"lift.offset={offset}")
+    assert "would remove 0 item" in toy.aina("gc", "--grace", "0", "--dry-run").stdout
+    toy.run_json("lift.offset=0.9")  # now the default-offset entries (4 lift + 1 pool) are unreachable
     store = Store(toy.cache)
     n_before = len(list(store.iter_entries()))
     dry = toy.aina("gc", "--grace", "0", "--dry-run").stdout
@@ -36,6 +40,7 @@ def test_gc_honours_refs_grace_and_dry_run(toy):
     toy.aina("gc", "--grace", "0")
     assert len(list(store.iter_entries())) == n_before - 5
     assert toy.executed(toy.run_json("lift.offset=0.9")) == set()
+    assert toy.executed(toy.run_json("lift.offset=0.4")) == set()
     assert toy.aina("verify").returncode == 0
 
 
@@ -105,11 +110,68 @@ def test_compose_memo_is_invalidated_by_a_registry_edit(toy):
     assert keys[("ingest", "rec-3")] != keys[("ingest", "rec-0")]
 
 
-def test_staging_older_than_grace_is_collected(tmp_path):
+def test_staging_of_a_dead_process_is_collected_but_a_live_one_never(tmp_path):
+    import subprocess
+    import sys
+
     store = Store(tmp_path / "c")
-    d = store.new_staging_dir()
-    (d / "junk").write_bytes(b"x" * 100)
+    live = store.new_staging_dir()  # held by this (live) process
+    code = ("import sys; from aina_pipe.engine.store import Store; d = Store(sys.argv[1]).new_staging_dir(); "
+            "(d / 'junk').write_bytes(b'x' * 100); print(d)")
+    dead = Path(subprocess.run([sys.executable, "-c", code, str(tmp_path / "c")], capture_output=True, text=True,
+                               check=True).stdout.strip())
     old = time.time() - 7200
-    os.utime(d, (old, old))
+    for d in (live, dead):
+        os.utime(d, (old, old))
     removed = store.gc(grace_seconds=3600)
-    assert [(r, p) for r, p, _ in removed] == [("staging leftover", d)] and not d.exists()
+    assert [(r, p) for r, p, _ in removed] == [("staging leftover", dead)] and not dead.exists()
+    assert live.exists() and not Path(f"{dead}.lock").exists()
+    assert store.gc(grace_seconds=0) == [] and live.exists()
+
+
+def test_gc_during_a_long_stream_does_not_break_the_entry(toy):
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "aina_pipe.cli", "run", "-q", "smooth.sleep_s=0.1", "--items", "rec-0"],
+                            cwd=toy.root, env=toy.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not list((toy.cache / "staging").glob("*/points")):
+        time.sleep(0.02)
+    toy.aina("gc", "--grace", "0")
+    assert proc.wait(timeout=120) == 0
+    assert toy.aina("verify").returncode == 0
+    summary = toy.run_json("lift", "smooth.sleep_s=0.1", "--items", "rec-0")
+    assert {o["status"] for o in summary["outcomes"]} <= {"cached", "done"} and not summary["corrupt"]
+
+
+def test_a_leftover_entry_without_manifest_does_not_block_publishing(toy):
+    toy.run_json()
+    ref = json.loads((toy.cache / "refs/demo/smooth/rec-0.json").read_text())
+    (toy.cache / "objects/smooth" / ref["key"][:2] / ref["key"] / "manifest.json").unlink()
+    summary = toy.run_json("smooth", "--items", "rec-0")
+    assert toy.executed(summary) == {("smooth", "rec-0")}
+    assert (toy.cache / "objects/smooth" / ref["key"][:2] / ref["key"] / "manifest.json").is_file()
+    assert toy.executed(toy.run_json("lift.offset=0.3")) >= {("lift", "rec-0")}
+
+
+def test_a_missing_chunk_is_an_error_not_zeros(toy):
+    from aina_pipe.engine.store import CorruptEntry
+
+    toy.run_json()
+    ref = json.loads((toy.cache / "refs/demo/smooth/rec-1.json").read_text())
+    entry = Store(toy.cache).open_entry("smooth", ref["key"])
+    arr = entry["points"]
+    next((entry.path / "points").rglob("c/*/*/*")).unlink()
+    with pytest.raises(CorruptEntry, match="missing"):
+        arr[:]
+
+
+def test_env_interpolation_is_never_served_stale_from_the_compose_memo(toy):
+    toy.edit("pipeline.yaml", "      scale: 1.0", "      scale: ${oc.decode:${oc.env:TOY_SCALE,1.0}}")
+    toy.env["TOY_SCALE"] = "2.0"
+    a = json.loads(toy.aina("status", "--json").stdout)
+    toy.env["TOY_SCALE"] = "3.0"
+    b = json.loads(toy.aina("status", "--json").stdout)
+    key = lambda s: next(e["key"] for e in s["entries"] if e["stage"] == "ingest" and e["item"] == "rec-0")  # noqa: E731
+    assert key(a) != key(b)

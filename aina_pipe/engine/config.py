@@ -6,7 +6,8 @@ User-facing override spellings are translated to Hydra's:
   track.num_points=300     -> stages.track.params.num_points=300
 The composed, resolved config is memoised as JSON under the user cache dir,
 keyed by the contents of every YAML file that can take part and the overrides,
-so a cached `aina status` does not import Hydra at all.
+so a cached `aina status` does not import Hydra at all. Configs that read the
+environment or the clock (${oc.env:…}, ${now:…}) are composed afresh every time.
 """
 from __future__ import annotations
 
@@ -47,11 +48,30 @@ def _memo_dir() -> Path:
     return Path(base) / "aina-pipe" / "compose"
 
 
-def _inputs_digest(root: Path, overrides: list[str]) -> str:
-    h = hashlib.sha256(b"aina-compose-v1\0")
-    files = [root / PIPELINE_FILE, *sorted((root / REGISTRY_DIR).glob("*.yaml"))]
+_VOLATILE = (b"${oc.env", b"${now", b"${oc.decode")  # resolvers whose value is not in the files
+
+
+def _inputs_digest(root: Path, overrides: list[str]) -> str | None:
+    """sha256 over every YAML file composition can read (the project's top-level *.yaml and
+    data_registry/**), the overrides, this module and the Hydra/OmegaConf versions. None
+    when a file or override uses a resolver that reads the environment or the clock."""
+    from importlib import metadata
+
+    h = hashlib.sha256(b"aina-compose-v2\0")
+    h.update(Path(__file__).read_bytes())
+    for dist in ("hydra-core", "omegaconf"):
+        try:
+            h.update(metadata.version(dist).encode())
+        except metadata.PackageNotFoundError:
+            pass
+    files = [*sorted(root.glob("*.yaml")), *sorted((root / REGISTRY_DIR).rglob("*.yaml"))]
     for f in files:
-        h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+        data = f.read_bytes()
+        if any(v in data for v in _VOLATILE):
+            return None
+        h.update(str(f.relative_to(root)).encode() + b"\0" + data + b"\0")
+    if any("${" in o for o in overrides):
+        return None
     h.update(json.dumps(overrides).encode())
     return h.hexdigest()
 
@@ -81,6 +101,8 @@ def compose_config(root: Path, overrides: list[str] = ()) -> dict:
     """The resolved config as plain dicts/lists."""
     overrides = list(overrides)
     digest = _inputs_digest(root, overrides)
+    if digest is None:
+        return _compose_with_hydra(root, overrides)
     memo = _memo_dir() / f"{digest}.json"
     try:
         return json.loads(memo.read_text())

@@ -73,47 +73,65 @@ class LocalExecutor:
         self._execute_pool(graph, on_start, on_result)
 
     def _execute_pool(self, graph: _Graph, on_start, on_result) -> None:
+        """When a worker dies (SIGKILL, OOM, segfault) the whole pool breaks and every job in
+        flight fails with it. The suspects are then rerun one at a time in a fresh pool: the
+        one that breaks it alone is reported failed; the others complete."""
         import multiprocessing
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
         from concurrent.futures.process import BrokenProcessPool
 
         ctx = multiprocessing.get_context("forkserver")
         pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
-        running = {}
+        running: dict = {}
+        suspects: list[str] = []
+        started: set[str] = set()
         try:
-            while graph.ready or running:
-                while graph.ready and len(running) < self.jobs:
-                    job_id = graph.ready.pop(0)
-                    on_start(graph.jobs[job_id])
-                    running[pool.submit(run_job, graph.jobs[job_id])] = job_id
+            while graph.ready or running or suspects:
+                limit = 1 if suspects else self.jobs
+                queue = suspects if suspects else graph.ready
+                while queue and len(running) < limit:
+                    job_id = queue.pop(0)
+                    if job_id not in started:
+                        started.add(job_id)
+                        on_start(graph.jobs[job_id])
+                    running[pool.submit(run_job, graph.jobs[job_id])] = (job_id, bool(limit == 1 and suspects is queue))
                 finished, _ = wait(running, return_when=FIRST_COMPLETED)
-                broken = False
+                broken = []
                 for fut in finished:
-                    job_id = running.pop(fut)
+                    job_id, isolated = running.pop(fut)
                     spec = graph.jobs[job_id]
                     try:
                         result = fut.result()
-                    except BrokenProcessPool as exc:
-                        broken = True
+                    except BrokenProcessPool:
+                        if not isolated:
+                            broken.append(job_id)
+                            continue
                         result = JobResult(spec.stage, spec.item, spec.key, "failed",
-                                           error=f"worker process died while running it ({exc})")
+                                           error="its worker process died while running it (killed by a signal, "
+                                                 "out of memory, or a crash in native code)")
+                        pool = self._fresh_pool(pool, ctx)
                     on_result(result)
                     graph.finish(job_id, result.status == "done", on_result)
-                if broken:  # every other in-flight job died with the pool: report and start a new pool
-                    for fut, job_id in list(running.items()):
-                        spec = graph.jobs[job_id]
-                        result = JobResult(spec.stage, spec.item, spec.key, "failed",
-                                           error="worker pool broke (another worker died) while it ran")
-                        on_result(result)
-                        graph.finish(job_id, False, on_result)
+                if broken:  # the rest of the pool's jobs died with it: all become suspects
+                    broken += [job_id for job_id, _ in running.values()]
                     running.clear()
-                    pool.shutdown(wait=False, cancel_futures=True)
-                    pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
+                    suspects.extend(j for j in broken if j not in suspects)
+                    pool = self._fresh_pool(pool, ctx)
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
+
+    def _fresh_pool(self, pool, ctx):
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool.shutdown(wait=False, cancel_futures=True)
+        return ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
 
 
 def make_executor(name: str, jobs: int, **options) -> Executor:
     if name == "local":
         return LocalExecutor(jobs)
-    raise ValueError(f"unknown executor {name!r}; available: local")
+    if name == "dask":
+        from aina_pipe.engine.dask_executor import DaskExecutor
+
+        return DaskExecutor(jobs, **options)
+    raise ValueError(f"unknown executor {name!r}; available: local, dask")

@@ -2,8 +2,8 @@
 imports, transitively (lazy imports inside functions included).
 
 Docstrings, comments and formatting do not change a fingerprint; any change to
-logic does. Top-level functions named `visualize` (a stage's Rerun view) are
-left out, with the imports inside them: they change no result. Per-file results are memoised on (size, mtime_ns) so a cached check
+logic does. A stage module's top-level `visualize` (its Rerun view) is left out,
+with the imports inside it: it changes no result. Per-file results are memoised on (size, mtime_ns) so a cached check
 parses nothing.
 """
 from __future__ import annotations
@@ -33,15 +33,34 @@ DISPLAY_ONLY_FUNCTIONS = frozenset({"visualize"})
 
 
 def _result_relevant(tree: ast.Module) -> ast.Module:
-    tree.body = [n for n in tree.body
-                 if not (isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.name in DISPLAY_ONLY_FUNCTIONS)]
-    return tree
+    """A copy of the module without its display-only functions."""
+    body = [n for n in tree.body
+            if not (isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.name in DISPLAY_ONLY_FUNCTIONS)]
+    return ast.Module(body=body, type_ignores=tree.type_ignores)
+
+
+def _dump_hash(tree: ast.AST) -> str:
+    return hashlib.sha256(ast.dump(tree, annotate_fields=False, include_attributes=False).encode()).hexdigest()
 
 
 def normalised_ast_hash(source: str, filename: str = "<src>") -> str:
-    """sha256 of the module's AST without docstrings, comments, layout or display-only functions."""
-    tree = _result_relevant(_strip_docstrings(ast.parse(source, filename=filename)))
-    return hashlib.sha256(ast.dump(tree, annotate_fields=False, include_attributes=False).encode()).hexdigest()
+    """sha256 of a module's AST without docstrings, comments or layout."""
+    return _dump_hash(_strip_docstrings(ast.parse(source, filename=filename)))
+
+
+def _signature(fn: ast.FunctionDef) -> list[tuple[str, str | None]]:
+    """[(parameter, type of its literal default or None)], '**' for a **kwargs catch-all."""
+    a = fn.args
+    positional = [*a.posonlyargs, *a.args]
+    defaults: dict[str, ast.expr] = dict(zip([p.arg for p in positional][len(positional) - len(a.defaults):], a.defaults))
+    defaults.update({p.arg: d for p, d in zip(a.kwonlyargs, a.kw_defaults) if d is not None})
+    out = []
+    for p in (*positional, *a.kwonlyargs):
+        d = defaults.get(p.arg)
+        out.append((p.arg, type(d.value).__name__ if isinstance(d, ast.Constant) and d.value is not None else None))
+    if a.kwarg:
+        out.append(("**", None))
+    return out
 
 
 def _imported_names(tree: ast.AST, module: str, is_package: bool) -> list[tuple[str, list[str]]]:
@@ -85,41 +104,48 @@ class CodeFingerprinter:
                 return cand
         return None
 
-    def _file_info(self, module: str) -> dict:
-        path = self.module_file(module)
-        if path is None:
-            raise ModuleNotInProject(f"module {module!r} is not a file under {self.root}")
-        st = os.stat(path)
-        rel = str(path.relative_to(self.root))
-        info = self._memo.get(rel)
-        if info and info["size"] == st.st_size and info["mtime_ns"] == st.st_mtime_ns:
-            return info
-        source = path.read_text()
-        tree = ast.parse(source, filename=str(path))
-        is_package = path.name == "__init__.py"
+    def _imports(self, tree: ast.AST, module: str, is_package: bool) -> list[str]:
         deps = set()
-        functions = {
-            n.name: [a.arg for a in (*n.args.posonlyargs, *n.args.args, *n.args.kwonlyargs)]
-            + (["**"] if n.args.kwarg else [])
-            for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
-        }
-        for base, names in _imported_names(_result_relevant(tree), module, is_package):
-            for name in names:
+        for base, names in _imported_names(tree, module, is_package):
+            plain = not names
+            for name in names:  # `from pkg import a, b`: every name that is a module counts
                 if self.module_file(f"{base}.{name}") is not None:
                     deps.add(f"{base}.{name}")
-                    break
-            else:
-                # plain `import a.b.c` or `from a.b import func`: the deepest module that exists
+                else:
+                    plain = True
+            if plain:  # `import a.b.c`, or `from a.b import func`: the deepest module that exists
                 parts = base.split(".")
                 for i in range(len(parts), 0, -1):
                     cand = ".".join(parts[:i])
                     if cand and self.module_file(cand) is not None:
                         deps.add(cand)
                         break
+        return sorted(deps - {module})
+
+    def _file_info(self, module: str) -> dict:
+        """Hash, imports and functions of a module, in two variants: as a dependency
+        (`hash`, `imports`) and as a stage module, without its display-only functions
+        (`stage_hash`, `stage_imports`)."""
+        path = self.module_file(module)
+        if path is None:
+            raise ModuleNotInProject(f"module {module!r} is not a file under {self.root}")
+        st = os.stat(path)
+        rel = str(path.relative_to(self.root))
+        info = self._memo.get(rel)
+        if info and info["size"] == st.st_size and info["mtime_ns"] == st.st_mtime_ns and "stage_hash" in info:
+            return info
+        source = path.read_text()
+        tree = _strip_docstrings(ast.parse(source, filename=str(path)))
+        is_package = path.name == "__init__.py"
+        functions = {n.name: _signature(n) for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))}
+        full_hash = _dump_hash(tree)
+        full_imports = self._imports(tree, module, is_package)
+        stage_tree = _result_relevant(tree)
         info = {
             "size": st.st_size, "mtime_ns": st.st_mtime_ns,
-            "hash": normalised_ast_hash(source, str(path)),
-            "imports": sorted(deps - {module}), "functions": functions,
+            "hash": full_hash, "imports": full_imports,
+            "stage_hash": _dump_hash(stage_tree), "stage_imports": self._imports(stage_tree, module, is_package),
+            "functions": functions,
         }
         self._memo[rel] = info
         self._dirty = True
@@ -127,11 +153,13 @@ class CodeFingerprinter:
 
     # -- public ------------------------------------------------------------------------
     def module_hashes(self, module: str) -> dict[str, str]:
-        """{module: normalised AST hash} for `module` and its project imports, transitively."""
+        """{module: normalised AST hash} for stage module `module` and its project imports,
+        transitively. The stage module's own `visualize` is left out."""
         if module in self._closure:
             return self._closure[module]
-        seen: dict[str, str] = {}
-        todo = [module]
+        root = self._file_info(module)
+        seen: dict[str, str] = {module: root["stage_hash"]}
+        todo = list(root["stage_imports"])
         while todo:
             m = todo.pop()
             if m in seen:
@@ -144,6 +172,13 @@ class CodeFingerprinter:
 
     def function_args(self, module: str, function: str) -> list[str]:
         """Parameter names of a top-level function, read from source (nothing is imported)."""
+        return [a for a, _ in self._signature(module, function)]
+
+    def function_defaults(self, module: str, function: str) -> dict[str, str]:
+        """{parameter: type name of its literal default} ("float", "int", ...)."""
+        return {a: t for a, t in self._signature(module, function) if t}
+
+    def _signature(self, module: str, function: str) -> list:
         functions = self._file_info(module)["functions"]
         if function not in functions:
             raise LookupError(f"{module}.py defines no top-level function {function!r}")

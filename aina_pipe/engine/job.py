@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 import importlib
 import os
-import shutil
 import socket
 import sys
 import time
@@ -112,11 +111,33 @@ def captured_output(log: Path):
             os.close(saved[1])
 
 
-def load_function(path: str):
-    module, _, name = path.partition(":")
+class CodeChanged(RuntimeError):
+    """The code on disk is not the code the entry's key was computed from."""
+
+
+_LOADED: dict[str, str] = {}  # module -> fingerprint of the source this process imported it from
+
+
+def load_stage_function(spec: JobSpec):
+    """Import the stage function, making sure the code that runs is the code in the key:
+    the files must still match the planned fingerprints, and modules this (long-lived,
+    e.g. Dask) process imported from an older version are reloaded first."""
+    from aina_pipe.engine.fingerprint import CodeFingerprinter
+
+    module, _, name = spec.fn.partition(":")
+    wanted = spec.record["code"]["modules"]
+    if spec.project_root:
+        current = CodeFingerprinter(spec.project_root, Store(spec.cache_root).layout.memo / "code.json").module_hashes(module)
+        changed = sorted(m for m in set(wanted) | set(current) if wanted.get(m) != current.get(m))
+        if changed:
+            raise CodeChanged(f"{', '.join(changed)} changed on disk after the run was planned; run again")
+    stale = [m for m in wanted if m in sys.modules and _LOADED.get(m, wanted[m]) != wanted[m]]
+    for m in sorted(stale, key=lambda m: m == module):  # helpers first, the stage module last
+        importlib.reload(sys.modules[m])
     fn = getattr(importlib.import_module(module), name, None)
     if fn is None:
         raise ImportError(f"{module} has no function {name!r}")
+    _LOADED.update(wanted)
     return fn
 
 
@@ -197,7 +218,7 @@ def _compute(spec: JobSpec, store: Store, log: Path) -> JobResult:
         with captured_output(log):
             if spec.project_root and spec.project_root not in sys.path:
                 sys.path.insert(0, spec.project_root)
-            fn = load_function(spec.fn)
+            fn = load_stage_function(spec)
             kwargs = dict(open_inputs(store, spec.inputs))
             kwargs.update(spec.params)
             kwargs.update(spec.context)
@@ -228,4 +249,4 @@ def _compute(spec: JobSpec, store: Store, log: Path) -> JobResult:
                          peak_rss_mb=_peak_rss_mb(), error=f"{type(exc).__name__}: {exc}", log=str(log))
     finally:
         if staging is not None:
-            shutil.rmtree(staging, ignore_errors=True)
+            store.discard_staging(staging)

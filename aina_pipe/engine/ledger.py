@@ -2,10 +2,34 @@
 execution. Read back as one table (pyarrow is imported only here)."""
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 COLUMNS = ("run_id", "time", "task", "stage", "item", "key", "status", "published", "seconds", "peak_rss_mb", "host",
            "error", "nbytes")
+
+
+class LedgerWriter:
+    """Buffers a run's rows and writes them as ledger/<run_id>-<n>.parquet every `every`
+    rows or `seconds`, so a run that is killed loses at most one batch."""
+
+    def __init__(self, ledger_dir: Path, run_id: str, every: int = 64, seconds: float = 30.0):
+        self.ledger_dir, self.run_id, self.every, self.seconds = ledger_dir, run_id, every, seconds
+        self._rows: list[dict] = []
+        self._batch = 0
+        self._last = time.monotonic()
+
+    def add(self, row: dict) -> None:
+        self._rows.append(row)
+        if len(self._rows) >= self.every or time.monotonic() - self._last > self.seconds:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._rows:
+            append_rows(self.ledger_dir, f"{self.run_id}-{self._batch:04d}", self._rows)
+            self._batch += 1
+            self._rows = []
+        self._last = time.monotonic()
 
 
 def append_rows(ledger_dir: Path, run_id: str, rows: list[dict]) -> Path | None:

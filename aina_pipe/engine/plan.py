@@ -84,6 +84,7 @@ class PlannedNode:
     context: dict = field(default_factory=dict)
     deps: list[Node] = field(default_factory=list)
     wants_out: bool = False             # the stage function takes the streaming writer `out`
+    params: dict = field(default_factory=dict)  # as the stage receives them (typed like its defaults)
 
 
 class Planner:
@@ -142,6 +143,8 @@ class Planner:
         if unknown:
             return PlannedNode(node, None, None, deps=deps, error=(
                 f"stage {spec.name}: {spec.fn} takes no argument(s) {unknown} (its arguments: {sorted(accepted)})"))
+        defaults = self.code.function_defaults(spec.module, spec.function)
+        params = {k: _coerce(v, defaults.get(k)) for k, v in spec.params.items()}
         context = {}
         if "recording" in args and spec.per == "recording":
             rec = dict(self.pipeline.recordings[node.item])
@@ -158,7 +161,7 @@ class Planner:
                 return PlannedNode(node, None, None, error=str(exc), deps=deps)
         key = key_of(record)
         return PlannedNode(node, key, record, cached=self.store.has_entry(spec.name, key),
-                           inputs=inputs, context=context, deps=deps, wants_out="out" in args)
+                           inputs=inputs, context=context, deps=deps, wants_out="out" in args, params=params)
 
     def _source(self, spec: StageSpec, node: Node) -> tuple[dict, dict]:
         rec = dict(self.pipeline.recordings.get(node.item) or {})
@@ -177,6 +180,16 @@ class Planner:
             raise SourceError(f"{where}: source {raw!r} has sha256 {digest[:16]}…, the registry pins {str(pinned)[:16]}…")
         rec[spec.source] = str(path.resolve())
         return {"field": spec.source, "sha256": digest}, rec
+
+
+def _coerce(value, default_type: str | None):
+    """1 and 1.0 share a key, so the stage must not see a difference: give numbers the type
+    of the function's literal default."""
+    if default_type == "float" and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if default_type == "int" and isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
 
 
 def match_items(nodes: list[Node], stage: str | None, items_glob: str | None) -> set[Node]:

@@ -16,7 +16,6 @@ locally.
 from __future__ import annotations
 
 import json
-import shutil
 import threading
 import time
 from pathlib import Path
@@ -174,7 +173,7 @@ class RemoteTier:
             return sum(size for size, _ in m["files"].values())
         finally:
             if staging is not None:
-                shutil.rmtree(staging, ignore_errors=True)
+                store.discard_staging(staging)
 
     def upload(self, stage: str, key: str, store: Store) -> int:
         """Upload a local entry (files, then manifest, then index). Returns bytes uploaded,

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 from aina_pipe.engine.dag import Node, Pipeline, PipelineError
 from aina_pipe.engine.executors import Executor
 from aina_pipe.engine.job import JobResult, JobSpec
-from aina_pipe.engine.ledger import append_rows
+from aina_pipe.engine.ledger import LedgerWriter
 from aina_pipe.engine.plan import Planner, PlannedNode, match_items
 from aina_pipe.engine.store import Store
 
@@ -92,6 +92,11 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
             raise PipelineError(f"--force names unknown stage {stage!r}; stages are: {', '.join(pipeline.stages)}")
         forced |= match_items(nodes, stage, items)
     wanted = {n for t in targets for n in match_items(nodes, t, items if pipeline.stages[t].per == "recording" else None)}
+    if items and not any(n.stage in targets for n in nodes):
+        summary.warnings.append(f"--items {items!r} matches no recording of {', '.join(targets)}")
+    for stage in force:
+        if not any(n.stage == stage for n in forced):
+            summary.warnings.append(f"--force {stage}: nothing selected (--items {items!r} matches none of its items)")
     remote_keys = _remote_keys(remote, nodes, summary)
 
     # Work out what to compute and what to fetch, then fetch remote hits (verified) and verify the
@@ -136,7 +141,7 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
     deps = {f"{n.stage}/{n.item}": {f"{d.stage}/{d.item}" for d in planned[n].deps if d in to_run} for n in to_run}
 
     outcomes: dict[Node, Outcome] = {}
-    ledger_rows: list[dict] = []
+    ledger = LedgerWriter(store.layout.ledger, run_id)
     running: set[str] = set()
 
     with StageProgress(totals, quiet=quiet or not jobs) as progress:
@@ -172,7 +177,7 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
                 for spec in jobs.values():
                     spec.remote = None
             if was_running:
-                ledger_rows.append({"run_id": run_id, "time": time.time(), "task": task, "stage": n.stage, "item": n.item,
+                ledger.add({"run_id": run_id, "time": time.time(), "task": task, "stage": n.stage, "item": n.item,
                                     "key": result.key, "status": result.status, "published": result.published,
                                     "seconds": result.seconds,
                                     "peak_rss_mb": result.peak_rss_mb, "host": result.host, "error": result.error,
@@ -182,7 +187,7 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
         try:
             executor.execute(jobs, deps, on_start, on_result)
         finally:
-            append_rows(store.layout.ledger, run_id, ledger_rows)
+            ledger.flush()
 
     if remote is not None and remote.warning and remote.warning not in summary.warnings:
         summary.warnings.append(remote.warning)
@@ -246,11 +251,16 @@ def _fetch_all(remote, store: Store, planned: dict[Node, PlannedNode], to_fetch:
         return list(pool.map(one, to_fetch))
 
 
+REF_HISTORY = 4  # earlier keys a ref keeps (and gc spares), so switching params back and forth stays cached
+
+
 def _record_success(store: Store, task: str, node: Node, p: PlannedNode, run_id: str) -> None:
     ref = store.read_ref(task, node.stage, node.item)
     if ref is None or ref.get("key") != p.key:
+        recent = ([ref["key"], *ref.get("recent", [])] if ref else [])
+        recent = [k for k in dict.fromkeys(recent) if k != p.key][:REF_HISTORY]
         store.write_ref(task, node.stage, node.item, {"key": p.key, "record": p.record, "run_id": run_id,
-                                                      "time": time.time()})
+                                                      "time": time.time(), "recent": recent})
     store.clear_failure(task, node.stage, node.item)
 
 
@@ -258,6 +268,6 @@ def _job_spec(pipeline: Pipeline, store: Store, project_root: Path, p: PlannedNo
               replace: bool, remote: dict | None) -> JobSpec:
     spec = pipeline.stages[p.node.stage]
     return JobSpec(stage=spec.name, item=p.node.item, task=pipeline.task_name, key=p.key, fn=spec.fn,
-                   params=dict(spec.params), inputs=p.inputs, context=p.context, wants_out=p.wants_out,
+                   params=dict(p.params), inputs=p.inputs, context=p.context, wants_out=p.wants_out,
                    record=p.record, cache_root=str(store.root), codec=codec, run_id=run_id, replace=replace,
                    project_root=str(project_root), remote=remote)

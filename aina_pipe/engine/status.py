@@ -95,10 +95,19 @@ def _explain(pipeline, store, planned, node: Node, depth: int) -> list[str]:
             lines.append(f"{pad}  package {path[14:]}: {old} -> {new}")
         elif path.startswith("inputs."):
             name, _, up_item = path[7:].partition(".")
-            inp = next(i for i in pipeline.stages[node.stage].inputs if i.name == name)
+            inp = next((i for i in pipeline.stages[node.stage].inputs if i.name == name), None)
+            if inp is None:
+                lines.append(f"{pad}  input {name!r} was removed from the stage")
+                continue
             up_item = up_item or pipeline.input_items(pipeline.stages[node.stage], inp, node.item)
-            lines.append(f"{pad}  upstream {inp.stage}[{up_item}] changed:")
-            lines += _explain(pipeline, store, planned, Node(inp.stage, up_item), depth + 2)
+            if old == "<absent>":
+                what = f"upstream {inp.stage}[{up_item}]" if isinstance(up_item, str) else f"input {name!r}"
+                lines.append(f"{pad}  {what} was added")
+            elif new == "<absent>":
+                lines.append(f"{pad}  upstream {inp.stage}[{up_item}] is no longer part of the task")
+            elif Node(inp.stage, up_item) in planned:
+                lines.append(f"{pad}  upstream {inp.stage}[{up_item}] changed:")
+                lines += _explain(pipeline, store, planned, Node(inp.stage, up_item), depth + 2)
         elif path.startswith("source."):
             lines.append(f"{pad}  raw input {path[7:]}: {str(old)[:16]} -> {str(new)[:16]}")
         else:

@@ -8,6 +8,7 @@ hold a manifest. See layout.py for the whole tree.
 """
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import shutil
@@ -21,6 +22,31 @@ from typing import Iterator
 from aina_pipe.engine.layout import CacheLayout
 
 MANIFEST_FORMAT = 1
+_STAGING_LOCKS: dict[str, int] = {}  # staging dir -> fd holding its flock, in this process
+
+
+def _release_staging_lock(staging: Path) -> None:
+    fd = _STAGING_LOCKS.pop(str(staging), None)
+    if fd is not None:
+        Path(f"{staging}.lock").unlink(missing_ok=True)
+        os.close(fd)
+
+
+def _is_locked(staging: Path) -> bool:
+    """Whether a live process holds the staging dir's lock."""
+    if str(staging) in _STAGING_LOCKS:
+        return True
+    try:
+        fd = os.open(f"{staging}.lock", os.O_WRONLY)
+    except FileNotFoundError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
 
 
 class CorruptEntry(RuntimeError):
@@ -73,6 +99,21 @@ def read_json(path: Path) -> dict | None:
         return None
 
 
+def strict_store(path: Path):
+    """A read-only zarr store over a published entry that raises on a missing chunk
+    (every chunk of an entry is written, so a missing one means damage, never zeros)."""
+    from zarr.storage import LocalStore
+
+    class StrictStore(LocalStore):
+        async def get(self, key, prototype, byte_range=None):
+            value = await super().get(key, prototype, byte_range)
+            if value is None and "/c/" in f"/{key}":
+                raise CorruptEntry(f"{path}: chunk {key} is missing")
+            return value
+
+    return StrictStore(str(path), read_only=True)
+
+
 @dataclass(frozen=True)
 class EntryRef:
     stage: str
@@ -93,7 +134,7 @@ class Entry:
         if self._group is None:
             import zarr
 
-            self._group = zarr.open_group(str(self.path), mode="r")
+            self._group = zarr.open_group(strict_store(self.path), mode="r")
         return self._group
 
     @property
@@ -183,9 +224,18 @@ class Store:
 
     # -- writing -------------------------------------------------------------------------
     def new_staging_dir(self) -> Path:
+        """A fresh staging dir, with `<dir>.lock` flock-ed by this process until the dir is
+        published or discarded (gc never touches a locked one; a dead process's lock is free)."""
         d = self.layout.staging / uuid.uuid4().hex
         d.mkdir(parents=True)
+        fd = os.open(f"{d}.lock", os.O_CREAT | os.O_WRONLY, 0o644)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        _STAGING_LOCKS[str(d)] = fd
         return d
+
+    def discard_staging(self, staging: Path) -> None:
+        shutil.rmtree(staging, ignore_errors=True)
+        _release_staging_lock(staging)
 
     def seal(self, staging: Path, body: dict, written: dict[str, list] | None = None) -> dict:
         """Write the manifest (the commit marker) into `staging`, listing every file with
@@ -210,21 +260,30 @@ class Store:
         the first publish of a key wins."""
         dest = self.layout.entry_dir(stage, key)
         dest.parent.mkdir(parents=True, exist_ok=True)
-        old = None
-        if replace and dest.exists():
-            old = self.layout.staging / f"replaced-{uuid.uuid4().hex}"
-            os.rename(dest, old)
         try:
-            os.rename(staging, dest)
-        except OSError:
-            if not dest.is_dir():
-                raise
-            shutil.rmtree(staging, ignore_errors=True)
-            return False
+            for _ in range(3):
+                if dest.is_dir() and (replace or self.read_manifest(stage, key) is None):
+                    # replacing (--force), or a leftover without a valid manifest: set it aside
+                    try:
+                        os.rename(dest, self.layout.staging / f"replaced-{uuid.uuid4().hex}")
+                    except FileNotFoundError:
+                        pass
+                    replace = False
+                try:
+                    os.rename(staging, dest)
+                    return True
+                except OSError:
+                    if not dest.is_dir():
+                        raise
+                    if self.read_manifest(stage, key) is not None:  # another publish of this key won
+                        shutil.rmtree(staging, ignore_errors=True)
+                        return False
+            raise OSError(f"could not publish {stage}/{key[:12]}: {dest} keeps reappearing without a manifest")
         finally:
-            if old is not None:
-                shutil.rmtree(old, ignore_errors=True)
-        return True
+            _release_staging_lock(staging)
+            for old in self.layout.staging.glob("replaced-*"):
+                if not _is_locked(old):
+                    shutil.rmtree(old, ignore_errors=True)
 
     # -- refs and failures ----------------------------------------------------------------
     def read_ref(self, task: str, stage: str, item: str) -> dict | None:
@@ -257,8 +316,9 @@ class Store:
 
     # -- garbage collection ---------------------------------------------------------------
     def gc(self, *, grace_seconds: float = 3600.0, dry_run: bool = False) -> list[tuple[str, Path, int]]:
-        """Remove staging leftovers and entries no ref points to, if older than the grace
-        period. Returns (reason, path, bytes) for everything removed (or, dry, removable)."""
+        """Remove staging leftovers and entries no ref points to (a ref's current key and its
+        few recent ones count), if older than the grace period. Returns (reason, path, bytes)
+        for everything removed (or, dry, removable)."""
         now = time.time()
         removed = []
 
@@ -267,18 +327,30 @@ class Store:
 
         def drop(reason: str, p: Path) -> None:
             removed.append((reason, p, size_of(p)))
-            if not dry_run:
-                shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+            if dry_run:
+                return
+            if p.is_dir():  # out of objects/ in one rename, then delete: never a half-deleted entry
+                aside = self.layout.staging / f"gc-{uuid.uuid4().hex}"
+                self.layout.staging.mkdir(parents=True, exist_ok=True)
+                os.rename(p, aside)
+                shutil.rmtree(aside, ignore_errors=True)
+            else:
+                p.unlink(missing_ok=True)
 
         if self.layout.staging.is_dir():
             for p in sorted(self.layout.staging.iterdir()):
-                if now - p.stat().st_mtime >= grace_seconds:
-                    drop("staging leftover", p)
+                if p.suffix == ".lock" or _is_locked(p) or now - p.stat().st_mtime < grace_seconds:
+                    continue
+                drop("staging leftover", p)
+                Path(f"{p}.lock").unlink(missing_ok=True)
+            for lock in self.layout.staging.glob("*.lock"):
+                if not Path(str(lock)[:-5]).exists() and not _is_locked(Path(str(lock)[:-5])):
+                    lock.unlink(missing_ok=True)
         locks = self.root / "locks"
         for p in sorted(locks.glob("*/*.lease")) if locks.is_dir() else []:
             if now - p.stat().st_mtime >= max(grace_seconds, 120.0):  # live holders refresh theirs every few s
                 drop("abandoned lease", p)
-        reachable = {(stage, ref["key"]) for _, stage, _, ref in self.iter_refs()}
+        reachable = {(stage, k) for _, stage, _, ref in self.iter_refs() for k in (ref["key"], *ref.get("recent", ()))}
         if self.layout.objects.is_dir():
             for stage_dir in sorted(self.layout.objects.iterdir()):
                 for shard in sorted(p for p in stage_dir.iterdir() if p.is_dir()):

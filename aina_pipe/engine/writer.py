@@ -50,8 +50,16 @@ class FrameStream:
         self._fill = 0
 
     def append(self, frame) -> None:
+        import numpy as np
+
         if self._n + self._fill >= self._shape[0]:
             raise IndexError(f"stream {self._array.name!r} is full: it was declared with {self._shape[0]} frames")
+        frame = np.asarray(frame)
+        if frame.shape != self._buf.shape[1:]:
+            raise ValueError(f"stream {self._array.name!r}: frame {self._n + self._fill} has shape {frame.shape}, "
+                             f"expected {self._buf.shape[1:]}")
+        if not np.can_cast(frame.dtype, self._buf.dtype, "same_kind"):
+            raise TypeError(f"stream {self._array.name!r}: frame dtype {frame.dtype} does not fit {self._buf.dtype}")
         self._buf[self._fill] = frame
         self._fill += 1
         if self._fill == self._chunk:
@@ -123,8 +131,11 @@ class EntryWriter:
     def _create(self, name: str, shape, dtype, attrs: dict):
         import numpy as np
 
-        if name in self.arrays:
-            raise ValueError(f"array {name!r} written twice")
+        from aina_pipe.engine.layout import check_name
+
+        check_name("array", name)
+        if name in self.arrays or name == "manifest.json":
+            raise ValueError(f"array {name!r} written twice or reserved")
         dtype = np.dtype(dtype)
         if dtype.kind not in "biufc":
             raise TypeError(f"array {name!r}: dtype {dtype} is not numeric/bool; put text in attrs")
@@ -165,4 +176,10 @@ class EntryWriter:
         for s in self._streams:
             s.close()
         self._group.attrs.update(self.attrs)
-        return dict(sorted(self._store.written.items()))
+        written = dict(sorted(self._store.written.items()))
+        for name, a in self.arrays.items():  # every chunk is written (write_empty_chunks): check them all
+            expected = math.prod(math.ceil(n / c) for n, c in zip(a["shape"], a["chunks"])) if all(a["shape"]) else 0
+            got = sum(1 for k in written if k.startswith(f"{name}/c/") or k == f"{name}/c")
+            if f"{name}/zarr.json" not in written or got != expected:
+                raise RuntimeError(f"array {name!r} is incomplete: {got} of {expected} chunks written")
+        return written
