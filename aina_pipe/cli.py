@@ -454,7 +454,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)  # names/overrides may come after options too
+    bad = [e for e in extra if e.startswith("-")]
+    if bad:
+        parser.error(f"unrecognized arguments: {' '.join(bad)}")
+    args.args = [*args.args, *extra]
     from aina_pipe.engine.config import ConfigError
     from aina_pipe.engine.dag import PipelineError
     from aina_pipe.engine.layout import InvalidName

@@ -4,6 +4,7 @@ outputs/ folders), the task from `data_registry/<task>.yaml`, plus overrides.
 User-facing override spellings are translated to Hydra's:
   task=drawer              -> data_registry@task=drawer
   track.num_points=300     -> stages.track.params.num_points=300
+  executor=dask            -> ++executor.name=dask   (executor.* and cache.* keys may be new: ++)
 The composed, resolved config is memoised as JSON under the user cache dir,
 keyed by the contents of every YAML file that can take part and the overrides,
 so a cached `aina status` does not import Hydra at all. Configs that read the
@@ -89,6 +90,10 @@ def translate_overrides(overrides: list[str], pipeline_yaml: dict) -> list[str]:
             prefix, key = prefix + key[0], key[1:]
         if key == "task":
             key = f"{REGISTRY_DIR}@task"
+        elif key == "executor" or key.startswith(("executor.", "cache.")):
+            # engine settings are free-form (executor address, remote options, …): add or override
+            key = "executor.name" if key == "executor" else key
+            prefix = "++"
         else:
             head = key.split(".", 1)[0]
             if head in stages and head not in top and "." in key:

@@ -81,6 +81,8 @@ class LocalExecutor:
         from concurrent.futures.process import BrokenProcessPool
 
         ctx = multiprocessing.get_context("forkserver")
+        # workers fork from a server that has already imported the engine and zarr (~0.4 s each)
+        ctx.set_forkserver_preload(["aina_pipe.engine.job", "zarr", "numpy"])
         pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
         running: dict = {}
         suspects: list[str] = []

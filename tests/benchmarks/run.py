@@ -34,6 +34,18 @@ def source(recording):
     return {"x": np.load(recording["path"])}
 
 
+def burn(prev, *, seconds: float = 0.3, megabytes: float = 0.0):
+    """CPU-bound for about `seconds` (single-threaded numpy sorts), then `megabytes` of output."""
+    import time
+
+    rng = np.random.default_rng(int(np.asarray(prev["x"])[0]))
+    t = time.process_time()
+    while time.process_time() - t < seconds:
+        np.sort(rng.random(200_000))
+    n = int(megabytes * (1 << 20) / 4)
+    return {"x": np.asarray(prev["x"]) + 1, "payload": rng.random(n, dtype=np.float32)}
+
+
 def step(prev):
     return {"x": np.asarray(prev["x"]) + 1}
 
@@ -47,7 +59,8 @@ def single(prev):
 '''
 
 
-def make_project(root: Path, recordings: int) -> None:
+def make_project(root: Path, recordings: int, chain: list[str] | None = None, fn: str = "step",
+                 per_task: bool = True) -> None:
     (root / "benchstages").mkdir(parents=True)
     (root / "benchstages" / "__init__.py").write_text("")
     (root / "benchstages" / "chain.py").write_text(STAGES_PY)
@@ -60,14 +73,15 @@ def make_project(root: Path, recordings: int) -> None:
     (root / "data_registry" / "bench.yaml").write_text("name: bench\nrecordings:\n" + "\n".join(recs) + "\n")
     lines = ["defaults:", "  - data_registry@task: bench", "  - _self_", "cache: {dir: .aina-cache}", "stages:"]
     prev = None
-    for s in PER_RECORDING:
-        fn = "source" if prev is None else "step"
-        lines += [f"  {s}:", f"    fn: benchstages.chain:{fn}", "    per: recording"]
+    for s in chain or PER_RECORDING:
+        lines += [f"  {s}:", f"    fn: benchstages.chain:{'source' if prev is None else fn}", "    per: recording"]
         lines += ["    source: path"] if prev is None else [f"    inputs: [{{stage: {prev}, as: prev}}]"]
-        lines += ["    params: {}"] if prev is None else []
+        lines += ["    params: {}"] if prev is None or fn != "burn" else ["    params: {seconds: 0.3, megabytes: 0.0}"]
         prev = s
-    lines += ["  align_all:", "    fn: benchstages.chain:gather", "    per: task", f"    inputs: [{{stage: {prev}, as: prev}}]",
-              "  train:", "    fn: benchstages.chain:single", "    per: task", "    inputs: [{stage: align_all, as: prev}]"]
+    if per_task:
+        lines += ["  align_all:", "    fn: benchstages.chain:gather", "    per: task",
+                  f"    inputs: [{{stage: {prev}, as: prev}}]", "  train:", "    fn: benchstages.chain:single",
+                  "    per: task", "    inputs: [{stage: align_all, as: prev}]"]
     (root / "pipeline.yaml").write_text("\n".join(lines) + "\n")
 
 
@@ -106,6 +120,82 @@ def bench_noop(recordings: int, repeats: int, workdir: Path) -> dict:
             "noop_run_first_after_config_change_s": first_noop,
             "noop_run_s": statistics.median(run), "status_s": statistics.median(status),
             "status_json_s": statistics.median(status_json), "noop_run_all_s": run, "status_all_s": status}
+
+
+def _env(root: Path) -> dict:
+    return {**os.environ, "AINA_PROJECT": str(root), "XDG_CACHE_HOME": str(root / "xdg"), "CI": "1",
+            "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+
+
+def _run(root: Path, *args: str) -> float:
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "aina_pipe.cli", "run", "-q", *args], env=_env(root), cwd=root, check=True,
+                   capture_output=True)
+    return time.perf_counter() - t
+
+
+def bench_executors(workdir: Path, items: int = 24, seconds: float = 0.3) -> dict:
+    """-j 1 vs -j 2 on a CPU-bound stage (local and Dask), and per-task overhead on trivial jobs."""
+    root = workdir / "exec"
+    make_project(root, items, chain=["ingest", "work"], fn="burn", per_task=False)
+    res = {"items": items, "cpu_seconds_per_item": seconds}
+    have_dask = True
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        have_dask = False
+    _run(root, "ingest")  # the sources, so that only `work` is timed
+    for label, args in [("local_j1", ["-j", "1"]), ("local_j2", ["-j", "2"])] + \
+            ([("dask_j2", ["-j", "2", "executor.name=dask"])] if have_dask else []):
+        shutil.rmtree(root / ".aina-cache" / "objects" / "work", ignore_errors=True)
+        res[label + "_s"] = _run(root, "work", *args)
+    res["speedup_local_j2"] = res["local_j1_s"] / res["local_j2_s"]
+    if have_dask:
+        res["speedup_dask_j2_vs_local_j1"] = res["local_j1_s"] / res["dask_j2_s"]
+    # per-task overhead: trivial jobs, minus the same command with everything cached
+    triv = workdir / "trivial"
+    make_project(triv, 60, chain=["ingest", "work"], fn="step", per_task=False)
+    _run(triv, "ingest")
+    noop = statistics.median(_run(triv, "ingest") for _ in range(3))
+    for label, args in [("local_j1", ["-j", "1"]), ("local_j2", ["-j", "2"])] + \
+            ([("dask_j2", ["-j", "2", "executor.name=dask"])] if have_dask else []):
+        shutil.rmtree(triv / ".aina-cache" / "objects" / "work", ignore_errors=True)
+        res[f"overhead_ms_per_task_{label}"] = 1e3 * (_run(triv, "work", *args) - noop) / 60
+    return res
+
+
+def bench_remote(workdir: Path, items: int = 12, megabytes: float = 8.0) -> dict:
+    """Satisfying a fully cached task from the remote tier (S3 API on loopback) vs locally."""
+    try:
+        import boto3
+        from moto.server import ThreadedMotoServer
+    except ImportError:
+        return {"skipped": "moto/boto3 not installed"}
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    server = ThreadedMotoServer(ip_address="127.0.0.1", port=port, verbose=False)
+    server.start()
+    creds = {"AWS_ACCESS_KEY_ID": "bench", "AWS_SECRET_ACCESS_KEY": "bench", "AWS_DEFAULT_REGION": "us-east-1"}
+    os.environ.update(creds)
+    try:
+        boto3.client("s3", endpoint_url=f"http://127.0.0.1:{port}", region_name="us-east-1").create_bucket(Bucket="bench")
+        root = workdir / "remote"
+        make_project(root, items, chain=["ingest", "work"], fn="burn", per_task=False)
+        (root / "pipeline.yaml").write_text((root / "pipeline.yaml").read_text().replace(
+            "params: {seconds: 0.3, megabytes: 0.0}", f"params: {{seconds: 0.0, megabytes: {megabytes}}}"))
+        remote = ["cache.remote=s3://bench/aina", f"+cache.remote_options.endpoint_url=http://127.0.0.1:{port}"]
+        a = _run(root, "cache.dir=" + str(root / "cache-a"), *remote)
+        local_hit = statistics.median(_run(root, "cache.dir=" + str(root / "cache-a"), *remote) for _ in range(3))
+        b = _run(root, "cache.dir=" + str(root / "cache-b"), *remote)
+        mb = sum(f.stat().st_size for f in (root / "cache-b" / "objects").rglob("*") if f.is_file()) / 1e6
+        return {"entries": 2 * items, "megabytes": mb, "compute_and_upload_s": a, "local_hit_s": local_hit,
+                "remote_hit_s": b, "remote_hit_ms_per_MB": 1e3 * (b - local_hit) / mb,
+                "remote_over_local": b / local_hit}
+    finally:
+        server.stop()
 
 
 def bench_store(workdir: Path, mb: int = 200, codec: str = "auto", repeats: int = 3) -> dict:
@@ -183,6 +273,14 @@ def main() -> None:
                 "status_ms_per_entry_marginal": 1e3 * (b["status_s"] - a["status_s"]) / (b["entries"] - a["entries"]),
             }
         results["store"] = [bench_store(tmp, codec=c) for c in ("auto", "lz4:1")]
+        results["executors"] = bench_executors(tmp)
+        e = results["executors"]
+        print(f"executors: -j1 {e['local_j1_s']:.1f} s, -j2 {e['local_j2_s']:.1f} s (x{e['speedup_local_j2']:.2f})"
+              + (f", dask -j2 {e['dask_j2_s']:.1f} s" if "dask_j2_s" in e else "")
+              + "; overhead ms/task " + ", ".join(f"{k[22:]} {v:.0f}" for k, v in e.items() if k.startswith("overhead")),
+              flush=True)
+        results["remote"] = bench_remote(tmp)
+        print(f"remote: {results['remote']}", flush=True)
         for s in results["store"]:
             print(f"store ({s['codec']}): write {s['store_write_MBps']:.0f} MB/s vs numpy {s['numpy_save_MBps']:.0f} "
                   f"(ratio {s['write_ratio_store_over_numpy']:.2f}); read {s['store_read_MBps']:.0f} vs "
