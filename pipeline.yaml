@@ -16,8 +16,10 @@ cache:
   remote_timeout_s: 20    # deadline per remote call; past it the run goes on locally, with one warning
 
 executor:
-  name: local
-  jobs: 1
+  name: local             # local (process pool, -j N) or dask (executor=dask)
+  jobs: 1                 # -j N
+  address: null           # dask: an existing scheduler (tcp://host:8786); null starts a LocalCluster of `jobs` workers
+  retries: 2              # dask: attempts after a worker dies mid-task
 
 targets:                  # named groups for `aina run <target>` / make
   dataset: [ingest]

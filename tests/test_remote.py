@@ -138,3 +138,27 @@ def test_push_pull_and_remote_gc(toy, s3):
     assert "remote entry without manifest" in gc and "ab" * 6 in gc
     assert not any("ab" * 32 in k for k in _objects(s3))
     assert sum(k.endswith("manifest.json") for k in _objects(s3)) == 13
+
+
+def test_sigkill_during_upload_leaves_both_tiers_consistent(toy, s3):
+    import os
+    import signal
+
+    overrides = _machine(toy, s3, "a")
+    proc = subprocess.Popen([sys.executable, "-m", "aina_pipe.cli", "run", "-q", "smooth.sleep_s=0.05", *overrides],
+                            cwd=toy.root, env=toy.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not any("/smooth/" in k and "/c/" in k for k in _objects(s3)):
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert toy.aina("verify", "--keep", *overrides).returncode == 0
+    # machine b trusts only complete remote entries; whatever it misses it computes
+    b = toy.run_json(*_machine(toy, s3, "b"))
+    assert {o["status"] for o in b["outcomes"]} <= {"fetched", "done"} and not b["corrupt"]
+    assert toy.aina("verify", *_machine(toy, s3, "b")).returncode == 0
+    toy.aina("gc", "--grace", "0", *_machine(toy, s3, "b"))
+    manifests = {k.rsplit("/", 2)[-2] for k in _objects(s3) if k.endswith("manifest.json")}
+    folders = {k.split("/")[4] for k in _objects(s3)}
+    assert folders == manifests  # no entry folder without its manifest is left
