@@ -59,6 +59,7 @@ class Pipeline:
     stages: dict[str, StageSpec]            # in topological order
     task: dict                              # the task's registry record
     recordings: dict[str, dict] = field(default_factory=dict)
+    _items: dict[str, list[str]] = field(default_factory=dict, repr=False)
 
     @property
     def task_name(self) -> str:
@@ -85,11 +86,17 @@ class Pipeline:
 
     # -- expansion ----------------------------------------------------------------------
     def items(self, stage: str) -> list[str]:
-        spec = self.stages[stage]
-        if spec.per == "task":
-            return [self.task_name]
-        return [rid for rid, rec in self.recordings.items()
-                if spec.roles is None or rec.get("role") in spec.roles]
+        if stage not in self._items:
+            spec = self.stages[stage]
+            self._items[stage] = [self.task_name] if spec.per == "task" else [
+                rid for rid, rec in self.recordings.items() if spec.roles is None or rec.get("role") in spec.roles]
+        return self._items[stage]
+
+    def _item_set(self, stage: str) -> set[str]:
+        key = f"{stage}\0set"
+        if key not in self._items:
+            self._items[key] = set(self.items(stage))
+        return self._items[key]
 
     def input_items(self, spec: StageSpec, inp: InputSpec, item: str) -> str | list[str]:
         """The upstream item (one) or items (fan-in list) that node (spec, item) reads."""
@@ -97,7 +104,7 @@ class Pipeline:
         if up.per == "task":
             return self.task_name
         if spec.per == "recording" and inp.roles is None:
-            if item not in self.items(inp.stage):
+            if item not in self._item_set(inp.stage):
                 raise PipelineError(
                     f"stage {spec.name!r} reads {inp.stage!r} for recording {item!r}, "
                     f"but {inp.stage!r} does not run for it (roles {list(up.roles or [])})")

@@ -95,6 +95,7 @@ class CodeFingerprinter:
             except (OSError, ValueError):
                 self._memo = {}
         self._closure: dict[str, dict[str, str]] = {}
+        self._infos: dict[str, dict] = {}  # module -> info, checked against the file once per process
 
     # -- module files -------------------------------------------------------------------
     def module_file(self, module: str) -> Path | None:
@@ -126,6 +127,8 @@ class CodeFingerprinter:
         """Hash, imports and functions of a module, in two variants: as a dependency
         (`hash`, `imports`) and as a stage module, without its display-only functions
         (`stage_hash`, `stage_imports`)."""
+        if module in self._infos:
+            return self._infos[module]
         path = self.module_file(module)
         if path is None:
             raise ModuleNotInProject(f"module {module!r} is not a file under {self.root}")
@@ -133,6 +136,7 @@ class CodeFingerprinter:
         rel = str(path.relative_to(self.root))
         info = self._memo.get(rel)
         if info and info["size"] == st.st_size and info["mtime_ns"] == st.st_mtime_ns and "stage_hash" in info:
+            self._infos[module] = info
             return info
         source = path.read_text()
         tree = _strip_docstrings(ast.parse(source, filename=str(path)))
@@ -148,6 +152,7 @@ class CodeFingerprinter:
             "functions": functions,
         }
         self._memo[rel] = info
+        self._infos[module] = info
         self._dirty = True
         return info
 

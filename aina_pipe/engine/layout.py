@@ -11,6 +11,7 @@
 """
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 
@@ -22,6 +23,7 @@ class InvalidName(ValueError):
     """A stage, item, task or key name that could escape the cache root."""
 
 
+@functools.lru_cache(maxsize=65536)
 def check_name(kind: str, name: str) -> str:
     """Return `name` if it is a safe path component, else raise InvalidName."""
     if not isinstance(name, str) or not _NAME.match(name) or ".." in name:
@@ -32,6 +34,7 @@ def check_name(kind: str, name: str) -> str:
     return name
 
 
+@functools.lru_cache(maxsize=65536)
 def check_key(key: str) -> str:
     if not isinstance(key, str) or not _KEY.match(key):
         raise InvalidName(f"invalid cache key {key!r}: expected 64 lowercase hex digits")
@@ -45,6 +48,7 @@ class CacheLayout:
 
     def __init__(self, root: str | Path):
         self.root = Path(root).expanduser().resolve()
+        self._root = str(self.root)
 
     @property
     def objects(self) -> Path:
@@ -68,19 +72,31 @@ class CacheLayout:
         return self.objects / stage / key[:2] / key
 
     def manifest_path(self, stage: str, key: str) -> Path:
-        return self.entry_dir(stage, key) / self.MANIFEST
+        return Path(self.manifest_str(stage, key))
+
+    def manifest_str(self, stage: str, key: str) -> str:
+        """The manifest's path as a string: the hot path of a cached check (no Path objects)."""
+        check_name("stage", stage)
+        check_key(key)
+        return f"{self._root}/objects/{stage}/{key[:2]}/{key}/{self.MANIFEST}"
 
     def lease_path(self, stage: str, key: str) -> Path:
         return self.root / "locks" / check_name("stage", stage) / f"{check_key(key)}.lease"
 
     def ref_path(self, task: str, stage: str, item: str) -> Path:
-        return self.root / "refs" / check_name("task", task) / check_name("stage", stage) / f"{check_name('item', item)}.json"
+        return Path(self.ref_str(task, stage, item))
+
+    def ref_str(self, task: str, stage: str, item: str) -> str:
+        return f"{self._root}/refs/{check_name('task', task)}/{check_name('stage', stage)}/{check_name('item', item)}.json"
 
     def refs_dir(self) -> Path:
         return self.root / "refs"
 
     def failure_path(self, task: str, stage: str, item: str) -> Path:
-        return self.root / "failures" / check_name("task", task) / check_name("stage", stage) / f"{check_name('item', item)}.json"
+        return Path(self.failure_str(task, stage, item))
+
+    def failure_str(self, task: str, stage: str, item: str) -> str:
+        return f"{self._root}/failures/{check_name('task', task)}/{check_name('stage', stage)}/{check_name('item', item)}.json"
 
     def log_path(self, run_id: str, stage: str, item: str) -> Path:
         return self.root / "logs" / check_name("run", run_id) / check_name("stage", stage) / f"{check_name('item', item)}.log"

@@ -90,11 +90,10 @@ def write_json_atomic(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
-def read_json(path: Path) -> dict | None:
+def read_json(path: Path | str) -> dict | None:
     try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        return None
+        with open(path, "rb") as fh:
+            return json.loads(fh.read())
     except (OSError, ValueError):
         return None
 
@@ -169,7 +168,7 @@ class Store:
 
     # -- entries -------------------------------------------------------------------------
     def has_entry(self, stage: str, key: str) -> bool:
-        return self.layout.manifest_path(stage, key).is_file()
+        return os.path.isfile(self.layout.manifest_str(stage, key))
 
     def read_manifest(self, stage: str, key: str) -> dict | None:
         m = read_json(self.layout.manifest_path(stage, key))
@@ -287,20 +286,20 @@ class Store:
 
     # -- refs and failures ----------------------------------------------------------------
     def read_ref(self, task: str, stage: str, item: str) -> dict | None:
-        return read_json(self.layout.ref_path(task, stage, item))
+        return read_json(self.layout.ref_str(task, stage, item))
 
     def write_ref(self, task: str, stage: str, item: str, ref: dict) -> None:
         write_json_atomic(self.layout.ref_path(task, stage, item), ref)
 
     def read_failure(self, task: str, stage: str, item: str) -> dict | None:
-        return read_json(self.layout.failure_path(task, stage, item))
+        return read_json(self.layout.failure_str(task, stage, item))
 
     def write_failure(self, task: str, stage: str, item: str, failure: dict) -> None:
         write_json_atomic(self.layout.failure_path(task, stage, item), failure)
 
     def clear_failure(self, task: str, stage: str, item: str) -> None:
         try:
-            self.layout.failure_path(task, stage, item).unlink()
+            os.unlink(self.layout.failure_str(task, stage, item))
         except FileNotFoundError:
             pass
 
