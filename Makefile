@@ -12,8 +12,9 @@ ITEM   ?=
 DEMO   ?= $(ITEM)
 ARGS   ?=
 OVERRIDES = task=$(TASK) $(ARGS)
-# Debian libraries the pinned wheels load at run time (checked with dpkg, installed when root).
-DEBIAN_LIBS ?= libgomp1
+# Debian libraries the pinned wheels load at run time (checked with dpkg, installed when root):
+# OpenMP for numpy/scipy wheels, EGL + Mesa (llvmpipe) for MuJoCo offscreen rendering.
+DEBIAN_LIBS ?= libgomp1 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri
 
 .PHONY: setup system-libs dataset stage inspect train eval status test bench clean
 

@@ -13,6 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+# MuJoCo picks its OpenGL platform at first import: headless EGL (Mesa llvmpipe) for every test
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 REPO = Path(__file__).resolve().parents[1]
 TOY = Path(__file__).resolve().parent / "toy_project"
 RECORDINGS = ["rec-0", "rec-1", "rec-2", "scene-0"]

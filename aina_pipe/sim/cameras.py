@@ -1,0 +1,878 @@
+"""Simulated cameras: Aria Gen 2 fisheye rig and in-scene RGB-D cameras, rendered with MuJoCo.
+
+What is here
+------------
+- :func:`load_aria_gen2_rig`: the front SLAM pair (512x512 Fisheye624) and the RGB
+  camera (reduced resolution, intrinsics rescaled by projectaria_tools'
+  ``CameraCalibration.rescale``) of the real Gen 2 sample, with their
+  ``T_device_camera``. Read from the sample VRS with the project's reader
+  (:func:`aina_pipe.sources.aria.read_aria_device_calibration`) when it is
+  there, else from the embedded snapshot ``data/aria_gen2_calibration.json``
+  (an exact JSON copy of the same numbers; :func:`write_calibration_snapshot`
+  regenerates it).
+- :func:`render_pinhole`: RGB, metric z-depth and geom/body segmentation from an
+  arbitrary OpenCV camera pose and intrinsics with ``mujoco.Renderer``.
+- :func:`render_fisheye`: a fisheye image through a projectaria_tools
+  calibration, made by rendering a wide pinhole view (or, if the fisheye's valid
+  area cannot be covered by one pinhole, several cube faces) and remapping every
+  fisheye pixel through the calibration's ``unproject``; the remap tables are
+  cached per (calibration, render parameters) (:func:`fisheye_remap`).
+- Sensor models: :func:`add_sensor_noise` (exposure, gain, shot + read noise,
+  vignetting) and :func:`realsense_depth_noise` (stereo depth noise growing with
+  depth^2, holes at depth edges and random dropouts, 1 mm quantisation).
+- :class:`RGBDCamera` and :func:`make_table_rgbd_pair` for the in-scene rig.
+
+Conventions
+-----------
+Metres; 4x4 float64 ``T_a_b`` maps points in frame b to frame a; camera frames
+are OpenCV's (x right, y down, z forward), which is also Aria's.
+
+MuJoCo's cameras look along their -z axis with +y up and +x right, so
+``R_world_mjcam = R_world_cv @ diag(1, -1, -1)`` (:data:`R_CV_MUJOCO`; the
+same matrix maps either way). We do not need a camera in the model: after
+``Renderer.update_scene`` we overwrite the scene's OpenGL camera
+(``scene.camera[0..1]``: ``pos`` = camera centre, ``forward`` = OpenCV +z,
+``up`` = OpenCV -y, and an asymmetric frustum built from K so that pixel
+*centres* sit at integer coordinates as in OpenCV: left/right =
+near*(-0.5-cx)/fx, near*(W-0.5-cx)/fx, top/bottom = near*(cy+0.5)/fy,
+-near*(H-0.5-cy)/fy). The headlight (if the model has one) is moved with it.
+This supports any pose (roll included) and any principal point;
+:func:`mujoco_camera_pose` gives the pos/quat for a model camera instead.
+
+Outputs
+-------
+- depth (true): float32 metres along the camera's optical (z) axis, NaN where
+  no geometry is hit (sky/background) and, for fisheye images, outside the
+  valid radius. For fisheye images it is the z coordinate in the *fisheye*
+  camera frame (not the range along the ray, and not the z of the intermediate
+  pinhole).
+- segmentation: int32 geom ids (or body ids with ``seg="body"``), -1 for
+  background/outside the valid radius/non-geom visuals.
+- RealSense-like noisy depth: 0 marks invalid pixels (RealSense convention).
+
+Rendering needs an OpenGL context: ``MUJOCO_GL`` defaults here to ``egl``
+(set it before mujoco is imported elsewhere; ``osmesa`` also works, slower to
+set up on some machines). Heavy libraries (mujoco, cv2, projectaria_tools) are
+imported inside the functions that use them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple, Sequence
+
+import numpy as np
+
+from aina_pipe.sources.aria import AriaCameraCalibration, camera_calibration_from_dict
+
+__all__ = [
+    "AriaRig",
+    "FisheyeRemap",
+    "RGBDCamera",
+    "RGBDFrame",
+    "R_CV_MUJOCO",
+    "SNAPSHOT_PATH",
+    "DEFAULT_GEN2_VRS",
+    "add_sensor_noise",
+    "close_renderers",
+    "fisheye_remap",
+    "intrinsics_from_fov",
+    "load_aria_gen2_rig",
+    "look_at",
+    "make_table_rgbd_pair",
+    "mujoco_camera_pose",
+    "read_calibration_snapshot",
+    "realsense_depth_noise",
+    "render_fisheye",
+    "render_pinhole",
+    "rescale_calibration",
+    "write_calibration_snapshot",
+]
+
+SNAPSHOT_PATH = Path(__file__).resolve().parent / "data" / "aria_gen2_calibration.json"
+#: The Gen 2 sample next to the repository (``../shared``); optional.
+DEFAULT_GEN2_VRS = (
+    Path(__file__).resolve().parents[3] / "shared" / "data" / "aria" / "gen2" / "aria_gen2_unit_test_sequence.vrs"
+)
+GEN2_LABELS = {"slam_left": "slam-front-left", "slam_right": "slam-front-right", "rgb": "camera-rgb"}
+#: 2016x1512 / 3: keeps the full field of view and the 4:3 aspect.
+DEFAULT_RGB_SIZE = (672, 504)
+
+#: Maps OpenCV camera coordinates to MuJoCo camera coordinates (and back: it is its own inverse).
+R_CV_MUJOCO = np.diag([1.0, -1.0, -1.0])
+
+
+# --------------------------------------------------------------------------------------
+# Aria Gen 2 rig
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class AriaRig:
+    """The simulated Aria Gen 2 cameras: calibrations (with live projectaria_tools objects)."""
+
+    slam_left: AriaCameraCalibration
+    slam_right: AriaCameraCalibration
+    rgb: AriaCameraCalibration
+    source: str  # the VRS path or the snapshot path the numbers came from
+
+    @property
+    def cameras(self) -> dict[str, AriaCameraCalibration]:
+        return {"slam_left": self.slam_left, "slam_right": self.slam_right, "rgb": self.rgb}
+
+    def T_device_camera(self, name: str) -> np.ndarray:
+        """(4, 4) camera -> device for ``slam_left`` / ``slam_right`` / ``rgb``."""
+        return self.cameras[name].T_device_camera.copy()
+
+    @property
+    def T_left_right(self) -> np.ndarray:
+        """(4, 4): maps points in the right front SLAM camera frame to the left one."""
+        return np.linalg.inv(self.slam_left.T_device_camera) @ self.slam_right.T_device_camera
+
+    @property
+    def baseline_m(self) -> float:
+        return float(np.linalg.norm(self.T_left_right[:3, 3]))
+
+    @property
+    def stereo_axis_angle_deg(self) -> float:
+        """Angle between the two front SLAM cameras' optical axes, degrees."""
+        zl = self.slam_left.T_device_camera[:3, 2]
+        zr = self.slam_right.T_device_camera[:3, 2]
+        return math.degrees(math.acos(float(np.clip(zl @ zr, -1.0, 1.0))))
+
+
+def write_calibration_snapshot(
+    vrs_path: str | os.PathLike[str] = DEFAULT_GEN2_VRS,
+    out_path: str | os.PathLike[str] = SNAPSHOT_PATH,
+) -> Path:
+    """Regenerate the embedded calibration snapshot from a Gen 2 VRS file.
+
+    Writes the front SLAM pair and the RGB camera at full resolution, each as
+    :meth:`AriaCameraCalibration.to_dict` (model, params, size,
+    T_device_camera, valid radius, ...). Python's JSON float repr round-trips
+    float64 exactly, so the snapshot gives the same numbers as the VRS.
+    """
+    from aina_pipe.sources.aria import read_aria_device_calibration
+
+    dev = read_aria_device_calibration(vrs_path)
+    missing = [lab for lab in GEN2_LABELS.values() if lab not in dev.cameras]
+    if missing:
+        raise ValueError(f"{vrs_path}: no calibration for {missing} (cameras: {sorted(dev.cameras)})")
+    try:
+        from importlib.metadata import version
+
+        pat_version = version("projectaria-tools")
+    except Exception:  # pragma: no cover - metadata missing
+        pat_version = "unknown"
+    doc = {
+        "description": "Aria Gen 2 factory calibration (front SLAM pair + RGB) of the projectaria_tools "
+        "sample aria_gen2_unit_test_sequence.vrs, as AriaCameraCalibration.to_dict(); regenerate with "
+        "aina_pipe.sim.cameras.write_calibration_snapshot().",
+        "source": Path(vrs_path).name,
+        "projectaria_tools": pat_version,
+        "device_version": dev.device_version,
+        "origin_label": dev.origin_label,
+        "cameras": {lab: dev.cameras[lab].to_dict() for lab in GEN2_LABELS.values()},
+    }
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(doc, indent=1) + "\n")
+    return out
+
+
+def read_calibration_snapshot(path: str | os.PathLike[str] = SNAPSHOT_PATH) -> dict[str, AriaCameraCalibration]:
+    """Label -> calibration from a snapshot written by :func:`write_calibration_snapshot`."""
+    doc = json.loads(Path(path).read_text())
+    return {lab: camera_calibration_from_dict(d) for lab, d in doc["cameras"].items()}
+
+
+def rescale_calibration(calib: AriaCameraCalibration, width: int, height: int) -> AriaCameraCalibration:
+    """The calibration for the image resized to ``width`` x ``height`` (same aspect ratio).
+
+    Uses projectaria_tools' ``CameraCalibration.rescale``, which scales focal
+    length, principal point (pixel-centre convention: ``(c + 0.5) s - 0.5``)
+    and valid radius consistently.
+    """
+    if (width, height) == (calib.width, calib.height):
+        return calib
+    sx, sy = width / calib.width, height / calib.height
+    if abs(sx - sy) * max(calib.width, calib.height) > 1.0:
+        raise ValueError(
+            f"{calib.label}: {width}x{height} does not keep the aspect ratio of {calib.width}x{calib.height}"
+        )
+    scaled = calib.calib.rescale(np.array([width, height], dtype=np.int32), float(sx))
+    return AriaCameraCalibration.from_projectaria(scaled)
+
+
+def load_aria_gen2_rig(
+    vrs_path: str | os.PathLike[str] | None = None,
+    *,
+    rgb_size: tuple[int, int] | None = DEFAULT_RGB_SIZE,
+    snapshot_path: str | os.PathLike[str] = SNAPSHOT_PATH,
+    snapshot_only: bool = False,
+) -> AriaRig:
+    """The Aria Gen 2 front SLAM pair and RGB camera of the real sample recording.
+
+    Args:
+        vrs_path: a Gen 2 VRS file to read the calibration from. ``None``: the
+            sample in ``../shared`` (:data:`DEFAULT_GEN2_VRS`) if it exists, else
+            the embedded snapshot (same numbers).
+        rgb_size: (width, height) of the simulated RGB camera (default 672x504 =
+            full 2016x1512 / 3); ``None`` keeps the full resolution.
+        snapshot_path: the snapshot to fall back on.
+        snapshot_only: ignore any VRS file and use the snapshot.
+    """
+    if snapshot_only:
+        vrs_path = None
+    elif vrs_path is None and DEFAULT_GEN2_VRS.is_file():
+        vrs_path = DEFAULT_GEN2_VRS
+    if vrs_path is not None:
+        from aina_pipe.sources.aria import read_aria_device_calibration
+
+        cams = read_aria_device_calibration(vrs_path).cameras
+        source = str(vrs_path)
+    else:
+        cams = read_calibration_snapshot(snapshot_path)
+        source = str(snapshot_path)
+    missing = [lab for lab in GEN2_LABELS.values() if lab not in cams]
+    if missing:
+        raise ValueError(f"{source}: no calibration for {missing} (cameras: {sorted(cams)})")
+    rgb = cams[GEN2_LABELS["rgb"]]
+    if rgb_size is not None:
+        rgb = rescale_calibration(rgb, *rgb_size)
+    return AriaRig(
+        slam_left=cams[GEN2_LABELS["slam_left"]],
+        slam_right=cams[GEN2_LABELS["slam_right"]],
+        rgb=rgb,
+        source=source,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Poses and intrinsics
+# --------------------------------------------------------------------------------------
+
+
+def look_at(eye: Sequence[float], target: Sequence[float], up: Sequence[float] = (0.0, 0.0, 1.0)) -> np.ndarray:
+    """``T_world_camera`` (OpenCV axes) of a camera at ``eye`` looking at ``target``, image
+    "up" towards ``up``."""
+    eye = np.asarray(eye, dtype=np.float64)
+    z = np.asarray(target, dtype=np.float64) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up, dtype=np.float64))
+    if np.linalg.norm(x) < 1e-9:
+        raise ValueError("look_at: viewing direction is parallel to 'up'")
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
+    return T
+
+
+def intrinsics_from_fov(width: int, height: int, fov_deg: float) -> np.ndarray:
+    """3x3 pinhole K with horizontal field of view ``fov_deg``, square pixels, centred."""
+    if not 0.0 < fov_deg < 180.0:
+        raise ValueError(f"fov_deg must be in (0, 180), got {fov_deg}")
+    f = 0.5 * width / math.tan(math.radians(fov_deg) / 2.0)
+    return np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
+
+
+def mujoco_camera_pose(T_world_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(pos, quat wxyz) of a MuJoCo camera (looks along -z, y up) matching an OpenCV camera pose."""
+    import mujoco
+
+    R = np.asarray(T_world_camera, dtype=np.float64)[:3, :3] @ R_CV_MUJOCO
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R).reshape(-1))
+    return np.asarray(T_world_camera, dtype=np.float64)[:3, 3].copy(), quat
+
+
+def _check_pose(T: Any) -> np.ndarray:
+    T = np.asarray(T, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ValueError(f"T_world_camera must be a finite 4x4 matrix, got shape {T.shape}")
+    R = T[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise ValueError("T_world_camera's rotation is not a proper rotation matrix")
+    return T
+
+
+# --------------------------------------------------------------------------------------
+# MuJoCo rendering
+# --------------------------------------------------------------------------------------
+
+_RENDERERS: dict[tuple[int, int, int, bool], tuple[Any, Any]] = {}
+_RENDER_LOCK = threading.RLock()
+
+
+def _mujoco():
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import mujoco
+
+    return mujoco
+
+
+def _renderer(model, width: int, height: int, msaa: bool = True):
+    """A cached ``mujoco.Renderer`` for (model, size, msaa); enlarges the model's offscreen buffer if
+    needed. ``msaa=False`` creates the context without multisampling (the model's
+    ``vis.quality.offsamples`` is set to 0 while the context is made, then restored)."""
+    mujoco = _mujoco()
+    key = (id(model), int(width), int(height), bool(msaa))
+    hit = _RENDERERS.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    g = model.vis.global_
+    g.offwidth = max(int(g.offwidth), int(width))
+    g.offheight = max(int(g.offheight), int(height))
+    samples = int(model.vis.quality.offsamples)
+    if not msaa:
+        model.vis.quality.offsamples = 0
+    try:
+        r = mujoco.Renderer(model, height=int(height), width=int(width))
+    except Exception as exc:
+        raise RuntimeError(
+            f"cannot create a MuJoCo offscreen renderer (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}): {exc}. "
+            "Headless machines need MUJOCO_GL=egl (Debian: libegl1 libgl1 libgl1-mesa-dri) or "
+            "MUJOCO_GL=osmesa (libosmesa6), set before mujoco is first imported."
+        ) from exc
+    finally:
+        model.vis.quality.offsamples = samples
+    _RENDERERS[key] = (model, r)  # the model reference keeps id(model) from being reused
+    return r
+
+
+def close_renderers() -> None:
+    """Free every cached renderer (GL contexts and framebuffers)."""
+    with _RENDER_LOCK:
+        for _, r in _RENDERERS.values():
+            try:
+                r.close()
+            except Exception:
+                pass
+        _RENDERERS.clear()
+
+
+def _set_gl_camera(scene, model, T_world_camera: np.ndarray, K: np.ndarray, width: int, height: int) -> None:
+    """Point the scene's OpenGL camera (both stereo halves) along an OpenCV camera pose and K."""
+    near = float(model.vis.map.znear * model.stat.extent)
+    far = float(model.vis.map.zfar * model.stat.extent)
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    left = near * (-0.5 - cx) / fx
+    right = near * (width - 0.5 - cx) / fx
+    top = near * (cy + 0.5) / fy
+    bottom = -near * (height - 0.5 - cy) / fy
+    pos = T_world_camera[:3, 3]
+    forward = T_world_camera[:3, 2]  # OpenCV +z
+    up = -T_world_camera[:3, 1]  # OpenCV -y
+    for cam in (scene.camera[0], scene.camera[1]):
+        cam.pos[:] = pos
+        cam.forward[:] = forward
+        cam.up[:] = up
+        cam.frustum_center = 0.5 * (left + right)
+        # MuJoCo uses frustum_width as the half width when non-zero (else it derives it from
+        # the aspect ratio, which is the same value for square pixels).
+        cam.frustum_width = 0.5 * (right - left)
+        cam.frustum_bottom = bottom
+        cam.frustum_top = top
+        cam.frustum_near = near
+        cam.frustum_far = far
+        cam.orthographic = 0
+    for i in range(scene.nlight):
+        light = scene.lights[i]
+        if light.headlight:
+            light.pos[:] = pos
+            light.dir[:] = forward
+
+
+def _default_scene_option():
+    mujoco = _mujoco()
+    opt = mujoco.MjvOption()
+    opt.sitegroup[:] = 0  # sites are not physical: keep them out of sensor images
+    return opt
+
+
+def _resolve_K(width: int, height: int, fov_deg: float | None, K: Any) -> np.ndarray:
+    if (fov_deg is None) == (K is None):
+        raise ValueError("give exactly one of fov_deg (horizontal) or K")
+    if K is None:
+        return intrinsics_from_fov(width, height, float(fov_deg))
+    K = np.asarray(K, dtype=np.float64)
+    if K.shape != (3, 3) or K[0, 0] <= 0 or K[1, 1] <= 0 or abs(K[0, 1]) > 1e-12:
+        raise ValueError(f"K must be a 3x3 pinhole matrix with positive focal lengths and no skew, got {K}")
+    return K
+
+
+def render_pinhole(
+    model,
+    data,
+    T_world_camera: Any,
+    width: int,
+    height: int,
+    fov_deg: float | None = None,
+    K: Any = None,
+    *,
+    seg: str = "geom",
+    scene_option=None,
+    msaa: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Render an ideal pinhole camera at an arbitrary pose.
+
+    Args:
+        model, data: MuJoCo model and data (call ``mj_forward`` first so geoms are placed).
+        T_world_camera: (4, 4) OpenCV camera -> MuJoCo world.
+        width, height: image size in pixels.
+        fov_deg: horizontal field of view (square pixels, centred principal point), or
+        K: a 3x3 intrinsic matrix (pixel centres at integer coordinates, as OpenCV).
+        seg: ``"geom"`` (geom ids) or ``"body"`` (body ids) in the segmentation.
+        scene_option: a ``mujoco.MjvOption`` (default: everything but sites).
+        msaa: multisample anti-aliasing of the colour image with the model's
+            ``vis.quality.offsamples`` (segmentation is never blended).
+
+    Returns:
+        rgb (H, W, 3) uint8; depth (H, W) float32, metres along the camera's z
+        axis, NaN where nothing is hit; segmentation (H, W) int32, -1 = none.
+        Geometry closer than the model's near plane (``vis.map.znear * stat.extent``)
+        is clipped.
+    """
+    mujoco = _mujoco()
+    T = _check_pose(T_world_camera)
+    K = _resolve_K(width, height, fov_deg, K)
+    if seg not in ("geom", "body"):
+        raise ValueError(f"seg must be 'geom' or 'body', got {seg!r}")
+    with _RENDER_LOCK:
+        r = _renderer(model, width, height, msaa)
+        r.update_scene(data, camera=-1, scene_option=scene_option or _default_scene_option())
+        _set_gl_camera(r.scene, model, T, K, width, height)
+        rgb = r.render()
+        r.enable_depth_rendering()
+        depth = r.render()
+        r.disable_depth_rendering()
+        r.enable_segmentation_rendering()
+        ids = r.render()
+        r.disable_segmentation_rendering()
+    objid, objtype = ids[..., 0], ids[..., 1]
+    segm = np.where(objtype == int(mujoco.mjtObj.mjOBJ_GEOM), objid, -1).astype(np.int32)
+    depth = depth.astype(np.float32, copy=False)
+    far = float(model.vis.map.zfar * model.stat.extent)
+    depth[(segm < 0) | (depth >= far * (1 - 1e-4))] = np.nan
+    if seg == "body":
+        body = np.asarray(model.geom_bodyid, dtype=np.int32)
+        segm = np.where(segm >= 0, body[np.clip(segm, 0, None)], -1).astype(np.int32)
+    return rgb, depth, segm
+
+
+# --------------------------------------------------------------------------------------
+# Fisheye rendering through a projectaria_tools calibration
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Face:
+    R_camera_face: np.ndarray  # (3, 3) face (OpenCV pinhole) axes in the fisheye camera frame
+    K: np.ndarray
+    width: int
+    height: int
+
+
+@dataclass(frozen=True, eq=False)
+class FisheyeRemap:
+    """Cached tables mapping every fisheye pixel to the pinhole view(s) rendered for it."""
+
+    width: int
+    height: int
+    faces: tuple[_Face, ...]
+    face_index: np.ndarray  # (H, W) int8: which face each fisheye pixel samples, -1 = outside valid radius
+    map_x: np.ndarray  # (H, W) float32 pinhole x per fisheye pixel (in its face), -1 where invalid
+    map_y: np.ndarray
+    nearest: np.ndarray  # (H, W) int64 flat index into the face image (nearest pixel), 0 where invalid
+    depth_scale: np.ndarray  # (H, W) float32: fisheye z = face z * depth_scale
+    rays: np.ndarray = field(repr=False)  # (H, W, 3) float32 unit rays in the fisheye camera frame, NaN invalid
+
+    @property
+    def valid(self) -> np.ndarray:
+        return self.face_index >= 0
+
+
+_REMAP_CACHE: dict[tuple, FisheyeRemap] = {}
+_REMAP_CACHE_MAX = 16
+
+
+def _calib_key(calib: AriaCameraCalibration) -> tuple:
+    return (calib.model, tuple(float(v) for v in calib.params), calib.width, calib.height, calib.valid_radius_px)
+
+
+def _unproject_grid(calib: AriaCameraCalibration) -> np.ndarray:
+    """(H, W, 3) unit rays for every pixel centre (projectaria_tools ``unproject`` with checks), NaN invalid."""
+    cc = calib.calib
+    h, w = calib.height, calib.width
+    out = np.full((h * w, 3), np.nan)
+    vv, uu = np.mgrid[0:h, 0:w]
+    pix = np.stack([uu.ravel(), vv.ravel()], axis=1).astype(np.float64)
+    unproject = cc.unproject
+    for i, p in enumerate(pix):
+        ray = unproject(p)
+        if ray is not None:
+            out[i] = ray
+    norm = np.linalg.norm(out, axis=1, keepdims=True)
+    out = out / norm
+    return out.reshape(h, w, 3)
+
+
+def _frame_with_z(z: np.ndarray) -> np.ndarray:
+    """A rotation whose third column is ``z`` (OpenCV-like face axes)."""
+    ref = np.array([0.0, 1.0, 0.0]) if abs(z[1]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    x = np.cross(ref, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return np.stack([x, y, z], axis=1)
+
+
+def fisheye_remap(
+    calib: AriaCameraCalibration, *, oversample: float = 1.0, max_half_fov_deg: float = 75.0
+) -> FisheyeRemap:
+    """Remap tables for :func:`render_fisheye` (cached: the same object for the same inputs).
+
+    Every fisheye pixel centre inside the valid radius is unprojected with the
+    calibration (projectaria_tools). If all those rays are within
+    ``max_half_fov_deg`` of the optical axis along both image axes (true for the
+    Gen 2 SLAM and RGB cameras: about 63 deg and 70 deg), one pinhole is
+    rendered, with the tight (asymmetric) frustum around them; else up to 5 cube
+    faces (front, +-x, +-y; 90 deg each) are rendered and each fisheye pixel
+    samples the face its ray points into most. The pinhole focal length is the
+    fisheye focal length times ``oversample``, i.e. the same angular resolution
+    at the image centre (the pinhole over-samples towards its edges).
+    """
+    key = (_calib_key(calib), float(oversample), float(max_half_fov_deg))
+    hit = _REMAP_CACHE.get(key)
+    if hit is not None:
+        return hit
+    if calib.model == "LINEAR":
+        f_fish = float(np.mean(calib.focal_lengths))
+    else:
+        f_fish = float(calib.focal_lengths[0])
+    f = f_fish * float(oversample)
+    h, w = calib.height, calib.width
+    rays = _unproject_grid(calib)
+    valid = np.all(np.isfinite(rays), axis=2)
+    if not valid.any():
+        raise ValueError(f"{calib.label}: no pixel of the calibration unprojects to a forward ray")
+    r = rays[valid]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tx, ty = r[:, 0] / r[:, 2], r[:, 1] / r[:, 2]
+    lim = math.tan(math.radians(max_half_fov_deg))
+    face_index = np.full((h, w), -1, dtype=np.int8)
+    map_x = np.full((h, w), -1.0, dtype=np.float32)
+    map_y = np.full((h, w), -1.0, dtype=np.float32)
+    depth_scale = np.full((h, w), np.nan, dtype=np.float32)
+    margin = 2
+    faces: list[_Face] = []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        single = bool(np.all(r[:, 2] > 1e-6)) and np.abs(tx).max() <= lim and np.abs(ty).max() <= lim
+    if single:
+        x0, x1, y0, y1 = f * tx.min(), f * tx.max(), f * ty.min(), f * ty.max()
+        fw = int(math.ceil(x1 - x0)) + 2 * margin + 1
+        fh = int(math.ceil(y1 - y0)) + 2 * margin + 1
+        K = np.array([[f, 0.0, margin - x0], [0.0, f, margin - y0], [0.0, 0.0, 1.0]])
+        faces.append(_Face(np.eye(3), K, fw, fh))
+        face_index[valid] = 0
+        map_x[valid] = f * tx + K[0, 2]
+        map_y[valid] = f * ty + K[1, 2]
+        depth_scale[valid] = 1.0
+    else:
+        axes = [np.array(a, dtype=np.float64) for a in ((0, 0, 1), (1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0))]
+        dots = np.stack([r @ a for a in axes], axis=1)
+        choice = np.argmax(dots, axis=1)
+        behind = dots.max(axis=1) < 0.3  # pointing backwards (> ~107 deg off axis): not rendered
+        if behind.any():
+            rows, cols = np.unravel_index(np.flatnonzero(valid.ravel())[behind], (h, w))
+            valid[rows, cols] = False
+            r, choice = r[~behind], choice[~behind]
+        size = int(math.ceil(2 * f)) + 2 * margin + 1
+        c = (size - 1) / 2.0
+        K = np.array([[f, 0.0, c], [0.0, f, c], [0.0, 0.0, 1.0]])
+        flat = np.flatnonzero(valid.ravel())
+        for k, a in enumerate(axes):
+            sel = choice == k
+            if not sel.any():
+                continue
+            R = _frame_with_z(a)
+            q = r[sel] @ R  # ray in face coordinates
+            idx = len(faces)
+            faces.append(_Face(R, K, size, size))
+            rows, cols = np.unravel_index(flat[sel], (h, w))
+            face_index[rows, cols] = idx
+            map_x[rows, cols] = f * q[:, 0] / q[:, 2] + c
+            map_y[rows, cols] = f * q[:, 1] / q[:, 2] + c
+            depth_scale[rows, cols] = r[sel][:, 2] / q[:, 2]
+    nearest = np.zeros((h, w), dtype=np.int64)
+    for k, face in enumerate(faces):
+        m = face_index == k
+        ix = np.clip(np.rint(map_x[m]).astype(np.int64), 0, face.width - 1)
+        iy = np.clip(np.rint(map_y[m]).astype(np.int64), 0, face.height - 1)
+        nearest[m] = iy * face.width + ix
+    table = FisheyeRemap(
+        width=w, height=h, faces=tuple(faces), face_index=face_index, map_x=map_x, map_y=map_y,
+        nearest=nearest, depth_scale=depth_scale, rays=rays.astype(np.float32),
+    )
+    for arr in (face_index, map_x, map_y, nearest, depth_scale):
+        arr.setflags(write=False)
+    if len(_REMAP_CACHE) >= _REMAP_CACHE_MAX:
+        _REMAP_CACHE.pop(next(iter(_REMAP_CACHE)))
+    _REMAP_CACHE[key] = table
+    return table
+
+
+def render_fisheye(
+    model,
+    data,
+    T_world_camera: Any,
+    calib: AriaCameraCalibration,
+    *,
+    grey: bool | None = None,
+    seg: str = "geom",
+    oversample: float = 1.0,
+    max_half_fov_deg: float = 75.0,
+    scene_option=None,
+    msaa: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Render a fisheye camera (e.g. Fisheye624) described by a projectaria_tools calibration.
+
+    Renders the pinhole view(s) of :func:`fisheye_remap` and resamples them:
+    the image bilinearly (``cv2.remap``), depth and segmentation with the
+    nearest pinhole pixel (the same one for both, so they agree).
+
+    Args:
+        T_world_camera: (4, 4) fisheye camera (OpenCV axes) -> world.
+        calib: the camera's :class:`AriaCameraCalibration`.
+        grey: grey-scale output; default: True for SLAM cameras (label contains "slam").
+        msaa: multisampling in the pinhole render; off by default because the pinhole
+            already over-samples the fisheye everywhere (and it costs ~2x on llvmpipe).
+
+    Returns:
+        image (H, W) uint8 if grey else (H, W, 3) uint8, 0 outside the valid radius;
+        depth (H, W) float32, metres along the fisheye camera's z axis, NaN outside the
+        valid radius or where nothing is hit; segmentation (H, W) int32, -1 there.
+    """
+    import cv2
+
+    T = _check_pose(T_world_camera)
+    table = fisheye_remap(calib, oversample=oversample, max_half_fov_deg=max_half_fov_deg)
+    if grey is None:
+        grey = "slam" in calib.label.lower()
+    h, w = table.height, table.width
+    image = np.zeros((h, w, 3), dtype=np.uint8)
+    depth = np.full((h, w), np.nan, dtype=np.float32)
+    segm = np.full((h, w), -1, dtype=np.int32)
+    for k, face in enumerate(table.faces):
+        T_world_face = T.copy()
+        T_world_face[:3, :3] = T[:3, :3] @ face.R_camera_face
+        rgb_f, depth_f, seg_f = render_pinhole(
+            model, data, T_world_face, face.width, face.height, K=face.K, seg=seg, scene_option=scene_option,
+            msaa=msaa,
+        )
+        m = table.face_index == k
+        if len(table.faces) == 1:
+            mx, my = table.map_x, table.map_y
+        else:
+            mx = np.where(m, table.map_x, -1).astype(np.float32)
+            my = np.where(m, table.map_y, -1).astype(np.float32)
+        remapped = cv2.remap(rgb_f, mx, my, interpolation=cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        image[m] = remapped[m]
+        idx = table.nearest[m]
+        depth[m] = depth_f.reshape(-1)[idx] * table.depth_scale[m]
+        segm[m] = seg_f.reshape(-1)[idx]
+    if grey:
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+        image[~table.valid] = 0
+    return image, depth, segm
+
+
+# --------------------------------------------------------------------------------------
+# Sensor models
+# --------------------------------------------------------------------------------------
+
+
+def add_sensor_noise(
+    img: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    exposure: float = 1.0,
+    gain: float = 1.0,
+    read_noise: float = 1.5,
+    vignetting: float = 0.25,
+    full_well: float = 4000.0,
+    valid_mask: np.ndarray | None = None,
+) -> np.ndarray:
+    """Simple camera sensor model on an 8-bit rendered image (grey (H, W) or RGB (H, W, 3)).
+
+    ``signal = img * exposure * (1 - vignetting * (r / r_max)^2)`` (r from the image
+    centre, r_max the half diagonal), then photon shot noise (Poisson, with
+    ``full_well`` electrons at 255 DN), analogue ``gain``, Gaussian read noise
+    (``read_noise`` DN before gain), rounding and clipping to uint8. Pixels outside
+    ``valid_mask`` (e.g. a fisheye's valid radius) stay 0.
+    """
+    if exposure < 0 or gain <= 0 or read_noise < 0 or not 0 <= vignetting < 1 or full_well <= 0:
+        raise ValueError("exposure >= 0, gain > 0, read_noise >= 0, 0 <= vignetting < 1, full_well > 0")
+    x = np.asarray(img, dtype=np.float64)
+    if x.ndim not in (2, 3):
+        raise ValueError(f"img must be (H, W) or (H, W, C), got shape {x.shape}")
+    h, w = x.shape[:2]
+    yy, xx = np.mgrid[0:h, 0:w]
+    r2 = ((xx - (w - 1) / 2) ** 2 + (yy - (h - 1) / 2) ** 2) / (((w - 1) / 2) ** 2 + ((h - 1) / 2) ** 2)
+    vig = 1.0 - vignetting * r2
+    if x.ndim == 3:
+        vig = vig[..., None]
+    signal = x * exposure * vig  # DN (before gain)
+    e_per_dn = full_well / 255.0
+    electrons = rng.poisson(np.clip(signal, 0, None) * e_per_dn)
+    out = gain * (electrons / e_per_dn + rng.normal(0.0, read_noise, size=signal.shape))
+    out = np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    if valid_mask is not None:
+        out[~np.asarray(valid_mask, dtype=bool)] = 0
+    return out
+
+
+def realsense_depth_noise(
+    depth: np.ndarray,
+    rng: np.random.Generator,
+    baseline_m: float = 0.05,
+    focal_px: float = 383.0,
+    subpixel: float = 0.08,
+    *,
+    edge_threshold_m: float = 0.03,
+    edge_width_px: int = 1,
+    dropout: float = 0.003,
+    min_depth_m: float = 0.17,
+    max_depth_m: float = 6.0,
+    depth_unit_m: float = 0.001,
+) -> np.ndarray:
+    """RealSense-D4xx-like measured depth from true z-depth. Invalid pixels are 0 (RealSense convention).
+
+    - Noise in disparity: ``d = f B / z + N(0, subpixel)``, ``z' = f B / d``, so
+      ``sigma_z ~ z^2 * subpixel / (f B)`` (D435: B = 50 mm, f ~ 383 px at 640x480,
+      subpixel RMS ~ 0.08 px).
+    - Holes at depth edges: a pixel is invalid if the true depth within its 3x3
+      neighbourhood spans more than ``edge_threshold_m`` (or it touches a pixel
+      with no depth), dilated by ``edge_width_px``; plus random dropouts
+      (fraction ``dropout``) and out-of-range depths (< ``min_depth_m`` or > ``max_depth_m``).
+    - Quantisation to ``depth_unit_m`` (1 mm: the Z16 format's default unit).
+
+    Args:
+        depth: (H, W) true depth in metres (NaN / <= 0 = no surface).
+    Returns:
+        (H, W) float32 metres, 0 where invalid.
+    """
+    z = np.asarray(depth, dtype=np.float64)
+    if z.ndim != 2:
+        raise ValueError(f"depth must be (H, W), got shape {z.shape}")
+    if baseline_m <= 0 or focal_px <= 0 or subpixel < 0:
+        raise ValueError("baseline_m and focal_px must be > 0, subpixel >= 0")
+    fb = focal_px * baseline_m
+    has = np.isfinite(z) & (z > 0)
+    import cv2
+
+    # local depth range in 3x3; a neighbour without depth makes an edge (inf span)
+    k3 = np.ones((3, 3), np.uint8)
+    zmax = cv2.dilate(np.where(has, z, np.inf).astype(np.float32), k3, borderType=cv2.BORDER_REPLICATE)
+    zmin = cv2.erode(np.where(has, z, -np.inf).astype(np.float32), k3, borderType=cv2.BORDER_REPLICATE)
+    edge = ~((zmax - zmin) <= edge_threshold_m)
+    if edge_width_px > 0:
+        k = np.ones((2 * edge_width_px + 1,) * 2, np.uint8)
+        edge = cv2.dilate(edge.astype(np.uint8), k).astype(bool)
+    disp = fb / np.where(has, z, 1.0)
+    disp = disp + rng.normal(0.0, subpixel, size=z.shape)
+    ok = has & ~edge & (disp > 0) & (rng.random(z.shape) >= dropout)
+    zn = np.where(ok, fb / np.where(disp > 0, disp, 1.0), 0.0)
+    ok &= (zn >= min_depth_m) & (zn <= max_depth_m)
+    zn = np.where(ok, np.rint(zn / depth_unit_m) * depth_unit_m, 0.0)
+    return zn.astype(np.float32)
+
+
+# --------------------------------------------------------------------------------------
+# In-scene RGB-D cameras
+# --------------------------------------------------------------------------------------
+
+#: RealSense D435 colour camera at 640x480 (depth aligned to colour), typical factory intrinsics.
+D435_COLOR_K = np.array([[615.0, 0.0, 319.5], [0.0, 615.0, 239.5], [0.0, 0.0, 1.0]])
+
+
+class RGBDFrame(NamedTuple):
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32 metres, measured (noisy), 0 = invalid
+    depth_true: np.ndarray  # (H, W) float32 metres along z, NaN = no surface
+    seg: np.ndarray  # (H, W) int32 geom (or body) ids, -1 = none
+
+
+@dataclass(eq=False)
+class RGBDCamera:
+    """A RealSense-like RGB-D camera with known extrinsics in the robot base frame.
+
+    ``T_base_camera`` maps camera (OpenCV) -> robot base. Rendering assumes the
+    MuJoCo world is the robot base frame unless ``T_world_base`` is given.
+    Depth is registered to the colour camera (same K); its noise uses the depth
+    imager's ``depth_focal_px`` and ``baseline_m``.
+    """
+
+    width: int = 640
+    height: int = 480
+    K: np.ndarray = field(default_factory=lambda: D435_COLOR_K.copy())
+    T_base_camera: np.ndarray = field(default_factory=lambda: np.eye(4))
+    name: str = "rgbd"
+    depth_focal_px: float = 383.0
+    baseline_m: float = 0.05
+    subpixel: float = 0.08
+    edge_threshold_m: float = 0.03
+    dropout: float = 0.003
+    rgb_noise: bool = True
+
+    def __post_init__(self) -> None:
+        self.K = np.asarray(self.K, dtype=np.float64)
+        self.T_base_camera = _check_pose(self.T_base_camera)
+
+    def render(
+        self, model, data, rng: np.random.Generator | None = None, *, T_world_base: Any = None, seg: str = "geom"
+    ) -> RGBDFrame:
+        rng = np.random.default_rng() if rng is None else rng
+        T = self.T_base_camera if T_world_base is None else np.asarray(T_world_base, float) @ self.T_base_camera
+        rgb, depth_true, segm = render_pinhole(model, data, T, self.width, self.height, K=self.K, seg=seg)
+        depth = realsense_depth_noise(
+            depth_true, rng, baseline_m=self.baseline_m, focal_px=self.depth_focal_px, subpixel=self.subpixel,
+            edge_threshold_m=self.edge_threshold_m, dropout=self.dropout,
+        )
+        if self.rgb_noise:
+            rgb = add_sensor_noise(rgb, rng, vignetting=0.1)
+        return RGBDFrame(rgb, depth, depth_true, segm)
+
+
+def make_table_rgbd_pair(
+    table_center_base: Sequence[float] = (0.55, 0.0, 0.75),
+    *,
+    distance_m: float = 0.75,
+    down_deg: float = 50.0,
+    azimuths_deg: tuple[float, float] = (45.0, -45.0),
+    **camera_kwargs: Any,
+) -> tuple[RGBDCamera, RGBDCamera]:
+    """Two RGB-D cameras looking at a table region, extrinsics known in the robot base frame.
+
+    The base frame has z up and the table in front of the robot along +x. Each
+    camera sits ``distance_m`` from ``table_center_base`` along its line of
+    sight, ``down_deg`` below horizontal, at azimuth ``azimuths_deg`` about the
+    table centre (0 deg = on the far side of the table along +x, positive
+    towards +y = the robot's left), and looks at the table centre: the default
+    is a front-left and a front-right camera, 90 deg apart.
+    """
+    if not 0.0 < down_deg < 90.0:
+        raise ValueError(f"down_deg must be in (0, 90), got {down_deg}")
+    c = np.asarray(table_center_base, dtype=np.float64)
+    cams = []
+    for az, name in zip(azimuths_deg, ("front_left", "front_right")):
+        a, e = math.radians(az), math.radians(down_deg)
+        eye = c + distance_m * np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+        cams.append(RGBDCamera(T_base_camera=look_at(eye, c), name=name, **camera_kwargs))
+    return cams[0], cams[1]
