@@ -60,7 +60,7 @@ def single(prev):
 
 
 def make_project(root: Path, recordings: int, chain: list[str] | None = None, fn: str = "step",
-                 per_task: bool = True) -> None:
+                 per_task: bool = True, burn: str = "{seconds: 0.3, megabytes: 0.0}") -> None:
     (root / "benchstages").mkdir(parents=True)
     (root / "benchstages" / "__init__.py").write_text("")
     (root / "benchstages" / "chain.py").write_text(STAGES_PY)
@@ -76,7 +76,7 @@ def make_project(root: Path, recordings: int, chain: list[str] | None = None, fn
     for s in chain or PER_RECORDING:
         lines += [f"  {s}:", f"    fn: benchstages.chain:{'source' if prev is None else fn}", "    per: recording"]
         lines += ["    source: path"] if prev is None else [f"    inputs: [{{stage: {prev}, as: prev}}]"]
-        lines += ["    params: {}"] if prev is None or fn != "burn" else ["    params: {seconds: 0.3, megabytes: 0.0}"]
+        lines += ["    params: {}"] if prev is None or fn != "burn" else [f"    params: {burn}"]
         prev = s
     if per_task:
         lines += ["  align_all:", "    fn: benchstages.chain:gather", "    per: task",
@@ -134,10 +134,11 @@ def _run(root: Path, *args: str) -> float:
     return time.perf_counter() - t
 
 
-def bench_executors(workdir: Path, items: int = 24, seconds: float = 0.3) -> dict:
+def bench_executors(workdir: Path, items: int = 24, seconds: float = 0.6) -> dict:
     """-j 1 vs -j 2 on a CPU-bound stage (local and Dask), and per-task overhead on trivial jobs."""
     root = workdir / "exec"
-    make_project(root, items, chain=["ingest", "work"], fn="burn", per_task=False)
+    make_project(root, items, chain=["ingest", "work"], fn="burn", per_task=False,
+                 burn=f"{{seconds: {seconds}, megabytes: 0.0}}")
     res = {"items": items, "cpu_seconds_per_item": seconds}
     have_dask = True
     try:
@@ -183,9 +184,8 @@ def bench_remote(workdir: Path, items: int = 12, megabytes: float = 8.0) -> dict
     try:
         boto3.client("s3", endpoint_url=f"http://127.0.0.1:{port}", region_name="us-east-1").create_bucket(Bucket="bench")
         root = workdir / "remote"
-        make_project(root, items, chain=["ingest", "work"], fn="burn", per_task=False)
-        (root / "pipeline.yaml").write_text((root / "pipeline.yaml").read_text().replace(
-            "params: {seconds: 0.3, megabytes: 0.0}", f"params: {{seconds: 0.0, megabytes: {megabytes}}}"))
+        make_project(root, items, chain=["ingest", "work"], fn="burn", per_task=False,
+                     burn=f"{{seconds: 0.0, megabytes: {megabytes}}}")
         remote = ["cache.remote=s3://bench/aina", f"+cache.remote_options.endpoint_url=http://127.0.0.1:{port}"]
         a = _run(root, "cache.dir=" + str(root / "cache-a"), *remote)
         local_hit = statistics.median(_run(root, "cache.dir=" + str(root / "cache-a"), *remote) for _ in range(3))
@@ -277,7 +277,7 @@ def main() -> None:
         e = results["executors"]
         print(f"executors: -j1 {e['local_j1_s']:.1f} s, -j2 {e['local_j2_s']:.1f} s (x{e['speedup_local_j2']:.2f})"
               + (f", dask -j2 {e['dask_j2_s']:.1f} s" if "dask_j2_s" in e else "")
-              + "; overhead ms/task " + ", ".join(f"{k[22:]} {v:.0f}" for k, v in e.items() if k.startswith("overhead")),
+              + "; overhead ms/task " + ", ".join(f"{k[21:]} {v:.0f}" for k, v in e.items() if k.startswith("overhead")),
               flush=True)
         results["remote"] = bench_remote(tmp)
         print(f"remote: {results['remote']}", flush=True)
