@@ -5,13 +5,14 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-TASK   ?= aria_sample
+TASK   ?= toaster
+PRESET ?=
 JOBS   ?= 2
 STAGE  ?=
 ITEM   ?=
 DEMO   ?= $(ITEM)
 ARGS   ?=
-OVERRIDES = task=$(TASK) $(ARGS)
+OVERRIDES = task=$(TASK) $(if $(PRESET),preset=$(PRESET)) $(ARGS)
 # Debian libraries the pinned wheels load at run time (checked with dpkg, installed when root):
 # OpenMP for numpy/scipy wheels, EGL + Mesa (llvmpipe) for MuJoCo offscreen rendering.
 DEBIAN_LIBS ?= libgomp1 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri

@@ -5,7 +5,7 @@
 # Override params as <stage>.<param>=value (e.g. ingest.rate_hz=5); pick the task with task=<name>
 # (a file in data_registry/). Stages of later issues (rectify ... evaluate) are added here as they land.
 defaults:
-  - data_registry@task: aria_sample
+  - data_registry@task: toaster
   - _self_
 
 cache:
@@ -21,15 +21,26 @@ executor:
   address: null           # dask: an existing scheduler (tcp://host:8786); null starts a LocalCluster of `jobs` workers
   retries: 2              # dask: attempts after a worker dies mid-task
 
+preset: null              # a registry preset, e.g. preset=quick (1 in-scene + 4 short in-the-wild demos)
+
 targets:                  # named groups for `aina run <target>` / make
   dataset: [ingest]
 
 stages:
+  simulate:               # simulated recordings (kind sim_wild | sim_scene); real ones pass through
+    fn: stages.simulate:simulate
+    per: recording
+    versions: [mujoco, opencv-python-headless, projectaria-tools, trimesh]
+    params:
+      rate_hz: 10.0
+      render_rgb: true
+      table_height_scene: 0.75
   ingest:
     fn: stages.ingest:ingest
     per: recording
-    source: path
-    versions: [projectaria-tools]
+    inputs: [simulate]
+    source: path          # real recordings: the file whose content hash enters the key
+    versions: [projectaria-tools, opencv-python-headless]
     params:
       rate_hz: 10.0
       max_frames: null

@@ -4,6 +4,6 @@ name: aria_sample
 prompts: []
 recordings:
   - id: gen2-sample
-    role: wild
+    role: in_the_wild
     kind: aria_vrs
     path: ../shared/data/aria/gen2/aria_gen2_unit_test_sequence.vrs

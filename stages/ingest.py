@@ -2,19 +2,77 @@
 
 Aria recordings (`kind: aria_vrs`): the front SLAM stereo pair resampled to
 `rate_hz` on the device clock, device poses (on-device VIO or MPS) and the right
-hand's 21 landmarks (on-device hand tracking or MPS). Images are streamed frame
-by frame so a long recording never sits in memory.
+hand's 21 landmarks (on-device hand tracking or MPS). Simulated recordings
+(`sim_wild`, `sim_scene`) are read from the folder the `simulate` stage made, in
+the same schema (in-scene: RGB-D per camera in the robot base frame). Images are
+streamed frame by frame so a long recording never sits in memory.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
 
-def ingest(recording, out, *, rate_hz: float = 10.0, max_frames: int | None = None):
+def ingest(recording, simulate, out, *, rate_hz: float = 10.0, max_frames: int | None = None):
     kind = recording.get("kind")
-    if kind != "aria_vrs":
-        raise ValueError(f"recording {recording['id']}: unknown kind {kind!r} (ingest reads: aria_vrs)")
-    _ingest_aria(recording, out, rate_hz=rate_hz, max_frames=max_frames)
+    if kind == "aria_vrs":
+        _ingest_aria(recording, out, rate_hz=rate_hz, max_frames=max_frames)
+    elif kind == "sim_wild":
+        _ingest_sim_wild(simulate.files("recording"), out)
+    elif kind == "sim_scene":
+        _ingest_sim_scene(simulate.files("recording"), out)
+    else:
+        raise ValueError(f"recording {recording['id']}: unknown kind {kind!r} (ingest reads: aria_vrs, sim_wild, sim_scene)")
+
+
+def _ingest_sim_wild(folder, out) -> None:
+    """A simulated Aria folder: the same arrays as a real recording (frames at the simulator's rate)."""
+    import cv2
+    import numpy as np
+
+    from aina_pipe.sources.simulated import read_png, read_sim_wild
+
+    rec = read_sim_wild(folder)
+    T = len(rec["timestamps_ns"])
+    for side, label, calib in (("slam_left", rec["left_label"], rec["calib_left"]),
+                               ("slam_right", rec["right_label"], rec["calib_right"])):
+        stream = out.stream(side, (T, calib.height, calib.width), np.uint8, frame=label, units="intensity")
+        for row in rec["rows"]:
+            stream.append(read_png(folder, row[label], cv2.IMREAD_GRAYSCALE))
+    out.write("timestamps_ns", rec["timestamps_ns"], units="ns", clock="device")
+    out.write("T_world_device", rec["T_world_device"], frame="world<-device", units="m", source="mps")
+    out.write("pose_valid", rec["pose_valid"])
+    out.write("hand_landmarks", rec["hand_landmarks"], frame="device", units="m", hand="right", order="aria-21",
+              source="mps")
+    out.write("hand_valid", rec["hand_valid"])
+    out.set_attrs(**rec["attrs"], cameras=[rec["left_label"], rec["right_label"]], units="m")
+
+
+def _ingest_sim_scene(folder, out) -> None:
+    """A simulated in-scene RGB-D folder: per camera RGB, depth (m, NaN invalid), K, T_base_camera."""
+    import cv2
+    import numpy as np
+
+    from aina_pipe.sources.simulated import read_png, read_sim_scene
+
+    rec = read_sim_scene(folder)
+    T = len(rec["timestamps_ns"])
+    for cam in rec["cameras"]:
+        first = read_png(folder, rec["rows"][0][f"{cam}_rgb"], cv2.IMREAD_COLOR)
+        h, w = first.shape[:2]
+        rgb = out.stream(f"rgb_{cam}", (T, h, w, 3), np.uint8, frame=cam, units="rgb")
+        depth = out.stream(f"depth_{cam}", (T, h, w), np.float32, frame=cam, units="m", invalid="nan")
+        for row in rec["rows"]:
+            rgb.append(read_png(folder, row[f"{cam}_rgb"], cv2.IMREAD_COLOR)[..., ::-1])
+            d = read_png(folder, row[f"{cam}_depth"], cv2.IMREAD_UNCHANGED).astype(np.float32) * 1e-3
+            d[d == 0] = np.nan
+            depth.append(d)
+        out.write(f"K_{cam}", rec["K"][cam], frame=cam, units="px")
+        out.write(f"T_base_{cam}", rec["T_base_camera"][cam], frame=f"robot_base<-{cam}", units="m")
+    out.write("timestamps_ns", rec["timestamps_ns"], units="ns")
+    out.write("hands2d", rec["hands2d"], frame="image", units="px", cameras=rec["cameras"], order="aria-21",
+              missing="nan")
+    out.write("hands2d_score", rec["hands2d_score"], cameras=rec["cameras"])
+    out.set_attrs(**rec["attrs"], cameras=rec["cameras"], frame="robot_base")
 
 
 def _ingest_aria(recording, out, *, rate_hz: float, max_frames: int | None) -> None:

@@ -28,15 +28,15 @@ def project(tmp_path):
     cut.write_bytes(VRS.read_bytes()[: VRS.stat().st_size // 2])
     (root / "data_registry" / "aria_sample.yaml").write_text(
         "name: aria_sample\nrecordings:\n"
-        f"  - {{id: good, role: wild, kind: aria_vrs, path: {VRS}}}\n"
-        f"  - {{id: truncated, role: wild, kind: aria_vrs, path: {cut}}}\n")
+        f"  - {{id: good, role: in_the_wild, kind: aria_vrs, path: {VRS}}}\n"
+        f"  - {{id: truncated, role: in_the_wild, kind: aria_vrs, path: {cut}}}\n")
     env = {**os.environ, "AINA_PROJECT": str(root), "XDG_CACHE_HOME": str(tmp_path / "xdg"), "CI": "1"}
     return root, env
 
 
 def test_ingest_reads_the_real_recording_and_names_the_bad_one(project):
     root, env = project
-    proc = subprocess.run([sys.executable, "-m", "aina_pipe.cli", "run", "--json", "ingest"], cwd=root, env=env,
+    proc = subprocess.run([sys.executable, "-m", "aina_pipe.cli", "run", "--json", "ingest", "task=aria_sample"], cwd=root, env=env,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 1, proc.stderr
     by = {o["item"]: o for o in json.loads(proc.stdout)["outcomes"]}
@@ -56,3 +56,50 @@ def test_ingest_reads_the_real_recording_and_names_the_bad_one(project):
     # the native library's console output went to the job log, not the terminal
     assert "VrsDataProvider" not in proc.stdout
     assert list((root / ".aina-cache/logs").rglob("good.log"))
+
+
+def test_simulated_recordings_flow_through_simulate_and_ingest(tmp_path):
+    pytest.importorskip("mujoco")
+    root = tmp_path / "sim"
+    root.mkdir()
+    shutil.copy(REPO / "pipeline.yaml", root)
+    for d in ("stages", "aina_pipe"):
+        (root / d).symlink_to(REPO / d)
+    (root / "data_registry").mkdir()
+    (root / "data_registry" / "toaster.yaml").write_text(
+        "name: toaster\nprompts: [toaster]\nrecordings:\n"
+        "  - {id: scene-000, role: in_scene, kind: sim_scene, seed: 7, duration_s: 0.3}\n"
+        "  - {id: wild-000, role: in_the_wild, kind: sim_wild, seed: 8, duration_s: 0.3}\n"
+        "presets:\n  one:\n    recordings:\n      - {id: wild-000, role: in_the_wild, kind: sim_wild, seed: 8, duration_s: 0.3}\n")
+    env = {**os.environ, "AINA_PROJECT": str(root), "XDG_CACHE_HOME": str(tmp_path / "xdg"), "CI": "1"}
+    run = lambda *a: subprocess.run([sys.executable, "-m", "aina_pipe.cli", *a], cwd=root, env=env,  # noqa: E731
+                                    capture_output=True, text=True, timeout=600)
+    proc = run("run", "--json", "ingest", "simulate.render_rgb=false", "-j", "2")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    refs = root / ".aina-cache/refs/toaster"
+
+    def entry(stage, item):
+        key = json.loads((refs / stage / f"{item}.json").read_text())["key"]
+        return root / ".aina-cache/objects" / stage / key[:2] / key
+
+    wild = zarr.open_group(str(entry("ingest", "wild-000")), mode="r")
+    gt = zarr.open_group(str(entry("simulate", "wild-000") / "recording" / "gt.zarr"), mode="r")
+    T = wild["timestamps_ns"].shape[0]
+    assert T == gt["timestamps_ns"].shape[0] >= 3 and wild["slam_left"].shape == (T, 512, 512)
+    np.testing.assert_array_equal(wild["timestamps_ns"][:], gt["timestamps_ns"][:])
+    # the device poses read back from the MPS csv are the simulator's (within its ~1 mm noise)
+    assert np.nanmax(np.abs(wild["T_world_device"][:, :3, 3] - gt["T_world_device"][:, :3, 3])) < 0.01
+    # hand landmarks from the MPS hand csv (device frame) match the true hand mapped into the device frame
+    ok = wild["hand_valid"][:]
+    if ok.any():
+        T_dw = np.linalg.inv(gt["T_world_device"][:])
+        true_dev = np.einsum("tij,tkj->tki", T_dw[:, :3, :3], gt["hand_landmarks"][:]) + T_dw[:, None, :3, 3]
+        err = np.linalg.norm(wild["hand_landmarks"][:][ok] - true_dev[ok], axis=-1)
+        assert np.median(err) < 0.012
+    scene = zarr.open_group(str(entry("ingest", "scene-000")), mode="r")
+    assert scene["depth_front_left"].shape[1:] == (480, 640) and scene["rgb_front_left"].shape[-1] == 3
+    assert scene["hands2d"].shape[1:] == (2, 21, 2)
+    assert np.isnan(scene["depth_front_left"][0]).any() and np.nanmin(scene["depth_front_left"][0]) > 0.1
+    # the preset switches the recording set; the shared recording is cached
+    again = run("run", "--json", "ingest", "simulate.render_rgb=false", "preset=one")
+    assert again.returncode == 0 and {o["status"] for o in json.loads(again.stdout)["outcomes"]} == {"cached"}

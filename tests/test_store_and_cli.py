@@ -175,3 +175,27 @@ def test_env_interpolation_is_never_served_stale_from_the_compose_memo(toy):
     b = json.loads(toy.aina("status", "--json").stdout)
     key = lambda s: next(e["key"] for e in s["entries"] if e["stage"] == "ingest" and e["item"] == "rec-0")  # noqa: E731
     assert key(a) != key(b)
+
+
+def test_file_outputs_are_checksummed_and_published(tmp_path):
+    from aina_pipe.engine.writer import EntryWriter
+
+    store = Store(tmp_path / "c")
+    staging = store.new_staging_dir()
+    w = EntryWriter(staging)
+    d = w.files("recording")
+    (d / "sub").mkdir()
+    (d / "sub" / "a.csv").write_text("x,y\n1,2\n")
+    w.write("n", np.arange(3))
+    written = w.finish()
+    key = "fa" * 32
+    store.seal(staging, {"stage": "sim", "key": key, "record": {}, "arrays": w.arrays, "file_dirs": w.file_dirs,
+                         "attrs": {}}, written)
+    store.publish(staging, "sim", key)
+    entry = store.open_entry("sim", key)
+    assert (entry.files("recording") / "sub" / "a.csv").read_text() == "x,y\n1,2\n"
+    assert "recording/sub/a.csv" in entry.manifest["files"] and store.verify_entry("sim", key) == []
+    (entry.files("recording") / "sub" / "a.csv").write_text("x,y\n1,3\n")
+    assert any("a.csv" in p for p in store.verify_entry("sim", key))
+    with pytest.raises(KeyError):
+        entry.files("nope")

@@ -71,6 +71,13 @@ class Pipeline:
         task = cfg.get("task")
         if not isinstance(task, dict) or "name" not in task:
             raise PipelineError("the config has no task: pass task=<name> (a file in data_registry/)")
+        preset = cfg.get("preset")
+        if preset:  # a registry's `presets: {name: {...}}` replace its top-level fields (e.g. fewer recordings)
+            presets = task.get("presets") or {}
+            if preset not in presets:
+                raise PipelineError(f"task {task['name']} has no preset {preset!r} (presets: {sorted(presets)})")
+            task = {**task, **presets[preset]}
+        task = {k: v for k, v in task.items() if k != "presets"}
         check_name("task", str(task["name"]))
         recordings = {}
         for rec in task.get("recordings") or []:

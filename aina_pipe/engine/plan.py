@@ -154,7 +154,7 @@ class Planner:
             task = {k: v for k, v in self.pipeline.task.items() if k != "recordings"}
             record["task"] = canonical(task)
             context["task"] = task
-        if spec.source:
+        if spec.source and (self.pipeline.recordings.get(node.item) or {}).get(spec.source):
             try:
                 record["source"], context["recording"] = self._source(spec, node)
             except SourceError as exc:

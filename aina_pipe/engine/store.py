@@ -152,6 +152,13 @@ class Entry:
                            f"{name!r}; it has {self.keys()}")
         return self.group[name]
 
+    def files(self, name: str) -> Path:
+        """A directory of file outputs (see EntryWriter.files); read-only by convention."""
+        if name not in self.manifest.get("file_dirs", []):
+            raise KeyError(f"entry {self.manifest.get('stage')}/{self.manifest.get('key', '')[:12]} has no file "
+                           f"output {name!r}; it has {self.manifest.get('file_dirs', [])}")
+        return self.path / name
+
     def array_attrs(self, name: str) -> dict:
         return dict(self.manifest["arrays"][name].get("attrs", {}))
 

@@ -115,6 +115,7 @@ class EntryWriter:
         self._codec = codec
         self._streams: list[FrameStream] = []
         self.arrays: dict[str, dict] = {}
+        self.file_dirs: list[str] = []
         self.attrs: dict = {}
 
     def _compressors(self, dtype):
@@ -169,6 +170,20 @@ class EntryWriter:
 
     def set_attrs(self, **attrs) -> None:
         self.attrs.update(jsonable(attrs))
+
+    def files(self, name: str) -> Path:
+        """An empty directory inside the entry for outputs that are files in their own
+        format (e.g. a simulated recording's PNGs and CSVs). Everything written there is
+        checksummed and published with the entry; readers get it via `entry.files(name)`."""
+        from aina_pipe.engine.layout import check_name
+
+        check_name("files", name)
+        if name in self.arrays or name in self.file_dirs or name == "manifest.json":
+            raise ValueError(f"output {name!r} written twice or reserved")
+        d = self.directory / name
+        d.mkdir()
+        self.file_dirs.append(name)
+        return d
 
     def finish(self) -> dict[str, list]:
         """Flush open streams, write the group attributes; return {file: [size, crc32c]}

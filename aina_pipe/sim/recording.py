@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import time
 import uuid
@@ -67,7 +68,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from aina_pipe.sim import hand as H
+# MuJoCo reads MUJOCO_GL at its first import, which may happen below: headless EGL unless told otherwise
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from aina_pipe.sim import hand as H  # noqa: E402
 
 __all__ = [
     "simulate_wild_recording",

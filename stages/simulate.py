@@ -1,0 +1,28 @@
+"""simulate: the raw recording of a simulated demo (source stage for `kind: sim_wild |
+sim_scene`), written in its own file formats into the entry (`out.files("recording")`):
+an Aria-like folder (PNG streams, calibration.json, MPS CSVs) or an RGB-D folder, each with
+its ground-truth gt.zarr. Keyed on the simulator's code, these params and the registry
+record (seed, duration). Real recordings pass through (empty entry): ingest reads their files.
+"""
+from __future__ import annotations
+
+
+def simulate(recording, task, out, *, rate_hz: float = 10.0, render_rgb: bool = True,
+             table_height_scene: float = 0.75):
+    kind = recording.get("kind")
+    if kind not in ("sim_wild", "sim_scene"):
+        out.set_attrs(passthrough=True, kind=kind)
+        return
+    from aina_pipe.sim.recording import simulate_scene_recording, simulate_wild_recording
+
+    if "seed" not in recording:
+        raise ValueError(f"recording {recording['id']}: a simulated recording needs a seed in the registry")
+    folder = out.files("recording")
+    common = {"duration_s": recording.get("duration_s"), "rate_hz": rate_hz}
+    if kind == "sim_wild":
+        summary = simulate_wild_recording(task["name"], int(recording["seed"]), folder, render_rgb=render_rgb, **common)
+    else:
+        summary = simulate_scene_recording(task["name"], int(recording["seed"]), folder,
+                                           table_height=table_height_scene, **common)
+    summary.pop("out_dir", None)
+    out.set_attrs(passthrough=False, kind=kind, **summary)
