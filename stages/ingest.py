@@ -107,28 +107,44 @@ def _ingest_aria(recording, out, *, rate_hz: float, max_frames: int | None) -> N
     out.set_attrs(**rec.attrs())
 
 
-def visualize(rec, entry):
-    """The stereo pair per frame, the device trajectory and the right hand in the world frame."""
+def visualize(rec, entry, simulate=None):
+    """Images per frame (SLAM pair, or each RGB-D view), the device trajectory and the right
+    hand's skeleton in the world frame, and — for simulated recordings — the ground-truth
+    object point clouds."""
     import numpy as np
     import rerun as rr
 
+    from aina_pipe.sim.hand import BONES
+
     base = "ingest"
-    written = [f"{base}/slam_left", f"{base}/slam_right"]
+    images = [n for n in entry.keys() if n.startswith(("slam_", "rgb_"))]
     poses = np.asarray(entry["T_world_device"]) if "T_world_device" in entry else None
     hands = np.asarray(entry["hand_landmarks"]) if "hand_landmarks" in entry else None
+    gt = None
+    if simulate is not None and "recording" in simulate.manifest.get("file_dirs", []):
+        import zarr
+
+        gt = zarr.open_group(str(simulate.files("recording") / "gt.zarr"), mode="r")
+    written = {f"{base}/{n}" for n in images}
     for t, ts in enumerate(np.asarray(entry["timestamps_ns"])):
         rec.set_time("frame", sequence=t)
         rec.set_time("device_time", duration=float(ts) * 1e-9)
-        rec.log(f"{base}/slam_left", rr.Image(np.asarray(entry["slam_left"][t])))
-        rec.log(f"{base}/slam_right", rr.Image(np.asarray(entry["slam_right"][t])))
+        for n in images:
+            rec.log(f"{base}/{n}", rr.Image(np.asarray(entry[n][t])))
         if poses is not None and np.isfinite(poses[t]).all():
             rec.log(f"{base}/world/device", rr.Transform3D(translation=poses[t][:3, 3], mat3x3=poses[t][:3, :3]))
+            written.add(f"{base}/world/device")
             if hands is not None and np.isfinite(hands[t]).all():
                 rec.log(f"{base}/world/device/right_hand", rr.Points3D(hands[t], radii=0.004))
+                rec.log(f"{base}/world/device/right_hand/bones",
+                        rr.LineStrips3D([hands[t][[a, b]] for a, b in BONES]))
+                written |= {f"{base}/world/device/right_hand", f"{base}/world/device/right_hand/bones"}
+        if gt is not None:
+            pts = np.asarray(gt["object_points"][t])
+            rec.log(f"{base}/world/gt_object_points", rr.Points3D(pts, radii=0.002))
+            written.add(f"{base}/world/gt_object_points")
     if poses is not None:
         valid = np.isfinite(poses[:, :3, 3]).all(axis=1)
         rec.log(f"{base}/world/trajectory", rr.LineStrips3D([poses[valid, :3, 3]]), static=True)
-        written += [f"{base}/world/device", f"{base}/world/trajectory"]
-    if hands is not None:
-        written.append(f"{base}/world/device/right_hand")
-    return written
+        written.add(f"{base}/world/trajectory")
+    return sorted(written)
