@@ -198,6 +198,24 @@ def bench_remote(workdir: Path, items: int = 12, megabytes: float = 8.0) -> dict
         server.stop()
 
 
+def bench_simulation(workdir: Path, frames: int = 12) -> dict:
+    """Recording simulator speed (frames/s) and bytes per frame, in the wild and in scene."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    sys.path.insert(0, str(REPO))
+    try:
+        from aina_pipe.sim.recording import simulate_scene_recording, simulate_wild_recording
+    except ImportError as exc:
+        return {"skipped": str(exc)}
+    out = {}
+    for label, fn in (("wild", simulate_wild_recording), ("scene", simulate_scene_recording)):
+        t = time.perf_counter()
+        summary = fn("toaster", 1, workdir / f"sim-{label}", max_frames=frames)
+        wall = time.perf_counter() - t
+        out[label] = {"frames": summary["frames"], "wall_s": wall, "frames_per_s": summary["frames"] / wall,
+                      "megabytes_per_frame": summary["bytes"] / 1e6 / summary["frames"]}
+    return out
+
+
 def bench_store(workdir: Path, mb: int = 200, codec: str = "auto", repeats: int = 3) -> dict:
     """Median over `repeats` interleaved rounds of numpy.save/load and store write/read."""
     sys.path.insert(0, str(REPO))
@@ -279,6 +297,8 @@ def main() -> None:
               + (f", dask -j2 {e['dask_j2_s']:.1f} s" if "dask_j2_s" in e else "")
               + "; overhead ms/task " + ", ".join(f"{k[21:]} {v:.0f}" for k, v in e.items() if k.startswith("overhead")),
               flush=True)
+        results["simulation"] = bench_simulation(tmp)
+        print(f"simulation: {results['simulation']}", flush=True)
         results["remote"] = bench_remote(tmp)
         print(f"remote: {results['remote']}", flush=True)
         for s in results["store"]:
