@@ -216,8 +216,10 @@ def bench_simulation(workdir: Path, frames: int = 12) -> dict:
     return out
 
 
-def bench_store(workdir: Path, mb: int = 200, codec: str = "auto", repeats: int = 3) -> dict:
-    """Median over `repeats` interleaved rounds of numpy.save/load and store write/read."""
+def bench_store(workdir: Path, mb: int = 200, codec: str = "auto", repeats: int = 7) -> dict:
+    """Interleaved rounds of numpy.save/load and store write/read on the same disk, each write
+    starting after os.sync() (no earlier dirty pages throttling it); ratios are medians of the
+    per-round ratios (paired, so machine noise largely cancels)."""
     sys.path.insert(0, str(REPO))
     from aina_pipe.engine.store import Store
     from aina_pipe.engine.writer import EntryWriter
@@ -232,11 +234,13 @@ def bench_store(workdir: Path, mb: int = 200, codec: str = "auto", repeats: int 
     times: dict[str, list[float]] = {k: [] for k in ("numpy_save", "numpy_load", "store_write", "store_read", "store_verify")}
     for rep in range(repeats):
         npy = workdir / f"plain-{rep}.npy"
+        os.sync()
         t = time.perf_counter(); np.save(npy, data); times["numpy_save"].append(time.perf_counter() - t)
         t = time.perf_counter(); np.load(npy); times["numpy_load"].append(time.perf_counter() - t)
         npy.unlink()
         store = Store(workdir / f"cache-{codec}-{rep}")
         key = "ee" * 32
+        os.sync()
         t = time.perf_counter()
         staging = store.new_staging_dir()
         w = EntryWriter(staging, codec=codec)
@@ -257,8 +261,10 @@ def bench_store(workdir: Path, mb: int = 200, codec: str = "auto", repeats: int 
     for k, v in times.items():
         res[k + "_s"] = statistics.median(v)
         res[k + "_MBps"] = nbytes / 1e6 / res[k + "_s"]
-    res["write_ratio_store_over_numpy"] = res["store_write_MBps"] / res["numpy_save_MBps"]
-    res["read_ratio_store_over_numpy"] = res["store_read_MBps"] / res["numpy_load_MBps"]
+    res["write_ratio_store_over_numpy"] = statistics.median(
+        a / b for a, b in zip(times["numpy_save"], times["store_write"]))
+    res["read_ratio_store_over_numpy"] = statistics.median(
+        a / b for a, b in zip(times["numpy_load"], times["store_read"]))
     return res
 
 
