@@ -24,13 +24,13 @@ executor:
 preset: null              # a registry preset, e.g. preset=quick (1 in-scene + 4 short in-the-wild demos)
 
 targets:                  # named groups for `aina run <target>` / make
-  dataset: [ingest]
+  dataset: [depth]
 
 stages:
   simulate:               # simulated recordings (kind sim_wild | sim_scene); real ones pass through
     fn: stages.simulate:simulate
     per: recording
-    versions: [mujoco, opencv-python-headless, projectaria-tools, trimesh]
+    versions: [mujoco, opencv-contrib-python-headless, projectaria-tools, trimesh]
     params:
       rate_hz: 10.0
       render_rgb: true
@@ -40,7 +40,56 @@ stages:
     per: recording
     inputs: [simulate]
     source: path          # real recordings: the file whose content hash enters the key
-    versions: [projectaria-tools, opencv-python-headless]
+    versions: [projectaria-tools, opencv-contrib-python-headless]
     params:
       rate_hz: 10.0
       max_frames: null
+  rectify:                # front SLAM fisheye pair -> one rectified pinhole pair (AINA's construction)
+    fn: stages.rectify:rectify
+    per: recording
+    roles: [in_the_wild]
+    inputs: [ingest]
+    versions: [projectaria-tools, opencv-contrib-python-headless]
+    params:
+      focal_scale: 1.25     # rectified focal = scale x SLAM focal
+      width: 512
+      height: 512
+      min_depth_m: 0.25     # the right image extends f*B/min_depth columns to the left (near points stay matchable)
+      min_overlap: 0.2      # fraction of the rectified image both cameras must see
+      dark_level: 8.0       # frames darker / brighter (mean) or flatter (std) than this are flagged
+      saturated_level: 247.0
+      min_contrast: 2.0
+  disparity:
+    fn: stages.disparity:disparity
+    per: recording
+    roles: [in_the_wild]
+    inputs: [rectify]
+    versions: [opencv-contrib-python-headless]
+    params:
+      backend: sgbm         # sgbm | foundation_stereo (needs weights_path + code_path)
+      min_depth_m: 0.25     # the SGBM search range is sized from this depth range
+      max_depth_m: 2.5
+      block_size: 7         # defaults chosen on simulated toaster/drawer/toy recordings (README, make bench)
+      p1_factor: 8          # SGBM smoothness P1 = p1_factor * block_size^2, P2 likewise
+      p2_factor: 64
+      uniqueness_ratio: 5
+      speckle_window_size: 100
+      speckle_range: 2
+      lr_check: true        # left-right consistency (the right view matched on the mirrored pair)
+      lr_max_diff_px: 1.0
+      normalize: clahe      # per-image photometric normalisation: the cameras expose independently
+      clahe_clip: 4.0
+      denoise_sigma_px: 1.5 # Gaussian pre-smoothing against sensor noise
+      wls: false            # edge-aware WLS hole filling (dense output)
+      wls_lambda: 2000.0
+      wls_sigma: 0.8
+      weights_path: null
+      code_path: null
+  depth:
+    fn: stages.depth:depth
+    per: recording
+    roles: [in_the_wild]
+    inputs: [rectify, disparity]
+    params:
+      min_depth_m: 0.2
+      max_depth_m: 2.5

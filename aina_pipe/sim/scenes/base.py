@@ -166,6 +166,7 @@ class MjcfBuilder:
         self.contact_xml: list[str] = []
         self.parts: dict[str, list[Part]] = {}
         self.object_bodies: dict[str, str] = {}
+        self.texture_seed = 0  # base seed of the procedural textures (set from the scene's Appearance)
 
     def add_mesh(self, name: str, mesh) -> str:
         fname = f"{name}.stl"
@@ -182,6 +183,23 @@ class MjcfBuilder:
             f'<material name="{name}" rgba="{rgba_str(rgba)}" specular="{fmt(specular)}" '
             f'shininess="{fmt(shininess)}"{extra}/>'
         )
+        return name
+
+    def add_textured_material(self, name: str, kind: str, rgb, *, contrast: float = 0.35, per_m: float = 2.5,
+                              specular=0.3, shininess=0.3, cube: bool = True) -> str:
+        """A material whose colour is a procedural ``kind`` texture (aina_pipe.sim.textures) around
+        ``rgb``: ``per_m`` repeats per metre; ``cube`` for meshes (no texture coordinates needed)."""
+        from aina_pipe.sim.textures import texture_png
+
+        rgb = np.asarray(rgb[:3], dtype=float)
+        seed = self.texture_seed + len(self.assets)
+        fname = f"{name}_tex.png"
+        self.assets[fname] = texture_png(kind, np.clip(rgb * (1 - contrast), 0, 1),
+                                         np.clip(rgb * (1 + contrast * 0.6), 0, 1), seed)
+        self.asset_xml.append(f'<texture name="{name}_tex" type="{"cube" if cube else "2d"}" file="{fname}"/>')
+        self.asset_xml.append(
+            f'<material name="{name}" texture="{name}_tex" texuniform="true" texrepeat="{fmt(per_m, per_m)}" '
+            f'specular="{fmt(specular)}" shininess="{fmt(shininess)}"/>')
         return name
 
     def visual_mesh_geom(self, mesh_name: str, material: str) -> str:
@@ -401,23 +419,25 @@ def sample_part_points(parts: list[Part], n: int, rng: np.random.Generator
 class Appearance:
     surface_rgb1: tuple
     surface_rgb2: tuple
-    surface_texture: str  # "checker" | "flat" | "gradient"
+    surface_texture: str  # a procedural texture kind of aina_pipe.sim.textures: "wood" | "speckle" | "fabric"
     background_rgb1: tuple
     background_rgb2: tuple
     floor_rgb: tuple
     light_dir: tuple
     light_diffuse: float
+    texture_seed: int = 0
 
     @classmethod
     def sample(cls, rng: np.random.Generator) -> "Appearance":
         base = rng.uniform(0.25, 0.85, 3)
         alt = np.clip(base * rng.uniform(0.75, 0.95), 0, 1)
-        tex = ("checker", "flat", "gradient")[int(rng.integers(3))]
+        tex = ("wood", "speckle", "fabric")[int(rng.integers(3))]
         bg = rng.uniform(0.3, 0.9, 3)
         d = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), -1.0])
         return cls(tuple(base.round(4)), tuple(alt.round(4)), tex, tuple(bg.round(4)),
                    tuple((bg * 0.6).round(4)), tuple(rng.uniform(0.2, 0.6, 3).round(4)),
-                   tuple((d / np.linalg.norm(d)).round(4)), float(round(rng.uniform(0.5, 0.9), 4)))
+                   tuple((d / np.linalg.norm(d)).round(4)), float(round(rng.uniform(0.5, 0.9), 4)),
+                   int(rng.integers(2**31)))
 
 
 class TaskScene:
@@ -460,6 +480,7 @@ class TaskScene:
         app = appearance if appearance is not None else Appearance.sample(rng_app)
         T_world_task = T_from((origin_xy[0], origin_xy[1], table_height), yaw)
         b = MjcfBuilder(f"aina_{self.name}")
+        b.texture_seed = app.texture_seed
         self._add_environment(b, app, T_world_task)
         footprints = self._add_objects(b, rng_place, T_world_task, pl)
         distr = self._add_distractors(b, rng_distr, T_world_task, footprints, distractors)
@@ -488,14 +509,20 @@ class TaskScene:
         b.asset_xml.append(
             f'<texture name="sky" type="skybox" builtin="gradient" rgb1="{fmt(*app.background_rgb1)}" '
             f'rgb2="{fmt(*app.background_rgb2)}" width="256" height="256"/>')
-        b.asset_xml.append(
-            f'<texture name="table_tex" type="2d" builtin="{app.surface_texture}" '
-            f'rgb1="{fmt(*app.surface_rgb1)}" rgb2="{fmt(*app.surface_rgb2)}" width="256" height="256"/>')
-        b.asset_xml.append(
-            f'<texture name="floor_tex" type="2d" builtin="checker" rgb1="{fmt(*app.floor_rgb)}" '
-            f'rgb2="{fmt(*(np.array(app.floor_rgb) * 0.8))}" width="256" height="256"/>')
-        b.add_material("table_mat", (1, 1, 1, 1), texture="table_tex", texrepeat=(4, 4))
-        b.add_material("floor_mat", (1, 1, 1, 1), texture="floor_tex", texrepeat=(8, 8))
+        # surfaces with the fine irregular detail of real ones (stereo and tracking rely on it)
+        from aina_pipe.sim.textures import texture_png
+
+        base = np.asarray(app.surface_rgb1)
+        b.assets["table_tex.png"] = texture_png(app.surface_texture, base * 0.5, np.clip(base * 1.25, 0, 1),
+                                                app.texture_seed, contrast=0.8)
+        b.assets["floor_tex.png"] = texture_png("speckle", np.array(app.floor_rgb) * 0.7, app.floor_rgb,
+                                                app.texture_seed + 1, contrast=0.8)
+        b.asset_xml.append('<texture name="table_tex" type="2d" file="table_tex.png"/>')
+        b.asset_xml.append('<texture name="floor_tex" type="2d" file="floor_tex.png"/>')
+        b.asset_xml.append('<material name="table_mat" texture="table_tex" texuniform="true" texrepeat="1 1" '
+                           'specular="0.2" shininess="0.2"/>')
+        b.asset_xml.append('<material name="floor_mat" texture="floor_tex" texuniform="true" texrepeat="0.5 0.5" '
+                           'specular="0.1" shininess="0.1"/>')
         b.add_material("leg_mat", (0.3, 0.25, 0.2, 1))
         d = app.light_dir
         b.world_xml.append(

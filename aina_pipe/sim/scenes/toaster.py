@@ -70,7 +70,7 @@ class ToasterScene(TaskScene):
         b.add_mesh("toaster_strip", strip)
         knob = box_mesh(KNOB_HALF, (KNOB_HALF[0] + 0.001, 0.0, 0.0))
         b.add_mesh("toaster_knob", knob)
-        b.add_material("toaster_mat", (0.78, 0.79, 0.8, 1), specular=0.8, shininess=0.8)
+        b.add_textured_material("toaster_mat", "brushed", (0.78, 0.79, 0.8), specular=0.8, shininess=0.8)
         b.add_material("toaster_dark", (0.08, 0.08, 0.09, 1))
         b.add_material("toaster_knob_mat", (0.12, 0.12, 0.12, 1), specular=0.5)
 

@@ -93,8 +93,8 @@ class ToyScene(TaskScene):
         tm, bm = toy_mesh(), bowl_mesh()
         b.add_mesh("toy_blob", tm)
         b.add_mesh("bowl_shell", bm)
-        b.add_material("toy_pink", (0.96, 0.55, 0.72, 1), specular=0.05, shininess=0.05)
-        b.add_material("bowl_mat", (0.25, 0.45, 0.75, 1), specular=0.6, shininess=0.6)
+        b.add_textured_material("toy_pink", "fabric", (0.96, 0.55, 0.72), per_m=4.0, specular=0.05, shininess=0.05)
+        b.add_textured_material("bowl_mat", "speckle", (0.25, 0.45, 0.75), specular=0.6, shininess=0.6)
         b.world_xml.append(
             f'<body name="toy" {pose_attrs(T)}><freejoint name="toy_free"/>'
             + b.visual_mesh_geom("toy_blob", "toy_pink")

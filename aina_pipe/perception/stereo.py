@@ -1,0 +1,183 @@
+"""Stereo matching on a rectified pair: disparity in pixels of the left image, NaN = no match.
+
+Default: OpenCV semi-global matching (SGBM, 3-way mode) with its left–right consistency
+check, and an optional weighted-least-squares edge-aware filter (opencv-contrib ximgproc)
+that fills holes along image edges. FoundationStereo is an adapter over local weights
+(:mod:`aina_pipe.perception.backends`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+
+def disparity_range(f_px: float, baseline_m: float, min_depth_m: float, max_depth_m: float) -> tuple[int, int]:
+    """(min_disparity, num_disparities) for SGBM covering depths [min_depth_m, max_depth_m]:
+    d = f·B/Z, min rounded down, the count rounded up to a multiple of 16 (SGBM's rule)."""
+    if not (0 < min_depth_m < max_depth_m):
+        raise ValueError(f"need 0 < min_depth_m < max_depth_m, got {min_depth_m}, {max_depth_m}")
+    d_max = f_px * baseline_m / min_depth_m
+    d_min = f_px * baseline_m / max_depth_m
+    lo = max(0, int(math.floor(d_min)) - 1)
+    num = 16 * int(math.ceil((d_max + 1 - lo) / 16.0))
+    return lo, num
+
+
+@dataclass(frozen=True)
+class SGBMParams:
+    """OpenCV StereoSGBM settings (P1/P2 default to 8·b² and 32·b² for grey images).
+
+    ``lr_check``: the right view is matched too (SGBM on the mirrored pair, same settings) and
+    left pixels whose disparity the right view does not confirm within ``lr_max_diff_px`` are
+    invalid (occlusions, mismatches). OpenCV's own ``disp12MaxDiff`` is not applied in 3-way mode.
+    """
+
+    min_disparity: int = 0
+    num_disparities: int = 64
+    block_size: int = 3
+    p1: int | None = None
+    p2: int | None = None
+    uniqueness_ratio: int = 10
+    speckle_window_size: int = 100
+    speckle_range: int = 2
+    pre_filter_cap: int = 63
+    lr_check: bool = True
+    lr_max_diff_px: float = 1.0
+    wls: bool = False
+    wls_lambda: float = 2000.0
+    wls_sigma: float = 0.8
+    normalize: str = "none"          # photometric normalisation of each image: none | clahe | equalize
+    clahe_clip: float = 2.0
+    denoise_sigma_px: float = 0.0    # Gaussian pre-smoothing against sensor noise (0 = off)
+
+    def __post_init__(self):
+        if self.num_disparities <= 0 or self.num_disparities % 16:
+            raise ValueError(f"num_disparities must be a positive multiple of 16, got {self.num_disparities}")
+        if self.block_size < 1 or self.block_size % 2 == 0:
+            raise ValueError(f"block_size must be odd and ≥ 1, got {self.block_size}")
+        if self.min_disparity < 0:
+            raise ValueError(f"min_disparity must be ≥ 0, got {self.min_disparity}")
+        if self.normalize not in ("none", "clahe", "equalize"):
+            raise ValueError(f"normalize must be none, clahe or equalize, got {self.normalize!r}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class SGBMMatcher:
+    """Disparity of rectified uint8 pairs (left reference), float32 px, NaN invalid.
+
+    Both images are padded on the left by min + num disparities (edge replicated) before
+    matching and cropped after, so the left band that SGBM cannot search is still matched
+    where the scene allows it (on Middlebury Motorcycle this alone takes bad-2.0 from 19% to 13%).
+    With ``wls`` the right view is matched too (ximgproc right matcher) and the weighted-
+    least-squares filter fills the holes along image edges (dense output). ``normalize`` and
+    ``denoise_sigma_px`` prepare each image first: the two cameras expose independently, and
+    SGBM's cost is not invariant to a gain difference.
+    """
+
+    def __init__(self, params: SGBMParams):
+        import cv2
+
+        self.params = p = params
+        b2 = p.block_size * p.block_size
+        self._pad = p.min_disparity + p.num_disparities
+        self._left = cv2.StereoSGBM_create(
+            minDisparity=p.min_disparity, numDisparities=p.num_disparities, blockSize=p.block_size,
+            P1=p.p1 if p.p1 is not None else 8 * b2, P2=p.p2 if p.p2 is not None else 32 * b2,
+            disp12MaxDiff=-1, preFilterCap=p.pre_filter_cap, uniquenessRatio=p.uniqueness_ratio,
+            speckleWindowSize=p.speckle_window_size, speckleRange=p.speckle_range,
+            mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+        self._right = self._wls = None
+        if p.wls:
+            if not hasattr(cv2, "ximgproc"):
+                raise RuntimeError("disparity.wls=true needs OpenCV's ximgproc module (opencv-contrib-python-headless)")
+            self._right = cv2.ximgproc.createRightMatcher(self._left)
+            self._wls = cv2.ximgproc.createDisparityWLSFilter(self._left)
+            self._wls.setLambda(p.wls_lambda)
+            self._wls.setSigmaColor(p.wls_sigma)
+
+    def _prepare(self, img: np.ndarray) -> np.ndarray:
+        import cv2
+
+        p = self.params
+        if p.denoise_sigma_px > 0:
+            img = cv2.GaussianBlur(img, (0, 0), p.denoise_sigma_px)
+        if p.normalize == "clahe":
+            img = cv2.createCLAHE(p.clahe_clip, (8, 8)).apply(img)
+        elif p.normalize == "equalize":
+            img = cv2.equalizeHist(img)
+        return img
+
+    def compute(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """(H, W) float32 disparity of ``left``, NaN where invalid. ``right`` is (H, W + m): m ≥ 0
+        extra columns on its left (rectification margin), so left pixel x matches right column
+        x − d + m."""
+        import cv2
+
+        if left.ndim != 2 or right.ndim != 2 or left.shape[0] != right.shape[0] or right.shape[1] < left.shape[1] \
+                or left.dtype != np.uint8 or right.dtype != np.uint8:
+            raise ValueError(f"need two uint8 grey images of one height, the right at least as wide, got "
+                             f"{left.shape} {left.dtype} and {right.shape} {right.dtype}")
+        p = self.params
+        left, right = self._prepare(left), self._prepare(right)
+        margin = right.shape[1] - left.shape[1]
+        P = max(self._pad, margin)
+        lp = cv2.copyMakeBorder(left, 0, 0, P, 0, cv2.BORDER_REPLICATE)
+        rp = cv2.copyMakeBorder(right, 0, 0, P - margin, 0, cv2.BORDER_REPLICATE)   # same columns as lp
+        raw = self._left.compute(lp, rp)  # int16, 16 × disparity, invalid < 16 · min_disparity
+        if self._wls is not None:
+            raw = self._wls.filter(raw, lp, disparity_map_right=self._right.compute(rp, lp))
+        d = raw.astype(np.float32) / 16.0
+        d[d < p.min_disparity] = np.nan
+        if p.lr_check and self._wls is None:
+            q = self._pad
+            mirrored = self._left.compute(cv2.copyMakeBorder(cv2.flip(rp, 1), 0, 0, q, 0, cv2.BORDER_REPLICATE),
+                                          cv2.copyMakeBorder(cv2.flip(lp, 1), 0, 0, q, 0, cv2.BORDER_REPLICATE))
+            d_right = cv2.flip(np.ascontiguousarray(mirrored[:, q:]), 1).astype(np.float32) / 16.0
+            d_right[d_right < p.min_disparity] = np.nan
+            d[~lr_consistent(d, d_right, p.lr_max_diff_px)] = np.nan
+        return d[:, P:]
+
+
+def lr_consistent(d_left: np.ndarray, d_right: np.ndarray, max_diff_px: float) -> np.ndarray:
+    """(H, W) bool: left disparities the right view confirms, |d_L(x) − d_R(x − d_L(x))| ≤ max_diff_px.
+    Both maps are float px with NaN invalid; ``d_right`` is indexed by right-image x."""
+    h, w = d_left.shape
+    xr = np.rint(np.arange(w, dtype=np.float32)[None, :] - np.nan_to_num(d_left, nan=-1e6)).astype(np.int64)
+    inside = np.isfinite(d_left) & (xr >= 0) & (xr < w)
+    rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
+    ok = np.zeros((h, w), dtype=bool)
+    with np.errstate(invalid="ignore"):
+        ok[inside] = np.abs(d_left[inside] - d_right[rows[inside], xr[inside]]) <= max_diff_px
+    return ok
+
+
+def depth_from_disparity(disparity: np.ndarray, f_px: float, baseline_m: float, *, min_disparity_px: float = 0.5,
+                         max_depth_m: float | None = None, doffs_px: float = 0.0) -> np.ndarray:
+    """Z = f·B / (d + doffs) in metres (float32), NaN where d is missing, ≤ min_disparity_px, or Z > max_depth_m."""
+    d = np.asarray(disparity, dtype=np.float32) + np.float32(doffs_px)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok = np.isfinite(d) & (d > min_disparity_px)
+        z = np.where(ok, np.float32(f_px * baseline_m) / np.where(ok, d, 1.0), np.nan).astype(np.float32)
+        if max_depth_m is not None:
+            z[z > max_depth_m] = np.nan
+    return z
+
+
+MATCHERS = ("sgbm", "foundation_stereo")
+
+
+def make_matcher(backend: str, *, recording: str, weights_path: str | None = None, code_path: str | None = None,
+                 **sgbm):
+    """The stereo matcher named by ``backend`` (see MATCHERS); SGBM settings as SGBMParams fields."""
+    if backend == "sgbm":
+        return SGBMMatcher(SGBMParams(**sgbm))
+    if backend == "foundation_stereo":
+        from aina_pipe.perception.backends import FoundationStereoMatcher
+
+        return FoundationStereoMatcher(weights_path, code_path,
+                                       max_disparity=sgbm["min_disparity"] + sgbm["num_disparities"])
+    raise ValueError(f"recording {recording}: unknown stereo backend {backend!r} (choose one of {list(MATCHERS)})")

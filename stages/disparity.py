@@ -1,0 +1,69 @@
+"""disparity: stereo matching of every rectified pair (per in-the-wild recording).
+
+Output: disparity (T, H, W) float32 px in ``rect_left`` (x_right = x_left − d), NaN = no
+match / outside the overlap / a frame rectify flagged; density (T,) = valid fraction of the
+overlap. The SGBM search range comes from the expected depth range (d = f·B/Z). Backends:
+``sgbm`` (OpenCV, default) and ``foundation_stereo`` (local weights, see
+aina_pipe.perception.backends).
+"""
+from __future__ import annotations
+
+
+def disparity(recording, rectify, out, *, backend: str = "sgbm", min_depth_m: float = 0.25,
+              max_depth_m: float = 2.5, block_size: int = 7, p1_factor: int = 8, p2_factor: int = 64,
+              uniqueness_ratio: int = 5, speckle_window_size: int = 100, speckle_range: int = 2,
+              lr_check: bool = True, lr_max_diff_px: float = 1.0, normalize: str = "clahe", clahe_clip: float = 4.0,
+              denoise_sigma_px: float = 1.5, wls: bool = False, wls_lambda: float = 2000.0, wls_sigma: float = 0.8,
+              weights_path: str | None = None, code_path: str | None = None):
+    import numpy as np
+
+    from aina_pipe.perception.stereo import disparity_range, make_matcher
+
+    f, B = float(rectify.attrs["f_px"]), float(rectify.attrs["baseline_m"])
+    lo, num = disparity_range(f, B, min_depth_m, max_depth_m)
+    b2 = block_size * block_size
+    matcher = make_matcher(backend, min_disparity=lo, num_disparities=num, block_size=block_size,
+                           p1=p1_factor * b2, p2=p2_factor * b2, normalize=normalize, clahe_clip=clahe_clip,
+                           denoise_sigma_px=denoise_sigma_px, uniqueness_ratio=uniqueness_ratio, speckle_window_size=speckle_window_size,
+                           speckle_range=speckle_range, lr_check=lr_check, lr_max_diff_px=lr_max_diff_px, wls=wls,
+                           wls_lambda=wls_lambda, wls_sigma=wls_sigma, weights_path=weights_path, code_path=code_path,
+                           recording=recording["id"])
+    left, right = rectify["rect_left"], rectify["rect_right"]
+    overlap = np.asarray(rectify["overlap"])
+    ok = np.asarray(rectify["frame_ok"])
+    T, H, W = left.shape
+    disp = out.stream("disparity", (T, H, W), np.float32, frame="rect_left", units="px", invalid="nan")
+    density = np.zeros(T, dtype=np.float32)
+    empty = np.full((H, W), np.nan, dtype=np.float32)
+    for t in range(T):
+        if not ok[t]:
+            disp.append(empty)
+            continue
+        d = matcher.compute(np.asarray(left[t]), np.asarray(right[t]))
+        d[~overlap] = np.nan
+        density[t] = np.isfinite(d[overlap]).mean() if overlap.any() else 0.0
+        disp.append(d)
+    if not (density > 0).any():
+        raise ValueError(f"recording {recording['id']}: stereo matching found no valid disparity in any frame")
+    out.write("density", density, units="fraction of the overlap")
+    out.set_attrs(backend=backend, min_disparity=lo, num_disparities=num, f_px=f, baseline_m=B,
+                  depth_range_m=[min_depth_m, max_depth_m], frame="rect_left")
+
+
+def visualize(rec, entry, rectify=None):
+    """Disparity per frame (as a depth-like image, px) over the rectified left image."""
+    import numpy as np
+    import rerun as rr
+
+    written = ["disparity/disparity"]
+    for t in range(entry["disparity"].shape[0]):
+        rec.set_time("frame", sequence=t)
+        rec.log("disparity/disparity", rr.DepthImage(np.nan_to_num(np.asarray(entry["disparity"][t]), nan=0.0),
+                                                     meter=1.0, colormap="turbo"))
+        rec.log("disparity/density", rr.Scalars(float(entry["density"][t])))
+        if rectify is not None:
+            rec.log("disparity/rect_left", rr.Image(np.asarray(rectify["rect_left"][t])))
+    written.append("disparity/density")
+    if rectify is not None:
+        written.append("disparity/rect_left")
+    return written

@@ -1,0 +1,256 @@
+"""Rectification geometry, stereo matching and depth, and the rectify/disparity/depth stages'
+handling of bad input. Uses the real Gen 2 front SLAM calibrations and projectaria_tools."""
+import numpy as np
+import pytest
+
+from stereo_fixtures import FakeEntry, gen2_front_calibrations, render_plane_pair, run_stage
+
+pytest.importorskip("projectaria_tools.core", reason="projectaria-tools is not installed")
+
+from aina_pipe.geometry.rectify import build_stereo_rectification  # noqa: E402
+from aina_pipe.perception.stereo import (SGBMMatcher, SGBMParams, depth_from_disparity,  # noqa: E402
+                                         disparity_range, lr_consistent)
+
+
+@pytest.fixture(scope="module")
+def calibs():
+    return gen2_front_calibrations()
+
+
+@pytest.fixture(scope="module")
+def rect(calibs):
+    return build_stereo_rectification(*calibs, focal_scale=1.25, width=512, height=512)
+
+
+def _bilinear(m, uv):
+    import cv2
+
+    return np.stack([cv2.remap(m[..., k], uv[:, 0:1].astype(np.float32), uv[:, 1:2].astype(np.float32),
+                               cv2.INTER_LINEAR)[:, 0] for k in range(2)], axis=1)
+
+
+def test_rectified_frame_follows_aina_construction(rect, calibs):
+    cl, cr = calibs
+    R = rect.R_left_rect
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) > 0
+    t = (np.linalg.inv(cl.T_device_camera) @ cr.T_device_camera)[:3, 3]
+    np.testing.assert_allclose(R[:, 0], t / np.linalg.norm(t), atol=1e-12)       # x = baseline
+    assert rect.baseline_m == pytest.approx(np.linalg.norm(t)) and 0.13 < rect.baseline_m < 0.14
+    assert rect.f_px == pytest.approx(1.25 * cl.focal_lengths[0])
+    # forward lies between the two optical axes (each ≈ 18° off it for Gen 2's ≈ 36.5° split)
+    z_right_in_left = (np.linalg.inv(cl.T_device_camera) @ cr.T_device_camera)[:3, 2]
+    a = np.degrees(np.arccos(R[:, 2] @ np.array([0, 0, 1.0])))
+    b = np.degrees(np.arccos(R[:, 2] @ z_right_in_left))
+    assert abs(a - b) < 1.0 and 15 < a < 22
+
+
+def test_a_point_lands_on_the_same_row_with_disparity_fB_over_Z(rect, calibs):
+    """Project 3D points with projectaria_tools into each fisheye; the rectification tables send
+    the rectified pixels K·P (left) and K·(P − B·x) (right) to exactly those fisheye pixels."""
+    cl, cr = calibs
+    rng = np.random.default_rng(0)
+    Z = rng.uniform(0.3, 1.5, 40)
+    P = np.stack([rng.uniform(-0.4, 0.4, 40) * Z, rng.uniform(-0.4, 0.4, 40) * Z, Z], 1)  # rect frame
+    uv_l = (P @ rect.K.T)[:, :2] / Z[:, None]
+    Pr = P - np.array([rect.baseline_m, 0, 0])
+    uv_r = (Pr @ rect.K.T)[:, :2] / Z[:, None]
+    np.testing.assert_allclose(uv_l[:, 1], uv_r[:, 1], atol=1e-9)                         # same row
+    np.testing.assert_allclose(uv_l[:, 0] - uv_r[:, 0], rect.f_px * rect.baseline_m / Z, rtol=1e-9)
+    fish_l = cl.project(P @ rect.R_left_rect.T)
+    fish_r = cr.project(Pr @ rect.R_right_rect.T)
+    np.testing.assert_allclose(_bilinear(rect.map_left, uv_l), fish_l, atol=0.02)
+    np.testing.assert_allclose(_bilinear(rect.map_right, uv_r), fish_r, atol=0.02)
+
+
+def test_remap_round_trip_through_projectaria_unproject(rect, calibs):
+    cl, _ = calibs
+    rng = np.random.default_rng(1)
+    uv = rng.uniform(20, 490, (200, 2))
+    fish = _bilinear(rect.map_left, uv)
+    rays = cl.unproject(fish) @ rect.R_left_rect            # back into the rect frame
+    expected = np.c_[(uv - rect.K[:2, 2]) / rect.f_px, np.ones(len(uv))]
+    expected /= np.linalg.norm(expected, axis=1, keepdims=True)
+    ang = np.degrees(np.arccos(np.clip(np.sum(rays * expected, 1), -1, 1)))
+    assert ang.max() < 0.01
+
+
+def test_remap_tables_are_built_once_per_calibration(calibs):
+    a = build_stereo_rectification(*calibs, focal_scale=1.1, width=256, height=256)
+    assert build_stereo_rectification(*calibs, focal_scale=1.1, width=256, height=256) is a
+    assert build_stereo_rectification(*calibs, focal_scale=1.2, width=256, height=256) is not a
+
+
+@pytest.fixture(scope="module")
+def rect_margin(calibs):
+    return build_stereo_rectification(*calibs, focal_scale=1.25, width=512, height=512, right_margin_px=176)
+
+
+def test_right_margin_extends_the_right_image_to_the_left(rect, rect_margin):
+    m = rect_margin.right_margin_px
+    assert rect_margin.map_right.shape == (512, 512 + m, 2)
+    np.testing.assert_allclose(rect_margin.map_right[:, m:], rect.map_right, atol=1e-3)
+    np.testing.assert_array_equal(rect_margin.overlap(), rect.overlap())
+    assert rect_margin.valid_right[:, m // 2:m].mean() > 0.4     # real image content left of the old edge
+
+
+@pytest.mark.parametrize("depth_m", [0.45, 0.9])
+def test_plane_depth_is_recovered_through_rectify_disparity_depth(rect_margin, calibs, depth_m):
+    rect = rect_margin
+    left, right = render_plane_pair(*calibs, depth_m, R_rect_left=rect.R_left_rect.T)
+    rl, rr = rect.rectify_pair(left, right)
+    lo, num = disparity_range(rect.f_px, rect.baseline_m, 0.3, 2.0)
+    d = SGBMMatcher(SGBMParams(min_disparity=lo, num_disparities=num)).compute(rl, rr)
+    z = depth_from_disparity(d, rect.f_px, rect.baseline_m)
+    # the plane z = depth in the rect frame has constant depth on every rectified pixel; with the
+    # right margin even the left band (x < f·B/Z) is matched
+    region = rect.overlap()
+    region[:, :4] = False
+    ok = np.isfinite(z) & region
+    assert ok.sum() / region.sum() > 0.85
+    d_true = rect.f_px * rect.baseline_m / depth_m
+    band = region.copy()
+    band[:, int(d_true):] = False
+    cols = np.arange(512)[None, :] - int(round(d_true)) + rect.right_margin_px
+    band &= np.take_along_axis(rect.valid_right, np.broadcast_to(np.clip(cols, 0, None), (512, 512)), 1)
+    assert band.sum() > 5000 and (np.isfinite(z) & band).sum() / band.sum() > 0.8
+    assert np.median(np.abs(z[ok] - depth_m) / depth_m) < 0.01
+    assert np.percentile(np.abs(z[ok] - depth_m) / depth_m, 95) < 0.03
+
+
+def test_depth_from_disparity_is_analytic_and_marks_invalid_as_nan():
+    d = np.array([[np.nan, 0.2, 10.0], [50.0, 100.0, 0.0]], np.float32)
+    z = depth_from_disparity(d, 300.0, 0.136, min_disparity_px=0.5, max_depth_m=3.0)
+    assert np.isnan(z[0, 0]) and np.isnan(z[0, 1]) and np.isnan(z[1, 2])
+    assert np.isnan(z[0, 2])                                    # 4.08 m > max range
+    np.testing.assert_allclose(z[1, :2], [300 * 0.136 / 50, 300 * 0.136 / 100], rtol=1e-6)
+    zm = depth_from_disparity(np.array([7.0]), 994.978, 0.193001, doffs_px=31.086)  # Middlebury's Z
+    assert zm[0] == pytest.approx(994.978 * 0.193001 / 38.086, rel=1e-6)
+
+
+def test_disparity_range_covers_the_depth_range():
+    lo, num = disparity_range(306.0, 0.136, 0.25, 2.5)
+    assert num % 16 == 0
+    assert lo <= 306 * 0.136 / 2.5 and lo + num - 1 >= 306 * 0.136 / 0.25
+    with pytest.raises(ValueError):
+        disparity_range(306.0, 0.136, 1.0, 0.5)
+
+
+def test_lr_check_rejects_disparities_the_right_view_contradicts():
+    dl = np.full((1, 10), 2.0, np.float32)
+    dr = np.full((1, 10), 2.0, np.float32)
+    dr[0, 5] = 6.0                                  # right pixel 5 disagrees with left pixel 7
+    ok = lr_consistent(dl, dr, 1.0)
+    assert not ok[0, 7] and ok[0, 6] and ok[0, 8]
+    assert not ok[0, 0] and not ok[0, 1]            # match falls outside the right image
+
+
+def test_motorcycle_sgbm_quality_floor():
+    """Real Middlebury ground truth (skimage): the default settings stay well under the 15% bad-2.0
+    target (missing counted as error) with WLS, and under 16% with the plain left-right check."""
+    import cv2
+    from skimage import data
+
+    from aina_pipe.metrics import stereo_bad_rate
+
+    l, r, gt = data.stereo_motorcycle()
+    L, R = cv2.cvtColor(l, cv2.COLOR_RGB2GRAY), cv2.cvtColor(r, cv2.COLOR_RGB2GRAY)
+    wls = stereo_bad_rate(SGBMMatcher(SGBMParams(num_disparities=64, wls=True)).compute(L, R), gt)
+    lr = stereo_bad_rate(SGBMMatcher(SGBMParams(num_disparities=64)).compute(L, R), gt)
+    assert wls["bad"] < 0.12 and wls["density"] > 0.99
+    assert lr["bad"] < 0.16 and lr["bad_on_estimated"] < 0.06 and lr["density"] > 0.85
+
+
+# ---------------------------------------------------------------- the stages and bad input
+
+def _ingest_entry(calibs, left, right, T=3):
+    cl, cr = calibs
+    return FakeEntry(
+        {"slam_left": np.stack([left] * T), "slam_right": np.stack([right] * T),
+         "T_world_device": np.stack([np.eye(4)] * T)},
+        {"calib_left": cl.to_dict(), "calib_right": cr.to_dict(), "baseline_m": 0.136},
+        {"slam_left": {"frame": cl.label}, "slam_right": {"frame": cr.label}})
+
+
+@pytest.fixture(scope="module")
+def plane_images(calibs, rect):
+    return render_plane_pair(*calibs, 0.6, R_rect_left=rect.R_left_rect.T)
+
+
+def test_stages_chain_and_flag_black_frames(tmp_path, calibs, plane_images):
+    from stages.depth import depth
+    from stages.disparity import disparity
+    from stages.rectify import rectify
+
+    ing = _ingest_entry(calibs, *plane_images)
+    ing._arrays["slam_left"][1] = 0                                    # an all-black frame
+    rec = {"id": "wild-x"}
+    r, rattrs = run_stage(rectify, tmp_path / "r", recording=rec, ingest=ing)
+    assert r["frame_ok"].tolist() == [True, False, True] and rattrs["bad_frames"] == 1
+    margin = rattrs["right_margin_px"]
+    assert margin == 16 * int(np.ceil(rattrs["f_px"] * rattrs["baseline_m"] / 0.25 / 16))
+    assert r["rect_left"].shape == (3, 512, 512) and r["rect_right"].shape == (3, 512, 512 + margin)
+    assert r.array_attrs("T_world_rect")["frame"] == "world<-rect_left"
+    d, _ = run_stage(disparity, tmp_path / "d", recording=rec, rectify=r)
+    assert np.isnan(d["disparity"][1]).all() and d["density"][1] == 0 and d["density"][0] > 0.7
+    z, _ = run_stage(depth, tmp_path / "z", recording=rec, rectify=r, disparity=d)
+    assert np.isnan(z["depth"][1]).all() and (z["invalid"][1] == 5).all()
+    ok = np.isfinite(z["depth"][0])
+    assert np.median(np.abs(z["depth"][0][ok] - 0.6)) < 0.006
+    assert (z["invalid"][0][ok] == 0).all() and not (z["invalid"][0][~ok] == 0).any()
+
+
+@pytest.mark.parametrize("fill", [0, 255, 128])
+def test_unusable_frames_everywhere_is_a_clear_error(tmp_path, calibs, fill):
+    from stages.rectify import rectify
+
+    img = np.full((512, 512), fill, np.uint8)
+    with pytest.raises(ValueError, match=r"wild-bad: no usable stereo frame .*(black|saturated|texture)"):
+        run_stage(rectify, tmp_path, recording={"id": "wild-bad"}, ingest=_ingest_entry(calibs, img, img))
+
+
+def test_wrong_camera_calibration_is_refused(tmp_path, calibs, plane_images):
+    from aina_pipe.sim.cameras import read_calibration_snapshot
+    from stages.rectify import rectify
+
+    ing = _ingest_entry(calibs, *plane_images)
+    ing.attrs["calib_right"] = read_calibration_snapshot()["camera-rgb"].to_dict()
+    with pytest.raises(ValueError, match="wild-c: the calibrations are for cameras"):
+        run_stage(rectify, tmp_path, recording={"id": "wild-c"}, ingest=ing)
+
+
+def test_a_pair_without_overlap_is_refused(tmp_path, calibs, plane_images):
+    from stages.rectify import rectify
+
+    cl, cr = calibs
+    d = cr.to_dict()
+    turn = np.eye(4)
+    turn[:3, :3] = [[-1, 0, 0], [0, 1, 0], [0, 0, -1]]                 # the right camera looks backwards
+    d["T_device_camera"] = (np.asarray(d["T_device_camera"]) @ turn).tolist()
+    ing = _ingest_entry(calibs, *plane_images)
+    ing.attrs["calib_right"] = d
+    with pytest.raises(ValueError, match="wild-o: the rectified views .* overlap on"):
+        run_stage(rectify, tmp_path, recording={"id": "wild-o"}, ingest=ing)
+
+
+def test_nan_disparity_everywhere_is_refused(tmp_path, calibs, plane_images):
+    from stages.disparity import disparity
+    from stages.rectify import rectify
+
+    r, _ = run_stage(rectify, tmp_path / "r", recording={"id": "w"}, ingest=_ingest_entry(calibs, *plane_images))
+    r._arrays["overlap"][:] = False                                   # nothing can match
+    with pytest.raises(ValueError, match="w: stereo matching found no valid disparity"):
+        run_stage(disparity, tmp_path / "d", recording={"id": "w"}, rectify=r)
+
+
+def test_missing_foundation_stereo_weights_say_what_is_needed(tmp_path, calibs, plane_images):
+    from aina_pipe.perception.backends import BackendUnavailable
+    from stages.disparity import disparity
+    from stages.rectify import rectify
+
+    r, _ = run_stage(rectify, tmp_path / "r", recording={"id": "w"}, ingest=_ingest_entry(calibs, *plane_images))
+    with pytest.raises(BackendUnavailable, match="disparity.weights_path"):
+        run_stage(disparity, tmp_path / "d", recording={"id": "w"}, rectify=r, backend="foundation_stereo")
+    with pytest.raises(BackendUnavailable, match="does not exist"):
+        run_stage(disparity, tmp_path / "e", recording={"id": "w"}, rectify=r, backend="foundation_stereo",
+                  weights_path=str(tmp_path / "nope.pth"))
