@@ -14,8 +14,8 @@ DEMO   ?= $(ITEM)
 ARGS   ?=
 OVERRIDES = task=$(TASK) $(if $(PRESET),preset=$(PRESET)) $(ARGS)
 # Debian libraries the pinned wheels load at run time (checked with dpkg, installed when root):
-# OpenMP for numpy/scipy wheels, EGL + Mesa (llvmpipe) for MuJoCo offscreen rendering.
-DEBIAN_LIBS ?= libgomp1 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri
+# OpenMP for numpy/scipy wheels, EGL + Mesa (llvmpipe) for MuJoCo offscreen rendering, libusb for open3d.
+DEBIAN_LIBS ?= libgomp1 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libusb-1.0-0
 
 .PHONY: setup system-libs dataset stage inspect train eval status test bench clean
 

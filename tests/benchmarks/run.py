@@ -273,6 +273,7 @@ def main() -> None:
     ap.add_argument("--out", default=str(REPO / "tests" / "benchmarks" / "results.json"))
     ap.add_argument("--recordings", default="51,150,500")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--skip-perception", action="store_true", help="engine figures only")
     args = ap.parse_args()
     results = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "host": platform.node()},
                "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -307,6 +308,17 @@ def main() -> None:
         print(f"simulation: {results['simulation']}", flush=True)
         results["remote"] = bench_remote(tmp)
         print(f"remote: {results['remote']}", flush=True)
+        if not args.skip_perception:
+            from perception import bench_perception
+
+            results["perception"] = p = bench_perception(tmp / "perception")
+            print("stereo, Motorcycle bad-2.0 (missing = error): " + ", ".join(
+                f"{k} {v['bad']:.3f} (density {v['density']:.2f}, {v['ms_per_pair']:.0f} ms)"
+                for k, v in p["motorcycle"].items() if isinstance(v, dict)), flush=True)
+            for task, v in p["sim_depth"].items():
+                print(f"depth, simulated {task}: median |rel| {v['median_abs_rel']:.4f}, density "
+                      f"{v['density_gt_0.3_1.0m']:.2f}; frames/s {v['stage_frames_per_s']}", flush=True)
+            print(f"aria sample: {p['aria_sample']}", flush=True)
         for s in results["store"]:
             print(f"store ({s['codec']}): write {s['store_write_MBps']:.0f} MB/s vs numpy {s['numpy_save_MBps']:.0f} "
                   f"(ratio {s['write_ratio_store_over_numpy']:.2f}); read {s['store_read_MBps']:.0f} vs "

@@ -1,0 +1,218 @@
+"""Perception figures for `make bench` (issue 5): stereo accuracy and speed.
+
+- Middlebury Motorcycle (skimage, real ground truth): bad-2.0 with missing counted as error,
+  bad-2.0 on the estimated pixels, density, EPE and time, for the matcher variants;
+- simulated in-the-wild recordings of each task: the rectify → disparity → depth stages (the
+  pipeline.yaml defaults) against the simulator's ground-truth depth: median / p90 absolute
+  relative error and density on pixels whose true depth is 0.3–1.0 m; frames/s of each stage;
+- the real Aria Gen 2 sample: the chain runs, and stereo depth at the on-device hand landmarks'
+  pixels is compared with the landmarks' own depth.
+"""
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+VRS = REPO.parent / "shared/data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
+
+
+def _stage_params(name: str) -> dict:
+    import yaml
+
+    return dict(yaml.safe_load((REPO / "pipeline.yaml").read_text())["stages"][name]["params"])
+
+
+def _timed(fn, repeats: int = 5) -> tuple[object, float]:
+    out, times = None, []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return out, statistics.median(times)
+
+
+def bench_motorcycle() -> dict:
+    import cv2
+    from skimage import data
+
+    from aina_pipe.metrics import stereo_bad_rate
+    from aina_pipe.perception.stereo import SGBMMatcher, SGBMParams
+
+    l, r, gt = data.stereo_motorcycle()
+    L, R = cv2.cvtColor(l, cv2.COLOR_RGB2GRAY), cv2.cvtColor(r, cv2.COLOR_RGB2GRAY)
+    variants = {
+        "sgbm_block3_no_lr_check": SGBMParams(num_disparities=64, lr_check=False),
+        "sgbm_block3_lr_check": SGBMParams(num_disparities=64),
+        "sgbm_block3_wls": SGBMParams(num_disparities=64, wls=True),
+        "pipeline_defaults": SGBMParams(num_disparities=64, block_size=7, p1=8 * 49, p2=64 * 49, uniqueness_ratio=5,
+                                        normalize="clahe", clahe_clip=4.0, denoise_sigma_px=1.5),
+    }
+    out = {"image": "Middlebury 2014 Motorcycle, quarter resolution 741x500 (skimage)", "threshold_px": 2.0}
+    for name, params in variants.items():
+        m = SGBMMatcher(params)
+        d, dt = _timed(lambda: m.compute(L, R))
+        out[name] = {**stereo_bad_rate(d, gt), "ms_per_pair": 1e3 * dt}
+    return out
+
+
+def _sim_ingest_entry(folder: Path):
+    import cv2
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from stereo_fixtures import FakeEntry
+
+    from aina_pipe.sources.simulated import read_png, read_sim_wild
+
+    rec = read_sim_wild(folder)
+    imgs = {side: np.stack([read_png(folder, row[label], cv2.IMREAD_GRAYSCALE) for row in rec["rows"]])
+            for side, label in (("slam_left", rec["left_label"]), ("slam_right", rec["right_label"]))}
+    return FakeEntry({**imgs, "T_world_device": rec["T_world_device"]}, rec["attrs"],
+                     {"slam_left": {"frame": rec["left_label"]}, "slam_right": {"frame": rec["right_label"]}})
+
+
+def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None) -> dict:
+    sys.path.insert(0, str(REPO / "tests"))
+    sys.path.insert(0, str(REPO))
+    from stereo_fixtures import run_stage
+
+    from stages.depth import depth
+    from stages.disparity import disparity
+    from stages.rectify import rectify
+
+    rec = {"id": rid}
+    times = {}
+    over = overrides or {}
+    params = {n: {**_stage_params(n), **over.get(n, {})} for n in ("rectify", "disparity", "depth")}
+    t = time.perf_counter()
+    r, _ = run_stage(rectify, workdir / "rectify", recording=rec, ingest=ingest, **params["rectify"])
+    times["rectify"] = time.perf_counter() - t
+    t = time.perf_counter()
+    d, _ = run_stage(disparity, workdir / "disparity", recording=rec, rectify=r, **params["disparity"])
+    times["disparity"] = time.perf_counter() - t
+    t = time.perf_counter()
+    z, _ = run_stage(depth, workdir / "depth", recording=rec, rectify=r, disparity=d, **params["depth"])
+    times["depth"] = time.perf_counter() - t
+    return {"rectify": r, "disparity": d, "depth": z, "seconds": times}
+
+
+def bench_sim_depth(workdir: Path, frames: dict[str, int]) -> dict:
+    import zarr
+
+    from aina_pipe.geometry.rectify import build_stereo_rectification, fisheye_depth_to_rectified
+    from aina_pipe.metrics import depth_accuracy
+    from aina_pipe.sim.recording import simulate_wild_recording
+    from aina_pipe.sources.aria import camera_calibration_from_dict
+
+    seeds = {"toaster": 1001, "drawer": 2001, "toy": 3001}  # wild-000 of each registry
+    out = {}
+    for task, n in frames.items():
+        folder = workdir / f"sim-{task}"
+        simulate_wild_recording(task, seeds[task], folder, render_rgb=False, max_frames=n)
+        ingest = _sim_ingest_entry(folder)
+        chain = _run_chain(ingest, workdir / f"chain-{task}", f"{task}-wild-000")
+        r = chain["rectify"]
+        rect = build_stereo_rectification(camera_calibration_from_dict(ingest.attrs["calib_left"]),
+                                          camera_calibration_from_dict(ingest.attrs["calib_right"]),
+                                          focal_scale=r.attrs["focal_scale"], width=r.attrs["width"],
+                                          height=r.attrs["height"], right_margin_px=r.attrs["right_margin_px"])
+        gt = zarr.open_group(str(folder / "gt.zarr"), mode="r")
+        overlap = r["overlap"]
+        rows = []
+        for t in range(n):
+            z_gt = fisheye_depth_to_rectified(rect, np.asarray(gt["cameras/slam-front-left/depth"][t]))
+            rows.append(depth_accuracy(chain["depth"]["depth"][t], z_gt, overlap, min_m=0.3, max_m=1.0))
+        T = n
+        out[task] = {
+            "frames": T, "seed": seeds[task],
+            "median_abs_rel": float(np.median([x["median_abs_rel"] for x in rows])),
+            "p90_abs_rel": float(np.median([x["p90_abs_rel"] for x in rows])),
+            "density_gt_0.3_1.0m": float(np.mean([x["density"] for x in rows])),
+            "valid_fraction_of_overlap": float(np.mean(chain["depth"]["valid_fraction"])),
+            "stage_frames_per_s": {k: T / v for k, v in chain["seconds"].items()},
+            "chain_frames_per_s": T / sum(chain["seconds"].values()),
+            "chain_seconds": sum(chain["seconds"].values()),
+        }
+    return out
+
+
+def bench_aria_sample(workdir: Path) -> dict:
+    if not VRS.is_file():
+        return {"skipped": f"{VRS} not found"}
+    sys.path.insert(0, str(REPO / "tests"))
+    from stereo_fixtures import FakeEntry
+
+    from aina_pipe.sources.aria import iter_aria_stereo_frames, read_aria_recording
+
+    rec = read_aria_recording(VRS, rate_hz=10.0, load_images=False)
+    pairs = list(iter_aria_stereo_frames(VRS, rec.left_frame_indices, rec.right_frame_indices,
+                                         left_label=rec.left_label, right_label=rec.right_label,
+                                         check_integrity=False))
+    ingest = FakeEntry({"slam_left": np.stack([p[1] for p in pairs]), "slam_right": np.stack([p[2] for p in pairs]),
+                        "T_world_device": rec.T_world_device if rec.T_world_device is not None
+                        else np.full((len(pairs), 4, 4), np.nan)},
+                       rec.attrs(), {"slam_left": {"frame": rec.left_label}, "slam_right": {"frame": rec.right_label}})
+    near = {}  # the pipeline defaults: the left hand, seen by both cameras, is 0.3–0.4 m away
+    chain = _run_chain(ingest, workdir / "chain-aria", "gen2-sample", near)
+    r, z = chain["rectify"], chain["depth"]["depth"]
+    K, T_dr = r["K"], r["T_device_rect"]
+    from aina_pipe.sources.aria import _open_vrs, _vrs_hands  # both hands of the on-device tracking
+
+    hands, _ = _vrs_hands(_open_vrs(VRS, check_integrity=False), rec.timestamps_ns)
+    idx = np.searchsorted(hands.timestamps_ns, rec.timestamps_ns).clip(0, len(hands) - 1)
+    diffs, per_hand, per_hand_missing = [], {}, {}
+    for side in ("left", "right"):
+        lm_all, valid = getattr(hands, f"{side}_landmarks_device"), getattr(hands, f"{side}_valid")
+        n_side = missing = 0
+        for t in range(len(pairs)):
+            if not valid[idx[t]]:
+                continue
+            P = (np.c_[lm_all[idx[t]], np.ones(21)] @ np.linalg.inv(T_dr).T)[:, :3]
+            uv = (P @ K.T)[:, :2] / P[:, 2:3]
+            for (u, v), zz in zip(uv, P[:, 2]):
+                iu, iv = int(round(u)), int(round(v))
+                if zz <= 0 or not (2 <= iu < z.shape[2] - 2 and 2 <= iv < z.shape[1] - 2):
+                    continue
+                win = z[t, iv - 1:iv + 2, iu - 1:iu + 2]
+                if np.isfinite(win).any():
+                    diffs.append(float(np.nanmedian(win)) - float(zz))
+                    n_side += 1
+                else:
+                    missing += 1
+        per_hand[side] = n_side
+        per_hand_missing[side] = missing
+    lm = rec.right_hand_landmarks_device
+    used = len(diffs)
+    return {"frames": len(pairs), "valid_fraction_of_overlap": float(np.mean(chain["depth"]["valid_fraction"])),
+            "hand_landmarks_compared": used, "landmarks_compared_per_hand": per_hand,
+            "median_abs_diff_m": float(np.median(np.abs(diffs))) if diffs else None,
+            "median_signed_diff_m": float(np.median(diffs)) if diffs else None,
+            "p90_abs_diff_m": float(np.percentile(np.abs(diffs), 90)) if diffs else None,
+            "fraction_within_5cm": float(np.mean(np.abs(diffs) < 0.05)) if diffs else None,
+            "landmarks_in_view_without_depth": per_hand_missing, "settings": near or "pipeline defaults",
+            "note": "median stereo depth of the 3x3 pixels at each projected landmark vs the landmark's own z "
+                    "(rect_left frame); landmarks at the hand's edge fall on the background behind it",
+            "chain_seconds": sum(chain["seconds"].values())}
+
+
+def bench_perception(workdir: Path, frames: dict[str, int] | None = None) -> dict:
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    sys.path.insert(0, str(REPO))
+    out = {"motorcycle": bench_motorcycle()}
+    out["sim_depth"] = bench_sim_depth(workdir, frames or {"toaster": 100, "drawer": 30, "toy": 30})
+    out["aria_sample"] = bench_aria_sample(workdir)
+    return out
+
+
+if __name__ == "__main__":
+    import json
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        print(json.dumps(bench_aria_sample(Path(tmp)), indent=1))
