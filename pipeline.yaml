@@ -24,7 +24,7 @@ executor:
 preset: null              # a registry preset, e.g. preset=quick (1 in-scene + 4 short in-the-wild demos)
 
 targets:                  # named groups for `aina run <target>` / make
-  dataset: [depth]
+  dataset: [segment]
 
 stages:
   simulate:               # simulated recordings (kind sim_wild | sim_scene); real ones pass through
@@ -93,3 +93,24 @@ stages:
     params:
       min_depth_m: 0.2
       max_depth_m: 2.5
+  segment:                # masks of the prompted objects in the first frame (rect_left)
+    fn: stages.segment:segment
+    per: recording
+    roles: [in_the_wild]
+    inputs: [ingest, rectify, depth]
+    versions: [open3d-cpu, opencv-contrib-python-headless, scipy]
+    params:
+      backend: classical    # support plane (RANSAC) + clusters on it + which one the fingertips touch first
+      plane_distance_m: 0.008
+      min_height_m: 0.012   # above the plane
+      max_height_m: 0.5
+      cluster_eps_m: 0.02   # DBSCAN neighbourhood
+      min_cluster_points: 40
+      min_object_points: 800  # a cluster the prompts may name has at least this many depth pixels
+      contact_radius_m: 0.04  # fingertip-to-object distance that counts as touching (prompt 1)
+      place_radius_m: 0.12    # hand-to-place horizontal distance for later prompts (e.g. the bowl)
+      hand_exclusion_m: 0.04  # first-frame points this close to the hand's bones are the hand, not an object
+      merge_gap_m: 0.04     # pieces of the chosen object closer than this are one object (stereo holes split them)
+      close_px: 5
+      grow_px: 50           # GrabCut may grow a mask this far beyond its stereo points
+      grabcut_iters: 4      # 0 = masks from the stereo points only

@@ -1,0 +1,252 @@
+"""Tabletop segmentation without neural weights: which pixels of the first frame are the objects
+the task's prompts name.
+
+1. Lift the first frame's depth to world points (gravity-aligned world, z up).
+2. Fit the support plane (open3d RANSAC), keeping the highest near-horizontal plane: the table,
+   not the floor below it.
+3. Cluster the points standing on it (open3d DBSCAN), within the table's footprint.
+4. Name the clusters: prompt 1 is the object the fingertips touch first; every later prompt is
+   the place the hand goes next (e.g. the bowl the toy is dropped into). Clusters the hand never
+   approaches (distractors) are never chosen. Optional registry hints (``size_m``) filter.
+5. Each chosen cluster's pixels, closed and hole-filled, are its mask.
+
+Units: metres, pixels; frames as noted per function.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class SegmentationError(ValueError):
+    """A prompt could not be matched to any object (per recording)."""
+
+
+@dataclass
+class Cluster:
+    label: int
+    points: np.ndarray          # (n, 3) world
+    pixels: np.ndarray          # (n, 2) int (u, v) in the depth image
+    centroid: np.ndarray = field(init=False)
+    extent_m: float = field(init=False)
+
+    def __post_init__(self):
+        self.centroid = self.points.mean(axis=0)
+        lo, hi = np.percentile(self.points, [2, 98], axis=0)
+        self.extent_m = float(np.max(hi - lo))
+
+
+def depth_to_world(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, stride: int = 1):
+    """Valid pixels of a depth image (m along the camera z, NaN invalid) as world points.
+    Returns points (n, 3) and their pixels (n, 2) int (u, v)."""
+    vv, uu = np.mgrid[0:depth.shape[0]:stride, 0:depth.shape[1]:stride]
+    z = depth[vv, uu]
+    ok = np.isfinite(z)
+    u, v, z = uu[ok], vv[ok], z[ok]
+    P = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1)
+    return P @ T_world_cam[:3, :3].T + T_world_cam[:3, 3], np.stack([u, v], axis=1)
+
+
+def fit_support_plane(points: np.ndarray, *, distance_m: float = 0.008, max_tilt_deg: float = 15.0,
+                      tries: int = 5, min_inliers: int = 500, floor_gap_m: float = 0.3, seed: int = 0):
+    """The support surface: the largest near-horizontal plane (RANSAC, open3d) among the few
+    largest planes, after setting aside a floor — a plane with another horizontal plane at least
+    ``floor_gap_m`` above it. (An object's flat top is smaller than the table around it.)
+    Returns (normal (3,) pointing up, offset d with n·p + d = 0, inlier mask)."""
+    import open3d as o3d
+
+    o3d.utility.random.seed(seed)
+    remaining = np.arange(len(points))
+    candidates = []
+    for _ in range(tries):
+        if len(remaining) < min_inliers:
+            break
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[remaining]))
+        (a, b, c, d), idx = pc.segment_plane(distance_m, 3, 500)
+        n = np.array([a, b, c])
+        norm = np.linalg.norm(n)
+        n, d = n / norm, d / norm
+        if n[2] < 0:
+            n, d = -n, -d
+        idx = remaining[np.asarray(idx)]
+        if len(idx) >= min_inliers and np.degrees(np.arccos(min(1.0, n[2]))) <= max_tilt_deg:
+            candidates.append((n, d, idx, float(np.median(points[idx, 2]))))
+        remaining = np.setdiff1d(remaining, idx)
+    if not candidates:
+        raise SegmentationError("no horizontal support surface found in the first frame's depth")
+    top = max(c[3] for c in candidates)
+    above_floor = [c for c in candidates if c[3] > top - floor_gap_m]
+    n, d, idx, _ = max(above_floor, key=lambda c: len(c[2]))
+    mask = np.zeros(len(points), dtype=bool)
+    mask[idx] = True
+    return n, d, mask
+
+
+def objects_on_plane(points: np.ndarray, pixels: np.ndarray, normal: np.ndarray, d: float, inliers: np.ndarray, *,
+                     min_height_m: float = 0.012, max_height_m: float = 0.5, footprint_margin_m: float = 0.03,
+                     eps_m: float = 0.02, min_points: int = 30, exclude: np.ndarray | None = None,
+                     exclude_radius_m: float = 0.04) -> list[Cluster]:
+    """Clusters (DBSCAN) of the points between min and max height above the plane, inside the
+    plane inliers' footprint (their xy bounding box + margin), away from ``exclude`` points
+    (e.g. the hand's landmarks)."""
+    import open3d as o3d
+    from scipy.spatial import cKDTree
+
+    h = points @ normal + d
+    lo, hi = points[inliers, :2].min(axis=0) - footprint_margin_m, points[inliers, :2].max(axis=0) + footprint_margin_m
+    keep = (h > min_height_m) & (h < max_height_m) & np.all((points[:, :2] >= lo) & (points[:, :2] <= hi), axis=1)
+    if exclude is not None and len(exclude):
+        near, _ = cKDTree(exclude).query(points[keep], distance_upper_bound=exclude_radius_m)
+        idx = np.flatnonzero(keep)
+        keep[idx[np.isfinite(near)]] = False
+    idx = np.flatnonzero(keep)
+    if len(idx) < min_points:
+        return []
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[idx]))
+    labels = np.asarray(pc.cluster_dbscan(eps_m, min_points))
+    out = []
+    for lab in np.unique(labels[labels >= 0]):
+        sel = idx[labels == lab]
+        out.append(Cluster(int(lab), points[sel], pixels[sel]))
+    return out
+
+
+def first_contact_time(cluster: Cluster, fingertips: np.ndarray, radius_m: float) -> tuple[int | None, float]:
+    """First frame at which any fingertip (T, 5, 3 world, NaN missing) is within radius of the
+    cluster's points, and the closest approach over the recording (m)."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(cluster.points)
+    T = fingertips.shape[0]
+    flat = fingertips.reshape(-1, 3)
+    ok = np.isfinite(flat).all(axis=1)
+    dist = np.full(len(flat), np.inf)
+    dist[ok] = tree.query(flat[ok])[0]
+    per_frame = dist.reshape(T, -1).min(axis=1)
+    hit = np.flatnonzero(per_frame <= radius_m)
+    return (int(hit[0]) if hit.size else None), float(per_frame.min())
+
+
+def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.ndarray, *, contact_radius_m: float = 0.04,
+                  place_radius_m: float = 0.12, hints: dict | None = None, min_extent_m: float = 0.03,
+                  min_object_points: int = 800) -> dict[str, dict]:
+    """Which cluster each prompt names (see the module docstring). Returns prompt → info
+    (cluster index, frame of first contact / approach, closest approach). Raises
+    SegmentationError naming the prompt that matches nothing."""
+    hints = hints or {}
+    chosen: dict[str, dict] = {}
+    taken: set[int] = set()
+    after = 0
+    for k, prompt in enumerate(prompts):
+        radius = contact_radius_m if k == 0 else place_radius_m
+        best = None
+        for i, c in enumerate(clusters):
+            if i in taken or c.extent_m < min_extent_m or len(c.points) < min_object_points:
+                continue  # specks: depth noise, pieces of the hand
+            size = hints.get(prompt, {}).get("size_m")
+            if size is not None and not (size[0] <= c.extent_m <= size[1]):
+                continue
+            if k == 0:
+                t, closest = first_contact_time(c, fingertips, radius)
+            else:  # the place the hand goes after the first contact: horizontal approach of the hand
+                tips = fingertips[after:].copy()
+                tips[..., 2] = c.centroid[2]
+                t, closest = first_contact_time(Cluster(c.label, c.centroid[None], c.pixels[:1]), tips,
+                                                radius + c.extent_m / 2)
+                t = None if t is None else t + after
+            if t is not None and (best is None or (t, closest) < (best[1], best[2])):
+                best = (i, t, closest)
+        if best is None:
+            raise SegmentationError(
+                f"prompt {prompt!r} matches no object: none of the {len(clusters)} objects on the support surface "
+                + ("is touched by the fingertips" if k == 0 else "is approached by the hand after the first contact"))
+        i, t, closest = best
+        taken.add(i)
+        after = t + 5
+        chosen[prompt] = {"cluster": i, "frame": t, "closest_m": closest, "extent_m": clusters[i].extent_m,
+                          "centroid_world": clusters[i].centroid.tolist(), "points": int(len(clusters[i].points))}
+    return chosen
+
+
+def hand_points(landmarks: np.ndarray, spacing_m: float = 0.01) -> np.ndarray:
+    """Points along the bones of a 21-landmark hand (Aria order), ~``spacing_m`` apart (for
+    excluding the hand from the first frame's objects). NaN landmarks are skipped."""
+    from aina_pipe.sim.hand import BONES
+
+    pts = [landmarks[np.isfinite(landmarks).all(axis=1)]]
+    for a, b in BONES:
+        pa, pb = landmarks[a], landmarks[b]
+        if np.isfinite(pa).all() and np.isfinite(pb).all():
+            n = max(2, int(np.ceil(np.linalg.norm(pb - pa) / spacing_m)) + 1)
+            pts.append(pa + np.linspace(0, 1, n)[:, None] * (pb - pa))
+    return np.concatenate(pts) if pts else np.zeros((0, 3))
+
+
+def _fill(mask: np.ndarray, close_px: int) -> np.ndarray:
+    import cv2
+
+    m = mask.astype(np.uint8)
+    if close_px > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * close_px + 1, 2 * close_px + 1))
+        m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k)
+    contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    filled = np.zeros_like(m)
+    cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
+    return filled.astype(bool)
+
+
+def merge_fragments(clusters: list[Cluster], index: int, gap_m: float) -> Cluster:
+    """The cluster ``index`` joined with every cluster within ``gap_m`` of it (transitively):
+    one object that stereo holes split into pieces (e.g. a white box)."""
+    from scipy.spatial import cKDTree
+
+    members = {index}
+    grown = True
+    while grown:
+        grown = False
+        pts = np.concatenate([clusters[i].points for i in members])
+        tree = cKDTree(pts)
+        for j, c in enumerate(clusters):
+            if j not in members and np.isfinite(tree.query(c.points, distance_upper_bound=gap_m)[0]).any():
+                members.add(j)
+                grown = True
+    base = clusters[index]
+    if len(members) == 1:
+        return base
+    ms = sorted(members)
+    return Cluster(base.label, np.concatenate([clusters[i].points for i in ms]),
+                   np.concatenate([clusters[i].pixels for i in ms]))
+
+
+def cluster_mask(cluster: Cluster, image: np.ndarray, background: np.ndarray, *, close_px: int = 5,
+                 grow_px: int = 25, grabcut_iters: int = 4) -> np.ndarray:
+    """(H, W) bool mask of a cluster: its pixels (closed, holes filled) grown by GrabCut over the
+    image to the parts stereo left without depth (e.g. a face only one camera sees well).
+    ``background``: (H, W) bool pixels known not to be the object (the support plane, other
+    objects). GrabCut may only add pixels within ``grow_px`` of the cluster's pixels."""
+    import cv2
+
+    H, W = image.shape[:2]
+    seed = np.zeros((H, W), bool)
+    seed[cluster.pixels[:, 1], cluster.pixels[:, 0]] = True
+    core = _fill(seed, close_px)
+    if grabcut_iters <= 0:
+        return core
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow_px + 1, 2 * grow_px + 1))
+    near = cv2.dilate(core.astype(np.uint8), k).astype(bool)
+    ys, xs = np.nonzero(near)
+    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    gc = np.full((y1 - y0, x1 - x0), cv2.GC_BGD, np.uint8)
+    roi_near, roi_core = near[y0:y1, x0:x1], core[y0:y1, x0:x1]
+    gc[roi_near] = cv2.GC_PR_BGD
+    gc[roi_near & ~background[y0:y1, x0:x1]] = cv2.GC_PR_FGD
+    gc[cv2.erode(roi_core.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)] = cv2.GC_FGD
+    gc[background[y0:y1, x0:x1] & ~roi_core] = cv2.GC_BGD
+    img = image[y0:y1, x0:x1]
+    img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else np.ascontiguousarray(img)
+    if (gc == cv2.GC_FGD).any() and ((gc == cv2.GC_BGD) | (gc == cv2.GC_PR_BGD)).any():
+        cv2.grabCut(img, gc, None, np.zeros((1, 65)), np.zeros((1, 65)), grabcut_iters, cv2.GC_INIT_WITH_MASK)
+    out = np.zeros((H, W), bool)
+    out[y0:y1, x0:x1] = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
+    return _fill(out | core, close_px)
