@@ -24,7 +24,7 @@ executor:
 preset: null              # a registry preset, e.g. preset=quick (1 in-scene + 4 short in-the-wild demos)
 
 targets:                  # named groups for `aina run <target>` / make
-  dataset: [segment]
+  dataset: [unproject]
 
 stages:
   simulate:               # simulated recordings (kind sim_wild | sim_scene); real ones pass through
@@ -114,3 +114,31 @@ stages:
       close_px: 5
       grow_px: 50           # GrabCut may grow a mask this far beyond its stereo points
       grabcut_iters: 4      # 0 = masks from the stereo points only
+  track:                  # query points on the masks, tracked through the recording (rect_left)
+    fn: stages.track:track
+    per: recording
+    roles: [in_the_wild]
+    inputs: [rectify, segment]
+    versions: [opencv-contrib-python-headless, scipy]
+    params:
+      backend: lk           # pyramidal Lucas-Kanade + forward-backward check + template check + re-detection
+      num_points: 500       # N, spread evenly over the prompts
+      grid_px: 4            # query points on this grid inside each mask (AINA)
+      seed: 0
+      window_px: 51         # LK window; large windows resist the aperture problem on weak texture
+      levels: 3
+      fb_max_px: 1.0
+      patch_px: 15          # appearance template (normalised cross-correlation check)
+      ncc_min: 0.6
+      redetect_radius_px: 24
+      min_visible_fraction: 0.05  # below this after the query frame: "all tracks lost", an error
+  unproject:              # tracked pixels + depth + poses -> object points O (T, N, 3) and fingertips F (T, 5, 3), world
+    fn: stages.unproject:unproject
+    per: recording
+    roles: [in_the_wild]
+    inputs: [ingest, rectify, depth, track]
+    params:
+      fill_radius_px: 3     # invalid depth at a point: median of valid depths this close
+      max_gap_frames: 3     # or its previous position, for up to this many frames
+      occlusion_margin_m: 0.03  # depth this much in front of the point = occluded (the hand)
+      min_visible_fraction: 0.05

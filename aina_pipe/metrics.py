@@ -28,3 +28,31 @@ def depth_accuracy(depth: np.ndarray, depth_gt: np.ndarray, region: np.ndarray, 
     return {"median_abs_rel": float(np.median(rel)) if rel.size else float("nan"),
             "p90_abs_rel": float(np.percentile(rel, 90)) if rel.size else float("nan"),
             "density": float(est.sum() / max(int(gt_ok.sum()), 1)), "pixels": int(gt_ok.sum())}
+
+
+def tapvid_metrics(tracks: np.ndarray, visible: np.ndarray, gt_tracks: np.ndarray, gt_visible: np.ndarray,
+                   image_size: tuple[int, int], query_frame: int = 0) -> dict:
+    """TAP-Vid point-tracking metrics ("first" mode: frames after the query frame), with
+    coordinates scaled to 256×256 and thresholds 1, 2, 4, 8, 16 px (strict <).
+
+    δ_avg: mean over thresholds of the fraction of ground-truth-visible points predicted within it;
+    OA: occlusion accuracy (visible / occluded agreement); AJ: average Jaccard.
+    Shapes: tracks (T, N, 2) px (u, v), visible (T, N) bool; image_size (W, H)."""
+    W, H = image_size
+    scale = np.array([256.0 / W, 256.0 / H])
+    ev = np.zeros(gt_visible.shape, bool)
+    ev[query_frame + 1:] = True
+    gv, pv = gt_visible & ev, visible & ev
+    err = np.linalg.norm((np.nan_to_num(tracks, nan=1e9) - np.nan_to_num(gt_tracks, nan=0.0)) * scale, axis=-1)
+    deltas, jaccards = [], []
+    for thr in (1, 2, 4, 8, 16):
+        close = err < thr
+        deltas.append((close & gv).sum() / max(gv.sum(), 1))
+        tp = (close & gv & pv).sum()
+        fp = (pv & ~(gv & close)).sum()
+        fn = (gv & ~(pv & close)).sum()
+        jaccards.append(tp / max(tp + fp + fn, 1))
+    return {"delta_avg": float(np.mean(deltas)), "average_jaccard": float(np.mean(jaccards)),
+            "occlusion_accuracy": float((pv == gv)[ev].mean()) if ev.any() else float("nan"),
+            "delta_by_threshold": [float(d) for d in deltas], "points": int(gt_visible.shape[1]),
+            "visible_gt_fraction": float(gv.sum() / max(ev.sum(), 1))}

@@ -76,13 +76,12 @@ def _fingertips_world(ingest):
     """(T, 5, 3) fingertips and (T, 21, 3) landmarks of the right hand in the world, NaN missing."""
     import numpy as np
 
+    from aina_pipe.geometry.unproject import hand_landmarks_world
+
     if "hand_landmarks" not in ingest or "T_world_device" not in ingest:
         return None, None
-    lm = np.asarray(ingest["hand_landmarks"], dtype=np.float64)
-    T = np.asarray(ingest["T_world_device"], dtype=np.float64)
-    world = np.einsum("tij,tnj->tni", T[:, :3, :3], lm) + T[:, None, :3, 3]
-    if "hand_valid" in ingest:
-        world[~np.asarray(ingest["hand_valid"], dtype=bool)] = np.nan
+    world = hand_landmarks_world(np.asarray(ingest["hand_landmarks"]), np.asarray(ingest["T_world_device"]),
+                                 np.asarray(ingest["hand_valid"]) if "hand_valid" in ingest else None)
     return world[:, :5], world
 
 

@@ -89,7 +89,7 @@ class DrawerScene(TaskScene):
         b.add_mesh("drawer_carcass", trimesh.util.concatenate(cmeshes))
         b.add_mesh("drawer_tray", trimesh.util.concatenate(dmeshes[:5]))
         b.add_mesh("drawer_handle", trimesh.util.concatenate(dmeshes[5:]))
-        b.add_textured_material("drawer_white", "speckle", (0.93, 0.93, 0.91), contrast=0.15, specular=0.2, shininess=0.2)
+        b.add_textured_material("drawer_white", "speckle", (0.93, 0.93, 0.91), contrast=0.35, specular=0.2, shininess=0.2)
         b.add_material("drawer_handle_mat", (0.85, 0.85, 0.86, 1), specular=0.6)
         ccol = "".join(b.col_box(h, c) for h, c in cboxes)
         dcol = "".join(b.col_box(h, c, name=f"drawer_col_{k}") for k, (h, c) in enumerate(dboxes))

@@ -1,0 +1,70 @@
+"""unproject: tracked object points and the hand's fingertips in 3D, world frame (per in-the-wild
+recording).
+
+Outputs: object_points (T, N, 3) float32 m (world; invisible points keep their last known
+position, NaN before the first), object_visible (T, N) bool, depth_fill (T, N) uint8 (0
+measured, 1 from neighbouring pixels, 2 from the point's previous position), fingertips
+(T, 5, 3) float32 m (world; thumb, index, middle, ring, pinky; NaN where the hand is not
+tracked), fingertips_valid (T,) bool.
+"""
+from __future__ import annotations
+
+
+def unproject(recording, ingest, rectify, depth, track, out, *, fill_radius_px: int = 3, max_gap_frames: int = 3,
+              occlusion_margin_m: float = 0.03, min_visible_fraction: float = 0.05):
+    import numpy as np
+
+    from aina_pipe.geometry.unproject import hand_landmarks_world, unproject_tracks
+
+    rid = recording["id"]
+    points, vis, fill, counts = unproject_tracks(
+        np.asarray(track["tracks"]), np.asarray(track["visible"]), depth["depth"], np.asarray(rectify["K"]),
+        np.asarray(rectify["T_world_rect"]), fill_radius_px=fill_radius_px, max_gap=max_gap_frames,
+        occlusion_margin_m=occlusion_margin_m)
+    t0 = int(track.attrs.get("query_frame", 0))
+    frac = float(vis[t0:].mean()) if vis[t0:].size else 0.0
+    if frac < min_visible_fraction:
+        raise ValueError(f"recording {rid}: only {100 * frac:.1f}% of the tracked points have a 3D position "
+                         f"(depth invalid or missing poses); nothing to learn from")
+    if "hand_landmarks" not in ingest or "T_world_device" not in ingest:
+        raise ValueError(f"recording {rid}: no hand tracking or device poses: no fingertips")
+    tips = hand_landmarks_world(np.asarray(ingest["hand_landmarks"]), np.asarray(ingest["T_world_device"]),
+                                np.asarray(ingest["hand_valid"]) if "hand_valid" in ingest else None)[:, :5]
+    tips_ok = np.isfinite(tips).all(axis=(1, 2))
+    out.write("object_points", points.astype(np.float32), frame="world", units="m", missing="nan before first sight")
+    out.write("object_visible", vis)
+    out.write("depth_fill", fill, codes=["measured", "neighbouring pixels", "previous position"])
+    out.write("fingertips", tips.astype(np.float32), frame="world", units="m",
+              order=["thumb", "index", "middle", "ring", "pinky"], missing="nan")
+    out.write("fingertips_valid", tips_ok)
+    out.write("prompt_index", np.asarray(track["prompt_index"]))
+    out.set_attrs(frame="world", units="m", query_frame=t0, visible_fraction=frac, **counts,
+                  fingertip_frames=int(tips_ok.sum()))
+
+
+def visualize(rec, entry, ingest=None, rectify=None, depth=None, track=None):
+    """Object points (visible bright, held ones grey) and the fingertips in the world, with the
+    rectified camera and its image placed by the device pose."""
+    import numpy as np
+    import rerun as rr
+
+    O, vis, F = np.asarray(entry["object_points"]), np.asarray(entry["object_visible"]), np.asarray(entry["fingertips"])
+    written = ["world/object_points", "world/fingertips"]
+    for t in range(O.shape[0]):
+        rec.set_time("frame", sequence=t)
+        ok = np.isfinite(O[t]).all(axis=1)
+        colors = np.where(vis[t][ok, None], [[255, 140, 0]], [[120, 120, 120]]).astype(np.uint8)
+        rec.log("world/object_points", rr.Points3D(O[t][ok], colors=colors, radii=0.003))
+        if np.isfinite(F[t]).all():
+            rec.log("world/fingertips", rr.Points3D(F[t], colors=[[0, 160, 255]], radii=0.008))
+        if rectify is not None:
+            T = np.asarray(rectify["T_world_rect"][t])
+            if np.isfinite(T).all():
+                K = np.asarray(rectify["K"])
+                H, W = rectify["rect_left"].shape[1:]
+                rec.log("world/rect_left", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
+                rec.log("world/rect_left", rr.Pinhole(image_from_camera=K, width=W, height=H))
+                rec.log("world/rect_left/image", rr.Image(np.asarray(rectify["rect_left"][t])))
+    if rectify is not None:
+        written += ["world/rect_left", "world/rect_left/image"]
+    return written

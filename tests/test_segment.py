@@ -1,0 +1,109 @@
+"""Classical tabletop segmentation: support plane, objects on it, naming by the hand, masks."""
+import numpy as np
+import pytest
+
+pytest.importorskip("open3d", reason="open3d-cpu is not installed")
+
+from aina_pipe.perception import segment as S  # noqa: E402
+
+
+def _plane(rng, n, z, half):
+    return np.c_[rng.uniform(-half, half, (n, 2)), np.full(n, z) + rng.normal(0, 0.002, n)]
+
+
+def _box(rng, n, centre, size):
+    c, s = np.asarray(centre, float), np.asarray(size, float)
+    pts = rng.uniform(-0.5, 0.5, (n, 3)) * s
+    face = rng.integers(0, 3, n)                     # points on the box surface
+    pts[np.arange(n), face] = np.sign(pts[np.arange(n), face]) * s[face] / 2
+    return c + pts
+
+
+def test_support_plane_is_the_table_not_the_floor_nor_an_object_top():
+    rng = np.random.default_rng(0)
+    floor = _plane(rng, 30000, 0.0, 2.0)
+    table = _plane(rng, 12000, 0.75, 0.5)
+    top = _plane(rng, 3000, 0.93, 0.12)              # a large flat object top
+    n, d, inl = S.fit_support_plane(np.concatenate([floor, table, top]))
+    assert n[2] > 0.99 and -d == pytest.approx(0.75, abs=0.005)
+    assert inl[30000:42000].mean() > 0.95 and inl[:30000].mean() < 0.01
+
+
+def _scene(rng):
+    table = _plane(rng, 20000, 0.75, 0.5)
+    target = _box(rng, 9000, (0.1, 0.0, 0.85), (0.25, 0.15, 0.2))
+    bowl = _box(rng, 6000, (-0.25, 0.2, 0.80), (0.18, 0.18, 0.1))
+    distractor = _box(rng, 3000, (0.3, 0.3, 0.80), (0.08, 0.08, 0.1))
+    pts = np.concatenate([table, target, bowl, distractor])
+    pix = np.c_[np.arange(len(pts)) % 512, np.arange(len(pts)) // 512 % 512]
+    return pts, pix, {"target": (0.1, 0.0, 0.85), "bowl": (-0.25, 0.2, 0.8), "distractor": (0.3, 0.3, 0.8)}
+
+
+def _tips_path(points_at):
+    """(T, 5, 3): the hand waits far away, then visits the given places in order."""
+    T = 10 * len(points_at) + 10
+    tips = np.full((T, 5, 3), [0.0, -1.0, 1.3])
+    for k, p in enumerate(points_at):
+        tips[10 + 10 * k: 20 + 10 * k] = np.asarray(p) + np.linspace(-0.01, 0.01, 5)[:, None]
+    return tips
+
+
+def test_prompts_are_named_by_what_the_hand_touches_then_where_it_goes():
+    rng = np.random.default_rng(1)
+    pts, pix, where = _scene(rng)
+    n, d, inl = S.fit_support_plane(pts)
+    clusters = S.objects_on_plane(pts, pix, n, d, inl)
+    assert len(clusters) >= 3
+    top_of = lambda c: (c[0], c[1], c[2] + 0.11)   # noqa: E731
+    tips = _tips_path([top_of(where["target"]), (where["bowl"][0], where["bowl"][1], 1.0)])
+    named = S.name_clusters(clusters, ["pink toy", "bowl"], tips, min_object_points=500)
+    by_centroid = {k: np.linalg.norm(clusters[v["cluster"]].centroid[:2] - np.asarray(where[w][:2]))
+                   for k, v, w in ((k, named[k], w) for k, w in (("pink toy", "target"), ("bowl", "bowl")))}
+    assert by_centroid["pink toy"] < 0.03 and by_centroid["bowl"] < 0.03
+    assert named["pink toy"]["frame"] == 10 and named["bowl"]["frame"] >= 15
+
+
+def test_the_distractor_is_never_chosen_and_an_unmatched_prompt_is_a_clear_error():
+    rng = np.random.default_rng(2)
+    pts, pix, where = _scene(rng)
+    n, d, inl = S.fit_support_plane(pts)
+    clusters = S.objects_on_plane(pts, pix, n, d, inl)
+    never = _tips_path([(0.0, -0.6, 1.2)])            # the hand never comes near any object
+    with pytest.raises(S.SegmentationError, match="prompt 'toaster' matches no object.*touched by the fingertips"):
+        S.name_clusters(clusters, ["toaster"], never, min_object_points=500)
+    touch = _tips_path([(where["target"][0], where["target"][1], 0.96)])
+    named = S.name_clusters(clusters, ["toaster"], touch, min_object_points=500)
+    chosen = clusters[named["toaster"]["cluster"]].centroid
+    assert np.linalg.norm(chosen[:2] - np.asarray(where["distractor"][:2])) > 0.2
+
+
+def test_points_of_the_hand_are_not_objects():
+    rng = np.random.default_rng(3)
+    table = _plane(rng, 20000, 0.75, 0.5)
+    lm = np.zeros((21, 3)) + [0.0, 0.0, 0.80]
+    lm[:, 0] = np.linspace(-0.08, 0.08, 21)           # a hand lying just above the table
+    hand_cloud = lm[rng.integers(0, 21, 3000)] + rng.normal(0, 0.008, (3000, 3))
+    pts = np.concatenate([table, hand_cloud])
+    pix = np.zeros((len(pts), 2), int)
+    n, d, inl = S.fit_support_plane(pts)
+    assert S.objects_on_plane(pts, pix, n, d, inl, exclude=S.hand_points(lm)) == []
+    assert len(S.objects_on_plane(pts, pix, n, d, inl)) >= 1
+
+
+def test_grabcut_grows_a_mask_over_the_part_stereo_missed():
+    import cv2
+
+    rng = np.random.default_rng(4)
+    img = np.clip(rng.normal(90, 25, (200, 240)), 0, 255).astype(np.uint8)
+    img = cv2.GaussianBlur(img, (0, 0), 1.5)
+    img[60:140, 80:180] = 220                         # a bright object
+    truth = np.zeros(img.shape, bool)
+    truth[60:140, 80:180] = True
+    vv, uu = np.mgrid[60:100, 80:180]                 # depth only on its upper half
+    cl = S.Cluster(0, np.zeros((uu.size, 3)) + rng.normal(0, 0.01, (uu.size, 3)), np.c_[uu.ravel(), vv.ravel()])
+    background = np.zeros(img.shape, bool)
+    background[:50] = True
+    m0 = S.cluster_mask(cl, img, background, grabcut_iters=0)
+    m = S.cluster_mask(cl, img, background, grow_px=50)
+    iou = lambda a: (a & truth).sum() / (a | truth).sum()  # noqa: E731
+    assert iou(m0) < 0.6 and iou(m) > 0.9
