@@ -66,7 +66,7 @@ def unproject_tracks(tracks: np.ndarray, visible: np.ndarray, depth, K: np.ndarr
             P = (rays * z[:, None]) @ Tw[:3, :3].T + Tw[:3, 3]
             sel = idx[ok]
             last[sel] = P[ok]
-            last_t[sel] = t
+            last_t[idx[ok & (how != FILL_TIME)]] = t  # a time fill does not restart the gap
             vis3[t, sel] = True
             fill[t, sel] = how[ok]
             counts["occluded"] += int(occluded.sum())

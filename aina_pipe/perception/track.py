@@ -54,6 +54,8 @@ class LKParams:
     patch_px: int = 11            # appearance template side
     ncc_min: float = 0.75         # template match needed to stay / become visible again
     redetect_radius_px: int = 24  # search radius around the neighbour-predicted position
+    redetect_ncc_min: float = 0.8  # template match needed to come back (stricter than to stay)
+    redetect_margin: float = 0.1  # ... and by this much better than any other place in the window
     neighbours: int = 8
     anchor: bool = True           # refine each step against the query frame (LK from it, no drift)
     anchor_max_px: float = 3.0    # accept the anchored position only this close to the step's
@@ -115,7 +117,8 @@ class LKTracker:
                          criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
         for t in range(t0 + 1, T):
             cur = np.asarray(frames[t])
-            act = np.flatnonzero(visible[t - 1])
+            # visible points, and lost ones from where their neighbours say they are (stricter to return)
+            act = np.flatnonzero(np.isfinite(tracks[t - 1]).all(axis=1))
             if act.size:
                 p0 = tracks[t - 1, act].reshape(-1, 1, 2)
                 p1, st, _ = cv2.calcOpticalFlowPyrLK(prev, cur, p0, None, **lk)
@@ -134,7 +137,8 @@ class LKTracker:
                     p1[okx[take]] = pa[take]
                 if ok.any():
                     ncc = _ncc(template[act[ok]], _patches(cur, p1[ok], p.patch_px))
-                    good = np.flatnonzero(ok)[ncc >= p.ncc_min]
+                    need = np.where(visible[t - 1, act[ok]], p.ncc_min, p.redetect_ncc_min)
+                    good = np.flatnonzero(ok)[ncc >= need]
                     tracks[t, act[good]] = p1[good]
                     visible[t, act[good]] = True
             self._redetect(cur, t, tracks, visible, last_seen, template, nbrs)
@@ -168,6 +172,11 @@ class LKTracker:
                 continue
             res = cv2.matchTemplate(cur[y0:y1, x0:x1].astype(np.float32), template[i], cv2.TM_CCOEFF_NORMED)
             _, best, _, loc = cv2.minMaxLoc(res)
-            if best >= p.ncc_min + 0.1:  # stricter to come back than to stay
-                tracks[t, i] = (x0 + loc[0] + half, y0 + loc[1] + half)
-                visible[t, i] = True
+            if best < p.redetect_ncc_min:
+                continue
+            # the peak must be unique: nothing else in the window (beyond the peak's own ±3 px) comes close
+            res[max(0, loc[1] - 3):loc[1] + 4, max(0, loc[0] - 3):loc[0] + 4] = -1
+            if res.max() > best - p.redetect_margin:
+                continue
+            tracks[t, i] = (x0 + loc[0] + half, y0 + loc[1] + half)
+            visible[t, i] = True

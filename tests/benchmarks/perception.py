@@ -71,11 +71,12 @@ def _sim_ingest_entry(folder: Path):
     rec = read_sim_wild(folder)
     imgs = {side: np.stack([read_png(folder, row[label], cv2.IMREAD_GRAYSCALE) for row in rec["rows"]])
             for side, label in (("slam_left", rec["left_label"]), ("slam_right", rec["right_label"]))}
-    return FakeEntry({**imgs, "T_world_device": rec["T_world_device"]}, rec["attrs"],
+    return FakeEntry({**imgs, "T_world_device": rec["T_world_device"], "hand_landmarks": rec["hand_landmarks"],
+                      "hand_valid": rec["hand_valid"]}, rec["attrs"],
                      {"slam_left": {"frame": rec["left_label"]}, "slam_right": {"frame": rec["right_label"]}})
 
 
-def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None) -> dict:
+def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None, task: dict | None = None) -> dict:
     sys.path.insert(0, str(REPO / "tests"))
     sys.path.insert(0, str(REPO))
     from stereo_fixtures import run_stage
@@ -87,7 +88,8 @@ def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None) -
     rec = {"id": rid}
     times = {}
     over = overrides or {}
-    params = {n: {**_stage_params(n), **over.get(n, {})} for n in ("rectify", "disparity", "depth")}
+    names = ("rectify", "disparity", "depth") + (("segment", "track", "unproject") if task else ())
+    params = {n: {**_stage_params(n), **over.get(n, {})} for n in names}
     t = time.perf_counter()
     r, _ = run_stage(rectify, workdir / "rectify", recording=rec, ingest=ingest, **params["rectify"])
     times["rectify"] = time.perf_counter() - t
@@ -97,7 +99,25 @@ def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None) -
     t = time.perf_counter()
     z, _ = run_stage(depth, workdir / "depth", recording=rec, rectify=r, disparity=d, **params["depth"])
     times["depth"] = time.perf_counter() - t
-    return {"rectify": r, "disparity": d, "depth": z, "seconds": times}
+    out = {"rectify": r, "disparity": d, "depth": z, "seconds": times}
+    if task:
+        from stages.segment import segment
+        from stages.track import track
+        from stages.unproject import unproject
+
+        t = time.perf_counter()
+        out["segment"], _ = run_stage(segment, workdir / "segment", recording=rec, task=task, ingest=ingest,
+                                      rectify=r, depth=z, **params["segment"])
+        times["segment"] = time.perf_counter() - t
+        t = time.perf_counter()
+        out["track"], _ = run_stage(track, workdir / "track", recording=rec, rectify=r, segment=out["segment"],
+                                    **params["track"])
+        times["track"] = time.perf_counter() - t
+        t = time.perf_counter()
+        out["unproject"], _ = run_stage(unproject, workdir / "unproject", recording=rec, ingest=ingest, rectify=r,
+                                        depth=z, track=out["track"], **params["unproject"])
+        times["unproject"] = time.perf_counter() - t
+    return out
 
 
 def bench_sim_depth(workdir: Path, frames: dict[str, int]) -> dict:
@@ -114,7 +134,10 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int]) -> dict:
         folder = workdir / f"sim-{task}"
         simulate_wild_recording(task, seeds[task], folder, render_rgb=False, max_frames=n)
         ingest = _sim_ingest_entry(folder)
-        chain = _run_chain(ingest, workdir / f"chain-{task}", f"{task}-wild-000")
+        import yaml
+
+        registry = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())
+        chain = _run_chain(ingest, workdir / f"chain-{task}", f"{task}-wild-000", task=registry)
         r = chain["rectify"]
         rect = build_stereo_rectification(camera_calibration_from_dict(ingest.attrs["calib_left"]),
                                           camera_calibration_from_dict(ingest.attrs["calib_right"]),
@@ -136,8 +159,57 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int]) -> dict:
             "stage_frames_per_s": {k: T / v for k, v in chain["seconds"].items()},
             "chain_frames_per_s": T / sum(chain["seconds"].values()),
             "chain_seconds": sum(chain["seconds"].values()),
+            **_score_objects(chain, gt, rect, T),
         }
     return out
+
+
+def _score_objects(chain: dict, gt, rect, T: int) -> dict:
+    """Segment IoU per prompt (GT masks seen from rect_left); TAP-Vid metrics of the tracker run
+    from the ground-truth points' first-frame projections; 3D error of those tracks lifted by our
+    depth and the (noisy, MPS-like) device poses, against the true 3D points."""
+    import cv2
+
+    from aina_pipe.geometry.unproject import unproject_tracks
+    from aina_pipe.metrics import tapvid_metrics
+    from aina_pipe.perception.track import LKParams, LKTracker
+
+    seg, r = chain["segment"], chain["rectify"]
+    t0 = int(seg.attrs["frame"])
+    gm = cv2.remap(np.asarray(gt["cameras/slam-front-left/mask"][t0]).astype(np.float32), rect.map_left[..., 0],
+                   rect.map_left[..., 1], cv2.INTER_NEAREST, borderValue=-1).astype(int)
+    iou = {}
+    for k, prompt in enumerate(seg.attrs["prompts"]):
+        g, m = gm == k + 1, seg["masks"][k]
+        iou[prompt] = float((g & m).sum() / max((g | m).sum(), 1))
+    K, T_dr = r["K"], r["T_device_rect"]
+    O, T_wd = np.asarray(gt["object_points"])[:T], np.asarray(gt["T_world_device"])[:T]
+    T_rw = np.linalg.inv(T_wd @ T_dr)
+    P = np.einsum("tij,tnj->tni", T_rw[:, :3, :3], O) + T_rw[:, None, :3, 3]
+    uv = (P @ K.T)[..., :2] / P[..., 2:3]
+    W, H = r.attrs["width"], r.attrs["height"]
+    inside = (P[..., 2] > 0) & (uv[..., 0] >= 0) & (uv[..., 0] <= W - 1) & (uv[..., 1] >= 0) & (uv[..., 1] <= H - 1)
+    gvis = np.asarray(gt["cameras/slam-front-left/visible"])[:T] & inside
+    q = np.flatnonzero(gvis[t0])
+    tp = _stage_params("track")
+    tracker = LKTracker(LKParams(window_px=tp["window_px"], levels=tp["levels"], fb_max_px=tp["fb_max_px"],
+                                 patch_px=tp["patch_px"], ncc_min=tp["ncc_min"],
+                                 redetect_radius_px=tp["redetect_radius_px"]))
+    inst = np.asarray(gt["point_instance"])[q]
+    tracks, vis = tracker.track(r["rect_left"], uv[t0, q].astype(np.float32), t0, groups=inst)
+    tap = tapvid_metrics(tracks, vis, uv[:, q], gvis[:, q], (W, H), query_frame=t0)
+    up = _stage_params("unproject")
+    P3, v3, _, counts = unproject_tracks(tracks, vis, chain["depth"]["depth"], K, r["T_world_rect"],
+                                         fill_radius_px=up["fill_radius_px"], max_gap=up["max_gap_frames"],
+                                         occlusion_margin_m=up["occlusion_margin_m"])
+    both = v3 & gvis[:, q]
+    both[: t0 + 1] = False
+    err = np.linalg.norm(P3 - O[:, q], axis=-1)[both]
+    return {"segment_iou": iou, "segment_objects": seg.attrs["objects"], "tracking_tapvid": tap,
+            "unproject_error_m": {"median": float(np.median(err)) if err.size else None,
+                                  "p90": float(np.percentile(err, 90)) if err.size else None,
+                                  "points_frames": int(err.size), "fill_counts": counts},
+            "stage_visible_fraction": float(chain["unproject"].attrs["visible_fraction"])}
 
 
 def bench_aria_sample(workdir: Path) -> dict:
@@ -215,4 +287,4 @@ if __name__ == "__main__":
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        print(json.dumps(bench_aria_sample(Path(tmp)), indent=1))
+        print(json.dumps(bench_sim_depth(Path(tmp), {"toaster": 30}), indent=1, default=str))

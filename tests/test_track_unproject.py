@@ -1,0 +1,157 @@
+"""Point tracking on images warped by known homographies, TAP-Vid metrics, and lifting tracks to 3D."""
+import numpy as np
+import pytest
+
+from aina_pipe.geometry.unproject import FILL_SPACE, FILL_TIME, hand_landmarks_world, unproject_tracks
+from aina_pipe.metrics import tapvid_metrics
+from aina_pipe.perception.track import LKParams, LKTracker, TrackingError, sample_queries
+
+
+def _texture(seed=0, size=(240, 320)):
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    img = np.zeros(size, np.float32)
+    for s in (2, 4, 8, 16):
+        n = rng.standard_normal((size[0] // s + 1, size[1] // s + 1)).astype(np.float32)
+        img += cv2.resize(n, (size[1], size[0]), interpolation=cv2.INTER_CUBIC) * s ** 0.5
+    return np.clip(128 + 40 * img / img.std(), 0, 255).astype(np.uint8)
+
+
+def _homography(t):
+    a, s = np.radians(0.6 * t), 1.0 + 0.004 * t
+    c = np.array([160.0, 120.0])
+    R = np.array([[s * np.cos(a), -s * np.sin(a)], [s * np.sin(a), s * np.cos(a)]])
+    H = np.eye(3)
+    H[:2, :2] = R
+    H[:2, 2] = c - R @ c + [1.7 * t, 0.9 * t]
+    H[2, :2] = [1e-5 * t, -0.5e-5 * t]
+    return H
+
+
+def _warped_sequence(T=20, occlude=None):
+    import cv2
+
+    base = _texture()
+    frames, Hs = [], []
+    for t in range(T):
+        H = _homography(t)
+        f = cv2.warpPerspective(base, H, (320, 240), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        if occlude is not None and occlude[0] <= t < occlude[1]:
+            f[100:160, 140:200] = 30                   # a flat dark occluder (a hand passing)
+        frames.append(f)
+        Hs.append(H)
+    return np.stack(frames), Hs
+
+
+def _true_tracks(q, Hs):
+    out = []
+    for H in Hs:
+        p = np.c_[q, np.ones(len(q))] @ H.T
+        out.append(p[:, :2] / p[:, 2:3])
+    return np.stack(out)
+
+
+def test_lk_follows_a_known_homography_sequence():
+    frames, Hs = _warped_sequence()
+    vv, uu = np.mgrid[70:170:10, 100:220:10]
+    q = np.c_[uu.ravel(), vv.ravel()].astype(np.float32)
+    tracks, vis = LKTracker(LKParams(window_px=21)).track(frames, q, 0)
+    truth = _true_tracks(q, Hs)
+    err = np.linalg.norm(tracks - truth, axis=-1)
+    assert vis.mean() > 0.95 and np.median(err[vis]) < 0.3
+    m = tapvid_metrics(tracks, vis, truth, np.ones(vis.shape, bool), (320, 240))
+    assert m["delta_avg"] > 0.95 and m["occlusion_accuracy"] > 0.95
+
+
+def test_occluded_points_are_flagged_and_come_back():
+    frames, Hs = _warped_sequence(T=24, occlude=(8, 12))
+    vv, uu = np.mgrid[90:150:8, 110:190:8]
+    q = np.c_[uu.ravel(), vv.ravel()].astype(np.float32)
+    truth = _true_tracks(q, Hs)
+    covered = np.zeros((24, len(q)), bool)
+    for t in range(8, 12):
+        u, v = truth[t, :, 0], truth[t, :, 1]
+        covered[t] = (u > 142) & (u < 198) & (v > 102) & (v < 158)
+    tracks, vis = LKTracker(LKParams(window_px=21)).track(frames, q, 0)
+    assert covered.sum() > 20
+    assert (~vis[covered]).mean() > 0.9                          # flagged while covered
+    back = covered[8:12].any(axis=0)
+    err = np.linalg.norm(tracks[20] - truth[20], axis=-1)
+    assert vis[20, back].mean() > 0.8 and np.median(err[back & vis[20]]) < 1.0   # re-detected, on target
+
+
+def test_queries_are_spread_over_prompts_and_small_masks_repeat():
+    masks = np.zeros((2, 100, 120), bool)
+    masks[0, 10:90, 10:90] = True
+    masks[1, 92:96, 100:104] = True                                # a tiny mask
+    q, owner = sample_queries(masks, 501, seed=1)
+    assert q.shape == (501, 2) and (owner == 0).sum() == 251 and (owner == 1).sum() == 250
+    assert masks[owner, q[:, 1].astype(int), q[:, 0].astype(int)].all()
+    assert len(np.unique(q[owner == 0], axis=0)) == 251             # enough grid points: no repeats
+    assert np.all(q[owner == 0] % 4 == 0)                           # on the 4 px grid
+    q2, _ = sample_queries(masks, 501, seed=1)
+    np.testing.assert_array_equal(q, q2)                            # deterministic
+    masks[1] = False
+    with pytest.raises(TrackingError, match="mask of prompt 1 is empty"):
+        sample_queries(masks, 10)
+
+
+def test_all_tracks_lost_is_an_error_from_the_stage(tmp_path):
+    from stereo_fixtures import FakeEntry, run_stage
+    from stages.track import track
+
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 255, (6, 120, 160), dtype=np.uint8)   # no frame resembles the one before
+    masks = np.zeros((1, 120, 160), bool)
+    masks[0, 40:80, 60:100] = True
+    seg = FakeEntry({"masks": masks}, {"frame": 0, "prompts": ["toaster"]})
+    with pytest.raises(TrackingError, match="rec-x: all tracks were lost"):
+        run_stage(track, tmp_path, recording={"id": "rec-x"}, rectify=FakeEntry({"rect_left": frames}), segment=seg,
+                  num_points=50, window_px=21, patch_px=11)
+
+
+def test_tapvid_metrics_follow_the_definition():
+    T, N = 5, 4
+    gt = np.random.default_rng(0).uniform(0, 500, (T, N, 2))
+    vis = np.ones((T, N), bool)
+    perfect = tapvid_metrics(gt, vis, gt, vis, (512, 512))
+    assert perfect["delta_avg"] == 1.0 and perfect["average_jaccard"] == 1.0 and perfect["occlusion_accuracy"] == 1.0
+    off = gt + [6.0, 0.0]                                           # 3 px at the 256 scale
+    m = tapvid_metrics(off, vis, gt, vis, (512, 512))
+    assert m["delta_avg"] == pytest.approx(3 / 5)                   # within 4, 8, 16 only
+    hidden = vis.copy()
+    hidden[2:, 0] = False
+    m = tapvid_metrics(gt, vis, gt, hidden, (512, 512))             # predicted visible where occluded
+    assert m["occlusion_accuracy"] == pytest.approx(1 - 3 / 16) and m["average_jaccard"] < 1.0
+
+
+def test_unproject_fills_from_space_then_time_and_flags_occlusion():
+    T, H, W = 8, 60, 80
+    K = np.array([[100.0, 0, 40], [0, 100.0, 30], [0, 0, 1]])
+    depth = np.full((T, H, W), 0.6, np.float32)
+    tracks = np.tile(np.array([[20.0, 20.0], [60.0, 40.0]], np.float32), (T, 1, 1))
+    vis = np.ones((T, 2), bool)
+    depth[1, 20, 20] = np.nan                       # one bad pixel: neighbours fill it
+    depth[2:6] = np.nan                             # no depth at all for 4 frames
+    depth[7, 38:43, 58:63] = 0.3                    # something in front of point 1
+    T_wc = np.tile(np.eye(4), (T, 1, 1))
+    T_wc[:, :3, 3] = [1.0, 2.0, 0.5]
+    P, v3, fill, counts = unproject_tracks(tracks, vis, depth, K, T_wc, max_gap=3)
+    expected0 = np.array([(20 - 40) / 100 * 0.6, (20 - 30) / 100 * 0.6, 0.6]) + [1.0, 2.0, 0.5]
+    np.testing.assert_allclose(P[0, 0], expected0, atol=1e-6)
+    assert v3[1, 0] and fill[1, 0] == FILL_SPACE
+    assert v3[2:5].all() and (fill[2:5] == FILL_TIME).all()        # held by the previous position
+    assert not v3[5].any() and counts["no_depth"] >= 2              # the gap is longer than max_gap
+    np.testing.assert_allclose(P[5, 0], expected0, atol=1e-6)      # invisible points keep their last position
+    assert v3[7, 0] and not v3[7, 1] and counts["occluded"] == 1
+
+
+def test_hand_landmarks_go_to_the_world():
+    lm = np.random.default_rng(0).normal(0, 0.1, (3, 21, 3))
+    T = np.tile(np.eye(4), (3, 1, 1))
+    T[:, :3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    T[:, :3, 3] = [0.5, 0.0, 1.2]
+    w = hand_landmarks_world(lm, T, np.array([True, False, True]))
+    np.testing.assert_allclose(w[0], lm[0] @ T[0, :3, :3].T + T[0, :3, 3])
+    assert np.isnan(w[1]).all()
