@@ -93,11 +93,27 @@ stages:
     params:
       min_depth_m: 0.2
       max_depth_m: 2.5
-  segment:                # masks of the prompted objects in the first frame (rect_left)
+  hands2d:                # in scene: 2D hand keypoints per view (the recording's detector output)
+    fn: stages.hands2d:hands2d
+    per: recording
+    roles: [in_scene]
+    inputs: [ingest]
+    params:
+      backend: recording
+      min_score: 0.3        # detections below this confidence are dropped
+  triangulate:            # in scene: DLT over the views -> hand landmarks in the robot base frame
+    fn: stages.triangulate:triangulate
+    per: recording
+    roles: [in_scene]
+    inputs: [ingest, hands2d]
+    params:
+      max_gap_frames: 3     # frames seen by < 2 views are interpolated across gaps up to this, else dropped
+      max_reprojection_px: 15.0
+  segment:                # masks of the prompted objects in the first frame, every view (rect_left / RGB-D cameras)
     fn: stages.segment:segment
     per: recording
-    roles: [in_the_wild]
-    inputs: [ingest, rectify, depth]
+    inputs: [ingest, {stage: rectify, optional: true}, {stage: depth, optional: true},
+             {stage: triangulate, optional: true}]
     versions: [open3d-cpu, opencv-contrib-python-headless, scipy]
     params:
       backend: classical    # support plane (RANSAC) + clusters on it + which one the fingertips touch first
@@ -117,8 +133,7 @@ stages:
   track:                  # query points on the masks, tracked through the recording (rect_left)
     fn: stages.track:track
     per: recording
-    roles: [in_the_wild]
-    inputs: [rectify, segment]
+    inputs: [ingest, segment, {stage: rectify, optional: true}]
     versions: [opencv-contrib-python-headless, scipy]
     params:
       backend: lk           # pyramidal Lucas-Kanade + forward-backward check + template check + re-detection
@@ -135,8 +150,8 @@ stages:
   unproject:              # tracked pixels + depth + poses -> object points O (T, N, 3) and fingertips F (T, 5, 3), world
     fn: stages.unproject:unproject
     per: recording
-    roles: [in_the_wild]
-    inputs: [ingest, rectify, depth, track]
+    inputs: [ingest, track, {stage: rectify, optional: true}, {stage: depth, optional: true},
+             {stage: triangulate, optional: true}]
     params:
       fill_radius_px: 3     # invalid depth at a point: median of valid depths this close
       max_gap_frames: 3     # or its previous position, for up to this many frames

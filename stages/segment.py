@@ -1,23 +1,25 @@
-"""segment: masks of the objects the task's prompts name, in the first usable frame (per
-in-the-wild recording), in the rect_left image.
+"""segment: masks of the objects the task's prompts name, in the first usable frame, in every
+view of the recording (in the wild: rect_left; in scene: each RGB-D camera).
 
-Outputs: masks (K, H, W) bool, one per prompt in registry order (frame ``rect_left``, at
-``frame``); attrs: prompts, frame, backend, the support plane (world, n·p + d = 0), and per
-prompt the chosen object's cluster info (first-contact frame, closest fingertip approach, size).
-Backend: ``classical`` (aina_pipe.perception.segment: plane + clusters + which the hand
-touches). A Grounded-SAM 2 adapter for real text prompts is not written yet.
+Outputs: masks (V, K, H, W) bool, one per view and prompt (registry order), at ``frame``;
+attrs: prompts, views, frame, backend, the support plane (the recording's 3D frame, n·p + d = 0),
+and per prompt the chosen object (first-contact frame, closest fingertip approach, size).
+Backend: ``classical`` (aina_pipe.perception.segment: support plane + clusters on it + which one
+the hand touches, from every view's depth merged). A Grounded-SAM 2 adapter for real text
+prompts is not written yet.
 """
 from __future__ import annotations
 
 
-def segment(recording, task, ingest, rectify, depth, out, *, backend: str = "classical", plane_distance_m: float = 0.008,
-            min_height_m: float = 0.012, max_height_m: float = 0.5, cluster_eps_m: float = 0.02,
-            min_cluster_points: int = 40, min_object_points: int = 800, contact_radius_m: float = 0.04, place_radius_m: float = 0.12,
-            hand_exclusion_m: float = 0.04, close_px: int = 5,
-            grow_px: int = 25, grabcut_iters: int = 4, merge_gap_m: float = 0.04):
+def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=None, *, backend: str = "classical",
+            plane_distance_m: float = 0.008, min_height_m: float = 0.012, max_height_m: float = 0.5,
+            cluster_eps_m: float = 0.02, min_cluster_points: int = 40, min_object_points: int = 800,
+            contact_radius_m: float = 0.04, place_radius_m: float = 0.12, hand_exclusion_m: float = 0.04,
+            merge_gap_m: float = 0.04, close_px: int = 5, grow_px: int = 50, grabcut_iters: int = 4):
     import numpy as np
 
     from aina_pipe.perception import segment as S
+    from aina_pipe.perception.views import hand_in_frame, recording_views
 
     rid = recording["id"]
     prompts = list(task.get("prompts") or [])
@@ -25,81 +27,82 @@ def segment(recording, task, ingest, rectify, depth, out, *, backend: str = "cla
         raise ValueError(f"recording {rid}: task {task.get('name')!r} lists no prompts to segment")
     if backend != "classical":
         raise ValueError(f"recording {rid}: unknown segment backend {backend!r} (available: classical)")
-    ok = np.asarray(rectify["frame_ok"])
-    T_wr = np.asarray(rectify["T_world_rect"])
-    usable = np.flatnonzero(ok & np.isfinite(T_wr).all(axis=(1, 2)))
+    views, frame = recording_views(ingest, rectify, depth)
+    tips, hand = hand_in_frame(ingest, triangulate)
+    usable = np.flatnonzero(np.all([v.frame_ok & np.isfinite(v.T_frame_cam).all(axis=(1, 2)) for v in views], axis=0))
     if not usable.size:
-        raise ValueError(f"recording {rid}: no frame has both usable stereo and a device pose")
+        raise ValueError(f"recording {rid}: no frame has both usable depth and a camera pose")
     t0 = int(usable[0])
-    K = np.asarray(rectify["K"])
-    z = np.asarray(depth["depth"][t0])
-    points, pixels = S.depth_to_world(z, K, T_wr[t0])
+    pts, pix, owner = [], [], []
+    for i, v in enumerate(views):
+        p, q = S.depth_to_world(np.asarray(v.depth[t0]), v.K, v.T_frame_cam[t0])
+        pts.append(p)
+        pix.append(q)
+        owner.append(np.full(len(p), i))
+    points, pixels, view_of = np.concatenate(pts), np.concatenate(pix), np.concatenate(owner)
     if len(points) < 1000:
         raise ValueError(f"recording {rid}: frame {t0} has only {len(points)} pixels with depth: nothing to segment")
-    tips, hand0 = _fingertips_world(ingest)
     try:
         n, d, inliers = S.fit_support_plane(points, distance_m=plane_distance_m)
-        exclude = S.hand_points(hand0[t0]) if hand0 is not None else None
-        clusters = S.objects_on_plane(points, pixels, n, d, inliers, min_height_m=min_height_m,
+        exclude = S.hand_points(hand[t0]) if hand is not None else None
+        clusters = S.objects_on_plane(points, np.c_[pixels, view_of], n, d, inliers, min_height_m=min_height_m,
                                       max_height_m=max_height_m, eps_m=cluster_eps_m, min_points=min_cluster_points,
                                       exclude=exclude, exclude_radius_m=hand_exclusion_m)
         if tips is None:
-            raise S.SegmentationError("the recording has no hand tracking, which names the objects")
+            raise S.SegmentationError("the recording has no hand trajectory, which names the objects")
         chosen = S.name_clusters(clusters, prompts, tips, contact_radius_m=contact_radius_m,
                                  place_radius_m=place_radius_m, hints=task.get("hints"),
                                  min_object_points=min_object_points)
     except S.SegmentationError as exc:
         raise S.SegmentationError(f"recording {rid}: {exc}") from None
-    H, W = z.shape
-    image = np.asarray(rectify["rect_left"][t0])
-    labels = np.zeros((H, W), np.int32)  # 1 = support plane, 2 + i = cluster i
-    labels[pixels[inliers, 1], pixels[inliers, 0]] = 1
-    for i, c in enumerate(clusters):
-        labels[c.pixels[:, 1], c.pixels[:, 0]] = 2 + i
-    masks = []
-    for p in prompts:
-        i = chosen[p]["cluster"]
-        obj = S.merge_fragments(clusters, i, merge_gap_m)
-        chosen[p]["points_merged"] = int(len(obj.points))
-        own = np.zeros((H, W), bool)
-        own[obj.pixels[:, 1], obj.pixels[:, 0]] = True
-        masks.append(S.cluster_mask(obj, image, (labels > 0) & ~own, close_px=close_px,
-                                    grow_px=grow_px, grabcut_iters=grabcut_iters))
-    masks = np.stack(masks)
-    out.write("masks", masks, frame="rect_left", prompts=prompts, at_frame=t0)
-    out.set_attrs(prompts=prompts, frame=t0, backend=backend, plane_world={"normal": n.tolist(), "d": float(d)},
-                  objects=chosen, clusters_found=len(clusters),
-                  distractor_clusters=len(clusters) - len(prompts))
+    W, H = views[0].size
+    masks = np.zeros((len(views), len(prompts), H, W), bool)
+    for vi, v in enumerate(views):
+        known = np.zeros((H, W), bool)  # pixels of the plane or of any object, in this view
+        sel = view_of == vi
+        known[pixels[sel & inliers, 1], pixels[sel & inliers, 0]] = True
+        for c in clusters:
+            mine = c.pixels[:, 2] == vi
+            known[c.pixels[mine, 1], c.pixels[mine, 0]] = True
+        for k, p in enumerate(prompts):
+            obj = S.merge_fragments(clusters, chosen[p]["cluster"], merge_gap_m)
+            chosen[p]["points_merged"] = int(len(obj.points))
+            mine = obj.pixels[:, 2] == vi
+            if mine.sum() < 10:
+                continue  # not seen in this view
+            part = S.Cluster(obj.label, obj.points[mine], obj.pixels[mine, :2])
+            own = np.zeros((H, W), bool)
+            own[part.pixels[:, 1], part.pixels[:, 0]] = True
+            masks[vi, k] = S.cluster_mask(part, v.image(t0), known & ~own, close_px=close_px, grow_px=grow_px,
+                                          grabcut_iters=grabcut_iters)
+    for k, p in enumerate(prompts):
+        chosen[p]["mask_pixels_per_view"] = [int(masks[vi, k].sum()) for vi in range(len(views))]
+    out.write("masks", masks, frame="image", views=[v.name for v in views], prompts=prompts, at_frame=t0)
+    out.set_attrs(prompts=prompts, views=[v.name for v in views], frame=t0, space=frame, backend=backend,
+                  plane={"normal": n.tolist(), "d": float(d), "frame": frame}, objects=chosen,
+                  clusters_found=len(clusters))
 
 
-def _fingertips_world(ingest):
-    """(T, 5, 3) fingertips and (T, 21, 3) landmarks of the right hand in the world, NaN missing."""
-    import numpy as np
-
-    from aina_pipe.geometry.unproject import hand_landmarks_world
-
-    if "hand_landmarks" not in ingest or "T_world_device" not in ingest:
-        return None, None
-    world = hand_landmarks_world(np.asarray(ingest["hand_landmarks"]), np.asarray(ingest["T_world_device"]),
-                                 np.asarray(ingest["hand_valid"]) if "hand_valid" in ingest else None)
-    return world[:, :5], world
-
-
-def visualize(rec, entry, ingest=None, rectify=None, depth=None):
-    """The first frame with each prompt's mask as a segmentation layer."""
+def visualize(rec, entry, ingest=None, rectify=None, depth=None, triangulate=None):
+    """The first frame of every view with each prompt's mask as a segmentation layer."""
     import numpy as np
     import rerun as rr
+
+    from aina_pipe.perception.views import recording_views
 
     t0 = int(entry.attrs.get("frame", 0))
     prompts = entry.attrs.get("prompts", [])
     masks = np.asarray(entry["masks"])
-    seg = np.zeros(masks.shape[1:], np.uint8)
-    for k in range(len(masks)):
-        seg[masks[k]] = k + 1
+    views = recording_views(ingest, rectify, depth)[0] if ingest is not None else []
     rec.log("segment", rr.AnnotationContext([(k + 1, p) for k, p in enumerate(prompts)]), static=True)
-    written = ["segment/masks"]
-    if rectify is not None:
-        rec.log("segment/image", rr.Image(np.asarray(rectify["rect_left"][t0])), static=True)
-        written.append("segment/image")
-    rec.log("segment/masks", rr.SegmentationImage(seg), static=True)
+    written = []
+    for vi, name in enumerate(entry.attrs.get("views", [])):
+        seg = np.zeros(masks.shape[2:], np.uint8)
+        for k in range(masks.shape[1]):
+            seg[masks[vi, k]] = k + 1
+        if vi < len(views):
+            rec.log(f"segment/{name}/image", rr.Image(views[vi].image(t0)), static=True)
+            written.append(f"segment/{name}/image")
+        rec.log(f"segment/{name}/masks", rr.SegmentationImage(seg), static=True)
+        written.append(f"segment/{name}/masks")
     return written

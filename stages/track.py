@@ -10,50 +10,74 @@ check + re-detection). A CoTracker 3 adapter is not written yet.
 from __future__ import annotations
 
 
-def track(recording, rectify, segment, out, *, backend: str = "lk", num_points: int = 500, grid_px: int = 4,
-          seed: int = 0, window_px: int = 51, levels: int = 3, fb_max_px: float = 1.0, patch_px: int = 15,
-          ncc_min: float = 0.6, redetect_radius_px: int = 24, min_visible_fraction: float = 0.05):
+def track(recording, ingest, segment, out, rectify=None, *, backend: str = "lk", num_points: int = 500,
+          grid_px: int = 4, seed: int = 0, window_px: int = 51, levels: int = 3, fb_max_px: float = 1.0,
+          patch_px: int = 15, ncc_min: float = 0.6, redetect_radius_px: int = 24, min_visible_fraction: float = 0.05):
     import numpy as np
 
     from aina_pipe.perception.track import LKParams, LKTracker, TrackingError, sample_queries
+    from aina_pipe.perception.views import recording_views
 
     rid = recording["id"]
     if backend != "lk":
         raise ValueError(f"recording {rid}: unknown track backend {backend!r} (available: lk)")
-    masks = np.asarray(segment["masks"])
+    masks = np.asarray(segment["masks"])                      # (V, K, H, W)
     t0 = int(segment.attrs.get("frame", 0))
-    try:
-        queries, owner = sample_queries(masks, num_points, seed=seed, grid_px=grid_px)
-    except TrackingError as exc:
-        raise TrackingError(f"recording {rid}: {exc}") from None
-    frames = rectify["rect_left"]
+    views, _ = recording_views(ingest, rectify)
+    seen = [vi for vi in range(len(views)) if masks[vi].any(axis=(1, 2)).all()]  # views that see every prompt
+    if not seen:
+        seen = [vi for vi in range(len(views)) if masks[vi].any()]
+    if not seen:
+        raise TrackingError(f"recording {rid}: every mask is empty: no query points")
     tracker = LKTracker(LKParams(window_px=window_px, levels=levels, fb_max_px=fb_max_px, patch_px=patch_px,
                                  ncc_min=ncc_min, redetect_radius_px=redetect_radius_px))
-    tracks, visible = tracker.track(frames, queries, t0, groups=owner)
+    parts = []
+    for j, vi in enumerate(seen):  # N split over the views, each view's share over its prompts
+        share = num_points // len(seen) + (1 if j < num_points % len(seen) else 0)
+        keep = masks[vi].any(axis=(1, 2))
+        try:
+            q, owner = sample_queries(masks[vi][keep], share, seed=seed + vi, grid_px=grid_px)
+        except TrackingError as exc:
+            raise TrackingError(f"recording {rid}: view {views[vi].name}: {exc}") from None
+        owner = np.flatnonzero(keep)[owner].astype(np.int16)
+        tr, vis = tracker.track(views[vi].grey, q, t0, groups=owner)
+        parts.append((q, owner, np.full(share, vi, np.int16), tr, vis))
+    queries, owner, view_index, tracks, visible = (np.concatenate([p[i] for p in parts], axis=1 if i >= 3 else 0)
+                                                   for i in range(5))
     after = visible[t0 + 1:]
     frac = float(after.mean()) if after.size else 1.0
     if frac < min_visible_fraction:
         raise TrackingError(f"recording {rid}: all tracks were lost (only {100 * frac:.1f}% of the points are "
                             f"visible after frame {t0})")
-    out.write("tracks", tracks, frame="rect_left", units="px")
+    names = [v.name for v in views]
+    out.write("tracks", tracks, frame="image of view_index", units="px", views=names)
     out.write("visible", visible)
-    out.write("queries", queries, frame="rect_left", units="px", at_frame=t0)
+    out.write("queries", queries, frame="image of view_index", units="px", at_frame=t0)
     out.write("prompt_index", owner, prompts=segment.attrs.get("prompts", []))
-    out.set_attrs(query_frame=t0, backend=backend, num_points=int(num_points), visible_fraction=frac,
+    out.write("view_index", view_index, views=names)
+    out.set_attrs(query_frame=t0, backend=backend, num_points=int(num_points), views=names, visible_fraction=frac,
                   per_frame_visible=[float(x) for x in visible.mean(axis=1)])
 
 
-def visualize(rec, entry, rectify=None, segment=None):
-    """Tracked points over the rectified images, visible points in green, lost ones in red."""
+def visualize(rec, entry, ingest=None, segment=None, rectify=None):
+    """Tracked points over each view's images, visible points in green, lost ones in red."""
     import numpy as np
     import rerun as rr
 
-    tr, vis = np.asarray(entry["tracks"]), np.asarray(entry["visible"])
+    from aina_pipe.perception.views import recording_views
+
+    tr, vis, view = np.asarray(entry["tracks"]), np.asarray(entry["visible"]), np.asarray(entry["view_index"])
+    names = entry.attrs.get("views", [])
+    views = recording_views(ingest, rectify)[0] if ingest is not None else []
+    written = set()
     for t in range(tr.shape[0]):
         rec.set_time("frame", sequence=t)
-        if rectify is not None:
-            rec.log("track/image", rr.Image(np.asarray(rectify["rect_left"][t])))
-        ok = np.isfinite(tr[t]).all(axis=1)
-        colors = np.where(vis[t][ok, None], [[0, 220, 0]], [[230, 30, 30]]).astype(np.uint8)
-        rec.log("track/image/points", rr.Points2D(tr[t][ok], colors=colors, radii=1.5))
-    return ["track/image/points"] + (["track/image"] if rectify is not None else [])
+        for vi, name in enumerate(names):
+            if vi < len(views):
+                rec.log(f"track/{name}", rr.Image(views[vi].image(t)))
+                written.add(f"track/{name}")
+            sel = (view == vi) & np.isfinite(tr[t]).all(axis=1)
+            colors = np.where(vis[t][sel, None], [[0, 220, 0]], [[230, 30, 30]]).astype(np.uint8)
+            rec.log(f"track/{name}/points", rr.Points2D(tr[t][sel], colors=colors, radii=1.5))
+            written.add(f"track/{name}/points")
+    return sorted(written)

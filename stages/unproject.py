@@ -1,48 +1,63 @@
-"""unproject: tracked object points and the hand's fingertips in 3D, world frame (per in-the-wild
-recording).
+"""unproject: tracked object points and the hand's fingertips in 3D (per
+recording, in the wild and in scene).
 
-Outputs: object_points (T, N, 3) float32 m (world; invisible points keep their last known
+Outputs (frame ``world`` in the wild, ``robot_base`` in scene; in scene the two views' points are
+merged, N in total): object_points (T, N, 3) float32 m (invisible points keep their last known
 position, NaN before the first), object_visible (T, N) bool, depth_fill (T, N) uint8 (0
 measured, 1 from neighbouring pixels, 2 from the point's previous position), fingertips
-(T, 5, 3) float32 m (world; thumb, index, middle, ring, pinky; NaN where the hand is not
-tracked), fingertips_valid (T,) bool.
+(T, 5, 3) float32 m (thumb … pinky; in the wild from the device's hand tracking, in scene
+triangulated; NaN where the hand is not tracked), fingertips_valid (T,) bool.
 """
 from __future__ import annotations
 
 
-def unproject(recording, ingest, rectify, depth, track, out, *, fill_radius_px: int = 3, max_gap_frames: int = 3,
-              occlusion_margin_m: float = 0.03, min_visible_fraction: float = 0.05):
+def unproject(recording, ingest, track, out, rectify=None, depth=None, triangulate=None, *, fill_radius_px: int = 3,
+              max_gap_frames: int = 3, occlusion_margin_m: float = 0.03, min_visible_fraction: float = 0.05):
     import numpy as np
 
-    from aina_pipe.geometry.unproject import hand_landmarks_world, unproject_tracks
+    from aina_pipe.geometry.unproject import unproject_tracks
+    from aina_pipe.perception.views import hand_in_frame, recording_views
 
     rid = recording["id"]
-    points, vis, fill, counts = unproject_tracks(
-        np.asarray(track["tracks"]), np.asarray(track["visible"]), depth["depth"], np.asarray(rectify["K"]),
-        np.asarray(rectify["T_world_rect"]), fill_radius_px=fill_radius_px, max_gap=max_gap_frames,
-        occlusion_margin_m=occlusion_margin_m)
+    views, frame = recording_views(ingest, rectify, depth)
+    tracks, visible = np.asarray(track["tracks"]), np.asarray(track["visible"])
+    view_index = np.asarray(track["view_index"])
+    T, N = visible.shape
+    points = np.full((T, N, 3), np.nan)
+    vis = np.zeros((T, N), bool)
+    fill = np.zeros((T, N), np.uint8)
+    counts: dict[str, int] = {}
+    for vi, v in enumerate(views):  # each point from the depth of the view it was tracked in
+        sel = np.flatnonzero(view_index == vi)
+        if not sel.size:
+            continue
+        P, V3, F, c = unproject_tracks(tracks[:, sel], visible[:, sel], v.depth, v.K, v.T_frame_cam,
+                                       fill_radius_px=fill_radius_px, max_gap=max_gap_frames,
+                                       occlusion_margin_m=occlusion_margin_m)
+        points[:, sel], vis[:, sel], fill[:, sel] = P, V3, F
+        counts = {k: counts.get(k, 0) + n for k, n in c.items()}
     t0 = int(track.attrs.get("query_frame", 0))
     frac = float(vis[t0:].mean()) if vis[t0:].size else 0.0
     if frac < min_visible_fraction:
         raise ValueError(f"recording {rid}: only {100 * frac:.1f}% of the tracked points have a 3D position "
                          f"(depth invalid or missing poses); nothing to learn from")
-    if "hand_landmarks" not in ingest or "T_world_device" not in ingest:
+    tips, _ = hand_in_frame(ingest, triangulate)
+    if tips is None:
         raise ValueError(f"recording {rid}: no hand tracking or device poses: no fingertips")
-    tips = hand_landmarks_world(np.asarray(ingest["hand_landmarks"]), np.asarray(ingest["T_world_device"]),
-                                np.asarray(ingest["hand_valid"]) if "hand_valid" in ingest else None)[:, :5]
     tips_ok = np.isfinite(tips).all(axis=(1, 2))
-    out.write("object_points", points.astype(np.float32), frame="world", units="m", missing="nan before first sight")
+    out.write("object_points", points.astype(np.float32), frame=frame, units="m", missing="nan before first sight")
     out.write("object_visible", vis)
     out.write("depth_fill", fill, codes=["measured", "neighbouring pixels", "previous position"])
-    out.write("fingertips", tips.astype(np.float32), frame="world", units="m",
+    out.write("fingertips", tips.astype(np.float32), frame=frame, units="m",
               order=["thumb", "index", "middle", "ring", "pinky"], missing="nan")
     out.write("fingertips_valid", tips_ok)
     out.write("prompt_index", np.asarray(track["prompt_index"]))
-    out.set_attrs(frame="world", units="m", query_frame=t0, visible_fraction=frac, **counts,
+    out.write("view_index", view_index, views=[v.name for v in views])
+    out.set_attrs(frame=frame, units="m", query_frame=t0, visible_fraction=frac, **counts,
                   fingertip_frames=int(tips_ok.sum()))
 
 
-def visualize(rec, entry, ingest=None, rectify=None, depth=None, track=None):
+def visualize(rec, entry, ingest=None, track=None, rectify=None, depth=None, triangulate=None):
     """Object points (visible bright, held ones grey) and the fingertips in the world, with the
     rectified camera and its image placed by the device pose."""
     import numpy as np

@@ -2,6 +2,7 @@
 import json
 
 import numpy as np
+import pytest
 import zarr
 
 from conftest import RECORDINGS
@@ -197,3 +198,24 @@ def test_code_edited_during_a_run_is_not_cached_under_the_old_key(toy):
     toy.run_json("smooth.sleep_s=0.1")
     g, _ = _entry(toy, "lift", "rec-0")
     assert float(np.asarray(g["points"]).mean()) < 10
+
+
+def test_optional_input_is_an_empty_mapping_where_the_upstream_skips_the_item():
+    from aina_pipe.engine.dag import Node, Pipeline, PipelineError
+
+    task = {"name": "t", "recordings": [{"id": "w", "role": "in_the_wild"}, {"id": "s", "role": "in_scene"}]}
+    stages = {"ingest": {"fn": "m:ingest"},
+              "depth": {"fn": "m:depth", "roles": ["in_the_wild"], "inputs": ["ingest"]},
+              "segment": {"fn": "m:segment", "inputs": ["ingest", {"stage": "depth", "optional": True}]}}
+    p = Pipeline.from_config({"task": task, "stages": stages})
+    seg = p.stages["segment"]
+    dep = next(i for i in seg.inputs if i.stage == "depth")
+    assert p.input_items(seg, dep, "w") == "w" and p.input_items(seg, dep, "s") == []
+    nodes = p.select_nodes(["segment"])
+    assert Node("depth", "w") in nodes and Node("depth", "s") not in nodes and Node("segment", "s") in nodes
+    stages["segment"]["inputs"] = ["ingest", "depth"]             # not optional: a clear error
+    with pytest.raises(PipelineError, match="does not run for it"):
+        Pipeline.from_config({"task": task, "stages": stages}).select_nodes(["segment"])
+    stages["segment"]["inputs"] = ["ingest", {"stage": "depth", "optinal": True}]
+    with pytest.raises(PipelineError, match="unknown field"):
+        Pipeline.from_config({"task": task, "stages": stages})

@@ -68,7 +68,8 @@ def test_compiles_steps_and_exposes_api(name):
         pts = spec.surface_points_local[prompt]
         assert sum(len(p) for _, p in pts) == 500 // len(scene.prompts) + (
             500 % len(scene.prompts) if prompt == scene.prompts[0] else 0)
-    assert all(k.endswith(".stl") and v[:80] is not None for k, v in spec.assets.items())
+    assert all(k.endswith((".stl", ".png")) and v[:80] is not None for k, v in spec.assets.items())
+    assert {"table_tex.png", "floor_tex.png"} <= set(spec.assets)            # procedural textures
     assert model.nmesh >= 2
     settle(model, data, 0.2)
     assert np.all(np.isfinite(data.qpos))

@@ -5,7 +5,9 @@ A `per: recording` stage has one node per recording of the task (optionally only
 recordings of some `roles`); a `per: task` stage has a single node whose item is
 the task's name. An input of a per-recording stage from a per-recording stage is
 the same item; every other combination (or an input that names `roles`) is a
-fan-in: a mapping item -> entry.
+fan-in: a mapping item -> entry. An `optional: true` input from a per-recording stage
+that does not run for the item (its `roles` exclude it) arrives as an empty mapping, so
+one stage can serve recordings of different kinds (e.g. stereo depth only in the wild).
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ class InputSpec:
     stage: str
     name: str                      # keyword the stage function receives it as
     roles: tuple[str, ...] | None  # fan-in over recordings of these roles
+    optional: bool = False         # absent (an empty mapping) for items the upstream stage skips
 
 
 @dataclass(frozen=True)
@@ -111,6 +114,8 @@ class Pipeline:
         if up.per == "task":
             return self.task_name
         if spec.per == "recording" and inp.roles is None:
+            if item not in self._item_set(inp.stage) and inp.optional:
+                return []
             if item not in self._item_set(inp.stage):
                 raise PipelineError(
                     f"stage {spec.name!r} reads {inp.stage!r} for recording {item!r}, "
@@ -184,8 +189,12 @@ def _parse_stage(name: str, body: dict) -> StageSpec:
             raw = {"stage": raw}
         if not isinstance(raw, dict) or "stage" not in raw:
             raise PipelineError(f"{where}: an input must be a stage name or {{stage: ..., as: ..., roles: ...}}, got {raw!r}")
+        unknown_keys = set(raw) - {"stage", "as", "roles", "optional"}
+        if unknown_keys:
+            raise PipelineError(f"{where}: input {raw['stage']!r} has unknown field(s) {sorted(unknown_keys)}")
         inputs.append(InputSpec(stage=str(raw["stage"]), name=str(raw.get("as", raw["stage"])),
-                                roles=_as_tuple(raw.get("roles"), f"{where}: input roles")))
+                                roles=_as_tuple(raw.get("roles"), f"{where}: input roles"),
+                                optional=bool(raw.get("optional", False))))
     names = [i.name for i in inputs]
     if len(set(names)) != len(names):
         raise PipelineError(f"{where}: two inputs share the name(s) {names}; give one an 'as:'")

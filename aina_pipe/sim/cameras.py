@@ -853,9 +853,9 @@ class RGBDCamera:
 def make_table_rgbd_pair(
     table_center_base: Sequence[float] = (0.55, 0.0, 0.75),
     *,
-    distance_m: float = 0.75,
-    down_deg: float = 50.0,
-    azimuths_deg: tuple[float, float] = (45.0, -45.0),
+    distance_m: float = 1.1,
+    down_deg: float = 40.0,
+    azimuths_deg: tuple[float, float] = (50.0, -50.0),
     **camera_kwargs: Any,
 ) -> tuple[RGBDCamera, RGBDCamera]:
     """Two RGB-D cameras looking at a table region, extrinsics known in the robot base frame.
@@ -865,7 +865,9 @@ def make_table_rgbd_pair(
     sight, ``down_deg`` below horizontal, at azimuth ``azimuths_deg`` about the
     table centre (0 deg = on the far side of the table along +x, positive
     towards +y = the robot's left), and looks at the table centre: the default
-    is a front-left and a front-right camera, 90 deg apart.
+    is a front-left and a front-right camera, 100 deg apart, far and high enough that both see
+    the demonstrator's hand over the table in most frames (85% on the toaster demo; at 0.75 m
+    and 50 deg down the left camera saw it in 15%).
     """
     if not 0.0 < down_deg < 90.0:
         raise ValueError(f"down_deg must be in (0, 90), got {down_deg}")

@@ -1,0 +1,50 @@
+"""triangulate: the right hand's 21 landmarks in the robot base frame from the per-view 2D
+keypoints (per in-scene recording), by DLT over the views.
+
+Outputs: landmarks (T, 21, 3) float32 m (robot_base), fingertips (T, 5, 3) (thumb … pinky),
+valid (T,) bool (hand triangulated in that frame), interpolated (T,) bool (filled between
+neighbouring valid frames), reprojection_error (T, V, 21) px. Frames where fewer than two
+views see the hand are interpolated when the gap is at most ``max_gap_frames``, else dropped
+(NaN, valid = False); both are counted in the attrs.
+"""
+from __future__ import annotations
+
+
+def triangulate(recording, ingest, hands2d, out, *, max_gap_frames: int = 3, max_reprojection_px: float = 15.0):
+    import numpy as np
+
+    from aina_pipe.geometry.triangulate import projection_matrix, reprojection_errors, triangulate_dlt
+
+    rid = recording["id"]
+    cams = hands2d.attrs["cameras"]
+    P = np.stack([projection_matrix(np.asarray(ingest[f"K_{c}"]), np.asarray(ingest[f"T_base_{c}"])) for c in cams])
+    kp = np.asarray(hands2d["keypoints"], dtype=np.float64)
+    score = np.asarray(hands2d["score"], dtype=np.float64)
+    T = kp.shape[0]
+    L = np.full((T, 21, 3), np.nan)
+    err = np.full((T, len(cams), 21), np.nan)
+    for t in range(T):
+        X = triangulate_dlt(P, kp[t], np.repeat(score[t][:, None], 21, 1))
+        e = reprojection_errors(P, kp[t], X)
+        worst = np.where(np.isfinite(e), e, -np.inf).max(axis=0)
+        X[(worst > max_reprojection_px) | ~np.isfinite(X).all(axis=1)] = np.nan
+        L[t], err[t] = X, e
+    valid = np.isfinite(L).all(axis=(1, 2))
+    if not valid.any():
+        raise ValueError(f"recording {rid}: the hand is never seen by two views: nothing to triangulate")
+    interp = np.zeros(T, bool)
+    good = np.flatnonzero(valid)
+    for a, b in zip(good[:-1], good[1:]):
+        if 1 < b - a <= max_gap_frames + 1:
+            w = (np.arange(a + 1, b) - a) / (b - a)
+            L[a + 1:b] = (1 - w)[:, None, None] * L[a] + w[:, None, None] * L[b]
+            interp[a + 1:b] = True
+    ok = valid | interp
+    out.write("landmarks", L.astype(np.float32), frame="robot_base", units="m", order="aria-21", missing="nan")
+    out.write("fingertips", L[:, :5].astype(np.float32), frame="robot_base", units="m",
+              order=["thumb", "index", "middle", "ring", "pinky"], missing="nan")
+    out.write("valid", ok)
+    out.write("interpolated", interp)
+    out.write("reprojection_error", err.astype(np.float32), units="px", cameras=cams)
+    out.set_attrs(frame="robot_base", triangulated_frames=int(valid.sum()), interpolated_frames=int(interp.sum()),
+                  dropped_frames=int((~ok).sum()), median_reprojection_px=float(np.nanmedian(err)))
