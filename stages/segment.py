@@ -35,7 +35,9 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
     t0 = int(usable[0])
     pts, pix, owner = [], [], []
     for i, v in enumerate(views):
-        p, q = S.depth_to_world(np.asarray(v.depth[t0]), v.K, v.T_frame_cam[t0])
+        z = np.asarray(v.depth[t0]).copy()
+        z[_hand_pixels(ingest, v, i, hand, t0, z.shape)] = np.nan  # the hand is not an object
+        p, q = S.depth_to_world(z, v.K, v.T_frame_cam[t0])
         pts.append(p)
         pix.append(q)
         owner.append(np.full(len(p), i))
@@ -81,6 +83,27 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
     out.set_attrs(prompts=prompts, views=[v.name for v in views], frame=t0, space=frame, backend=backend,
                   plane={"normal": n.tolist(), "d": float(d), "frame": frame}, objects=chosen,
                   clusters_found=len(clusters))
+
+
+def _hand_pixels(ingest, view, index: int, hand, t0: int, shape):
+    """Where the hand is in a view's first frame: its 3D landmarks projected, and in scene the
+    view's own 2D detections (the hand may be seen by one camera only)."""
+    import numpy as np
+
+    from aina_pipe.perception.segment import hand_pixel_mask
+
+    mask = np.zeros(shape, bool)
+    if hand is not None and np.isfinite(hand[t0]).all():
+        T_cam = np.linalg.inv(view.T_frame_cam[t0])
+        P = hand[t0] @ T_cam[:3, :3].T + T_cam[:3, 3]
+        if (P[:, 2] > 0.05).all():
+            uv = (P @ view.K.T)[:, :2] / P[:, 2:3]
+            mask |= hand_pixel_mask(uv, shape, thickness_px=int(max(8, 0.03 * view.K[0, 0] / np.median(P[:, 2]))))
+    if "hands2d" in ingest and view.colour is not None:
+        kp = np.asarray(ingest["hands2d"][t0, index], dtype=np.float64)
+        if np.isfinite(kp).any():
+            mask |= hand_pixel_mask(kp, shape, thickness_px=int(max(8, 0.03 * view.K[0, 0] / 0.8)))
+    return mask
 
 
 def visualize(rec, entry, ingest=None, rectify=None, depth=None, triangulate=None):

@@ -103,11 +103,13 @@ def test_all_tracks_lost_is_an_error_from_the_stage(tmp_path):
 
     rng = np.random.default_rng(0)
     frames = rng.integers(0, 255, (6, 120, 160), dtype=np.uint8)   # no frame resembles the one before
-    masks = np.zeros((1, 120, 160), bool)
-    masks[0, 40:80, 60:100] = True
+    masks = np.zeros((1, 1, 120, 160), bool)                       # (views, prompts, H, W)
+    masks[0, 0, 40:80, 60:100] = True
     seg = FakeEntry({"masks": masks}, {"frame": 0, "prompts": ["toaster"]})
+    rect = FakeEntry({"rect_left": frames, "K": np.eye(3), "T_world_rect": np.tile(np.eye(4), (6, 1, 1)),
+                      "frame_ok": np.ones(6, bool)})
     with pytest.raises(TrackingError, match="rec-x: all tracks were lost"):
-        run_stage(track, tmp_path, recording={"id": "rec-x"}, rectify=FakeEntry({"rect_left": frames}), segment=seg,
+        run_stage(track, tmp_path, recording={"id": "rec-x"}, ingest=FakeEntry({}), rectify=rect, segment=seg,
                   num_points=50, window_px=21, patch_px=11)
 
 

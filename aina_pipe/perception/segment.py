@@ -183,6 +183,27 @@ def hand_points(landmarks: np.ndarray, spacing_m: float = 0.01) -> np.ndarray:
     return np.concatenate(pts) if pts else np.zeros((0, 3))
 
 
+def hand_pixel_mask(keypoints: np.ndarray, shape: tuple[int, int], thickness_px: int = 25) -> np.ndarray:
+    """(H, W) bool: the image region of a 21-landmark hand from its 2D keypoints ((21, 2) px, NaN
+    missing): the bones drawn ``thickness_px`` wide and a disc on the palm. For removing the
+    hand from the first frame's depth when it is seen in a view but not (or badly) in 3D."""
+    import cv2
+
+    from aina_pipe.sim.hand import BONES
+
+    m = np.zeros(shape, np.uint8)
+    ok = np.isfinite(keypoints).all(axis=1)
+    for a, b in BONES:
+        if ok[a] and ok[b]:
+            cv2.line(m, tuple(int(round(x)) for x in keypoints[a]), tuple(int(round(x)) for x in keypoints[b]), 1,
+                     thickness_px)
+    for i in np.flatnonzero(ok):
+        cv2.circle(m, tuple(int(round(x)) for x in keypoints[i]), thickness_px // 2, 1, -1)
+    if ok[20]:
+        cv2.circle(m, tuple(int(round(x)) for x in keypoints[20]), int(1.5 * thickness_px), 1, -1)
+    return m.astype(bool)
+
+
 def _fill(mask: np.ndarray, close_px: int) -> np.ndarray:
     import cv2
 

@@ -212,6 +212,111 @@ def _score_objects(chain: dict, gt, rect, T: int) -> dict:
             "stage_visible_fraction": float(chain["unproject"].attrs["visible_fraction"])}
 
 
+def _sim_scene_ingest_entry(folder: Path):
+    import cv2
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from stereo_fixtures import FakeEntry
+
+    from aina_pipe.sources.simulated import read_png, read_sim_scene
+
+    rec = read_sim_scene(folder)
+    arrays = {"hands2d": rec["hands2d"], "hands2d_score": rec["hands2d_score"]}
+    for c in rec["cameras"]:
+        arrays[f"rgb_{c}"] = np.stack([read_png(folder, r[f"{c}_rgb"], cv2.IMREAD_COLOR)[..., ::-1] for r in rec["rows"]])
+        d = np.stack([read_png(folder, r[f"{c}_depth"], cv2.IMREAD_UNCHANGED) for r in rec["rows"]]).astype(np.float32)
+        d *= 1e-3
+        d[d == 0] = np.nan
+        arrays[f"depth_{c}"] = d
+        arrays[f"K_{c}"], arrays[f"T_base_{c}"] = rec["K"][c], rec["T_base_camera"][c]
+    return FakeEntry(arrays, {**rec["attrs"], "cameras": rec["cameras"]}, {"hands2d": {"cameras": rec["cameras"]}})
+
+
+def bench_sim_scene(workdir: Path, frames: int = 60) -> dict:
+    """The in-scene chain on simulated RGB-D demos: triangulated fingertips, segment IoU per view,
+    tracking and 3D object points (tracked from the ground-truth points in each view, lifted by
+    the measured depth) against the ground truth in the robot base frame."""
+    import cv2
+    import yaml
+    import zarr
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from stereo_fixtures import run_stage
+
+    from aina_pipe.geometry.unproject import unproject_tracks
+    from aina_pipe.metrics import tapvid_metrics
+    from aina_pipe.perception.track import LKParams, LKTracker
+    from aina_pipe.perception.views import recording_views
+    from aina_pipe.sim.recording import simulate_scene_recording
+    from stages.hands2d import hands2d
+    from stages.segment import segment
+    from stages.track import track
+    from stages.triangulate import triangulate
+    from stages.unproject import unproject
+
+    out = {}
+    for task, seed in (("toaster", 1000), ("drawer", 2000), ("toy", 3000)):
+        folder = workdir / f"scene-{task}"
+        simulate_scene_recording(task, seed, folder, max_frames=frames)
+        ingest = _sim_scene_ingest_entry(folder)
+        registry = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())
+        rec, wd = {"id": f"{task}-scene-000"}, workdir / f"scene-chain-{task}"
+        t = time.perf_counter()
+        h, _ = run_stage(hands2d, wd / "h", recording=rec, ingest=ingest, **_stage_params("hands2d"))
+        tri, tattrs = run_stage(triangulate, wd / "t", recording=rec, ingest=ingest, hands2d=h,
+                                **_stage_params("triangulate"))
+        t_tri = time.perf_counter() - t
+        gt = zarr.open_group(str(folder / "gt.zarr"), mode="r")
+        F_gt = np.asarray(gt["fingertips"])[:frames]
+        F = tri["fingertips"]
+        tri_ok = tri["valid"] & ~tri["interpolated"]
+        ferr = np.linalg.norm(F - F_gt, axis=-1)[tri_ok]
+        res = {"frames": frames, "seed": seed,
+               "fingertip_error_m": {"median": float(np.median(ferr)), "p90": float(np.percentile(ferr, 90))},
+               "triangulated_frames": tattrs["triangulated_frames"], "interpolated_frames": tattrs["interpolated_frames"],
+               "dropped_frames": tattrs["dropped_frames"], "median_reprojection_px": tattrs["median_reprojection_px"],
+               "triangulate_s": t_tri}
+        try:
+            seg, sattrs = run_stage(segment, wd / "s", recording=rec, task=registry, ingest=ingest, triangulate=tri,
+                                    **_stage_params("segment"))
+        except ValueError as exc:
+            res["segment_error"] = str(exc)
+            out[task] = res
+            continue
+        views, _ = recording_views(ingest)
+        t0 = int(sattrs["frame"])
+        iou, taps, errs = {}, {}, []
+        tp, up = _stage_params("track"), _stage_params("unproject")
+        O = np.asarray(gt["object_points"])[:frames]
+        for vi, v in enumerate(views):
+            gm = np.asarray(gt[f"cameras/{v.name}/mask"][t0])
+            for k, prompt in enumerate(sattrs["prompts"]):
+                g, m = gm == k + 1, seg["masks"][vi, k]
+                iou[f"{v.name}/{prompt}"] = float((g & m).sum() / max((g | m).sum(), 1))
+            uv = np.asarray(gt[f"cameras/{v.name}/tracks_2d"])[:frames]
+            gvis = np.asarray(gt[f"cameras/{v.name}/visible"])[:frames]
+            q = np.flatnonzero(gvis[t0])
+            tracker = LKTracker(LKParams(window_px=tp["window_px"], levels=tp["levels"], fb_max_px=tp["fb_max_px"],
+                                         patch_px=tp["patch_px"], ncc_min=tp["ncc_min"],
+                                         redetect_radius_px=tp["redetect_radius_px"]))
+            tracks, vis = tracker.track(v.grey, uv[t0, q].astype(np.float32), t0,
+                                        groups=np.asarray(gt["point_instance"])[q])
+            taps[v.name] = tapvid_metrics(tracks, vis, uv[:, q], gvis[:, q], v.size, query_frame=t0)["delta_avg"]
+            P3, v3, _, _ = unproject_tracks(tracks, vis, v.depth, v.K, v.T_frame_cam, fill_radius_px=up["fill_radius_px"],
+                                            max_gap=up["max_gap_frames"], occlusion_margin_m=up["occlusion_margin_m"])
+            both = v3 & gvis[:, q]
+            both[: t0 + 1] = False
+            errs.append(np.linalg.norm(P3 - O[:, q], axis=-1)[both])
+        err = np.concatenate(errs)
+        tr_entry, _ = run_stage(track, wd / "k", recording=rec, ingest=ingest, segment=seg, **tp)
+        un, uattrs = run_stage(unproject, wd / "u", recording=rec, ingest=ingest, track=tr_entry, triangulate=tri, **up)
+        res.update({"segment_iou": iou, "tracking_delta_avg": taps,
+                    "unproject_error_m": {"median": float(np.median(err)), "p90": float(np.percentile(err, 90))},
+                    "stage_visible_fraction": uattrs["visible_fraction"]})
+        out[task] = res
+    return out
+
+
 def bench_aria_sample(workdir: Path) -> dict:
     if not VRS.is_file():
         return {"skipped": f"{VRS} not found"}
@@ -279,6 +384,7 @@ def bench_perception(workdir: Path, frames: dict[str, int] | None = None) -> dic
     out = {"motorcycle": bench_motorcycle()}
     out["sim_depth"] = bench_sim_depth(workdir, frames or {"toaster": 100, "drawer": 30, "toy": 30})
     out["aria_sample"] = bench_aria_sample(workdir)
+    out["sim_scene"] = bench_sim_scene(workdir)
     return out
 
 
@@ -287,4 +393,4 @@ if __name__ == "__main__":
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        print(json.dumps(bench_sim_depth(Path(tmp), {"toaster": 30}), indent=1, default=str))
+        print(json.dumps(bench_sim_scene(Path(tmp), 40), indent=1, default=str))
