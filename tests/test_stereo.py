@@ -254,3 +254,46 @@ def test_missing_foundation_stereo_weights_say_what_is_needed(tmp_path, calibs, 
     with pytest.raises(BackendUnavailable, match="does not exist"):
         run_stage(disparity, tmp_path / "e", recording={"id": "w"}, rectify=r, backend="foundation_stereo",
                   weights_path=str(tmp_path / "nope.pth"))
+
+
+def test_each_perception_stage_logs_its_view_to_rerun(tmp_path, calibs, plane_images):
+    """rectify → … → unproject on the plane pair; every stage's visualize writes its entities,
+    read back from the .rrd with rerun's own reader."""
+    pytest.importorskip("rerun")
+    from aina_pipe.viz import session
+    from stages import depth as depth_stage
+    from stages import disparity as disparity_stage
+    from stages import rectify as rectify_stage
+    from stages import track as track_stage
+    from stages import unproject as unproject_stage
+
+    ing = _ingest_entry(calibs, *plane_images)
+    ing._arrays["hand_landmarks"] = np.full((3, 21, 3), 0.1)
+    ing._arrays["hand_valid"] = np.ones(3, bool)
+    rec = {"id": "w"}
+    r, _ = run_stage(rectify_stage.rectify, tmp_path / "r", recording=rec, ingest=ing)
+    d, _ = run_stage(disparity_stage.disparity, tmp_path / "d", recording=rec, rectify=r)
+    z, _ = run_stage(depth_stage.depth, tmp_path / "z", recording=rec, rectify=r, disparity=d)
+    masks = np.zeros((1, 1, 512, 512), bool)
+    masks[0, 0, 200:300, 200:300] = True
+    seg = FakeEntry({"masks": masks}, {"frame": 0, "prompts": ["plane"], "views": ["rect_left"]})
+    t, _ = run_stage(track_stage.track, tmp_path / "t", recording=rec, ingest=ing, rectify=r, segment=seg,
+                     num_points=40)
+    u, _ = run_stage(unproject_stage.unproject, tmp_path / "u", recording=rec, ingest=ing, track=t, rectify=r, depth=z)
+    rrd = tmp_path / "v.rrd"
+    viz = session.open_recording("aina_test", mode="save", rrd_path=rrd)
+    written = set()
+    written |= set(rectify_stage.visualize(viz, r, ingest=ing))
+    written |= set(disparity_stage.visualize(viz, d, rectify=r))
+    written |= set(depth_stage.visualize(viz, z, rectify=r, disparity=d))
+    written |= set(track_stage.visualize(viz, t, ingest=ing, segment=seg, rectify=r))
+    written |= set(unproject_stage.visualize(viz, u, ingest=ing, track=t, rectify=r, depth=z))
+    session.close_recording(viz)
+    entities = set(session.read_rrd(rrd))
+    for e in ("rectify/pair", "disparity/disparity", "world/rect_left/depth", "track/rect_left/points",
+              "world/object_points", "world/fingertips"):
+        assert e in written and "/" + e in {x if x.startswith("/") else "/" + x for x in entities}, e
+    O = u["object_points"][0]
+    T_rw = np.linalg.inv(r["T_world_rect"][0])
+    z_rect = (O @ T_rw[:3, :3].T + T_rw[:3, 3])[:, 2]               # the plane is at z = 0.6 in rect_left
+    assert np.isfinite(O).all() and np.median(np.abs(z_rect - 0.6)) < 0.006

@@ -39,9 +39,11 @@ def frame_chunks(shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
 class FrameStream:
     """Append frames of a (T, ...) array in order; writes a chunk whenever one is full."""
 
-    def __init__(self, array, shape: tuple[int, ...], dtype):
+    def __init__(self, array, shape: tuple[int, ...], dtype, write_block=None):
         import numpy as np
 
+        self._write_block = write_block or (lambda arr, start, data: arr.__setitem__(slice(start, start + len(data)),
+                                                                                      data))
         self._array = array
         self._shape = shape
         self._n = 0
@@ -67,7 +69,7 @@ class FrameStream:
 
     def _flush(self) -> None:
         if self._fill:
-            self._array[self._n:self._n + self._fill] = self._buf[: self._fill]
+            self._write_block(self._array, self._n, self._buf[: self._fill])
             self._n += self._fill
             self._fill = 0
 
@@ -117,6 +119,7 @@ class EntryWriter:
         self.arrays: dict[str, dict] = {}
         self.file_dirs: list[str] = []
         self.attrs: dict = {}
+        self._raw: set[str] = set()  # arrays whose chunks are written directly (no codec)
 
     def _compressors(self, dtype):
         codec = self._codec
@@ -142,12 +145,44 @@ class EntryWriter:
             raise TypeError(f"array {name!r}: dtype {dtype} is not numeric/bool; put text in attrs")
         shape = tuple(int(s) for s in shape)
         attrs = jsonable(attrs)
+        compressors = self._compressors(dtype)
         arr = self._group.create_array(name, shape=shape, dtype=dtype, chunks=frame_chunks(shape, dtype.itemsize),
-                                       compressors=self._compressors(dtype), attributes=attrs, fill_value=0,
+                                       compressors=compressors, attributes=attrs, fill_value=0,
                                        # skip zarr's per-chunk "all equal to fill value?" scan (~40% of write time)
                                        config={"write_empty_chunks": True})
         self.arrays[name] = {"shape": list(shape), "dtype": dtype.str, "chunks": list(arr.chunks), "attrs": attrs}
+        if compressors is None and len(shape) >= 1 and dtype.str[0] in "<|":
+            self._raw.add(name)
         return arr
+
+    def _write_block(self, name: str, arr, start: int, data) -> None:
+        """Frames [start, start + len(data)) of an array. Uncompressed little-endian arrays skip
+        zarr's per-chunk pipeline: each chunk's bytes go straight to its file (the bytes zarr would
+        write: C order, the last chunk padded with the fill value 0), checksummed on the way."""
+        import numpy as np
+
+        if name not in self._raw:
+            arr[start:start + len(data)] = data
+            return
+        import google_crc32c
+
+        c = arr.chunks[0]
+        if start % c:
+            raise ValueError(f"array {name!r}: block at frame {start} is not chunk-aligned ({c})")
+        zeros = "/".join("0" for _ in arr.shape[1:])
+        for i0 in range(0, len(data), c):
+            block = np.ascontiguousarray(data[i0:i0 + c], dtype=arr.dtype)
+            if len(block) < c:
+                padded = np.zeros((c, *block.shape[1:]), dtype=arr.dtype)
+                padded[:len(block)] = block
+                block = padded
+            key = f"{name}/c/{(start + i0) // c}" + (f"/{zeros}" if zeros else "")
+            path = self.directory / key
+            path.parent.mkdir(parents=True, exist_ok=True)
+            view = memoryview(block).cast("B")
+            with open(path, "wb") as f:
+                f.write(view)
+            self._store.written[key] = [view.nbytes, f"{google_crc32c.value(view):08x}"]
 
     def write(self, name: str, data, **attrs) -> None:
         """Write a whole array. Keyword arguments become the array's attrs (frame, units, ...)."""
@@ -156,7 +191,10 @@ class EntryWriter:
         data = np.asarray(data)
         arr = self._create(name, data.shape, data.dtype, attrs)
         if data.size:
-            arr[...] = data
+            if data.ndim:
+                self._write_block(name, arr, 0, data)
+            else:
+                arr[...] = data
 
     def stream(self, name: str, shape, dtype, **attrs) -> FrameStream:
         """Open a (T, ...) array to be filled frame by frame with `.append(frame)`."""
@@ -164,7 +202,8 @@ class EntryWriter:
 
         if len(shape) < 1:
             raise ValueError(f"stream {name!r} needs a leading frame axis, got shape {shape}")
-        s = FrameStream(self._create(name, shape, dtype, attrs), tuple(shape), np.dtype(dtype))
+        s = FrameStream(self._create(name, shape, dtype, attrs), tuple(shape), np.dtype(dtype),
+                        write_block=lambda arr, start, data: self._write_block(name, arr, start, data))
         self._streams.append(s)
         return s
 
