@@ -44,6 +44,7 @@ stages:
     params:
       rate_hz: 10.0
       max_frames: null
+      rgb_scale: 0.25       # Aria RGB (2016x1512) -> 504x378, calibration rescaled; 0 = no RGB
   rectify:                # front SLAM fisheye pair -> one rectified pinhole pair (AINA's construction)
     fn: stages.rectify:rectify
     per: recording
@@ -122,7 +123,8 @@ stages:
       max_height_m: 0.5
       cluster_eps_m: 0.02   # DBSCAN neighbourhood
       min_cluster_points: 40
-      min_object_points: 800  # a cluster the prompts may name has at least this many depth pixels
+      min_object_points: 300  # a cluster the prompts may name has at least this many depth pixels
+      min_object_extent_m: 0.04  # ... and is at least this large (pieces of the hand are smaller)
       contact_radius_m: 0.04  # fingertip-to-object distance that counts as touching (prompt 1)
       place_radius_m: 0.12    # hand-to-place horizontal distance for later prompts (e.g. the bowl)
       hand_exclusion_m: 0.04  # first-frame points this close to the hand's bones are the hand, not an object

@@ -1,7 +1,8 @@
 """ingest: a recording's raw streams as cached arrays (source stage).
 
 Aria recordings (`kind: aria_vrs`): the front SLAM stereo pair resampled to
-`rate_hz` on the device clock, device poses (on-device VIO or MPS) and the right
+`rate_hz` on the device clock, the RGB camera at the nearest times (downscaled by `rgb_scale`,
+its calibration rescaled alike; 0 skips it), device poses (on-device VIO or MPS) and the right
 hand's 21 landmarks (on-device hand tracking or MPS). Simulated recordings
 (`sim_wild`, `sim_scene`) are read from the folder the `simulate` stage made, in
 the same schema (in-scene: RGB-D per camera in the robot base frame). Images are
@@ -12,10 +13,11 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def ingest(recording, simulate, out, *, rate_hz: float = 10.0, max_frames: int | None = None):
+def ingest(recording, simulate, out, *, rate_hz: float = 10.0, max_frames: int | None = None,
+           rgb_scale: float = 0.25):
     kind = recording.get("kind")
     if kind == "aria_vrs":
-        _ingest_aria(recording, out, rate_hz=rate_hz, max_frames=max_frames)
+        _ingest_aria(recording, out, rate_hz=rate_hz, max_frames=max_frames, rgb_scale=rgb_scale)
     elif kind == "sim_wild":
         _ingest_sim_wild(simulate.files("recording"), out)
     elif kind == "sim_scene":
@@ -38,6 +40,11 @@ def _ingest_sim_wild(folder, out) -> None:
         stream = out.stream(side, (T, calib.height, calib.width), np.uint8, frame=label, units="intensity")
         for row in rec["rows"]:
             stream.append(read_png(folder, row[label], cv2.IMREAD_GRAYSCALE))
+    if rec["calib_rgb"] is not None:
+        c = rec["calib_rgb"]
+        rgb = out.stream("rgb", (T, c.height, c.width, 3), np.uint8, frame=rec["rgb_label"], units="rgb")
+        for row in rec["rows"]:
+            rgb.append(read_png(folder, row[rec["rgb_label"]], cv2.IMREAD_COLOR)[..., ::-1])
     out.write("timestamps_ns", rec["timestamps_ns"], units="ns", clock="device")
     out.write("T_world_device", rec["T_world_device"], frame="world<-device", units="m", source="mps")
     out.write("pose_valid", rec["pose_valid"])
@@ -75,10 +82,10 @@ def _ingest_sim_scene(folder, out) -> None:
     out.set_attrs(**rec["attrs"], cameras=rec["cameras"], frame="robot_base")
 
 
-def _ingest_aria(recording, out, *, rate_hz: float, max_frames: int | None) -> None:
+def _ingest_aria(recording, out, *, rate_hz: float, max_frames: int | None, rgb_scale: float) -> None:
     import numpy as np
 
-    from aina_pipe.sources.aria import iter_aria_stereo_frames, read_aria_recording
+    from aina_pipe.sources.aria import iter_aria_stereo_frames, read_aria_recording, read_aria_rgb
 
     mps = recording.get("mps_dir")
     rec = read_aria_recording(recording["path"], rate_hz=rate_hz, max_frames=max_frames, load_images=False,
@@ -93,6 +100,15 @@ def _ingest_aria(recording, out, *, rate_hz: float, max_frames: int | None) -> N
                                                    check_integrity=False):
         left.append(img_l)
         right.append(img_r)
+    extra = {}
+    found = read_aria_rgb(recording["path"], rec.timestamps_ns, scale=rgb_scale) if rgb_scale > 0 else None
+    if found is not None:
+        calib, offsets, frames = found
+        rgb = out.stream("rgb", (T, calib.height, calib.width, 3), np.uint8, frame=calib.label, units="rgb")
+        for _, img in frames:
+            rgb.append(img)
+        out.write("rgb_offsets_ns", offsets, units="ns", note="RGB capture time minus the frame time")
+        extra = {"calib_rgb": calib.to_dict(), "max_abs_rgb_offset_ns": int(np.abs(offsets).max())}
     out.write("timestamps_ns", rec.timestamps_ns, units="ns", clock="device")
     out.write("frame_offsets_ns", np.stack([rec.left_offsets_ns, rec.right_offsets_ns], axis=1), units="ns",
               columns=["left", "right"])
@@ -104,7 +120,7 @@ def _ingest_aria(recording, out, *, rate_hz: float, max_frames: int | None) -> N
         out.write("hand_landmarks", rec.right_hand_landmarks_device, frame="device", units="m", hand="right",
                   order="aria-21", source=rec.hand_source)
         out.write("hand_valid", rec.right_hand_valid)
-    out.set_attrs(**rec.attrs())
+    out.set_attrs(**rec.attrs(), **extra)
 
 
 def visualize(rec, entry, simulate=None):

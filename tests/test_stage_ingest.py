@@ -53,6 +53,12 @@ def test_ingest_reads_the_real_recording_and_names_the_bad_one(project):
     np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-9)
     assert g["hand_landmarks"].shape == (T, 21, 3) and g["hand_landmarks"].attrs["frame"] == "device"
     assert abs(g.attrs["baseline_m"] - 0.1357) < 1e-3
+    # the RGB camera at the same times, downscaled 4x with its calibration rescaled alike
+    assert g["rgb"].shape == (T, 378, 504, 3) and g["rgb"].dtype == np.uint8 and g["rgb"][:].std() > 5
+    c = g.attrs["calib_rgb"]
+    assert (c["width"], c["height"]) == (504, 378) and c["label"] == "camera-rgb"
+    assert abs(c["params"][0] - 0.25 * 878.166) < 2.0          # the Gen 2 RGB focal, scaled
+    assert np.abs(g["rgb_offsets_ns"][:]).max() < 50_000_000
     # the native library's console output went to the job log, not the terminal
     assert "VrsDataProvider" not in proc.stdout
     assert list((root / ".aina-cache/logs").rglob("good.log"))
@@ -86,6 +92,7 @@ def test_simulated_recordings_flow_through_simulate_and_ingest(tmp_path):
     gt = zarr.open_group(str(entry("simulate", "wild-000") / "recording" / "gt.zarr"), mode="r")
     T = wild["timestamps_ns"].shape[0]
     assert T == gt["timestamps_ns"].shape[0] >= 3 and wild["slam_left"].shape == (T, 512, 512)
+    assert "rgb" not in wild and "calib_rgb" not in wild.attrs      # simulate.render_rgb=false: no RGB stream
     np.testing.assert_array_equal(wild["timestamps_ns"][:], gt["timestamps_ns"][:])
     # the device poses read back from the MPS csv are the simulator's (within its ~1 mm noise)
     assert np.nanmax(np.abs(wild["T_world_device"][:, :3, 3] - gt["T_world_device"][:, :3, 3])) < 0.01

@@ -81,6 +81,7 @@ __all__ = [
 ]
 
 # Front SLAM camera pairs (left, right) by device generation, most recent first.
+RGB_LABEL = "camera-rgb"
 FRONT_SLAM_LABELS: dict[str, tuple[str, str]] = {
     "Gen2": ("slam-front-left", "slam-front-right"),
     "Gen1": ("camera-slam-left", "camera-slam-right"),
@@ -812,6 +813,46 @@ def iter_aria_stereo_frames(
                 )
             imgs.append(arr)
         yield k, imgs[0], imgs[1]
+
+
+def read_aria_rgb(vrs_path: str | os.PathLike[str], targets_ns: np.ndarray, *, scale: float = 0.25,
+                  provider: Any = None, check_integrity: bool = False):
+    """The RGB camera at the given device times (nearest frame), downscaled by ``scale``.
+
+    Returns None when the VRS has no ``camera-rgb`` stream, else (calibration rescaled to the
+    output size, per-target offsets to the frame used (ns), an iterator of (k, (h, w, 3) uint8)).
+
+    Raises:
+        RecordingError: no calibration for the RGB camera, or a frame that cannot be decoded.
+    """
+    import cv2
+
+    path = Path(vrs_path)
+    if provider is None:
+        provider = _open_vrs(path, check_integrity)
+    if RGB_LABEL not in _stream_labels(provider):
+        return None
+    sid, ts = _image_stream(provider, path, RGB_LABEL)
+    device = _device_calibration(provider, path)
+    if RGB_LABEL not in device.cameras:
+        raise RecordingError(path, f"no calibration for camera '{RGB_LABEL}' in the VRS file")
+    full = device.cameras[RGB_LABEL]
+    w, h = int(round(full.width * scale)), int(round(full.height * scale))
+    calib = AriaCameraCalibration.from_projectaria(full.calib.rescale(np.array([w, h], dtype=np.int32), float(scale)))
+    idx, off = _nearest(ts, np.asarray(targets_ns, dtype=np.int64))
+
+    def frames():
+        for k, i in enumerate(idx):
+            try:
+                image, _ = provider.get_image_data_by_index(sid, int(i))
+                arr = image.to_numpy_array() if image.is_valid() else None
+            except Exception as exc:
+                raise RecordingError(path, f"cannot decode frame {i} of '{RGB_LABEL}': {exc}") from exc
+            if arr is None or arr.ndim != 3 or arr.shape[2] != 3:
+                raise RecordingError(path, f"frame {i} of '{RGB_LABEL}' could not be decoded as RGB")
+            yield k, cv2.resize(arr, (w, h), interpolation=cv2.INTER_AREA)
+
+    return calib, off, frames()
 
 
 def _find_mps_file(mps_dir: Path, standard: Sequence[str], pattern: str) -> Path | None:

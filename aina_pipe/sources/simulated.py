@@ -18,6 +18,8 @@ import numpy as np
 
 from aina_pipe.sources.errors import RecordingError
 
+RGB_LABEL = "camera-rgb"
+
 
 def _read_json(path: Path) -> dict:
     try:
@@ -37,8 +39,13 @@ def read_frames_csv(folder: Path) -> tuple[np.ndarray, list[dict]]:
     if not rows:
         raise RecordingError(folder, "frames.csv lists no frames")
     ts = np.array([int(r["timestamp_ns"]) for r in rows], dtype=np.int64)
-    if np.any(np.diff(ts) <= 0):
+    d = np.diff(ts)
+    if np.any(d <= 0):
         raise RecordingError(folder, "frames.csv timestamps are not strictly increasing")
+    if d.size >= 2 and d.max() > 1.5 * np.median(d):
+        k = int(np.argmax(d))
+        raise RecordingError(folder, f"frames.csv has a gap of {d[k] / 1e6:.0f} ms after frame {rows[k]['frame']} "
+                                     f"(frames every {np.median(d) / 1e6:.0f} ms): frames are missing")
     return ts, rows
 
 
@@ -88,13 +95,17 @@ def read_sim_wild(folder: str | Path) -> dict:
     landmarks[ok] = hands.right_landmarks_device[hand_idx[ok]]
     valid[ok] = hands.right_valid[hand_idx[ok]]
     T_left_right = np.linalg.inv(left.T_device_camera) @ right.T_device_camera
+    rgb = camera_calibration_from_dict(calib["cameras"][RGB_LABEL]) if RGB_LABEL in calib["cameras"] \
+        and RGB_LABEL in rows[0] else None
     return {
+        "calib_rgb": rgb, "rgb_label": RGB_LABEL if rgb is not None else None,
         "timestamps_ns": ts, "rows": rows, "left_label": left_label, "right_label": right_label,
         "calib_left": left, "calib_right": right,
         "T_world_device": T_world_device, "pose_valid": pose_idx >= 0,
         "hand_landmarks": landmarks, "hand_valid": valid,
         "attrs": {"source": "sim_wild", "device": calib.get("device"), "baseline_m": float(np.linalg.norm(T_left_right[:3, 3])),
                   "calib_left": left.to_dict(), "calib_right": right.to_dict(),
+                  **({"calib_rgb": rgb.to_dict()} if rgb is not None else {}),
                   "recording": _read_json(folder / "recording.json")},
     }
 
