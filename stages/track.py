@@ -1,11 +1,11 @@
-"""track: query points on the prompted objects' masks, tracked through the recording (per
-in-the-wild recording) in the rect_left images.
+"""track: query points on the prompted objects' masks, tracked through the recording in each
+view (per recording: rect_left in the wild, both RGB-D cameras in scene, N split between them).
 
-Outputs: tracks (T, N, 2) float32 px (rect_left; the last known or predicted position where
-invisible), visible (T, N) bool, queries (N, 2), prompt_index (N,) (which prompt's mask each
-point was sampled on). Frames before the query frame (the segment frame) are invisible.
-Backend: ``lk`` (aina_pipe.perception.track: pyramidal LK + forward–backward check + template
-check + re-detection). A CoTracker 3 adapter is not written yet.
+Outputs: tracks (T, N, 2) float32 px in the image of the point's view (the last known or
+predicted position where invisible), visible (T, N) bool, queries (N, 2), prompt_index (N,)
+(which prompt's mask each point was sampled on), view_index (N,). Frames before the query frame
+(the segment frame) are invisible. Backend: ``lk`` (aina_pipe.perception.track: pyramidal LK +
+forward–backward check + template check + re-detection). A CoTracker 3 adapter is not written yet.
 """
 from __future__ import annotations
 

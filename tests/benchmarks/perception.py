@@ -232,7 +232,7 @@ def _sim_scene_ingest_entry(folder: Path):
     return FakeEntry(arrays, {**rec["attrs"], "cameras": rec["cameras"]}, {"hands2d": {"cameras": rec["cameras"]}})
 
 
-def bench_sim_scene(workdir: Path, frames: int = 60) -> dict:
+def bench_sim_scene(workdir: Path, frames: int | None = None) -> dict:
     """The in-scene chain on simulated RGB-D demos: triangulated fingertips, segment IoU per view,
     tracking and 3D object points (tracked from the ground-truth points in each view, lifted by
     the measured depth) against the ground truth in the robot base frame."""
@@ -271,7 +271,7 @@ def bench_sim_scene(workdir: Path, frames: int = 60) -> dict:
         F = tri["fingertips"]
         tri_ok = tri["valid"] & ~tri["interpolated"]
         ferr = np.linalg.norm(F - F_gt, axis=-1)[tri_ok]
-        res = {"frames": frames, "seed": seed,
+        res = {"frames": int(F.shape[0]), "seed": seed,
                "fingertip_error_m": {"median": float(np.median(ferr)), "p90": float(np.percentile(ferr, 90))},
                "triangulated_frames": tattrs["triangulated_frames"], "interpolated_frames": tattrs["interpolated_frames"],
                "dropped_frames": tattrs["dropped_frames"], "median_reprojection_px": tattrs["median_reprojection_px"],
