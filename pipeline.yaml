@@ -126,6 +126,7 @@ stages:
       min_object_points: 300  # a cluster the prompts may name has at least this many depth pixels
       min_object_extent_m: 0.04  # ... and is at least this large (pieces of the hand are smaller)
       contact_radius_m: 0.04  # fingertip-to-object distance that counts as touching (prompt 1)
+      dwell_frames: 5         # touching / lingering must last this long (a hand passing a distractor does not)
       place_radius_m: 0.12    # hand-to-place horizontal distance for later prompts (e.g. the bowl)
       hand_exclusion_m: 0.04  # first-frame points this close to the hand's bones are the hand, not an object
       merge_gap_m: 0.04     # pieces of the chosen object closer than this are one object (stereo holes split them)

@@ -14,7 +14,7 @@ from __future__ import annotations
 def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=None, *, backend: str = "classical",
             plane_distance_m: float = 0.008, min_height_m: float = 0.012, max_height_m: float = 0.5,
             cluster_eps_m: float = 0.02, min_cluster_points: int = 40, min_object_points: int = 300,
-            min_object_extent_m: float = 0.04,
+            min_object_extent_m: float = 0.04, dwell_frames: int = 5,
             contact_radius_m: float = 0.04, place_radius_m: float = 0.12, hand_exclusion_m: float = 0.04,
             merge_gap_m: float = 0.04, close_px: int = 5, grow_px: int = 50, grabcut_iters: int = 4):
     import numpy as np
@@ -55,7 +55,8 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
             raise S.SegmentationError("the recording has no hand trajectory, which names the objects")
         chosen = S.name_clusters(clusters, prompts, tips, contact_radius_m=contact_radius_m,
                                  place_radius_m=place_radius_m, hints=task.get("hints"),
-                                 min_object_points=min_object_points, min_extent_m=min_object_extent_m)
+                                 min_object_points=min_object_points, min_extent_m=min_object_extent_m,
+                                 dwell_frames=dwell_frames)
     except S.SegmentationError as exc:
         raise S.SegmentationError(f"recording {rid}: {exc}") from None
     W, H = views[0].size

@@ -5,9 +5,10 @@ the task's prompts name.
 2. Fit the support plane (open3d RANSAC), keeping the highest near-horizontal plane: the table,
    not the floor below it.
 3. Cluster the points standing on it (open3d DBSCAN), within the table's footprint.
-4. Name the clusters: prompt 1 is the object the fingertips touch first; every later prompt is
-   the place the hand goes next (e.g. the bowl the toy is dropped into). Clusters the hand never
-   approaches (distractors) are never chosen. Optional registry hints (``size_m``) filter.
+4. Name the clusters: prompt 1 is the object the fingertips first stay in contact with; every
+   later prompt is the place the hand lingers over most afterwards (e.g. the bowl the toy is
+   dropped into). Clusters the hand never dwells at (distractors) are never chosen. Optional
+   registry hints (``size_m``) filter.
 5. Each chosen cluster's pixels, closed and hole-filled, are its mask.
 
 Units: metres, pixels; frames as noted per function.
@@ -112,9 +113,9 @@ def objects_on_plane(points: np.ndarray, pixels: np.ndarray, normal: np.ndarray,
     return out
 
 
-def first_contact_time(cluster: Cluster, fingertips: np.ndarray, radius_m: float) -> tuple[int | None, float]:
-    """First frame at which any fingertip (T, 5, 3 world, NaN missing) is within radius of the
-    cluster's points, and the closest approach over the recording (m)."""
+def contact_frames(cluster: Cluster, fingertips: np.ndarray, radius_m: float) -> tuple[np.ndarray, float]:
+    """(T,) bool: frames at which any fingertip (T, 5, 3, NaN missing) is within ``radius_m`` of
+    the cluster's points, and the closest approach over the recording (m)."""
     from scipy.spatial import cKDTree
 
     tree = cKDTree(cluster.points)
@@ -124,22 +125,34 @@ def first_contact_time(cluster: Cluster, fingertips: np.ndarray, radius_m: float
     dist = np.full(len(flat), np.inf)
     dist[ok] = tree.query(flat[ok])[0]
     per_frame = dist.reshape(T, -1).min(axis=1)
-    hit = np.flatnonzero(per_frame <= radius_m)
-    return (int(hit[0]) if hit.size else None), float(per_frame.min())
+    return per_frame <= radius_m, float(per_frame.min())
+
+
+def first_sustained(mask: np.ndarray, frames: int) -> int | None:
+    """First index starting a run of at least ``frames`` True values, or None."""
+    run = 0
+    for t, m in enumerate(mask):
+        run = run + 1 if m else 0
+        if run >= frames:
+            return t - frames + 1
+    return None
 
 
 def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.ndarray, *, contact_radius_m: float = 0.04,
                   place_radius_m: float = 0.12, hints: dict | None = None, min_extent_m: float = 0.03,
-                  min_object_points: int = 800) -> dict[str, dict]:
-    """Which cluster each prompt names (see the module docstring). Returns prompt → info
-    (cluster index, frame of first contact / approach, closest approach). Raises
-    SegmentationError naming the prompt that matches nothing."""
+                  min_object_points: int = 800, dwell_frames: int = 5) -> dict[str, dict]:
+    """Which cluster each prompt names (see the module docstring). The first prompt: the object
+    the fingertips first stay in contact with for ``dwell_frames`` frames (a hand passing over a
+    distractor does not count); each later prompt: among the rest, the place the hand lingers
+    over longest after that (the fingertips' centre horizontally within ``place_radius_m`` + half
+    its size, and nearer to it than to the first object).
+    Returns prompt → info; raises SegmentationError naming the prompt that matches nothing."""
     hints = hints or {}
     chosen: dict[str, dict] = {}
     taken: set[int] = set()
     after = 0
+    first_centroid = np.zeros(3)
     for k, prompt in enumerate(prompts):
-        radius = contact_radius_m if k == 0 else place_radius_m
         best = None
         for i, c in enumerate(clusters):
             if i in taken or c.extent_m < min_extent_m or len(c.points) < min_object_points:
@@ -148,22 +161,32 @@ def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.nd
             if size is not None and not (size[0] <= c.extent_m <= size[1]):
                 continue
             if k == 0:
-                t, closest = first_contact_time(c, fingertips, radius)
-            else:  # the place the hand goes after the first contact: horizontal approach of the hand
-                tips = fingertips[after:].copy()
-                tips[..., 2] = c.centroid[2]
-                t, closest = first_contact_time(Cluster(c.label, c.centroid[None], c.pixels[:1]), tips,
-                                                radius + c.extent_m / 2)
+                touch, closest = contact_frames(c, fingertips, contact_radius_m)
+                t = first_sustained(touch, dwell_frames)
+                score = None if t is None else (t, closest)
+            else:  # the place the hand goes after the first contact: it lingers above it, nearer
+                # to it than to the first object (so a place beside that object does not win)
+                centre = np.nanmean(fingertips[after:], axis=1)[:, :2] if len(fingertips) > after \
+                    else np.zeros((0, 2))
+                d_c = np.linalg.norm(centre - c.centroid[:2], axis=1)
+                d_o = np.linalg.norm(centre - first_centroid[:2], axis=1)
+                with np.errstate(invalid="ignore"):
+                    near = (d_c <= place_radius_m + c.extent_m / 2) & (d_c < d_o)
+                closest = float(np.nanmin(d_c)) if np.isfinite(d_c).any() else float("inf")
+                t = first_sustained(near, dwell_frames)
                 t = None if t is None else t + after
-            if t is not None and (best is None or (t, closest) < (best[1], best[2])):
-                best = (i, t, closest)
+                score = None if t is None else (-int(near.sum()), closest)
+            if score is not None and (best is None or score < best[2]):
+                best = (i, t, score, closest)
         if best is None:
             raise SegmentationError(
                 f"prompt {prompt!r} matches no object: none of the {len(clusters)} objects on the support surface "
                 + ("is touched by the fingertips" if k == 0 else "is approached by the hand after the first contact"))
-        i, t, closest = best
+        i, t, _, closest = best
         taken.add(i)
         after = t + 5
+        if k == 0:
+            first_centroid = clusters[i].centroid
         chosen[prompt] = {"cluster": i, "frame": t, "closest_m": closest, "extent_m": clusters[i].extent_m,
                           "centroid_world": clusters[i].centroid.tolist(), "points": int(len(clusters[i].points))}
     return chosen
