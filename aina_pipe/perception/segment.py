@@ -166,8 +166,10 @@ def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.nd
                 score = None if t is None else (t, closest)
             else:  # the place the hand goes after the first contact: it lingers above it, nearer
                 # to it than to the first object (so a place beside that object does not win)
-                centre = np.nanmean(fingertips[after:], axis=1)[:, :2] if len(fingertips) > after \
-                    else np.zeros((0, 2))
+                tips = fingertips[after:]
+                ok = np.isfinite(tips).all(axis=(1, 2))
+                centre = np.full((len(tips), 2), np.nan)
+                centre[ok] = tips[ok].mean(axis=1)[:, :2]
                 d_c = np.linalg.norm(centre - c.centroid[:2], axis=1)
                 d_o = np.linalg.norm(centre - first_centroid[:2], axis=1)
                 with np.errstate(invalid="ignore"):

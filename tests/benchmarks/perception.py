@@ -110,8 +110,8 @@ def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None, t
                                       rectify=r, depth=z, **params["segment"])
         times["segment"] = time.perf_counter() - t
         t = time.perf_counter()
-        out["track"], _ = run_stage(track, workdir / "track", recording=rec, rectify=r, segment=out["segment"],
-                                    **params["track"])
+        out["track"], _ = run_stage(track, workdir / "track", recording=rec, ingest=ingest, rectify=r,
+                                    segment=out["segment"], **params["track"])
         times["track"] = time.perf_counter() - t
         t = time.perf_counter()
         out["unproject"], _ = run_stage(unproject, workdir / "unproject", recording=rec, ingest=ingest, rectify=r,
@@ -120,7 +120,7 @@ def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None, t
     return out
 
 
-def bench_sim_depth(workdir: Path, frames: dict[str, int]) -> dict:
+def bench_sim_depth(workdir: Path, frames: dict[str, int | None]) -> dict:
     import zarr
 
     from aina_pipe.geometry.rectify import build_stereo_rectification, fisheye_depth_to_rectified
@@ -134,10 +134,15 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int]) -> dict:
         folder = workdir / f"sim-{task}"
         simulate_wild_recording(task, seeds[task], folder, render_rgb=False, max_frames=n)
         ingest = _sim_ingest_entry(folder)
+        n = len(ingest["slam_left"])
         import yaml
 
         registry = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())
-        chain = _run_chain(ingest, workdir / f"chain-{task}", f"{task}-wild-000", task=registry)
+        try:
+            chain = _run_chain(ingest, workdir / f"chain-{task}", f"{task}-wild-000", task=registry)
+        except ValueError as exc:  # a per-recording failure is a finding to report, not a crash
+            out[task] = {"frames": n, "seed": seeds[task], "error": str(exc)}
+            continue
         r = chain["rectify"]
         rect = build_stereo_rectification(camera_calibration_from_dict(ingest.attrs["calib_left"]),
                                           camera_calibration_from_dict(ingest.attrs["calib_right"]),
@@ -176,11 +181,12 @@ def _score_objects(chain: dict, gt, rect, T: int) -> dict:
 
     seg, r = chain["segment"], chain["rectify"]
     t0 = int(seg.attrs["frame"])
+    masks = seg["masks"][0]  # (views, prompts, H, W): the one view in the wild
     gm = cv2.remap(np.asarray(gt["cameras/slam-front-left/mask"][t0]).astype(np.float32), rect.map_left[..., 0],
                    rect.map_left[..., 1], cv2.INTER_NEAREST, borderValue=-1).astype(int)
     iou = {}
     for k, prompt in enumerate(seg.attrs["prompts"]):
-        g, m = gm == k + 1, seg["masks"][k]
+        g, m = gm == k + 1, masks[k]
         iou[prompt] = float((g & m).sum() / max((g | m).sum(), 1))
     K, T_dr = r["K"], r["T_device_rect"]
     O, T_wd = np.asarray(gt["object_points"])[:T], np.asarray(gt["T_world_device"])[:T]
@@ -263,8 +269,12 @@ def bench_sim_scene(workdir: Path, frames: int | None = None) -> dict:
         rec, wd = {"id": f"{task}-scene-000"}, workdir / f"scene-chain-{task}"
         t = time.perf_counter()
         h, _ = run_stage(hands2d, wd / "h", recording=rec, ingest=ingest, **_stage_params("hands2d"))
-        tri, tattrs = run_stage(triangulate, wd / "t", recording=rec, ingest=ingest, hands2d=h,
-                                **_stage_params("triangulate"))
+        try:
+            tri, tattrs = run_stage(triangulate, wd / "t", recording=rec, ingest=ingest, hands2d=h,
+                                    **_stage_params("triangulate"))
+        except ValueError as exc:
+            out[task] = {"seed": seed, "error": str(exc)}
+            continue
         t_tri = time.perf_counter() - t
         gt = zarr.open_group(str(folder / "gt.zarr"), mode="r")
         F_gt = np.asarray(gt["fingertips"])[:frames]
@@ -376,15 +386,15 @@ def bench_aria_sample(workdir: Path) -> dict:
             "chain_seconds": sum(chain["seconds"].values())}
 
 
-def bench_perception(workdir: Path, frames: dict[str, int] | None = None) -> dict:
+def bench_perception(workdir: Path, frames: dict[str, int] | None = None, scene_frames: int | None = None) -> dict:
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     sys.path.insert(0, str(REPO))
     out = {"motorcycle": bench_motorcycle()}
-    out["sim_depth"] = bench_sim_depth(workdir, frames or {"toaster": 100, "drawer": 30, "toy": 30})
+    out["sim_depth"] = bench_sim_depth(workdir, frames or {"toaster": None, "drawer": None, "toy": None})
     out["aria_sample"] = bench_aria_sample(workdir)
-    out["sim_scene"] = bench_sim_scene(workdir)
+    out["sim_scene"] = bench_sim_scene(workdir, scene_frames)
     return out
 
 
@@ -393,4 +403,4 @@ if __name__ == "__main__":
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        print(json.dumps(bench_sim_scene(Path(tmp), 40), indent=1, default=str))
+        print(json.dumps(bench_perception(Path(tmp), {"toaster": 40, "drawer": 40, "toy": 40}, 25), indent=1, default=str))
