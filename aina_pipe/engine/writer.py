@@ -170,7 +170,9 @@ class EntryWriter:
         if start % c:
             raise ValueError(f"array {name!r}: block at frame {start} is not chunk-aligned ({c})")
         zeros = "/".join("0" for _ in arr.shape[1:])
-        for i0 in range(0, len(data), c):
+        (self.directory / name / "c").mkdir(parents=True, exist_ok=True)
+
+        def put(i0: int) -> tuple[str, list]:
             block = np.ascontiguousarray(data[i0:i0 + c], dtype=arr.dtype)
             if len(block) < c:
                 padded = np.zeros((c, *block.shape[1:]), dtype=arr.dtype)
@@ -180,9 +182,19 @@ class EntryWriter:
             path = self.directory / key
             path.parent.mkdir(parents=True, exist_ok=True)
             view = memoryview(block).cast("B")
-            with open(path, "wb") as f:
+            with open(path, "wb") as f:  # crc32c and write release the GIL: chunks go in parallel
                 f.write(view)
-            self._store.written[key] = [view.nbytes, f"{google_crc32c.value(view):08x}"]
+            return key, [view.nbytes, f"{google_crc32c.value(view):08x}"]
+
+        starts = range(0, len(data), c)
+        if len(starts) > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(2) as pool:
+                results = list(pool.map(put, starts))
+        else:
+            results = [put(i0) for i0 in starts]
+        self._store.written.update(results)
 
     def write(self, name: str, data, **attrs) -> None:
         """Write a whole array. Keyword arguments become the array's attrs (frame, units, ...)."""
