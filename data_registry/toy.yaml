@@ -5,7 +5,7 @@ prompts: ["pink toy", "bowl"]
 placement_range_m: [0.3, 0.3]
 success: "toy inside the bowl and at rest"
 recordings:
-  - {id: scene-000, role: in_scene, kind: sim_scene, seed: 3000}
+  - {id: scene-000, role: in_scene, kind: sim_scene, seed: 3100}
   - {id: wild-000, role: in_the_wild, kind: sim_wild, seed: 3001}
   - {id: wild-001, role: in_the_wild, kind: sim_wild, seed: 3002}
   - {id: wild-002, role: in_the_wild, kind: sim_wild, seed: 3003}
@@ -59,7 +59,7 @@ recordings:
 presets:
   quick:
     recordings:
-      - {id: scene-000, role: in_scene, kind: sim_scene, seed: 3000}
+      - {id: scene-000, role: in_scene, kind: sim_scene, seed: 3100}
       - {id: wild-000, role: in_the_wild, kind: sim_wild, seed: 3001}
       - {id: wild-001, role: in_the_wild, kind: sim_wild, seed: 3002}
       - {id: wild-002, role: in_the_wild, kind: sim_wild, seed: 3003}

@@ -87,24 +87,30 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
                   clusters_found=len(clusters))
 
 
-def _hand_pixels(ingest, view, index: int, hand, t0: int, shape):
+def _hand_pixels(ingest, view, index: int, hand, t0: int, shape, window: int = 3):
     """Where the hand is in a view's first frame: its 3D landmarks projected, and in scene the
-    view's own 2D detections (the hand may be seen by one camera only)."""
+    view's own 2D detections (the hand may be seen by one camera only), from the frames t0 ..
+    t0 + window together (a detector misses the hand in single frames; it moves little)."""
     import numpy as np
 
     from aina_pipe.perception.segment import hand_pixel_mask
 
     mask = np.zeros(shape, bool)
-    if hand is not None and np.isfinite(hand[t0]).all():
-        T_cam = np.linalg.inv(view.T_frame_cam[t0])
-        P = hand[t0] @ T_cam[:3, :3].T + T_cam[:3, 3]
-        if (P[:, 2] > 0.05).all():
-            uv = (P @ view.K.T)[:, :2] / P[:, 2:3]
-            mask |= hand_pixel_mask(uv, shape, thickness_px=int(max(8, 0.03 * view.K[0, 0] / np.median(P[:, 2]))))
-    if "hands2d" in ingest and view.colour is not None:
-        kp = np.asarray(ingest["hands2d"][t0, index], dtype=np.float64)
-        if np.isfinite(kp).any():
-            mask |= hand_pixel_mask(kp, shape, thickness_px=int(max(8, 0.03 * view.K[0, 0] / 0.8)))
+    T_cam = np.linalg.inv(view.T_frame_cam[t0])
+    frames = range(t0, min(t0 + window + 1, len(view.T_frame_cam)))
+    for t in frames:
+        if hand is not None and np.isfinite(hand[t]).any():
+            P = hand[t] @ T_cam[:3, :3].T + T_cam[:3, 3]          # NaN rows: landmarks not known
+            front = np.isfinite(P).all(axis=1) & (P[:, 2] > 0.05)
+            uv = np.full((21, 2), np.nan)
+            uv[front] = (P[front] @ view.K.T)[:, :2] / P[front, 2:3]
+            if front.any():
+                z = float(np.median(P[front, 2]))
+                mask |= hand_pixel_mask(uv, shape, thickness_px=int(max(8, 0.03 * view.K[0, 0] / z)))
+        if "hands2d" in ingest and view.colour is not None:
+            kp = np.asarray(ingest["hands2d"][t, index], dtype=np.float64)
+            if np.isfinite(kp).any():
+                mask |= hand_pixel_mask(kp, shape, thickness_px=int(max(8, 0.03 * view.K[0, 0] / 0.8)))
     return mask
 
 

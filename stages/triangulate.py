@@ -4,8 +4,9 @@ keypoints (per in-scene recording), by DLT over the views.
 Outputs: landmarks (T, 21, 3) float32 m (robot_base), fingertips (T, 5, 3) (thumb … pinky),
 valid (T,) bool (hand triangulated in that frame), interpolated (T,) bool (filled between
 neighbouring valid frames), reprojection_error (T, V, 21) px. Frames where fewer than two
-views see the hand are interpolated when the gap is at most ``max_gap_frames``, else dropped
-(NaN, valid = False); both are counted in the attrs.
+views see a landmark are interpolated when the gap is at most ``max_gap_frames``, else left NaN;
+a frame is valid when all five fingertips are known (measured or interpolated), otherwise it is
+dropped (valid = False); both are counted in the attrs. Other landmarks may be NaN in valid frames.
 """
 from __future__ import annotations
 
@@ -29,17 +30,22 @@ def triangulate(recording, ingest, hands2d, out, *, max_gap_frames: int = 3, max
         worst = np.where(np.isfinite(e), e, -np.inf).max(axis=0)
         X[(worst > max_reprojection_px) | ~np.isfinite(X).all(axis=1)] = np.nan
         L[t], err[t] = X, e
-    valid = np.isfinite(L).all(axis=(1, 2))
-    if not valid.any():
+    measured = np.isfinite(L).all(axis=2)                      # (T, 21): landmark triangulated
+    tips_measured = measured[:, :5].all(axis=1)
+    if not tips_measured.any():
         raise ValueError(f"recording {rid}: the hand is never seen by two views: nothing to triangulate")
     interp = np.zeros(T, bool)
-    good = np.flatnonzero(valid)
-    for a, b in zip(good[:-1], good[1:]):
-        if 1 < b - a <= max_gap_frames + 1:
-            w = (np.arange(a + 1, b) - a) / (b - a)
-            L[a + 1:b] = (1 - w)[:, None, None] * L[a] + w[:, None, None] * L[b]
-            interp[a + 1:b] = True
-    ok = valid | interp
+    for j in range(21):  # each landmark's short gaps bridged linearly
+        good = np.flatnonzero(measured[:, j])
+        for a, b in zip(good[:-1], good[1:]):
+            if 1 < b - a <= max_gap_frames + 1:
+                w = (np.arange(a + 1, b) - a) / (b - a)
+                L[a + 1:b, j] = (1 - w)[:, None] * L[a, j] + w[:, None] * L[b, j]
+                if j < 5:
+                    interp[a + 1:b] = True
+    ok = np.isfinite(L[:, :5]).all(axis=(1, 2))                 # a usable frame has all five fingertips
+    interp &= ok & ~tips_measured
+    valid = tips_measured
     out.write("landmarks", L.astype(np.float32), frame="robot_base", units="m", order="aria-21", missing="nan")
     out.write("fingertips", L[:, :5].astype(np.float32), frame="robot_base", units="m",
               order=["thumb", "index", "middle", "ring", "pinky"], missing="nan")

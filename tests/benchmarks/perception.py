@@ -261,7 +261,7 @@ def bench_sim_scene(workdir: Path, frames: int | None = None) -> dict:
     from stages.unproject import unproject
 
     out = {}
-    for task, seed in (("toaster", 1000), ("drawer", 2000), ("toy", 3000)):
+    for task, seed in (("toaster", 1000), ("drawer", 2000), ("toy", 3100)):  # scene-000 of each registry
         folder = workdir / f"scene-{task}"
         simulate_scene_recording(task, seed, folder, max_frames=frames)
         ingest = _sim_scene_ingest_entry(folder)
