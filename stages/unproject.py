@@ -58,13 +58,16 @@ def unproject(recording, ingest, track, out, rectify=None, depth=None, triangula
 
 
 def visualize(rec, entry, ingest=None, track=None, rectify=None, depth=None, triangulate=None):
-    """Object points (visible bright, held ones grey) and the fingertips in the world, with the
-    rectified camera and its image placed by the device pose."""
+    """Object points (visible bright, held ones grey) and the fingertips in the recording's 3D
+    frame, with each camera view and its image placed by its pose."""
     import numpy as np
     import rerun as rr
 
+    from aina_pipe.perception.views import recording_views
+
     O, vis, F = np.asarray(entry["object_points"]), np.asarray(entry["object_visible"]), np.asarray(entry["fingertips"])
-    written = ["world/object_points", "world/fingertips"]
+    views = recording_views(ingest, rectify, depth)[0] if ingest is not None else []
+    written = {"world/object_points", "world/fingertips"}
     for t in range(O.shape[0]):
         rec.set_time("frame", sequence=t)
         ok = np.isfinite(O[t]).all(axis=1)
@@ -72,14 +75,13 @@ def visualize(rec, entry, ingest=None, track=None, rectify=None, depth=None, tri
         rec.log("world/object_points", rr.Points3D(O[t][ok], colors=colors, radii=0.003))
         if np.isfinite(F[t]).all():
             rec.log("world/fingertips", rr.Points3D(F[t], colors=[[0, 160, 255]], radii=0.008))
-        if rectify is not None:
-            T = np.asarray(rectify["T_world_rect"][t])
-            if np.isfinite(T).all():
-                K = np.asarray(rectify["K"])
-                H, W = rectify["rect_left"].shape[1:]
-                rec.log("world/rect_left", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
-                rec.log("world/rect_left", rr.Pinhole(image_from_camera=K, width=W, height=H))
-                rec.log("world/rect_left/image", rr.Image(np.asarray(rectify["rect_left"][t])))
-    if rectify is not None:
-        written += ["world/rect_left", "world/rect_left/image"]
-    return written
+        for v in views:
+            T = v.T_frame_cam[t]
+            if not np.isfinite(T).all():
+                continue
+            W, H = v.size
+            rec.log(f"world/{v.name}", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
+            rec.log(f"world/{v.name}", rr.Pinhole(image_from_camera=v.K, width=W, height=H))
+            rec.log(f"world/{v.name}/image", rr.Image(v.image(t)))
+            written |= {f"world/{v.name}", f"world/{v.name}/image"}
+    return sorted(written)
