@@ -350,7 +350,7 @@ def bench_aria_sample(workdir: Path) -> dict:
     from aina_pipe.sources.aria import _open_vrs, _vrs_hands  # both hands of the on-device tracking
 
     hands, _ = _vrs_hands(_open_vrs(VRS, check_integrity=False), rec.timestamps_ns)
-    idx = np.searchsorted(hands.timestamps_ns, rec.timestamps_ns).clip(0, len(hands) - 1)
+    idx = np.abs(hands.timestamps_ns[None, :] - rec.timestamps_ns[:, None]).argmin(axis=1)  # nearest sample
     diffs, per_hand, per_hand_missing = [], {}, {}
     for side in ("left", "right"):
         lm_all, valid = getattr(hands, f"{side}_landmarks_device"), getattr(hands, f"{side}_valid")
