@@ -81,9 +81,10 @@ stages:
       normalize: clahe      # per-image photometric normalisation: the cameras expose independently
       clahe_clip: 4.0
       denoise_sigma_px: 1.5 # Gaussian pre-smoothing against sensor noise
-      wls: false            # edge-aware WLS hole filling (dense output)
+      wls: false            # edge-aware WLS hole filling (dense output; see README for its accuracy)
       wls_lambda: 2000.0
       wls_sigma: 0.8
+      wls_min_confidence: 0.0  # 0..255: WLS pixels below this confidence stay invalid (0 = dense)
       weights_path: null
       code_path: null
   depth:

@@ -14,6 +14,7 @@ def disparity(recording, rectify, out, *, backend: str = "sgbm", min_depth_m: fl
               uniqueness_ratio: int = 5, speckle_window_size: int = 100, speckle_range: int = 2,
               lr_check: bool = True, lr_max_diff_px: float = 1.0, normalize: str = "clahe", clahe_clip: float = 4.0,
               denoise_sigma_px: float = 1.5, wls: bool = False, wls_lambda: float = 2000.0, wls_sigma: float = 0.8,
+              wls_min_confidence: float = 0.0,
               weights_path: str | None = None, code_path: str | None = None):
     import numpy as np
 
@@ -26,7 +27,8 @@ def disparity(recording, rectify, out, *, backend: str = "sgbm", min_depth_m: fl
                            p1=p1_factor * b2, p2=p2_factor * b2, normalize=normalize, clahe_clip=clahe_clip,
                            denoise_sigma_px=denoise_sigma_px, uniqueness_ratio=uniqueness_ratio, speckle_window_size=speckle_window_size,
                            speckle_range=speckle_range, lr_check=lr_check, lr_max_diff_px=lr_max_diff_px, wls=wls,
-                           wls_lambda=wls_lambda, wls_sigma=wls_sigma, weights_path=weights_path, code_path=code_path,
+                           wls_lambda=wls_lambda, wls_sigma=wls_sigma, wls_min_confidence=wls_min_confidence,
+                           weights_path=weights_path, code_path=code_path,
                            recording=recording["id"])
     left, right = rectify["rect_left"], rectify["rect_right"]
     overlap = np.asarray(rectify["overlap"])

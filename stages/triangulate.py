@@ -54,3 +54,37 @@ def triangulate(recording, ingest, hands2d, out, *, max_gap_frames: int = 3, max
     out.write("reprojection_error", err.astype(np.float32), units="px", cameras=cams)
     out.set_attrs(frame="robot_base", triangulated_frames=int(valid.sum()), interpolated_frames=int(interp.sum()),
                   dropped_frames=int((~ok).sum()), median_reprojection_px=float(np.nanmedian(err)))
+
+
+def visualize(rec, entry, ingest=None, hands2d=None):
+    """The triangulated hand skeleton in the robot base frame per frame, and each view's image
+    with its 2D detections and the reprojected landmarks."""
+    import numpy as np
+    import rerun as rr
+
+    from aina_pipe.geometry.triangulate import projection_matrix
+    from aina_pipe.sim.hand import BONES
+
+    L = np.asarray(entry["landmarks"])
+    cams = entry.array_attrs("reprojection_error").get("cameras", [])
+    written = {"robot_base/hand", "robot_base/hand/bones"}
+    P = {c: projection_matrix(np.asarray(ingest[f"K_{c}"]), np.asarray(ingest[f"T_base_{c}"]))
+         for c in cams} if ingest is not None else {}
+    for t in range(L.shape[0]):
+        rec.set_time("frame", sequence=t)
+        ok = np.isfinite(L[t]).all(axis=1)
+        rec.log("robot_base/hand", rr.Points3D(L[t][ok], radii=0.004))
+        rec.log("robot_base/hand/bones", rr.LineStrips3D([L[t][[a, b]] for a, b in BONES if ok[a] and ok[b]]))
+        for vi, c in enumerate(cams):
+            if ingest is None:
+                continue
+            rec.log(f"views/{c}", rr.Image(np.asarray(ingest[f"rgb_{c}"][t])))
+            if hands2d is not None:
+                kp = np.asarray(hands2d["keypoints"][t, vi])
+                rec.log(f"views/{c}/detections", rr.Points2D(kp[np.isfinite(kp).all(axis=1)], colors=[[255, 200, 0]],
+                                                             radii=2.0))
+            if ok.any():
+                X = np.c_[L[t][ok], np.ones(ok.sum())] @ P[c].T
+                rec.log(f"views/{c}/reprojected", rr.Points2D(X[:, :2] / X[:, 2:3], colors=[[0, 220, 0]], radii=1.5))
+            written |= {f"views/{c}", f"views/{c}/detections", f"views/{c}/reprojected"}
+    return sorted(written)

@@ -48,6 +48,7 @@ class SGBMParams:
     wls: bool = False
     wls_lambda: float = 2000.0
     wls_sigma: float = 0.8
+    wls_min_confidence: float = 0.0  # 0..255: WLS output below this confidence stays invalid (0 = dense)
     normalize: str = "none"          # photometric normalisation of each image: none | clahe | equalize
     clahe_clip: float = 2.0
     denoise_sigma_px: float = 0.0    # Gaussian pre-smoothing against sensor noise (0 = off)
@@ -128,10 +129,14 @@ class SGBMMatcher:
         lp = cv2.copyMakeBorder(left, 0, 0, P, 0, cv2.BORDER_REPLICATE)
         rp = cv2.copyMakeBorder(right, 0, 0, P - margin, 0, cv2.BORDER_REPLICATE)   # same columns as lp
         raw = self._left.compute(lp, rp)  # int16, 16 × disparity, invalid < 16 · min_disparity
+        conf = None
         if self._wls is not None:
             raw = self._wls.filter(raw, lp, disparity_map_right=self._right.compute(rp, lp))
+            conf = self._wls.getConfidenceMap()
         d = raw.astype(np.float32) / 16.0
         d[d < p.min_disparity] = np.nan
+        if conf is not None and p.wls_min_confidence > 0:
+            d[conf < p.wls_min_confidence] = np.nan
         if p.lr_check and self._wls is None:
             q = self._pad
             mirrored = self._left.compute(cv2.copyMakeBorder(cv2.flip(rp, 1), 0, 0, q, 0, cv2.BORDER_REPLICATE),
