@@ -120,7 +120,7 @@ def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None, t
     return out
 
 
-def bench_sim_depth(workdir: Path, frames: dict[str, int | None]) -> dict:
+def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dict | None = None) -> dict:
     import zarr
 
     from aina_pipe.geometry.rectify import build_stereo_rectification, fisheye_depth_to_rectified
@@ -139,7 +139,7 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None]) -> dict:
 
         registry = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())
         try:
-            chain = _run_chain(ingest, workdir / f"chain-{task}", f"{task}-wild-000", task=registry)
+            chain = _run_chain(ingest, workdir / f"chain-{task}", f"{task}-wild-000", overrides, task=registry)
         except ValueError as exc:  # a per-recording failure is a finding to report, not a crash
             out[task] = {"frames": n, "seed": seeds[task], "error": str(exc)}
             continue
