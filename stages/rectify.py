@@ -19,7 +19,7 @@ def rectify(recording, ingest, out, *, focal_scale: float = 1.25, width: int = 5
             min_contrast: float = 2.0):
     import numpy as np
 
-    from aina_pipe.geometry.rectify import build_stereo_rectification
+    from aina_pipe.geometry.rectify import build_stereo_rectification, right_margin_for
     from aina_pipe.sources.aria import camera_calibration_from_dict
 
     rid = recording["id"]
@@ -36,9 +36,7 @@ def rectify(recording, ingest, out, *, focal_scale: float = 1.25, width: int = 5
         if tuple(img.shape[1:]) != (c.height, c.width):
             raise ValueError(f"recording {rid}: images of {c.label} are {img.shape[2]}x{img.shape[1]} but its "
                              f"calibration is {c.width}x{c.height} (a calibration for another camera or resolution)")
-    f = focal_scale * float(cl.focal_lengths[0])
-    B = float(np.linalg.norm((np.linalg.inv(cl.T_device_camera) @ cr.T_device_camera)[:3, 3]))
-    margin = 16 * int(np.ceil(f * B / min_depth_m / 16))
+    margin = right_margin_for(cl, cr, focal_scale=focal_scale, min_depth_m=min_depth_m)
     rect = build_stereo_rectification(cl, cr, focal_scale=focal_scale, width=width, height=height,
                                       right_margin_px=margin)
     overlap = rect.overlap()

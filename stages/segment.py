@@ -60,6 +60,9 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
     except S.SegmentationError as exc:
         raise S.SegmentationError(f"recording {rid}: {exc}") from None
     W, H = views[0].size
+    objects = {p: S.merge_fragments(clusters, chosen[p]["cluster"], merge_gap_m) for p in prompts}
+    for p, obj in objects.items():
+        chosen[p]["points_merged"] = int(len(obj.points))
     masks = np.zeros((len(views), len(prompts), H, W), bool)
     for vi, v in enumerate(views):
         known = np.zeros((H, W), bool)  # pixels of the plane or of any object, in this view
@@ -69,8 +72,7 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
             mine = c.pixels[:, 2] == vi
             known[c.pixels[mine, 1], c.pixels[mine, 0]] = True
         for k, p in enumerate(prompts):
-            obj = S.merge_fragments(clusters, chosen[p]["cluster"], merge_gap_m)
-            chosen[p]["points_merged"] = int(len(obj.points))
+            obj = objects[p]
             mine = obj.pixels[:, 2] == vi
             if mine.sum() < 10:
                 continue  # not seen in this view

@@ -42,8 +42,9 @@ def track(recording, ingest, segment, out, rectify=None, *, backend: str = "lk",
         owner = np.flatnonzero(keep)[owner].astype(np.int16)
         tr, vis = tracker.track(views[vi].grey, q, t0, groups=owner)
         parts.append((q, owner, np.full(share, vi, np.int16), tr, vis))
-    queries, owner, view_index, tracks, visible = (np.concatenate([p[i] for p in parts], axis=1 if i >= 3 else 0)
-                                                   for i in range(5))
+    queries, owner, view_index = (np.concatenate([part[i] for part in parts]) for i in range(3))
+    tracks = np.concatenate([part[3] for part in parts], axis=1)
+    visible = np.concatenate([part[4] for part in parts], axis=1)
     after = visible[t0 + 1:]
     frac = float(after.mean()) if after.size else 1.0
     if frac < min_visible_fraction:

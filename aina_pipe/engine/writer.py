@@ -39,11 +39,10 @@ def frame_chunks(shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
 class FrameStream:
     """Append frames of a (T, ...) array in order; writes a chunk whenever one is full."""
 
-    def __init__(self, array, shape: tuple[int, ...], dtype, write_block=None):
+    def __init__(self, array, shape: tuple[int, ...], dtype, write_block):
         import numpy as np
 
-        self._write_block = write_block or (lambda arr, start, data: arr.__setitem__(slice(start, start + len(data)),
-                                                                                      data))
+        self._write_block = write_block  # (array, first frame, frames) -> None
         self._array = array
         self._shape = shape
         self._n = 0

@@ -85,10 +85,27 @@ class StereoRectification:
 
     def rays(self) -> np.ndarray:
         """(H, W, 3) un-normalised rays K⁻¹[u, v, 1] in the rect frame (z = 1)."""
-        vv, uu = np.mgrid[0:self.height, 0:self.width].astype(np.float64)
-        x = (uu - self.K[0, 2]) / self.K[0, 0]
-        y = (vv - self.K[1, 2]) / self.K[1, 1]
-        return np.stack([x, y, np.ones_like(x)], axis=-1)
+        return _pixel_rays(self.K, self.width, self.height)
+
+
+def _pixel_rays(K: np.ndarray, width: int, height: int, x_offset: int = 0) -> np.ndarray:
+    """(height, width, 3) rays K⁻¹[u − x_offset, v, 1] (z = 1) of every pixel centre."""
+    vv, uu = np.mgrid[0:height, 0:width].astype(np.float64)
+    x = (uu - x_offset - K[0, 2]) / K[0, 0]
+    y = (vv - K[1, 2]) / K[1, 1]
+    return np.stack([x, y, np.ones_like(x)], axis=-1)
+
+
+def baseline_m(calib_left, calib_right) -> float:
+    """Distance between the two cameras' centres (m)."""
+    return float(np.linalg.norm((np.linalg.inv(calib_left.T_device_camera) @ calib_right.T_device_camera)[:3, 3]))
+
+
+def right_margin_for(calib_left, calib_right, *, focal_scale: float, min_depth_m: float) -> int:
+    """Columns the right image needs left of the left image's edge to keep points down to
+    ``min_depth_m`` matchable: f·B/min_depth, rounded up to a multiple of 16 px."""
+    f = focal_scale * float(calib_left.focal_lengths[0])
+    return 16 * int(np.ceil(f * baseline_m(calib_left, calib_right) / min_depth_m / 16))
 
 
 def rectified_frame(T_device_left: np.ndarray, T_device_right: np.ndarray) -> np.ndarray:
@@ -110,14 +127,12 @@ def rectified_frame(T_device_left: np.ndarray, T_device_right: np.ndarray) -> np
 def _project_grid(calib, rays_camera: np.ndarray) -> np.ndarray:
     """(N, 2) float32 fisheye pixels of (N, 3) camera-frame rays; −1 where projectaria_tools
     rejects the ray (behind the camera, outside the valid radius or the model's solid angle)."""
-    project = calib.calib.project
-    out = np.full((len(rays_camera), 2), -1.0, dtype=np.float32)
-    for i, r in enumerate(rays_camera):
-        px = project(r)
-        if px is not None:
-            out[i] = px
-    # remap samples bilinearly: keep a one-pixel margin so no sample mixes in the border
-    bad = (out[:, 0] < 0) | (out[:, 1] < 0) | (out[:, 0] > calib.width - 1) | (out[:, 1] > calib.height - 1)
+    from aina_pipe.sources.aria import project_points
+
+    out = project_points(calib, rays_camera).astype(np.float32)  # NaN where rejected
+    with np.errstate(invalid="ignore"):
+        # remap samples bilinearly: keep a one-pixel margin so no sample mixes in the border
+        bad = ~((out[:, 0] >= 0) & (out[:, 1] >= 0) & (out[:, 0] <= calib.width - 1) & (out[:, 1] <= calib.height - 1))
     out[bad] = -1.0
     return out
 
@@ -152,18 +167,16 @@ def build_stereo_rectification(calib_left, calib_right, *, focal_scale: float = 
     R_right_rect = T_right_left[:3, :3] @ R_left_rect
     f = focal_scale * float(calib_left.focal_lengths[0])
     K = np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
-    vv, uu = np.mgrid[0:height, 0:width].astype(np.float64)
-    rays = np.stack([(uu - K[0, 2]) / f, (vv - K[1, 2]) / f, np.ones_like(uu)], axis=-1).reshape(-1, 3)
+    rays = _pixel_rays(K, width, height).reshape(-1, 3)
     map_left = _project_grid(calib_left, rays @ R_left_rect.T).reshape(height, width, 2)
     m = int(right_margin_px)
-    vv, uu = np.mgrid[0:height, 0:width + m].astype(np.float64)
-    rays_r = np.stack([(uu - m - K[0, 2]) / f, (vv - K[1, 2]) / f, np.ones_like(uu)], axis=-1).reshape(-1, 3)
+    rays_r = _pixel_rays(K, width + m, height, x_offset=m).reshape(-1, 3)
     map_right = _project_grid(calib_right, rays_r @ R_right_rect.T).reshape(height, width + m, 2)
     T_device_rect = np.eye(4)
     T_device_rect[:3, :3] = T_dl[:3, :3] @ R_left_rect
     T_device_rect[:3, 3] = T_dl[:3, 3]
     rect = StereoRectification(
-        K=K, width=int(width), height=int(height), baseline_m=float(np.linalg.norm((np.linalg.inv(T_dl) @ T_dr)[:3, 3])),
+        K=K, width=int(width), height=int(height), baseline_m=baseline_m(calib_left, calib_right),
         R_left_rect=R_left_rect, R_right_rect=R_right_rect, T_device_rect=T_device_rect,
         left_label=calib_left.label, right_label=calib_right.label, map_left=map_left, map_right=map_right,
         right_margin_px=m)

@@ -14,6 +14,13 @@ import numpy as np
 FILL_NONE, FILL_SPACE, FILL_TIME = 0, 1, 2
 
 
+def lift_pixels(uv: np.ndarray, z: np.ndarray, K: np.ndarray, T_frame_cam: np.ndarray) -> np.ndarray:
+    """(n, 2) pixels with depth z (n,) (m along the camera z) → (n, 3) points in the frame of
+    ``T_frame_cam`` (camera → frame, 4 × 4)."""
+    P = np.c_[uv, np.ones(len(uv))] @ np.linalg.inv(K).T * np.asarray(z, dtype=np.float64)[:, None]
+    return P @ T_frame_cam[:3, :3].T + T_frame_cam[:3, 3]
+
+
 def _lookup(depth: np.ndarray, uv: np.ndarray, radius: int) -> tuple[np.ndarray, np.ndarray]:
     """Depth at rounded pixels, else the median of the valid depths within ``radius`` px.
     Returns z (n,) (NaN where nothing valid) and how it was found (0 direct, 1 window)."""
@@ -37,7 +44,6 @@ def unproject_tracks(tracks: np.ndarray, visible: np.ndarray, depth, K: np.ndarr
     Returns points (T, N, 3) world m, visible (T, N) bool, fill (T, N) uint8 (0 measured, 1
     space-filled, 2 time-filled) and counts of each outcome."""
     T, N = visible.shape
-    Kinv = np.linalg.inv(K)
     points = np.full((T, N, 3), np.nan)
     vis3 = np.zeros((T, N), bool)
     fill = np.zeros((T, N), np.uint8)
@@ -62,8 +68,7 @@ def unproject_tracks(tracks: np.ndarray, visible: np.ndarray, depth, K: np.ndarr
             z = np.where(timefill, prev_cam[:, 2], z)
             how = np.where(timefill, FILL_TIME, how)
             ok = np.isfinite(z) & (z > 0) & ~occluded
-            rays = np.c_[uv, np.ones(len(uv))] @ Kinv.T
-            P = (rays * z[:, None]) @ Tw[:3, :3].T + Tw[:3, 3]
+            P = lift_pixels(uv, z, K, Tw)
             sel = idx[ok]
             last[sel] = P[ok]
             last_t[idx[ok & (how != FILL_TIME)]] = t  # a time fill does not restart the gap

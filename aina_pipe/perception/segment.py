@@ -2,14 +2,15 @@
 the task's prompts name.
 
 1. Lift the first frame's depth to world points (gravity-aligned world, z up).
-2. Fit the support plane (open3d RANSAC), keeping the highest near-horizontal plane: the table,
-   not the floor below it.
+2. Fit the support plane (open3d RANSAC): the largest near-horizontal plane once a floor below
+   another plane is set aside (neither the floor nor an object's flat top).
 3. Cluster the points standing on it (open3d DBSCAN), within the table's footprint.
 4. Name the clusters: prompt 1 is the object the fingertips first stay in contact with; every
    later prompt is the place the hand lingers over most afterwards (e.g. the bowl the toy is
    dropped into). Clusters the hand never dwells at (distractors) are never chosen. Optional
    registry hints (``size_m``) filter.
-5. Each chosen cluster's pixels, closed and hole-filled, are its mask.
+5. Each chosen object's pixels (its pieces merged), closed and hole-filled and grown by GrabCut
+   over the image, are its mask.
 
 Units: metres, pixels; frames as noted per function.
 """
@@ -41,12 +42,13 @@ class Cluster:
 def depth_to_world(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, stride: int = 1):
     """Valid pixels of a depth image (m along the camera z, NaN invalid) as world points.
     Returns points (n, 3) and their pixels (n, 2) int (u, v)."""
+    from aina_pipe.geometry.unproject import lift_pixels
+
     vv, uu = np.mgrid[0:depth.shape[0]:stride, 0:depth.shape[1]:stride]
     z = depth[vv, uu]
     ok = np.isfinite(z)
-    u, v, z = uu[ok], vv[ok], z[ok]
-    P = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1)
-    return P @ T_world_cam[:3, :3].T + T_world_cam[:3, 3], np.stack([u, v], axis=1)
+    uv = np.stack([uu[ok], vv[ok]], axis=1)
+    return lift_pixels(uv, z[ok], K, T_world_cam), uv
 
 
 def fit_support_plane(points: np.ndarray, *, distance_m: float = 0.008, max_tilt_deg: float = 15.0,
@@ -205,7 +207,7 @@ def hand_points(landmarks: np.ndarray, spacing_m: float = 0.01) -> np.ndarray:
         if np.isfinite(pa).all() and np.isfinite(pb).all():
             n = max(2, int(np.ceil(np.linalg.norm(pb - pa) / spacing_m)) + 1)
             pts.append(pa + np.linspace(0, 1, n)[:, None] * (pb - pa))
-    return np.concatenate(pts) if pts else np.zeros((0, 3))
+    return np.concatenate(pts)
 
 
 def hand_pixel_mask(keypoints: np.ndarray, shape: tuple[int, int], thickness_px: int = 25) -> np.ndarray:

@@ -58,7 +58,7 @@ class LKParams:
     redetect_margin: float = 0.1  # ... and by this much better than any other place in the window
     neighbours: int = 8
     anchor: bool = True           # refine each step against the query frame (LK from it, no drift)
-    anchor_max_px: float = 3.0    # accept the anchored position only this close to the step's
+    anchor_max_px: float = 3.0    # accept the anchored position only this close to the step's estimate (px)
 
 
 def _patches(img: np.ndarray, pts: np.ndarray, size: int) -> np.ndarray:
@@ -81,7 +81,7 @@ class LKTracker:
     def __init__(self, params: LKParams = LKParams()):
         self.p = params
 
-    def track(self, frames, queries: np.ndarray, t0: int = 0, groups: np.ndarray | None = None, progress=None):
+    def track(self, frames, queries: np.ndarray, t0: int = 0, groups: np.ndarray | None = None):
         """frames: a (T, H, W) uint8 sequence (read lazily, one frame at a time); queries (N, 2).
         Returns tracks (T, N, 2) float32 (the last known or predicted position where invisible)
         and visible (T, N) bool. ``groups`` (N,) restricts re-detection neighbours to one object."""
@@ -104,12 +104,13 @@ class LKTracker:
         nbrs = np.zeros((N, p.neighbours), int)
         for g in np.unique(groups):
             idx = np.flatnonzero(groups == g)
+            if len(idx) == 1:
+                nbrs[idx] = idx[0]  # alone: no neighbour to predict from but itself
+                continue
             k = min(p.neighbours + 1, len(idx))
             _, j = cKDTree(queries[idx]).query(queries[idx], k=k)
-            j = np.atleast_2d(j)[:, 1:] if k > 1 else np.zeros((len(idx), 0), int)
-            pad = np.resize(j, (len(idx), p.neighbours)) if j.shape[1] else np.repeat(np.arange(len(idx))[:, None],
-                                                                                       p.neighbours, 1)
-            nbrs[idx] = idx[pad]
+            j = j[:, 1:]  # drop each point itself; repeat its nearest ones when the group is small
+            nbrs[idx] = idx[j[:, np.arange(p.neighbours) % j.shape[1]]]
         lk = dict(winSize=(p.window_px, p.window_px), maxLevel=p.levels,
                   criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
         ref = prev
@@ -146,8 +147,6 @@ class LKTracker:
             last_seen[seen] = t
             template[seen] = _patches(cur, tracks[t, seen], p.patch_px)
             prev = cur
-            if progress is not None:
-                progress(t)
         return tracks, visible
 
     def _redetect(self, cur, t, tracks, visible, last_seen, template, nbrs) -> None:

@@ -80,8 +80,8 @@ __all__ = [
     "read_mps_trajectory",
 ]
 
-# Front SLAM camera pairs (left, right) by device generation, most recent first.
 RGB_LABEL = "camera-rgb"
+# Front SLAM camera pairs (left, right) by device generation, most recent first.
 FRONT_SLAM_LABELS: dict[str, tuple[str, str]] = {
     "Gen2": ("slam-front-left", "slam-front-right"),
     "Gen1": ("camera-slam-left", "camera-slam-right"),

@@ -18,8 +18,6 @@ import numpy as np
 
 from aina_pipe.sources.errors import RecordingError
 
-RGB_LABEL = "camera-rgb"
-
 
 def _read_json(path: Path) -> dict:
     try:
@@ -72,7 +70,8 @@ def _match(ts_frames: np.ndarray, ts_rows: np.ndarray, folder: Path, what: str) 
 
 def read_sim_wild(folder: str | Path) -> dict:
     """Arrays + attrs of a simulated in-the-wild recording (see module docstring)."""
-    from aina_pipe.sources.aria import camera_calibration_from_dict, read_mps_hand_tracking, read_mps_trajectory
+    from aina_pipe.sources.aria import (RGB_LABEL, camera_calibration_from_dict, read_mps_hand_tracking,
+                                        read_mps_trajectory)
 
     folder = Path(folder)
     calib = _read_json(folder / "calibration.json")
