@@ -56,3 +56,14 @@ def tapvid_metrics(tracks: np.ndarray, visible: np.ndarray, gt_tracks: np.ndarra
             "occlusion_accuracy": float((pv == gv)[ev].mean()) if ev.any() else float("nan"),
             "delta_by_threshold": [float(d) for d in deltas], "points": int(gt_visible.shape[1]),
             "visible_gt_fraction": float(gv.sum() / max(ev.sum(), 1))}
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval (95 % by default) of a success rate ``successes / n``."""
+    if n <= 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (float(max(0.0, centre - half)), float(min(1.0, centre + half)))

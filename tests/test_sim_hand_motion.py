@@ -10,7 +10,8 @@ from aina_pipe.sim import motion as M
 
 TOASTER = {"press_point": np.array([0.52, 0.08, 0.95]), "press_dir": np.array([0.0, 0.0, -1.0]), "travel": 0.03}
 DRAWER = {"handle": np.array([0.55, -0.02, 0.78]), "pull_dir": np.array([-1.0, 0.0, 0.0]), "travel": 0.12}
-TOY = {"grasp_point": np.array([0.48, -0.06, 0.78]), "object_size": 0.06, "place_point": np.array([0.56, 0.18, 0.80])}
+TOY = {"grasp_point": np.array([0.48, -0.06, 0.78]), "object_size": 0.06, "place_point": np.array([0.56, 0.18, 0.80]),
+       "object_extents": np.array([0.06, 0.06, 0.06]), "fingertip_radius": 0.009}
 SEEDS = range(6)
 
 
@@ -254,14 +255,19 @@ def test_toy_grasp_lift_and_place(seed):
     m = M.plan_toy(TOY, np.random.default_rng(seed))
     G, size, Pp = TOY["grasp_point"], TOY["object_size"], TOY["place_point"]
     _common_checks(m, G)
-    assert m.info["pre_aperture"] > size
-    assert size - 0.013 < m.info["grasp_aperture"] < size
+    pad = TOY["fingertip_radius"]
+    assert m.info["pre_aperture"] > size + 2 * pad
+    assert m.info["grasp_aperture"] < size + 2 * pad
     c0, c1 = m.phase_span("contact")
     tips = m.fingertips[c1 - 1][list(m.contact_fingers)]
     assert 0 in m.contact_fingers
     assert np.all(np.linalg.norm(tips - G, axis=1) < size)
-    # the thumb and the first opposing finger squeeze inside the surface
-    assert np.linalg.norm(m.fingertips[c1 - 1][0] - G) < size / 2
+    # the thumb pad and the opposing pads (on average) press squeeze/2 into the toy (a sphere here)
+    press = size / 2 + pad - np.linalg.norm(tips - G, axis=1)
+    half = m.info["squeeze"] / 2
+    assert abs(press[0] - half) < 0.003 and abs(press[1:].mean() - half) < 0.003
+    # the grip centre sits 4-10 mm below the toy's centre, the grip axis near horizontal
+    assert -0.0105 < 0.5 * (tips[0] + tips[1:].mean(axis=0))[2] - G[2] < -0.0035
     # lifted 10-20 cm during act, above the place point at the end of act (before release)
     a0, a1 = m.phase_span("act")
     assert m.effector[a0:a1, 2].max() - m.effector[a0, 2] > 0.095
@@ -274,9 +280,9 @@ def test_toy_grasp_lift_and_place(seed):
 
 
 def test_toy_large_object_switches_to_power_grasp():
-    big = dict(TOY, object_size=0.10)
+    big = dict(TOY, object_size=0.10, object_extents=np.array([0.10, 0.10, 0.10]))
     m = M.plan_toy(big, np.random.default_rng(0), grip_style="pinch")
-    assert m.info["grip_style"] == "power"
+    assert m.info["grip_style"] == "power_sphere"
     assert m.info["pre_aperture"] > 0.10
 
 

@@ -283,6 +283,26 @@ def test_full_toaster_demo_presses_the_lever(tmp_path):
     assert s["seconds"] > 3.0
 
 
+def _quick_recordings():
+    import yaml
+
+    reg = Path(__file__).resolve().parents[1] / "data_registry"
+    for task in ("toaster", "drawer", "toy"):
+        doc = yaml.safe_load((reg / f"{task}.yaml").read_text())
+        for rec in doc["presets"]["quick"]["recordings"]:
+            yield task, rec["kind"], rec["seed"]
+
+
+@pytest.mark.parametrize("task,kind,seed", list(_quick_recordings()))
+def test_quick_preset_demos_succeed(task, kind, seed):
+    """Every demo of the quick preset does its task in the physics (lever pressed, drawer
+    opened, toy lifted and dropped into the bowl, at rest), by contact alone."""
+    out = R.demo_outcome(task, seed, kind)
+    assert out["success"], (task, kind, seed, out)
+    if task != "toaster":  # the lever springs back when released; drawer and toy stay put
+        assert out["success_final"], (task, kind, seed, out)
+
+
 def test_scene_ground_truth_is_in_the_base_frame(scene, tmp_path):
     """Moving the robot base in the simulated world changes nothing in base-frame outputs."""
     out, _ = scene

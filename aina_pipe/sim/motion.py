@@ -458,14 +458,20 @@ def _tips_mean(fingers):
     return fn
 
 
-def sample_start(planner: _Planner, target, toward_user, phase: str = "approach"):
-    """Add the resting start keyframe: relaxed hand, effector ``style.start_dist`` from target."""
+def sample_start(planner: _Planner, target, toward_user, phase: str = "approach",
+                 support_z: float | None = None):
+    """Add the resting start keyframe: relaxed hand, effector ``style.start_dist`` from target,
+    raised when needed so every landmark is >= 1.5 cm above ``support_z`` (world z, m)."""
     st = planner.style
     rest = H.relaxed(planner.shape)
     d = _direction(toward_user, st.start_azimuth, st.start_elevation)
     p = np.asarray(target, float) + st.start_dist * d
     R = _hand_rotation(-_horizontal(toward_user), np.radians(_lerp(5, 30, st.u["seg"])),
                        st.yaw * 0.8, st.roll * 1.5)
+    if support_z is not None:
+        T = planner.wrist_for(R, rest, p)
+        low = (H._local_landmarks(rest) @ T[:3, :3].T + T[:3, 3])[:, 2].min()
+        p = p + UP * max(0.0, support_z + 0.015 - low)
     planner.add(rest, R, p, phase)
     planner.hold(st.initial_rest, phase)
     return rest, R
@@ -630,52 +636,106 @@ def plan_drawer(targets: dict, rng: np.random.Generator, rate: float = 30.0, sha
 def plan_toy(targets: dict, rng: np.random.Generator, rate: float = 30.0, shape: H.HandShape | None = None,
              toward_user=None, tremor: bool = True, style: MotionStyle | None = None,
              grip_style: str | None = None) -> HandMotion:
-    """Pick the toy and drop it: targets ``grasp_point`` (3,), ``object_size`` m, ``place_point`` (3,).
+    """Pick the toy and drop it: targets ``grasp_point`` (3,), ``object_size`` m, ``place_point`` (3,),
+    optionally ``object_extents`` (3,) full extents in the object frame, ``object_rotation``
+    (3, 3) world <- object, and ``fingertip_radius`` m (the pads' contact radius).
 
-    Pre-shape (aperture = size + 2–4 cm) above the toy, descend, close to aperture = size −
-    6–12 mm (the tips squeeze inside the surface), lift 10–20 cm, carry to 6–12 cm above
-    ``place_point``, open, retreat. ``effector`` is the grip centre (mid thumb tip / opposing
-    tips); ``contact_fingers`` are the thumb plus the opposing fingers.
+    Pre-shape (aperture = size + 2–4 cm) above the toy, descend to a grip centre 0–6 mm below the
+    toy's centre with the grip axis within ±5° of horizontal (fingers above the equator squeeze
+    the toy into the table and slide off when lifting), close until each pad presses 3–6 mm into
+    the toy's chord along the grip axis, lift 10–20 cm, carry to 6–12 cm above ``place_point``,
+    open, retreat. ``effector`` is the grip centre (mid thumb tip / opposing tips);
+    ``contact_fingers`` are the thumb plus the opposing fingers.
     """
     shape, st, tu = _prepare(rng, shape, style, tremor, toward_user)
     G = _vec(targets, "grasp_point")
     Pp = _vec(targets, "place_point")
     size = float(targets["object_size"])
+    semi = 0.5 * np.asarray(targets.get("object_extents", (size, size, size)), float)
+    R_obj = np.asarray(targets.get("object_rotation", np.eye(3)), float)
+    pad = float(targets.get("fingertip_radius", 0.0))
     if grip_style is None:
-        gs = ("pinch", "tripod", "power")[min(2, int(st.u["style"] * 3))]
+        gs = ("pinch", "tripod", "power_sphere")[min(2, int(st.u["style"] * 3))]
     else:
         gs = grip_style
     if gs not in ("pinch", "pinch_pad", "tripod", "power", "power_sphere"):
         raise ValueError(f"toy grip_style {gs!r} is not a grasp")
-    pre_ap = size + _lerp(0.02, 0.04, st.u["preshape"])
+    squeeze = _lerp(0.006, 0.012, st.u["squeeze"])
+    tilt = np.radians(_lerp(-5.0, 5.0, st.pitch_u))
+    drop = _lerp(0.004, 0.010, st.u["hover"])  # grip centre below the toy's centre
+    aim = np.radians(_lerp(-10.0, 10.0, st.u["depth"]))  # grip axis vs the toy's narrow side
+    thetas = np.linspace(0.0, np.pi, 90, endpoint=False)
+    dirs = np.stack([np.cos(thetas), np.sin(thetas), np.zeros_like(thetas)], axis=1) @ R_obj
+    narrow = float(thetas[np.argmax(np.linalg.norm(dirs / semi, axis=1))])  # the shortest chord
+
+    def pad_depths(pose, gs, R, centre_w):
+        """How far the thumb and each opposing pad press into the toy (m, < 0: a gap) with the
+        grip centre at ``centre_w`` (the toy as its ellipsoid, radial distance)."""
+        lm = H._local_landmarks(pose)
+        tips = (lm[[0, *H.opposing_fingers(gs)]] - H.grip_centre(pose, gs, frame="wrist")) @ R.T + centre_w
+        q = (tips - G) @ R_obj
+        k = np.linalg.norm(q / semi, axis=1)
+        return pad - (1.0 - 1.0 / k) * np.linalg.norm(q, axis=1)
+
+    def plan_grip(gs):
+        """Closed pose, closure, hand rotation and grip centre for style ``gs``: the closed grip's
+        axis sets the pitch; the centre slides along the axis until the thumb and the opposing
+        pads press in equally, and the closure is the one where they press ``squeeze / 2``."""
+        opp = list(H.opposing_fingers(gs))
+        c = H.closure_for_aperture(gs, max(size - squeeze, 0.0), shape)
+        centre_w = G - UP * drop
+        for _ in range(3):
+            closed = H.grip(gs, c, shape)
+            lm = H._local_landmarks(closed)
+            axis = lm[opp].mean(axis=0) - lm[0]
+            pitch = _level_pitch(axis, tu) + tilt
+            # yaw the hand (about up, which turns the grip axis by the same angle) so the grip
+            # goes across the toy's narrow side, as people orient their hand to an object
+            a0 = _hand_rotation(-tu, pitch, st.yaw, st.roll) @ axis
+            turn = (narrow - np.arctan2(a0[1], a0[0]) + np.pi / 2) % np.pi - np.pi / 2 + aim
+            R = _hand_rotation(-tu, pitch, st.yaw + turn, st.roll)
+            a_w = _unit(R @ axis)
+            cs = np.linspace(0.0, 1.0, 101)
+            press = []
+            for ci in cs:
+                pose = H.grip(gs, float(ci), shape)
+                d = pad_depths(pose, gs, R, centre_w)
+                shift = 0.5 * (d[1:].mean() - d[0])          # + along the axis: toward the fingers
+                d = pad_depths(pose, gs, R, centre_w + shift * a_w)
+                press.append((min(d[0], d[1:].mean()), shift))
+            k = next((i for i, (p, _) in enumerate(press) if p >= 0.5 * squeeze), len(cs) - 1)
+            c, shift = float(cs[k]), press[k][1]
+        centre_w = centre_w + shift * a_w
+        return H.grip(gs, c, shape), c, R, pitch, centre_w
+
+    def clearance(gs):  # pre-shape aperture beyond the pads' contact: whole-hand grasps open wider
+        return _lerp(0.03, 0.05, st.u["preshape"]) if gs.startswith("power") else _lerp(0.01, 0.025, st.u["preshape"])
+
+    closed, c_grasp, R, pitch, Gc = plan_grip(gs)
+    pre_ap = H.grip_aperture(closed, gs) + squeeze + clearance(gs)
     max_ap = H.grip_aperture(H.grip(gs, 0.0, shape), gs)
     if pre_ap > max_ap and not gs.startswith("power"):
-        gs = "power"
+        gs = "power_sphere"
+        closed, c_grasp, R, pitch, Gc = plan_grip(gs)
+        pre_ap = H.grip_aperture(closed, gs) + squeeze + clearance(gs)
         max_ap = H.grip_aperture(H.grip(gs, 0.0, shape), gs)
-    pre_ap = min(pre_ap, max_ap)
-    squeeze = _lerp(0.006, 0.012, st.u["squeeze"])
+    pre_ap = min(pre_ap, max_ap - 0.002)
     c_pre = H.closure_for_aperture(gs, pre_ap, shape)
-    c_grasp = H.closure_for_aperture(gs, max(size - squeeze, 0.0), shape)
-    pre, closed = H.grip(gs, c_pre, shape), H.grip(gs, c_grasp, shape)
+    pre = H.grip(gs, c_pre, shape)
     fingers = (0, *H.opposing_fingers(gs))
 
     def centre(pose):
         return H.grip_centre(pose, gs, frame="wrist")
     pl = _Planner(shape, st, centre)
-    sample_start(pl, G, tu)
+    support_z = G[2] - float(np.linalg.norm(R_obj[2] * semi))  # the toy's bottom: the table
+    sample_start(pl, G, tu, support_z=support_z)
 
-    # pitch so that the closed grip axis (thumb -> opposing tips) is horizontal, +- jitter
-    lmc = H._local_landmarks(closed)
-    axis = lmc[list(H.opposing_fingers(gs))].mean(axis=0) - lmc[0]
-    pitch = _level_pitch(axis, tu) + np.radians(_lerp(-12.0, 12.0, st.pitch_u))
-    R = _hand_rotation(-tu, pitch, st.yaw, st.roll)
-    # keep the lowest landmark above the support (~ grasp point - size/2) by lifting a little
-    support_z = G[2] - 0.5 * size
-    Tg = pl.wrist_for(R, closed, G)
+    # keep the lowest landmark above the support by lifting a little
+    Tg = pl.wrist_for(R, closed, Gc)
     low = (H._local_landmarks(closed) @ Tg[:3, :3].T + Tg[:3, 3])[:, 2].min()
-    lift_fix = float(np.clip(support_z + 0.004 - low, 0.0, 0.3 * size))
-    Gc = G + UP * lift_fix
-    above = Gc + UP * _lerp(0.04, 0.07, st.u["hover"])
+    lift_fix = float(np.clip(support_z + pad + 0.002 - low, 0.0, 0.3 * size))
+    Gc = Gc + UP * lift_fix
+    above = Gc + UP * _lerp(0.06, 0.09, st.u["hover"])
     via_dir = _direction(tu, st.approach_azimuth, max(st.approach_elevation, np.radians(30)))
     pl.reach(pre, R, above, "approach", via_dir=via_dir, avoid=(-UP,))
     pl.hold(st.hesitate_contact, "approach")

@@ -681,6 +681,67 @@ def _project_pinhole(K: np.ndarray, Pc: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------
 
 
+def _wild_episode(task: str, seed: int, distractors: int | None = None):
+    """Random streams, scene and episode of an in-the-wild demo: random support height, world yaw
+    and origin; the person stands on the task frame's -y side (where the hand parks and the
+    drawer opens) at a random azimuth."""
+    from aina_pipe.sim.scenes import get_scene
+
+    r = _rngs(seed, task, "wild", ["scene", "layout", "head", "motion", "traj", "hand", "img_l", "img_r",
+                                  "img_rgb", "exposure", "misc"])
+    scene = get_scene(task)
+    lay = r["layout"]
+    table_height = float(lay.uniform(0.55, 1.05))
+    world_yaw = float(lay.uniform(-math.pi, math.pi))
+    origin_xy = (float(lay.uniform(-3.0, 3.0)), float(lay.uniform(-3.0, 3.0)))
+    n_distr = int(lay.integers(1, 5)) if distractors is None else int(distractors)
+    spec = scene.build(r["scene"], table_height=table_height, origin_xy=origin_xy, yaw=world_yaw,
+                       distractors=n_distr, frame="world")
+    T_world_task = np.asarray(spec.placement["T_world_task"], float)
+    az = float(r["head"].uniform(-0.45, 0.45))
+    toward_user = T_world_task[:3, :3] @ np.array([math.sin(az), -math.cos(az), 0.0])
+    ep = _Episode(task, spec, scene, r["motion"], toward_user)
+    layout = {"table_height": table_height, "world_yaw": world_yaw, "origin_xy": origin_xy,
+              "toward_user": toward_user}
+    return r, ep, layout
+
+
+def _scene_episode(task: str, seed: int, *, T_world_base=None, table_height: float = 0.75,
+                   table_center_xy=(0.55, 0.0), scene_yaw: float = -math.pi / 2,
+                   distractors: int | None = None):
+    """Random streams, scene and episode of an in-scene demo; the base sits at ``T_world_base``."""
+    from aina_pipe.sim.scenes import get_scene
+
+    r = _rngs(seed, task, "scene", ["scene", "layout", "motion", "cam", "det", "misc"])
+    T_wb = np.eye(4) if T_world_base is None else np.asarray(T_world_base, float)
+    if T_wb.shape != (4, 4) or not np.allclose(T_wb[:3, 2], [0, 0, 1], atol=1e-6):
+        raise ValueError("T_world_base must be a gravity-aligned 4x4 pose (its z axis = world z)")
+    base_yaw = math.atan2(T_wb[1, 0], T_wb[0, 0])
+    scene = get_scene(task)
+    c_world = _apply(T_wb, np.array([table_center_xy[0], table_center_xy[1], table_height]))
+    n_distr = int(r["layout"].integers(0, 3)) if distractors is None else int(distractors)
+    spec = scene.build(r["scene"], table_height=float(c_world[2]), origin_xy=(float(c_world[0]), float(c_world[1])),
+                       yaw=base_yaw + scene_yaw, distractors=n_distr, frame="world")
+    toward_user = T_wb[:3, :3] @ np.array([-1.0, 0.0, 0.0])
+    return r, _Episode(task, spec, scene, r["motion"], toward_user), T_wb
+
+
+def demo_outcome(task: str, seed: int, kind: str = "sim_wild", **kwargs) -> dict:
+    """Physics only (no cameras) of the demo a ``sim_wild`` / ``sim_scene`` recording of ``task``
+    with ``seed`` would contain: ``success`` (at any time), ``success_final``, ``progress_max``.
+    The same scene, hand motion and contacts as the recording, ~20x faster than simulating it."""
+    if kind == "sim_wild":
+        _, ep, _ = _wild_episode(task, seed, kwargs.get("distractors"))
+    elif kind == "sim_scene":
+        _, ep, _ = _scene_episode(task, seed, **kwargs)
+    else:
+        raise ValueError(f"unknown simulated recording kind {kind!r}")
+    ep.advance_to(ep.motion_duration + 0.2)
+    m, d = ep.model, ep.data
+    return {"success": bool(ep.success_any), "success_final": bool(ep.scene.success(m, d)),
+            "progress_max": float(ep.progress_max)}
+
+
 def simulate_wild_recording(
     task: str,
     seed: int,
@@ -714,31 +775,16 @@ def simulate_wild_recording(
     Returns a summary dict: frames, seconds, bytes, success, progress_max, sim_fps, wall_s, out_dir.
     """
     from aina_pipe.sim.cameras import fisheye_remap, load_aria_gen2_rig, render_fisheye, add_sensor_noise
-    from aina_pipe.sim.scenes import get_scene
 
     wall0 = time.perf_counter()
     out = _prepare_out(out_dir)
-    r = _rngs(seed, task, "wild", ["scene", "layout", "head", "motion", "traj", "hand", "img_l", "img_r",
-                                  "img_rgb", "exposure", "misc"])
-    scene = get_scene(task)
-    lay = r["layout"]
-    table_height = float(lay.uniform(0.55, 1.05))
-    world_yaw = float(lay.uniform(-math.pi, math.pi))
-    origin_xy = (float(lay.uniform(-3.0, 3.0)), float(lay.uniform(-3.0, 3.0)))
-    n_distr = int(lay.integers(1, 5)) if distractors is None else int(distractors)
-    spec = scene.build(r["scene"], table_height=table_height, origin_xy=origin_xy, yaw=world_yaw,
-                       distractors=n_distr, frame="world")
-
-    # head placement: the person stands on the task frame's -y side (where the hand parks and the
-    # drawer opens), with a random azimuth; the glasses' stereo bisector looks at the object
+    r, ep, layout = _wild_episode(task, seed, distractors)
+    scene, spec = ep.scene, ep.spec
+    table_height, world_yaw, origin_xy = layout["table_height"], layout["world_yaw"], layout["origin_xy"]
+    toward_user, hd = layout["toward_user"], r["head"]
     rig = load_aria_gen2_rig(snapshot_only=True, rgb_size=tuple(rgb_size))
     fwd_dev, up_dev = _device_axes(rig)
-    T_world_task = np.asarray(spec.placement["T_world_task"], float)
-    hd = r["head"]
-    az = float(hd.uniform(-0.45, 0.45))
-    toward_user = T_world_task[:3, :3] @ np.array([math.sin(az), -math.cos(az), 0.0])
     # object centre from its surface points at rest
-    ep = _Episode(task, spec, scene, r["motion"], toward_user)
     P0, point_inst = ep.object_points()
     centre = P0[point_inst == 1].mean(axis=0)
     back = float(hd.uniform(0.3, 0.5))
@@ -966,23 +1012,13 @@ def simulate_scene_recording(
     NaN) and single-keypoint misses (NaN), keypoints outside the image NaN.
     """
     from aina_pipe.sim.cameras import make_table_rgbd_pair
-    from aina_pipe.sim.scenes import get_scene
 
     wall0 = time.perf_counter()
     out = _prepare_out(out_dir)
-    r = _rngs(seed, task, "scene", ["scene", "layout", "motion", "cam", "det", "misc"])
-    T_wb = np.eye(4) if T_world_base is None else np.asarray(T_world_base, float)
-    if T_wb.shape != (4, 4) or not np.allclose(T_wb[:3, 2], [0, 0, 1], atol=1e-6):
-        raise ValueError("T_world_base must be a gravity-aligned 4x4 pose (its z axis = world z)")
-    base_yaw = math.atan2(T_wb[1, 0], T_wb[0, 0])
+    r, ep, T_wb = _scene_episode(task, seed, T_world_base=T_world_base, table_height=table_height,
+                                 table_center_xy=table_center_xy, scene_yaw=scene_yaw, distractors=distractors)
+    scene, spec = ep.scene, ep.spec
     T_bw = _inv(T_wb)
-    scene = get_scene(task)
-    c_world = _apply(T_wb, np.array([table_center_xy[0], table_center_xy[1], table_height]))
-    n_distr = int(r["layout"].integers(0, 3)) if distractors is None else int(distractors)
-    spec = scene.build(r["scene"], table_height=float(c_world[2]), origin_xy=(float(c_world[0]), float(c_world[1])),
-                       yaw=base_yaw + scene_yaw, distractors=n_distr, frame="world")
-    toward_user = T_wb[:3, :3] @ np.array([-1.0, 0.0, 0.0])
-    ep = _Episode(task, spec, scene, r["motion"], toward_user)
     cams = make_table_rgbd_pair((table_center_xy[0], table_center_xy[1], table_height))
     cams = {c.name: c for c in cams}
 

@@ -216,6 +216,26 @@ def bench_simulation(workdir: Path, frames: int = 12) -> dict:
     return out
 
 
+def bench_demo_success(limit: int | None = None) -> dict:
+    """Physics-only outcome of every simulated demo in each task's registry (the default 1 + 50):
+    how many do their task, with a Wilson 95 % interval and the failing recordings."""
+    import yaml
+
+    sys.path.insert(0, str(REPO))
+    from aina_pipe.metrics import wilson_interval
+    from aina_pipe.sim.recording import demo_outcome
+
+    out = {}
+    for task in ("toaster", "drawer", "toy"):
+        recs = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())["recordings"][:limit]
+        t = time.perf_counter()
+        ok = {r["id"]: demo_outcome(task, r["seed"], r["kind"])["success"] for r in recs}
+        k = sum(ok.values())
+        out[task] = {"success": k, "n": len(ok), "wilson95": wilson_interval(k, len(ok)),
+                     "failed": [i for i, v in ok.items() if not v], "s_per_demo": (time.perf_counter() - t) / len(ok)}
+    return out
+
+
 def bench_store(workdir: Path, mb: int = 200, codec: str = "auto", repeats: int = 7) -> dict:
     """Interleaved rounds of numpy.save/load and store write/read on the same disk, each write
     starting after os.sync() (no earlier dirty pages throttling it); ratios are medians of the
@@ -306,6 +326,9 @@ def main() -> None:
               flush=True)
         results["simulation"] = bench_simulation(tmp)
         print(f"simulation: {results['simulation']}", flush=True)
+        results["demo_success"] = bench_demo_success()
+        print("simulated demos doing their task: " + ", ".join(
+            f"{t} {v['success']}/{v['n']} (failed {v['failed']})" for t, v in results["demo_success"].items()), flush=True)
         results["remote"] = bench_remote(tmp)
         print(f"remote: {results['remote']}", flush=True)
         if not args.skip_perception:

@@ -222,7 +222,7 @@ class MjcfBuilder:
         parts = [f'<mujoco model="{self.name}">',
                  '<compiler angle="radian" autolimits="true"/>',
                  f'<option timestep="{fmt(TIMESTEP)}" integrator="implicitfast" cone="elliptic" '
-                 'impratio="10"/>',
+                 'impratio="10" noslip_iterations="4"/>',
                  '<visual><global offwidth="1280" offheight="960"/><quality shadowsize="2048"/></visual>',
                  "<asset>", *self.asset_xml, "</asset>",
                  "<worldbody>", *self.world_xml, "</worldbody>"]

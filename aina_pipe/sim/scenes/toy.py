@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from .base import (MjcfBuilder, Part, TaskScene, body_id, fmt, mat2quat, pose_attrs, T_from,
+from .base import (FINGERTIP_RADIUS, MjcfBuilder, Part, TaskScene, body_id, fmt, mat2quat, pose_attrs, T_from,
                    OBJ_CONAFF, OBJ_CONTYPE)
 
 TOY_SEMI = (0.040, 0.032, 0.030)
@@ -134,6 +134,8 @@ class ToyScene(TaskScene):
         place = data.xpos[j] + np.array([0.0, 0.0, BOWL_PROFILE[2, 1] + 0.08])
         return {"grasp_point": p, "object_size": float(2 * max(TOY_SEMI)),
                 "object_extents": 2 * np.asarray(TOY_SEMI),
+                "object_rotation": data.xmat[body_id(model, "toy")].reshape(3, 3).copy(),
+                "fingertip_radius": FINGERTIP_RADIUS,
                 "place_point": place}
 
     def progress(self, model, data) -> float:
