@@ -22,9 +22,11 @@ executor:
   retries: 2              # dask: attempts after a worker dies mid-task
 
 preset: null              # a registry preset, e.g. preset=quick (1 in-scene + 4 short in-the-wild demos)
+variant: aina             # training-set variant (the paper's Table I): aina | in_scene_only | wild_only |
+                          # scene_transform_wild | scene_train_wild — each its own cached dataset
 
 targets:                  # named groups for `aina run <target>` / make
-  dataset: [unproject]
+  dataset: [augment]
 
 stages:
   simulate:               # simulated recordings (kind sim_wild | sim_scene); real ones pass through
@@ -161,3 +163,29 @@ stages:
       max_gap_frames: 3     # or its previous position, for up to this many frames
       occlusion_margin_m: 0.03  # depth this much in front of the point = occluded (the hand)
       min_visible_fraction: 0.05
+  align:                  # in the wild -> robot base: Kabsch yaw of the initial hand + object-centroid offset
+    fn: stages.align:align
+    per: recording
+    roles: [in_the_wild]
+    inputs: [ingest, unproject, {stage: unproject, roles: [in_scene], as: scene}]
+    versions: [scipy]
+    params:
+      keypoints: landmarks  # landmarks (all 21 both demos know at their first hand frame) | fingertips
+      centroid_frames: 3    # object centroid = mean over the first frames that see the object
+      head_in_base_m: [0.15, 0.0, 1.2]  # the fixed head-to-workspace offset of the non-aligned variants
+  augment:                # the training set of one variant: episodes in the robot base frame, split by recording
+    fn: stages.augment:augment
+    per: task
+    inputs: [{stage: align, roles: [in_the_wild]}, {stage: unproject, roles: [in_scene], as: scene},
+             {stage: unproject, roles: [in_the_wild], as: wild}]
+    params:
+      variant: ${variant}
+      num_points: 500       # N object points per frame (fewer: padded with a mask)
+      obs_frames: 10        # To
+      pred_frames: 30       # Tp
+      val_fraction: 0.1     # of the in-the-wild recordings, held out whole (at least one)
+      seed: 0
+      translate_m: [0.3, 0.3, 0.3]   # augmentation (train split, at load time): U(-a, a) per axis
+      scale: [0.8, 1.2]
+      yaw_deg: 60.0
+      fingertip_noise_m: 0.02        # U(-a, a) on the observed fingertips only

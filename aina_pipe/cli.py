@@ -4,7 +4,7 @@
     aina status [key=value ...] [--json]
     aina explain STAGE ITEM [key=value ...]
     aina ls [STAGE] | aina show STAGE ITEM | aina verify | aina gc | aina history STAGE
-    aina inspect STAGE ITEM [--spawn | --serve] [--out FILE.rrd]
+    aina inspect STAGE [ITEM] [--spawn | --serve] [--out FILE.rrd]
 
 Overrides are Hydra's (`task=drawer`, `track.num_points=300`, `cache.dir=/data/aina`).
 Heavy libraries are imported only by the commands that need them.
@@ -377,24 +377,33 @@ def cmd_inspect(args) -> int:
     from aina_pipe.viz.session import close_recording, how_to_open, open_recording
 
     plain, overrides = _split_positional(args.args, 2, ("STAGE", "ITEM"))
-    if len(plain) != 2:
-        raise SystemExit("aina inspect: give STAGE and ITEM")
-    stage, item = plain
+    if not plain:
+        raise SystemExit("aina inspect: give STAGE [ITEM] (no ITEM: every item of the stage, overlaid)")
+    stage = plain[0]
     ctx = Context(overrides)
-    if stage not in ctx.pipeline.stages or item not in ctx.pipeline.items(stage):
-        raise SystemExit(f"aina: no {stage}[{item}] in task {ctx.task}")
+    if stage not in ctx.pipeline.stages:
+        raise SystemExit(f"aina: no stage {stage!r}; stages are: {', '.join(ctx.pipeline.stages)}")
+    items = ctx.pipeline.items(stage) if len(plain) == 1 else [plain[1]]
+    if any(i not in ctx.pipeline.items(stage) for i in items):
+        raise SystemExit(f"aina: no {stage}[{items[0]}] in task {ctx.task}")
     summary = run_pipeline(ctx.pipeline, ctx.store, ctx.root, make_executor("local", 1), targets=[stage],
-                           items=item, quiet=True)
+                           items=plain[1] if len(plain) == 2 else None, quiet=True)
     if summary.failed:
         _print_summary(summary, True)
-        return 1
-    p = plan_task(ctx.pipeline, ctx.store, ctx.root)[Node(stage, item)]
-    entry = ctx.store.open_entry(stage, p.key)
-    inputs = open_inputs(ctx.store, p.inputs)
+        if len(plain) == 2:
+            return 1
+    plan = plan_task(ctx.pipeline, ctx.store, ctx.root)
+    items = [i for i in items if ctx.store.has_entry(stage, plan[Node(stage, i)].key)]
+    label = plain[1] if len(plain) == 2 else "all"
     mode = "spawn" if args.spawn else "serve" if args.serve else "save"
-    rrd = Path(args.out) if args.out else ctx.store.root / "inspect" / ctx.task / f"{stage}-{item}.rrd"
+    rrd = Path(args.out) if args.out else ctx.store.root / "inspect" / ctx.task / f"{stage}-{label}.rrd"
     rec = open_recording(f"aina/{ctx.task}/{stage}", mode=mode, rrd_path=rrd if mode == "save" else None)
-    written = inspect_entry(rec, ctx.pipeline.stages[stage], item, entry, inputs)
+    written = []
+    for item in items:
+        p = plan[Node(stage, item)]
+        written += inspect_entry(rec, ctx.pipeline.stages[stage], item, ctx.store.open_entry(stage, p.key),
+                                 open_inputs(ctx.store, p.inputs))
+    item = label
     close_recording(rec) if mode != "serve" else None
     print(f"logged {len(written)} entit{'y' if len(written) == 1 else 'ies'} of {stage}[{item}]: {', '.join(written)}")
     if mode == "save":
@@ -446,7 +455,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--grace", default="1h", help="only what is older than this (default 1h; 0 = everything)")
     g.add_argument("--dry-run", action="store_true")
     add("cache", cmd_cache, "sync the entries of a task's refs with the remote cache", "push|pull [overrides]")
-    i = add("inspect", cmd_inspect, "log an entry and its upstream context to Rerun", "STAGE ITEM [overrides]")
+    i = add("inspect", cmd_inspect, "log an entry (no ITEM: every item of the stage) and its upstream context to Rerun", "STAGE [ITEM] [overrides]")
     i.add_argument("--spawn", action="store_true", help="open the native viewer")
     i.add_argument("--serve", action="store_true", help="serve the web viewer")
     i.add_argument("--out", help="where to write the .rrd (default: <cache>/inspect/<task>/<stage>-<item>.rrd)")

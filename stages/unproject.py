@@ -6,7 +6,8 @@ merged, N in total): object_points (T, N, 3) float32 m (invisible points keep th
 position, NaN before the first), object_visible (T, N) bool, depth_fill (T, N) uint8 (0
 measured, 1 from neighbouring pixels, 2 from the point's previous position), fingertips
 (T, 5, 3) float32 m (thumb … pinky; in the wild from the device's hand tracking, in scene
-triangulated; NaN where the hand is not tracked), fingertips_valid (T,) bool.
+triangulated; NaN where the hand is not tracked), fingertips_valid (T,) bool, hand_landmarks
+(T, 21, 3) float32 m (Aria's order; the same sources).
 """
 from __future__ import annotations
 
@@ -41,7 +42,7 @@ def unproject(recording, ingest, track, out, rectify=None, depth=None, triangula
     if frac < min_visible_fraction:
         raise ValueError(f"recording {rid}: only {100 * frac:.1f}% of the tracked points have a 3D position "
                          f"(depth invalid or missing poses); nothing to learn from")
-    tips, _ = hand_in_frame(ingest, triangulate)
+    tips, landmarks = hand_in_frame(ingest, triangulate)
     if tips is None:
         raise ValueError(f"recording {rid}: no hand tracking or device poses: no fingertips")
     tips_ok = np.isfinite(tips).all(axis=(1, 2))
@@ -51,6 +52,8 @@ def unproject(recording, ingest, track, out, rectify=None, depth=None, triangula
     out.write("fingertips", tips.astype(np.float32), frame=frame, units="m",
               order=["thumb", "index", "middle", "ring", "pinky"], missing="nan")
     out.write("fingertips_valid", tips_ok)
+    out.write("hand_landmarks", landmarks.astype(np.float32), frame=frame, units="m", order="Aria 21 landmarks",
+              missing="nan")
     out.write("prompt_index", np.asarray(track["prompt_index"]))
     out.write("view_index", view_index, views=[v.name for v in views])
     out.set_attrs(frame=frame, units="m", query_frame=t0, visible_fraction=frac, **counts,

@@ -60,4 +60,7 @@ def inspect_entry(rec, stage_spec, item: str, entry, inputs: dict) -> list[str]:
             if not isinstance(up, dict):
                 written += log_entry_arrays(rec, f"{prefix}/inputs/{name}", up)
         return written
-    return list(fn(rec, entry, **inputs) or [])
+    import inspect
+
+    extra = {"item": item} if "item" in inspect.signature(fn).parameters else {}
+    return list(fn(rec, entry, **extra, **inputs) or [])

@@ -1,0 +1,106 @@
+"""align: one in-the-wild demo moved into the robot base frame by AINA's alignment with the
+task's in-scene demo (per in-the-wild recording).
+
+Yaw about gravity from a Kabsch fit of the initial hand keypoints (in the wild: the device's
+hand tracking; in scene: triangulated), translation from the initial object-point centroids;
+the rotation pivots about the in-the-wild centroid so the aligned centroid coincides with the
+in-scene one (aina_pipe.geometry.align).
+
+Outputs (frame ``robot_base``, m): object_points (T, N, 3), object_visible (T, N),
+fingertips (T, 5, 3), fingertips_valid (T,), hand_landmarks (T, 21, 3); T_base_world (4, 4)
+the alignment; T_base_world_fixed (4, 4) the "fixed camera-to-workspace offset" used by the
+dataset variants that do not align (the first-frame head pose put at ``head_in_base_m`` looking
+along +x). Attrs: yaw, Kabsch residuals, the frames and keypoints used, notes.
+"""
+from __future__ import annotations
+
+
+def align(recording, ingest, unproject, scene, out, *, keypoints: str = "landmarks", centroid_frames: int = 3,
+          head_in_base_m: tuple = (0.15, 0.0, 1.2)):
+    import numpy as np
+
+    from aina_pipe.geometry.align import align_wild_to_scene, apply_transform, head_frame_to_workspace
+
+    rid = recording["id"]
+    if len(scene) != 1:
+        raise ValueError(f"recording {rid}: the task needs exactly one in-scene demo to align to, "
+                         f"it has {len(scene)} ({sorted(scene)})")
+    (scene_id, sc), = scene.items()
+    if keypoints not in ("landmarks", "fingertips"):
+        raise ValueError(f"align.keypoints must be 'landmarks' (all 21 both demos have) or 'fingertips', got {keypoints!r}")
+    arrays = {k: np.asarray(unproject[k]) for k in ("object_points", "object_visible", "hand_landmarks",
+                                                     "fingertips_valid")}
+    s_arrays = {k: np.asarray(sc[k]) for k in ("object_points", "object_visible", "hand_landmarks")}
+    try:
+        a = align_wild_to_scene(arrays["object_points"], arrays["object_visible"], arrays["hand_landmarks"],
+                                s_arrays["object_points"], s_arrays["object_visible"], s_arrays["hand_landmarks"],
+                                keypoints=None if keypoints == "landmarks" else range(5),
+                                centroid_frames=centroid_frames)
+    except ValueError as exc:
+        raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
+    notes = []
+    if a.wild_hand_frame > 0:
+        notes.append(f"hand first tracked at frame {a.wild_hand_frame}: the rotation uses that frame")
+    if a.scene_hand_frame > 0:
+        notes.append(f"in-scene hand first triangulated at frame {a.scene_hand_frame}")
+    T_wd = np.asarray(ingest["T_world_device"], dtype=np.float64)
+    pose_ok = np.asarray(ingest["pose_valid"], bool) if "pose_valid" in ingest else np.ones(len(T_wd), bool)
+    first_pose = int(np.flatnonzero(pose_ok)[0]) if pose_ok.any() else 0
+    z = [np.asarray(ingest.attrs[c]["T_device_camera"], float)[:3, 2] for c in ("calib_left", "calib_right")]
+    T_fixed = head_frame_to_workspace(T_wd[first_pose], z[0] + z[1], np.asarray(head_in_base_m, float))
+
+    T = a.T_base_world
+    out.write("object_points", apply_transform(T, arrays["object_points"]).astype(np.float32), frame="robot_base",
+              units="m", missing="nan before first sight")
+    out.write("object_visible", arrays["object_visible"])
+    lm = apply_transform(T, arrays["hand_landmarks"]).astype(np.float32)
+    out.write("fingertips", lm[:, :5], frame="robot_base", units="m", order=["thumb", "index", "middle", "ring", "pinky"])
+    out.write("fingertips_valid", arrays["fingertips_valid"])
+    out.write("hand_landmarks", lm, frame="robot_base", units="m", order="Aria 21 landmarks")
+    out.write("T_base_world", T, frame="robot_base <- world", units="m")
+    out.write("T_base_world_fixed", T_fixed, frame="robot_base <- world (fixed head offset, no alignment)", units="m")
+    out.set_attrs(frame="robot_base", units="m", scene_recording=scene_id, yaw_rad=a.yaw,
+                  yaw_deg=float(np.degrees(a.yaw)), kabsch_rms_m=a.kabsch_rms_m, yaw_only_rms_m=a.yaw_rms_m,
+                  tilt_discarded_deg=float(np.degrees(a.tilt_discarded_rad)),
+                  pivot_world=a.wild_centroid.tolist(), scene_centroid_base=a.scene_centroid.tolist(),
+                  translation_m=T[:3, 3].tolist(), wild_hand_frame=a.wild_hand_frame,
+                  scene_hand_frame=a.scene_hand_frame, keypoints_used=a.keypoints, notes=notes,
+                  pivot="vertical axis through the in-the-wild first-frames object centroid")
+
+
+def visualize(rec, entry, item: str = "demo", ingest=None, unproject=None, scene=None):
+    """The aligned demo's object cloud (first frame) and fingertip paths over the in-scene demo's,
+    in the robot base frame; one colour per demo (``aina inspect align`` with no item overlays
+    every demo)."""
+    import zlib
+
+    import numpy as np
+    import rerun as rr
+
+    written = []
+    rng = np.random.default_rng(zlib.crc32(item.encode()))
+    colour = (rng.uniform(60, 255, 3)).astype(np.uint8)
+    O = np.asarray(entry["object_points"])
+    V = np.asarray(entry["object_visible"])
+    F = np.asarray(entry["fingertips"])
+    t0 = int(np.argmax(V.any(axis=1)))
+    p0 = O[t0][V[t0] & np.isfinite(O[t0]).all(axis=1)]
+    rec.log(f"align/{item}/objects_first_frame", rr.Points3D(p0, colors=colour, radii=0.003), static=True)
+    for k, name in enumerate(("thumb", "index", "middle", "ring", "pinky")):
+        path = F[:, k][np.isfinite(F[:, k]).all(axis=1)]
+        if len(path) > 1:
+            rec.log(f"align/{item}/fingertips/{name}", rr.LineStrips3D([path], colors=colour, radii=0.0015), static=True)
+    written.append(f"align/{item}")
+    for sid, sc in (scene or {}).items():
+        SO, SV, SF = (np.asarray(sc[k]) for k in ("object_points", "object_visible", "fingertips"))
+        s0 = int(np.argmax(SV.any(axis=1)))
+        rec.log(f"align/in_scene/{sid}/objects_first_frame",
+                rr.Points3D(SO[s0][SV[s0] & np.isfinite(SO[s0]).all(axis=1)], colors=[255, 255, 255], radii=0.004),
+                static=True)
+        for k, name in enumerate(("thumb", "index", "middle", "ring", "pinky")):
+            path = SF[:, k][np.isfinite(SF[:, k]).all(axis=1)]
+            if len(path) > 1:
+                rec.log(f"align/in_scene/{sid}/fingertips/{name}",
+                        rr.LineStrips3D([path], colors=[255, 255, 255], radii=0.002), static=True)
+        written.append(f"align/in_scene/{sid}")
+    return written

@@ -1,0 +1,123 @@
+"""augment: the task's training set in the robot base frame, for one dataset variant (per task).
+
+Variants (the rows of the paper's Table I; ``variant=…``):
+  aina                  in-scene demo + in-the-wild demos aligned to it (the method)
+  in_scene_only         the in-scene demo only
+  wild_only             in-the-wild demos moved by a fixed head-to-workspace offset, no in-scene data
+  scene_transform_wild  in-the-wild demos aligned to the in-scene demo; the in-scene demo not trained on
+  scene_train_wild      in-scene demo + in-the-wild demos by the fixed offset (not aligned)
+Validation is the same for every variant: held-out in-the-wild recordings (split by recording,
+seeded), aligned to the in-scene demo, never augmented.
+
+Outputs: objects (ΣT, N, 3) float32 and fingertips (ΣT, 5, 3) float32 (robot_base, m) of every
+episode back to back; object_mask (E, N) bool; episode_start / episode_length (E,) int64;
+episode_split (E,) uint8 (0 train, 1 val). Windows (To observed frames, Tp targets) and the
+seeded augmentation are cut at load time (aina_pipe.dataset), so the entry stays one copy of
+the frames; attrs hold the recordings, the window sizes and the augmentation spec.
+"""
+from __future__ import annotations
+
+VARIANTS = {  # variant -> (train on the in-scene demo, how in-the-wild demos enter training: None | aligned | fixed)
+    "aina": (True, "aligned"),
+    "in_scene_only": (True, None),
+    "wild_only": (False, "fixed"),
+    "scene_transform_wild": (False, "aligned"),
+    "scene_train_wild": (True, "fixed"),
+}
+
+
+def augment(task, align, scene, wild, out, *, variant: str = "aina", num_points: int = 500, obs_frames: int = 10,
+            pred_frames: int = 30, val_fraction: float = 0.1, seed: int = 0, translate_m: tuple = (0.3, 0.3, 0.3),
+            scale: tuple = (0.8, 1.2), yaw_deg: float = 60.0, fingertip_noise_m: float = 0.02):
+    import numpy as np
+
+    from aina_pipe.dataset.augment import AugmentationSpec
+    from aina_pipe.dataset.windows import make_episode
+    from aina_pipe.geometry.align import apply_transform
+
+    if variant not in VARIANTS:
+        raise ValueError(f"task {task['name']}: unknown dataset variant {variant!r}; variants: {', '.join(VARIANTS)}")
+    use_scene, wild_mode = VARIANTS[variant]
+    if use_scene and not scene:
+        raise ValueError(f"task {task['name']}: variant {variant!r} trains on the in-scene demo, and it has none")
+    wild_ids = sorted(align)
+    rng = np.random.default_rng(seed)
+    n_val = int(round(val_fraction * len(wild_ids))) if len(wild_ids) > 1 else 0
+    n_val = max(n_val, 1) if len(wild_ids) > 1 and val_fraction > 0 else n_val
+    val_ids = set(rng.permutation(wild_ids)[:n_val].tolist())
+
+    episodes = []  # (recording, source, split, points, visible, fingertips)
+    if use_scene:
+        for sid, sc in sorted(scene.items()):
+            episodes.append((sid, "in_scene", 0, np.asarray(sc["object_points"]), np.asarray(sc["object_visible"]),
+                             np.asarray(sc["fingertips"])))
+    for rid in wild_ids:
+        a = align[rid]
+        if rid in val_ids:
+            episodes.append((rid, "aligned", 1, np.asarray(a["object_points"]), np.asarray(a["object_visible"]),
+                             np.asarray(a["fingertips"])))
+        elif wild_mode == "aligned":
+            episodes.append((rid, "aligned", 0, np.asarray(a["object_points"]), np.asarray(a["object_visible"]),
+                             np.asarray(a["fingertips"])))
+        elif wild_mode == "fixed":
+            T = np.asarray(a["T_base_world_fixed"])
+            w = wild[rid]
+            episodes.append((rid, "fixed_offset", 0, apply_transform(T, np.asarray(w["object_points"])),
+                             np.asarray(w["object_visible"]), apply_transform(T, np.asarray(w["fingertips"]))))
+    if not any(e[2] == 0 for e in episodes):
+        raise ValueError(f"task {task['name']}: variant {variant!r} has no training recording")
+
+    objects, tips, masks, lengths, splits, names, sources, filled = [], [], [], [], [], [], [], []
+    for k, (rid, src, split, P, V, F) in enumerate(episodes):
+        ep_rng = np.random.default_rng([seed, k])
+        try:
+            ep = make_episode(P, V, F, num_points, ep_rng)
+        except ValueError as exc:
+            raise ValueError(f"recording {rid}: {exc}") from None
+        objects.append(ep.objects)
+        tips.append(ep.fingertips)
+        masks.append(ep.mask)
+        lengths.append(len(ep.objects))
+        splits.append(split)
+        names.append(rid)
+        sources.append(src)
+        filled.append(ep.filled_fingertip_frames)
+    lengths = np.asarray(lengths, np.int64)
+    spec = AugmentationSpec(tuple(translate_m), tuple(scale), float(yaw_deg), float(fingertip_noise_m))
+    out.write("objects", np.concatenate(objects), frame="robot_base", units="m")
+    out.write("fingertips", np.concatenate(tips), frame="robot_base", units="m",
+              order=["thumb", "index", "middle", "ring", "pinky"])
+    out.write("object_mask", np.stack(masks))
+    out.write("episode_start", np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64))
+    out.write("episode_length", lengths)
+    out.write("episode_split", np.asarray(splits, np.uint8), codes=["train", "val"])
+    out.set_attrs(variant=variant, recordings=names, sources=sources, obs_frames=int(obs_frames),
+                  pred_frames=int(pred_frames), num_points=int(num_points), seed=int(seed),
+                  augmentation=spec.to_dict(), frame="robot_base", units="m",
+                  val_recordings=sorted(val_ids), filled_fingertip_frames=filled,
+                  windows={"train": int(lengths[np.asarray(splits) == 0].sum()),
+                           "val": int(lengths[np.asarray(splits) == 1].sum())})
+
+
+def visualize(rec, entry, item: str = "task", align=None, scene=None, wild=None, samples: int = 8):
+    """A few training windows, augmented as in epoch 0: the last observed object cloud, the
+    observed fingertip history and the target fingertip trajectory (robot base frame)."""
+    import numpy as np
+    import rerun as rr
+
+    from aina_pipe.dataset.torch_dataset import WindowArrays
+
+    arrays = WindowArrays(entry, "train")
+    written = []
+    picks = np.linspace(0, len(arrays) - 1, min(samples, len(arrays))).astype(int)
+    for s, i in enumerate(picks):
+        w = arrays.window(int(i))
+        base = f"augment/sample_{s:02d}_{arrays.recordings[w['episode']]}_t{w['t']}"
+        rec.log(f"{base}/objects", rr.Points3D(w["obs_objects"][-1][w["obs_mask"]], colors=[200, 200, 200],
+                                                radii=0.003), static=True)
+        rec.log(f"{base}/observed_fingertips", rr.LineStrips3D(list(np.transpose(w["obs_fingertips"], (1, 0, 2))),
+                                                               colors=[80, 160, 255], radii=0.002), static=True)
+        rec.log(f"{base}/target_fingertips", rr.LineStrips3D(list(np.transpose(w["target_fingertips"], (1, 0, 2))),
+                                                             colors=[255, 120, 60], radii=0.002), static=True)
+        written.append(base)
+    return written

@@ -1,0 +1,261 @@
+"""Alignment (AINA's yaw-from-hands + centroid offset), windows, augmentation and the dataset
+stage, on synthetic demos whose true transform is known."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from aina_pipe.dataset.augment import AugmentationSpec, augment_window, draw
+from aina_pipe.dataset.torch_dataset import WindowArrays
+from aina_pipe.dataset.windows import fill_gaps, make_episode, window_frames, window_index
+from aina_pipe.geometry.align import (align_wild_to_scene, apply_transform, head_frame_to_workspace, rot_z, yaw_of,
+                                      yaw_about_pivot)
+from stages.align import align as align_stage
+from stages.augment import VARIANTS, augment as augment_stage
+from stereo_fixtures import FakeEntry, run_stage
+
+T_FRAMES, N_PTS = 40, 60
+
+
+def scene_demo(seed=0):
+    """An in-scene demo in the robot base frame: an object cloud near (0.55, 0, 0.8) and a hand
+    (21 landmarks) that starts 25 cm in front of it and reaches it."""
+    rng = np.random.default_rng(seed)
+    obj = np.array([0.55, 0.0, 0.8]) + rng.normal(0, [0.05, 0.03, 0.04], (N_PTS, 3))
+    hand0 = np.array([0.3, -0.05, 0.9]) + rng.normal(0, 0.04, (21, 3))  # an irregular, non-planar hand
+    s = np.linspace(0, 1, T_FRAMES)[:, None, None]
+    hand = hand0[None] + s * (obj.mean(0) - hand0.mean(0))
+    O = np.repeat(obj[None], T_FRAMES, axis=0)
+    return O, np.ones((T_FRAMES, N_PTS), bool), hand
+
+
+def to_wild(O, H, yaw, offset):
+    """The same demo seen in an Aria world: world = R_z(yaw) base + offset."""
+    R = rot_z(yaw)
+    return O @ R.T + offset, H @ R.T + offset
+
+
+@settings(max_examples=40, deadline=None)
+@given(yaw=st.floats(0.0, 2 * np.pi), ox=st.floats(-5, 5), oy=st.floats(-5, 5), oz=st.floats(-1, 1))
+def test_alignment_recovers_known_yaw_and_offset(yaw, ox, oy, oz):
+    O, V, H = scene_demo()
+    Ow, Hw = to_wild(O, H, yaw, np.array([ox, oy, oz]))
+    a = align_wild_to_scene(Ow, V, Hw, O, V, H)
+    err = (a.yaw + yaw + np.pi) % (2 * np.pi) - np.pi  # base <- world undoes the world's yaw
+    assert abs(err) < 1e-6
+    assert np.allclose(apply_transform(a.T_base_world, Ow), O, atol=1e-6)
+    assert a.kabsch_rms_m < 1e-6 and a.tilt_discarded_rad < 1e-6
+
+
+def test_alignment_pivot_puts_the_aligned_centroid_on_the_scene_centroid():
+    """Different object placements: the aligned first-frame centroid coincides with the in-scene
+    one whatever the yaw (AINA's rotate-about-origin would miss it by |(I - R) c_w|)."""
+    O, V, H = scene_demo()
+    Ow, Hw = to_wild(O + [0.1, -0.08, 0.0], H, 2.0, np.array([3.0, -4.0, 0.2]))
+    a = align_wild_to_scene(Ow, V, Hw, O, V, H)
+    assert np.allclose(apply_transform(a.T_base_world, Ow[0]).mean(0), O[0].mean(0), atol=1e-9)
+    assert np.allclose(a.wild_centroid, Ow[0].mean(0))
+
+
+def test_alignment_keeps_only_the_yaw_and_reports_the_tilt():
+    O, V, H = scene_demo()
+    from scipy.spatial.transform import Rotation
+
+    tilt = Rotation.from_euler("x", 10, degrees=True).as_matrix()
+    Hw = (H - H[0].mean(0)) @ (rot_z(0.7) @ tilt).T + H[0].mean(0)
+    a = align_wild_to_scene(O, V, Hw, O, V, H)
+    assert abs(np.degrees(a.tilt_discarded_rad) - 10) < 0.5
+    assert abs(a.yaw + 0.7) < 0.05
+    assert np.allclose(a.T_base_world[:3, :3], rot_z(a.yaw))
+    assert a.yaw_rms_m > a.kabsch_rms_m
+
+
+def test_alignment_uses_the_first_frame_with_a_hand():
+    O, V, H = scene_demo()
+    Ow, Hw = to_wild(O, H, 1.0, np.array([1.0, 2.0, 0.0]))
+    Hw = Hw.copy()
+    Hw[:4] = np.nan
+    a = align_wild_to_scene(Ow, V, Hw, O, V, H)
+    assert a.wild_hand_frame == 4 and a.scene_hand_frame == 0
+    # rotation from frame 4 of the wild demo vs frame 0 in scene: the hand moved, the yaw stays close
+    assert abs((a.yaw + 1.0 + np.pi) % (2 * np.pi) - np.pi) < 0.2
+    with pytest.raises(ValueError, match="never tracked"):
+        align_wild_to_scene(Ow, V, np.full_like(Hw, np.nan), O, V, H)
+
+
+def test_yaw_helpers():
+    for y in (-3.0, -0.5, 0.0, 1.2, 3.1):
+        assert abs(yaw_of(rot_z(y)) - y) < 1e-12
+    T = yaw_about_pivot(0.9, np.array([1.0, 2.0, 3.0]), np.array([0.5, 0.0, 0.7]))
+    assert np.allclose(apply_transform(T, np.array([1.0, 2.0, 3.0])), [0.5, 0.0, 0.7])
+
+
+def test_fixed_head_offset_puts_the_head_at_the_workspace_pose():
+    T_wd = np.eye(4)
+    T_wd[:3, :3] = rot_z(2.0)
+    T_wd[:3, 3] = [4.0, -1.0, 1.6]
+    T = head_frame_to_workspace(T_wd, np.array([0.0, 0.0, 1.0]) + [1.0, 0, 0], np.array([0.15, 0.0, 1.2]))
+    assert np.allclose(apply_transform(T, T_wd[:3, 3]), [0.15, 0.0, 1.2])
+    fwd_world = T_wd[:3, :3] @ np.array([1.0, 0.0, 1.0])
+    f = T[:3, :3] @ fwd_world
+    assert abs(np.arctan2(f[1], f[0])) < 1e-9  # the head looks along the base's +x
+
+
+# ------------------------------------------------------------------------------ windows
+def test_windows_at_recording_boundaries():
+    obs, tgt = window_frames(0, 12, 10, 30)
+    assert (obs == 0).all() and tgt[:12].tolist() == list(range(12)) and (tgt[12:] == 11).all()
+    obs, tgt = window_frames(5, 12, 10, 30)
+    assert obs.tolist() == [0] * 5 + [0, 1, 2, 3, 4] and tgt[0] == 5
+    obs, tgt = window_frames(11, 12, 10, 30)
+    assert obs.tolist() == list(range(1, 11)) and (tgt == 11).all()
+    idx = window_index([3, 2])
+    assert idx.tolist() == [[0, 0], [0, 1], [0, 2], [1, 0], [1, 1]]
+
+
+def test_episode_with_fewer_points_than_n_is_padded_with_a_mask():
+    rng = np.random.default_rng(0)
+    P = rng.normal(size=(8, 20, 3))
+    V = np.ones((8, 20), bool)
+    P[:3, 5] = np.nan  # seen from frame 3 on
+    V[:3, 5] = False
+    P[:, 7] = np.nan  # never seen
+    V[:, 7] = False
+    F = rng.normal(size=(8, 5, 3))
+    F[2:4] = np.nan
+    ep = make_episode(P, V, F, 500, np.random.default_rng(1))
+    assert ep.objects.shape == (8, 500, 3) and ep.mask.sum() == 19
+    assert np.isfinite(ep.objects).all()
+    assert ep.filled_fingertip_frames == 2
+    assert np.allclose(ep.fingertips[2], F[1] + (F[4] - F[1]) / 3, atol=1e-5)
+    # the same physical point over the episode: point 5 before its first sighting = its first position
+    j = np.flatnonzero(np.isclose(ep.objects[5], P[5, 5]).all(axis=1))
+    assert len(j) == 1 and np.allclose(ep.objects[:3, j[0]], P[3, 5])
+    big = make_episode(rng.normal(size=(4, 900, 3)), np.ones((4, 900), bool), F[:4] * 0, 500, np.random.default_rng(2))
+    assert big.mask.all() and big.objects.shape == (4, 500, 3)
+    assert np.allclose(fill_gaps(np.array([[0.0], [np.nan], [2.0]]), np.array([1, 0, 1], bool)), [[0], [1], [2]])
+
+
+def test_augmentation_is_one_transform_on_inputs_and_targets():
+    rng = np.random.default_rng(3)
+    o = rng.normal(size=(10, 50, 3)).astype(np.float32)
+    mask = np.ones(50, bool)
+    mask[45:] = False
+    f = rng.normal(size=(10, 5, 3)).astype(np.float32)
+    y = rng.normal(size=(30, 5, 3)).astype(np.float32)
+    spec = AugmentationSpec(fingertip_noise_m=0.0)
+    d = draw(spec, seed=7, epoch=0, index=3, obs_frames=10)
+    o2, f2, y2 = augment_window(o, mask, f, y, d)
+    # a similarity transform: all pairwise distances (inputs and targets together) scale by s
+    X = np.concatenate([o[:, :45].reshape(-1, 3), f.reshape(-1, 3), y.reshape(-1, 3)])
+    X2 = np.concatenate([o2[:, :45].reshape(-1, 3), f2.reshape(-1, 3), y2.reshape(-1, 3)])
+    i, j = rng.integers(0, len(X), (2, 200))
+    ratio = np.linalg.norm(X2[i] - X2[j], axis=1) / np.maximum(np.linalg.norm(X[i] - X[j], axis=1), 1e-9)
+    assert np.allclose(ratio[np.linalg.norm(X[i] - X[j], axis=1) > 1e-3], d.scale, rtol=1e-4)
+    # the pivot (last observed object centroid) moves exactly by the translation
+    c, c2 = o[-1][mask].mean(0), o2[-1][mask].mean(0)
+    assert np.allclose(c2 - c, d.translation, atol=1e-5)
+    assert (o2[:, ~mask] == 0).all()
+    # noise only on the observed fingertips
+    dn = draw(AugmentationSpec(), seed=7, epoch=0, index=3, obs_frames=10)
+    _, f3, y3 = augment_window(o, mask, f, y, dn)
+    assert np.allclose(y3, y2) and not np.allclose(f3, f2)
+    assert np.abs(f3 - f2).max() <= 0.02 + 1e-6
+    # deterministic per (seed, epoch, index), different otherwise
+    assert draw(spec, 7, 0, 3, 10).yaw == d.yaw and draw(spec, 7, 1, 3, 10).yaw != d.yaw
+    assert abs(np.degrees(d.yaw)) <= 60 and 0.8 <= d.scale <= 1.2 and (np.abs(d.translation) <= 0.3).all()
+
+
+# ------------------------------------------------------------------------------ stages
+def _wild_entries(n_wild=5):
+    O, V, H = scene_demo(0)
+    scene = FakeEntry({"object_points": O, "object_visible": V, "hand_landmarks": H, "fingertips": H[:, :5],
+                       "fingertips_valid": np.ones(T_FRAMES, bool)})
+    calib = {"T_device_camera": np.eye(4).tolist()}
+    ingest, unproject, truth = {}, {}, {}
+    for k in range(n_wild):
+        yaw, off = 0.9 * k + 0.3, np.array([k - 2.0, 1.5 - k, 0.1 * k])
+        Ow, Hw = to_wild(O + [0.02 * k, 0.0, 0.0], H, yaw, off)
+        rid = f"wild-{k:03d}"
+        Twd = np.repeat(np.eye(4)[None], T_FRAMES, axis=0)
+        Twd[:, :3, 3] = off + [0.0, 0.0, 0.5]
+        ingest[rid] = FakeEntry({"T_world_device": Twd, "pose_valid": np.ones(T_FRAMES, bool)},
+                                {"calib_left": calib, "calib_right": calib})
+        unproject[rid] = FakeEntry({"object_points": Ow, "object_visible": V, "hand_landmarks": Hw,
+                                    "fingertips": Hw[:, :5], "fingertips_valid": np.ones(T_FRAMES, bool)})
+        truth[rid] = (yaw, off)
+    return scene, ingest, unproject, truth
+
+
+def test_align_stage_outputs_and_diagnostics(tmp_path):
+    scene, ingest, unproject, truth = _wild_entries(2)
+    rid = "wild-001"
+    entry, attrs = run_stage(align_stage, tmp_path / "a", recording={"id": rid}, ingest=ingest[rid],
+                             unproject=unproject[rid], scene={"scene-000": scene})
+    yaw, _ = truth[rid]
+    assert abs((attrs["yaw_rad"] + yaw + np.pi) % (2 * np.pi) - np.pi) < 1e-6
+    # the wild object sat 2 cm further along x: matching the centroids shifts the hand back by that
+    assert np.allclose(entry["fingertips"], scene["fingertips"] - [0.02, 0.0, 0.0], atol=1e-4)
+    assert np.allclose(entry["object_points"][0].mean(0), np.asarray(attrs["scene_centroid_base"]), atol=1e-4)
+    assert entry["T_base_world"].shape == (4, 4) and entry["T_base_world_fixed"].shape == (4, 4)
+    with pytest.raises(ValueError, match="wild-001.*exactly one in-scene demo"):
+        run_stage(align_stage, tmp_path / "b", recording={"id": rid}, ingest=ingest[rid], unproject=unproject[rid],
+                  scene={})
+
+
+def _dataset(tmp_path, variant, n_wild=5, seed=0):
+    scene, ingest, unproject, _ = _wild_entries(n_wild)
+    aligned = {}
+    for rid in unproject:
+        aligned[rid], _ = run_stage(align_stage, tmp_path / f"align-{rid}", recording={"id": rid}, ingest=ingest[rid],
+                                    unproject=unproject[rid], scene={"scene-000": scene})
+    return run_stage(augment_stage, tmp_path / f"aug-{variant}-{seed}", task={"name": "synthetic"}, align=aligned,
+                     scene={"scene-000": scene}, wild=unproject, variant=variant, num_points=32, seed=seed,
+                     val_fraction=0.2)
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_dataset_variants_and_split_by_recording(tmp_path, variant):
+    entry, attrs = _dataset(tmp_path, variant)
+    names, split = attrs["recordings"], np.asarray(entry["episode_split"])
+    train = {n for n, s in zip(names, split) if s == 0}
+    val = {n for n, s in zip(names, split) if s == 1}
+    assert val == set(attrs["val_recordings"]) and len(val) == 1 and not (train & val)
+    use_scene, wild_mode = VARIANTS[variant]
+    assert ("scene-000" in train) == use_scene
+    assert (len(train - {"scene-000"}) > 0) == (wild_mode is not None)
+    srcs = dict(zip(names, attrs["sources"]))
+    assert all(srcs[n] == "aligned" for n in val)
+    if wild_mode == "fixed":
+        assert all(srcs[n] == "fixed_offset" for n in train - {"scene-000"})
+    tr, va = WindowArrays(entry, "train"), WindowArrays(entry, "val")
+    assert len(tr) == int(np.asarray(entry["episode_length"])[split == 0].sum()) and len(va) == T_FRAMES
+    w = va.window(3)
+    assert w["obs_objects"].shape == (10, 32, 3) and w["target_fingertips"].shape == (30, 5, 3)
+    # validation windows are unaugmented: the targets are the stored frames
+    assert np.allclose(w["target_fingertips"][0], np.asarray(entry["fingertips"])[np.asarray(entry["episode_start"])[split == 1][0] + 3])
+
+
+def test_dataset_is_deterministic_and_augments_only_training(tmp_path):
+    e1, a1 = _dataset(tmp_path / "1", "aina")
+    e2, a2 = _dataset(tmp_path / "2", "aina")
+    for k in e1.keys():
+        assert np.array_equal(e1[k], e2[k]), k
+    assert a1["val_recordings"] == a2["val_recordings"]
+    tr1, tr2 = WindowArrays(e1, "train"), WindowArrays(e2, "train")
+    w1, w2 = tr1.window(5), tr2.window(5)
+    assert np.array_equal(w1["obs_objects"], w2["obs_objects"])
+    raw = WindowArrays(e1, "train", augment=False).window(5)
+    assert not np.allclose(raw["obs_objects"], w1["obs_objects"])
+    tr1.set_epoch(1)
+    assert not np.allclose(tr1.window(5)["obs_objects"], w1["obs_objects"])
+    assert WindowArrays(e1, "val").augment is False
+    e3, a3 = _dataset(tmp_path / "3", "aina", seed=5)
+    assert a3["val_recordings"] != a1["val_recordings"] or not np.array_equal(e3["objects"], e1["objects"])
+
+
+def test_unknown_variant_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match="unknown dataset variant 'best'"):
+        _dataset(tmp_path, "best")
