@@ -1,0 +1,1 @@
+"""Kinova Gen3 + Ability Hand: MJCF model, kinematics, fingertip IK and the grasp heuristic."""

@@ -1,0 +1,219 @@
+"""Fingertip inverse kinematics: five fingertip positions (base frame, m) -> q13 (rad).
+
+15 target coordinates against 13 DOF: the solution is a least-squares projection and every
+result reports its per-fingertip residual.
+
+:class:`FingertipIK` (and :func:`solve_ik`, which shares one instance) iterates mink's
+differential IK on the full 17-joint model: five site position tasks (``FrameTask`` with
+orientation cost 0), a small posture task, the PIP coupling as a hard equality constraint
+(``EqualityConstraintTask`` on the model's joint equalities), joint limits and the velocity
+limits over one control period ``dt`` as hard inequality constraints.  The velocity limit bounds
+the whole solve, not one iteration: the returned q13 lies within ``v_max * dt`` of
+``q_current``, so a position servo can reach it within the period.  Each iteration's step is
+scaled to move no joint more than ``max_step_rad`` (a trust region: Gauss-Newton steps on far
+or infeasible targets otherwise overshoot and spin the unlimited joints).  QP solver: daqp.
+
+:func:`solve_ik_dls` is a damped-least-squares oracle over the 13 reduced coordinates (the
+coupling enters the Jacobian by the chain rule), with joint limits by clipping, the same trust
+region, and no velocity limits.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import mink
+import numpy as np
+import qpsolvers
+
+from aina_pipe.robot.kinematics import RobotKinematics
+from aina_pipe.robot.model import (FINGERTIP_SITES, N_DOF, Q13_LOWER, Q13_UPPER, Q13_VELOCITY_LIMIT,
+                                   RobotConfig, check_q13, clip_q13)
+
+
+@dataclass
+class IKResult:
+    """``q`` (13,) rad within the deployable limits; ``fingertips`` (5, 3) m reached by ``q``
+    and ``residual_m`` (5,) their distances to the targets, base frame, thumb..pinky;
+    ``converged``: every residual below the solver's tolerance."""
+
+    q: np.ndarray
+    fingertips: np.ndarray
+    residual_m: np.ndarray
+    iterations: int
+    converged: bool
+    solve_time_s: float
+
+
+def check_targets(F_target) -> np.ndarray:
+    """``F_target`` as a float (5, 3) array; ValueError if the shape is wrong or a value not finite."""
+    F = np.asarray(F_target, dtype=float)
+    if F.shape != (5, 3):
+        raise ValueError(f"F_target must have shape (5, 3) (thumb..pinky, base frame, m), got {F.shape}")
+    if not np.all(np.isfinite(F)):
+        raise ValueError(f"F_target has non-finite values: {F.tolist()}")
+    return F
+
+
+def _assert_in_limits(q: np.ndarray) -> None:
+    assert np.all(np.isfinite(q)) and np.all(q >= Q13_LOWER) and np.all(q <= Q13_UPPER), q
+
+
+class _ControlPeriodLimit(mink.Limit):
+    """|q - q_start| <= v_max * dt on the actuated dofs, summed over all iterations of a solve."""
+
+    def __init__(self, nv: int, dof_adr: np.ndarray, v_max: np.ndarray, dt: float):
+        P = np.zeros((N_DOF, nv))
+        P[np.arange(N_DOF), dof_adr] = 1.0
+        self.G = np.vstack([P, -P])
+        self.dof_adr = dof_adr
+        self.max_step = v_max * dt
+        self.q_start = np.zeros(N_DOF)
+
+    def compute_qp_inequalities(self, configuration, dt):
+        del dt  # the bound is fixed by the control period, not the iteration step
+        dq = configuration.data.qpos[self.dof_adr] - self.q_start  # hinge joints: qpos adr = dof adr
+        h = np.concatenate([self.max_step - dq, self.max_step + dq])
+        return mink.Constraint(G=self.G, h=np.maximum(h, 0.0))
+
+
+class FingertipIK:
+    """mink fingertip IK with reusable configuration, tasks and limits (not thread-safe).
+
+    ``dt``: control period (s) over which the velocity limits bound the motion (None: no
+    velocity limit); ``posture_cost``: weight of the pull towards the posture (per rad, against
+    1 per m of fingertip error); ``tol_m``: stop when every fingertip is this close;
+    ``max_iterations``: iteration cap; ``max_step_rad``: trust region of one iteration;
+    ``min_improvement_m``: stop when two full (not trust-limited) steps improve the best
+    fingertip error (root of the summed squared distances) by less (a least-squares minimum);
+    ``damping``: Tikhonov term on
+    every dof of the QP; while some fingertip is farther than ``far_m`` from its target the
+    hand joints' posture cost is ``far_hand_posture_cost``, so the arm carries the hand and the
+    fingers do the last centimetres (from far starts, fingers otherwise run into their limits
+    compensating the first, poorly linearised steps: 93% -> 97% of far targets reached).
+    """
+
+    def __init__(self, config: RobotConfig = RobotConfig(), *, dt: float | None = 0.1,
+                 posture_cost: float = 1e-3, far_m: float = 0.02, far_hand_posture_cost: float = 1e-2,
+                 damping: float = 1e-6, tol_m: float = 1e-4, max_iterations: int = 20,
+                 max_step_rad: float = 0.3, min_improvement_m: float = 1e-5, solver: str = "daqp"):
+        if dt is not None and not dt > 0:
+            raise ValueError(f"dt must be > 0 s or None, got {dt}")
+        self.kin = RobotKinematics(config)
+        model = self.kin.model
+        self.dt, self.tol_m, self.damping, self.solver = dt, tol_m, damping, solver
+        self.max_iterations, self.max_step_rad = max_iterations, max_step_rad
+        self.min_improvement_m = min_improvement_m
+        self.far_m = far_m
+        self.configuration = mink.Configuration(model, self.kin.qpos(np.zeros(N_DOF)))
+        self.tip_tasks = [mink.FrameTask(s, "site", position_cost=1.0, orientation_cost=0.0)
+                          for s in FINGERTIP_SITES]
+        cost = np.zeros(model.nv)
+        cost[self.kin.q13_dof_adr] = posture_cost  # PIP joints follow the coupling
+        self.posture_cost_near = cost
+        self.posture_cost_far = cost.copy()
+        self.posture_cost_far[self.kin.q13_dof_adr[7:]] = far_hand_posture_cost
+        self.posture = mink.PostureTask(model, cost=cost)
+        self.tasks = [*self.tip_tasks, self.posture]
+        self.coupling = [mink.EqualityConstraintTask(model, cost=1.0)]
+        self.limits = [mink.ConfigurationLimit(model)]
+        self.period_limit = None
+        if dt is not None:
+            self.period_limit = _ControlPeriodLimit(model.nv, self.kin.q13_dof_adr, Q13_VELOCITY_LIMIT, dt)
+            self.limits.append(self.period_limit)
+
+    def _tips(self) -> np.ndarray:
+        return self.configuration.data.site_xpos[self.kin.site_ids]
+
+    def solve(self, F_target, q_current, posture_q13=None) -> IKResult:
+        """q13 whose fingertips best match ``F_target`` (5, 3) m, starting from ``q_current``
+        (13,) rad, which is first clipped into the limits (measured joints may sit slightly past
+        a soft limit).  ``posture_q13`` (default ``q_current``) resolves the redundancy."""
+        t0 = time.perf_counter()
+        F = check_targets(F_target)
+        q0 = clip_q13(check_q13(q_current, "q_current"))
+        posture = q0 if posture_q13 is None else clip_q13(check_q13(posture_q13, "posture_q13"))
+        for task, p in zip(self.tip_tasks, F):
+            task.set_target(mink.SE3.from_translation(p))
+        self.posture.set_target(self.kin.qpos(posture))
+        if self.period_limit is not None:
+            self.period_limit.q_start = q0
+        cfg = self.configuration
+        cfg.update(self.kin.qpos(q0))
+        iterations, best, stalled, step = 0, np.inf, 0, 0.0
+        while iterations < self.max_iterations:
+            dist = np.linalg.norm(self._tips() - F, axis=1)
+            error = float(np.sqrt(dist @ dist))
+            if dist.max() <= self.tol_m:
+                break
+            if error < best - self.min_improvement_m:
+                best, stalled = error, 0
+            elif step < self.max_step_rad:  # far-off paths (trust-limited steps) may climb a while
+                stalled += 1
+                if stalled == 2:  # single steps may raise the error (posture, limits)
+                    break
+            self.posture.set_cost(self.posture_cost_far if dist.max() > self.far_m else self.posture_cost_near)
+            # dt = 1: the QP's unknown is the displacement (the limits here do not scale with dt)
+            problem = mink.build_ik(cfg, self.tasks, 1.0, self.damping, self.limits, self.coupling)
+            result = qpsolvers.solve_problem(problem, solver=self.solver)
+            iterations += 1
+            if not result.found:
+                break
+            # scaling keeps the step feasible: the limits' set is convex and contains dq = 0
+            step = np.max(np.abs(result.x))
+            cfg.integrate_inplace(result.x * min(1.0, self.max_step_rad / max(step, 1e-12)), 1.0)
+        q = clip_q13(self.kin.q13(cfg.data.qpos))
+        if self.period_limit is not None:
+            q = np.clip(q, q0 - self.period_limit.max_step, q0 + self.period_limit.max_step)
+        _assert_in_limits(q)
+        tips = self.kin.fingertips(q)
+        res = np.linalg.norm(tips - F, axis=1)
+        return IKResult(q, tips, res, iterations, bool(res.max() <= self.tol_m), time.perf_counter() - t0)
+
+
+_DEFAULT: FingertipIK | None = None
+
+
+def solve_ik(F_target, q_current) -> IKResult:
+    """:meth:`FingertipIK.solve` on one shared default solver (dt = 0.1 s, default
+    RobotConfig; not thread-safe: give each thread its own :class:`FingertipIK`)."""
+    global _DEFAULT
+    if _DEFAULT is None:
+        _DEFAULT = FingertipIK()
+    return _DEFAULT.solve(F_target, q_current)
+
+
+def solve_ik_dls(F_target, q_current, *, kinematics: RobotKinematics | None = None,
+                 damping: float = 5e-3, tol_m: float = 1e-5, max_iterations: int = 200,
+                 max_step_rad: float = 0.3) -> IKResult:
+    """Damped least squares over q13: dq = (J^T J + damping^2 I)^-1 J^T e (damping in m/rad),
+    joints at a limit held, scaled down to at most ``max_step_rad`` per joint and clipped into
+    the limits each step (oracle: no velocity limits, no posture)."""
+    t0 = time.perf_counter()
+    F = check_targets(F_target)
+    kin = RobotKinematics() if kinematics is None else kinematics
+    q = clip_q13(check_q13(q_current, "q_current"))
+    A_damp = damping ** 2 * np.eye(N_DOF)
+    iterations = 0
+    while iterations < max_iterations:
+        tips, J = kin.fingertip_jacobian(q)
+        e = (F - tips).ravel()
+        if np.max(np.linalg.norm(e.reshape(5, 3), axis=1)) <= tol_m:
+            break
+        dq = np.linalg.solve(J.T @ J + A_damp, J.T @ e)
+        # joints at a limit that the step pushes further out are dropped, and the rest re-solved
+        held = ((q <= Q13_LOWER) & (dq < 0)) | ((q >= Q13_UPPER) & (dq > 0))
+        if held.any():
+            Jf = J * ~held
+            dq = np.linalg.solve(Jf.T @ Jf + A_damp, Jf.T @ e)
+        dq *= min(1.0, max_step_rad / max(np.max(np.abs(dq)), 1e-12))
+        q_new = clip_q13(q + dq)
+        iterations += 1
+        if np.max(np.abs(q_new - q)) < 1e-9:
+            break
+        q = q_new
+    _assert_in_limits(q)
+    tips = kin.fingertips(q)
+    res = np.linalg.norm(tips - F, axis=1)
+    return IKResult(q, tips, res, iterations, bool(res.max() <= tol_m), time.perf_counter() - t0)

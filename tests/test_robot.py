@@ -1,0 +1,318 @@
+"""Robot model, kinematics, fingertip IK and grasp heuristic (aina_pipe.robot)."""
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from aina_pipe.robot import model as M
+from aina_pipe.robot.grasp import apply_grasp_heuristic, grasp_engaged
+from aina_pipe.robot.ik import FingertipIK, solve_ik, solve_ik_dls
+from aina_pipe.robot.kinematics import RobotKinematics, dh_T_base_flange
+from aina_pipe.robot.workspace import approach_rotation, pregrasp_fingertips, start_configuration
+
+STEP = M.Q13_VELOCITY_LIMIT * 0.1  # motion allowed in one 0.1 s control period
+
+
+@pytest.fixture(scope="module")
+def kin():
+    return RobotKinematics()
+
+
+@pytest.fixture(scope="module")
+def ik():
+    return FingertipIK()
+
+
+def random_q13(rng, n):
+    lo = np.where(np.isfinite(M.Q13_LOWER), M.Q13_LOWER, -math.pi)
+    hi = np.where(np.isfinite(M.Q13_UPPER), M.Q13_UPPER, math.pi)
+    return rng.uniform(lo, hi, (n, M.N_DOF))
+
+
+def reachable_cases(kin, n, seed):
+    """(start, goal, fingertips of goal): goal within 90% of one period's motion of a start near home."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        q0 = M.clip_q13(M.HOME_Q13 + rng.uniform(-0.4, 0.4, M.N_DOF))
+        q1 = M.clip_q13(q0 + rng.uniform(-0.9, 0.9, M.N_DOF) * STEP)
+        out.append((q0, q1, kin.fingertips(q1)))
+    return out
+
+
+def in_limits(q):
+    return bool(np.all(q >= M.Q13_LOWER) and np.all(q <= M.Q13_UPPER))
+
+
+# ------------------------------------------------------------------ model and kinematics
+
+
+def test_mujoco_flange_matches_classic_dh(kin):
+    for q in random_q13(np.random.default_rng(0), 200):
+        T, D = kin.T_base_flange(q), dh_T_base_flange(q[:7])
+        assert np.linalg.norm(T[:3, 3] - D[:3, 3]) < 1e-3
+        assert np.allclose(T[:3, :3], D[:3, :3], atol=1e-6)
+
+
+def test_flange_at_zero_configuration(kin):
+    assert np.allclose(kin.T_base_flange(np.zeros(M.N_DOF))[:3, 3], (0.0, -0.0246, 1.1873), atol=1e-3)
+
+
+def test_open_hand_fingertips_in_hand_frame(kin):
+    q = np.zeros(M.N_DOF)
+    T = kin.T_base_hand(q)
+    tips_hand = (kin.fingertips(q) - T[:3, 3]) @ T[:3, :3]
+    assert np.allclose(tips_hand[1], (-0.030, -0.008, 0.166), atol=2e-3)  # index
+    assert np.allclose(tips_hand[0], (-0.101, 0.002, 0.079), atol=2e-3)  # thumb
+    q[M.ACTUATED_JOINTS.index("index_mcp")] = 0.5  # flexion moves the tip towards the palm (+y)
+    assert ((kin.fingertips(q)[1] - T[:3, 3]) @ T[:3, :3])[1] > tips_hand[1, 1] + 0.03
+
+
+def test_fingertip_jacobian_matches_finite_differences(kin):
+    """The reduced Jacobian carries the PIP coupling by the chain rule."""
+    for q in M.clip_q13(random_q13(np.random.default_rng(8), 5)):
+        _, J = kin.fingertip_jacobian(q)
+        h = 1e-6
+        J_fd = np.column_stack([(kin.fingertips(q + h * e) - kin.fingertips(q - h * e)).ravel() / (2 * h)
+                                for e in np.eye(M.N_DOF)])
+        assert np.abs(J - J_fd).max() < 1e-6
+
+
+def test_hand_mount_follows_adapter_and_yaw():
+    q = M.HOME_Q13
+    a, b = RobotKinematics(M.RobotConfig(adapter_m=0.02)), RobotKinematics(M.RobotConfig(adapter_m=0.06, hand_yaw=0.3))
+    for k, (adapter, yaw) in ((a, (0.02, math.pi)), (b, (0.06, 0.3))):
+        T_flange_hand = np.linalg.inv(k.T_base_flange(q)) @ k.T_base_hand(q)
+        assert np.allclose(T_flange_hand[:3, 3], (0.0, 0.0, adapter), atol=1e-9)
+        turn = math.atan2(T_flange_hand[1, 0], T_flange_hand[0, 0]) - yaw
+        assert math.isclose(math.remainder(turn, 2 * math.pi), 0.0, abs_tol=1e-9)
+
+
+def test_model_actuators_limits_and_keyframes():
+    m = mujoco.MjModel.from_xml_string(M.robot_mjcf())
+    assert m.nu == M.N_DOF == 13 and m.neq == 4 and m.nq == 17
+    for i, name in enumerate(M.ACTUATED_JOINTS):
+        assert m.actuator(i).name == name
+        assert m.joint(int(m.actuator_trnid[i, 0])).name == name
+    assert m.actuator_gainprm[0, 0] == 2000 and m.actuator_gainprm[6, 0] == 500
+    assert np.allclose(m.actuator_forcerange[3], (-39, 39)) and np.allclose(m.actuator_forcerange[4], (-9, 9))
+    assert np.allclose(m.jnt_range[m.joint("joint_4").id], (-2.57, 2.57))
+    assert not m.jnt_limited[m.joint("joint_1").id]
+    assert np.allclose(m.jnt_range[m.joint("thumb_rotator").id], (-math.radians(100), 0))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    for f in M.FINGERS:
+        mcp, pip = d.joint(f"{f}_mcp").qpos[0], d.joint(f"{f}_pip").qpos[0]
+        assert math.isclose(pip, 1.05851325 * mcp + 0.72349796, abs_tol=1e-7)
+    assert np.allclose([d.joint(j).qpos[0] for j in M.ACTUATED_JOINTS], M.HOME_Q13)
+
+
+def test_base_pose_moves_the_robot():
+    T = np.eye(4)
+    T[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    T[:3, 3] = (0.3, -0.2, 0.75)
+    m = mujoco.MjModel.from_xml_string(M.robot_mjcf(T))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    mujoco.mj_kinematics(m, d)
+    tips_world = np.array([d.site(s).xpos for s in M.FINGERTIP_SITES])
+    tips_base = RobotKinematics().fingertips(M.HOME_Q13)
+    assert np.allclose(tips_world, tips_base @ T[:3, :3].T + T[:3, 3], atol=1e-9)
+
+
+def test_coupling_holds_while_actuators_move_the_robot():
+    m = mujoco.MjModel.from_xml_string(M.robot_mjcf())
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    goal = M.HOME_Q13 + np.array([0.2, -0.15, 0.1, 0.2, -0.1, 0.15, 0.2, 0.9, 0.6, -0.4, 1.0, 0.3, 0.8])
+    goal = M.clip_q13(goal)
+    d.ctrl[:] = goal
+    worst = 0.0
+    for _ in range(750):  # 1.5 s
+        mujoco.mj_step(m, d)
+        worst = max(worst, max(abs(d.joint(f"{f}_pip").qpos[0] - M.pip_from_mcp(d.joint(f"{f}_mcp").qpos[0]))
+                               for f in M.FINGERS))
+    q = np.array([d.joint(j).qpos[0] for j in M.ACTUATED_JOINTS])
+    assert worst < 0.02
+    assert np.abs(q[:7] - goal[:7]).max() < 0.01
+    assert np.abs(q[7:] - goal[7:]).max() < 0.05
+
+
+def test_robot_goes_into_a_task_scene():
+    from aina_pipe.sim.scenes import get_scene
+    from aina_pipe.sim.scenes.base import T_from
+
+    spec = get_scene("toy").build(np.random.default_rng(0), table_height=0.75, origin_xy=(0.55, 0.0), yaw=-math.pi / 2)
+    xml = M.robot_fragments(T_from((0.0, 0.0, 0.75))).insert_into(spec.mjcf)
+    m = mujoco.MjModel.from_xml_string(xml, spec.assets)
+    assert [m.actuator(i).name for i in range(m.nu)] == list(M.ACTUATED_JOINTS)
+    assert m.body("table") and m.site("tip_index")
+    with pytest.raises(ValueError, match="radian"):
+        M.robot_fragments().insert_into("<mujoco><worldbody></worldbody></mujoco>")
+    with pytest.raises(ValueError, match="already"):
+        M.robot_fragments().insert_into(xml)
+
+
+# ------------------------------------------------------------------ IK
+
+
+def test_ik_reaches_reachable_targets_within_the_period(ik, kin):
+    for q0, _, F in reachable_cases(kin, 25, seed=1):
+        r = ik.solve(F, q0)
+        assert r.residual_m.max() <= 2e-3
+        assert in_limits(r.q) and np.all(np.abs(r.q - q0) <= STEP + 1e-9)
+        assert np.allclose(r.fingertips, kin.fingertips(r.q))
+
+
+def test_ik_stays_in_limits_on_noisy_and_unreachable_targets(ik, kin):
+    rng = np.random.default_rng(2)
+    cases = [(q0, F + rng.normal(0, 0.01, (5, 3))) for q0, _, F in reachable_cases(kin, 10, seed=3)]
+    cases += [(M.HOME_Q13, np.full((5, 3), 2.0)),  # out of reach
+              (M.HOME_Q13, np.tile([0.5, 0.0, 0.2], (5, 1))),  # all tips on one point
+              (M.clip_q13(np.full(M.N_DOF, 9.0)), kin.fingertips(M.HOME_Q13))]  # start on upper limits
+    for q0, F in cases:
+        r = ik.solve(F, q0)
+        assert in_limits(r.q) and np.all(np.abs(r.q - M.clip_q13(q0)) <= STEP + 1e-9)
+        assert np.allclose(r.residual_m, np.linalg.norm(kin.fingertips(r.q) - F, axis=1))
+
+
+def test_ik_is_a_least_squares_projection_of_noisy_targets(ik, kin):
+    """The noise-free goal is feasible, so the solution fits the noisy target at least as well as
+    it; the noise the hand cannot follow stays in the residual."""
+    rng = np.random.default_rng(4)
+    residual = []
+    for q0, _, F in reachable_cases(kin, 10, seed=5):
+        noise = rng.normal(0, 0.01, (5, 3))
+        r = ik.solve(F + noise, q0)
+        assert np.linalg.norm(r.residual_m) <= 1.01 * np.linalg.norm(noise)
+        residual.append(np.linalg.norm(r.residual_m))
+    assert np.median(residual) > 0.005
+
+
+def test_ik_tracks_a_far_target_over_control_periods(kin):
+    ik = FingertipIK()
+    q = M.HOME_Q13.copy()
+    goal = M.clip_q13(M.HOME_Q13 + np.array([0.4, 0.3, -0.3, 0.4, 0.2, -0.3, 0.3, 0.5, 0.5, 0.5, 0.5, 0.2, 0.3]))
+    F = kin.fingertips(goal)
+    first = ik.solve(F, q)
+    assert first.residual_m.max() > 0.01  # too far for one period: some joint moves its full bound
+    assert np.any(np.isclose(np.abs(first.q - q), STEP, atol=1e-6)) and np.all(np.abs(first.q - q) <= STEP + 1e-9)
+    for _ in range(15):
+        q = ik.solve(F, q).q
+    assert np.linalg.norm(kin.fingertips(q) - F, axis=1).max() <= 2e-3
+
+
+def test_mink_and_dls_oracle_agree(ik, kin):
+    for q0, _, F in reachable_cases(kin, 10, seed=6):
+        a, b = ik.solve(F, q0), solve_ik_dls(F, q0, kinematics=kin)
+        assert a.residual_m.max() <= 2e-3 and b.residual_m.max() <= 2e-3
+        assert np.abs(a.fingertips - b.fingertips).max() <= 2e-3
+        # the tips fix the hand pose and the hand joints (the arm keeps one self-motion)
+        Ta, Tb = kin.T_base_hand(a.q), kin.T_base_hand(b.q)
+        assert np.linalg.norm(Ta[:3, 3] - Tb[:3, 3]) < 2e-3 and np.abs(Ta[:3, :3] - Tb[:3, :3]).max() < 0.02
+        assert np.abs(a.q[7:] - b.q[7:]).max() < 0.02
+
+
+def test_solve_ik_shares_one_solver(kin):
+    import aina_pipe.robot.ik as ik_module
+
+    q0, _, F = reachable_cases(kin, 1, seed=7)[0]
+    r = solve_ik(F, q0)
+    solver = ik_module._DEFAULT
+    assert solve_ik(F, q0).residual_m.max() <= 2e-3 and ik_module._DEFAULT is solver
+    assert r.q.shape == (13,) and r.residual_m.shape == (5,) and r.iterations >= 1
+
+
+@pytest.mark.parametrize("F, q, match", [
+    (np.full((5, 3), np.nan), M.HOME_Q13, "non-finite"),
+    (np.zeros((4, 3)), M.HOME_Q13, "shape"),
+    (np.zeros(15), M.HOME_Q13, "shape"),
+    (np.zeros((5, 3)), np.zeros(12), "shape"),
+    (np.zeros((5, 3)), np.r_[np.zeros(12), np.inf], "non-finite"),
+])
+def test_ik_rejects_bad_input(ik, F, q, match):
+    with pytest.raises(ValueError, match=match):
+        ik.solve(F, q)
+    with pytest.raises(ValueError, match=match):
+        solve_ik_dls(F, q)
+
+
+def test_bad_model_parameters_raise():
+    with pytest.raises(ValueError, match="adapter_m"):
+        M.RobotConfig(adapter_m=-0.01)
+    with pytest.raises(ValueError, match="4x4"):
+        M.robot_fragments(np.eye(3))
+    with pytest.raises(ValueError, match="rotation"):
+        M.robot_fragments(np.diag([1.0, 1.0, 2.0, 1.0]))
+    with pytest.raises(ValueError, match="shape"):
+        dh_T_base_flange(np.zeros(6))
+    with pytest.raises(ValueError, match="dt"):
+        FingertipIK(dt=0.0)
+
+
+# ------------------------------------------------------------------ workspace
+
+
+def test_approach_rotation_axes():
+    R = approach_rotation(math.radians(30), yaw=math.pi / 2)
+    assert np.allclose(R @ R.T, np.eye(3)) and np.isclose(np.linalg.det(R), 1.0)
+    assert np.allclose(R[:, 2], (0, math.cos(math.radians(30)), -0.5))  # fingers: forward-down along +y
+    assert R[2, 1] < -0.8  # palm faces down
+    side = approach_rotation(0.0, roll=math.pi / 2)
+    assert np.allclose(side[:, 1], (0, 1, 0)) and np.allclose(-side[:, 0], (0, 0, 1))  # palm left, thumb up
+
+
+def test_start_configuration_and_region_corners_on_a_base_level_table(kin):
+    start = start_configuration(0.0)
+    assert start.residual_m.max() <= 2e-3
+    assert np.allclose(kin.fingertips(start.q).mean(axis=0), (0.55, 0.0, 0.30), atol=2e-3)
+    assert kin.T_base_hand(start.q)[2, 1] < -0.6  # palm down
+    ik = FingertipIK(dt=None, max_iterations=200)
+    for x in (0.35, 0.75):
+        for y in (-0.25, 0.25):
+            for z in (0.02, 0.25):
+                F = pregrasp_fingertips((x, y, z), approach_rotation(math.radians(30), math.atan2(y, x)))
+                assert ik.solve(F, start.q).residual_m.max() <= 2e-3
+
+
+# ------------------------------------------------------------------ grasp heuristic
+
+
+def _hand(thumb_index_m):
+    F = np.array([[0.0, 0.0, 0.0], [thumb_index_m, 0, 0], [0.07, 0.02, 0], [0.08, 0.04, 0], [0.09, 0.06, 0]])
+    return F
+
+
+def test_grasp_heuristic_squeezes_below_the_threshold():
+    F = _hand(0.04)
+    out = apply_grasp_heuristic(F, threshold_m=0.05, gain=0.25)
+    assert grasp_engaged(F).tolist() == [True, False, False, False]
+    assert np.allclose(out[2:], F[2:])  # fingers away from the thumb stay
+    c = F[:2].mean(axis=0)
+    assert np.allclose(out[:2], F[:2] + 0.25 * (c - F[:2]))
+    assert np.isclose(np.linalg.norm(out[1] - out[0]), 0.75 * 0.04)
+    assert np.allclose(F, _hand(0.04))  # input untouched
+
+
+def test_grasp_heuristic_leaves_open_hands_and_respects_parameters():
+    F = _hand(0.06)
+    assert np.array_equal(apply_grasp_heuristic(F), F)
+    assert not np.array_equal(apply_grasp_heuristic(F, threshold_m=0.07), F)
+    assert np.array_equal(apply_grasp_heuristic(_hand(0.04), gain=0.0), _hand(0.04))
+    batch = np.stack([_hand(0.04), _hand(0.06)])
+    out = apply_grasp_heuristic(batch, gain=1.0)
+    assert np.allclose(out[0, 0], out[0, 1]) and np.array_equal(out[1], batch[1])
+
+
+@pytest.mark.parametrize("F, kw, match", [
+    (np.zeros((4, 3)), {}, "shape"),
+    (np.full((5, 3), np.nan), {}, "non-finite"),
+    (np.zeros((5, 3)), {"gain": 1.5}, "gain"),
+    (np.zeros((5, 3)), {"threshold_m": 0.0}, "threshold"),
+])
+def test_grasp_heuristic_rejects_bad_input(F, kw, match):
+    with pytest.raises(ValueError, match=match):
+        apply_grasp_heuristic(F, **kw)
