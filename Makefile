@@ -12,7 +12,8 @@ STAGE  ?=
 ITEM   ?=
 DEMO   ?= $(ITEM)
 ARGS   ?=
-OVERRIDES = task=$(TASK) $(if $(PRESET),preset=$(PRESET)) $(ARGS)
+VARIANT ?=
+OVERRIDES = task=$(TASK) $(if $(PRESET),preset=$(PRESET)) $(if $(VARIANT),variant=$(VARIANT)) $(ARGS)
 # Debian libraries the pinned wheels load at run time (checked with dpkg, installed when root):
 # OpenMP for numpy/scipy wheels, EGL + Mesa (llvmpipe) for MuJoCo offscreen rendering, libusb for open3d.
 DEBIAN_LIBS ?= libgomp1 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libusb-1.0-0
@@ -46,8 +47,8 @@ stage: setup              ## recompute one stage (STAGE=...), and only what depe
 	@test -n "$(STAGE)" || { echo "usage: make stage STAGE=<stage> TASK=<task> [ITEM=<glob>]" >&2; exit 2; }
 	$(BIN)/aina run $(STAGE) --force $(STAGE) $(if $(ITEM),--items '$(ITEM)') $(OVERRIDES) -j $(JOBS)
 
-inspect: setup            ## log STAGE for DEMO=<recording> to Rerun (.rrd file; SPAWN=1 opens the viewer)
-	@test -n "$(STAGE)" -a -n "$(DEMO)" || { echo "usage: make inspect STAGE=<stage> DEMO=<recording> TASK=<task>" >&2; exit 2; }
+inspect: setup            ## log STAGE for DEMO=<recording> (no DEMO: every item, overlaid) to Rerun (.rrd; SPAWN=1 opens the viewer)
+	@test -n "$(STAGE)" || { echo "usage: make inspect STAGE=<stage> [DEMO=<recording>] TASK=<task>" >&2; exit 2; }
 	$(BIN)/aina inspect $(STAGE) $(DEMO) $(OVERRIDES) $(if $(SPAWN),--spawn)
 
 train: setup

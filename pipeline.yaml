@@ -36,7 +36,8 @@ stages:
     params:
       rate_hz: 10.0
       render_rgb: true
-      table_height_scene: 0.75
+      table_height_scene: 0.0   # in scene: table top in the robot base frame (arm mounted level with it)
+      base_height_scene: 0.75   # the robot base above the simulated floor
   ingest:
     fn: stages.ingest:ingest
     per: recording
@@ -172,7 +173,8 @@ stages:
     params:
       keypoints: landmarks  # landmarks (all 21 both demos know at their first hand frame) | fingertips
       centroid_frames: 3    # object centroid = mean over the first frames that see the object
-      head_in_base_m: [0.15, 0.0, 1.2]  # the fixed head-to-workspace offset of the non-aligned variants
+      refine_search_deg: 60.0  # refine the hand's yaw within +-this by overlaying the object clouds (0 = AINA exactly)
+      head_in_base_m: [0.15, 0.0, 0.48]  # the fixed head-to-workspace offset of the non-aligned variants (table top at z = 0)
   augment:                # the training set of one variant: episodes in the robot base frame, split by recording
     fn: stages.augment:augment
     per: task

@@ -3,12 +3,15 @@ sim_scene`), written in its own file formats into the entry (`out.files("recordi
 an Aria-like folder (PNG streams, calibration.json, MPS CSVs) or an RGB-D folder, each with
 its ground-truth gt.zarr. Keyed on the simulator's code, these params and the registry
 record (seed, duration). Real recordings pass through (empty entry): ingest reads their files.
+In scene, the robot base stands ``base_height_scene`` above the simulated floor and the table top
+is at ``table_height_scene`` in the base frame (0: the arm mounted level with the table, where the
+Kinova reaches the whole workspace from above; tests/benchmarks/robot.py --workspace).
 """
 from __future__ import annotations
 
 
 def simulate(recording, task, out, *, rate_hz: float = 10.0, render_rgb: bool = True,
-             table_height_scene: float = 0.75):
+             table_height_scene: float = 0.0, base_height_scene: float = 0.75):
     kind = recording.get("kind")
     if kind not in ("sim_wild", "sim_scene"):
         out.set_attrs(passthrough=True, kind=kind)
@@ -22,7 +25,8 @@ def simulate(recording, task, out, *, rate_hz: float = 10.0, render_rgb: bool = 
     if kind == "sim_wild":
         summary = simulate_wild_recording(task["name"], int(recording["seed"]), folder, render_rgb=render_rgb, **common)
     else:
-        summary = simulate_scene_recording(task["name"], int(recording["seed"]), folder,
+        T_world_base = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, float(base_height_scene)], [0, 0, 0, 1]]
+        summary = simulate_scene_recording(task["name"], int(recording["seed"]), folder, T_world_base=T_world_base,
                                            table_height=table_height_scene, **common)
     summary.pop("out_dir", None)
     out.set_attrs(passthrough=False, kind=kind, **summary)

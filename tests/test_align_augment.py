@@ -259,3 +259,25 @@ def test_dataset_is_deterministic_and_augments_only_training(tmp_path):
 def test_unknown_variant_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="unknown dataset variant 'best'"):
         _dataset(tmp_path, "best")
+
+
+def test_object_refinement_recovers_the_object_yaw_when_the_hands_disagree():
+    """The person starts 20° further round the object than in scene: the hand fit is off by 20°,
+    the overlay of the (asymmetric) object clouds brings it back."""
+    rng = np.random.default_rng(4)
+    body = rng.uniform([-0.1, -0.05, 0.0], [0.1, 0.05, 0.15], (300, 3))
+    lever = rng.uniform([0.08, -0.01, 0.1], [0.14, 0.01, 0.12], (60, 3))  # the asymmetric part
+    obj = np.concatenate([body, lever]) + [0.55, 0.0, 0.0]
+    _, _, H = scene_demo()
+    O = obj[None]
+    V = np.ones((1, len(obj)), bool)
+    yaw_true, off = 1.3, np.array([2.0, -1.0, 0.6])
+    Ow = O @ rot_z(yaw_true).T + off
+    c = H[0].mean(0)
+    Hw = ((H[:1] - c) @ rot_z(np.radians(20)).T + c) @ rot_z(yaw_true).T + off
+    hand_only = align_wild_to_scene(Ow, V, Hw, O, V, H[:1], centroid_frames=1)
+    refined = align_wild_to_scene(Ow, V, Hw, O, V, H[:1], centroid_frames=1, refine_search_deg=60)
+    wrap = lambda x: (x + np.pi) % (2 * np.pi) - np.pi  # noqa: E731
+    assert abs(np.degrees(wrap(hand_only.yaw + yaw_true)) + 20) < 1.0
+    assert abs(np.degrees(wrap(refined.yaw + yaw_true))) < 0.5
+    assert abs(refined.hand_yaw - hand_only.yaw) < 1e-12 and refined.object_fit_m < 0.005

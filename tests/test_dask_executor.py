@@ -68,7 +68,7 @@ def _run_killing_one_worker(toy, monkeypatch, retries):
             monkeypatch.setenv(k, v)
     monkeypatch.chdir(toy.root)
     monkeypatch.setattr(sys, "path", list(sys.path))  # Context puts the toy project on sys.path
-    from aina_pipe.cli import Context
+    from aina_pipe.engine.project import Context
 
     ctx = Context(["smooth.sleep_s=0.2"])
     dask = DaskExecutor(2, retries=retries)

@@ -11,6 +11,7 @@ import contextlib
 import importlib
 import os
 import socket
+import shutil
 import sys
 import time
 import traceback
@@ -223,7 +224,8 @@ def _compute(spec: JobSpec, store: Store, log: Path) -> JobResult:
             kwargs.update(spec.params)
             kwargs.update(spec.context)
             staging = store.new_staging_dir()
-            writer = EntryWriter(staging, codec=spec.codec)
+            checkpoints = store.layout.checkpoint_dir(spec.stage, spec.key)
+            writer = EntryWriter(staging, codec=spec.codec, checkpoint_dir=checkpoints)
             if spec.wants_out:
                 kwargs["out"] = writer
             _store_result(writer, fn(**kwargs), spec.label)
@@ -237,6 +239,7 @@ def _compute(spec: JobSpec, store: Store, log: Path) -> JobResult:
         }, written)
         published = store.publish(staging, spec.stage, spec.key, replace=spec.replace)
         staging = None
+        shutil.rmtree(checkpoints, ignore_errors=True)
         if log.stat().st_size == 0:
             log.unlink()
         return JobResult(spec.stage, spec.item, spec.key, "done", seconds=seconds, peak_rss_mb=manifest["peak_rss_mb"],

@@ -7,6 +7,8 @@
     ledger/<run_id>.parquet            one row per stage execution
     logs/<run_id>/<stage>/<item>.log   tracebacks of failed executions
     locks/<stage>/<key>.lease          who is computing an entry right now (lease.py)
+    checkpoints/<stage>/<key>/         a long stage's resumable state (e.g. training), kept across
+                                       a killed run, removed once the entry is published
     memo/                              memoised source hashes and code fingerprints
 """
 from __future__ import annotations
@@ -82,6 +84,9 @@ class CacheLayout:
 
     def lease_path(self, stage: str, key: str) -> Path:
         return self.root / "locks" / check_name("stage", stage) / f"{check_key(key)}.lease"
+
+    def checkpoint_dir(self, stage: str, key: str) -> Path:
+        return self.root / "checkpoints" / check_name("stage", stage) / check_key(key)
 
     def ref_path(self, task: str, stage: str, item: str) -> Path:
         return Path(self.ref_str(task, stage, item))

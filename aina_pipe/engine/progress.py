@@ -14,6 +14,7 @@ class StageProgress:
         self.totals = totals
         self._progress = None
         self._tasks = {}
+        self._notes: dict[str, str] = {}
         self._fd = os.dup(sys.stderr.fileno())
         if not quiet:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -44,7 +45,14 @@ class StageProgress:
             return
         c = self.counts[stage]
         detail = f"done {c['done']}  cached {c['cached']}  failed {c['failed']}" + (f"  skipped {c['skipped']}" if c["skipped"] else "") + (f"  running {c['running']}" if c["running"] else "")
+        if c["running"] and self._notes.get(stage):
+            detail += f"  ({self._notes[stage]})"
         self._progress.update(self._tasks[stage], advance=advance, detail=detail)
+
+    def note(self, stage: str, text: str) -> None:
+        """A running job's own progress report, shown beside its stage's counts."""
+        self._notes[stage] = text
+        self._update(stage)
 
     def cached(self, stage: str, n: int) -> None:
         self.counts[stage]["cached"] += n

@@ -6,6 +6,7 @@ failed is published; the summary says what failed, why, and where the log is.
 """
 from __future__ import annotations
 
+import threading
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -18,6 +19,7 @@ from aina_pipe.engine.job import JobResult, JobSpec
 from aina_pipe.engine.ledger import LedgerWriter
 from aina_pipe.engine.plan import Planner, PlannedNode, match_items
 from aina_pipe.engine.store import Store
+from aina_pipe.engine.writer import read_progress
 
 if TYPE_CHECKING:
     from aina_pipe.engine.remote import RemoteTier
@@ -157,14 +159,18 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
         for stage in totals:
             progress.cached(stage, sum(1 for o in outcomes.values() if o.stage == stage and o.status in ("cached", "fetched")))
 
+        running_specs: dict[str, JobSpec] = {}
+
         def on_start(spec: JobSpec) -> None:
             running.add(spec.label)
+            running_specs[spec.label] = spec
             progress.started(spec.stage, spec.item)
 
         def on_result(result: JobResult) -> None:
             n = Node(result.stage, result.item)
             was_running = f"{result.stage}[{result.item}]" in running
             running.discard(f"{result.stage}[{result.item}]")
+            running_specs.pop(f"{result.stage}[{result.item}]", None)
             outcomes[n] = Outcome(n.stage, n.item, result.key, result.status, result.seconds, result.error, result.log)
             if result.status == "done":
                 _record_success(store, task, n, planned[n], run_id)
@@ -184,9 +190,22 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
                                     "nbytes": result.nbytes})
             progress.finished(n.stage, n.item, result.status, result.error, was_running)
 
+        stop = threading.Event()
+
+        def show_job_progress() -> None:  # what long stages report through out.progress(...)
+            while not stop.wait(1.0):
+                for spec in list(running_specs.values()):
+                    note = read_progress(store.layout.checkpoint_dir(spec.stage, spec.key))
+                    if note:
+                        progress.note(spec.stage, f"{spec.item}: {note}")
+
+        poller = threading.Thread(target=show_job_progress, daemon=True)
+        poller.start()
         try:
             executor.execute(jobs, deps, on_start, on_result)
         finally:
+            stop.set()
+            poller.join()
             ledger.flush()
 
     if remote is not None and remote.warning and remote.warning not in summary.warnings:

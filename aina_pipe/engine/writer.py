@@ -6,7 +6,10 @@ one frame or a few frames make a chunk and readers can slice frames cheaply.
 """
 from __future__ import annotations
 
+import json
 import math
+import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -104,13 +107,26 @@ def checksumming_store(directory: Path):
     return store
 
 
+PROGRESS_FILE = "progress.json"
+
+
+def read_progress(checkpoint_dir: Path) -> str | None:
+    """The note a running stage last reported with ``EntryWriter.progress``, or None."""
+    try:
+        p = json.loads((Path(checkpoint_dir) / PROGRESS_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+    return f"{100 * p['fraction']:.0f}% {p['text']}"
+
+
 class EntryWriter:
     """Writes one entry's arrays into a staging directory (engine-owned)."""
 
-    def __init__(self, directory: Path, codec: str = "auto"):
+    def __init__(self, directory: Path, codec: str = "auto", checkpoint_dir: Path | None = None):
         import zarr
 
         self.directory = Path(directory)
+        self._checkpoint_dir = checkpoint_dir
         self._store = checksumming_store(self.directory)
         self._group = zarr.open_group(self._store, mode="w")
         self._codec = codec
@@ -234,6 +250,23 @@ class EntryWriter:
         d.mkdir()
         self.file_dirs.append(name)
         return d
+
+    def checkpoint_dir(self) -> Path:
+        """A directory for resumable state that outlives a killed run (same key = same
+        directory): a stage that checkpoints there continues where the last attempt stopped.
+        The engine removes it once the entry is published; it is not part of the entry."""
+        if self._checkpoint_dir is None:
+            raise RuntimeError("this writer has no checkpoint directory (not run by the engine)")
+        self._checkpoint_dir.mkdir(parents=True, exist_ok=True)
+        return self._checkpoint_dir
+
+    def progress(self, fraction: float, text: str) -> None:
+        """Report how far a long stage is (0..1) and a short note (e.g. "epoch 12/30, val ADE
+        3.1 cm, ETA 2 min"); the runner shows it beside the stage's progress bar."""
+        d = self.checkpoint_dir()
+        tmp = d / f".progress.{os.getpid()}.tmp"
+        tmp.write_text(json.dumps({"fraction": float(fraction), "text": str(text), "time": time.time()}))
+        os.replace(tmp, d / PROGRESS_FILE)
 
     def finish(self) -> dict[str, list]:
         """Flush open streams, write the group attributes; return {file: [size, crc32c]}

@@ -79,6 +79,30 @@ def first_hand_frame(keypoints: np.ndarray, required: np.ndarray) -> int:
     return int(idx[0]) if idx.size else -1
 
 
+def refine_yaw_on_objects(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: float, *,
+                         search_deg: float = 60.0, step_deg: float = 1.0) -> tuple[float, float]:
+    """The yaw within ``yaw0 ± search_deg`` that best overlays the in-the-wild object cloud on the
+    in-scene one, both centred on their centroids (M, 3) / (K, 3): the symmetric mean
+    nearest-neighbour distance is minimised on a ``step_deg`` grid, then refined to 0.1°.
+    Returns (yaw, its mean distance in m)."""
+    from scipy.spatial import cKDTree
+
+    a = wild_points - wild_points.mean(axis=0)
+    b = scene_points - scene_points.mean(axis=0)
+    tree_b = cKDTree(b)
+
+    def cost(yaw):
+        r = a @ rot_z(yaw).T
+        return 0.5 * (tree_b.query(r)[0].mean() + cKDTree(r).query(b)[0].mean())
+
+    grid = yaw0 + np.radians(np.arange(-search_deg, search_deg + 1e-9, step_deg))
+    best = float(grid[int(np.argmin([cost(y) for y in grid]))])
+    fine = best + np.radians(np.arange(-step_deg, step_deg + 1e-9, 0.1))
+    costs = [cost(y) for y in fine]
+    k = int(np.argmin(costs))
+    return float(fine[k]), float(costs[k])
+
+
 @dataclass
 class Alignment:
     """T_base_world (4x4) and how it was found."""
@@ -92,16 +116,21 @@ class Alignment:
     wild_hand_frame: int
     scene_hand_frame: int
     keypoints: list[int]
+    hand_yaw: float = 0.0       # rad, the yaw of the hand fit alone (before any object refinement)
+    object_fit_m: float = float("nan")  # mean cloud distance after the object refinement
 
 
 def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scene_visible, scene_hand, *,
-                        keypoints=None, required=(0, 1, 2, 3, 4), centroid_frames: int = 3) -> Alignment:
+                        keypoints=None, required=(0, 1, 2, 3, 4), centroid_frames: int = 3,
+                        refine_search_deg: float = 0.0) -> Alignment:
     """AINA's alignment of one in-the-wild demo to the in-scene demo.
 
     Object points (T, N, 3) with visibility (T, N) and hand keypoints (T, K, 3) (NaN = not
     tracked; K = 21 Aria landmarks, fingertips first) of both demos.  Each demo's hand frame is
     its first frame where the ``required`` keypoints (default the 5 fingertips) are known; the
     Kabsch fit uses every keypoint of ``keypoints`` (default all K) known in both hand frames.
+    ``refine_search_deg`` > 0 (not in AINA): then the yaw is refined within that range around the
+    hand's yaw by overlaying the first-frame object clouds (:func:`refine_yaw_on_objects`).
     """
     K = wild_hand.shape[1]
     cand = np.arange(K) if keypoints is None else np.asarray(keypoints, int)
@@ -122,9 +151,16 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     b = scene_hand[hs, kp] - scene_hand[hs, kp].mean(axis=0)
     yaw_rms = float(np.sqrt(np.mean(np.sum((a @ Rz.T - b) ** 2, axis=1))))
     tilt = float(np.arccos(np.clip((np.trace(Rz.T @ R) - 1.0) / 2.0, -1.0, 1.0)))
-    c_w, _ = object_centroid(wild_points, wild_visible, 0, centroid_frames)
-    c_s, _ = object_centroid(scene_points, scene_visible, 0, centroid_frames)
-    return Alignment(yaw_about_pivot(yaw, c_w, c_s), yaw, rms, yaw_rms, tilt, c_w, c_s, hw, hs, kp.tolist())
+    c_w, fw = object_centroid(wild_points, wild_visible, 0, centroid_frames)
+    c_s, fs = object_centroid(scene_points, scene_visible, 0, centroid_frames)
+    hand_yaw, fit = yaw, float("nan")
+    if refine_search_deg > 0:
+        cloud = lambda P, V, t: P[t][V[t] & np.isfinite(P[t]).all(axis=1)]  # noqa: E731
+        yaw, fit = refine_yaw_on_objects(cloud(wild_points, wild_visible, fw[0]),
+                                         cloud(scene_points, scene_visible, fs[0]), yaw,
+                                         search_deg=refine_search_deg)
+    return Alignment(yaw_about_pivot(yaw, c_w, c_s), yaw, rms, yaw_rms, tilt, c_w, c_s, hw, hs, kp.tolist(),
+                     hand_yaw, fit)
 
 
 def head_frame_to_workspace(T_world_device0: np.ndarray, device_forward: np.ndarray,

@@ -1,0 +1,134 @@
+"""Alignment accuracy against the simulator's ground truth.
+
+The true in-the-wild -> robot-base transform maps the demo's object onto the in-scene demo's:
+T_gt = T_base_obj(scene) · T_world_obj(wild)^-1 (both gravity-aligned), with "obj" the object's
+own frame for the toaster and the drawer, and the task frame (the fixed bowl; the toy's own
+orientation means nothing) for the toy.
+Errors: yaw (deg, wrapped) and translation at the demo's object centroid, |T_est c - T_gt c| (m).
+
+- ``bench_alignment_method``: AINA's alignment fed with true inputs (object surface points and
+  hand landmarks at the first frame) over every in-the-wild demo of each registry (default
+  1 + 50): the method's own error, from how differently people start (no perception noise).
+- ``bench_alignment_pipeline``: the cached `align` entries of a pipeline run (perception
+  included), e.g. after `make dataset TASK=... PRESET=quick`.
+Standalone: `.venv/bin/python tests/benchmarks/align.py [--pipeline-preset quick]`.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+TASKS = ("toaster", "drawer", "toy")
+GT_FRAME = {"toaster": "T_world_object", "drawer": "T_world_object", "toy": "T_world_task"}
+
+
+def _episode_truth(task: str, kind: str, seed: int) -> dict:
+    from aina_pipe.sim import recording as R
+
+    from aina_pipe.geometry.align import apply_transform
+
+    if kind == "sim_wild":
+        _, ep, _ = R._wild_episode(task, seed)
+        T = np.eye(4)  # Aria world
+    else:  # the pipeline's in-scene layout (stages/simulate.py): base 0.75 m up, table top at z = 0
+        T_wb = np.eye(4)
+        T_wb[2, 3] = 0.75
+        _, ep, _ = R._scene_episode(task, seed, T_world_base=T_wb, table_height=0.0)
+        T = np.linalg.inv(T_wb)  # -> robot base
+    P, _ = ep.object_points()
+    return {"T_world_obj": T @ np.asarray(ep.spec.placement[GT_FRAME[task]], float), "points": apply_transform(T, P),
+            "landmarks": apply_transform(T, ep.hand_state(0.0)["landmarks"])}
+
+
+def _errors(T_est: np.ndarray, T_gt: np.ndarray, c: np.ndarray) -> tuple[float, float]:
+    from aina_pipe.geometry.align import apply_transform, yaw_of
+
+    dyaw = math.degrees((yaw_of(T_est[:3, :3]) - yaw_of(T_gt[:3, :3]) + math.pi) % (2 * math.pi) - math.pi)
+    return dyaw, float(np.linalg.norm(apply_transform(T_est, c) - apply_transform(T_gt, c)))
+
+
+def _summary(rows: list[tuple[str, float, float]]) -> dict:
+    yaw = np.abs([r[1] for r in rows])
+    tr = np.array([r[2] for r in rows])
+    worst = int(np.argmax(yaw))
+    return {"n": len(rows), "yaw_abs_deg_median": float(np.median(yaw)), "yaw_abs_deg_p90": float(np.percentile(yaw, 90)),
+            "yaw_abs_deg_max": float(yaw.max()), "worst": rows[worst][0],
+            "translation_m_median": float(np.median(tr)), "translation_m_p90": float(np.percentile(tr, 90)),
+            "translation_m_max": float(tr.max()), "within_5deg_2cm": float(np.mean((yaw <= 5) & (tr <= 0.02))),
+            "per_demo": [{"id": r[0], "yaw_deg": round(r[1], 2), "translation_m": round(r[2], 4)} for r in rows]}
+
+
+def bench_alignment_method(limit: int | None = None, refine_search_deg: float = 0.0) -> dict:
+    import yaml
+
+    from aina_pipe.geometry.align import align_wild_to_scene
+
+    out = {}
+    for task in TASKS:
+        recs = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())["recordings"]
+        scene = next(r for r in recs if r["role"] == "in_scene")
+        s = _episode_truth(task, "sim_scene", scene["seed"])
+        rows = []
+        for r in [r for r in recs if r["role"] == "in_the_wild"][:limit]:
+            w = _episode_truth(task, "sim_wild", r["seed"])
+            a = align_wild_to_scene(w["points"][None], np.ones((1, len(w["points"])), bool), w["landmarks"][None],
+                                    s["points"][None], np.ones((1, len(s["points"])), bool), s["landmarks"][None],
+                                    centroid_frames=1, refine_search_deg=refine_search_deg)
+            T_gt = s["T_world_obj"] @ np.linalg.inv(w["T_world_obj"])
+            rows.append((r["id"], *_errors(a.T_base_world, T_gt, w["points"].mean(axis=0))))
+        out[task] = _summary(rows)
+    return out
+
+
+def bench_alignment_pipeline(preset: str | None = "quick", jobs: int = 2) -> dict:
+    """Runs `align` (cached after `make dataset`) and scores every entry."""
+    from aina_pipe.engine.dag import Node
+    from aina_pipe.engine.executors import make_executor
+    from aina_pipe.engine.project import Context
+    from aina_pipe.engine.runner import run_pipeline
+    from aina_pipe.engine.status import plan_task
+
+    out = {}
+    for task in TASKS:
+        ctx = Context([f"task={task}", *([f"preset={preset}"] if preset else [])])
+        summary = run_pipeline(ctx.pipeline, ctx.store, ctx.root, make_executor("local", jobs), targets=["align"],
+                               quiet=True)
+        plan = plan_task(ctx.pipeline, ctx.store, ctx.root)
+        scene = next(i for i, r in ctx.pipeline.recordings.items() if r["role"] == "in_scene")
+        s = _episode_truth(task, "sim_scene", ctx.pipeline.recordings[scene]["seed"])
+        rows = []
+        for rid in ctx.pipeline.items("align"):
+            key = plan[Node("align", rid)].key
+            if not ctx.store.has_entry("align", key):
+                continue
+            e = ctx.store.open_entry("align", key)
+            w = _episode_truth(task, "sim_wild", ctx.pipeline.recordings[rid]["seed"])
+            T_gt = s["T_world_obj"] @ np.linalg.inv(w["T_world_obj"])
+            rows.append((rid, *_errors(np.asarray(e["T_base_world"]), T_gt, w["points"].mean(axis=0))))
+        out[task] = _summary(rows) if rows else {"n": 0}
+        out[task]["failed"] = [f"{o.stage}[{o.item}]: {o.error}" for o in summary.failed]
+    return out
+
+
+if __name__ == "__main__":
+    import argparse
+    import json
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    sys.path.insert(0, str(REPO))
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--limit", type=int, default=None)
+    ap.add_argument("--pipeline-preset", default=None, help="also score the cached align entries of this preset")
+    args = ap.parse_args()
+    res = {"method": bench_alignment_method(args.limit), "method_refined": bench_alignment_method(args.limit, 60.0)}
+    if args.pipeline_preset:
+        res["pipeline"] = bench_alignment_pipeline(args.pipeline_preset)
+    for k, v in res.items():
+        for t, s in v.items():
+            s = {a: b for a, b in s.items() if a != "per_demo"}
+            print(k, t, json.dumps(s))
