@@ -191,3 +191,15 @@ stages:
       scale: [0.8, 1.2]
       yaw_deg: 60.0
       fingertip_noise_m: 0.02        # U(-a, a) on the observed fingertips only
+  train:                  # the fingertip policy (vector-neuron point transformer), resumable
+    fn: stages.train:train
+    per: task
+    inputs: [augment]
+    versions: [torch, safetensors]
+    params:
+      preset: cpu           # cpu (2 CPU cores, minutes) | paper (N = 500, 4 layers, width 512, 2000 epochs: a GPU)
+      seed: 0
+      max_epochs: null      # null = the preset's
+      device: auto          # CUDA when present
+      preset_overrides: {}  # any PolicyPreset field, e.g. train.preset_overrides.lr=3e-4
+      checkpoint_every_s: 30.0
