@@ -203,3 +203,4 @@ stages:
       device: auto          # CUDA when present
       preset_overrides: {}  # any PolicyPreset field, e.g. train.preset_overrides.lr=3e-4
       checkpoint_every_s: 30.0
+      threads: 1            # torch CPU threads (1 beat 2 by 10x on a loaded 2-core machine; -j runs jobs side by side)

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 
 def train(task, augment, out, *, preset: str = "cpu", seed: int = 0, max_epochs: int | None = None,
-          device: str = "auto", preset_overrides: dict | None = None, checkpoint_every_s: float = 30.0):
+          device: str = "auto", preset_overrides: dict | None = None, checkpoint_every_s: float = 30.0,
+          threads: int = 1):
     import time
 
     import numpy as np
@@ -24,6 +25,7 @@ def train(task, augment, out, *, preset: str = "cpu", seed: int = 0, max_epochs:
     from aina_pipe.policy.model import get_preset, parameter_count, PointPolicy
     from aina_pipe.policy.training import plot_training_curves, train_policy
 
+    torch.set_num_threads(max(1, int(threads)))  # 2 threads ran 10x slower than 1 on a loaded 2-core machine
     a = augment.attrs
     try:
         p = get_preset(preset, n_points=int(a["num_points"]), obs_frames=int(a["obs_frames"]),
