@@ -294,6 +294,7 @@ def main() -> None:
     ap.add_argument("--recordings", default="51,150,500")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--skip-perception", action="store_true", help="engine figures only")
+    ap.add_argument("--skip-learning", action="store_true", help="no alignment / robot / policy figures")
     args = ap.parse_args()
     results = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "host": platform.node()},
                "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -342,6 +343,26 @@ def main() -> None:
                 print(f"depth, simulated {task}: median |rel| {v['median_abs_rel']:.4f}, density "
                       f"{v['density_gt_0.3_1.0m']:.2f}; frames/s {v['stage_frames_per_s']}", flush=True)
             print(f"aria sample: {p['aria_sample']}", flush=True)
+        if not args.skip_learning:
+            from align import bench_alignment_method, bench_alignment_pipeline
+            from robot import bench_robot
+
+            results["alignment"] = al = {"method_aina": bench_alignment_method(),
+                                         "method_refined": bench_alignment_method(refine_search_deg=60.0),
+                                         "pipeline_quick": bench_alignment_pipeline("quick")}
+            for mode, per_task in al.items():
+                print(f"alignment {mode}: " + ", ".join(
+                    f"{t} yaw {v.get('yaw_abs_deg_median', float('nan')):.1f}° (max {v.get('yaw_abs_deg_max', float('nan')):.1f}°), "
+                    f"translation {100 * v.get('translation_m_median', float('nan')):.1f} cm" for t, v in per_task.items()), flush=True)
+            from policy import bench_policy
+            from training import bench_training
+
+            results["policy"] = bench_policy()
+            results["training"] = tr = bench_training("quick")
+            for t, v in tr.items():
+                print(f"training {t} (quick): " + ", ".join(f"{k} ADE {x.get('val_ade_cm')}" for k, x in v.items()), flush=True)
+            results["robot"] = bench_robot()
+            print(f"robot: {json.dumps({k: v for k, v in results['robot'].items() if not isinstance(v, dict)})}", flush=True)
         for s in results["store"]:
             print(f"store ({s['codec']}): write {s['store_write_MBps']:.0f} MB/s vs numpy {s['numpy_save_MBps']:.0f} "
                   f"(ratio {s['write_ratio_store_over_numpy']:.2f}); read {s['store_read_MBps']:.0f} vs "

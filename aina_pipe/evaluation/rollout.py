@@ -1,0 +1,487 @@
+"""Closed-loop rollouts of a fingertip policy on the Kinova Gen3 + Ability Hand in MuJoCo.
+
+Layout (the in-scene recordings' layout, ``stages/simulate.py``): the robot base sits at
+``T_world_base`` = a translation ``base_height_m`` (0.75 m) up in the MuJoCo world; in the base
+frame the table top is at z = ``table_height_m`` (0) with its centre at ``table_center_xy``
+(0.55, 0) m and the task frame yawed by ``scene_yaw`` (-pi/2: the person's side of the task, e.g.
+the drawer's front, towards the robot).  Every array a rollout records or hands to the policy is
+in the **robot base frame**, metres; joint vectors are q13 (``ACTUATED_JOINTS`` order), radians.
+
+One episode (:func:`run_episode`):
+
+1. the task scene is built with a placement drawn from the task's ranges by the episode's seed
+   (or a given one), the robot is spliced in and the scene's human hand proxy is moved far
+   behind the robot (it cannot touch the robot anyway: their collision bits never meet);
+2. the robot starts at :func:`~aina_pipe.robot.workspace.start_configuration` (pre-grasp hand
+   30 cm above the table centre) and the scene settles for ``settle_s`` with the joints held;
+3. every control step (``control_hz``, 10 Hz): observe ``n_points`` object points
+   (``obs="oracle"``: the simulator's surface points of the task's prompts, the same physical
+   points every step, plus fresh N(0, ``obs_noise_m``) noise per coordinate, all visible) and
+   the fingertips by forward kinematics of the measured joints; keep the last ``obs_frames``
+   frames (padded with the first); call the policy when due; pick this step's fingertip targets
+   by receding horizon (execute predictions 0..k-1 of a call over the next k steps, then call
+   again) or temporal ensembling (every step; the predictions of the calls still covering
+   this step averaged with weights ``exp(-ensemble_decay * i)``, i = 0 for the oldest call, as
+   ACT / Point-Policy do); apply the grasp heuristic; velocity-limited fingertip IK from the
+   measured joints; the IK solution is the position actuators' set-point for 1 / control_hz s
+   of physics; task progress and success are sampled every ``check_every`` physics steps.
+
+An episode ends on success (with ``stop_on_success``), at the horizon, or as a failure with a
+reason: the policy raised, returned a wrong shape or non-finite values, the IK raised, the
+targets stayed out of reach (worst fingertip residual above ``unreachable_m`` for
+``unreachable_s``), or the physics became unstable.  None of these raises.  Success is the
+scene's ``success()`` at any sampled instant (registry semantics: toaster lever >= 80 % of its
+travel; drawer >= 75 % open and at rest; toy in the bowl and at rest); ``success_final`` is its
+value at the end.  Everything random comes from ``SeedSequence((seed, crc32(task), 0xE7A1))``,
+so an episode is a deterministic function of (task, seed, config) for a deterministic policy.
+
+A policy is any callable ``policy(obs_objects (To, N, 3), obs_mask (N,), obs_fingertips
+(To, 5, 3)) -> (Tp, 5, 3)``.  If it also has ``reset(start: EpisodeStart)`` that is called
+before the episode's first step (stateful policies such as the scripted replay use it).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+import zlib
+from collections import deque
+from dataclasses import asdict, dataclass, field
+from functools import lru_cache
+from typing import Callable, Protocol
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # only rendering needs it; read at MuJoCo's first import
+
+EVAL_STREAM = 0xE7A1  # separates evaluation seeds from the recordings' seed streams
+
+# failure / end reasons
+SUCCESS, HORIZON = "success", "horizon"
+POLICY_ERROR, BAD_SHAPE, NAN_PREDICTION = "policy_error", "bad_prediction_shape", "nan_prediction"
+IK_ERROR, IK_UNREACHABLE, PHYSICS_UNSTABLE = "ik_error", "ik_unreachable", "physics_unstable"
+
+
+@dataclass(frozen=True)
+class RolloutConfig:
+    """Knobs of one rollout (lengths m, times s, angles rad; see the module docstring).
+
+    ``execution``: ``"receding"`` (execute ``execute_steps`` predictions per policy call) or
+    ``"ensemble"`` (temporal ensembling, a call every step).  ``grasp_*``: the AINA grasp
+    heuristic (:func:`~aina_pipe.robot.grasp.apply_grasp_heuristic`; ``grasp_heuristic=False``
+    turns it off).  ``park_offset_m``: where the human hand proxy waits, relative to the base.
+    """
+
+    horizon_s: float = 15.0
+    control_hz: float = 10.0
+    obs: str = "oracle"
+    n_points: int = 500
+    obs_noise_m: float = 0.003
+    obs_frames: int = 10
+    execution: str = "receding"
+    execute_steps: int = 1
+    ensemble_decay: float = 0.01
+    grasp_heuristic: bool = True
+    grasp_threshold_m: float = 0.05
+    grasp_gain: float = 0.3
+    unreachable_m: float = 0.08
+    unreachable_s: float = 2.0
+    stop_on_success: bool = True
+    settle_s: float = 0.3
+    check_every: int = 5
+    distractors: int = 0
+    base_height_m: float = 0.75
+    table_height_m: float = 0.0
+    table_center_xy: tuple[float, float] = (0.55, 0.0)
+    scene_yaw: float = -math.pi / 2
+    start_clearance_m: float = 0.30
+    park_offset_m: tuple[float, float, float] = (-2.0, 0.0, 0.5)
+
+    def __post_init__(self):
+        if self.obs != "oracle":
+            raise ValueError(f"obs must be 'oracle' (the only observation model so far), got {self.obs!r}")
+        if self.execution not in ("receding", "ensemble"):
+            raise ValueError(f"execution must be 'receding' or 'ensemble', got {self.execution!r}")
+        for name in ("horizon_s", "control_hz", "unreachable_s", "unreachable_m", "grasp_threshold_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("n_points", "obs_frames", "execute_steps", "check_every"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not (self.obs_noise_m >= 0 and self.settle_s >= 0 and self.ensemble_decay >= 0):
+            raise ValueError("obs_noise_m, settle_s and ensemble_decay must be >= 0")
+
+    @property
+    def control_dt(self) -> float:
+        return 1.0 / self.control_hz
+
+    @property
+    def steps_per_call(self) -> int:
+        """Control steps between two policy calls."""
+        return self.execute_steps if self.execution == "receding" else 1
+
+    @property
+    def T_world_base(self) -> np.ndarray:
+        T = np.eye(4)
+        T[2, 3] = self.base_height_m
+        return T
+
+
+@dataclass(frozen=True)
+class EpisodeStart:
+    """What a stateful policy's ``reset`` learns: the episode, its control period (s), how many
+    control steps each call's first predictions cover (``steps_per_call``), which prompt each
+    observed point belongs to (``point_prompt`` (N,) index into ``prompts``), the robot's start
+    joints ``start_q`` (13,) rad and fingertips ``start_fingertips`` (5, 3) (base frame, m)."""
+
+    task: str
+    seed: int
+    control_dt: float
+    steps_per_call: int
+    prompts: tuple[str, ...]
+    point_prompt: np.ndarray
+    start_q: np.ndarray
+    start_fingertips: np.ndarray
+
+
+class Policy(Protocol):
+    def __call__(self, obs_objects: np.ndarray, obs_mask: np.ndarray,
+                 obs_fingertips: np.ndarray) -> np.ndarray: ...
+
+
+STEP_FIELDS = {  # per-step record: name -> shape of one step (N = number of object points)
+    "object_points": ("N", 3), "observed_fingertips": (5, 3), "predicted": (5, 3), "targets": (5, 3),
+    "ik_fingertips": (5, 3), "ik_residual": (5,), "q_target": (13,), "q": (13,), "achieved": (5, 3),
+    "progress": (), "ms_policy": (), "ms_ik": (), "ms_physics": (), "ms_step": ()}
+
+
+@dataclass
+class RolloutResult:
+    """One episode.  Per control step s (S steps; base frame, m, rad), ``steps[name]`` holds:
+    ``object_points`` (S, N, 3) as observed (noise included) at the start of the step;
+    ``observed_fingertips`` (S, 5, 3) FK of the joints at the start of the step; ``predicted``
+    (S, 5, 3) the step's fingertip targets from the policy (after receding horizon / ensembling,
+    before the grasp heuristic); ``targets`` (S, 5, 3) what the IK was given; ``ik_fingertips``
+    (S, 5, 3) and ``ik_residual`` (S, 5) the IK solution's fingertips and their distances to
+    ``targets``; ``q_target`` (S, 13) the set-points; ``q`` (S, 13) and ``achieved`` (S, 5, 3) the
+    joints and their FK fingertips after the step's physics; ``progress`` (S,) task progress at
+    the end of the step; wall times (S,) in ms: ``ms_policy`` (0 on steps without a call),
+    ``ms_ik``, ``ms_physics`` and ``ms_step`` (the whole step except the policy call).
+    ``plans`` (P, Tp, 5, 3) every policy output, ``plan_steps`` (P,) the step of each call;
+    ``point_prompt`` (N,) each point's index into ``prompts``."""
+
+    task: str
+    seed: int
+    success: bool
+    success_final: bool
+    progress_max: float
+    reason: str
+    detail: str
+    control_dt: float
+    placement: dict
+    start_residual_m: float
+    steps: dict[str, np.ndarray] = field(repr=False)
+    plans: np.ndarray = field(repr=False)
+    plan_steps: np.ndarray = field(repr=False)
+    point_prompt: np.ndarray = field(repr=False)
+    prompts: tuple[str, ...] = ()
+
+    def __getattr__(self, name):
+        steps = self.__dict__.get("steps", {})
+        if name in steps:
+            return steps[name]
+        raise AttributeError(name)
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.steps["q"])
+
+    @property
+    def t(self) -> np.ndarray:
+        """(S,) s since the first control step."""
+        return np.arange(self.n_steps) * self.control_dt
+
+    def summary(self) -> dict:
+        """JSON-able scalars of the episode (no per-step arrays); residuals and tracking errors
+        are the median over steps of the worst fingertip (m)."""
+        def med(x):
+            return float(np.median(x)) if np.size(x) else float("nan")
+
+        track = np.linalg.norm(self.achieved - self.targets, axis=-1)
+        return {"task": self.task, "seed": self.seed, "success": self.success, "success_final": self.success_final,
+                "progress_max": self.progress_max, "reason": self.reason, "detail": self.detail,
+                "steps": self.n_steps, "duration_s": self.n_steps * self.control_dt,
+                "start_residual_m": self.start_residual_m,
+                "ik_residual_worst_median_m": med(self.ik_residual.max(axis=1)) if self.n_steps else float("nan"),
+                "tracking_error_worst_median_m": med(track.max(axis=1)) if self.n_steps else float("nan"),
+                "object_xy_task": self.placement.get("object_xy_task"),
+                "object_yaw_task": self.placement.get("object_yaw_task"),
+                "ms_ik_median": med(self.ms_ik), "ms_physics_median": med(self.ms_physics),
+                "ms_step_median": med(self.ms_step)}
+
+
+def episode_rngs(task: str, seed: int) -> dict[str, np.random.Generator]:
+    """The episode's independent random streams: ``scene`` (placement, appearance, distractors,
+    surface points) and ``obs`` (observation noise)."""
+    ss = np.random.SeedSequence((int(seed), zlib.crc32(task.encode()), EVAL_STREAM))
+    scene, obs = ss.spawn(2)
+    return {"scene": np.random.default_rng(scene), "obs": np.random.default_rng(obs)}
+
+
+@lru_cache(maxsize=8)
+def _start_configuration(table_height_m: float, table_center_xy: tuple, clearance_m: float):
+    from aina_pipe.robot.workspace import start_configuration
+
+    return start_configuration(table_height_m, table_center_xy=table_center_xy, clearance_m=clearance_m)
+
+
+class RobotScene:
+    """A task scene with the robot spliced in, compiled, the human proxy parked, robot at its
+    start configuration and settled; ``step(q_target)`` runs one control period of physics.
+
+    Frames: ``T_world_base`` places the base in the MuJoCo world; ``object_points_base``
+    returns base-frame metres.  ``point_prompt`` (N,) says which prompt each point belongs to.
+    """
+
+    def __init__(self, task: str, rng: np.random.Generator, config: RolloutConfig = RolloutConfig(), *,
+                 placement: dict | None = None):
+        import mujoco
+
+        from aina_pipe.robot.model import ACTUATED_JOINTS, PIP_JOINTS, RobotConfig, pip_from_mcp, robot_fragments
+        from aina_pipe.sim.scenes import HandProxy, get_scene
+
+        self.mj, self.config = mujoco, config
+        cfg = config
+        self.T_world_base = cfg.T_world_base
+        self.T_base_world = np.linalg.inv(self.T_world_base)
+        self.scene = get_scene(task)
+        cx, cy = cfg.table_center_xy
+        c_world = self.T_world_base @ np.array([cx, cy, cfg.table_height_m, 1.0])
+        self.spec = self.scene.build(rng, table_height=float(c_world[2]), origin_xy=(float(c_world[0]), float(c_world[1])),
+                                     yaw=cfg.scene_yaw, distractors=cfg.distractors, frame="world",
+                                     placement=placement, n_points=cfg.n_points)
+        self.mjcf = robot_fragments(self.T_world_base, RobotConfig()).insert_into(self.spec.mjcf)
+        m = self.model = mujoco.MjModel.from_xml_string(self.mjcf, self.spec.assets)
+        d = self.data = mujoco.MjData(m)
+        self.qpos_adr = np.array([m.jnt_qposadr[m.joint(j).id] for j in ACTUATED_JOINTS])
+        self.pip_adr = np.array([m.jnt_qposadr[m.joint(j).id] for j in PIP_JOINTS])
+        self.mcp_in_q13 = np.arange(7, 11)
+        self.actuator_ids = np.array([m.actuator(j).id for j in ACTUATED_JOINTS])
+        self._pip_from_mcp = pip_from_mcp
+        prompts = self.scene.prompts
+        self.prompts = tuple(prompts)
+        counts = [sum(len(P) for _, P in self.spec.surface_points_local[p]) for p in prompts]
+        self.point_prompt = np.repeat(np.arange(len(prompts)), counts)
+
+        mujoco.mj_forward(m, d)
+        proxy = HandProxy(m)
+        park = self.T_world_base[:3, 3] + np.asarray(cfg.park_offset_m, float)
+        T_park = np.eye(4)
+        T_park[:3, 3] = park
+        proxy.set_targets(d, park + HandProxy.OPEN_TIPS_PALM, T_park, teleport=True)
+        start = _start_configuration(cfg.table_height_m, tuple(cfg.table_center_xy), cfg.start_clearance_m)
+        self.start_residual_m = float(start.residual_m.max())
+        self.set_joints(start.q)
+        mujoco.mj_forward(m, d)
+        for _ in range(int(round(cfg.settle_s / m.opt.timestep))):
+            mujoco.mj_step(m, d)
+        self.substeps = int(round(cfg.control_dt / m.opt.timestep))
+        if self.substeps < 1 or abs(self.substeps * m.opt.timestep - cfg.control_dt) > 1e-9:
+            raise ValueError(f"control period {cfg.control_dt} s is not a multiple of the physics "
+                             f"timestep {m.opt.timestep} s")
+        self.progress_max = float(self.scene.progress(m, d))
+        self.success_any = bool(self.scene.success(m, d))
+
+    def set_joints(self, q13) -> None:
+        """Place the robot at ``q13`` (PIP joints on the coupling), at rest, set-points on it."""
+        q = np.asarray(q13, float)
+        d = self.data
+        d.qpos[self.qpos_adr] = q
+        d.qpos[self.pip_adr] = self._pip_from_mcp(q[self.mcp_in_q13])
+        d.qvel[:] = 0.0
+        d.ctrl[self.actuator_ids] = q
+
+    def joints(self) -> np.ndarray:
+        """Measured q13 (rad)."""
+        return self.data.qpos[self.qpos_adr].copy()
+
+    def object_points_base(self) -> np.ndarray:
+        """True surface points (N, 3) of the task's prompts in order, base frame (m)."""
+        pts = self.scene.object_points_world(self.model, self.data, self.spec)
+        P = np.concatenate([pts[p] for p in self.prompts], axis=0)
+        return P @ self.T_base_world[:3, :3].T + self.T_base_world[:3, 3]
+
+    def step(self, q_target) -> bool:
+        """One control period of physics with set-points ``q_target`` (13,) rad; False if the
+        simulation went unstable (non-finite state or a MuJoCo instability warning)."""
+        mj, m, d = self.mj, self.model, self.data
+        d.ctrl[self.actuator_ids] = q_target
+        for k in range(1, self.substeps + 1):
+            mj.mj_step(m, d)
+            if k % self.config.check_every == 0:
+                self.progress_max = max(self.progress_max, float(self.scene.progress(m, d)))
+                self.success_any = self.success_any or bool(self.scene.success(m, d))
+        bad = int(d.warning[mj.mjtWarning.mjWARN_BADQACC].number) > 0
+        return bool(np.all(np.isfinite(d.qpos)) and not bad)
+
+    def progress(self) -> float:
+        return float(self.scene.progress(self.model, self.data))
+
+    def success(self) -> bool:
+        return bool(self.scene.success(self.model, self.data))
+
+
+class _Executor:
+    """Turns policy outputs into one fingertip target per control step (receding / ensemble)."""
+
+    def __init__(self, config: RolloutConfig):
+        self.config = config
+        self.calls: deque[tuple[int, np.ndarray]] = deque()
+
+    def due(self, step: int) -> bool:
+        if self.config.execution == "ensemble":
+            return True
+        if not self.calls:
+            return True
+        c, plan = self.calls[-1]
+        return step - c >= min(self.config.execute_steps, len(plan))
+
+    def add(self, step: int, plan: np.ndarray) -> None:
+        self.calls.append((step, plan))
+        if self.config.execution == "receding":
+            while len(self.calls) > 1:
+                self.calls.popleft()
+
+    def target(self, step: int) -> np.ndarray:
+        while self.calls and step - self.calls[0][0] >= len(self.calls[0][1]):
+            self.calls.popleft()
+        if self.config.execution == "receding":
+            c, plan = self.calls[-1]
+            return plan[step - c]
+        rows = [plan[step - c] for c, plan in self.calls]  # oldest first
+        w = np.exp(-self.config.ensemble_decay * np.arange(len(rows)))
+        return np.tensordot(w / w.sum(), np.stack(rows), axes=1)
+
+
+def _check_plan(plan, tp: int | None) -> tuple[np.ndarray | None, str, str]:
+    """The policy output as a float (Tp, 5, 3) array, or None with a reason and detail; ``tp``:
+    the episode's first Tp (every call must predict as many frames)."""
+    try:
+        P = np.asarray(plan, dtype=float)
+    except (TypeError, ValueError) as e:
+        return None, BAD_SHAPE, f"prediction is not numeric: {e}"
+    if P.ndim != 3 or P.shape[1:] != (5, 3) or P.shape[0] < 1 or (tp is not None and P.shape[0] != tp):
+        return None, BAD_SHAPE, f"prediction shape {P.shape}, expected ({tp or 'Tp'}, 5, 3)"
+    if not np.all(np.isfinite(P)):
+        return None, NAN_PREDICTION, f"{int((~np.isfinite(P)).sum())} non-finite values in the prediction"
+    return P, "", ""
+
+
+def run_episode(task: str, policy: Policy | Callable, seed: int, config: RolloutConfig | None = None, *,
+                placement: dict | None = None, on_step: Callable | None = None) -> RolloutResult:
+    """Roll ``policy`` out on ``task`` (episode ``seed``; ``placement`` may fix the object's
+    ``xy``/``yaw`` in the task frame instead of sampling it).  ``on_step(sim, step, row)`` is
+    called after each control step's physics with the :class:`RobotScene` and the step's
+    record (``row``: one step of :data:`STEP_FIELDS`), e.g. to render.  Never raises for what the
+    policy or the IK do: see the module docstring for the end reasons."""
+    from aina_pipe.robot.grasp import apply_grasp_heuristic
+    from aina_pipe.robot.ik import FingertipIK
+
+    cfg = config or RolloutConfig()
+    rngs = episode_rngs(task, seed)
+    sim = RobotScene(task, rngs["scene"], cfg, placement=placement)
+    ik = FingertipIK(dt=cfg.control_dt)
+    kin = ik.kin
+    n_points = len(sim.point_prompt)
+    unreachable_steps = max(1, int(round(cfg.unreachable_s * cfg.control_hz)))
+    mask = np.ones(n_points, bool)
+    hist_obj: deque[np.ndarray] = deque(maxlen=cfg.obs_frames)
+    hist_tip: deque[np.ndarray] = deque(maxlen=cfg.obs_frames)
+    executor = _Executor(cfg)
+    rec = {k: [] for k in STEP_FIELDS}
+    plans, plan_steps = [], []
+    reason, detail, far_for = HORIZON, "", 0
+    q = sim.joints()
+    try:
+        if hasattr(policy, "reset"):
+            policy.reset(EpisodeStart(task, int(seed), cfg.control_dt, cfg.steps_per_call, sim.prompts,
+                                      sim.point_prompt.copy(), q.copy(), kin.fingertips(q)))
+    except Exception as e:  # noqa: BLE001 - a policy bug ends the episode, not the evaluation
+        reason, detail = POLICY_ERROR, f"reset: {type(e).__name__}: {e}"
+    for step in range(int(round(cfg.horizon_s * cfg.control_hz)) if reason == HORIZON else 0):
+        t_start = time.perf_counter()
+        obj = sim.object_points_base()
+        if cfg.obs_noise_m > 0:
+            obj = obj + rngs["obs"].normal(0.0, cfg.obs_noise_m, obj.shape)
+        tips = kin.fingertips(q)
+        hist_obj.extend([obj] * (cfg.obs_frames if not hist_obj else 1))
+        hist_tip.extend([tips] * (cfg.obs_frames if not hist_tip else 1))
+        t_policy = 0.0
+        if executor.due(step):
+            t0 = time.perf_counter()
+            try:
+                out = policy(np.stack(hist_obj), mask.copy(), np.stack(hist_tip))
+            except Exception as e:  # noqa: BLE001
+                reason, detail = POLICY_ERROR, f"step {step}: {type(e).__name__}: {e}"
+                break
+            t_policy = (time.perf_counter() - t0) * 1e3
+            plan, bad, why = _check_plan(out, len(plans[0]) if plans else None)
+            if plan is None:
+                reason, detail = bad, f"step {step}: {why}"
+                break
+            plans.append(plan)
+            plan_steps.append(step)
+            executor.add(step, plan)
+        predicted = executor.target(step)
+        target = predicted
+        if cfg.grasp_heuristic:
+            target = apply_grasp_heuristic(predicted, threshold_m=cfg.grasp_threshold_m, gain=cfg.grasp_gain)
+        t0 = time.perf_counter()
+        try:
+            sol = ik.solve(target, q)
+        except Exception as e:  # noqa: BLE001
+            reason, detail = IK_ERROR, f"step {step}: {type(e).__name__}: {e}"
+            break
+        t_ik = (time.perf_counter() - t0) * 1e3
+        t0 = time.perf_counter()
+        stable = sim.step(sol.q)
+        t_phys = (time.perf_counter() - t0) * 1e3
+        q = sim.joints() if stable else sol.q
+        row = {"object_points": obj, "observed_fingertips": tips, "predicted": predicted, "targets": target,
+               "ik_fingertips": sol.fingertips, "ik_residual": sol.residual_m, "q_target": sol.q, "q": q,
+               "achieved": kin.fingertips(q), "progress": sim.progress(), "ms_policy": t_policy, "ms_ik": t_ik,
+               "ms_physics": t_phys}
+        row["ms_step"] = (time.perf_counter() - t_start) * 1e3 - t_policy
+        for k, v in row.items():
+            rec[k].append(v)
+        if on_step is not None:
+            on_step(sim, step, row)
+        if not stable:
+            reason, detail = PHYSICS_UNSTABLE, f"step {step}: non-finite state or MuJoCo instability warning"
+            break
+        if cfg.stop_on_success and sim.success_any:
+            reason = SUCCESS
+            break
+        far_for = far_for + 1 if sol.residual_m.max() > cfg.unreachable_m else 0
+        if far_for >= unreachable_steps:
+            reason = IK_UNREACHABLE
+            detail = (f"step {step}: worst fingertip residual above {cfg.unreachable_m} m for "
+                      f"{cfg.unreachable_s} s (now {sol.residual_m.max():.3f} m)")
+            break
+    if reason == HORIZON and sim.success_any:
+        reason = SUCCESS
+    steps = {k: (np.asarray(v, float) if v else np.zeros((0, *(n_points if d == "N" else d for d in shp))))
+             for (k, v), shp in zip(rec.items(), STEP_FIELDS.values())}
+    tp = len(plans[0]) if plans else 1
+    return RolloutResult(
+        task=task, seed=int(seed), success=bool(sim.success_any), success_final=sim.success(),
+        progress_max=float(sim.progress_max), reason=reason, detail=detail, control_dt=cfg.control_dt,
+        placement=sim.spec.placement, start_residual_m=sim.start_residual_m, steps=steps,
+        plans=np.asarray(plans, float) if plans else np.zeros((0, tp, 5, 3)),
+        plan_steps=np.asarray(plan_steps, int), point_prompt=sim.point_prompt, prompts=sim.prompts)
+
+
+def config_dict(config: RolloutConfig) -> dict:
+    """The config as a JSON-able dict."""
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()}

@@ -1,0 +1,197 @@
+"""Closed-loop evaluation: rollouts of fingertip policies on the robot in MuJoCo.
+
+The scripted replay of each task's in-scene demo (the registry's, retargeted to the robot hand,
+on the demo's own placement) must succeed in simulation; episodes are deterministic under their
+seed; NaN / malformed / crashing / unreachable policies end their episode as a failure with a
+reason and never raise; evaluate_policy reports a Wilson interval.
+"""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from aina_pipe.evaluation.evaluate import evaluate_policy  # noqa: E402
+from aina_pipe.evaluation.replay import (ScriptedReplay, hold_still, retarget_to_robot, scene_demo,  # noqa: E402
+                                         trim_approach)
+from aina_pipe.evaluation.rollout import RolloutConfig, run_episode  # noqa: E402
+
+REGISTRY = Path(__file__).resolve().parents[1] / "data_registry"
+TASKS = ("toaster", "drawer", "toy")
+
+
+def in_scene_seed(task: str) -> int:
+    doc = yaml.safe_load((REGISTRY / f"{task}.yaml").read_text())
+    return int(next(r["seed"] for r in doc["recordings"] if r["role"] == "in_scene"))
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return {}
+
+
+def demo_of(demos, task):
+    if task not in demos:
+        demos[task] = scene_demo(task, in_scene_seed(task))
+    return demos[task]
+
+
+def nan_policy(obs_objects, obs_mask, obs_fingertips):
+    return np.full((30, 5, 3), np.nan)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_scripted_replay_of_in_scene_demo_succeeds(demos, task):
+    demo = demo_of(demos, task)
+    assert demo.success, "the human in-scene demo itself must succeed"
+    robot = trim_approach(retarget_to_robot(demo))
+    r = run_episode(task, ScriptedReplay(robot, relative=False), 0, placement=demo.placement)
+    assert r.success and r.reason == "success", r.summary()
+    assert r.start_residual_m < 1e-3
+    # the retargeted fingertips are the robot's own: the IK tracks them closely
+    assert np.median(r.ik_residual.max(axis=1)) < 5e-3
+    # every recorded quantity is in the base frame and has one row per control step
+    assert r.targets.shape == (r.n_steps, 5, 3) and r.object_points.shape == (r.n_steps, 500, 3)
+    assert r.q.shape == r.q_target.shape == (r.n_steps, 13) and r.progress.shape == (r.n_steps,)
+    assert abs(r.object_points[0, :, 2].min()) < 0.02  # the table top is at z = 0 in the base frame
+
+
+def test_retargeting_matters_for_the_toaster(demos):
+    """Replaying the human fingertips as they are fails where the retargeted replay succeeds:
+    the IK's least-squares fit of a pointing human hand is a contorted robot hand."""
+    demo = demo_of(demos, "toaster")
+    r = run_episode("toaster", ScriptedReplay(trim_approach(demo), relative=False), 0, RolloutConfig(horizon_s=8.0),
+                    placement=demo.placement)
+    assert not r.success
+    assert np.median(r.ik_residual.max(axis=1)) > 5e-3
+
+
+def test_rollout_is_deterministic_under_seed(demos):
+    demo = demo_of(demos, "drawer")
+    cfg = RolloutConfig(horizon_s=3.0, execution="ensemble")
+    policy = ScriptedReplay(trim_approach(retarget_to_robot(demo)))
+    a, b = (run_episode("drawer", policy, 7, cfg) for _ in range(2))
+    for name in ("object_points", "targets", "q_target", "q", "achieved", "progress"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.placement == b.placement
+    c = run_episode("drawer", policy, 8, cfg)
+    assert c.placement["object_xy_task"] != a.placement["object_xy_task"]
+
+
+@pytest.mark.parametrize("policy, reason", [
+    (nan_policy, "nan_prediction"),
+    (lambda o, m, f: np.zeros((30, 4, 3)), "bad_prediction_shape"),
+    (lambda o, m, f: 1 / 0, "policy_error"),
+])
+def test_broken_policies_fail_with_a_reason(policy, reason):
+    r = run_episode("toaster", policy, 0, RolloutConfig(horizon_s=2.0))
+    assert not r.success and r.reason == reason and r.detail
+    assert r.n_steps == 0 and r.targets.shape == (0, 5, 3)
+
+
+def test_nan_midway_ends_the_episode_after_the_good_steps():
+    calls = []
+
+    def policy(obs_objects, obs_mask, obs_fingertips):
+        calls.append(1)
+        return hold_still(obs_objects, obs_mask, obs_fingertips) * (np.nan if len(calls) > 5 else 1.0)
+
+    r = run_episode("toaster", policy, 0, RolloutConfig(horizon_s=3.0))
+    assert r.reason == "nan_prediction" and r.n_steps == 5 and "step 5" in r.detail
+
+
+def test_unreachable_targets_end_the_episode_safely():
+    def far_away(obs_objects, obs_mask, obs_fingertips):
+        return np.repeat(obs_fingertips[-1:] + np.array([0.0, 0.0, 3.0]), 30, axis=0)  # 3 m up
+
+    cfg = RolloutConfig(horizon_s=5.0, unreachable_s=1.0)
+    r = run_episode("toaster", far_away, 0, cfg)
+    assert not r.success and r.reason == "ik_unreachable", r.summary()
+    assert r.n_steps == 10  # 1 s of residuals above unreachable_m
+    assert np.all(np.isfinite(r.q)) and np.all(r.ik_residual > cfg.unreachable_m)
+    # the IK moved the robot towards the targets, each set-point within one period's velocity
+    # limit of the joints it was solved from (those measured after the previous step)
+    from aina_pipe.robot.model import Q13_VELOCITY_LIMIT
+    assert r.achieved[-1, :, 2].mean() > r.observed_fingertips[0, :, 2].mean() + 0.1
+    assert np.all(np.abs(r.q_target[1:] - r.q[:-1]) <= Q13_VELOCITY_LIMIT * cfg.control_dt + 1e-9)
+
+
+def test_evaluate_policy_reports_wilson_interval_and_survives_failures():
+    from aina_pipe.metrics import wilson_interval
+
+    out = evaluate_policy("toy", hold_still, [0, 1, 2], horizon_s=1.0)
+    assert out["n"] == 3 and out["successes"] == 0 and out["success_rate"] == 0.0
+    assert out["wilson_95"] == list(wilson_interval(0, 3))
+    assert out["reasons"] == {"horizon": 3}
+    assert [e["seed"] for e in out["episodes"]] == [0, 1, 2]
+    bad = evaluate_policy("toy", nan_policy, [0, 1])
+    assert bad["successes"] == 0 and bad["reasons"] == {"nan_prediction": 2}
+
+
+def test_receding_horizon_calls_every_k_steps_and_executes_the_plan_in_order():
+    plans = []
+
+    def policy(obs_objects, obs_mask, obs_fingertips):
+        plan = obs_fingertips[-1] + np.arange(30)[:, None, None] * np.array([0.0, 0.0, 0.002])
+        plans.append(plan)
+        return plan
+
+    r = run_episode("toaster", policy, 0, RolloutConfig(horizon_s=1.0, execute_steps=4, grasp_heuristic=False))
+    np.testing.assert_array_equal(r.plan_steps, [0, 4, 8])
+    for s in range(r.n_steps):
+        np.testing.assert_allclose(r.predicted[s], plans[s // 4][s % 4])
+    np.testing.assert_allclose(r.targets, r.predicted)  # heuristic off: the IK gets the plan
+
+
+def test_temporal_ensembling_weights_older_predictions_more():
+    calls = []
+
+    def policy(obs_objects, obs_mask, obs_fingertips):
+        if not calls:
+            calls.append(obs_fingertips[-1])
+        calls.append(None)
+        return np.repeat(calls[0][None] + 0.001 * (len(calls) - 2), 30, axis=0)  # call c predicts F0 + c mm
+
+    cfg = RolloutConfig(horizon_s=0.6, execution="ensemble", ensemble_decay=0.5, grasp_heuristic=False)
+    r = run_episode("toaster", policy, 0, cfg)
+    for s in range(r.n_steps):
+        w = np.exp(-0.5 * np.arange(s + 1))  # i = 0: the oldest call (c = 0)
+        expect = calls[0] + 0.001 * (w @ np.arange(s + 1)) / w.sum()
+        np.testing.assert_allclose(r.predicted[s], expect, atol=1e-12)
+
+
+def test_oracle_observations_track_the_same_points_with_noise():
+    cfg = RolloutConfig(horizon_s=0.3, n_points=200, obs_noise_m=0.003)
+    r = run_episode("toy", hold_still, 4, cfg)
+    assert r.object_points.shape == (3, 200, 3)
+    assert sorted(set(r.point_prompt.tolist())) == [0, 1] and r.prompts == ("pink toy", "bowl")
+    d = r.object_points[1] - r.object_points[0]  # nothing moves: the difference is the noise
+    assert abs(d.std() - 0.003 * math.sqrt(2)) < 0.0005
+    quiet = run_episode("toy", hold_still, 4, RolloutConfig(horizon_s=0.3, n_points=200, obs_noise_m=0.0))
+    np.testing.assert_allclose(quiet.object_points[1], quiet.object_points[0], atol=1e-6)
+
+
+def test_video_and_rerun_of_a_rollout(tmp_path):
+    import cv2
+    import rerun as rr
+
+    from aina_pipe.evaluation.video import log_rollout_rerun, record_rollout_video
+
+    path = tmp_path / "toaster.mp4"
+    r = record_rollout_video("toaster", hold_still, 0, path, RolloutConfig(horizon_s=0.5), width=160, height=120)
+    cap = cv2.VideoCapture(str(path))
+    frames = 0
+    while cap.read()[0]:
+        frames += 1
+    assert frames == r.n_steps == 5
+    rec = rr.RecordingStream("test-evaluation")
+    memory = rec.memory_recording()
+    log_rollout_rerun(rec, r)
+    rec.flush()
+    assert len(memory.drain_as_bytes()) > 1000
