@@ -18,7 +18,7 @@ OVERRIDES = task=$(TASK) $(if $(PRESET),preset=$(PRESET)) $(if $(VARIANT),varian
 # OpenMP for numpy/scipy wheels, EGL + Mesa (llvmpipe) for MuJoCo offscreen rendering, libusb for open3d.
 DEBIAN_LIBS ?= libgomp1 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libusb-1.0-0
 
-.PHONY: setup system-libs dataset stage inspect train eval status test bench clean
+.PHONY: setup system-libs dataset stage inspect train eval ablation status test bench clean
 
 setup: $(STAMP)
 
@@ -56,6 +56,9 @@ train: setup
 
 eval: setup
 	$(BIN)/aina run evaluate $(OVERRIDES) -j $(JOBS)
+
+ablation: setup           ## the paper's Table I in simulation: every dataset variant trained + evaluated on the same seeds
+	$(BIN)/python -m aina_pipe.evaluation.ablation $(OVERRIDES) -j $(JOBS)
 
 status: setup
 	$(BIN)/aina status $(OVERRIDES)

@@ -201,6 +201,22 @@ stages:
       seed: 0
       max_epochs: null      # null = the preset's
       device: auto          # CUDA when present
-      preset_overrides: {}  # any PolicyPreset field, e.g. train.preset_overrides.lr=3e-4
+      preset_overrides: {}  # any PolicyPreset field, e.g. +train.preset_overrides.lr=3e-4
       checkpoint_every_s: 30.0
       threads: 1            # torch CPU threads (1 beat 2 by 10x on a loaded 2-core machine; -j runs jobs side by side)
+  evaluate:               # closed-loop rollouts: the robot in the task scene, policy -> grasp heuristic -> IK -> physics
+    fn: stages.evaluate:evaluate
+    per: task
+    inputs: [train]
+    versions: [mujoco, mink, torch]
+    params:
+      episodes: 50
+      seed0: 100000         # episode seeds seed0 .. seed0 + episodes - 1 (the same for every policy compared)
+      obs: oracle           # object points from the simulator's geometry + noise (perception in the loop: not yet)
+      obs_noise_m: 0.003
+      execution: receding   # receding (execute the first execute_steps, re-plan) | ensemble (temporal ensembling)
+      execute_steps: 1
+      horizon_s: 15.0
+      grasp_heuristic: true # thumb within 5 cm of a finger: pull those fingertips together
+      videos: 2             # mp4s of the first episodes
+      rerun_episodes: 3

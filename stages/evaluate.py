@@ -1,0 +1,95 @@
+"""evaluate: closed-loop rollouts of the trained policy with the robot in the task's scene (per task).
+
+Each episode (seeds ``seed0 … seed0 + episodes − 1``: the same placements for every policy
+compared) observes the object points, predicts Tp fingertip positions, executes them through the
+grasp heuristic and the arm–hand IK at 10 Hz, and succeeds by the task's criterion
+(aina_pipe.evaluation). Outputs: per-episode arrays (success, reason code, progress, IK residual,
+step timing), the predicted / executed / achieved fingertips of every step (E, S, 5, 3, NaN after
+an episode ends), ``report/results.json`` and ``report/results.md`` (k/n with a Wilson 95 %
+interval, end reasons), ``videos/*.mp4`` of the first episodes and ``rerun/rollouts.rrd``.
+"""
+from __future__ import annotations
+
+OBSERVATIONS = ("oracle",)
+
+
+def evaluate(task, train, out, *, episodes: int = 50, seed0: int = 100_000, obs: str = "oracle",
+             obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 1,
+             horizon_s: float = 15.0, grasp_heuristic: bool = True, videos: int = 2, rerun_episodes: int = 3):
+    import json
+
+    import numpy as np
+
+    from aina_pipe.evaluation.evaluate import evaluate_policy
+    from aina_pipe.evaluation.video import log_rollout_rerun, record_rollout_video
+    from aina_pipe.evaluation.rollout import RolloutConfig
+    from aina_pipe.policy.io import FingertipPolicy
+
+    name = task["name"]
+    if obs not in OBSERVATIONS:
+        raise ValueError(f"task {name}: evaluate.obs={obs!r} is not available; observations: {OBSERVATIONS} "
+                         f"(perception-in-the-loop observations are not built yet)")
+    if not task.get("success"):
+        raise ValueError(f"task {name}: the registry gives no success criterion")
+    policy = FingertipPolicy.from_file(train.files("policy") / "policy.safetensors")
+    cfg = dict(obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
+               horizon_s=horizon_s, grasp_heuristic=grasp_heuristic,
+               n_points=policy.preset.n_points, obs_frames=policy.preset.obs_frames)
+    seeds = list(range(seed0, seed0 + int(episodes)))
+    res = evaluate_policy(name, policy, seeds, return_results=True, **cfg)
+    results = res.pop("results")
+
+    S = max((r.n_steps for r in results if r is not None), default=0)
+    E = len(seeds)
+    arrays = {k: np.full((E, S, 5, 3), np.nan, np.float32) for k in ("predicted", "targets", "achieved")}
+    progress = np.full((E, S), np.nan, np.float32)
+    for e, r in enumerate(results):
+        if r is None or not r.n_steps:
+            continue
+        for k in arrays:
+            arrays[k][e, :r.n_steps] = getattr(r, k)
+        progress[e, :r.n_steps] = r.progress
+    reasons = sorted({ep["reason"] for ep in res["episodes"]})
+    for k, v in arrays.items():
+        out.write(f"fingertips_{k}", v, frame="robot_base", units="m", missing="nan after the episode ended")
+    out.write("progress", progress)
+    out.write("success", np.array([bool(ep["success"]) for ep in res["episodes"]]))
+    out.write("reason", np.array([reasons.index(ep["reason"]) for ep in res["episodes"]], np.int16), codes=reasons)
+    out.write("seed", np.array(seeds, np.int64))
+
+    report = out.files("report")
+    (report / "results.json").write_text(json.dumps({k: v for k, v in res.items()}, indent=1, default=str))
+    lo, hi = res["wilson_95"]
+    lines = [f"# {name}: closed-loop evaluation of the policy (variant {train.attrs.get('variant')})", "",
+             f"| task | success | rate | Wilson 95% | episodes end (reason: count) |", "|---|---|---|---|---|",
+             f"| {name} | {res['successes']}/{res['n']} | {100 * res['success_rate']:.0f}% | "
+             f"[{100 * lo:.0f}%, {100 * hi:.0f}%] | "
+             + ", ".join(f"{k}: {v}" for k, v in sorted(res["reasons"].items())) + " |", "",
+             f"observations `{obs}` (noise {1000 * obs_noise_m:.0f} mm), execution `{execution}`, "
+             f"horizon {horizon_s:.0f} s, seeds {seeds[0]}–{seeds[-1]}; success: {task['success']}."]
+    (report / "results.md").write_text("\n".join(lines) + "\n")
+    vids = out.files("videos")
+    for seed in seeds[:videos]:
+        record_rollout_video(name, policy, seed, vids / f"{name}_seed{seed}.mp4", RolloutConfig(**cfg))
+    if rerun_episodes:
+        import rerun as rr
+
+        rec = rr.RecordingStream(f"aina/{name}/evaluate")
+        rec.save(str(out.files("rerun") / "rollouts.rrd"))
+        for e, r in enumerate(results[:rerun_episodes]):
+            if r is not None:
+                log_rollout_rerun(rec, r, prefix=f"evaluate/seed{r.seed}")
+        rec.flush()
+        rec.disconnect()
+    out.set_attrs(task=name, variant=train.attrs.get("variant"), successes=res["successes"], n=res["n"],
+                  success_rate=res["success_rate"], wilson_95=res["wilson_95"], reasons=res["reasons"],
+                  config=res["config"], wall_s=res["wall_s"], seeds=[seeds[0], seeds[-1]])
+
+
+def visualize(rec, entry, item: str = "task", train=None):
+    """The stored rollouts (scene object points, predicted / executed / achieved fingertips)."""
+    path = entry.files("rerun") / "rollouts.rrd"
+    if path.exists():
+        rec.log_file_from_path(str(path))
+        return [f"evaluate/{item}"]
+    return []
