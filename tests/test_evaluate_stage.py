@@ -1,0 +1,27 @@
+"""The evaluate stage's bad inputs and the ablation report's shape (the rollouts themselves are
+tested in test_evaluation.py)."""
+import pytest
+
+from aina_pipe.evaluation.ablation import PAPER, VARIANT_ROWS, ablation_markdown
+from stages.augment import VARIANTS
+from stages.evaluate import evaluate
+from stereo_fixtures import FakeEntry
+
+
+def test_unavailable_observation_and_missing_success_criterion_are_clear_errors():
+    train = FakeEntry({}, {"variant": "aina"})
+    with pytest.raises(ValueError, match="toaster: evaluate.obs='perception' is not available"):
+        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="perception")
+    with pytest.raises(ValueError, match="wiping: the registry gives no success criterion"):
+        evaluate(task={"name": "wiping"}, train=train, out=None)
+
+
+def test_ablation_rows_are_the_paper_table_and_every_variant():
+    assert [v for v, _ in VARIANT_ROWS] == list(VARIANTS)
+    report = {"task": "toaster", "overrides": ["preset=quick"], "rows": [
+        {"variant": "aina", "row": "AINA", "paper": PAPER["toaster"]["aina"], "successes": 7, "n": 10, "rate": 0.7,
+         "wilson_95": [0.4, 0.9], "val_ade_cm": 8.2},
+        {"variant": "wild_only", "row": "In-The-Wild Only", "paper": 0.0, "error": "train[toaster]: boom"}]}
+    md = ablation_markdown(report)
+    assert "| AINA | 7/10 (70%) | [40%, 90%] | 8.2 | 86% |" in md
+    assert "| In-The-Wild Only | failed: train[toaster]: boom | | | 0% |" in md
