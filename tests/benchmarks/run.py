@@ -229,7 +229,11 @@ def bench_demo_success(limit: int | None = None) -> dict:
     for task in ("toaster", "drawer", "toy"):
         recs = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())["recordings"][:limit]
         t = time.perf_counter()
-        ok = {r["id"]: demo_outcome(task, r["seed"], r["kind"])["success"] for r in recs}
+        T_wb = np.eye(4)
+        T_wb[2, 3] = 0.75  # the pipeline's in-scene layout (stages/simulate.py): table top at z = 0 in the base frame
+        scene_kw = {"T_world_base": T_wb, "table_height": 0.0}
+        ok = {r["id"]: demo_outcome(task, r["seed"], r["kind"], **(scene_kw if r["kind"] == "sim_scene" else {}))["success"]
+              for r in recs}
         k = sum(ok.values())
         out[task] = {"success": k, "n": len(ok), "wilson95": wilson_interval(k, len(ok)),
                      "failed": [i for i, v in ok.items() if not v], "s_per_demo": (time.perf_counter() - t) / len(ok)}
