@@ -168,12 +168,14 @@ stages:
     fn: stages.align:align
     per: recording
     roles: [in_the_wild]
-    inputs: [ingest, unproject, {stage: unproject, roles: [in_scene], as: scene}]
+    inputs: [ingest, unproject, {stage: unproject, roles: [in_scene], as: scene}, segment,
+             {stage: segment, roles: [in_scene], as: scene_segment}]
     versions: [scipy]
     params:
       keypoints: landmarks  # landmarks (all 21 both demos know at their first hand frame) | fingertips
       centroid_frames: 3    # object centroid = mean over the first frames that see the object
       refine_search_deg: 60.0  # refine the hand's yaw within +-this by overlaying the object clouds (0 = AINA exactly)
+      height_from: support_plane  # z offset: the two demos' table planes (segment) | centroid (AINA)
       head_in_base_m: [0.15, 0.0, 0.48]  # the fixed head-to-workspace offset of the non-aligned variants (table top at z = 0)
   augment:                # the training set of one variant: episodes in the robot base frame, split by recording
     fn: stages.augment:augment

@@ -5,7 +5,8 @@ Yaw about gravity from a Kabsch fit of the initial hand keypoints (in the wild: 
 hand tracking; in scene: triangulated) — by default then refined within ±``refine_search_deg``
 by overlaying the first-frame object clouds (not in AINA: people start from different sides of
 an object, so the hand alone leaves ~20° of yaw error; 0 = the paper's method exactly) —
-translation from the initial object-point centroids;
+translation from the initial object-point centroids in x, y and, by default, from the support
+planes' heights in z (``height_from``: the segment stage's table planes; "centroid" = AINA);
 the rotation pivots about the in-the-wild centroid so the aligned centroid coincides with the
 in-scene one (aina_pipe.geometry.align).
 
@@ -18,8 +19,9 @@ along +x). Attrs: yaw, Kabsch residuals, the frames and keypoints used, notes.
 from __future__ import annotations
 
 
-def align(recording, ingest, unproject, scene, out, *, keypoints: str = "landmarks", centroid_frames: int = 3,
-          refine_search_deg: float = 60.0, head_in_base_m: tuple = (0.15, 0.0, 0.48)):
+def align(recording, ingest, unproject, scene, out, segment=None, scene_segment=None, *, keypoints: str = "landmarks",
+          centroid_frames: int = 3, refine_search_deg: float = 60.0, height_from: str = "support_plane",
+          head_in_base_m: tuple = (0.15, 0.0, 0.48)):
     import numpy as np
 
     from aina_pipe.geometry.align import align_wild_to_scene, apply_transform, head_frame_to_workspace
@@ -42,6 +44,17 @@ def align(recording, ingest, unproject, scene, out, *, keypoints: str = "landmar
     except ValueError as exc:
         raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
     notes = []
+    T = a.T_base_world.copy()
+    if height_from == "support_plane":
+        # the objects stand on a table in both demos: match the tables' heights (the segment stage's
+        # RANSAC planes), not the visible-surface centroids (each demo sees the object from its own side)
+        h_w, h_s = _table_height(segment), _table_height(next(iter((scene_segment or {}).values()), None))
+        if h_w is None or h_s is None:
+            notes.append("no support plane on one side: height from the object centroids")
+        else:
+            T[2, 3] = h_s - h_w
+    elif height_from != "centroid":
+        raise ValueError(f"align.height_from must be 'support_plane' or 'centroid', got {height_from!r}")
     if a.wild_hand_frame > 0:
         notes.append(f"hand first tracked at frame {a.wild_hand_frame}: the rotation uses that frame")
     if a.scene_hand_frame > 0:
@@ -52,7 +65,6 @@ def align(recording, ingest, unproject, scene, out, *, keypoints: str = "landmar
     z = [np.asarray(ingest.attrs[c]["T_device_camera"], float)[:3, 2] for c in ("calib_left", "calib_right")]
     T_fixed = head_frame_to_workspace(T_wd[first_pose], z[0] + z[1], np.asarray(head_in_base_m, float))
 
-    T = a.T_base_world
     out.write("object_points", apply_transform(T, arrays["object_points"]).astype(np.float32), frame="robot_base",
               units="m", missing="nan before first sight")
     out.write("object_visible", arrays["object_visible"])
@@ -72,7 +84,17 @@ def align(recording, ingest, unproject, scene, out, *, keypoints: str = "landmar
                   pivot="vertical axis through the in-the-wild first-frames object centroid")
 
 
-def visualize(rec, entry, item: str = "demo", ingest=None, unproject=None, scene=None):
+def _table_height(segment_entry) -> float | None:
+    """Height (z, m, in the segment's own frame) of the support plane the segment stage found."""
+    plane = (segment_entry.attrs.get("plane") if segment_entry is not None else None) or {}
+    n, d = plane.get("normal"), plane.get("d")
+    if n is None or d is None or abs(n[2]) < 0.9:
+        return None
+    return float(-d / n[2])
+
+
+def visualize(rec, entry, item: str = "demo", ingest=None, unproject=None, scene=None, segment=None,
+              scene_segment=None):
     """The aligned demo's object cloud (first frame) and fingertip paths over the in-scene demo's,
     in the robot base frame; one colour per demo (``aina inspect align`` with no item overlays
     every demo)."""
