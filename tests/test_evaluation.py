@@ -20,7 +20,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from aina_pipe.evaluation.evaluate import evaluate_policy  # noqa: E402
 from aina_pipe.evaluation.replay import (ScriptedReplay, hold_still, retarget_to_robot, scene_demo,  # noqa: E402
                                          trim_approach)
-from aina_pipe.evaluation.rollout import RolloutConfig, run_episode  # noqa: E402
+from aina_pipe.evaluation.rollout import RolloutConfig, contact_weights, run_episode  # noqa: E402
 
 REGISTRY = Path(__file__).resolve().parents[1] / "data_registry"
 TASKS = ("toaster", "drawer", "toy")
@@ -175,6 +175,35 @@ def test_oracle_observations_track_the_same_points_with_noise():
     assert abs(d.std() - 0.003 * math.sqrt(2)) < 0.0005
     quiet = run_episode("toy", hold_still, 4, RolloutConfig(horizon_s=0.3, n_points=200, obs_noise_m=0.0))
     np.testing.assert_allclose(quiet.object_points[1], quiet.object_points[0], atol=1e-6)
+
+
+def test_contact_weighting_weighs_the_fingers_at_the_object():
+    P = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    F = np.array([[0.0, 0.0, 0.01], [0.1, 0.0, 0.03], [0.5, 0.0, 0.0], [0.5, 0.1, 0.0], [0.5, 0.2, 0.0]])
+    # the thumb is near too, but counts as a contact finger only with thumb=True
+    np.testing.assert_allclose(contact_weights(F, P), [0.05, 1, 0.05, 0.05, 0.05])
+    np.testing.assert_allclose(contact_weights(F, P, thumb=True, far_weight=0.1), [1, 1, 0.1, 0.1, 0.1])
+    np.testing.assert_allclose(contact_weights(F, P, radius_m=0.02), np.ones(5))  # only the thumb near: all 1
+    np.testing.assert_allclose(contact_weights(F + 1.0, P), np.ones(5))
+    with pytest.raises(ValueError, match="ik_weighting"):
+        RolloutConfig(ik_weighting="nearest")
+    with pytest.raises(ValueError, match="far_weight"):
+        RolloutConfig(far_weight=0.0)
+
+
+def test_contact_weighted_rollout_records_its_weights(demos):
+    """The human in-scene toaster demo replayed unchanged: once a finger nears the toaster the IK
+    weighs the rest by far_weight, and the fingers in contact are fitted more closely."""
+    demo = trim_approach(demo_of(demos, "toaster"))
+    cfg = dict(horizon_s=5.0, stop_on_success=False)
+    uni = run_episode("toaster", ScriptedReplay(demo), 3, RolloutConfig(**cfg))
+    con = run_episode("toaster", ScriptedReplay(demo), 3, RolloutConfig(ik_weighting="contact", **cfg))
+    assert np.all(uni.ik_weights == 1.0) and con.ik_weights.shape == (con.n_steps, 5)
+    assert set(np.unique(con.ik_weights).tolist()) == {0.05, 1.0}
+    weighted = (con.ik_weights < 1).any(axis=1)
+    assert weighted.sum() >= 5 and np.all(con.ik_weights[weighted, 0] == 0.05)
+    heavy = con.ik_weights == 1.0
+    assert np.median(con.ik_residual[weighted][heavy[weighted]]) < np.median(uni.ik_residual[weighted][:, 1:])
 
 
 def test_video_and_rerun_of_a_rollout(tmp_path):

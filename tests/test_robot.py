@@ -226,6 +226,37 @@ def test_solve_ik_shares_one_solver(kin):
     assert r.q.shape == (13,) and r.residual_m.shape == (5,) and r.iterations >= 1
 
 
+def test_ik_weights_prioritise_fingertips(ik, kin):
+    """Targets the hand cannot make (every tip but the index moved 3 cm): uniform weights share
+    the error, weights [0, 1, 0, 0, 0] reach the index; None is the unweighted fit exactly,
+    also right after a weighted solve (the shared solver's costs are reset)."""
+    rng = np.random.default_rng(8)
+    uniform_index, weighted_index = [], []
+    for q0, _, F in reachable_cases(kin, 8, seed=9):
+        G = F.copy()
+        offsets = rng.normal(0, 1, (4, 3))
+        G[[0, 2, 3, 4]] += 0.03 * offsets / np.linalg.norm(offsets, axis=1, keepdims=True)
+        plain = ik.solve(G, q0)
+        w = ik.solve(G, q0, weights=[0, 1, 0, 0, 0])
+        assert in_limits(w.q) and np.all(np.abs(w.q - q0) <= STEP + 1e-9)
+        assert w.residual_m[1] < 2e-3 and np.allclose(w.residual_m, np.linalg.norm(w.fingertips - G, axis=1))
+        again = ik.solve(G, q0)
+        np.testing.assert_array_equal(again.q, plain.q)
+        np.testing.assert_array_equal(ik.solve(G, q0, weights=np.ones(5)).q, plain.q)
+        uniform_index.append(plain.residual_m[1])
+        weighted_index.append(w.residual_m[1])
+    assert np.median(uniform_index) > 5e-3 and np.median(weighted_index) < 1e-3
+    # a small weight still pulls: the thumb's error lies between the two fits
+    q0, _, F = reachable_cases(kin, 1, seed=10)[0]
+    G = F + np.r_[[[0.03, 0, 0]], np.zeros((4, 3))]
+    soft = ik.solve(G, q0, weights=[0.05, 1, 1, 1, 1])
+    assert ik.solve(G, q0).residual_m[0] < soft.residual_m[0] < 0.03 - 1e-4
+    assert solve_ik(G, q0, weights=[0.05, 1, 1, 1, 1]).residual_m[0] == pytest.approx(soft.residual_m[0], abs=1e-9)
+    for bad in ([1, 1, 1, 1], [0, 0, 0, 0, 0], [1, -1, 1, 1, 1], [np.nan, 1, 1, 1, 1]):
+        with pytest.raises(ValueError, match="weights"):
+            ik.solve(F, q0, weights=bad)
+
+
 @pytest.mark.parametrize("F, q, match", [
     (np.full((5, 3), np.nan), M.HOME_Q13, "non-finite"),
     (np.zeros((4, 3)), M.HOME_Q13, "shape"),

@@ -71,6 +71,11 @@ class RolloutConfig:
     ``"ensemble"`` (temporal ensembling, a call every step).  ``grasp_*``: the AINA grasp
     heuristic (:func:`~aina_pipe.robot.grasp.apply_grasp_heuristic`; ``grasp_heuristic=False``
     turns it off).  ``park_offset_m``: where the human hand proxy waits, relative to the base.
+    ``ik_weighting``: ``"uniform"`` (every fingertip's IK position cost 1) or ``"contact"``
+    (:func:`contact_weights` each step, from the step's predicted fingertips, before the grasp
+    heuristic, and the observed object points: the fingers within ``contact_radius_m`` of the
+    object weigh 1 and the rest ``far_weight``; the thumb counts as a contact finger only with
+    ``contact_thumb``).
     """
 
     horizon_s: float = 15.0
@@ -97,12 +102,21 @@ class RolloutConfig:
     scene_yaw: float = -math.pi / 2
     start_clearance_m: float = 0.30
     park_offset_m: tuple[float, float, float] = (-2.0, 0.0, 0.5)
+    ik_weighting: str = "uniform"
+    contact_radius_m: float = 0.04
+    far_weight: float = 0.05
+    contact_thumb: bool = False
 
     def __post_init__(self):
         if self.obs != "oracle":
             raise ValueError(f"obs must be 'oracle' (the only observation model so far), got {self.obs!r}")
         if self.execution not in ("receding", "ensemble"):
             raise ValueError(f"execution must be 'receding' or 'ensemble', got {self.execution!r}")
+        if self.ik_weighting not in ("uniform", "contact"):
+            raise ValueError(f"ik_weighting must be 'uniform' or 'contact', got {self.ik_weighting!r}")
+        if not (self.contact_radius_m > 0 and 0 < self.far_weight <= 1):
+            raise ValueError(f"contact_radius_m must be > 0 and far_weight in (0, 1], got "
+                             f"{self.contact_radius_m}, {self.far_weight}")
         for name in ("horizon_s", "control_hz", "unreachable_s", "unreachable_m", "grasp_threshold_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -152,7 +166,7 @@ class Policy(Protocol):
 
 STEP_FIELDS = {  # per-step record: name -> shape of one step (N = number of object points)
     "object_points": ("N", 3), "observed_fingertips": (5, 3), "predicted": (5, 3), "targets": (5, 3),
-    "ik_fingertips": (5, 3), "ik_residual": (5,), "q_target": (13,), "q": (13,), "achieved": (5, 3),
+    "ik_weights": (5,), "ik_fingertips": (5, 3), "ik_residual": (5,), "q_target": (13,), "q": (13,), "achieved": (5, 3),
     "progress": (), "ms_policy": (), "ms_ik": (), "ms_physics": (), "ms_step": ()}
 
 
@@ -162,7 +176,8 @@ class RolloutResult:
     ``object_points`` (S, N, 3) as observed (noise included) at the start of the step;
     ``observed_fingertips`` (S, 5, 3) FK of the joints at the start of the step; ``predicted``
     (S, 5, 3) the step's fingertip targets from the policy (after receding horizon / ensembling,
-    before the grasp heuristic); ``targets`` (S, 5, 3) what the IK was given; ``ik_fingertips``
+    before the grasp heuristic); ``targets`` (S, 5, 3) what the IK was given; ``ik_weights``
+    (S, 5) its per-fingertip weights (all 1 with ``ik_weighting="uniform"``); ``ik_fingertips``
     (S, 5, 3) and ``ik_residual`` (S, 5) the IK solution's fingertips and their distances to
     ``targets``; ``q_target`` (S, 13) the set-points; ``q`` (S, 13) and ``achieved`` (S, 5, 3) the
     joints and their FK fingertips after the step's physics; ``progress`` (S,) task progress at
@@ -364,6 +379,26 @@ class _Executor:
         return np.tensordot(w / w.sum(), np.stack(rows), axes=1)
 
 
+def contact_weights(F, object_points, *, radius_m: float = 0.04, far_weight: float = 0.05,
+                    thumb: bool = False) -> np.ndarray:
+    """Per-fingertip IK weights (5,) for fingertips ``F`` (5, 3) and object points (N, 3), same
+    frame, m: 1 for the fingers (index..pinky, and the thumb if ``thumb``) within ``radius_m``
+    of some object point, ``far_weight`` for the others and the thumb; all 1 if no such finger
+    (nothing near contact: fit the whole hand)."""
+    F = np.asarray(F, float)
+    P = np.asarray(object_points, float).reshape(-1, 3)
+    w = np.ones(5)
+    if not len(P):
+        return w
+    d2 = ((F[:, None, :] - P[None, :, :]) ** 2).sum(-1).min(axis=1)
+    near = d2 <= radius_m ** 2
+    if not thumb:
+        near[0] = False
+    if near.any():
+        w[~near] = far_weight
+    return w
+
+
 def _check_plan(plan, tp: int | None) -> tuple[np.ndarray | None, str, str]:
     """The policy output as a float (Tp, 5, 3) array, or None with a reason and detail; ``tp``:
     the episode's first Tp (every call must predict as many frames)."""
@@ -437,9 +472,13 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
         target = predicted
         if cfg.grasp_heuristic:
             target = apply_grasp_heuristic(predicted, threshold_m=cfg.grasp_threshold_m, gain=cfg.grasp_gain)
+        weights = None
+        if cfg.ik_weighting == "contact":
+            weights = contact_weights(predicted, obj, radius_m=cfg.contact_radius_m, far_weight=cfg.far_weight,
+                                      thumb=cfg.contact_thumb)
         t0 = time.perf_counter()
         try:
-            sol = ik.solve(target, q)
+            sol = ik.solve(target, q, weights=weights)
         except Exception as e:  # noqa: BLE001
             reason, detail = IK_ERROR, f"step {step}: {type(e).__name__}: {e}"
             break
@@ -449,7 +488,8 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
         t_phys = (time.perf_counter() - t0) * 1e3
         q = sim.joints() if stable else sol.q
         row = {"object_points": obj, "observed_fingertips": tips, "predicted": predicted, "targets": target,
-               "ik_fingertips": sol.fingertips, "ik_residual": sol.residual_m, "q_target": sol.q, "q": q,
+               "ik_weights": np.ones(5) if weights is None else weights, "ik_fingertips": sol.fingertips,
+               "ik_residual": sol.residual_m, "q_target": sol.q, "q": q,
                "achieved": kin.fingertips(q), "progress": sim.progress(), "ms_policy": t_policy, "ms_ik": t_ik,
                "ms_physics": t_phys}
         row["ms_step"] = (time.perf_counter() - t_start) * 1e3 - t_policy

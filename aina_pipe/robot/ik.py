@@ -7,7 +7,10 @@ result reports its per-fingertip residual.
 differential IK on the full 17-joint model: five site position tasks (``FrameTask`` with
 orientation cost 0), a small posture task, the PIP coupling as a hard equality constraint
 (``EqualityConstraintTask`` on the model's joint equalities), joint limits and the velocity
-limits over one control period ``dt`` as hard inequality constraints.  The velocity limit bounds
+limits over one control period ``dt`` as hard inequality constraints.  An optional per-fingertip
+``weights`` (5,) scales each fingertip task's position cost (the QP weighs fingertip i's squared
+error by ``weights[i]**2``), e.g. to let the fingertips in contact win over the others when the
+targets are not a constellation the robot hand can make.  The velocity limit bounds
 the whole solve, not one iteration: the returned q13 lies within ``v_max * dt`` of
 ``q_current``, so a position servo can reach it within the period.  Each iteration's step is
 scaled to move no joint more than ``max_step_rad`` (a trust region: Gauss-Newton steps on far
@@ -118,6 +121,7 @@ class FingertipIK:
         self.tasks = [*self.tip_tasks, self.posture]
         self.coupling = [mink.EqualityConstraintTask(model, cost=1.0)]
         self.limits = [mink.ConfigurationLimit(model)]
+        self._weights = None  # position costs currently set on tip_tasks (None: all 1)
         self.period_limit = None
         if dt is not None:
             self.period_limit = _ControlPeriodLimit(model.nv, self.kin.q13_dof_adr, Q13_VELOCITY_LIMIT, dt)
@@ -126,12 +130,35 @@ class FingertipIK:
     def _tips(self) -> np.ndarray:
         return self.configuration.data.site_xpos[self.kin.site_ids]
 
-    def solve(self, F_target, q_current, posture_q13=None) -> IKResult:
+    def _set_weights(self, w: np.ndarray | None) -> None:
+        key = None if w is None else tuple(w.tolist())
+        if key == self._weights:
+            return
+        for task, wi in zip(self.tip_tasks, np.ones(5) if w is None else w):
+            task.set_position_cost(float(wi))
+        self._weights = key
+
+    def solve(self, F_target, q_current, posture_q13=None, weights=None) -> IKResult:
         """q13 whose fingertips best match ``F_target`` (5, 3) m, starting from ``q_current``
         (13,) rad, which is first clipped into the limits (measured joints may sit slightly past
-        a soft limit).  ``posture_q13`` (default ``q_current``) resolves the redundancy."""
+        a soft limit).  ``posture_q13`` (default ``q_current``) resolves the redundancy.
+
+        ``weights`` (5,) >= 0, thumb..pinky, not all 0: fingertip i's position cost is
+        ``weights[i]`` (per m, against the posture's cost; default None: all 1, the unweighted
+        fit).  The stopping rules and the far-posture switch then use the weighted distances
+        ``weights[i] / max(weights) * d_i`` (a zero-weight fingertip is ignored); ``residual_m``
+        stays the plain distances and ``converged`` means every weighted distance is below
+        ``tol_m``."""
         t0 = time.perf_counter()
         F = check_targets(F_target)
+        scale = None
+        if weights is not None:
+            w = np.asarray(weights, dtype=float)
+            if w.shape != (5,) or not np.all(np.isfinite(w)) or np.any(w < 0) or not w.max() > 0:
+                raise ValueError(f"weights must be 5 finite values >= 0, not all 0, got {w.tolist()}")
+            scale = w / w.max()
+            weights = w
+        self._set_weights(weights)
         q0 = clip_q13(check_q13(q_current, "q_current"))
         posture = q0 if posture_q13 is None else clip_q13(check_q13(posture_q13, "posture_q13"))
         for task, p in zip(self.tip_tasks, F):
@@ -144,6 +171,8 @@ class FingertipIK:
         iterations, best, stalled, step = 0, np.inf, 0, 0.0
         while iterations < self.max_iterations:
             dist = np.linalg.norm(self._tips() - F, axis=1)
+            if scale is not None:
+                dist = dist * scale
             error = float(np.sqrt(dist @ dist))
             if dist.max() <= self.tol_m:
                 break
@@ -169,19 +198,21 @@ class FingertipIK:
         _assert_in_limits(q)
         tips = self.kin.fingertips(q)
         res = np.linalg.norm(tips - F, axis=1)
-        return IKResult(q, tips, res, iterations, bool(res.max() <= self.tol_m), time.perf_counter() - t0)
+        done = (res if scale is None else res * scale).max() <= self.tol_m
+        return IKResult(q, tips, res, iterations, bool(done), time.perf_counter() - t0)
 
 
 _DEFAULT: FingertipIK | None = None
 
 
-def solve_ik(F_target, q_current) -> IKResult:
+def solve_ik(F_target, q_current, weights=None) -> IKResult:
     """:meth:`FingertipIK.solve` on one shared default solver (dt = 0.1 s, default
-    RobotConfig; not thread-safe: give each thread its own :class:`FingertipIK`)."""
+    RobotConfig; not thread-safe: give each thread its own :class:`FingertipIK`); ``weights``
+    (5,) per-fingertip position costs (None: all 1)."""
     global _DEFAULT
     if _DEFAULT is None:
         _DEFAULT = FingertipIK()
-    return _DEFAULT.solve(F_target, q_current)
+    return _DEFAULT.solve(F_target, q_current, weights=weights)
 
 
 def solve_ik_dls(F_target, q_current, *, kinematics: RobotKinematics | None = None,

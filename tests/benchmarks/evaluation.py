@@ -11,6 +11,9 @@ aina_pipe/evaluation/replay.py):
   toy, the fixed bowl are what it cannot follow); success k/n with a Wilson 95 % interval;
 - ``human_relative``: the same with the human fingertips as they are (no retargeting), which
   is what the IK gets from a policy trained on human fingertips;
+- ``human_relative_contact`` / ``replay_relative_contact``: the same two with the contact
+  weighted IK (``ik_weighting="contact"``: fingers within 4 cm of the object weigh 1 in the fit,
+  the thumb and the rest 0.05; see aina_pipe/evaluation/rollout.py ``contact_weights``);
 - ``hold_still``: the "do nothing" baseline (last observed fingertips held), which must be 0;
 - ``timing``: ms per control step without the policy call (observation + grasp heuristic +
   IK + 0.1 s of physics) and its IK and physics parts, median / p95 over the relative-replay
@@ -22,7 +25,7 @@ in-scene demo seeds, per robot-hand pitch offset — the measurement behind
 
 The machine is shared: the 1-minute load average is recorded; compare ratios, not absolutes.
 Standalone: ``.venv/bin/python tests/benchmarks/evaluation.py [--seeds 10] [--videos DIR]
-[--sweep]`` prints JSON (~2 min on 2 cores; the sweep ~4 min more); ``--videos`` also writes an
+[--sweep]`` prints JSON (~3 min on 2 cores; the sweep ~4 min more); ``--videos`` also writes an
 mp4 of the first seeds' relative replays per task.
 """
 from __future__ import annotations
@@ -80,11 +83,15 @@ def bench_evaluation(seeds=range(10), videos: Path | None = None, n_videos: int 
         own = run_episode(task, ScriptedReplay(robot, relative=False), 0, placement=demo.placement)
         rel = evaluate_policy(task, ScriptedReplay(robot), seeds, return_results=True)
         human = evaluate_policy(task, ScriptedReplay(trim_approach(demo)), seeds)
+        human_c = evaluate_policy(task, ScriptedReplay(trim_approach(demo)), seeds, ik_weighting="contact")
+        rel_c = evaluate_policy(task, ScriptedReplay(robot), seeds, ik_weighting="contact")
         still = evaluate_policy(task, hold_still, seeds)
         row = {"demo_seed": demo.seed, "grip_style": demo.info.get("grip_style"), "demo_success": demo.success,
                "replay_own_placement": {"success": own.success, "reason": own.reason,
                                         "progress_max": round(own.progress_max, 3)},
-               "replay_relative": _rate(rel), "human_relative": _rate(human), "hold_still": _rate(still),
+               "replay_relative": _rate(rel), "human_relative": _rate(human),
+               "human_relative_contact": _rate(human_c), "replay_relative_contact": _rate(rel_c),
+               "hold_still": _rate(still),
                "timing": _timing(rel["results"]), "wall_s": round(time.perf_counter() - t0, 1)}
         if videos is not None:
             from aina_pipe.evaluation.video import write_videos
