@@ -42,8 +42,7 @@ def augment(task, align, scene, wild, out, *, variant: str = "aina", num_points:
         raise ValueError(f"task {task['name']}: variant {variant!r} trains on the in-scene demo, and it has none")
     wild_ids = sorted(align)
     rng = np.random.default_rng(seed)
-    n_val = int(round(val_fraction * len(wild_ids))) if len(wild_ids) > 1 else 0
-    n_val = max(n_val, 1) if len(wild_ids) > 1 and val_fraction > 0 else n_val
+    n_val = max(1, int(round(val_fraction * len(wild_ids)))) if len(wild_ids) > 1 and val_fraction > 0 else 0
     val_ids = set(rng.permutation(wild_ids)[:n_val].tolist())
 
     episodes = []  # (recording, source, split, points, visible, fingertips)

@@ -58,7 +58,7 @@ def evaluate(task, train, out, *, episodes: int = 50, seed0: int = 100_000, obs:
     out.write("seed", np.array(seeds, np.int64))
 
     report = out.files("report")
-    (report / "results.json").write_text(json.dumps({k: v for k, v in res.items()}, indent=1, default=str))
+    (report / "results.json").write_text(json.dumps(res, indent=1, default=str))
     lo, hi = res["wilson_95"]
     lines = [f"# {name}: closed-loop evaluation of the policy (variant {train.attrs.get('variant')})", "",
              f"| task | success | rate | Wilson 95% | episodes end (reason: count) |", "|---|---|---|---|---|",
@@ -76,7 +76,7 @@ def evaluate(task, train, out, *, episodes: int = 50, seed0: int = 100_000, obs:
 
         rec = rr.RecordingStream(f"aina/{name}/evaluate")
         rec.save(str(out.files("rerun") / "rollouts.rrd"))
-        for e, r in enumerate(results[:rerun_episodes]):
+        for r in results[:rerun_episodes]:
             if r is not None:
                 log_rollout_rerun(rec, r, prefix=f"evaluate/seed{r.seed}")
         rec.flush()

@@ -22,7 +22,7 @@ def train(task, augment, out, *, preset: str = "cpu", seed: int = 0, max_epochs:
     from aina_pipe.dataset.torch_dataset import WindowArrays, as_torch_dataset
     from aina_pipe.policy.baselines import ade_fde_cm, constant_velocity
     from aina_pipe.policy.io import save_policy
-    from aina_pipe.policy.model import get_preset, parameter_count, PointPolicy
+    from aina_pipe.policy.model import get_preset
     from aina_pipe.policy.training import plot_training_curves, train_policy
 
     torch.set_num_threads(max(1, int(threads)))  # 2 threads ran 10x slower than 1 on a loaded 2-core machine
@@ -66,7 +66,7 @@ def train(task, augment, out, *, preset: str = "cpu", seed: int = 0, max_epochs:
     last = hist[-1] if hist else {}
     windows_trained = len(train_ds) * len(hist) if result.resumed_at_epoch is None else None  # this run's share only
     out.set_attrs(task=task["name"], variant=a["variant"], preset=p.to_json(), seed=seed, epochs=n_epochs,
-                  parameters=parameter_count(PointPolicy(p)), train_windows=len(train_ds), val_windows=len(val_ds),
+                  parameters=sum(int(w.numel()) for w in result.weights.values()), train_windows=len(train_ds), val_windows=len(val_ds),
                   val_recordings=a.get("val_recordings", []), val_ade_cm=last.get("val_ade_cm"),
                   val_fde_cm=last.get("val_fde_cm"),
                   constant_velocity_ade_cm=None if cv is None else cv[0],

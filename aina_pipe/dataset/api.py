@@ -18,20 +18,14 @@ def open_dataset(task: str = "toaster", variant: str = "aina", split: str = "tra
     ``overrides`` are the CLI's (e.g. ``["augment.num_points=256"]``).
     """
     from aina_pipe.dataset.torch_dataset import WindowArrays, as_torch_dataset
-    from aina_pipe.engine.dag import Node
-    from aina_pipe.engine.executors import make_executor
     from aina_pipe.engine.project import Context
-    from aina_pipe.engine.runner import run_pipeline
-    from aina_pipe.engine.status import plan_task
 
     ctx = Context([f"task={task}", f"variant={variant}", *([f"preset={preset}"] if preset else []), *overrides])
-    summary = run_pipeline(ctx.pipeline, ctx.store, ctx.root, make_executor("local", jobs), targets=["augment"],
-                           quiet=True)
-    node = Node("augment", ctx.task)
-    key = plan_task(ctx.pipeline, ctx.store, ctx.root)[node].key
-    if summary.failed or not ctx.store.has_entry("augment", key):
+    summary = ctx.build("augment", jobs=jobs)
+    entry = ctx.entry("augment")
+    if summary.failed or entry is None:
         msgs = "; ".join(f"{f.stage}[{f.item}]: {f.error}" for f in summary.failed[:5]) if summary.failed else ""
         raise DatasetUnavailable(f"task {task!r}, variant {variant!r}: the training set could not be built"
                                  + (f" ({msgs})" if msgs else ""))
-    arrays = WindowArrays(ctx.store.open_entry("augment", key), split, augment=augment)
+    arrays = WindowArrays(entry, split, augment=augment)
     return as_torch_dataset(arrays) if torch else arrays

@@ -32,3 +32,21 @@ class Context:
         from aina_pipe.engine.remote import remote_from_config
 
         return remote_from_config(self.cfg.get("cache") or {})
+
+    def build(self, stage: str, *, jobs: int = 1, quiet: bool = True):
+        """Run ``stage`` and whatever it needs for this task (cached parts are not recomputed);
+        returns the run summary."""
+        from aina_pipe.engine.executors import make_executor
+        from aina_pipe.engine.runner import run_pipeline
+
+        return run_pipeline(self.pipeline, self.store, self.root, make_executor("local", jobs), targets=[stage],
+                            quiet=quiet)
+
+    def entry(self, stage: str, item: str | None = None):
+        """The cached entry of ``stage`` for ``item`` (default: the task, for per-task stages) under
+        the current code, params and inputs, or None when it is not computed."""
+        from aina_pipe.engine.dag import Node
+        from aina_pipe.engine.status import plan_task
+
+        key = plan_task(self.pipeline, self.store, self.root)[Node(stage, item or self.task)].key
+        return self.store.open_entry(stage, key) if key and self.store.has_entry(stage, key) else None

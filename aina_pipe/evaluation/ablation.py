@@ -27,11 +27,7 @@ PAPER = {  # real-robot success rates reported by the paper (Table I; drawer: AI
 
 
 def run_ablation(overrides: list[str], jobs: int = 1) -> dict:
-    from aina_pipe.engine.dag import Node
-    from aina_pipe.engine.executors import make_executor
     from aina_pipe.engine.project import Context
-    from aina_pipe.engine.runner import run_pipeline
-    from aina_pipe.engine.status import plan_task
 
     rows = []
     task = None
@@ -39,12 +35,12 @@ def run_ablation(overrides: list[str], jobs: int = 1) -> dict:
         ctx = Context([*overrides, f"variant={variant}"])
         task = ctx.task
         print(f"ablation {task}: variant {variant}", flush=True)
-        summary = run_pipeline(ctx.pipeline, ctx.store, ctx.root, make_executor("local", jobs), targets=["evaluate"])
-        key = plan_task(ctx.pipeline, ctx.store, ctx.root)[Node("evaluate", task)].key
+        summary = ctx.build("evaluate", jobs=jobs, quiet=False)
+        evaluated = ctx.entry("evaluate")
         row = {"variant": variant, "row": label, "paper": PAPER.get(task, {}).get(variant)}
-        if ctx.store.has_entry("evaluate", key):
-            a = ctx.store.open_entry("evaluate", key).attrs
-            tr = ctx.store.open_entry("train", plan_task(ctx.pipeline, ctx.store, ctx.root)[Node("train", task)].key).attrs
+        if evaluated is not None:
+            a = evaluated.attrs
+            tr = ctx.entry("train").attrs
             row.update(successes=a["successes"], n=a["n"], rate=a["success_rate"], wilson_95=a["wilson_95"],
                        reasons=a["reasons"], val_ade_cm=tr.get("val_ade_cm"), train_windows=tr.get("train_windows"))
         else:

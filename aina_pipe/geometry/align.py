@@ -56,11 +56,11 @@ def apply_transform(T: np.ndarray, P: np.ndarray) -> np.ndarray:
     return P @ T[:3, :3].T + T[:3, 3]
 
 
-def object_centroid(points: np.ndarray, visible: np.ndarray, start: int, frames: int) -> tuple[np.ndarray, list[int]]:
-    """Mean over the first ``frames`` frames from ``start`` that see any point of the per-frame
+def object_centroid(points: np.ndarray, visible: np.ndarray, frames: int) -> tuple[np.ndarray, list[int]]:
+    """Mean over the first ``frames`` frames that see any point of the per-frame
     centroids of the visible points (T, N, 3) / (T, N). Returns the centroid and the frames used."""
     used, cents = [], []
-    for t in range(start, points.shape[0]):
+    for t in range(points.shape[0]):
         ok = visible[t] & np.isfinite(points[t]).all(axis=1)
         if ok.any():
             cents.append(points[t][ok].mean(axis=0))
@@ -151,8 +151,8 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     b = scene_hand[hs, kp] - scene_hand[hs, kp].mean(axis=0)
     yaw_rms = float(np.sqrt(np.mean(np.sum((a @ Rz.T - b) ** 2, axis=1))))
     tilt = float(np.arccos(np.clip((np.trace(Rz.T @ R) - 1.0) / 2.0, -1.0, 1.0)))
-    c_w, fw = object_centroid(wild_points, wild_visible, 0, centroid_frames)
-    c_s, fs = object_centroid(scene_points, scene_visible, 0, centroid_frames)
+    c_w, fw = object_centroid(wild_points, wild_visible, centroid_frames)
+    c_s, fs = object_centroid(scene_points, scene_visible, centroid_frames)
     hand_yaw, fit = yaw, float("nan")
     if refine_search_deg > 0:
         cloud = lambda P, V, t: P[t][V[t] & np.isfinite(P[t]).all(axis=1)]  # noqa: E731

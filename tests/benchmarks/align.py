@@ -86,26 +86,19 @@ def bench_alignment_method(limit: int | None = None, refine_search_deg: float = 
 
 def bench_alignment_pipeline(preset: str | None = "quick", jobs: int = 2) -> dict:
     """Runs `align` (cached after `make dataset`) and scores every entry."""
-    from aina_pipe.engine.dag import Node
-    from aina_pipe.engine.executors import make_executor
     from aina_pipe.engine.project import Context
-    from aina_pipe.engine.runner import run_pipeline
-    from aina_pipe.engine.status import plan_task
 
     out = {}
     for task in TASKS:
         ctx = Context([f"task={task}", *([f"preset={preset}"] if preset else [])])
-        summary = run_pipeline(ctx.pipeline, ctx.store, ctx.root, make_executor("local", jobs), targets=["align"],
-                               quiet=True)
-        plan = plan_task(ctx.pipeline, ctx.store, ctx.root)
+        summary = ctx.build("align", jobs=jobs)
         scene = next(i for i, r in ctx.pipeline.recordings.items() if r["role"] == "in_scene")
         s = _episode_truth(task, "sim_scene", ctx.pipeline.recordings[scene]["seed"])
         rows = []
         for rid in ctx.pipeline.items("align"):
-            key = plan[Node("align", rid)].key
-            if not ctx.store.has_entry("align", key):
+            e = ctx.entry("align", rid)
+            if e is None:
                 continue
-            e = ctx.store.open_entry("align", key)
             w = _episode_truth(task, "sim_wild", ctx.pipeline.recordings[rid]["seed"])
             T_gt = s["T_world_obj"] @ np.linalg.inv(w["T_world_obj"])
             rows.append((rid, *_errors(np.asarray(e["T_base_world"]), T_gt, w["points"].mean(axis=0))))

@@ -11,24 +11,19 @@ TASKS = ("toaster", "drawer", "toy")
 
 
 def bench_training(preset: str | None = "quick", variant: str = "aina") -> dict:
-    from aina_pipe.engine.dag import Node
-    from aina_pipe.engine.executors import make_executor
     from aina_pipe.engine.project import Context
-    from aina_pipe.engine.runner import run_pipeline
-    from aina_pipe.engine.status import plan_task
 
     out = {}
     for task in TASKS:
         row = {}
         for label, extra in (("model", []), ("no_objects", ["+train.preset_overrides.use_objects=false"])):
             ctx = Context([f"task={task}", f"variant={variant}", *([f"preset={preset}"] if preset else []), *extra])
-            summary = run_pipeline(ctx.pipeline, ctx.store, ctx.root, make_executor("local", 1), targets=["train"],
-                                   quiet=True)
-            key = plan_task(ctx.pipeline, ctx.store, ctx.root)[Node("train", ctx.task)].key
-            if summary.failed or not ctx.store.has_entry("train", key):
+            summary = ctx.build("train")
+            trained = ctx.entry("train")
+            if summary.failed or trained is None:
                 row[label] = {"error": "; ".join(f"{f.stage}[{f.item}]: {f.error}" for f in summary.failed)}
                 continue
-            a = ctx.store.open_entry("train", key).attrs
+            a = trained.attrs
             row[label] = {k: a.get(k) for k in ("val_ade_cm", "val_fde_cm", "train_windows", "val_windows",
                                                  "train_windows_per_s", "wall_s", "parameters", "epochs")}
             row["constant_velocity"] = {"val_ade_cm": a.get("constant_velocity_ade_cm"),
