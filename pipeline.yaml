@@ -177,13 +177,24 @@ stages:
       refine_search_deg: 60.0  # refine the hand's yaw within +-this by overlaying the object clouds (0 = AINA exactly)
       height_from: support_plane  # z offset: the two demos' table planes (segment) | centroid (AINA)
       head_in_base_m: [0.15, 0.0, 0.48]  # the fixed head-to-workspace offset of the non-aligned variants (table top at z = 0)
+  retarget:               # the person's fingertips mapped onto the Ability Hand (wrist pose + per-finger joints)
+    fn: stages.retarget:retarget
+    per: recording
+    inputs: [unproject]
+    versions: [mujoco, scipy]
+    params:
+      contact_style: {}     # {task: fingers | press} over the measured defaults (aina_pipe/robot/retarget.py TASK_HAND)
+      pitch_offset_deg: {}  # {task: deg} robot hand pitched down vs the wrist, e.g. +retarget.pitch_offset_deg.toaster=45
+      contact_radius_m: 0.03  # fingertip-to-object distance that counts as contact
+      min_contact_frames: 3
   augment:                # the training set of one variant: episodes in the robot base frame, split by recording
     fn: stages.augment:augment
     per: task
     inputs: [{stage: align, roles: [in_the_wild]}, {stage: unproject, roles: [in_scene], as: scene},
-             {stage: unproject, roles: [in_the_wild], as: wild}]
+             {stage: unproject, roles: [in_the_wild], as: wild}, {stage: retarget, as: robot_hand}]
     params:
       variant: ${variant}
+      fingertips: robot     # robot (retarget: what the Ability Hand can reach) | human (AINA: the person's as they are)
       num_points: 500       # N object points per frame (fewer: padded with a mask)
       obs_frames: 10        # To
       pred_frames: 30       # Tp

@@ -8,6 +8,9 @@ Variants (the rows of the paper's Table I; ``variant=…``):
   scene_train_wild      in-scene demo + in-the-wild demos by the fixed offset (not aligned)
 Validation is the same for every variant: held-out in-the-wild recordings (split by recording,
 seeded), aligned to the in-scene demo, never augmented.
+Fingertips (``fingertips=…``): ``robot`` (default) the retarget stage's Ability Hand fingertips,
+what the robot can reach and what it observes of itself at deployment; ``human`` the person's
+as they are (AINA).
 
 Outputs: objects (ΣT, N, 3) float32 and fingertips (ΣT, 5, 3) float32 (robot_base, m) of every
 episode back to back; object_mask (E, N) bool; episode_start / episode_length (E,) int64;
@@ -26,7 +29,8 @@ VARIANTS = {  # variant -> (train on the in-scene demo, how in-the-wild demos en
 }
 
 
-def augment(task, align, scene, wild, out, *, variant: str = "aina", num_points: int = 500, obs_frames: int = 10,
+def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "aina", fingertips: str = "robot",
+            num_points: int = 500, obs_frames: int = 10,
             pred_frames: int = 30, val_fraction: float = 0.1, seed: int = 0, translate_m: tuple = (0.3, 0.3, 0.3),
             scale: tuple = (0.8, 1.2), yaw_deg: float = 60.0, fingertip_noise_m: float = 0.02):
     import numpy as np
@@ -38,6 +42,17 @@ def augment(task, align, scene, wild, out, *, variant: str = "aina", num_points:
     if variant not in VARIANTS:
         raise ValueError(f"task {task['name']}: unknown dataset variant {variant!r}; variants: {', '.join(VARIANTS)}")
     use_scene, wild_mode = VARIANTS[variant]
+    if fingertips not in ("robot", "human"):
+        raise ValueError(f"task {task['name']}: augment.fingertips must be 'robot' (retargeted to the Ability Hand) "
+                         f"or 'human' (the person's, AINA), got {fingertips!r}")
+
+    def tips(rid, person):
+        """The recording's fingertips in its unproject frame: the robot's (retarget) or the person's."""
+        if fingertips == "human":
+            return np.asarray(person["fingertips"])
+        if rid not in (robot_hand or {}):
+            raise ValueError(f"recording {rid}: augment.fingertips=robot needs its retarget entry")
+        return np.asarray(robot_hand[rid]["fingertips"])
     if use_scene and not scene:
         raise ValueError(f"task {task['name']}: variant {variant!r} trains on the in-scene demo, and it has none")
     wild_ids = sorted(align)
@@ -49,20 +64,17 @@ def augment(task, align, scene, wild, out, *, variant: str = "aina", num_points:
     if use_scene:
         for sid, sc in sorted(scene.items()):
             episodes.append((sid, "in_scene", 0, np.asarray(sc["object_points"]), np.asarray(sc["object_visible"]),
-                             np.asarray(sc["fingertips"])))
+                             tips(sid, sc)))
     for rid in wild_ids:
-        a = align[rid]
-        if rid in val_ids:
-            episodes.append((rid, "aligned", 1, np.asarray(a["object_points"]), np.asarray(a["object_visible"]),
-                             np.asarray(a["fingertips"])))
-        elif wild_mode == "aligned":
-            episodes.append((rid, "aligned", 0, np.asarray(a["object_points"]), np.asarray(a["object_visible"]),
-                             np.asarray(a["fingertips"])))
+        a, w = align[rid], wild[rid]
+        if rid in val_ids or wild_mode == "aligned":
+            T = np.asarray(a["T_base_world"])
+            episodes.append((rid, "aligned", int(rid in val_ids), np.asarray(a["object_points"]),
+                             np.asarray(a["object_visible"]), apply_transform(T, tips(rid, w))))
         elif wild_mode == "fixed":
             T = np.asarray(a["T_base_world_fixed"])
-            w = wild[rid]
             episodes.append((rid, "fixed_offset", 0, apply_transform(T, np.asarray(w["object_points"])),
-                             np.asarray(w["object_visible"]), apply_transform(T, np.asarray(w["fingertips"]))))
+                             np.asarray(w["object_visible"]), apply_transform(T, tips(rid, w))))
     if not any(e[2] == 0 for e in episodes):
         raise ValueError(f"task {task['name']}: variant {variant!r} has no training recording")
 
@@ -90,7 +102,7 @@ def augment(task, align, scene, wild, out, *, variant: str = "aina", num_points:
     out.write("episode_start", np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64))
     out.write("episode_length", lengths)
     out.write("episode_split", np.asarray(splits, np.uint8), codes=["train", "val"])
-    out.set_attrs(variant=variant, recordings=names, sources=sources, obs_frames=int(obs_frames),
+    out.set_attrs(variant=variant, fingertips=fingertips, recordings=names, sources=sources, obs_frames=int(obs_frames),
                   pred_frames=int(pred_frames), num_points=int(num_points), seed=int(seed),
                   augmentation=spec.to_dict(), frame="robot_base", units="m",
                   val_recordings=sorted(val_ids), filled_fingertip_frames=filled,
@@ -98,7 +110,7 @@ def augment(task, align, scene, wild, out, *, variant: str = "aina", num_points:
                            "val": int(lengths[np.asarray(splits) == 1].sum())})
 
 
-def visualize(rec, entry, item: str = "task", align=None, scene=None, wild=None, samples: int = 8):
+def visualize(rec, entry, item: str = "task", align=None, scene=None, wild=None, robot_hand=None, samples: int = 8):
     """A few training windows, augmented as in epoch 0: the last observed object cloud, the
     observed fingertip history and the target fingertip trajectory (robot base frame)."""
     import numpy as np

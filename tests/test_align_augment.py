@@ -205,7 +205,7 @@ def test_align_stage_outputs_and_diagnostics(tmp_path):
                   scene={})
 
 
-def _dataset(tmp_path, variant, n_wild=5, seed=0):
+def _dataset(tmp_path, variant, n_wild=5, seed=0, robot_hand=None):
     scene, ingest, unproject, _ = _wild_entries(n_wild)
     aligned = {}
     for rid in unproject:
@@ -213,7 +213,28 @@ def _dataset(tmp_path, variant, n_wild=5, seed=0):
                                     unproject=unproject[rid], scene={"scene-000": scene})
     return run_stage(augment_stage, tmp_path / f"aug-{variant}-{seed}", task={"name": "synthetic"}, align=aligned,
                      scene={"scene-000": scene}, wild=unproject, variant=variant, num_points=32, seed=seed,
-                     val_fraction=0.2)
+                     val_fraction=0.2, robot_hand=robot_hand, fingertips="robot" if robot_hand else "human")
+
+
+def test_dataset_robot_fingertips_come_from_retarget_in_each_variants_frame(tmp_path):
+    """fingertips=robot: every episode's fingertips are the retarget entry's, moved by the same
+    transform as the recording's object points (aligned / fixed offset / none in scene)."""
+    scene, _, unproject, _ = _wild_entries(5)
+    shift = np.array([0.01, -0.02, 0.03])  # stands in for retargeting: any per-recording fingertips
+    robot = {rid: FakeEntry({"fingertips": np.asarray(e["fingertips"]) + shift}) for rid, e in
+             {**unproject, "scene-000": scene}.items()}
+    for variant in ("aina", "scene_train_wild"):
+        human, _ = _dataset(tmp_path / f"h-{variant}", variant)
+        rob, attrs = _dataset(tmp_path / f"r-{variant}", variant, robot_hand=robot)
+        assert attrs["fingertips"] == "robot"
+        assert np.array_equal(rob["objects"], human["objects"])
+        starts, lengths = np.asarray(rob["episode_start"]), np.asarray(rob["episode_length"])
+        for rid, src, s0, n in zip(attrs["recordings"], attrs["sources"], starts, lengths):
+            d = np.asarray(rob["fingertips"])[s0:s0 + n] - np.asarray(human["fingertips"])[s0:s0 + n]
+            # a rigid transform moves a constant shift by its rotation only: the same length everywhere
+            assert np.allclose(np.linalg.norm(d, axis=-1), np.linalg.norm(shift), atol=1e-5), (variant, rid, src)
+    with pytest.raises(ValueError, match="wild-000.*needs its retarget entry"):
+        _dataset(tmp_path / "missing", "aina", robot_hand={"scene-000": robot["scene-000"]})
 
 
 @pytest.mark.parametrize("variant", list(VARIANTS))

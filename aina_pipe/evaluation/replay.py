@@ -5,17 +5,12 @@ plans it (``aina_pipe.sim.recording._scene_episode`` in the evaluation's layout)
 human fingertip trajectory sampled at the control rate, in the robot base frame, with the
 wrist poses and the fingers that touch the object.
 
-Human fingertips are not Ability Hand fingertips: a human pointing or hooking hand puts its
-fingertips where the robot hand (1-DOF fingers moving in a plane, a 2-DOF thumb, a longer palm)
-can put all five only in contorted poses that collide with the object (the IK's least-squares
-fit of the toaster's pointing hand turns the robot hand fingers-up, 3-7 cm off).
-:func:`retarget_to_robot` maps a demo onto the robot: the hand base takes the human wrist's
-orientation (fingers along the human's distal axis, palm where the palm is); each finger takes
-the MCP angle (the thumb its rotator/flexor pair) that puts its tip nearest the human's in that
-hand frame; the hand is then translated so the robot's task fingertips are on the person's on
-average (:func:`default_contact_map`: the demo's ``contact_fingers``; a press is made with the
-robot's index), alternating the two steps a few times.  The robot hand is pitched further down
-than the person's wrist by a per-task offset measured in simulation (:data:`ROBOT_PITCH_OFFSET`).
+Human fingertips are not Ability Hand fingertips (aina_pipe.robot.retarget).
+:func:`retarget_to_robot` maps a demo onto the robot with
+:func:`~aina_pipe.robot.retarget.retarget_fingertips`, from the simulator's true wrist poses and
+the motion planner's contact fingers (:func:`default_contact_map`; the retarget stage does the
+same from tracked landmarks and detected contacts), with the task's measured pitch offset
+(:data:`ROBOT_PITCH_OFFSET`).
 The result is a trajectory of robot hand poses and hand joints whose fingertips the robot can
 reach exactly (given the arm can reach the hand pose), with the task-relevant fingertips where
 the person had theirs.  :func:`trim_approach` drops the start of the person's reach, which in the
@@ -35,11 +30,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from functools import lru_cache
 
 import numpy as np
 
 from aina_pipe.evaluation.rollout import EpisodeStart, RolloutConfig
+from aina_pipe.robot.retarget import TASK_HAND
 
 
 @dataclass(frozen=True)
@@ -103,55 +98,8 @@ def scene_demo(task: str, seed: int, config: RolloutConfig = RolloutConfig(), *,
                      info, success, tuple(ep.phases[i] for i in phase))
 
 
-# robot hand axes in the human wrist frame (columns): x = -radial, y (palm normal) = -dorsal, z = distal
-R_WRIST_HAND = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-
-
-@lru_cache(maxsize=1)
-def _hand_model():
-    from aina_pipe.robot.kinematics import RobotKinematics
-    from aina_pipe.robot.model import ARM_HOME
-
-    kin = RobotKinematics()
-    q = np.array(ARM_HOME + (0.0,) * 6)
-    return kin, q, kin.T_base_hand(q)
-
-
-def hand_fingertips(q_hand) -> np.ndarray:
-    """Fingertips (5, 3) in the robot hand-base frame (m) of hand joints ``q_hand`` (6,) rad."""
-    kin, q, T = _hand_model()
-    q = q.copy()
-    q[7:] = q_hand
-    return (kin.fingertips(q) - T[:3, 3]) @ T[:3, :3]
-
-
-@lru_cache(maxsize=1)
-def _finger_tables(n_finger: int = 176, n_thumb: int = 48):
-    """Fingertips in the hand-base frame (m) over a grid of each finger's joints: ``(angles (n,),
-    tips (4, n, 3))`` for index..pinky MCP and ``(pairs (m, 2), tips (m, 3))`` for the thumb
-    (rotator, flexor).  A fingertip depends on its own finger's joints only."""
-    from aina_pipe.robot.model import FLEXOR_RANGE, MCP_RANGE, ROTATOR_RANGE
-
-    angles = np.linspace(*MCP_RANGE, n_finger)
-    finger = np.stack([hand_fingertips([a] * 4 + [0.0, 0.0])[1:] for a in angles], axis=1)
-    rot, flex = np.meshgrid(np.linspace(*ROTATOR_RANGE, n_thumb), np.linspace(*FLEXOR_RANGE, n_thumb), indexing="ij")
-    pairs = np.column_stack([rot.ravel(), flex.ravel()])
-    thumb = np.stack([hand_fingertips([0.0] * 4 + [r, f])[0] for r, f in pairs])
-    return (angles, finger), (pairs, thumb)
-
-
-# Robot hand pitched further down than the person's wrist (rad), per task: measured with
-# tests/benchmarks/evaluation.py's sweep_pitch_offset (replay on each demo's own placement, in-scene
-# demo seeds 1000-1007 / 2000-2007 / 3100-3107; successes of 8 per pitch offset in degrees):
-#   toaster  0: 1   15: 2   30: 4   45: 2
-#   drawer   0: 5   25: 2   40: 6   50: 7   60: 5
-#   toy      0: 8   10: 5   20: 2
-# Not monotonic: success hinges on a few mm of hand-object clearance.  Failures seen: with the
-# human's pitch the robot's hooked fingers (two segments, longer than a person's curled three)
-# catch the drawer's front panel on the way down behind the handle; the palm's radial edge and
-# the thumb (beside the pressing index, over the toaster) meet the toaster's top before the
-# lever is down 80 % (the person's fingertips are independent spheres in the demo).
-ROBOT_PITCH_OFFSET = {"toaster": math.radians(30.0), "drawer": math.radians(50.0), "toy": 0.0}
+# the robot hand's per-task pitch offset (rad), measured: see aina_pipe.robot.retarget.TASK_HAND
+ROBOT_PITCH_OFFSET = {task: math.radians(h.pitch_offset_deg) for task, h in TASK_HAND.items()}
 
 
 def default_contact_map(demo: SceneDemo) -> dict[int, int]:
@@ -167,35 +115,19 @@ def default_contact_map(demo: SceneDemo) -> dict[int, int]:
 
 def retarget_to_robot(demo: SceneDemo, *, contact_map: dict[int, int] | None = None,
                       pitch_offset: float | None = None, iterations: int = 3) -> SceneDemo:
-    """``demo`` with its human fingertips replaced by the robot's (see the module docstring).
+    """``demo`` with its human fingertips replaced by the robot's
+    (:func:`aina_pipe.robot.retarget.retarget_fingertips` with the simulator's true wrist poses).
     ``contact_map`` {robot finger: human finger} (0 = thumb .. 4 = pinky) says which robot
     fingertips are placed on which human ones on average (default :func:`default_contact_map`);
     ``pitch_offset`` (rad) turns the robot hand about its lateral axis, fingers towards the
     palm, relative to the human wrist (default :data:`ROBOT_PITCH_OFFSET` of the task)."""
-    (angles, finger), (pairs, thumb) = _finger_tables()
-    cmap = contact_map or default_contact_map(demo)
-    rob, hum = list(cmap), list(cmap.values())
+    from aina_pipe.robot.retarget import retarget_fingertips
+
     pitch = ROBOT_PITCH_OFFSET.get(demo.task, 0.0) if pitch_offset is None else float(pitch_offset)
-    c, s = np.cos(pitch), np.sin(pitch)
-    R_pitch = np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
-    T_hand = np.zeros((len(demo.fingertips), 4, 4))
-    q_hand = np.zeros((len(demo.fingertips), 6))
-    for t, (F, Tw) in enumerate(zip(demo.fingertips, demo.T_base_wrist)):
-        R = Tw[:3, :3] @ R_WRIST_HAND @ R_pitch
-        goal = (F - Tw[:3, 3]) @ R  # human tips in the robot hand frame at the wrist
-        goal[rob] = goal[hum]
-        d = np.zeros(3)
-        for _ in range(iterations):
-            k_thumb = int(np.argmin(np.linalg.norm(thumb - (goal[0] - d), axis=1)))
-            k_fing = [int(np.argmin(np.linalg.norm(finger[i] - (goal[i + 1] - d), axis=1))) for i in range(4)]
-            tips = np.vstack([thumb[k_thumb], finger[np.arange(4), k_fing]])
-            d = (goal[rob] - tips[rob]).mean(axis=0)
-        T_hand[t] = np.eye(4)
-        T_hand[t, :3, :3] = R
-        T_hand[t, :3, 3] = Tw[:3, 3] + R @ d
-        q_hand[t] = [*angles[k_fing], *pairs[k_thumb]]
-    F_robot = np.stack([hand_fingertips(qh) @ T[:3, :3].T + T[:3, 3] for qh, T in zip(q_hand, T_hand)])
-    return replace(demo, fingertips=F_robot, T_base_hand=T_hand, q_hand=q_hand)
+    F, T_hand, q_hand, _ = retarget_fingertips(demo.fingertips, demo.T_base_wrist,
+                                               contact_map or default_contact_map(demo), pitch_offset=pitch,
+                                               iterations=iterations)
+    return replace(demo, fingertips=F, T_base_hand=T_hand, q_hand=q_hand)
 
 
 def trim_approach(demo: SceneDemo, before_contact_s: float = 1.0) -> SceneDemo:
@@ -243,7 +175,9 @@ class ScriptedReplay:
             return F0[None] + s[:, None, None] * (F[0] - F0)[None]
         from scipy.spatial.transform import Rotation, Slerp
 
-        kin, _, _ = _hand_model()
+        from aina_pipe.robot.retarget import hand_fingertips, hand_kinematics
+
+        kin, _, _ = hand_kinematics()
         T0, T1 = kin.T_base_hand(self.start.start_q), self.demo.T_base_hand[0]
         q0, q1 = self.start.start_q[7:], self.demo.q_hand[0]
         rot = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([T0[:3, :3], T1[:3, :3]])))(s).as_matrix()

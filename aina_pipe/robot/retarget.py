@@ -1,0 +1,199 @@
+"""Human hand → Ability Hand retargeting of fingertip trajectories.
+
+A person's five fingertips are not a configuration the robot hand can take: its fingers are
+1-DOF (MCP with the PIP coupled) and move in a plane, the thumb has two joints, the palm is
+longer.  Fed to the fingertip IK as they are, a person's pointing or hooking hand becomes a
+least-squares compromise 2–7 cm off every target, often turned fingers-up and colliding with
+the object (measured: the in-scene demo's human fingertips replayed through the IK succeed on
+0–2 of 10 placements, the retargeted ones on 3–5; tests/benchmarks/evaluation.py).
+
+:func:`retarget_fingertips` maps each frame onto the robot hand: the hand base takes the human
+wrist's orientation (:data:`R_WRIST_HAND`: robot fingers along the human's distal axis, palm on
+the palm side), pitched a further ``pitch_offset`` (rad) fingers-down about its lateral axis;
+each finger takes the MCP angle (the thumb its rotator/flexor pair) that puts its tip nearest
+the human's in that hand frame; the hand is translated so the robot's mapped fingertips
+(``contact_map`` {robot finger: human finger}) land on the human ones on average; the last two
+steps alternate a few times.  The output is what the robot can reach exactly (given the arm
+reaches the hand pose), with the task-relevant fingertips where the person had theirs.
+
+Which fingers matter comes from the data (:func:`finger_contacts` / :func:`contact_fingers`:
+fingertips that come within ``radius_m`` of the object points) and the task's contact style (:func:`contact_map`):
+``"fingers"`` maps each contact finger onto itself; ``"press"`` maps the robot's index onto the
+human's lowest contact fingertip (a press is made with the robot's index whatever finger the
+person used: the index is the hand's outermost finger on the thumb side, so the rest of the
+hand stays clear of the object the lever sticks out of).
+
+Frames: any one right-handed frame with z up (world or robot base), metres, radians; fingers
+in Aria's order thumb, index, middle, ring, pinky (0–4); the wrist frame is Aria's / the
+simulator's (x distal, y radial, z dorsal), built from landmarks by :func:`wrist_frames`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+# robot hand axes in the human wrist frame (columns): x = -radial, y (palm normal) = -dorsal, z = distal
+R_WRIST_HAND = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+CONTACT_STYLES = ("fingers", "press")
+
+
+@dataclass(frozen=True)
+class TaskHand:
+    """How the robot hand does a task: ``contact`` style (:data:`CONTACT_STYLES`) and the hand's
+    pitch offset (deg, fingers down) relative to the person's wrist."""
+
+    contact: str
+    pitch_offset_deg: float
+
+
+# Pitch offsets measured with tests/benchmarks/evaluation.py's sweep_pitch_offset (the in-scene demo
+# retargeted with the simulator's true wrist poses and replayed on its own placement, demo seeds
+# 1000-1007 / 2000-2007 / 3100-3107; successes of 8 per pitch offset in degrees):
+#   toaster  0: 1   15: 2   30: 4   45: 2
+#   drawer   0: 5   25: 2   40: 6   50: 7   60: 5
+#   toy      0: 8   10: 5   20: 2
+# Not monotonic: success hinges on a few mm of hand-object clearance.  Failures seen: with the
+# human's pitch the robot's hooked fingers (two segments, longer than a person's curled three)
+# catch the drawer's front panel on the way down behind the handle; the palm's radial edge and
+# the thumb (beside the pressing index, over the toaster) meet the toaster's top before the
+# lever is down 80 % (the person's fingertips are independent spheres in the demo).  A task not
+# listed gets ``TaskHand("fingers", 0.0)``.
+TASK_HAND = {"toaster": TaskHand("press", 30.0), "drawer": TaskHand("fingers", 50.0), "toy": TaskHand("fingers", 0.0)}
+# Aria landmark indices (aina_pipe.sources.aria.HAND_LANDMARK_NAMES)
+WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP = 5, 8, 11, 17
+WRIST_LANDMARKS = (WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP)  # what wrist_frames needs
+
+
+@lru_cache(maxsize=1)
+def hand_kinematics():
+    """(kinematics, q13 at ARM_HOME with the hand open, T_base_hand there) — shared, built once."""
+    from aina_pipe.robot.kinematics import RobotKinematics
+    from aina_pipe.robot.model import ARM_HOME
+
+    kin = RobotKinematics()
+    q = np.array(ARM_HOME + (0.0,) * 6)
+    return kin, q, kin.T_base_hand(q)
+
+
+def hand_fingertips(q_hand) -> np.ndarray:
+    """Robot fingertips (5, 3) in the hand-base frame (m) of hand joints ``q_hand`` (6,) rad
+    (``ACTUATED_JOINTS[7:]`` order)."""
+    kin, q, T = hand_kinematics()
+    q = q.copy()
+    q[7:] = q_hand
+    return (kin.fingertips(q) - T[:3, 3]) @ T[:3, :3]
+
+
+@lru_cache(maxsize=1)
+def finger_tables(n_finger: int = 176, n_thumb: int = 48):
+    """Robot fingertips in the hand-base frame (m) over a grid of each finger's joints:
+    ``(angles (n,), tips (4, n, 3))`` for index..pinky MCP and ``(pairs (m, 2), tips (m, 3))``
+    for the thumb (rotator, flexor).  A fingertip depends on its own finger's joints only."""
+    from aina_pipe.robot.model import FLEXOR_RANGE, MCP_RANGE, ROTATOR_RANGE
+
+    angles = np.linspace(*MCP_RANGE, n_finger)
+    finger = np.stack([hand_fingertips([a] * 4 + [0.0, 0.0])[1:] for a in angles], axis=1)
+    rot, flex = np.meshgrid(np.linspace(*ROTATOR_RANGE, n_thumb), np.linspace(*FLEXOR_RANGE, n_thumb), indexing="ij")
+    pairs = np.column_stack([rot.ravel(), flex.ravel()])
+    thumb = np.stack([hand_fingertips([0.0] * 4 + [r, f])[0] for r, f in pairs])
+    return (angles, finger), (pairs, thumb)
+
+
+def wrist_frames(landmarks) -> np.ndarray:
+    """Wrist poses T (T, 4, 4) from Aria's 21 hand landmarks (T, 21, 3): origin at the wrist,
+    x towards the middle-finger MCP (distal), y along pinky MCP → index MCP made orthogonal
+    (radial), z = x × y (dorsal for a right hand; on the simulated hand within 4–5° of the
+    model's wrist frame, the palm's arch).  Frames missing one of these landmarks are all NaN."""
+    L = np.asarray(landmarks, float)
+    x = L[:, MIDDLE_MCP] - L[:, WRIST]
+    x = x / np.linalg.norm(x, axis=1, keepdims=True)
+    y = L[:, INDEX_MCP] - L[:, PINKY_MCP]
+    y = y - (y * x).sum(axis=1, keepdims=True) * x
+    y = y / np.linalg.norm(y, axis=1, keepdims=True)
+    T = np.zeros((len(L), 4, 4))
+    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = x, y, np.cross(x, y)
+    T[:, :3, 3] = L[:, WRIST]
+    T[:, 3, 3] = 1.0
+    T[~np.isfinite(T).all(axis=(1, 2))] = np.nan
+    return T
+
+
+def finger_contacts(fingertips, object_points, object_visible, *, radius_m: float = 0.03) -> np.ndarray:
+    """(T, 5) bool: fingertip within ``radius_m`` of a visible object point in that frame.
+    ``fingertips`` (T, 5, 3), ``object_points`` (T, N, 3), ``object_visible`` (T, N), one frame, m."""
+    from scipy.spatial import cKDTree
+
+    F = np.asarray(fingertips, float)
+    O = np.asarray(object_points, float)
+    V = np.asarray(object_visible, bool) & np.isfinite(O).all(axis=-1)
+    out = np.zeros(F.shape[:2], bool)
+    for t in range(len(F)):
+        ok = np.isfinite(F[t]).all(axis=1)
+        if ok.any() and V[t].any():
+            d, _ = cKDTree(O[t][V[t]]).query(F[t][ok], distance_upper_bound=radius_m)
+            out[t, np.flatnonzero(ok)] = np.isfinite(d)
+    return out
+
+
+def contact_fingers(contacts, min_frames: int = 3) -> tuple[int, ...]:
+    """Fingers (0–4) in contact (:func:`finger_contacts`, (T, 5)) on at least ``min_frames`` frames."""
+    return tuple(int(i) for i in np.flatnonzero(np.asarray(contacts, bool).sum(axis=0) >= min_frames))
+
+
+def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_frames=None) -> dict[int, int]:
+    """{robot finger: human finger} for a contact ``style`` (see the module docstring).
+    ``"press"`` needs ``fingertips`` (T, 5, 3) and ``contact_frames`` (T,) bool to find the
+    lowest (min mean z) contact fingertip; with no contact finger every finger maps onto itself."""
+    if style not in CONTACT_STYLES:
+        raise ValueError(f"contact style must be one of {CONTACT_STYLES}, got {style!r}")
+    if not fingers:
+        return {i: i for i in range(5)}
+    if style == "fingers":
+        return {i: i for i in fingers}
+    cand = [i for i in fingers if i > 0] or list(fingers)
+    F = np.asarray(fingertips, float)
+    sel = np.asarray(contact_frames, bool) if contact_frames is not None else np.ones(len(F), bool)
+    z = np.nanmean(F[sel][:, cand, 2], axis=0) if sel.any() else np.zeros(len(cand))
+    return {1: int(cand[int(np.nanargmin(z))])}
+
+
+def pitch_rotation(pitch: float) -> np.ndarray:
+    """Rotation of the robot hand about its x (lateral) axis by ``pitch`` rad, fingers towards the palm."""
+    c, s = np.cos(pitch), np.sin(pitch)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
+
+
+def retarget_fingertips(fingertips, T_wrist, cmap: dict[int, int], *, pitch_offset: float = 0.0,
+                        iterations: int = 3):
+    """Robot fingertips for human ``fingertips`` (T, 5, 3) with wrist poses ``T_wrist`` (T, 4, 4)
+    (see the module docstring).  Returns ``(F_robot (T, 5, 3), T_hand (T, 4, 4), q_hand (T, 6),
+    valid (T,))``: robot fingertips, hand-base poses and hand joints (rad); frames whose input
+    is not finite are NaN and not ``valid``."""
+    (angles, finger), (pairs, thumb) = finger_tables()
+    F = np.asarray(fingertips, float)
+    Tw = np.asarray(T_wrist, float)
+    n = len(F)
+    valid = np.isfinite(F).all(axis=(1, 2)) & np.isfinite(Tw).all(axis=(1, 2))
+    rob, hum = list(cmap), list(cmap.values())
+    R = Tw[valid, :3, :3] @ (R_WRIST_HAND @ pitch_rotation(pitch_offset))  # (V, 3, 3) hand axes
+    goal = np.einsum("tki,tij->tkj", F[valid] - Tw[valid, None, :3, 3], R)  # human tips in the hand frame
+    goal[:, rob] = goal[:, hum]
+    d = np.zeros((len(goal), 3))
+    for _ in range(iterations):
+        g = goal - d[:, None]
+        k_thumb = np.argmin(((thumb[None] - g[:, 0, None]) ** 2).sum(-1), axis=1)  # (V,)
+        k_fing = np.argmin(((finger[None] - g[:, 1:, None]) ** 2).sum(-1), axis=2)  # (V, 4)
+        tips = np.concatenate([thumb[k_thumb][:, None], finger[np.arange(4)[None], k_fing]], axis=1)
+        d = (goal[:, rob] - tips[:, rob]).mean(axis=1)
+    T_hand = np.full((n, 4, 4), np.nan)
+    T_hand[valid] = np.eye(4)
+    T_hand[valid, :3, :3] = R
+    T_hand[valid, :3, 3] = Tw[valid, :3, 3] + np.einsum("tij,tj->ti", R, d)
+    q_hand = np.full((n, 6), np.nan)
+    q_hand[valid] = np.column_stack([angles[k_fing], pairs[k_thumb]])
+    out = np.full((n, 5, 3), np.nan)
+    out[valid] = np.einsum("tij,tkj->tki", R, tips + d[:, None]) + Tw[valid, None, :3, 3]
+    return out, T_hand, q_hand, valid

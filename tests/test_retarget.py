@@ -1,0 +1,179 @@
+"""Human → Ability Hand retargeting: wrist frames from landmarks, contact detection, the
+retargeting itself (identity on hands the robot can make, rigid-equivariant, mapped fingertips
+on the person's) and the retarget stage."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from aina_pipe.robot.retarget import (R_WRIST_HAND, contact_fingers, contact_map, finger_contacts, finger_tables,
+                                      hand_fingertips, pitch_rotation, retarget_fingertips, wrist_frames)
+from aina_pipe.sim import hand as H
+from stages.retarget import retarget as retarget_stage
+from stereo_fixtures import FakeEntry, run_stage
+
+
+def _rigid(rng):
+    T = np.eye(4)
+    T[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+    T[:3, 3] = rng.uniform(-1, 1, 3)
+    return T
+
+
+def _apply(T, X):
+    return X @ T[:3, :3].T + T[:3, 3]
+
+
+def test_wrist_frames_match_the_simulated_hand_and_are_equivariant():
+    rng = np.random.default_rng(0)
+    T_true = np.stack([_rigid(rng) for _ in range(6)])
+    poses = [H.relaxed(), H.pointing(), H.power_grasp(0.5)]
+    L = np.stack([H.landmarks(poses[i % 3].with_wrist(T_true[i])) for i in range(6)])
+    W = wrist_frames(L)
+    for w, t in zip(W, T_true):
+        assert np.allclose(w[:3, 3], t[:3, 3], atol=1e-9)  # origin: the wrist landmark
+        assert np.allclose(w[:3, :3].T @ w[:3, :3], np.eye(3), atol=1e-9) and np.linalg.det(w[:3, :3]) > 0
+        # axes within a few degrees of the model's wrist frame (the palm's arch tilts the MCP line)
+        assert np.degrees(Rotation.from_matrix(t[:3, :3].T @ w[:3, :3]).magnitude()) < 6.0
+    G = _rigid(rng)
+    assert np.allclose(wrist_frames(_apply(G, L)), G @ W, atol=1e-9)
+    L[2, 8] = np.nan
+    assert np.isnan(wrist_frames(L)[2]).all() and np.isfinite(wrist_frames(L)[3]).all()
+
+
+def _robot_hand_frames(rng, n=8):
+    """Fingertips of random robot hand poses + joints, and the wrist poses that put the robot hand
+    frame exactly there (T_wrist R_WRIST_HAND = R_hand, same origin)."""
+    from aina_pipe.robot.model import FLEXOR_RANGE, MCP_RANGE, ROTATOR_RANGE
+
+    F, Tw, Q, Th = [], [], [], []
+    for _ in range(n):
+        q = np.concatenate([rng.uniform(*MCP_RANGE, 4), [rng.uniform(*ROTATOR_RANGE), rng.uniform(*FLEXOR_RANGE)]])
+        T_hand = _rigid(rng)
+        F.append(_apply(T_hand, hand_fingertips(q)))
+        T_wrist = T_hand.copy()
+        T_wrist[:3, :3] = T_hand[:3, :3] @ R_WRIST_HAND.T
+        Tw.append(T_wrist)
+        Q.append(q)
+        Th.append(T_hand)
+    return np.stack(F), np.stack(Tw), np.stack(Q), np.stack(Th)
+
+
+def test_retargeting_a_hand_the_robot_can_make_returns_it():
+    F, Tw, Q, Th = _robot_hand_frames(np.random.default_rng(1))
+    R, T_hand, q_hand, valid = retarget_fingertips(F, Tw, {i: i for i in range(5)})
+    assert valid.all()
+    # only the joint grids' resolution separates them (176 MCP steps, 48 x 48 thumb pairs)
+    assert np.abs(R - F).max() < 0.004
+    assert np.abs(q_hand[:, :4] - Q[:, :4]).max() < 0.01
+    assert np.allclose(T_hand[:, :3, :3], Th[:, :3, :3], atol=1e-9)
+    assert np.abs(T_hand[:, :3, 3] - Th[:, :3, 3]).max() < 0.003
+    # what comes out is exactly what the robot hand reaches with those joints at that pose
+    for r, t, q in zip(R, T_hand, q_hand):
+        assert np.allclose(_apply(t, hand_fingertips(q)), r, atol=1e-9)
+
+
+def test_retargeting_is_rigid_equivariant_and_puts_mapped_tips_on_the_persons():
+    rng = np.random.default_rng(2)
+    T_true = np.stack([_rigid(rng) for _ in range(5)])
+    L = np.stack([H.landmarks(H.pointing().with_wrist(T)) for T in T_true])
+    F, Tw = L[:, :5], wrist_frames(L)
+    cmap = {1: 2}  # a press with the person's middle finger, made with the robot's index
+    R1, T1, q1, _ = retarget_fingertips(F, Tw, cmap, pitch_offset=0.4)
+    G = _rigid(rng)
+    R2, T2, q2, _ = retarget_fingertips(_apply(G, F), G @ Tw, cmap, pitch_offset=0.4)
+    assert np.allclose(R2, _apply(G, R1), atol=1e-9) and np.array_equal(q1, q2)
+    # the hand is translated until the mapped robot tip is on the person's (up to the grid)
+    assert np.linalg.norm(R1[:, 1] - F[:, 2], axis=1).max() < 1e-9
+    # the pitch offset turns the hand about its lateral (x) axis relative to the wrist
+    assert np.allclose(T1[:, :3, :3], Tw[:, :3, :3] @ R_WRIST_HAND @ pitch_rotation(0.4), atol=1e-9)
+
+
+def test_missing_frames_stay_missing():
+    F, Tw, _, _ = _robot_hand_frames(np.random.default_rng(3), n=4)
+    F[1, 2] = np.nan
+    Tw[3] = np.nan
+    R, T_hand, q_hand, valid = retarget_fingertips(F, Tw, {1: 1})
+    assert valid.tolist() == [True, False, True, False]
+    assert np.isnan(R[[1, 3]]).all() and np.isnan(q_hand[[1, 3]]).all() and np.isfinite(R[[0, 2]]).all()
+    R0, _, _, valid0 = retarget_fingertips(F[[1, 3]], Tw[[1, 3]], {1: 1})
+    assert not valid0.any() and np.isnan(R0).all()
+
+
+def test_contacts_and_contact_maps():
+    T = 10
+    O = np.zeros((T, 3, 3))  # object points at the origin
+    V = np.ones((T, 3), bool)
+    F = np.full((T, 5, 3), 0.5)
+    F[2:8, 1] = [0.0, 0.0, 0.02]   # index touches for 6 frames
+    F[4:6, 2] = [0.0, 0.01, 0.0]   # middle for 2
+    F[:, 3] = [0.0, 0.0, -0.01]    # ring: always, and lower than the index
+    V[:, :] = True
+    V[0] = False                   # nothing visible in frame 0
+    c = finger_contacts(F, O, V, radius_m=0.03)
+    assert c.sum(axis=0).tolist() == [0, 6, 2, 9, 0]
+    assert contact_fingers(c, 3) == (1, 3) and contact_fingers(c, 1) == (1, 2, 3)
+    assert contact_map("fingers", (1, 3)) == {1: 1, 3: 3}
+    assert contact_map("press", (1, 3), F, c.any(axis=1)) == {1: 3}  # the lowest contact fingertip
+    assert contact_map("press", (), F, c.any(axis=1)) == {i: i for i in range(5)}
+    with pytest.raises(ValueError, match="contact style"):
+        contact_map("poke", (1,))
+
+
+def _unproject_entry(n=30, seed=4):
+    """A person's pointing hand pressing down on an object cloud with the middle fingertip."""
+    rng = np.random.default_rng(seed)
+    T0 = np.eye(4)
+    T0[:3, :3] = Rotation.from_euler("y", 60, degrees=True).as_matrix()  # fingers pointing down-forward
+    L = []
+    for t in range(n):
+        T = T0.copy()
+        T[:3, 3] = [0.4, 0.0, 0.3 - 0.004 * t]
+        L.append(H.landmarks(H.pointing(style="two_finger").with_wrist(T)))
+    L = np.stack(L)
+    tip = L[-1, 2]
+    O = np.repeat((tip + rng.normal(0, 0.01, (50, 3)) - [0, 0, 0.02])[None], n, axis=0)
+    valid = np.ones(n, bool)
+    valid[3] = False
+    return FakeEntry({"hand_landmarks": L.astype(np.float32), "fingertips": L[:, :5].astype(np.float32),
+                      "fingertips_valid": valid, "object_points": O.astype(np.float32),
+                      "object_visible": np.ones((n, 50), bool)}, {"frame": "world"})
+
+
+def test_retarget_stage_outputs(tmp_path):
+    up = _unproject_entry()
+    entry, attrs = run_stage(retarget_stage, tmp_path / "r", recording={"id": "wild-007"}, task={"name": "toaster"},
+                             unproject=up)
+    F = np.asarray(entry["fingertips"])
+    assert F.shape == (30, 5, 3) and np.asarray(entry["fingertips_valid"]).tolist() == [i != 3 for i in range(30)]
+    assert np.isnan(F[3]).all() and np.isfinite(F[np.arange(30) != 3]).all()
+    assert attrs["contact_style"] == "press" and attrs["pitch_offset_deg"] == 30.0  # the toaster's measured defaults
+    assert attrs["frame"] == "world" and set(attrs["contact_map"]) == {"index"}
+    human = np.asarray(up["fingertips"], float)
+    mapped = {"thumb": 0, "index": 1, "middle": 2, "ring": 3, "pinky": 4}[attrs["contact_map"]["index"]]
+    assert np.nanmax(np.linalg.norm(F[:, 1] - human[:, mapped], axis=1)) < 1e-5
+    T = np.asarray(entry["T_frame_hand"])
+    assert np.allclose(np.einsum("tji,tjk->tik", T[:, :3, :3], T[:, :3, :3])[np.arange(30) != 3], np.eye(3), atol=1e-6)
+    # overrides per task name; a task not listed takes the neutral default
+    _, a2 = run_stage(retarget_stage, tmp_path / "r2", recording={"id": "wild-007"}, task={"name": "toaster"},
+                      unproject=up, pitch_offset_deg={"toaster": 45.0}, contact_style={"toaster": "fingers"})
+    assert a2["pitch_offset_deg"] == 45.0 and a2["contact_style"] == "fingers"
+    _, a3 = run_stage(retarget_stage, tmp_path / "r3", recording={"id": "x"}, task={"name": "kettle"}, unproject=up)
+    assert a3["contact_style"] == "fingers" and a3["pitch_offset_deg"] == 0.0
+    with pytest.raises(ValueError, match="wild-007.*contact_style.*'poke'"):
+        run_stage(retarget_stage, tmp_path / "r4", recording={"id": "wild-007"}, task={"name": "toaster"},
+                  unproject=up, contact_style={"toaster": "poke"})
+    blind = FakeEntry({**{k: np.asarray(up[k]) for k in up.keys()}, "fingertips_valid": np.zeros(30, bool)},
+                      {"frame": "world"})
+    with pytest.raises(ValueError, match="wild-007: no frame has the fingertips and the wrist"):
+        run_stage(retarget_stage, tmp_path / "r5", recording={"id": "wild-007"}, task={"name": "toaster"},
+                  unproject=blind)
+
+
+def test_finger_tables_cover_the_joint_ranges():
+    (angles, finger), (pairs, thumb) = finger_tables()
+    assert finger.shape == (4, len(angles), 3) and thumb.shape == (len(pairs), 3)
+    assert np.isfinite(finger).all() and np.isfinite(thumb).all()
+    # a finger's tip moves as its MCP closes (no degenerate table)
+    assert np.linalg.norm(finger[:, -1] - finger[:, 0], axis=1).min() > 0.05
