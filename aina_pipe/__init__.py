@@ -2,7 +2,15 @@
 
 Importing the package stays cheap and pulls no domain module into any stage's code
 fingerprint: the public API (``aina_pipe.open_dataset``) is loaded on first use.
+
+MuJoCo reads ``MUJOCO_GL`` once, at its first import, and every module that renders needs an
+offscreen context: headless EGL is the default here, set before any submodule can import
+MuJoCo (a worker that first imports MuJoCo for kinematics, then renders, would otherwise get no
+OpenGL platform).  Set ``MUJOCO_GL`` yourself (``glfw``, ``osmesa``) to choose another.
 """
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def __getattr__(name: str):

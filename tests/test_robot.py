@@ -347,3 +347,18 @@ def test_grasp_heuristic_leaves_open_hands_and_respects_parameters():
 def test_grasp_heuristic_rejects_bad_input(F, kw, match):
     with pytest.raises(ValueError, match=match):
         apply_grasp_heuristic(F, **kw)
+
+
+def test_rendering_works_after_mujoco_was_first_imported_for_kinematics():
+    """A worker that imports MuJoCo for kinematics (retarget, IK) before it renders (evaluate's
+    videos) still gets an offscreen OpenGL context: the package sets MUJOCO_GL first."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import aina_pipe.robot.kinematics, mujoco\n"
+            "m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"1\"/></worldbody></mujoco>')\n"
+            "mujoco.Renderer(m, 32, 32).close()\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
