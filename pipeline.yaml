@@ -225,7 +225,8 @@ stages:
     params:
       episodes: 50
       seed0: 100000         # episode seeds seed0 .. seed0 + episodes - 1 (the same for every policy compared)
-      obs: oracle           # object points from the simulator's geometry + noise (perception in the loop: not yet)
+      obs: oracle           # oracle: the surface points the in-scene cameras see, true positions + noise |
+                            # oracle_surface: points over the whole surface (perception in the loop: not yet)
       obs_noise_m: 0.003
       execution: receding   # receding (execute the first execute_steps, re-plan) | ensemble (temporal ensembling)
       execute_steps: 1

@@ -10,9 +10,6 @@ interval, end reasons), ``videos/*.mp4`` of the first episodes and ``rerun/rollo
 """
 from __future__ import annotations
 
-OBSERVATIONS = ("oracle",)
-
-
 def evaluate(task, train, out, *, episodes: int = 50, seed0: int = 100_000, obs: str = "oracle",
              obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 1,
              horizon_s: float = 15.0, grasp_heuristic: bool = True, videos: int = 2, rerun_episodes: int = 3):
@@ -22,7 +19,7 @@ def evaluate(task, train, out, *, episodes: int = 50, seed0: int = 100_000, obs:
 
     from aina_pipe.evaluation.evaluate import evaluate_policy
     from aina_pipe.evaluation.video import log_rollout_rerun, record_rollout_video
-    from aina_pipe.evaluation.rollout import RolloutConfig
+    from aina_pipe.evaluation.rollout import OBSERVATIONS, RolloutConfig
     from aina_pipe.policy.io import FingertipPolicy
 
     name = task["name"]

@@ -177,6 +177,23 @@ def test_oracle_observations_track_the_same_points_with_noise():
     np.testing.assert_allclose(quiet.object_points[1], quiet.object_points[0], atol=1e-6)
 
 
+def test_oracle_observes_what_the_in_scene_cameras_see():
+    """obs=oracle: only surface points the in-scene RGB-D pair sees (not the toaster's bottom face,
+    which rests on the table: ~14% of its surface; only points within the ray tolerance of its
+    edge pass), oracle_surface: the whole surface."""
+    from aina_pipe.evaluation.rollout import RobotScene, episode_rngs
+
+    seen = RobotScene("toaster", episode_rngs("toaster", 7)["scene"], RolloutConfig(n_points=300))
+    whole = RobotScene("toaster", episode_rngs("toaster", 7)["scene"], RolloutConfig(n_points=300, obs="oracle_surface"))
+    P, Q = seen.object_points_base(), whole.object_points_base()
+    assert P.shape == Q.shape == (300, 3) and len(seen.point_index) == 300
+    assert (P[:, 2] < 0.001).sum() <= 6 and (Q[:, 2] < 0.001).sum() > 25
+    # the seen clouds sit higher and nearer the cameras (both on the far side, +x) than the whole surface
+    assert P[:, 2].mean() > Q[:, 2].mean() + 0.01 and P[:, 0].mean() > Q[:, 0].mean() + 0.01
+    with pytest.raises(ValueError, match="obs must be one of"):
+        RolloutConfig(obs="perception")
+
+
 def test_contact_weighting_weighs_the_fingers_at_the_object():
     P = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
     F = np.array([[0.0, 0.0, 0.01], [0.1, 0.0, 0.03], [0.5, 0.0, 0.0], [0.5, 0.1, 0.0], [0.5, 0.2, 0.0]])

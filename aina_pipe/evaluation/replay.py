@@ -74,15 +74,20 @@ def scene_demo(task: str, seed: int, config: RolloutConfig = RolloutConfig(), *,
                simulate: bool = True) -> SceneDemo:
     """The in-scene demo ``(task, seed)`` in ``config``'s layout, sampled every control period
     from the start of its motion to its end.  ``simulate`` runs the human-hand physics episode
-    to report whether the demo itself succeeds (~1-2 s)."""
+    to report whether the demo itself succeeds (~1-2 s).  The anchor is the anchor prompt's
+    centroid as ``config``'s observation model sees the demo's placement at an episode start
+    (the robot in the scene), so a replay's object offset compares like with like."""
+    from aina_pipe.evaluation.rollout import RobotScene, episode_rngs
     from aina_pipe.sim.recording import _scene_episode
 
     T_wb = config.T_world_base
     _, ep, _ = _scene_episode(task, seed, T_world_base=T_wb, table_height=config.table_height_m,
                               table_center_xy=config.table_center_xy, scene_yaw=config.scene_yaw)
     T_bw = np.linalg.inv(T_wb)
-    P, inst = ep.object_points()  # instance ids 1..K in prompt order
-    anchor = P[inst == anchor_prompt + 1].mean(axis=0) @ T_bw[:3, :3].T + T_bw[:3, 3]
+    pl = ep.spec.placement
+    placement = {"xy": tuple(pl["object_xy_task"]), "yaw": float(pl["object_yaw_task"])}
+    at_start = RobotScene(task, episode_rngs(task, seed)["scene"], config, placement=placement)
+    anchor = at_start.object_points_base()[at_start.point_prompt == anchor_prompt].mean(axis=0)
     times = np.arange(0.0, ep.motion_duration + 1e-9, config.control_dt)
     F = np.stack([ep.hand_targets(t)[0] for t in times]) @ T_bw[:3, :3].T + T_bw[:3, 3]
     T_wrist = np.stack([T_bw @ ep.hand_state(t)["T_wrist"] for t in times])
@@ -90,12 +95,10 @@ def scene_demo(task: str, seed: int, config: RolloutConfig = RolloutConfig(), *,
     if simulate:
         ep.advance_to(ep.motion_duration + 0.2)
         success = bool(ep.success_any)
-    pl = ep.spec.placement
     info = {k: v for k, v in ep.motion.info.items() if k in ("grip_style", "presser", "pitch")}
     phase = np.array([ep.hand_state(t)["phase"] for t in times])
     return SceneDemo(task, int(seed), config.control_dt, F, T_wrist, tuple(int(i) for i in ep.motion.contact_fingers),
-                     anchor, anchor_prompt, {"xy": tuple(pl["object_xy_task"]), "yaw": float(pl["object_yaw_task"])},
-                     info, success, tuple(ep.phases[i] for i in phase))
+                     anchor, anchor_prompt, placement, info, success, tuple(ep.phases[i] for i in phase))
 
 
 # the robot hand's per-task pitch offset (rad), measured: see aina_pipe.robot.retarget.TASK_HAND

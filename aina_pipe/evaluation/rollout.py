@@ -14,9 +14,15 @@ One episode (:func:`run_episode`):
    behind the robot (it cannot touch the robot anyway: their collision bits never meet);
 2. the robot starts at :func:`~aina_pipe.robot.workspace.start_configuration` (pre-grasp hand
    30 cm above the table centre) and the scene settles for ``settle_s`` with the joints held;
-3. every control step (``control_hz``, 10 Hz): observe ``n_points`` object points
-   (``obs="oracle"``: the simulator's surface points of the task's prompts, the same physical
-   points every step, plus fresh N(0, ``obs_noise_m``) noise per coordinate, all visible) and
+3. every control step (``control_hz``, 10 Hz): observe ``n_points`` object points — the same
+   physical points every step, at their true positions plus fresh N(0, ``obs_noise_m``) noise per
+   coordinate, all marked visible — chosen at the start by ``obs``: ``"oracle"`` (default) the
+   surface points the in-scene RGB-D pair (:func:`~aina_pipe.sim.cameras.make_table_rgbd_pair`,
+   the cameras of the in-scene demo) sees unoccluded in its images after the settle, half per
+   camera and per camera an equal share per prompt, as the track stage samples the in-scene
+   demo's query points (the training clouds are those visible sides: on the toaster their
+   centroid sits 4 cm off the whole surface's); ``"oracle_surface"`` points drawn over the whole
+   surface of each prompt, hidden sides included; and
    the fingertips by forward kinematics of the measured joints; keep the last ``obs_frames``
    frames (padded with the first); call the policy when due; pick this step's fingertip targets
    by receding horizon (execute predictions 0..k-1 of a call over the next k steps, then call
@@ -56,6 +62,9 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")  # only rendering needs it; read at MuJoCo's first import
 
 EVAL_STREAM = 0xE7A1  # separates evaluation seeds from the recordings' seed streams
+OBSERVATIONS = ("oracle", "oracle_surface")
+VISIBLE_CANDIDATES = 8  # oracle: surface points sampled per observed point, before the visibility test
+VISIBLE_TOL_M = 0.006   # a ray from the camera must hit within this of the point for it to count as seen
 
 # failure / end reasons
 SUCCESS, HORIZON = "success", "horizon"
@@ -108,8 +117,9 @@ class RolloutConfig:
     contact_thumb: bool = False
 
     def __post_init__(self):
-        if self.obs != "oracle":
-            raise ValueError(f"obs must be 'oracle' (the only observation model so far), got {self.obs!r}")
+        if self.obs not in OBSERVATIONS:
+            raise ValueError(f"obs must be one of {OBSERVATIONS} (perception in the loop is not built yet), "
+                             f"got {self.obs!r}")
         if self.execution not in ("receding", "ensemble"):
             raise ValueError(f"execution must be 'receding' or 'ensemble', got {self.execution!r}")
         if self.ik_weighting not in ("uniform", "contact"):
@@ -273,9 +283,10 @@ class RobotScene:
         self.scene = get_scene(task)
         cx, cy = cfg.table_center_xy
         c_world = self.T_world_base @ np.array([cx, cy, cfg.table_height_m, 1.0])
+        n_build = cfg.n_points * (VISIBLE_CANDIDATES if cfg.obs == "oracle" else 1)
         self.spec = self.scene.build(rng, table_height=float(c_world[2]), origin_xy=(float(c_world[0]), float(c_world[1])),
                                      yaw=cfg.scene_yaw, distractors=cfg.distractors, frame="world",
-                                     placement=placement, n_points=cfg.n_points)
+                                     placement=placement, n_points=n_build)
         self.mjcf = robot_fragments(self.T_world_base, RobotConfig()).insert_into(self.spec.mjcf)
         m = self.model = mujoco.MjModel.from_xml_string(self.mjcf, self.spec.assets)
         d = self.data = mujoco.MjData(m)
@@ -288,6 +299,7 @@ class RobotScene:
         self.prompts = tuple(prompts)
         counts = [sum(len(P) for _, P in self.spec.surface_points_local[p]) for p in prompts]
         self.point_prompt = np.repeat(np.arange(len(prompts)), counts)
+        self.point_index = np.arange(len(self.point_prompt))  # which surface points are observed
 
         mujoco.mj_forward(m, d)
         proxy = HandProxy(m)
@@ -307,6 +319,48 @@ class RobotScene:
                              f"timestep {m.opt.timestep} s")
         self.progress_max = float(self.scene.progress(m, d))
         self.success_any = bool(self.scene.success(m, d))
+        if cfg.obs == "oracle":
+            self.point_index = self._camera_visible_selection(rng)
+            self.point_prompt = self.point_prompt[self.point_index]
+
+    def _camera_visible_selection(self, rng: np.random.Generator) -> np.ndarray:
+        """Indices of ``n_points`` surface points seen by the in-scene RGB-D pair now (in its image,
+        first ray hit within VISIBLE_TOL_M): half per camera, per camera an equal share per prompt
+        (drawn with replacement only if a prompt shows fewer points)."""
+        from aina_pipe.sim.cameras import make_table_rgbd_pair
+
+        mj, m, d, cfg = self.mj, self.model, self.data, self.config
+        P = self._surface_points_world()
+        cams = make_table_rgbd_pair((*cfg.table_center_xy, cfg.table_height_m))
+        groups = np.array([1, 1, 1, 0, 0, 0], np.uint8)  # what the cameras render: scene and robot visuals
+        geom = np.zeros(1, np.int32)
+        n, K = cfg.n_points, len(self.prompts)
+        picks = []
+        for j, cam in enumerate(cams):
+            T_wc = self.T_world_base @ cam.T_base_camera
+            eye = T_wc[:3, 3]
+            pc = (P - eye) @ T_wc[:3, :3]  # camera frame (OpenCV: z forward)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = cam.K[0, 0] * pc[:, 0] / pc[:, 2] + cam.K[0, 2]
+                v = cam.K[1, 1] * pc[:, 1] / pc[:, 2] + cam.K[1, 2]
+            seen = (pc[:, 2] > 0.05) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
+            for i in np.flatnonzero(seen):
+                ray = P[i] - eye
+                dist = float(np.linalg.norm(ray))
+                hit = mj.mj_ray(m, d, eye, ray / dist, groups, 1, -1, geom)
+                seen[i] = hit >= 0 and abs(hit - dist) <= VISIBLE_TOL_M
+            share = n // len(cams) + (1 if j < n % len(cams) else 0)
+            for k in range(K):
+                cand = np.flatnonzero(seen & (self.point_prompt == k))
+                if not len(cand):
+                    cand = np.flatnonzero(self.point_prompt == k)  # hidden from this camera: any of its points
+                count = share // K + (1 if k < share % K else 0)
+                picks.append(rng.choice(cand, count, replace=len(cand) < count))
+        return np.concatenate(picks)
+
+    def _surface_points_world(self) -> np.ndarray:
+        pts = self.scene.object_points_world(self.model, self.data, self.spec)
+        return np.concatenate([pts[p] for p in self.prompts], axis=0)
 
     def set_joints(self, q13) -> None:
         """Place the robot at ``q13`` (PIP joints on the coupling), at rest, set-points on it."""
@@ -322,9 +376,8 @@ class RobotScene:
         return self.data.qpos[self.qpos_adr].copy()
 
     def object_points_base(self) -> np.ndarray:
-        """True surface points (N, 3) of the task's prompts in order, base frame (m)."""
-        pts = self.scene.object_points_world(self.model, self.data, self.spec)
-        P = np.concatenate([pts[p] for p in self.prompts], axis=0)
+        """The observed surface points (N, 3) at their true positions, base frame (m)."""
+        P = self._surface_points_world()[self.point_index]
         return P @ self.T_base_world[:3, :3].T + self.T_base_world[:3, 3]
 
     def step(self, q_target) -> bool:
