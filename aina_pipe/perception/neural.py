@@ -225,7 +225,8 @@ class HamerHandDetector:
     def __init__(self, weights_path: str | None, code_path: str | None, data_path: str | None, *,
                  rescale_factor: float = 2.0, batch_size: int = 8):
         backend = "hands2d.backend=hamer"
-        ckpt = require_file(backend, "hands2d.weights_path", weights_path, "HaMeR's weights as plain tensors (extracted from hamer.ckpt)")
+        ckpt = require_file(backend, "hands2d.weights_path", weights_path,
+                            "HaMeR's weights as plain tensors (extracted from hamer.ckpt)")
         code = require_file(backend, "hands2d.code_path", code_path,
                             "a checkout of geopavlakos/hamer (the folder holding hamer/)")
         data = require_file(backend, "hands2d.data_path", data_path,
