@@ -22,6 +22,7 @@ executor:
   retries: 2              # dask: attempts after a worker dies mid-task
 
 preset: null              # a registry preset, e.g. preset=quick (1 in-scene + 4 short in-the-wild demos)
+exclude: []              # recordings (ids or globs) left out of the task, e.g. exclude=[wild-017] for one that fails
 variant: aina             # training-set variant (the paper's Table I): aina | in_scene_only | wild_only |
                           # scene_transform_wild | scene_train_wild — each its own cached dataset
 

@@ -100,6 +100,9 @@ def _print_summary(summary, quiet: bool) -> None:
     if summary.failed:
         out.print(f"[red]{len(summary.failed)} failed[/red], {len(summary.skipped)} skipped because of them; "
                   "everything else is done and cached.")
+        per_recording = sorted({o.item for o in summary.failed if o.item != summary.task})
+        if per_recording and any(o.item == summary.task for o in summary.skipped):
+            out.print(escape(f"To build the task's entries without them: exclude=[{','.join(per_recording)}]"))
 
 
 # -- status / explain / history ----------------------------------------------------------

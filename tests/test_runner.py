@@ -83,6 +83,20 @@ def test_a_failing_item_leaves_the_others_done_and_exits_nonzero(toy):
     assert states[("smooth", "rec-1")] == "failed" and states[("smooth", "rec-0")] == "cached"
 
 
+def test_excluding_a_failing_recording_lets_the_fan_in_build_from_the_rest(toy):
+    out = toy.aina("run", "smooth.fail_items=[rec-1]", check=False)
+    assert out.returncode == 1 and "exclude=[rec-1]" in out.stdout  # the summary says how to go on
+    summary = toy.run_json("smooth.fail_items=[rec-1]", "exclude=[rec-1]")
+    by = {(o["stage"], o["item"]): o["status"] for o in summary["outcomes"]}
+    assert ("smooth", "rec-1") not in by and by[("pool", "demo")] == "done"
+    pool, key = _entry(toy, "pool", "demo")
+    assert pool.attrs["items"] == ["rec-0", "rec-2", "scene-0"]
+    toy.run_json()  # all four again: a different fan-in key
+    assert _entry(toy, "pool", "demo")[1] != key
+    out = toy.aina("run", "exclude=[rec-9]", check=False)
+    assert out.returncode != 0 and "exclude='rec-9' matches no recording" in (out.stdout + out.stderr)
+
+
 def test_fixing_a_bad_recording_recomputes_only_what_failed_or_was_skipped(toy):
     good = np.load(toy.root / "raw" / "rec-1.npy")
     np.save(toy.root / "raw" / "rec-1.npy", good[:, :, 0])  # (T, N): not points

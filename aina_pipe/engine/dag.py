@@ -8,6 +8,9 @@ the same item; every other combination (or an input that names `roles`) is a
 fan-in: a mapping item -> entry. An `optional: true` input from a per-recording stage
 that does not run for the item (its `roles` exclude it) arrives as an empty mapping, so
 one stage can serve recordings of different kinds (e.g. stereo depth only in the wild).
+The top-level `exclude: [ids or globs]` drops recordings from the task before anything is
+expanded (a recording that keeps failing no longer holds back the fan-ins that need it; their
+keys then cover the remaining recordings only).
 """
 from __future__ import annotations
 
@@ -88,6 +91,13 @@ class Pipeline:
             if rid in recordings:
                 raise PipelineError(f"task {task['name']}: recording id {rid!r} appears twice")
             recordings[rid] = dict(rec)
+        for pattern in _exclusions(cfg.get("exclude")):
+            gone = [rid for rid in recordings if fnmatch.fnmatchcase(rid, pattern)]
+            if not gone:
+                raise PipelineError(f"task {task['name']}: exclude={pattern!r} matches no recording "
+                                    f"(recordings: {', '.join(recordings)})")
+            for rid in gone:
+                del recordings[rid]
         raw = cfg.get("stages") or {}
         if not raw:
             raise PipelineError("pipeline.yaml declares no stages")
@@ -230,3 +240,14 @@ def _toposort(specs: dict[str, StageSpec]) -> dict[str, StageSpec]:
     for name in specs:
         visit(name)
     return done
+
+
+def _exclusions(value) -> list[str]:
+    """`exclude` as a list of recording ids / globs (a single string or null allowed)."""
+    if value is None:
+        return []
+    if isinstance(value, str):
+        return [v for v in value.split(",") if v]
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        return list(value)
+    raise PipelineError(f"exclude must be a list of recording ids or globs, got {value!r}")

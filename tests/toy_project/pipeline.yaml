@@ -15,6 +15,8 @@ executor:
   name: local
   jobs: 1
 
+exclude: []
+
 stages:
   ingest:
     fn: toystages.ingest:ingest
