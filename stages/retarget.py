@@ -46,7 +46,7 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None = No
     F_ok = np.where(ok[:, None, None], F, np.nan)
     contacts = finger_contacts(F_ok, O, V, radius_m=contact_radius_m)
     fingers = contact_fingers(contacts, min_contact_frames)
-    cmap = contact_map(style, fingers, F_ok, contacts.any(axis=1))
+    cmap = contact_map(style, fingers, F_ok, contacts.any(axis=1) & ok)
     T_wrist = wrist_frames(np.where(ok[:, None, None], L, np.nan))
     R, T_hand, q_hand, valid = retarget_fingertips(F_ok, T_wrist, cmap, pitch_offset=np.radians(pitch_deg))
     rob, hum = list(cmap), list(cmap.values())

@@ -115,8 +115,12 @@ def test_contacts_and_contact_maps():
     assert c.sum(axis=0).tolist() == [0, 6, 2, 9, 0]
     assert contact_fingers(c, 3) == (1, 3) and contact_fingers(c, 1) == (1, 2, 3)
     assert contact_map("fingers", (1, 3)) == {1: 1, 3: 3}
-    assert contact_map("press", (1, 3), F, c.any(axis=1)) == {1: 3}  # the lowest contact fingertip
-    assert contact_map("press", (), F, c.any(axis=1)) == {i: i for i in range(5)}
+    assert contact_map("fingers", ()) == {i: i for i in range(5)}
+    assert contact_map("press", (1, 3), F, c.any(axis=1)) == {1: 3}  # the lowest finger while in contact
+    F[:, 0, 2] = -0.5  # a thumb lower than every finger is never the presser
+    assert contact_map("press", (0,), F, c.any(axis=1)) == {1: 3}
+    F[:, 2, 2] = -0.2  # the middle lowest, and no contact at all: over every frame
+    assert contact_map("press", (), F, np.zeros(T, bool)) == {1: 2}
     with pytest.raises(ValueError, match="contact style"):
         contact_map("poke", (1,))
 

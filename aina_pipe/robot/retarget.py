@@ -19,7 +19,7 @@ reaches the hand pose), with the task-relevant fingertips where the person had t
 Which fingers matter comes from the data (:func:`finger_contacts` / :func:`contact_fingers`:
 fingertips that come within ``radius_m`` of the object points) and the task's contact style (:func:`contact_map`):
 ``"fingers"`` maps each contact finger onto itself; ``"press"`` maps the robot's index onto the
-human's lowest contact fingertip (a press is made with the robot's index whatever finger the
+human's lowest finger while in contact (a press is made with the robot's index whatever finger the
 person used: the index is the hand's outermost finger on the thumb side, so the rest of the
 hand stays clear of the object the lever sticks out of).
 
@@ -145,19 +145,21 @@ def contact_fingers(contacts, min_frames: int = 3) -> tuple[int, ...]:
 
 def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_frames=None) -> dict[int, int]:
     """{robot finger: human finger} for a contact ``style`` (see the module docstring).
-    ``"press"`` needs ``fingertips`` (T, 5, 3) and ``contact_frames`` (T,) bool to find the
-    lowest (min mean z) contact fingertip; with no contact finger every finger maps onto itself."""
+    ``"fingers"``: each contact finger onto itself (every finger if none touched).  ``"press"``:
+    the robot's index onto the person's lowest finger (index..pinky, min mean z) over the
+    ``contact_frames`` (T,) bool — whatever the contact test found (tracked clouds are noisy: a
+    thumb resting near the object can be the only finger "in contact") — or over every frame
+    when there is none; needs ``fingertips`` (T, 5, 3)."""
     if style not in CONTACT_STYLES:
         raise ValueError(f"contact style must be one of {CONTACT_STYLES}, got {style!r}")
-    if not fingers:
-        return {i: i for i in range(5)}
     if style == "fingers":
-        return {i: i for i in fingers}
-    cand = [i for i in fingers if i > 0] or list(fingers)
-    F = np.asarray(fingertips, float)
-    sel = np.asarray(contact_frames, bool) if contact_frames is not None else np.ones(len(F), bool)
-    z = np.nanmean(F[sel][:, cand, 2], axis=0) if sel.any() else np.zeros(len(cand))
-    return {1: int(cand[int(np.nanargmin(z))])}
+        return {i: i for i in (fingers or range(5))}
+    F = np.asarray(fingertips, float)[:, 1:]
+    sel = np.asarray(contact_frames, bool) if contact_frames is not None else np.zeros(len(F), bool)
+    if not (sel & np.isfinite(F).all(axis=(1, 2))).any():
+        sel = np.ones(len(F), bool)
+    z = np.nanmean(F[sel][..., 2], axis=0)
+    return {1: 1 + int(np.nanargmin(z))}
 
 
 def pitch_rotation(pitch: float) -> np.ndarray:
