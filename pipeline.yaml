@@ -105,8 +105,12 @@ stages:
     roles: [in_scene]
     inputs: [ingest]
     params:
-      backend: recording
+      backend: recording    # recording (the detector output stored with it) | hamer (needs the three paths below)
       min_score: 0.3        # detections below this confidence are dropped
+      weights_path: null    # hamer: the checkpoint's state dict (see aina_pipe/perception/neural.py)
+      code_path: null       # hamer: a checkout of geopavlakos/hamer
+      data_path: null       # hamer: its _DATA folder (model_config.yaml, MANO_RIGHT.pkl)
+      box_margin: 0.2       # hamer: hand boxes = the recording's detections' bounding box grown by this
   triangulate:            # in scene: DLT over the views -> hand landmarks in the robot base frame
     fn: stages.triangulate:triangulate
     per: recording
@@ -123,6 +127,7 @@ stages:
     versions: [open3d-cpu, opencv-contrib-python-headless, scipy]
     params:
       backend: classical    # support plane (RANSAC) + clusters on it + which one the fingertips touch first
+                            # | grounded_sam2 (the prompts as text; needs code_path and the two weights)
       plane_distance_m: 0.008
       min_height_m: 0.012   # above the plane
       max_height_m: 0.5
@@ -138,6 +143,13 @@ stages:
       close_px: 5
       grow_px: 50           # GrabCut may grow a mask this far beyond its stereo points
       grabcut_iters: 4      # 0 = masks from the stereo points only
+      code_path: null       # grounded_sam2: a checkout of IDEA-Research/Grounded-SAM-2
+      gdino_weights_path: null  # grounded_sam2: e.g. groundingdino_swint_ogc.pth
+      sam2_weights_path: null   # grounded_sam2: e.g. sam2.1_hiera_large.pt
+      gdino_config: grounding_dino/groundingdino/config/GroundingDINO_SwinT_OGC.py
+      sam2_config: configs/sam2.1/sam2.1_hiera_l.yaml
+      box_threshold: 0.35
+      text_threshold: 0.25
   track:                  # query points on the masks, tracked through the recording (rect_left)
     fn: stages.track:track
     per: recording
@@ -145,6 +157,7 @@ stages:
     versions: [opencv-contrib-python-headless, scipy]
     params:
       backend: lk           # pyramidal Lucas-Kanade + forward-backward check + template check + re-detection
+                            # | cotracker (CoTracker 3 offline; needs weights_path + code_path)
       num_points: 500       # N, spread evenly over the prompts
       grid_px: 4            # query points on this grid inside each mask (AINA)
       seed: 0
@@ -155,6 +168,8 @@ stages:
       ncc_min: 0.6
       redetect_radius_px: 24
       min_visible_fraction: 0.05  # below this after the query frame: "all tracks lost", an error
+      weights_path: null    # cotracker: scaled_offline.pth
+      code_path: null       # cotracker: a checkout of facebookresearch/co-tracker
   unproject:              # tracked pixels + depth + poses -> object points O (T, N, 3) and fingertips F (T, 5, 3), world
     fn: stages.unproject:unproject
     per: recording

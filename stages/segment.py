@@ -4,9 +4,11 @@ view of the recording (in the wild: rect_left; in scene: each RGB-D camera).
 Outputs: masks (V, K, H, W) bool, one per view and prompt (registry order), at ``frame``;
 attrs: prompts, views, frame, backend, the support plane (the recording's 3D frame, n·p + d = 0),
 and per prompt the chosen object (first-contact frame, closest fingertip approach, size).
-Backend: ``classical`` (aina_pipe.perception.segment: support plane + clusters on it + which one
-the hand touches, from every view's depth merged). A Grounded-SAM 2 adapter for real text
-prompts is not written yet.
+Backends: ``classical`` (aina_pipe.perception.segment: support plane + clusters on it + which one
+the hand touches, from every view's depth merged) or ``grounded_sam2`` (the prompts as text to
+Grounded-SAM 2 from local weights in every view's frame: aina_pipe.perception.neural; settings
+``code_path``, ``gdino_weights_path``, ``sam2_weights_path``, ``gdino_config``, ``sam2_config``,
+``box_threshold``, ``text_threshold``). The support plane is fitted either way (align uses it).
 """
 from __future__ import annotations
 
@@ -16,7 +18,11 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
             cluster_eps_m: float = 0.02, min_cluster_points: int = 40, min_object_points: int = 300,
             min_object_extent_m: float = 0.04, dwell_frames: int = 5,
             contact_radius_m: float = 0.04, place_radius_m: float = 0.12, hand_exclusion_m: float = 0.04,
-            merge_gap_m: float = 0.04, close_px: int = 5, grow_px: int = 50, grabcut_iters: int = 4):
+            merge_gap_m: float = 0.04, close_px: int = 5, grow_px: int = 50, grabcut_iters: int = 4,
+            code_path: str | None = None, gdino_weights_path: str | None = None, sam2_weights_path: str | None = None,
+            gdino_config: str = "grounding_dino/groundingdino/config/GroundingDINO_SwinT_OGC.py",
+            sam2_config: str = "configs/sam2.1/sam2.1_hiera_l.yaml", box_threshold: float = 0.35,
+            text_threshold: float = 0.25):
     import numpy as np
 
     from aina_pipe.perception import segment as S
@@ -26,8 +32,8 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
     prompts = list(task.get("prompts") or [])
     if not prompts:
         raise ValueError(f"recording {rid}: task {task.get('name')!r} lists no prompts to segment")
-    if backend != "classical":
-        raise ValueError(f"recording {rid}: unknown segment backend {backend!r} (available: classical)")
+    if backend not in ("classical", "grounded_sam2"):
+        raise ValueError(f"recording {rid}: unknown segment backend {backend!r} (available: classical, grounded_sam2)")
     views, frame = recording_views(ingest, rectify, depth)
     tips, hand = hand_in_frame(ingest, triangulate)
     usable = np.flatnonzero(np.all([v.frame_ok & np.isfinite(v.T_frame_cam).all(axis=(1, 2)) for v in views], axis=0))
@@ -47,6 +53,35 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
         raise ValueError(f"recording {rid}: frame {t0} has only {len(points)} pixels with depth: nothing to segment")
     try:
         n, d, inliers = S.fit_support_plane(points, distance_m=plane_distance_m)
+    except S.SegmentationError as exc:
+        raise S.SegmentationError(f"recording {rid}: {exc}") from None
+    plane = {"normal": n.tolist(), "d": float(d), "frame": frame}
+    if backend == "grounded_sam2":
+        from aina_pipe.perception.neural import GroundedSam2Segmenter
+
+        model = GroundedSam2Segmenter(code_path=code_path, gdino_weights_path=gdino_weights_path,
+                                      sam2_weights_path=sam2_weights_path, gdino_config=gdino_config,
+                                      sam2_config=sam2_config, box_threshold=box_threshold,
+                                      text_threshold=text_threshold)
+        W, H = views[0].size
+        masks = np.zeros((len(views), len(prompts), H, W), bool)
+        chosen = {p: {"score": [], "box": []} for p in prompts}
+        for vi, v in enumerate(views):
+            image = np.asarray(v.image(t0))
+            rgb = image if image.ndim == 3 else np.repeat(image[..., None], 3, axis=2)
+            try:
+                masks[vi], scores, boxes = model.segment(rgb, prompts)
+            except S.SegmentationError as exc:
+                raise S.SegmentationError(f"recording {rid}: view {v.name}: {exc}") from None
+            for k, p in enumerate(prompts):
+                chosen[p]["score"].append(float(scores[k]))
+                chosen[p]["box"].append([float(x) for x in boxes[k]])
+                chosen[p].setdefault("mask_pixels_per_view", []).append(int(masks[vi, k].sum()))
+        out.write("masks", masks, frame="image", views=[v.name for v in views], prompts=prompts, at_frame=t0)
+        out.set_attrs(prompts=prompts, views=[v.name for v in views], frame=t0, space=frame, backend=backend,
+                      plane=plane, objects=chosen)
+        return
+    try:
         exclude = S.hand_points(hand[t0]) if hand is not None else None
         clusters = S.objects_on_plane(points, np.c_[pixels, view_of], n, d, inliers, min_height_m=min_height_m,
                                       max_height_m=max_height_m, eps_m=cluster_eps_m, min_points=min_cluster_points,
@@ -85,7 +120,7 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
         chosen[p]["mask_pixels_per_view"] = [int(masks[vi, k].sum()) for vi in range(len(views))]
     out.write("masks", masks, frame="image", views=[v.name for v in views], prompts=prompts, at_frame=t0)
     out.set_attrs(prompts=prompts, views=[v.name for v in views], frame=t0, space=frame, backend=backend,
-                  plane={"normal": n.tolist(), "d": float(d), "frame": frame}, objects=chosen,
+                  plane=plane, objects=chosen,
                   clusters_found=len(clusters))
 
 

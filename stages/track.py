@@ -5,22 +5,24 @@ Outputs: tracks (T, N, 2) float32 px in the image of the point's view (the last 
 predicted position where invisible), visible (T, N) bool, queries (N, 2), prompt_index (N,)
 (which prompt's mask each point was sampled on), view_index (N,). Frames before the query frame
 (the segment frame) are invisible. Backend: ``lk`` (aina_pipe.perception.track: pyramidal LK +
-forward–backward check + template check + re-detection). A CoTracker 3 adapter is not written yet.
+forward–backward check + template check + re-detection) or ``cotracker`` (CoTracker 3 offline from
+local weights: aina_pipe.perception.neural.CoTrackerTracker, ``weights_path`` + ``code_path``).
 """
 from __future__ import annotations
 
 
 def track(recording, ingest, segment, out, rectify=None, *, backend: str = "lk", num_points: int = 500,
           grid_px: int = 4, seed: int = 0, window_px: int = 51, levels: int = 3, fb_max_px: float = 1.0,
-          patch_px: int = 15, ncc_min: float = 0.6, redetect_radius_px: int = 24, min_visible_fraction: float = 0.05):
+          patch_px: int = 15, ncc_min: float = 0.6, redetect_radius_px: int = 24, min_visible_fraction: float = 0.05,
+          weights_path: str | None = None, code_path: str | None = None):
     import numpy as np
 
     from aina_pipe.perception.track import LKParams, LKTracker, TrackingError, sample_queries
     from aina_pipe.perception.views import recording_views
 
     rid = recording["id"]
-    if backend != "lk":
-        raise ValueError(f"recording {rid}: unknown track backend {backend!r} (available: lk)")
+    if backend not in ("lk", "cotracker"):
+        raise ValueError(f"recording {rid}: unknown track backend {backend!r} (available: lk, cotracker)")
     masks = np.asarray(segment["masks"])                      # (V, K, H, W)
     t0 = int(segment.attrs.get("frame", 0))
     views, _ = recording_views(ingest, rectify)
@@ -29,8 +31,13 @@ def track(recording, ingest, segment, out, rectify=None, *, backend: str = "lk",
         seen = [vi for vi in range(len(views)) if masks[vi].any()]
     if not seen:
         raise TrackingError(f"recording {rid}: every mask is empty: no query points")
-    tracker = LKTracker(LKParams(window_px=window_px, levels=levels, fb_max_px=fb_max_px, patch_px=patch_px,
-                                 ncc_min=ncc_min, redetect_radius_px=redetect_radius_px))
+    if backend == "cotracker":
+        from aina_pipe.perception.neural import CoTrackerTracker
+
+        tracker = CoTrackerTracker(weights_path, code_path)
+    else:
+        tracker = LKTracker(LKParams(window_px=window_px, levels=levels, fb_max_px=fb_max_px, patch_px=patch_px,
+                                     ncc_min=ncc_min, redetect_radius_px=redetect_radius_px))
     parts = []
     for j, vi in enumerate(seen):  # N split over the views, each view's share over its prompts
         share = num_points // len(seen) + (1 if j < num_points % len(seen) else 0)

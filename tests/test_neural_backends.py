@@ -497,3 +497,43 @@ def test_hamer_keypoints_in_aria_order_and_image_pixels(tmp_path, checkout):
         detector.detect(images, None)
     none_kp, none_score = detector.detect(images[:2], np.full((2, 4), np.nan))
     assert np.isnan(none_kp).all() and not none_score.any()
+
+
+# ----------------------------------------------------------------------------- wired into the stages
+
+def test_track_stage_runs_the_cotracker_backend(tmp_path, checkout):
+    """track.backend=cotracker: the stage samples its queries on the masks as with LK and hands
+    them to CoTracker; without weights it names the setting."""
+    from stages.track import track as track_stage
+    from stereo_fixtures import FakeEntry, run_stage
+
+    _cotracker(tmp_path, checkout)  # writes the fake checkout + checkpoint
+    frames = np.zeros((5, 60, 80), np.uint8)
+    masks = np.zeros((1, 1, 60, 80), bool)
+    masks[0, 0, 20:40, 30:50] = True
+    seg = FakeEntry({"masks": masks}, {"frame": 1, "prompts": ["toaster"]})
+    rect = FakeEntry({"rect_left": frames, "K": np.eye(3), "T_world_rect": np.tile(np.eye(4), (5, 1, 1)),
+                      "frame_ok": np.ones(5, bool)})
+    entry, attrs = run_stage(track_stage, tmp_path / "t", recording={"id": "rec-c"}, ingest=FakeEntry({}),
+                             rectify=rect, segment=seg, num_points=20, backend="cotracker",
+                             weights_path=str(tmp_path / "scaled_offline.pth"), code_path=str(tmp_path / "code"))
+    tracks, queries = np.asarray(entry["tracks"]), np.asarray(entry["queries"])
+    assert attrs["backend"] == "cotracker" and tracks.shape == (5, 20, 2)
+    assert masks[0, 0, queries[:, 1].astype(int), queries[:, 0].astype(int)].all()
+    np.testing.assert_allclose(tracks[4], queries + 3 * np.array([1.5, -0.5], np.float32), atol=1e-5)
+    with pytest.raises(BackendUnavailable, match="track.weights_path"):
+        run_stage(track_stage, tmp_path / "t2", recording={"id": "rec-c"}, ingest=FakeEntry({}), rectify=rect,
+                  segment=seg, num_points=20, backend="cotracker")
+
+
+def test_hands2d_stage_names_the_missing_weights(tmp_path):
+    from stages.hands2d import hands2d as hands2d_stage
+    from stereo_fixtures import FakeEntry, run_stage
+
+    kp = np.full((2, 1, 21, 2), 10.0, np.float32)
+    ingest = FakeEntry({"hands2d": kp, "hands2d_score": np.ones((2, 1), np.float32),
+                        "rgb_cam": np.zeros((2, 20, 20, 3), np.uint8)}, {"cameras": ["cam"]}, {"hands2d": {"cameras": ["cam"]}})
+    with pytest.raises(BackendUnavailable, match="hands2d.weights_path"):
+        run_stage(hands2d_stage, tmp_path / "h", recording={"id": "scene-h"}, ingest=ingest, backend="hamer")
+    with pytest.raises(ValueError, match="scene-h: unknown hands2d backend 'mediapipe'"):
+        run_stage(hands2d_stage, tmp_path / "h2", recording={"id": "scene-h"}, ingest=ingest, backend="mediapipe")
