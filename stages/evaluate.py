@@ -47,6 +47,8 @@ def evaluate(task, train, out, *, episodes: int = 50, seed0: int = 100_000, obs:
             arrays[k][e, :r.n_steps] = getattr(r, k)
         progress[e, :r.n_steps] = r.progress
     reasons = sorted({ep["reason"] for ep in res["episodes"]})
+    best = np.array([ep.get("progress_max", np.nan) for ep in res["episodes"]], float)
+    progress_mean = float(np.nanmean(best)) if np.isfinite(best).any() else float("nan")
     for k, v in arrays.items():
         out.write(f"fingertips_{k}", v, frame="robot_base", units="m", missing="nan after the episode ended")
     out.write("progress", progress)
@@ -62,6 +64,8 @@ def evaluate(task, train, out, *, episodes: int = 50, seed0: int = 100_000, obs:
              f"| {name} | {res['successes']}/{res['n']} | {100 * res['success_rate']:.0f}% | "
              f"[{100 * lo:.0f}%, {100 * hi:.0f}%] | "
              + ", ".join(f"{k}: {v}" for k, v in sorted(res["reasons"].items())) + " |", "",
+             f"Task progress (the success criterion's measure, e.g. the lever's fraction of travel), best per "
+             f"episode: mean {progress_mean:.2f}, episodes past half-way {int((best >= 0.5).sum())}/{len(best)}.", "",
              f"observations `{obs}` (noise {1000 * obs_noise_m:.0f} mm), execution `{execution}`, "
              f"horizon {horizon_s:.0f} s, seeds {seeds[0]}–{seeds[-1]}; success: {task['success']}."]
     (report / "results.md").write_text("\n".join(lines) + "\n")
@@ -80,6 +84,7 @@ def evaluate(task, train, out, *, episodes: int = 50, seed0: int = 100_000, obs:
         rec.disconnect()
     out.set_attrs(task=name, variant=train.attrs.get("variant"), successes=res["successes"], n=res["n"],
                   success_rate=res["success_rate"], wilson_95=res["wilson_95"], reasons=res["reasons"],
+                  progress_max_mean=progress_mean,
                   config=res["config"], wall_s=res["wall_s"], seeds=[seeds[0], seeds[-1]])
 
 

@@ -20,8 +20,8 @@ def test_ablation_rows_are_the_paper_table_and_every_variant():
     assert [v for v, _ in VARIANT_ROWS] == list(VARIANTS)
     report = {"task": "toaster", "overrides": ["preset=quick"], "rows": [
         {"variant": "aina", "row": "AINA", "paper": PAPER["toaster"]["aina"], "successes": 7, "n": 10, "rate": 0.7,
-         "wilson_95": [0.4, 0.9], "val_ade_cm": 8.2},
+         "wilson_95": [0.4, 0.9], "val_ade_cm": 8.2, "progress_mean": 0.615},
         {"variant": "wild_only", "row": "In-The-Wild Only", "paper": 0.0, "error": "train[toaster]: boom"}]}
     md = ablation_markdown(report)
-    assert "| AINA | 7/10 (70%) | [40%, 90%] | 8.2 | 86% |" in md
-    assert "| In-The-Wild Only | failed: train[toaster]: boom | | | 0% |" in md
+    assert "| AINA | 7/10 (70%) | [40%, 90%] | 0.61 | 8.2 | 86% |" in md
+    assert "| In-The-Wild Only | failed: train[toaster]: boom | | | | 0% |" in md

@@ -42,7 +42,8 @@ def run_ablation(overrides: list[str], jobs: int = 1) -> dict:
             a = evaluated.attrs
             tr = ctx.entry("train").attrs
             row.update(successes=a["successes"], n=a["n"], rate=a["success_rate"], wilson_95=a["wilson_95"],
-                       reasons=a["reasons"], val_ade_cm=tr.get("val_ade_cm"), train_windows=tr.get("train_windows"))
+                       reasons=a["reasons"], progress_mean=a.get("progress_max_mean"),
+                       val_ade_cm=tr.get("val_ade_cm"), train_windows=tr.get("train_windows"))
         else:
             row["error"] = "; ".join(f"{f.stage}[{f.item}]: {f.error}" for f in summary.failed) or "not computed"
         rows.append(row)
@@ -57,18 +58,21 @@ def run_ablation(overrides: list[str], jobs: int = 1) -> dict:
 
 def ablation_markdown(report: dict) -> str:
     lines = [f"# Data ablation, {report['task']} (simulation; the paper's Table I for comparison)", "",
-             "| training data | success (sim) | Wilson 95% | val ADE (cm) | paper (real robot) |",
-             "|---|---|---|---|---|"]
+             "| training data | success (sim) | Wilson 95% | mean best progress | val ADE (cm) | paper (real robot) |",
+             "|---|---|---|---|---|---|"]
     for r in report["rows"]:
         paper = "—" if r.get("paper") is None else f"{100 * r['paper']:.0f}%"
         if "error" in r:
-            lines.append(f"| {r['row']} | failed: {r['error']} | | | {paper} |")
+            lines.append(f"| {r['row']} | failed: {r['error']} | | | | {paper} |")
             continue
         lo, hi = r["wilson_95"]
         ade = "—" if r.get("val_ade_cm") is None else f"{r['val_ade_cm']:.1f}"
+        prog = "—" if r.get("progress_mean") is None else f"{r['progress_mean']:.2f}"
         lines.append(f"| {r['row']} | {r['successes']}/{r['n']} ({100 * r['rate']:.0f}%) | "
-                     f"[{100 * lo:.0f}%, {100 * hi:.0f}%] | {ade} | {paper} |")
-    lines += ["", "Same seeded episodes for every row; overrides: " + (" ".join(report["overrides"]) or "none") + "."]
+                     f"[{100 * lo:.0f}%, {100 * hi:.0f}%] | {prog} | {ade} | {paper} |")
+    lines += ["", "Same seeded episodes for every row; overrides: " + (" ".join(report["overrides"]) or "none") + ".",
+              "Mean best progress: each episode's best value of the task's success measure (e.g. the lever's fraction "
+              "of its travel; success at 0.8), averaged — it separates policies that all fail."]
     return "\n".join(lines) + "\n"
 
 
