@@ -4,13 +4,15 @@ Importing the package stays cheap and pulls no domain module into any stage's co
 fingerprint: the public API (``aina_pipe.open_dataset``) is loaded on first use.
 
 MuJoCo reads ``MUJOCO_GL`` once, at its first import, and every module that renders needs an
-offscreen context: headless EGL is the default here, set before any submodule can import
+offscreen context: headless EGL is the default here on Linux, set before any submodule can import
 MuJoCo (a worker that first imports MuJoCo for kinematics, then renders, would otherwise get no
 OpenGL platform).  Set ``MUJOCO_GL`` yourself (``glfw``, ``osmesa``) to choose another.
 """
 import os
+import sys
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+if sys.platform.startswith("linux"):  # MuJoCo accepts egl on Linux only
+    os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def __getattr__(name: str):

@@ -102,7 +102,8 @@ def _print_summary(summary, quiet: bool) -> None:
                   "everything else is done and cached.")
         per_recording = sorted({o.item for o in summary.failed if o.item != summary.task})
         if per_recording and any(o.item == summary.task for o in summary.skipped):
-            out.print(escape(f"To build the task's entries without them: exclude=[{','.join(per_recording)}]"))
+            out.print(escape(f"To build the task's entries without them: 'exclude=[{','.join(per_recording)}]' "
+                             "(with any exclusions already given)"))
 
 
 # -- status / explain / history ----------------------------------------------------------

@@ -219,11 +219,13 @@ def _dataset(tmp_path, variant, n_wild=5, seed=0, robot_hand=None):
 def test_dataset_robot_fingertips_come_from_retarget_in_each_variants_frame(tmp_path):
     """fingertips=robot: every episode's fingertips are the retarget entry's, moved by the same
     transform as the recording's object points (aligned / fixed offset / none in scene)."""
-    scene, _, unproject, _ = _wild_entries(5)
+    scene, ingest, unproject, _ = _wild_entries(5)
     shift = np.array([0.01, -0.02, 0.03])  # stands in for retargeting: any per-recording fingertips
     robot = {rid: FakeEntry({"fingertips": np.asarray(e["fingertips"]) + shift}) for rid, e in
              {**unproject, "scene-000": scene}.items()}
-    for variant in ("aina", "scene_train_wild"):
+    aligned = {rid: run_stage(align_stage, tmp_path / f"al-{rid}", recording={"id": rid}, ingest=ingest[rid],
+                              unproject=unproject[rid], scene={"scene-000": scene})[0] for rid in unproject}
+    for variant in VARIANTS:
         human, _ = _dataset(tmp_path / f"h-{variant}", variant)
         rob, attrs = _dataset(tmp_path / f"r-{variant}", variant, robot_hand=robot)
         assert attrs["fingertips"] == "robot"
@@ -231,8 +233,15 @@ def test_dataset_robot_fingertips_come_from_retarget_in_each_variants_frame(tmp_
         starts, lengths = np.asarray(rob["episode_start"]), np.asarray(rob["episode_length"])
         for rid, src, s0, n in zip(attrs["recordings"], attrs["sources"], starts, lengths):
             d = np.asarray(rob["fingertips"])[s0:s0 + n] - np.asarray(human["fingertips"])[s0:s0 + n]
-            # a rigid transform moves a constant shift by its rotation only: the same length everywhere
-            assert np.allclose(np.linalg.norm(d, axis=-1), np.linalg.norm(shift), atol=1e-5), (variant, rid, src)
+            # the episode's own transform moves the constant shift by its rotation: aligned episodes by
+            # align's T_base_world, fixed-offset ones by T_base_world_fixed, the in-scene demo not at all
+            R = (np.eye(3) if src == "in_scene" else
+                 np.asarray(aligned[rid]["T_base_world" if src == "aligned" else "T_base_world_fixed"])[:3, :3])
+            assert np.allclose(d, R @ shift, atol=1e-5), (variant, rid, src)
+            if src == "aligned":  # and the person's fingertips are align's own
+                idx = np.flatnonzero(np.isfinite(np.asarray(aligned[rid]["fingertips"])).all(axis=(1, 2)))
+                np.testing.assert_allclose(np.asarray(human["fingertips"])[s0:s0 + n][idx],
+                                           np.asarray(aligned[rid]["fingertips"])[idx], atol=1e-5)
     with pytest.raises(ValueError, match="wild-000.*needs its retarget entry"):
         _dataset(tmp_path / "missing", "aina", robot_hand={"scene-000": robot["scene-000"]})
 

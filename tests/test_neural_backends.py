@@ -537,3 +537,16 @@ def test_hands2d_stage_names_the_missing_weights(tmp_path):
         run_stage(hands2d_stage, tmp_path / "h", recording={"id": "scene-h"}, ingest=ingest, backend="hamer")
     with pytest.raises(ValueError, match="scene-h: unknown hands2d backend 'mediapipe'"):
         run_stage(hands2d_stage, tmp_path / "h2", recording={"id": "scene-h"}, ingest=ingest, backend="mediapipe")
+
+
+def test_cotracker_reads_a_views_lazy_grey_frames(tmp_path, checkout):
+    """In scene the track stage hands over the RGB-D view's GreyFrames (decoded one index at a
+    time, no slicing): the adapter must read it frame by frame."""
+    from aina_pipe.perception.views import GreyFrames
+
+    tracker = _cotracker(tmp_path, checkout)
+    rgb = np.stack([np.full((24, 40, 3), 10 * t, np.uint8) for t in range(6)])
+    tracks, visible = tracker.track(GreyFrames(rgb), np.array([[5.0, 6.0]], np.float32), 2)
+    assert tracks.shape == (6, 1, 2) and np.isnan(tracks[:2]).all() and np.isfinite(tracks[2:]).all()
+    video = sys.modules["cotracker.predictor"].CALLS[-1]["video"]
+    assert video.shape[1] == 4 and float(video[0, 0].max()) == 20.0

@@ -84,7 +84,7 @@ def test_retargeting_is_rigid_equivariant_and_puts_mapped_tips_on_the_persons():
     G = _rigid(rng)
     R2, T2, q2, _ = retarget_fingertips(_apply(G, F), G @ Tw, cmap, pitch_offset=0.4)
     assert np.allclose(R2, _apply(G, R1), atol=1e-9) and np.array_equal(q1, q2)
-    # the hand is translated until the mapped robot tip is on the person's (up to the grid)
+    # one mapped finger: the hand is translated until that robot tip is on the person's (by construction)
     assert np.linalg.norm(R1[:, 1] - F[:, 2], axis=1).max() < 1e-9
     # the pitch offset turns the hand about its lateral (x) axis relative to the wrist
     assert np.allclose(T1[:, :3, :3], Tw[:, :3, :3] @ R_WRIST_HAND @ pitch_rotation(0.4), atol=1e-9)
@@ -153,7 +153,7 @@ def test_retarget_stage_outputs(tmp_path):
     assert F.shape == (30, 5, 3) and np.asarray(entry["fingertips_valid"]).tolist() == [i != 3 for i in range(30)]
     assert np.isnan(F[3]).all() and np.isfinite(F[np.arange(30) != 3]).all()
     assert attrs["contact_style"] == "press" and attrs["pitch_offset_deg"] == 30.0  # the toaster's measured defaults
-    assert attrs["frame"] == "world" and set(attrs["contact_map"]) == {"index"}
+    assert attrs["frame"] == "world" and attrs["contact_map"] == {"index": "middle"}  # the person pressed with it
     human = np.asarray(up["fingertips"], float)
     mapped = {"thumb": 0, "index": 1, "middle": 2, "ring": 3, "pinky": 4}[attrs["contact_map"]["index"]]
     assert np.nanmax(np.linalg.norm(F[:, 1] - human[:, mapped], axis=1)) < 1e-5

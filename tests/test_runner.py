@@ -95,6 +95,9 @@ def test_excluding_a_failing_recording_lets_the_fan_in_build_from_the_rest(toy):
     assert _entry(toy, "pool", "demo")[1] != key
     out = toy.aina("run", "exclude=[rec-9]", check=False)
     assert out.returncode != 0 and "exclude='rec-9' matches no recording" in (out.stdout + out.stderr)
+    # overlapping patterns are matched against the registry, not against what the others left
+    summary = toy.run_json("exclude=[rec-*,rec-1]")
+    assert {o["item"] for o in summary["outcomes"] if o["stage"] == "lift"} == {"scene-0"}
 
 
 def test_fixing_a_bad_recording_recomputes_only_what_failed_or_was_skipped(toy):

@@ -91,13 +91,14 @@ class Pipeline:
             if rid in recordings:
                 raise PipelineError(f"task {task['name']}: recording id {rid!r} appears twice")
             recordings[rid] = dict(rec)
+        gone = set()
         for pattern in _exclusions(cfg.get("exclude")):
-            gone = [rid for rid in recordings if fnmatch.fnmatchcase(rid, pattern)]
-            if not gone:
+            hits = {rid for rid in recordings if fnmatch.fnmatchcase(rid, pattern)}
+            if not hits:
                 raise PipelineError(f"task {task['name']}: exclude={pattern!r} matches no recording "
                                     f"(recordings: {', '.join(recordings)})")
-            for rid in gone:
-                del recordings[rid]
+            gone |= hits
+        recordings = {rid: rec for rid, rec in recordings.items() if rid not in gone}
         raw = cfg.get("stages") or {}
         if not raw:
             raise PipelineError("pipeline.yaml declares no stages")

@@ -109,7 +109,9 @@ class CoTrackerTracker:
         torch = self._torch
         T = frames.shape[0]
         N = len(queries)
-        clip = torch.as_tensor(np.asarray(frames[t0:]), device=self._device).float()     # (T - t0, H, W)
+        # frame by frame: a view's frames may be a lazy reader that decodes one index at a time
+        clip = torch.as_tensor(np.stack([np.asarray(frames[t]) for t in range(t0, T)]),
+                               device=self._device).float()                               # (T - t0, H, W)
         video = clip[:, None].expand(-1, 3, -1, -1)[None]                                 # (1, T - t0, 3, H, W), 0..255
         q = torch.zeros((1, N, 3), dtype=torch.float32, device=self._device)              # (t, x, y), t in the clip
         q[0, :, 1:] = torch.as_tensor(np.asarray(queries, np.float32), device=self._device)
@@ -290,12 +292,14 @@ class HamerHandDetector:
         has = np.flatnonzero(np.isfinite(boxes).all(axis=1))
         if not has.size:
             return keypoints, score
-        # HaMeR's crops: one per image, from the BGR image as its demo reads it (cv2), right hand
-        crops = torch.utils.data.ConcatDataset([
-            self._dataset(self._cfg, np.ascontiguousarray(np.asarray(images[t])[:, :, ::-1]), boxes[t][None],
-                          np.ones(1, np.float32), rescale_factor=self.rescale_factor) for t in has])
         openpose = []
-        for batch in torch.utils.data.DataLoader(crops, batch_size=self.batch_size, shuffle=False, num_workers=0):
+        for start in range(0, len(has), self.batch_size):
+            # HaMeR's crops, one per image, from the BGR image as its demo reads it (cv2), right hand; one
+            # batch of frames at a time, so a long recording is never copied whole
+            crops = [self._dataset(self._cfg, np.ascontiguousarray(np.asarray(images[t])[:, :, ::-1]), boxes[t][None],
+                                   np.ones(1, np.float32), rescale_factor=self.rescale_factor)[0]
+                     for t in has[start:start + self.batch_size]]
+            batch = torch.utils.data.default_collate(crops)
             batch = {k: v.to(self._device) if torch.is_tensor(v) else v for k, v in batch.items()}
             with torch.no_grad():
                 out = self._model(batch)

@@ -21,7 +21,8 @@ aina_pipe/evaluation/replay.py):
 
 ``sweep_pitch_offset``: successes of the retargeted replay on each demo's own placement over
 in-scene demo seeds, per robot-hand pitch offset — the measurement behind
-``aina_pipe.evaluation.replay.ROBOT_PITCH_OFFSET``.
+``aina_pipe.robot.retarget.TASK_HAND`` (each demo replayed on its own placement without the object offset,
+so the replay's anchor does not enter).
 
 The machine is shared: the 1-minute load average is recorded; compare ratios, not absolutes.
 Standalone: ``.venv/bin/python tests/benchmarks/evaluation.py [--seeds 10] [--videos DIR]
