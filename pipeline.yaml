@@ -110,7 +110,7 @@ stages:
       weights_path: null    # hamer: the checkpoint's state dict (see aina_pipe/perception/neural.py)
       code_path: null       # hamer: a checkout of geopavlakos/hamer
       data_path: null       # hamer: its _DATA folder (model_config.yaml, MANO_RIGHT.pkl)
-      box_margin: 0.2       # hamer: hand boxes = the recording's detections' bounding box grown by this
+      box_margin: 0.0       # hamer: hand boxes = the recording's detections' bounding box grown by this (HaMeR scales it x2)
   triangulate:            # in scene: DLT over the views -> hand landmarks in the robot base frame
     fn: stages.triangulate:triangulate
     per: recording
@@ -245,7 +245,7 @@ stages:
                             # oracle_surface: points over the whole surface (perception in the loop: not yet)
       obs_noise_m: 0.003
       execution: receding   # receding (execute the first execute_steps, re-plan) | ensemble (temporal ensembling)
-      execute_steps: 1
+      execute_steps: 10     # 1 s of each 3 s plan (measured: re-planning every step drifts; README, evaluation)
       horizon_s: 15.0
       grasp_heuristic: true # thumb within 5 cm of a finger: pull those fingertips together
       videos: 2             # mp4s of the first episodes

@@ -47,8 +47,9 @@ def evaluate(task, train, out, *, episodes: int = 50, seed0: int = 100_000, obs:
             arrays[k][e, :r.n_steps] = getattr(r, k)
         progress[e, :r.n_steps] = r.progress
     reasons = sorted({ep["reason"] for ep in res["episodes"]})
-    best = np.array([ep.get("progress_max", np.nan) for ep in res["episodes"]], float)
-    progress_mean = float(np.nanmean(best)) if np.isfinite(best).any() else float("nan")
+    # an episode that crashed before any progress was measured counts as none, as it counts as a failure
+    best = np.nan_to_num(np.array([ep.get("progress_max", np.nan) for ep in res["episodes"]], float), nan=0.0)
+    progress_mean = float(best.mean()) if len(best) else float("nan")
     for k, v in arrays.items():
         out.write(f"fingertips_{k}", v, frame="robot_base", units="m", missing="nan after the episode ended")
     out.write("progress", progress)

@@ -5,7 +5,8 @@ view), score (T, V) confidence. Backends: ``recording`` — the detector output 
 recording (ingest's hands2d), with detections below ``min_score`` dropped; ``hamer`` — HaMeR from
 local weights (aina_pipe.perception.neural.HamerHandDetector: ``weights_path``, ``code_path``,
 ``data_path``) on each view's RGB frames, inside right-hand boxes taken from the recording's own
-detections (their keypoints' bounding box, grown by ``box_margin``): HaMeR needs a hand box and
+detections (their keypoints' bounding box, grown by ``box_margin``; HaMeR's crop then scales it
+by its rescale factor 2, as its demo does) and their scores: HaMeR needs a hand box and
 no hand detector is wired in, so a recording without 2D detections cannot use it.
 """
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 
 def hands2d(recording, ingest, out, *, backend: str = "recording", min_score: float = 0.3,
             weights_path: str | None = None, code_path: str | None = None, data_path: str | None = None,
-            box_margin: float = 0.2):
+            box_margin: float = 0.0):
     import numpy as np
 
     rid = recording["id"]
@@ -37,8 +38,9 @@ def hands2d(recording, ingest, out, *, backend: str = "recording", min_score: fl
         hi[~seen.any(axis=2)] = np.nan
         grow = box_margin * (hi - lo)
         boxes = np.concatenate([lo - grow, hi + grow], axis=-1)          # (T, V, 4) xyxy px
-        for v, c in enumerate(cams):
-            kp[:, v], score[:, v] = detector.detect(ingest[f"rgb_{c}"], boxes[:, v])
+        for v, c in enumerate(cams):  # HaMeR has no confidence: keep the detector's, where HaMeR ran
+            kp[:, v], ran = detector.detect(ingest[f"rgb_{c}"], boxes[:, v])
+            score[:, v] = np.where(ran > 0, score[:, v], 0.0)
     out.write("keypoints", kp, frame="image", units="px", cameras=cams, order="aria-21", missing="nan")
     out.write("score", score, cameras=cams)
     out.set_attrs(backend=backend, cameras=cams, detections_per_view=[int(x) for x in (score >= min_score).sum(0)])

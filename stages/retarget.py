@@ -13,7 +13,8 @@ Outputs, in the unproject stage's frame (``world`` in the wild, ``robot_base`` i
 fingertips (T, 5, 3) the robot's, fingertips_valid (T,), T_frame_hand (T, 4, 4) robot hand-base
 poses, hand_joints (T, 6) rad (index..pinky MCP, thumb rotator, flexor).  Attrs: contact fingers
 and per-finger contact frame counts, the contact map {robot finger: human finger}, style, pitch,
-and the median distance between robot and human fingertips of the mapped fingers.
+and per finger the median distance between the robot's fingertip and the person's (how far
+retargeting moved it; a mapped finger moves by the others' average misfit only).
 """
 from __future__ import annotations
 
@@ -49,8 +50,7 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None = No
     cmap = contact_map(style, fingers, F_ok, contacts.any(axis=1) & ok)
     T_wrist = wrist_frames(np.where(ok[:, None, None], L, np.nan))
     R, T_hand, q_hand, valid = retarget_fingertips(F_ok, T_wrist, cmap, pitch_offset=np.radians(pitch_deg))
-    rob, hum = list(cmap), list(cmap.values())
-    gap = np.linalg.norm(R[valid][:, rob] - F[valid][:, hum], axis=-1)
+    moved = np.linalg.norm(R[valid] - F[valid], axis=-1)  # (V, 5) robot vs person, same finger
     frame = unproject.attrs.get("frame", "world")
     out.write("fingertips", R.astype(np.float32), frame=frame, units="m", order=list(FINGERS), hand="Ability Hand")
     out.write("fingertips_valid", valid)
@@ -60,7 +60,7 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None = No
     out.set_attrs(frame=frame, units="m", contact_style=style, pitch_offset_deg=pitch_deg,
                   contact_fingers=[FINGERS[i] for i in fingers], contact_frames=contacts.sum(axis=0).tolist(),
                   contact_map={FINGERS[r]: FINGERS[h] for r, h in cmap.items()},
-                  mapped_gap_median_m=float(np.median(gap)) if gap.size else float("nan"),
+                  moved_median_m=np.median(moved, axis=0).round(4).tolist() if moved.size else None,
                   frames_valid=int(valid.sum()), frames=int(len(valid)))
 
 

@@ -157,6 +157,8 @@ def test_retarget_stage_outputs(tmp_path):
     human = np.asarray(up["fingertips"], float)
     mapped = {"thumb": 0, "index": 1, "middle": 2, "ring": 3, "pinky": 4}[attrs["contact_map"]["index"]]
     assert np.nanmax(np.linalg.norm(F[:, 1] - human[:, mapped], axis=1)) < 1e-5
+    moved = attrs["moved_median_m"]  # the robot index sits on the person's middle: ~1-2 cm from their index
+    assert len(moved) == 5 and 0.005 < moved[1] < 0.05 and all(m >= 0 for m in moved)
     T = np.asarray(entry["T_frame_hand"])
     assert np.allclose(np.einsum("tji,tjk->tik", T[:, :3, :3], T[:, :3, :3])[np.arange(30) != 3], np.eye(3), atol=1e-6)
     # overrides per task name; a task not listed takes the neutral default

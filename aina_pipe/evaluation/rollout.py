@@ -18,8 +18,8 @@ One episode (:func:`run_episode`):
    physical points every step, at their true positions plus fresh N(0, ``obs_noise_m``) noise per
    coordinate, all marked visible — chosen at the start by ``obs``: ``"oracle"`` (default) the
    surface points the in-scene RGB-D pair (:func:`~aina_pipe.sim.cameras.make_table_rgbd_pair`,
-   the cameras of the in-scene demo) sees unoccluded in its images after the settle, half per
-   camera and per camera an equal share per prompt, as the track stage samples the in-scene
+   the cameras of the in-scene demo) sees unoccluded in its images after the settle, split
+   evenly over the cameras and each camera's prompts, as the track stage splits the in-scene
    demo's query points (the training clouds are those visible sides: on the toaster their
    centroid sits 4 cm off the whole surface's); ``"oracle_surface"`` points drawn over the whole
    surface of each prompt, hidden sides included; and
@@ -49,7 +49,6 @@ before the episode's first step (stateful policies such as the scripted replay u
 from __future__ import annotations
 
 import math
-import os
 import time
 import zlib
 from collections import deque
@@ -59,7 +58,6 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # only rendering needs it; read at MuJoCo's first import
 
 EVAL_STREAM = 0xE7A1  # separates evaluation seeds from the recordings' seed streams
 OBSERVATIONS = ("oracle", "oracle_surface")
@@ -325,18 +323,18 @@ class RobotScene:
 
     def _camera_visible_selection(self, rng: np.random.Generator) -> np.ndarray:
         """Indices of ``n_points`` surface points seen by the in-scene RGB-D pair now (in its image,
-        first ray hit within VISIBLE_TOL_M): half per camera, per camera an equal share per prompt
-        (drawn with replacement only if a prompt shows fewer points)."""
+        first ray hit within VISIBLE_TOL_M), split as the track stage splits its queries: evenly over
+        the cameras that see some prompt, each camera's share evenly over the prompts it sees
+        (drawn with replacement only if a prompt shows fewer points); nothing seen at all: the
+        whole surface."""
         from aina_pipe.sim.cameras import make_table_rgbd_pair
 
         mj, m, d, cfg = self.mj, self.model, self.data, self.config
         P = self._surface_points_world()
-        cams = make_table_rgbd_pair((*cfg.table_center_xy, cfg.table_height_m))
         groups = np.array([1, 1, 1, 0, 0, 0], np.uint8)  # what the cameras render: scene and robot visuals
         geom = np.zeros(1, np.int32)
-        n, K = cfg.n_points, len(self.prompts)
-        picks = []
-        for j, cam in enumerate(cams):
+        seen_by = []
+        for cam in make_table_rgbd_pair((*cfg.table_center_xy, cfg.table_height_m)):
             T_wc = self.T_world_base @ cam.T_base_camera
             eye = T_wc[:3, 3]
             pc = (P - eye) @ T_wc[:3, :3]  # camera frame (OpenCV: z forward)
@@ -349,12 +347,16 @@ class RobotScene:
                 dist = float(np.linalg.norm(ray))
                 hit = mj.mj_ray(m, d, eye, ray / dist, groups, 1, -1, geom)
                 seen[i] = hit >= 0 and abs(hit - dist) <= VISIBLE_TOL_M
-            share = n // len(cams) + (1 if j < n % len(cams) else 0)
-            for k in range(K):
-                cand = np.flatnonzero(seen & (self.point_prompt == k))
-                if not len(cand):
-                    cand = np.flatnonzero(self.point_prompt == k)  # hidden from this camera: any of its points
-                count = share // K + (1 if k < share % K else 0)
+            prompts = [np.flatnonzero(seen & (self.point_prompt == k)) for k in range(len(self.prompts))]
+            if any(len(c) for c in prompts):
+                seen_by.append([c for c in prompts if len(c)])
+        if not seen_by:  # nothing in view: the whole surface, per prompt
+            seen_by = [[np.flatnonzero(self.point_prompt == k) for k in range(len(self.prompts))]]
+        n, picks = cfg.n_points, []
+        for j, cands in enumerate(seen_by):
+            share = n // len(seen_by) + (1 if j < n % len(seen_by) else 0)
+            for k, cand in enumerate(cands):
+                count = share // len(cands) + (1 if k < share % len(cands) else 0)
                 picks.append(rng.choice(cand, count, replace=len(cand) < count))
         return np.concatenate(picks)
 
