@@ -213,9 +213,20 @@ def cmd_ls(args) -> int:
 
 
 def _resolve_entry(ctx: Context, stage: str, item: str) -> str:
+    """The key of ``stage[item]`` under the current code, params and overrides; when that is not
+    computed, the task's ref (the entry written last), said on stderr."""
+    from aina_pipe.engine.dag import Node
+    from aina_pipe.engine.status import plan_task
+
+    planned = plan_task(ctx.pipeline, ctx.store, ctx.root).get(Node(stage, item))
+    if planned is not None and planned.key and ctx.store.has_entry(stage, planned.key):
+        return planned.key
     ref = ctx.store.read_ref(ctx.task, stage, item)
     if ref is None:
         raise SystemExit(f"aina: no entry for {stage}[{item}] in task {ctx.task}; run `aina run {stage} task={ctx.task}`")
+    if planned is not None and planned.key:
+        print(f"aina: {stage}[{item}] is not computed for the current code and params (key {planned.key[:12]}); "
+              f"showing the entry written last, {ref['key'][:12]}", file=sys.stderr)
     return ref["key"]
 
 

@@ -52,6 +52,13 @@ def test_show_ls_history_and_status(toy):
     assert manifest["arrays"]["points"]["attrs"] == {"frame": "world", "units": "m"}
     assert manifest["record"]["inputs"]["smooth"] == json.loads(
         (toy.cache / "refs/demo/smooth/rec-0.json").read_text())["key"]
+    # show follows the overrides, not whichever entry was written last
+    toy.run_json("lift.offset=0.9")
+    assert '"offset": 0.5' in toy.aina("show", "lift", "rec-0").stdout
+    assert '"offset": 0.9' in toy.aina("show", "lift", "rec-0", "lift.offset=0.9").stdout
+    other = toy.aina("show", "lift", "rec-0", "lift.offset=0.7")
+    assert '"offset": 0.9' in other.stdout and "not computed for the current code and params" in other.stderr
+    toy.run_json()
     ls = toy.aina("ls").stdout.splitlines()
     assert len(ls) == 13 and any(line.startswith("demo/pool/demo") for line in ls)
     hist = json.loads(toy.aina("history", "smooth", "--json").stdout)
