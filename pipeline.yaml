@@ -236,7 +236,7 @@ stages:
   evaluate:               # closed-loop rollouts: the robot in the task scene, policy -> grasp heuristic -> IK -> physics
     fn: stages.evaluate:evaluate
     per: task
-    inputs: [train]
+    inputs: [train, {stage: retarget, roles: [in_scene], as: scene_hand}]
     versions: [mujoco, mink, torch]
     params:
       episodes: 50
@@ -248,5 +248,6 @@ stages:
       execute_steps: 10     # 1 s of each 3 s plan (measured: re-planning every step drifts; README, evaluation)
       horizon_s: 15.0
       grasp_heuristic: true # thumb within 5 cm of a finger: pull those fingertips together
+      hand_orientation_cost: 0.0  # > 0: IK prior towards the in-scene demo's retargeted hand at its press (0.05: README)
       videos: 2             # mp4s of the first episodes
       rerun_episodes: 3

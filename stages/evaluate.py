@@ -2,7 +2,8 @@
 
 Each episode (seeds ``seed0 … seed0 + episodes − 1``: the same placements for every policy
 compared) observes the object points, predicts Tp fingertip positions, executes them through the
-grasp heuristic and the arm–hand IK at 10 Hz, and succeeds by the task's criterion
+grasp heuristic and the arm–hand IK at 10 Hz (``hand_orientation_cost`` > 0: the IK also pulls the
+hand towards the in-scene demo's retargeted hand orientation at its press / hook / grasp), and succeeds by the task's criterion
 (aina_pipe.evaluation). Outputs: per-episode arrays (success, reason code, progress, IK residual,
 step timing), the predicted / executed / achieved fingertips of every step (E, S, 5, 3, NaN after
 an episode ends), ``report/results.json`` and ``report/results.md`` (k/n with a Wilson 95 %
@@ -10,9 +11,10 @@ interval, end reasons), ``videos/*.mp4`` of the first episodes and ``rerun/rollo
 """
 from __future__ import annotations
 
-def evaluate(task, train, out, *, episodes: int = 50, seed0: int = 100_000, obs: str = "oracle",
+def evaluate(task, train, out, scene_hand=None, *, episodes: int = 50, seed0: int = 100_000, obs: str = "oracle",
              obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 1,
-             horizon_s: float = 15.0, grasp_heuristic: bool = True, videos: int = 2, rerun_episodes: int = 3):
+             horizon_s: float = 15.0, grasp_heuristic: bool = True, hand_orientation_cost: float = 0.0,
+             videos: int = 2, rerun_episodes: int = 3):
     import json
 
     import numpy as np
@@ -32,6 +34,12 @@ def evaluate(task, train, out, *, episodes: int = 50, seed0: int = 100_000, obs:
     cfg = dict(obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
                horizon_s=horizon_s, grasp_heuristic=grasp_heuristic,
                n_points=policy.preset.n_points, obs_frames=policy.preset.obs_frames)
+    if hand_orientation_cost > 0:
+        if len(scene_hand or {}) != 1:
+            raise ValueError(f"task {name}: evaluate.hand_orientation_cost needs the in-scene demo's retarget entry "
+                             f"(exactly one in-scene recording, found {len(scene_hand or {})})")
+        cfg.update(hand_orientation_cost=hand_orientation_cost,
+                   hand_orientation=tuple(map(tuple, _task_hand_orientation(next(iter(scene_hand.values()))))))
     seeds = list(range(seed0, seed0 + int(episodes)))
     res = evaluate_policy(name, policy, seeds, return_results=True, **cfg)
     results = res.pop("results")
@@ -89,7 +97,20 @@ def evaluate(task, train, out, *, episodes: int = 50, seed0: int = 100_000, obs:
                   config=res["config"], wall_s=res["wall_s"], seeds=[seeds[0], seeds[-1]])
 
 
-def visualize(rec, entry, item: str = "task", train=None):
+def _task_hand_orientation(retarget_entry):
+    """The in-scene demo's retargeted hand orientation R_base_hand (3, 3) where its task finger (the
+    robot finger the contact map places first) is lowest: the press, the hook, the grasp."""
+    import numpy as np
+
+    fingers = ("thumb", "index", "middle", "ring", "pinky")
+    robot_finger = fingers.index(next(iter(retarget_entry.attrs.get("contact_map") or {"index": "index"})))
+    F, T = np.asarray(retarget_entry["fingertips"]), np.asarray(retarget_entry["T_frame_hand"])
+    ok = np.isfinite(F).all(axis=(1, 2)) & np.isfinite(T).all(axis=(1, 2))
+    k = np.flatnonzero(ok)[int(np.argmin(F[ok, robot_finger, 2]))]
+    return T[k, :3, :3]
+
+
+def visualize(rec, entry, item: str = "task", train=None, scene_hand=None):
     """The stored rollouts (scene object points, predicted / executed / achieved fingertips)."""
     path = entry.files("rerun") / "rollouts.rrd"
     if path.exists():

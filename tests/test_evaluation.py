@@ -192,6 +192,8 @@ def test_oracle_observes_what_the_in_scene_cameras_see():
     assert P[:, 2].mean() > Q[:, 2].mean() + 0.01 and P[:, 0].mean() > Q[:, 0].mean() + 0.01
     with pytest.raises(ValueError, match="obs must be one of"):
         RolloutConfig(obs="perception")
+    with pytest.raises(ValueError, match="needs hand_orientation"):
+        RolloutConfig(hand_orientation_cost=0.05)
 
 
 def test_contact_weighting_weighs_the_fingers_at_the_object():

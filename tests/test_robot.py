@@ -179,6 +179,34 @@ def test_ik_stays_in_limits_on_noisy_and_unreachable_targets(ik, kin):
         assert np.allclose(r.residual_m, np.linalg.norm(kin.fingertips(r.q) - F, axis=1))
 
 
+def test_hand_orientation_prior_turns_the_hand_and_is_removable(kin):
+    """A human-like constellation the hand cannot make leaves the hand's orientation loose: the
+    prior pulls it towards the target (here: the unconstrained solution pitched 40 degrees about
+    the hand's x axis), costs little fingertip error, and set_hand_orientation(None) undoes it."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(5)
+    q0 = M.HOME_Q13.copy()
+    F = kin.fingertips(q0) + rng.normal(0, 0.01, (5, 3))  # not a constellation the hand can make
+    free = FingertipIK(dt=None)
+    r0 = free.solve(F, q0)
+    R0 = kin.T_base_hand(r0.q)[:3, :3]
+    target = R0 @ Rotation.from_euler("x", 40, degrees=True).as_matrix()
+    ik = FingertipIK(dt=None)
+    ik.set_hand_orientation(target, 0.3)
+    r1 = ik.solve(F, q0)
+
+    def angle(R):
+        return Rotation.from_matrix(R.T @ target).magnitude()
+
+    assert angle(kin.T_base_hand(r1.q)[:3, :3]) < angle(R0) - 0.1
+    assert in_limits(r1.q) and r1.residual_m.max() < r0.residual_m.max() + 0.05
+    ik.set_hand_orientation(None, 0.0)
+    np.testing.assert_allclose(ik.solve(F, q0).q, r0.q, atol=1e-9)
+    with pytest.raises(ValueError, match="rotation matrix"):
+        ik.set_hand_orientation(np.eye(3) * 2, 0.3)
+
+
 def test_ik_is_a_least_squares_projection_of_noisy_targets(ik, kin):
     """The noise-free goal is feasible, so the solution fits the noisy target at least as well as
     it; the noise the hand cannot follow stays in the residual."""

@@ -82,7 +82,9 @@ class RolloutConfig:
     (:func:`contact_weights` each step, from the step's predicted fingertips, before the grasp
     heuristic, and the observed object points: the fingers within ``contact_radius_m`` of the
     object weigh 1 and the rest ``far_weight``; the thumb counts as a contact finger only with
-    ``contact_thumb``).
+    ``contact_thumb``).  ``hand_orientation_cost`` > 0: the IK also pulls the hand base towards
+    ``hand_orientation`` (3x3 nested tuple, base frame; e.g. the in-scene demo's retargeted hand at
+    its press) with that cost per rad (:meth:`~aina_pipe.robot.ik.FingertipIK.set_hand_orientation`).
     """
 
     horizon_s: float = 15.0
@@ -110,6 +112,8 @@ class RolloutConfig:
     start_clearance_m: float = 0.30
     park_offset_m: tuple[float, float, float] = (-2.0, 0.0, 0.5)
     ik_weighting: str = "uniform"
+    hand_orientation_cost: float = 0.0
+    hand_orientation: tuple | None = None
     contact_radius_m: float = 0.04
     far_weight: float = 0.05
     contact_thumb: bool = False
@@ -122,6 +126,8 @@ class RolloutConfig:
             raise ValueError(f"execution must be 'receding' or 'ensemble', got {self.execution!r}")
         if self.ik_weighting not in ("uniform", "contact"):
             raise ValueError(f"ik_weighting must be 'uniform' or 'contact', got {self.ik_weighting!r}")
+        if self.hand_orientation_cost < 0 or (self.hand_orientation_cost > 0 and self.hand_orientation is None):
+            raise ValueError("hand_orientation_cost must be >= 0, and > 0 needs hand_orientation (3x3, base frame)")
         if not (self.contact_radius_m > 0 and 0 < self.far_weight <= 1):
             raise ValueError(f"contact_radius_m must be > 0 and far_weight in (0, 1], got "
                              f"{self.contact_radius_m}, {self.far_weight}")
@@ -482,6 +488,8 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
     rngs = episode_rngs(task, seed)
     sim = RobotScene(task, rngs["scene"], cfg, placement=placement)
     ik = FingertipIK(dt=cfg.control_dt)
+    if cfg.hand_orientation_cost > 0:
+        ik.set_hand_orientation(np.asarray(cfg.hand_orientation, float), cfg.hand_orientation_cost)
     kin = ik.kin
     n_points = len(sim.point_prompt)
     unreachable_steps = max(1, int(round(cfg.unreachable_s * cfg.control_hz)))

@@ -122,10 +122,28 @@ class FingertipIK:
         self.coupling = [mink.EqualityConstraintTask(model, cost=1.0)]
         self.limits = [mink.ConfigurationLimit(model)]
         self._weights = None  # position costs currently set on tip_tasks (None: all 1)
+        self.hand_task = None  # optional orientation prior on the hand base (set_hand_orientation)
         self.period_limit = None
         if dt is not None:
             self.period_limit = _ControlPeriodLimit(model.nv, self.kin.q13_dof_adr, Q13_VELOCITY_LIMIT, dt)
             self.limits.append(self.period_limit)
+
+    def set_hand_orientation(self, R_base_hand, cost: float) -> None:
+        """Pull the hand base's orientation towards ``R_base_hand`` (3, 3) with ``cost`` (per rad,
+        against 1 per m of fingertip error) in every later solve; ``None`` or 0 removes the prior.
+        Five fingertip positions leave the hand's pitch loosely determined when they are not a
+        constellation the hand can make; this settles it (e.g. fingers down for a press)."""
+        if self.hand_task is not None:
+            self.tasks.remove(self.hand_task)
+            self.hand_task = None
+        if R_base_hand is None or not cost > 0:
+            return
+        R = np.asarray(R_base_hand, dtype=float)
+        if R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+            raise ValueError(f"R_base_hand must be a rotation matrix, got {R.tolist()}")
+        self.hand_task = mink.FrameTask("hand_base", "site", position_cost=0.0, orientation_cost=float(cost))
+        self.hand_task.set_target(mink.SE3.from_rotation(mink.SO3.from_matrix(R)))
+        self.tasks.append(self.hand_task)
 
     def _tips(self) -> np.ndarray:
         return self.configuration.data.site_xpos[self.kin.site_ids]
