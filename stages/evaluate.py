@@ -102,8 +102,9 @@ def _task_hand_orientation(retarget_entry):
     robot finger the contact map places first) is lowest: the press, the hook, the grasp."""
     import numpy as np
 
-    fingers = ("thumb", "index", "middle", "ring", "pinky")
-    robot_finger = fingers.index(next(iter(retarget_entry.attrs.get("contact_map") or {"index": "index"})))
+    from aina_pipe.robot.model import FINGERTIP_NAMES
+
+    robot_finger = FINGERTIP_NAMES.index(next(iter(retarget_entry.attrs.get("contact_map") or {"index": "index"})))
     F, T = np.asarray(retarget_entry["fingertips"]), np.asarray(retarget_entry["T_frame_hand"])
     ok = np.isfinite(F).all(axis=(1, 2)) & np.isfinite(T).all(axis=(1, 2))
     k = np.flatnonzero(ok)[int(np.argmin(F[ok, robot_finger, 2]))]

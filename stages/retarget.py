@@ -18,13 +18,11 @@ retargeting moved it; a mapped finger moves by the others' average misfit only).
 """
 from __future__ import annotations
 
-FINGERS = ("thumb", "index", "middle", "ring", "pinky")
-
-
 def retarget(recording, task, unproject, out, *, contact_style: dict | None = None,
              pitch_offset_deg: dict | None = None, contact_radius_m: float = 0.03, min_contact_frames: int = 3):
     import numpy as np
 
+    from aina_pipe.robot.model import FINGERTIP_NAMES as FINGERS
     from aina_pipe.robot.retarget import (CONTACT_STYLES, TASK_HAND, WRIST_LANDMARKS, TaskHand, contact_fingers,
                                           contact_map, finger_contacts, retarget_fingertips, wrist_frames)
 
@@ -70,13 +68,15 @@ def visualize(rec, entry, unproject=None):
     import numpy as np
     import rerun as rr
 
+    from aina_pipe.robot.model import FINGERTIP_NAMES
+
     R, T = np.asarray(entry["fingertips"]), np.asarray(entry["T_frame_hand"])
     H = np.asarray(unproject["fingertips"]) if unproject is not None else None
     for t in range(len(R)):
         rec.set_time("frame", sequence=t)
         if np.isfinite(R[t]).all():
             rec.log("world/robot_fingertips", rr.Points3D(R[t], colors=[[255, 140, 0]], radii=0.008,
-                                                          labels=list(FINGERS)))
+                                                          labels=list(FINGERTIP_NAMES)))
             rec.log("world/robot_hand", rr.Transform3D(translation=T[t, :3, 3], mat3x3=T[t, :3, :3], axis_length=0.05))
         if H is not None and np.isfinite(H[t]).all():
             rec.log("world/human_fingertips", rr.Points3D(H[t], colors=[[0, 160, 255]], radii=0.006))

@@ -338,7 +338,6 @@ class RobotScene:
         mj, m, d, cfg = self.mj, self.model, self.data, self.config
         P = self._surface_points_world()
         groups = np.array([1, 1, 1, 0, 0, 0], np.uint8)  # what the cameras render: scene and robot visuals
-        geom = np.zeros(1, np.int32)
         seen_by = []
         for cam in make_table_rgbd_pair((*cfg.table_center_xy, cfg.table_height_m)):
             T_wc = self.T_world_base @ cam.T_base_camera
@@ -348,11 +347,14 @@ class RobotScene:
                 u = cam.K[0, 0] * pc[:, 0] / pc[:, 2] + cam.K[0, 2]
                 v = cam.K[1, 1] * pc[:, 1] / pc[:, 2] + cam.K[1, 2]
             seen = (pc[:, 2] > 0.05) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
-            for i in np.flatnonzero(seen):
-                ray = P[i] - eye
-                dist = float(np.linalg.norm(ray))
-                hit = mj.mj_ray(m, d, eye, ray / dist, groups, 1, -1, geom)
-                seen[i] = hit >= 0 and abs(hit - dist) <= VISIBLE_TOL_M
+            idx = np.flatnonzero(seen)
+            if len(idx):  # one ray per point in view, cast together; the first hit must be the point itself
+                ray = P[idx] - eye
+                length = np.linalg.norm(ray, axis=1)
+                hit, geom = np.zeros(len(idx)), np.zeros(len(idx), np.int32)
+                mj.mj_multiRay(m, d, eye, (ray / length[:, None]).ravel(), groups, 1, -1, geom, hit, None,
+                               len(idx), np.inf)
+                seen[idx] = (hit >= 0) & (np.abs(hit - length) <= VISIBLE_TOL_M)
             prompts = [np.flatnonzero(seen & (self.point_prompt == k)) for k in range(len(self.prompts))]
             if any(len(c) for c in prompts):
                 seen_by.append([c for c in prompts if len(c)])
