@@ -11,7 +11,8 @@ What is here
   (an exact JSON copy of the same numbers; :func:`write_calibration_snapshot`
   regenerates it).
 - :func:`render_pinhole`: RGB, metric z-depth and geom/body segmentation from an
-  arbitrary OpenCV camera pose and intrinsics with ``mujoco.Renderer``.
+  arbitrary OpenCV camera pose and intrinsics: one colour pass and one id-colour pass whose read
+  returns segment ids and the depth buffer together (`mujoco.Renderer` needs three passes).
 - :func:`render_fisheye`: a fisheye image through a projectaria_tools
   calibration, made by rendering a wide pinhole view (or, if the fisheye's valid
   area cannot be covered by one pinhole, several cube faces) and remapping every
@@ -306,7 +307,7 @@ def _check_pose(T: Any) -> np.ndarray:
 # MuJoCo rendering
 # --------------------------------------------------------------------------------------
 
-_RENDERERS: dict[tuple[int, int, int, bool], tuple[Any, Any]] = {}
+_RENDERERS: dict[tuple[int, int, int, bool], tuple[Any, "_Offscreen"]] = {}
 _RENDER_LOCK = threading.RLock()
 
 
@@ -317,11 +318,88 @@ def _mujoco():
     return mujoco
 
 
-def _renderer(model, width: int, height: int, msaa: bool = True):
-    """A cached ``mujoco.Renderer`` for (model, size, msaa); enlarges the model's offscreen buffer if
+class _Offscreen:
+    """One offscreen GL context and scene of a fixed size: two passes per view, a colour pass
+    (RGB read back) and an id-colour pass whose single read returns both the segment ids and the
+    depth buffer (``mujoco.Renderer`` renders three passes for the same three images, and
+    converts full frames where :func:`render_fisheye` needs only the sampled pixels). Buffers are
+    returned in OpenGL row order (bottom row first)."""
+
+    def __init__(self, model, width: int, height: int):
+        mujoco = _mujoco()
+        self.model, self.width, self.height = model, int(width), int(height)
+        self.gl = mujoco.GLContext(self.width, self.height)
+        self.gl.make_current()
+        self.ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.ctx)
+        self.ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self.scene = mujoco.MjvScene(model, maxgeom=10000)
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        mujoco.mjv_defaultFreeCamera(model, self.camera)
+        self.rect = mujoco.MjrRect(0, 0, self.width, self.height)
+
+    def render(self, data, T_world_camera: np.ndarray, K: np.ndarray, scene_option,
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """rgb (H, W, 3) uint8, depth buffer (H, W) float32 (reversed-z NDC), segment-id colours
+        (H, W, 3) uint8 and the (ngeom + 1, 2) table segment id + 1 -> (object id, object type)."""
+        mujoco = _mujoco()
+        self.gl.make_current()
+        mujoco.mjv_updateScene(self.model, data, scene_option, None, self.camera,
+                               mujoco.mjtCatBit.mjCAT_ALL, self.scene)
+        _set_gl_camera(self.scene, self.model, T_world_camera, K, self.width, self.height)
+        rgb = np.empty((self.height, self.width, 3), np.uint8)
+        mujoco.mjr_render(self.rect, self.scene, self.ctx)
+        mujoco.mjr_readPixels(rgb, None, self.rect, self.ctx)
+        flags = self.scene.flags.copy()
+        try:
+            self.scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = True
+            self.scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True
+            ids = np.empty((self.height, self.width, 3), np.uint8)
+            ndc = np.empty((self.height, self.width), np.float32)
+            mujoco.mjr_render(self.rect, self.scene, self.ctx)
+            mujoco.mjr_readPixels(ids, ndc, self.rect, self.ctx)
+        finally:
+            np.copyto(self.scene.flags, flags)
+        n = self.scene.ngeom
+        table = np.full((n + 1, 2), -1, np.int32)
+        for g in self.scene.geoms[:n]:
+            if g.segid != -1:
+                table[g.segid + 1] = (g.objid, g.objtype)
+        return rgb, ndc, ids, table
+
+    def close(self) -> None:
+        if self.ctx is not None:
+            self.gl.make_current()
+            self.ctx.free()
+            self.ctx = None
+            self.gl.free()
+
+
+def _depth_from_buffer(ndc: np.ndarray, model) -> np.ndarray:
+    """Metric z-depth (float32, metres) from reversed-z depth-buffer values, with the same
+    float32 frustum coefficients and float64 arithmetic as ``mujoco.Renderer``."""
+    extent = model.stat.extent
+    zfar, znear = np.float32(model.vis.map.zfar * extent), np.float32(model.vis.map.znear * extent)
+    c = -(zfar + znear) / (zfar - znear)
+    d = -(np.float32(2) * zfar * znear) / (zfar - znear)
+    c, d = np.float32(-0.5) * c - np.float32(0.5), np.float32(-0.5) * d
+    return (d / (ndc.astype(np.float64) + c)).astype(np.float32)
+
+
+def _geom_ids_from_colours(ids: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """Geom id per pixel (int32, -1 = background or a non-geom visual) from id colours (..., 3)."""
+    import mujoco
+
+    seg = ids[..., 0].astype(np.int64) | (ids[..., 1].astype(np.int64) << 8) | (ids[..., 2].astype(np.int64) << 16)
+    obj = table[np.clip(seg, 0, len(table) - 1)]
+    return np.where(obj[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), obj[..., 0], -1).astype(np.int32)
+
+
+def _renderer(model, width: int, height: int, msaa: bool = True) -> _Offscreen:
+    """A cached :class:`_Offscreen` for (model, size, msaa); enlarges the model's offscreen buffer if
     needed. ``msaa=False`` creates the context without multisampling (the model's
     ``vis.quality.offsamples`` is set to 0 while the context is made, then restored)."""
-    mujoco = _mujoco()
     key = (id(model), int(width), int(height), bool(msaa))
     hit = _RENDERERS.get(key)
     if hit is not None and hit[0] is model:
@@ -333,7 +411,7 @@ def _renderer(model, width: int, height: int, msaa: bool = True):
     if not msaa:
         model.vis.quality.offsamples = 0
     try:
-        r = mujoco.Renderer(model, height=int(height), width=int(width))
+        r = _Offscreen(model, width, height)
     except Exception as exc:
         raise RuntimeError(
             f"cannot create a MuJoCo offscreen renderer (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}): {exc}. "
@@ -439,31 +517,33 @@ def render_pinhole(
         Geometry closer than the model's near plane (``vis.map.znear * stat.extent``)
         is clipped.
     """
-    mujoco = _mujoco()
     T = _check_pose(T_world_camera)
     K = _resolve_K(width, height, fov_deg, K)
     if seg not in ("geom", "body"):
         raise ValueError(f"seg must be 'geom' or 'body', got {seg!r}")
+    rgb, ndc, ids, table = _render_buffers(model, data, T, K, width, height, scene_option, msaa)
+    depth, segm = _depth_and_segmentation(model, ndc, ids, table, seg)
+    return np.ascontiguousarray(rgb[::-1]), depth[::-1].copy(), segm[::-1].copy()
+
+
+def _render_buffers(model, data, T: np.ndarray, K: np.ndarray, width: int, height: int, scene_option, msaa: bool):
+    """:meth:`_Offscreen.render` on the cached context for this size (OpenGL row order)."""
     with _RENDER_LOCK:
         r = _renderer(model, width, height, msaa)
-        r.update_scene(data, camera=-1, scene_option=scene_option or _default_scene_option())
-        _set_gl_camera(r.scene, model, T, K, width, height)
-        rgb = r.render()
-        r.enable_depth_rendering()
-        depth = r.render()
-        r.disable_depth_rendering()
-        r.enable_segmentation_rendering()
-        ids = r.render()
-        r.disable_segmentation_rendering()
-    objid, objtype = ids[..., 0], ids[..., 1]
-    segm = np.where(objtype == int(mujoco.mjtObj.mjOBJ_GEOM), objid, -1).astype(np.int32)
-    depth = depth.astype(np.float32, copy=False)
+        return r.render(data, T, K, scene_option or _default_scene_option())
+
+
+def _depth_and_segmentation(model, ndc: np.ndarray, ids: np.ndarray, table: np.ndarray, seg: str):
+    """Metric depth (NaN where no geom is hit or at the far plane) and geom or body ids (-1 none)
+    for depth-buffer values and id colours of the same pixels (any shape)."""
+    segm = _geom_ids_from_colours(ids, table)
+    depth = _depth_from_buffer(ndc, model)
     far = float(model.vis.map.zfar * model.stat.extent)
     depth[(segm < 0) | (depth >= far * (1 - 1e-4))] = np.nan
     if seg == "body":
         body = np.asarray(model.geom_bodyid, dtype=np.int32)
         segm = np.where(segm >= 0, body[np.clip(segm, 0, None)], -1).astype(np.int32)
-    return rgb, depth, segm
+    return depth, segm
 
 
 # --------------------------------------------------------------------------------------
@@ -671,22 +751,23 @@ def render_fisheye(
     for k, face in enumerate(table.faces):
         T_world_face = T.copy()
         T_world_face[:3, :3] = T[:3, :3] @ face.R_camera_face
-        rgb_f, depth_f, seg_f = render_pinhole(
-            model, data, T_world_face, face.width, face.height, K=face.K, seg=seg, scene_option=scene_option,
-            msaa=msaa,
-        )
+        rgb_f, ndc_f, ids_f, ids_table = _render_buffers(model, data, T_world_face, face.K, face.width, face.height,
+                                                         scene_option, msaa)
         m = table.face_index == k
         if len(table.faces) == 1:
             mx, my = table.map_x, table.map_y
         else:
             mx = np.where(m, table.map_x, -1).astype(np.float32)
             my = np.where(m, table.map_y, -1).astype(np.float32)
-        remapped = cv2.remap(rgb_f, mx, my, interpolation=cv2.INTER_LINEAR,
+        remapped = cv2.remap(np.ascontiguousarray(rgb_f[::-1]), mx, my, interpolation=cv2.INTER_LINEAR,
                              borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         image[m] = remapped[m]
-        idx = table.nearest[m]
-        depth[m] = depth_f.reshape(-1)[idx] * table.depth_scale[m]
-        segm[m] = seg_f.reshape(-1)[idx]
+        # depth and ids only at the sampled pinhole pixels (row order flipped: OpenGL reads bottom up)
+        iy, ix = np.divmod(table.nearest[m], face.width)
+        idx = (face.height - 1 - iy) * face.width + ix
+        depth_m, segm[m] = _depth_and_segmentation(model, ndc_f.reshape(-1)[idx], ids_f.reshape(-1, 3)[idx],
+                                                   ids_table, seg)
+        depth[m] = depth_m * table.depth_scale[m]
     if grey:
         image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
         image[~table.valid] = 0
