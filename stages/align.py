@@ -4,7 +4,10 @@ task's in-scene demo (per in-the-wild recording).
 Yaw about gravity from a Kabsch fit of the initial hand keypoints (in the wild: the device's
 hand tracking; in scene: triangulated) — by default then refined within ±``refine_search_deg``
 by overlaying the first-frame object clouds (not in AINA: people start from different sides of
-an object, so the hand alone leaves ~20° of yaw error; 0 = the paper's method exactly) —
+an object, so the hand alone leaves ~20° of yaw error; 0 = the paper's method exactly), either
+centred on their centroids (``object_fit: yaw``) or registered in yaw and horizontal offset on
+their upward-facing points (``yaw_xy``: the top faces both views see, so the offset no longer
+carries the centroids' view bias) —
 translation from the initial object-point centroids in x, y and, by default, from the support
 planes' heights in z (``height_from``: the segment stage's table planes; "centroid" = AINA);
 the rotation pivots about the in-the-wild centroid so the aligned centroid coincides with the
@@ -20,7 +23,8 @@ from __future__ import annotations
 
 
 def align(recording, ingest, unproject, scene, out, segment=None, scene_segment=None, *, keypoints: str = "landmarks",
-          centroid_frames: int = 3, refine_search_deg: float = 60.0, height_from: str = "support_plane",
+          centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "yaw",
+          height_from: str = "support_plane",
           head_in_base_m: tuple = (0.15, 0.0, 0.48)):
     import numpy as np
 
@@ -40,7 +44,8 @@ def align(recording, ingest, unproject, scene, out, segment=None, scene_segment=
         a = align_wild_to_scene(arrays["object_points"], arrays["object_visible"], arrays["hand_landmarks"],
                                 s_arrays["object_points"], s_arrays["object_visible"], s_arrays["hand_landmarks"],
                                 keypoints=None if keypoints == "landmarks" else range(5),
-                                centroid_frames=centroid_frames, refine_search_deg=refine_search_deg)
+                                centroid_frames=centroid_frames, refine_search_deg=refine_search_deg,
+                                object_fit=object_fit)
     except ValueError as exc:
         raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
     notes = []
@@ -76,7 +81,8 @@ def align(recording, ingest, unproject, scene, out, segment=None, scene_segment=
     out.write("T_base_world_fixed", T_fixed, frame="robot_base <- world (fixed head offset, no alignment)", units="m")
     out.set_attrs(frame="robot_base", units="m", scene_recording=scene_id, yaw_rad=a.yaw,
                   yaw_deg=float(np.degrees(a.yaw)), hand_yaw_deg=float(np.degrees(a.hand_yaw)),
-                  object_fit_m=a.object_fit_m, kabsch_rms_m=a.kabsch_rms_m, yaw_only_rms_m=a.yaw_rms_m,
+                  object_fit=object_fit, object_fit_m=a.object_fit_m,
+                  object_offset_m=a.object_offset_m.tolist(), kabsch_rms_m=a.kabsch_rms_m, yaw_only_rms_m=a.yaw_rms_m,
                   tilt_discarded_deg=float(np.degrees(a.tilt_discarded_rad)),
                   pivot_world=a.wild_centroid.tolist(), scene_centroid_base=a.scene_centroid.tolist(),
                   translation_m=T[:3, 3].tolist(), wild_hand_frame=a.wild_hand_frame,

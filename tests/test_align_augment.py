@@ -311,3 +311,49 @@ def test_object_refinement_recovers_the_object_yaw_when_the_hands_disagree():
     assert abs(np.degrees(wrap(hand_only.yaw + yaw_true)) + 20) < 1.0
     assert abs(np.degrees(wrap(refined.yaw + yaw_true))) < 0.5
     assert abs(refined.hand_yaw - hand_only.yaw) < 1e-12 and refined.object_fit_m < 0.005
+
+
+def _box_surface(rng, size=(0.28, 0.16, 0.2), n=3000):
+    """Points (n, 3) and outward normals on the five visible faces of a box standing on z = 0."""
+    size = np.asarray(size)
+    axis = rng.choice(3, n, p=[size[1] * size[2], size[0] * size[2], size[0] * size[1] / 2] / (
+        size[1] * size[2] + size[0] * size[2] + size[0] * size[1] / 2))
+    sign = np.where(axis == 2, 1.0, rng.choice([-1.0, 1.0], n))
+    P = rng.uniform(-0.5, 0.5, (n, 3)) * size
+    N = np.zeros((n, 3))
+    P[np.arange(n), axis] = sign * size[axis] / 2
+    N[np.arange(n), axis] = sign
+    P[:, 2] += size[2] / 2
+    return P, N
+
+
+def test_upward_surface_registration_removes_the_view_bias_of_the_centroids():
+    """The person sees the box's top and near face, the in-scene cameras its top and far faces: the
+    centroids of what each sees are ~5 cm apart, so AINA's centroid offset is off by that much;
+    registering the upward-facing points (the top, which both see) recovers yaw and offset."""
+    from aina_pipe.geometry.align import register_yaw_xy, upward_surface
+
+    rng = np.random.default_rng(2)
+    P, N = _box_surface(rng)
+    seen_scene = (np.einsum("ij,ij->i", np.array([0.9, 0.3, 0.7]) - P, N) > 0)
+    seen_wild = (np.einsum("ij,ij->i", np.array([0.05, -0.45, 0.5]) - P, N) > 0)
+    yaw_true, off = 2.1, np.array([1.5, -0.7, 0.0])
+    Pw = P @ rot_z(yaw_true).T + off  # world = R base + off
+    _, _, H = scene_demo()
+    Hw = H[:1] @ rot_z(yaw_true).T + off
+    Hw = (Hw - Hw[0].mean(0)) @ rot_z(np.radians(25)).T + Hw[0].mean(0)  # the hand is 25° off
+    A, B = Pw[seen_wild][None], P[seen_scene][None]
+    VA, VB = np.ones(A.shape[:2], bool), np.ones(B.shape[:2], bool)
+    centred = align_wild_to_scene(A, VA, Hw, B, VB, H[:1], centroid_frames=1, refine_search_deg=60)
+    fit = align_wild_to_scene(A, VA, Hw, B, VB, H[:1], centroid_frames=1, refine_search_deg=60, object_fit="yaw_xy")
+    T_true = np.linalg.inv(yaw_about_pivot(yaw_true, np.zeros(3), off))
+    centre = np.array([[0.0, 0.0, 0.1]]) @ rot_z(yaw_true).T + off  # the box's centre in the world
+    err = lambda a: np.linalg.norm((apply_transform(a.T_base_world, centre) - apply_transform(T_true, centre))[0, :2])  # noqa: E731
+    wrap = lambda x: abs(np.degrees((x + np.pi) % (2 * np.pi) - np.pi))  # noqa: E731
+    assert err(centred) > 0.03
+    assert err(fit) < 0.005 and wrap(fit.yaw + yaw_true) < 1.0
+    assert np.allclose(fit.object_offset_m[2], 0.0)
+    top = upward_surface(P[seen_scene])
+    assert 0.9 < len(top) / np.sum(seen_scene & (N[:, 2] > 0.5)) < 1.1 and np.all(top[:, 2] > 0.19)
+    with pytest.raises(ValueError, match="trim"):
+        register_yaw_xy(A[0], B[0], 0.0, trim=0.0)

@@ -15,7 +15,7 @@ the Aria world origin is metres away from the object.)
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -103,6 +103,90 @@ def refine_yaw_on_objects(wild_points: np.ndarray, scene_points: np.ndarray, yaw
     return float(fine[k]), float(costs[k])
 
 
+def upward_surface(points: np.ndarray, *, min_cos: float = 0.85, neighbours: int = 20,
+                   min_points: int = 30) -> np.ndarray:
+    """The points of a cloud (M, 3) on upward-facing surfaces (normal within acos(``min_cos``) of
+    +z; open3d normals from ``neighbours`` nearest points), or the whole cloud when fewer than
+    ``min_points`` qualify. Views from different sides share the top faces of an object on a
+    table, not its side faces."""
+    import open3d as o3d
+
+    if len(points) < max(min_points, neighbours):
+        return points
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, np.float64)))
+    pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(neighbours))
+    up = np.abs(np.asarray(pc.normals)[:, 2]) >= min_cos
+    return points[up] if up.sum() >= min_points else points
+
+
+def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: float, *,
+                    search_deg: float = 60.0, step_deg: float = 2.0, trim: float = 0.7,
+                    iterations: int = 30) -> tuple[float, np.ndarray, float]:
+    """Yaw and horizontal offset that best overlay a partial object cloud on another view of it.
+
+    ``wild_points`` (M, 3) and ``scene_points`` (K, 3) are first-frame object clouds, each seen
+    from its own side, so their centroids are biased towards the seen faces (cm). The wild cloud
+    is centred on its centroid, rotated by a yaw on a ``step_deg`` grid within ``yaw0 ±
+    search_deg`` and put on the scene centroid; for each yaw a trimmed ICP in x, y (heights stay:
+    both clouds stand on a support plane) moves it by δ (only the ``trim`` closest pairs count, so
+    the faces one view sees and the other does not are ignored). The best yaw is then refined
+    together with δ by trimmed 2D Kabsch steps. The cost is the symmetric trimmed mean
+    nearest-neighbour distance.
+
+    Returns (yaw rad, δ (3,) with δz = 0 in m, cost m): p_scene ≈ R_z(yaw) (p - c_w) + c_s + δ.
+    """
+    from scipy.spatial import cKDTree
+
+    if not 0.0 < trim <= 1.0:
+        raise ValueError(f"trim must be in (0, 1], got {trim}")
+    a = wild_points - wild_points.mean(axis=0)
+    b = scene_points - scene_points.mean(axis=0)
+    tree_b = cKDTree(b)
+
+    def trimmed(d):
+        return np.sort(d)[: max(3, int(round(trim * len(d))))]
+
+    def cost(r):
+        return 0.5 * (trimmed(tree_b.query(r)[0]).mean() + trimmed(cKDTree(r).query(b)[0]).mean())
+
+    def shift(r):
+        """Trimmed ICP in x, y from 0: the offset δ (3,) and the moved cloud."""
+        delta = np.zeros(3)
+        for _ in range(iterations):
+            d, idx = tree_b.query(r + delta)
+            keep = d <= np.sort(d)[max(3, int(round(trim * len(d)))) - 1]
+            step = (b[idx[keep]] - (r[keep] + delta)).mean(axis=0)
+            step[2] = 0.0
+            delta += step
+            if np.linalg.norm(step) < 1e-4:
+                break
+        return delta
+
+    best = (np.inf, yaw0, np.zeros(3))
+    for yaw in yaw0 + np.radians(np.arange(-search_deg, search_deg + 1e-9, step_deg)):
+        r = a @ rot_z(yaw).T
+        delta = shift(r)
+        c = cost(r + delta)
+        if c < best[0]:
+            best = (c, float(yaw), delta)
+    _, yaw, delta = best
+    for _ in range(iterations):  # joint refinement: yaw and δ by trimmed 2D Kabsch about the cloud's centre
+        r = a @ rot_z(yaw).T + delta
+        d, idx = tree_b.query(r)
+        keep = d <= np.sort(d)[max(3, int(round(trim * len(d)))) - 1]
+        p, q = r[keep, :2], b[idx[keep], :2]
+        pc, qc = p.mean(axis=0), q.mean(axis=0)
+        u, v = p - pc, q - qc
+        dyaw = float(np.arctan2(np.sum(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]), np.sum(u * v)))
+        # rotate about pc, then move pc onto qc: new δ follows from R(dyaw)(R(yaw)a + δ - pc) + qc
+        R2 = rot_z(dyaw)[:2, :2]
+        yaw += dyaw
+        delta[:2] = R2 @ (delta[:2] - pc) + qc
+        if abs(dyaw) < 1e-5 and np.linalg.norm(qc - pc) < 1e-4:
+            break
+    return float(yaw), delta, float(cost(a @ rot_z(yaw).T + delta))
+
+
 @dataclass
 class Alignment:
     """T_base_world (4x4) and how it was found."""
@@ -117,12 +201,13 @@ class Alignment:
     scene_hand_frame: int
     keypoints: list[int]
     hand_yaw: float = 0.0       # rad, the yaw of the hand fit alone (before any object refinement)
-    object_fit_m: float = float("nan")  # mean cloud distance after the object refinement
+    object_fit_m: float = float("nan")  # cloud distance after the object refinement (see object_fit)
+    object_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # δ added to c_s ("yaw_xy")
 
 
 def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scene_visible, scene_hand, *,
                         keypoints=None, required=(0, 1, 2, 3, 4), centroid_frames: int = 3,
-                        refine_search_deg: float = 0.0) -> Alignment:
+                        refine_search_deg: float = 0.0, object_fit: str = "yaw") -> Alignment:
     """AINA's alignment of one in-the-wild demo to the in-scene demo.
 
     Object points (T, N, 3) with visibility (T, N) and hand keypoints (T, K, 3) (NaN = not
@@ -130,8 +215,12 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     its first frame where the ``required`` keypoints (default the 5 fingertips) are known; the
     Kabsch fit uses every keypoint of ``keypoints`` (default all K) known in both hand frames.
     ``refine_search_deg`` > 0 (not in AINA): then the yaw is refined within that range around the
-    hand's yaw by overlaying the first-frame object clouds (:func:`refine_yaw_on_objects`).
+    hand's yaw by overlaying the first-frame object clouds: ``object_fit="yaw"`` overlays them
+    centred on their centroids (:func:`refine_yaw_on_objects`); ``"yaw_xy"`` also fits the
+    horizontal offset, so the centroids' view bias does not enter (:func:`register_yaw_xy`).
     """
+    if object_fit not in ("yaw", "yaw_xy"):
+        raise ValueError(f"object_fit must be 'yaw' or 'yaw_xy', got {object_fit!r}")
     K = wild_hand.shape[1]
     cand = np.arange(K) if keypoints is None else np.asarray(keypoints, int)
     req = np.asarray(required, int)
@@ -153,14 +242,20 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     tilt = float(np.arccos(np.clip((np.trace(Rz.T @ R) - 1.0) / 2.0, -1.0, 1.0)))
     c_w, fw = object_centroid(wild_points, wild_visible, centroid_frames)
     c_s, fs = object_centroid(scene_points, scene_visible, centroid_frames)
-    hand_yaw, fit = yaw, float("nan")
+    hand_yaw, fit, offset = yaw, float("nan"), np.zeros(3)
     if refine_search_deg > 0:
         cloud = lambda P, V, t: P[t][V[t] & np.isfinite(P[t]).all(axis=1)]  # noqa: E731
-        yaw, fit = refine_yaw_on_objects(cloud(wild_points, wild_visible, fw[0]),
-                                         cloud(scene_points, scene_visible, fs[0]), yaw,
-                                         search_deg=refine_search_deg)
-    return Alignment(yaw_about_pivot(yaw, c_w, c_s), yaw, rms, yaw_rms, tilt, c_w, c_s, hw, hs, kp.tolist(),
-                     hand_yaw, fit)
+        A, B = cloud(wild_points, wild_visible, fw[0]), cloud(scene_points, scene_visible, fs[0])
+        if object_fit == "yaw":
+            yaw, fit = refine_yaw_on_objects(A, B, yaw, search_deg=refine_search_deg)
+        else:
+            A, B = upward_surface(A), upward_surface(B)
+            yaw, delta, fit = register_yaw_xy(A, B, yaw, search_deg=refine_search_deg)
+            # B ~ R(p - mean A) + mean B + delta = R(p - c_w) + target, heights kept from the centroids
+            target = B.mean(axis=0) + delta + rot_z(yaw) @ (c_w - A.mean(axis=0))
+            offset = np.array([target[0] - c_s[0], target[1] - c_s[1], 0.0])
+    return Alignment(yaw_about_pivot(yaw, c_w, c_s + offset), yaw, rms, yaw_rms, tilt, c_w, c_s, hw, hs, kp.tolist(),
+                     hand_yaw, fit, offset)
 
 
 def head_frame_to_workspace(T_world_device0: np.ndarray, device_forward: np.ndarray,

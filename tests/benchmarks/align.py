@@ -84,13 +84,14 @@ def bench_alignment_method(limit: int | None = None, refine_search_deg: float = 
     return out
 
 
-def bench_alignment_pipeline(preset: str | None = "quick", jobs: int = 2) -> dict:
-    """Runs `align` (cached after `make dataset`) and scores every entry."""
+def bench_alignment_pipeline(preset: str | None = "quick", jobs: int = 2, overrides: tuple[str, ...] = (),
+                             tasks: tuple[str, ...] = TASKS) -> dict:
+    """Runs `align` (cached after `make dataset`) with these Hydra overrides and scores every entry."""
     from aina_pipe.engine.project import Context
 
     out = {}
-    for task in TASKS:
-        ctx = Context([f"task={task}", *([f"preset={preset}"] if preset else [])])
+    for task in tasks:
+        ctx = Context([f"task={task}", *([f"preset={preset}"] if preset else []), *overrides])
         summary = ctx.build("align", jobs=jobs)
         scene = next(i for i, r in ctx.pipeline.recordings.items() if r["role"] == "in_scene")
         s = _episode_truth(task, "sim_scene", ctx.pipeline.recordings[scene]["seed"])
@@ -116,11 +117,18 @@ if __name__ == "__main__":
     sys.path.insert(0, str(REPO))
     ap = argparse.ArgumentParser()
     ap.add_argument("--limit", type=int, default=None)
-    ap.add_argument("--pipeline-preset", default=None, help="also score the cached align entries of this preset")
+    ap.add_argument("--pipeline-preset", default=None,
+                    help="also score the cached align entries of this preset ('full' = the whole registry)")
+    ap.add_argument("--tasks", default=",".join(TASKS))
+    ap.add_argument("--pipeline-only", action="store_true", help="skip the method figures (true inputs)")
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides for the pipeline run, e.g. align.object_fit=yaw_xy")
     args = ap.parse_args()
-    res = {"method": bench_alignment_method(args.limit), "method_refined": bench_alignment_method(args.limit, 60.0)}
+    tasks = tuple(args.tasks.split(","))
+    res = {} if args.pipeline_only else {"method": bench_alignment_method(args.limit),
+                                         "method_refined": bench_alignment_method(args.limit, 60.0)}
     if args.pipeline_preset:
-        res["pipeline"] = bench_alignment_pipeline(args.pipeline_preset)
+        preset = None if args.pipeline_preset == "full" else args.pipeline_preset
+        res["pipeline"] = bench_alignment_pipeline(preset, overrides=tuple(args.overrides), tasks=tasks)
     for k, v in res.items():
         for t, s in v.items():
             s = {a: b for a, b in s.items() if a != "per_demo"}
