@@ -14,7 +14,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from aina_pipe.engine.project import Context
@@ -463,6 +465,7 @@ def main(argv: list[str] | None = None) -> int:
     from aina_pipe.engine.dag import PipelineError
     from aina_pipe.engine.layout import InvalidName
 
+    previous = _sigterm_interrupts()
     try:
         return args.fn(args)
     except (ConfigError, PipelineError, InvalidName) as exc:
@@ -472,6 +475,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\naina {args.command}: interrupted. Everything published so far is kept; half-written entries "
               "stay in staging until `aina gc`.", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _sigterm_interrupts():
+    """SIGTERM (``kill``, a batch scheduler's pre-emption) ends a command like Ctrl-C does: the run
+    stops its worker processes and keeps what it published. Returns the previous handler (None
+    off the main thread, where handlers cannot be set)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _raise_interrupt)
 
 
 if __name__ == "__main__":

@@ -138,3 +138,27 @@ def test_a_tampered_manifest_is_not_trusted(tmp_path):
     m.write_text(m.read_text().replace('"a": 1', '"a": 2'))
     assert store.read_manifest("s", key) is None
     assert "manifest" in store.verify_entry("s", key)[0]
+
+
+def test_sigterm_to_a_parallel_run_stops_its_workers_and_loses_nothing(toy):
+    """A batch scheduler pre-empts with SIGTERM to the run's process alone: the workers must not
+    go on computing as orphans, and the next run completes from what was published."""
+    import psutil
+
+    proc = subprocess.Popen([sys.executable, "-m", "aina_pipe.cli", "run", "-q", "-j", "2", "smooth.sleep_s=0.5"],
+                            cwd=toy.root, env=toy.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    staging = toy.cache / "staging"
+    deadline = time.time() + 60
+    while time.time() < deadline and not any((d / "points" / "zarr.json").exists() for d in staging.glob("*")):
+        time.sleep(0.02)
+    workers = psutil.Process(proc.pid).children(recursive=True)
+    assert workers, "the run should have started worker processes"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and b"interrupted" in err
+    gone, alive = psutil.wait_procs(workers, timeout=10)
+    assert not alive, f"workers still running after the run ended: {[p.pid for p in alive]}"
+    _all_entries_have_manifests(toy.cache)
+    summary = toy.run_json("smooth.sleep_s=0.0")
+    assert {o["status"] for o in summary["outcomes"]} <= {"done", "cached"}

@@ -119,6 +119,9 @@ class LocalExecutor:
                     running.clear()
                     suspects.extend(j for j in broken if j not in suspects)
                     pool = self._fresh_pool(pool, ctx)
+        except BaseException:  # interrupted (Ctrl-C, or SIGTERM from a job scheduler): stop the workers now
+            _terminate_workers(pool)
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
@@ -127,6 +130,20 @@ class LocalExecutor:
 
         pool.shutdown(wait=False, cancel_futures=True)
         return ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
+
+
+def _terminate_workers(pool, grace_s: float = 5.0) -> None:
+    """SIGTERM, then SIGKILL after ``grace_s``, to every worker process of a ProcessPoolExecutor:
+    their half-written entries stay in staging (``aina gc``), nothing is published half-done."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(timeout=grace_s)
+        if p.is_alive():
+            p.kill()
+            p.join(timeout=grace_s)
 
 
 def make_executor(name: str, jobs: int, **options) -> Executor:
