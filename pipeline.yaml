@@ -10,7 +10,7 @@ defaults:
 
 cache:
   dir: .aina-cache        # local tier, relative to this file unless absolute
-  codec: auto             # auto (lz4 for integer/bool arrays, none for float), none, or blosc codec[:level]
+  codec: auto             # auto (lz4:3 with byte shuffle for every array), none, or blosc codec[:level]
   remote: null            # shared second tier, any fsspec URL, e.g. s3://lab-bucket/aina
   remote_options: {}      # fsspec options (e.g. endpoint_url); put credentials in the environment
   remote_timeout_s: 20    # deadline per remote call; past it the run goes on locally, with one warning

@@ -138,8 +138,8 @@ class EntryWriter:
 
     def _compressors(self, dtype):
         codec = self._codec
-        if codec == "auto":  # see README: float sensor data gains little from lz4 and halves throughput
-            codec = "none" if dtype.kind in "fc" else "lz4:3"
+        if codec == "auto":  # see README: lz4 writes at ~0.7 GB/s, far faster than any stage computes
+            codec = "lz4:3"
         if codec in (None, "none"):
             return None
         from zarr.codecs import BloscCodec

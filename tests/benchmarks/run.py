@@ -322,7 +322,7 @@ def main() -> None:
                 "run_ms_per_entry_marginal": 1e3 * (b["noop_run_s"] - a["noop_run_s"]) / (b["entries"] - a["entries"]),
                 "status_ms_per_entry_marginal": 1e3 * (b["status_s"] - a["status_s"]) / (b["entries"] - a["entries"]),
             }
-        results["store"] = [bench_store(tmp, codec=c) for c in ("auto", "lz4:1")]
+        results["store"] = [bench_store(tmp, codec=c) for c in ("none", "auto")]
         results["executors"] = bench_executors(tmp)
         e = results["executors"]
         print(f"executors: -j1 {e['local_j1_s']:.1f} s, -j2 {e['local_j2_s']:.1f} s (x{e['speedup_local_j2']:.2f})"
