@@ -191,7 +191,7 @@ stages:
       keypoints: landmarks  # landmarks (all 21 both demos know at their first hand frame) | fingertips
       centroid_frames: 3    # object centroid = mean over the first frames that see the object
       refine_search_deg: 60.0  # refine the hand's yaw within +-this by overlaying the object clouds (0 = AINA exactly)
-      object_fit: yaw       # the overlay: yaw (clouds centred on their centroids) | yaw_xy (yaw + horizontal offset, upward faces)
+      object_fit: yaw_xy    # the overlay: yaw_xy (yaw + horizontal offset on the upward faces) | yaw (clouds centred on their centroids)
       height_from: support_plane  # z offset: the two demos' table planes (segment) | centroid (AINA)
       head_in_base_m: [0.15, 0.0, 0.48]  # the fixed head-to-workspace offset of the non-aligned variants (table top at z = 0)
   retarget:               # the person's fingertips mapped onto the Ability Hand (wrist pose + per-finger joints)

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 
 def align(recording, ingest, unproject, scene, out, segment=None, scene_segment=None, *, keypoints: str = "landmarks",
-          centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "yaw",
+          centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "yaw_xy",
           height_from: str = "support_plane",
           head_in_base_m: tuple = (0.15, 0.0, 0.48)):
     import numpy as np
