@@ -206,3 +206,27 @@ def test_file_outputs_are_checksummed_and_published(tmp_path):
     assert any("a.csv" in p for p in store.verify_entry("sim", key))
     with pytest.raises(KeyError):
         entry.files("nope")
+
+
+@pytest.mark.parametrize("codec, compressed", [("auto", True), ("none", False)])
+def test_codec_auto_compresses_float_sensor_arrays_losslessly(tmp_path, codec, compressed):
+    """Disparity-like floats (1/16-px steps, NaN holes) shrink several-fold under `auto`, stay raw
+    under `none`, and read back bit for bit either way."""
+    from aina_pipe.engine.writer import EntryWriter
+
+    rng = np.random.default_rng(0)
+    d = np.cumsum(np.sign(rng.normal(size=(8, 128, 128))), axis=2).astype(np.float32) / 16 + 40  # 1/16-px steps
+    d[:, :, :30] = np.nan
+    store = Store(tmp_path / "c")
+    staging = store.new_staging_dir()
+    w = EntryWriter(staging, codec=codec)
+    w.write("disparity", d)
+    written = w.finish()
+    on_disk = sum(p.stat().st_size for p in (staging / "disparity").rglob("*") if p.is_file())
+    key = "ab" * 32
+    store.seal(staging, {"stage": "disparity", "key": key, "record": {}, "arrays": w.arrays, "file_dirs": w.file_dirs,
+                         "attrs": {}}, written)
+    store.publish(staging, "disparity", key)
+    back = np.asarray(store.open_entry("disparity", key)["disparity"])
+    assert np.array_equal(back, d, equal_nan=True)
+    assert (on_disk < 0.5 * d.nbytes) if compressed else (on_disk >= d.nbytes)
