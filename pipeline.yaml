@@ -180,7 +180,7 @@ stages:
       max_gap_frames: 3     # or its previous position, for up to this many frames
       occlusion_margin_m: 0.03  # depth this much in front of the point = occluded (the hand)
       min_visible_fraction: 0.05
-  align:                  # in the wild -> robot base: Kabsch yaw of the initial hand + object-centroid offset
+  align:                  # in the wild -> robot base: Kabsch yaw of the initial hand, refined with the offset on the object clouds
     fn: stages.align:align
     per: recording
     roles: [in_the_wild]

@@ -2,16 +2,15 @@
 task's in-scene demo (per in-the-wild recording).
 
 Yaw about gravity from a Kabsch fit of the initial hand keypoints (in the wild: the device's
-hand tracking; in scene: triangulated) — by default then refined within ±``refine_search_deg``
-by overlaying the first-frame object clouds (not in AINA: people start from different sides of
-an object, so the hand alone leaves ~20° of yaw error; 0 = the paper's method exactly), either
-centred on their centroids (``object_fit: yaw``) or registered in yaw and horizontal offset on
-their upward-facing points (``yaw_xy``: the top faces both views see, so the offset no longer
-carries the centroids' view bias) —
-translation from the initial object-point centroids in x, y and, by default, from the support
-planes' heights in z (``height_from``: the segment stage's table planes; "centroid" = AINA);
-the rotation pivots about the in-the-wild centroid so the aligned centroid coincides with the
-in-scene one (aina_pipe.geometry.align).
+hand tracking; in scene: triangulated); translation from the initial object-point centroids in
+x, y and, by default, from the support planes' heights in z (``height_from``: the segment stage's
+table planes; "centroid" = AINA); the rotation pivots about the in-the-wild centroid so the aligned
+centroid coincides with the in-scene one (aina_pipe.geometry.align). Not in AINA, by default: the
+yaw is refined within ±``refine_search_deg`` on the first-frame object clouds (people start from
+different sides of an object, so the hand alone leaves ~20° of yaw error; 0 = the paper's method
+exactly), either overlaying them centred on their centroids (``object_fit: yaw``) or registering
+their upward-facing points in yaw and horizontal offset (``yaw_xy``, the default: the top faces
+both views see, so the x, y offset no longer carries the centroids' view bias).
 
 Outputs (frame ``robot_base``, m): object_points (T, N, 3), object_visible (T, N),
 fingertips (T, 5, 3), fingertips_valid (T,), hand_landmarks (T, 21, 3); T_base_world (4, 4)
