@@ -143,18 +143,23 @@ def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: flo
     b = scene_points - scene_points.mean(axis=0)
     tree_b = cKDTree(b)
 
-    def trimmed(d):
-        return np.sort(d)[: max(3, int(round(trim * len(d))))]
+    def kth(d):
+        """The trim-quantile distance: pairs at or below it count."""
+        k = min(len(d), max(3, int(round(trim * len(d)))))
+        return np.partition(d, k - 1)[k - 1]
+
+    def trimmed_mean(d):
+        return d[d <= kth(d)].mean()
 
     def cost(r):
-        return 0.5 * (trimmed(tree_b.query(r)[0]).mean() + trimmed(cKDTree(r).query(b)[0]).mean())
+        return 0.5 * (trimmed_mean(tree_b.query(r)[0]) + trimmed_mean(cKDTree(r).query(b)[0]))
 
     def shift(r):
-        """Trimmed ICP in x, y from 0: the offset δ (3,) and the moved cloud."""
+        """Trimmed ICP in x, y from δ = 0: the offset δ (3,) that moves ``r`` onto the scene cloud."""
         delta = np.zeros(3)
         for _ in range(iterations):
             d, idx = tree_b.query(r + delta)
-            keep = d <= np.sort(d)[max(3, int(round(trim * len(d)))) - 1]
+            keep = d <= kth(d)
             step = (b[idx[keep]] - (r[keep] + delta)).mean(axis=0)
             step[2] = 0.0
             delta += step
@@ -173,7 +178,7 @@ def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: flo
     for _ in range(iterations):  # joint refinement: yaw and δ by trimmed 2D Kabsch about the cloud's centre
         r = a @ rot_z(yaw).T + delta
         d, idx = tree_b.query(r)
-        keep = d <= np.sort(d)[max(3, int(round(trim * len(d)))) - 1]
+        keep = d <= kth(d)
         p, q = r[keep, :2], b[idx[keep], :2]
         pc, qc = p.mean(axis=0), q.mean(axis=0)
         u, v = p - pc, q - qc

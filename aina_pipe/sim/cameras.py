@@ -339,8 +339,8 @@ class _Offscreen:
         mujoco.mjv_defaultFreeCamera(model, self.camera)
         self.rect = mujoco.MjrRect(0, 0, self.width, self.height)
 
-    def render(self, data, T_world_camera: np.ndarray, K: np.ndarray, scene_option,
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def render(self, data, T_world_camera: np.ndarray, K: np.ndarray,
+               scene_option) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """rgb (H, W, 3) uint8, depth buffer (H, W) float32 (reversed-z NDC), segment-id colours
         (H, W, 3) uint8 and the (ngeom + 1, 2) table segment id + 1 -> (object id, object type)."""
         mujoco = _mujoco()
@@ -389,8 +389,7 @@ def _depth_from_buffer(ndc: np.ndarray, model) -> np.ndarray:
 
 def _geom_ids_from_colours(ids: np.ndarray, table: np.ndarray) -> np.ndarray:
     """Geom id per pixel (int32, -1 = background or a non-geom visual) from id colours (..., 3)."""
-    import mujoco
-
+    mujoco = _mujoco()
     seg = ids[..., 0].astype(np.int64) | (ids[..., 1].astype(np.int64) << 8) | (ids[..., 2].astype(np.int64) << 16)
     obj = table[np.clip(seg, 0, len(table) - 1)]
     return np.where(obj[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), obj[..., 0], -1).astype(np.int32)
