@@ -1,7 +1,9 @@
 # The AINA pipeline as a declarative DAG (composed with Hydra).
 #   stages.<name>: fn (module:function), per (recording | task), inputs, params,
 #                  roles (which recordings), source (registry field of the raw input),
-#                  versions (third-party packages whose version changes results).
+#                  versions (third-party packages whose version changes results),
+#                  task_fields (the registry fields a stage reads: only they enter its key, so a new
+#                  segment hint does not re-simulate; reading an undeclared field is an error).
 # Override params as <stage>.<param>=value (e.g. ingest.rate_hz=5); pick the task with task=<name>
 # (a file in data_registry/). Stages of later issues (rectify ... evaluate) are added here as they land.
 defaults:
@@ -32,6 +34,7 @@ targets:                  # named groups for `aina run <target>` / make
 stages:
   simulate:               # simulated recordings (kind sim_wild | sim_scene); real ones pass through
     fn: stages.simulate:simulate
+    task_fields: [name]
     per: recording
     versions: [mujoco, opencv-contrib-python-headless, projectaria-tools, trimesh]
     params:
@@ -121,6 +124,7 @@ stages:
       max_reprojection_px: 15.0
   segment:                # masks of the prompted objects in the first frame, every view (rect_left / RGB-D cameras)
     fn: stages.segment:segment
+    task_fields: [name, prompts, hints]
     per: recording
     inputs: [ingest, {stage: rectify, optional: true}, {stage: depth, optional: true},
              {stage: triangulate, optional: true}]
@@ -196,6 +200,7 @@ stages:
       head_in_base_m: [0.15, 0.0, 0.48]  # the fixed head-to-workspace offset of the non-aligned variants (table top at z = 0)
   retarget:               # the person's fingertips mapped onto the Ability Hand (wrist pose + per-finger joints)
     fn: stages.retarget:retarget
+    task_fields: [name]
     per: recording
     inputs: [unproject]
     versions: [mujoco, scipy]
@@ -206,6 +211,7 @@ stages:
       min_contact_frames: 3
   augment:                # the training set of one variant: episodes in the robot base frame, split by recording
     fn: stages.augment:augment
+    task_fields: [name]
     per: task
     inputs: [{stage: align, roles: [in_the_wild]}, {stage: unproject, roles: [in_scene], as: scene},
              {stage: unproject, roles: [in_the_wild], as: wild}, {stage: retarget, as: robot_hand}]
@@ -223,6 +229,7 @@ stages:
       fingertip_noise_m: 0.02        # U(-a, a) on the observed fingertips only
   train:                  # the fingertip policy (vector-neuron point transformer), resumable
     fn: stages.train:train
+    task_fields: [name]
     per: task
     inputs: [augment]
     versions: [torch, safetensors]
@@ -236,6 +243,7 @@ stages:
       threads: 1            # torch CPU threads (1 beat 2 by 10x on a loaded 2-core machine; -j runs jobs side by side)
   evaluate:               # closed-loop rollouts: the robot in the task scene, policy -> grasp heuristic -> IK -> physics
     fn: stages.evaluate:evaluate
+    task_fields: [name, success]
     per: task
     inputs: [train, {stage: retarget, roles: [in_scene], as: scene_hand}]
     versions: [mujoco, mink, torch]

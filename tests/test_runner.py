@@ -236,3 +236,35 @@ def test_optional_input_is_an_empty_mapping_where_the_upstream_skips_the_item():
     stages["segment"]["inputs"] = ["ingest", {"stage": "depth", "optinal": True}]
     with pytest.raises(PipelineError, match="unknown field"):
         Pipeline.from_config({"task": task, "stages": stages})
+
+
+def test_a_stage_keys_only_the_task_fields_it_declares(tmp_path):
+    """A new segment hint in the registry re-segments (and everything downstream) but does not
+    re-simulate; a stage reading a field it did not declare gets a clear error, not a silent None."""
+    import copy
+
+    from conftest import REPO
+
+    from aina_pipe.engine.config import compose_config
+    from aina_pipe.engine.dag import Node, Pipeline, TaskFields
+    from aina_pipe.engine.status import plan_task
+    from aina_pipe.engine.store import Store
+
+    cfg = compose_config(REPO, ["task=toy", "preset=quick"])
+    hinted = copy.deepcopy(cfg)
+    hinted["task"]["hints"] = {"bowl": {"size_m": [0.12, 0.3]}}
+    store = Store(tmp_path / "cache")
+    plans = [plan_task(Pipeline.from_config(c), store, REPO) for c in (cfg, hinted)]
+    changed = {n.stage for n, p in plans[0].items() if p.key != plans[1][n].key}
+    assert {"simulate", "ingest", "rectify", "disparity", "depth", "hands2d", "triangulate"}.isdisjoint(changed)
+    assert {"segment", "track", "unproject", "align", "augment", "train", "evaluate"} <= changed
+    seg = plans[1][Node("segment", "wild-000")].context["task"]
+    assert seg.get("hints") == hinted["task"]["hints"] and seg["prompts"] == ["pink toy", "bowl"]
+    sim = plans[1][Node("simulate", "wild-000")].context["task"]
+    assert sim["name"] == "toy" and "success" not in sim and "hints" not in sim.fields
+
+    view = TaskFields({"name": "toy", "success": "in the bowl"}, ("name",), "simulate")
+    with pytest.raises(KeyError, match="stage simulate reads task field 'success'.*declare it"):
+        view.get("success")
+    with pytest.raises(KeyError, match="'success'"):
+        view["success"]

@@ -44,6 +44,7 @@ class StageSpec:
     source: str | None = None      # registry field holding the raw input path (source stages)
     versions: tuple[str, ...] = ()  # third-party distributions whose version changes results
     viz: str | None = None          # "module:function" logging an entry to Rerun
+    task_fields: tuple[str, ...] | None = None  # registry fields the stage reads (None: the whole record)
 
     @property
     def module(self) -> str:
@@ -182,10 +183,32 @@ def _as_tuple(value: Any, what: str) -> tuple[str, ...] | None:
     raise PipelineError(f"{what} must be a string or a list of strings, got {value!r}")
 
 
+class TaskFields(dict):
+    """The registry fields a stage declared (`task_fields`): only these enter its key, so reading
+    any other is an error rather than a silent miss. Declared but absent fields read as absent."""
+
+    def __init__(self, task: dict, fields: tuple[str, ...], stage: str):
+        super().__init__({k: task[k] for k in fields if k in task})
+        self.fields, self.stage = tuple(fields), stage
+
+    def _check(self, key) -> None:
+        if key not in self.fields:
+            raise KeyError(f"stage {self.stage} reads task field {key!r}, which its task_fields in pipeline.yaml "
+                           f"({', '.join(self.fields)}) do not declare — declare it, so that it enters the key")
+
+    def __getitem__(self, key):
+        self._check(key)
+        return super().__getitem__(key)
+
+    def get(self, key, default=None):
+        self._check(key)
+        return super().get(key, default)
+
+
 def _parse_stage(name: str, body: dict) -> StageSpec:
     check_name("stage", name)
     where = f"stage {name!r} in pipeline.yaml"
-    unknown = set(body) - {"fn", "per", "inputs", "params", "roles", "source", "versions", "viz"}
+    unknown = set(body) - {"fn", "per", "inputs", "params", "roles", "source", "versions", "viz", "task_fields"}
     if unknown:
         raise PipelineError(f"{where}: unknown field(s) {sorted(unknown)}")
     fn = body.get("fn")
@@ -215,7 +238,7 @@ def _parse_stage(name: str, body: dict) -> StageSpec:
     return StageSpec(name=name, fn=fn, per=per, inputs=tuple(inputs), params=dict(params),
                      roles=_as_tuple(body.get("roles"), f"{where}: roles"),
                      source=body.get("source"), versions=_as_tuple(body.get("versions"), f"{where}: versions") or (),
-                     viz=body.get("viz"))
+                     viz=body.get("viz"), task_fields=_as_tuple(body.get("task_fields"), f"{where}: task_fields"))
 
 
 def _toposort(specs: dict[str, StageSpec]) -> dict[str, StageSpec]:

@@ -10,7 +10,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from aina_pipe.engine.dag import Node, Pipeline, StageSpec
+from aina_pipe.engine.dag import Node, Pipeline, StageSpec, TaskFields
 from aina_pipe.engine.fingerprint import CodeFingerprinter
 from aina_pipe.engine.keys import canonical, key_of
 from aina_pipe.engine.store import Store, write_json_atomic
@@ -152,6 +152,8 @@ class Planner:
             context["recording"] = rec
         if "task" in args:
             task = {k: v for k, v in self.pipeline.task.items() if k != "recordings"}
+            if spec.task_fields is not None:
+                task = TaskFields(task, spec.task_fields, spec.name)
             record["task"] = canonical(task)
             context["task"] = task
         if spec.source and (self.pipeline.recordings.get(node.item) or {}).get(spec.source):
