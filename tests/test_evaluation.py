@@ -51,7 +51,7 @@ def test_scripted_replay_of_in_scene_demo_succeeds(demos, task):
     demo = demo_of(demos, task)
     assert demo.success, "the human in-scene demo itself must succeed"
     robot = trim_approach(retarget_to_robot(demo))
-    r = run_episode(task, ScriptedReplay(robot, relative=False), 0, placement=demo.placement)
+    r = run_episode(task, ScriptedReplay(robot, relative="none"), 0, placement=demo.placement)
     assert r.success and r.reason == "success", r.summary()
     assert r.start_residual_m < 1e-3
     # the retargeted fingertips are the robot's own: the IK tracks them closely
@@ -62,11 +62,28 @@ def test_scripted_replay_of_in_scene_demo_succeeds(demos, task):
     assert abs(r.object_points[0, :, 2].min()) < 0.02  # the table top is at z = 0 in the base frame
 
 
+def test_pose_replay_follows_the_object_yaw_where_the_centroid_replay_misses(demos):
+    """On a placement turned 27 degrees from the demo's, the replay moved by the centroid offset
+    misses the toaster's lever (16 cm from the centre); registered on the observed points, it turns
+    with the object (yaw within 2 degrees of the placements' difference) and presses it."""
+    demo = trim_approach(retarget_to_robot(demo_of(demos, "toaster")))
+    pose = ScriptedReplay(demo, relative="pose")
+    r = run_episode("toaster", pose, 5)
+    true_yaw = r.placement["object_yaw_task"] - demo.placement["yaw"]
+    assert abs(math.degrees(true_yaw)) > 20
+    got = math.atan2(pose.T_episode_demo[1, 0], pose.T_episode_demo[0, 0])
+    assert abs(math.degrees(got - true_yaw)) < 2.0
+    assert r.success, r.summary()
+    assert not run_episode("toaster", ScriptedReplay(demo, relative="centroid"), 5).success
+    with pytest.raises(ValueError, match="relative must be one of"):
+        ScriptedReplay(demo, relative="yes")
+
+
 def test_retargeting_matters_for_the_toaster(demos):
     """Replaying the human fingertips as they are fails where the retargeted replay succeeds:
     the IK's least-squares fit of a pointing human hand is a contorted robot hand."""
     demo = demo_of(demos, "toaster")
-    r = run_episode("toaster", ScriptedReplay(trim_approach(demo), relative=False), 0, RolloutConfig(horizon_s=8.0),
+    r = run_episode("toaster", ScriptedReplay(trim_approach(demo), relative="none"), 0, RolloutConfig(horizon_s=8.0),
                     placement=demo.placement)
     assert not r.success
     assert np.median(r.ik_residual.max(axis=1)) > 5e-3

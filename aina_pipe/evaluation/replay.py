@@ -22,7 +22,8 @@ slerped and joints interpolated, so fingertip-only IK cannot flip the hand on th
 human one a min-jerk blend of the fingertips), then the demo, then its last frame held; all of
 it shifted by the offset between the episode's object and the demo's (the centroid of the
 anchor prompt's observed points at the first call minus the demo's at its start) — "replay
-relative to the object centroid" (``relative=False``: no shift).  The two scenes sample their
+relative to the object centroid" (``relative="pose"`` also turns it by the object's yaw, as
+registered from the observed points; ``"none"``: as recorded).  The two scenes sample their
 surface points independently, so on the demo's own placement the offset is a few mm, not 0.
 """
 
@@ -44,7 +45,8 @@ class SceneDemo:
     ``T_base_hand`` (T, 4, 4) hand-base poses and ``q_hand`` (T, 6) hand joints in
     ``ACTUATED_JOINTS[7:]`` order); ``T_base_wrist`` (T, 4, 4) the human wrist poses (x distal,
     y radial, z dorsal); ``contact_fingers`` the fingertip indices that touch the object;
-    ``anchor`` (3,) centroid of prompt ``anchor_prompt``'s surface points at the demo's start;
+    ``anchor`` (3,) centroid of prompt ``anchor_prompt``'s observed points at the demo's start
+    (``anchor_points`` (M, 3) the points themselves);
     ``placement`` its object's ``xy``/``yaw`` in the task frame; ``info`` the motion planner's
     parameters (grip style, presser, ...); ``success`` whether the human demo itself succeeded in
     simulation (None if not simulated); ``phases`` (T,) each frame's motion phase (approach,
@@ -64,6 +66,7 @@ class SceneDemo:
     phases: tuple[str, ...]
     T_base_hand: np.ndarray | None = None
     q_hand: np.ndarray | None = None
+    anchor_points: np.ndarray | None = None
 
     @property
     def retargeted(self) -> bool:
@@ -87,7 +90,7 @@ def scene_demo(task: str, seed: int, config: RolloutConfig = RolloutConfig(), *,
     pl = ep.spec.placement
     placement = {"xy": tuple(pl["object_xy_task"]), "yaw": float(pl["object_yaw_task"])}
     at_start = RobotScene(task, episode_rngs(task, seed)["scene"], config, placement=placement)
-    anchor = at_start.object_points_base()[at_start.point_prompt == anchor_prompt].mean(axis=0)
+    anchor_points = at_start.object_points_base()[at_start.point_prompt == anchor_prompt]
     times = np.arange(0.0, ep.motion_duration + 1e-9, config.control_dt)
     F = np.stack([ep.hand_targets(t)[0] for t in times]) @ T_bw[:3, :3].T + T_bw[:3, 3]
     T_wrist = np.stack([T_bw @ ep.hand_state(t)["T_wrist"] for t in times])
@@ -98,7 +101,8 @@ def scene_demo(task: str, seed: int, config: RolloutConfig = RolloutConfig(), *,
     info = {k: v for k, v in ep.motion.info.items() if k in ("grip_style", "presser", "pitch")}
     phase = np.array([ep.hand_state(t)["phase"] for t in times])
     return SceneDemo(task, int(seed), config.control_dt, F, T_wrist, tuple(int(i) for i in ep.motion.contact_fingers),
-                     anchor, anchor_prompt, placement, info, success, tuple(ep.phases[i] for i in phase))
+                     anchor_points.mean(axis=0), anchor_prompt, placement, info, success,
+                     tuple(ep.phases[i] for i in phase), anchor_points=anchor_points)
 
 
 # the robot hand's per-task pitch offset (rad), measured: see aina_pipe.robot.retarget.TASK_HAND
@@ -150,24 +154,53 @@ def min_jerk(n: int) -> np.ndarray:
     return 10 * tau ** 3 - 15 * tau ** 4 + 6 * tau ** 5
 
 
+REPLAY_ANCHORS = ("none", "centroid", "pose")
+
+
 class ScriptedReplay:
     """Policy replaying ``demo`` (see the module docstring); ``pred_frames`` = Tp.  The lead-in
     lasts the longest fingertip path divided by ``lead_in_speed`` (m/s), at least
-    ``min_lead_in_s``."""
+    ``min_lead_in_s``.  ``relative`` says how the demo is moved onto this episode's object, from
+    the anchor prompt's observed points at the first call: ``"centroid"`` shifted by the offset
+    of their centroid from the demo's; ``"pose"`` turned about gravity and shifted by the yaw and
+    offset that register the demo's first observed cloud onto them
+    (:func:`~aina_pipe.geometry.align.register_yaw_xy`, yaw within ±``pose_search_deg``), hand
+    poses included — the object's pose as the observations give it; ``"none"`` as recorded."""
 
-    def __init__(self, demo: SceneDemo, *, relative: bool = True, pred_frames: int = 30,
-                 lead_in_speed: float = 0.25, min_lead_in_s: float = 1.0):
+    def __init__(self, demo: SceneDemo, *, relative: str = "centroid", pred_frames: int = 30,
+                 lead_in_speed: float = 0.25, min_lead_in_s: float = 1.0, pose_search_deg: float = 60.0):
+        if relative not in REPLAY_ANCHORS:
+            raise ValueError(f"relative must be one of {REPLAY_ANCHORS}, got {relative!r}")
+        if relative == "pose" and demo.anchor_points is None:
+            raise ValueError("relative='pose' needs the demo's anchor_points (scene_demo records them)")
         self.demo, self.relative, self.pred_frames = demo, relative, int(pred_frames)
         self.lead_in_speed, self.min_lead_in_s = float(lead_in_speed), float(min_lead_in_s)
+        self.pose_search_deg = float(pose_search_deg)
         self.start: EpisodeStart | None = None
         self.trajectory: np.ndarray | None = None
-        self.offset = np.zeros(3)
+        self.T_episode_demo = np.eye(4)
         self.clock = 0
 
     def reset(self, start: EpisodeStart) -> None:
         if abs(start.control_dt - self.demo.dt) > 1e-9:
             raise ValueError(f"demo sampled every {self.demo.dt} s, episode control period {start.control_dt} s")
-        self.start, self.trajectory, self.offset, self.clock = start, None, np.zeros(3), 0
+        self.start, self.trajectory, self.T_episode_demo, self.clock = start, None, np.eye(4), 0
+
+    def _object_transform(self, observed: np.ndarray) -> np.ndarray:
+        """(4, 4) base-frame motion taking the demo's object onto this episode's (``observed``:
+        the anchor prompt's points (M, 3) at the first call)."""
+        T = np.eye(4)
+        if self.relative == "centroid":
+            T[:3, 3] = observed.mean(axis=0) - self.demo.anchor
+        elif self.relative == "pose":
+            from aina_pipe.geometry.align import register_yaw_xy
+
+            P = self.demo.anchor_points
+            yaw, delta, _ = register_yaw_xy(P, observed, 0.0, search_deg=self.pose_search_deg)
+            c, s = math.cos(yaw), math.sin(yaw)
+            T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+            T[:3, 3] = observed.mean(axis=0) + delta - T[:3, :3] @ P.mean(axis=0)
+        return T
 
     def _lead_in(self, F: np.ndarray) -> np.ndarray:
         F0 = self.start.start_fingertips
@@ -181,20 +214,19 @@ class ScriptedReplay:
         from aina_pipe.robot.retarget import hand_fingertips, hand_kinematics
 
         kin, _, _ = hand_kinematics()
-        T0, T1 = kin.T_base_hand(self.start.start_q), self.demo.T_base_hand[0]
+        T0, T1 = kin.T_base_hand(self.start.start_q), self.T_episode_demo @ self.demo.T_base_hand[0]
         q0, q1 = self.start.start_q[7:], self.demo.q_hand[0]
         rot = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([T0[:3, :3], T1[:3, :3]])))(s).as_matrix()
-        p = T0[:3, 3] + s[:, None] * (T1[:3, 3] + self.offset - T0[:3, 3])
+        p = T0[:3, 3] + s[:, None] * (T1[:3, 3] - T0[:3, 3])
         return np.stack([hand_fingertips(q0 + si * (q1 - q0)) @ Ri.T + pi for si, Ri, pi in zip(s, rot, p)])
 
     def __call__(self, obs_objects, obs_mask, obs_fingertips) -> np.ndarray:
         if self.start is None:
             raise RuntimeError("ScriptedReplay needs reset(EpisodeStart) before the first call")
         if self.trajectory is None:
-            if self.relative:
-                sel = self.start.point_prompt == self.demo.anchor_prompt
-                self.offset = np.asarray(obs_objects, float)[-1][sel].mean(axis=0) - self.demo.anchor
-            F = self.demo.fingertips + self.offset
+            sel = self.start.point_prompt == self.demo.anchor_prompt
+            T = self.T_episode_demo = self._object_transform(np.asarray(obs_objects, float)[-1][sel])
+            F = self.demo.fingertips @ T[:3, :3].T + T[:3, 3]
             self.trajectory = np.concatenate([self._lead_in(F), F])
         idx = np.clip(np.arange(self.clock, self.clock + self.pred_frames), 0, len(self.trajectory) - 1)
         self.clock += self.start.steps_per_call

@@ -9,6 +9,11 @@ aina_pipe/evaluation/replay.py):
   task's ranges, not the demo's), shifted by the object's centroid offset — the "replay
   relative to the object centroid" baseline (no rotation: the yaw jitter of ±15° and, for the
   toy, the fixed bowl are what it cannot follow); success k/n with a Wilson 95 % interval;
+- ``replay_pose``: the same replay turned and shifted by the object's pose as registered from
+  the observed points (yaw about gravity + offset, ``ScriptedReplay(relative="pose")``) — what
+  the robot does when it knows where the object is and how it is turned: the ceiling a learned
+  policy on these scenes can reach (for the toy the toy's yaw is meaningless and the bowl stays
+  put, so it does not apply);
 - ``human_relative``: the same with the human fingertips as they are (no retargeting), which
   is what the IK gets from a policy trained on human fingertips;
 - ``human_relative_contact`` / ``replay_relative_contact``: the same two with the contact
@@ -81,8 +86,9 @@ def bench_evaluation(seeds=range(10), videos: Path | None = None, n_videos: int 
         t0 = time.perf_counter()
         demo = scene_demo(task, _in_scene_seed(task))
         robot = trim_approach(retarget_to_robot(demo))
-        own = run_episode(task, ScriptedReplay(robot, relative=False), 0, placement=demo.placement)
+        own = run_episode(task, ScriptedReplay(robot, relative="none"), 0, placement=demo.placement)
         rel = evaluate_policy(task, ScriptedReplay(robot), seeds, return_results=True)
+        pose = evaluate_policy(task, ScriptedReplay(robot, relative="pose"), seeds)
         human = evaluate_policy(task, ScriptedReplay(trim_approach(demo)), seeds)
         human_c = evaluate_policy(task, ScriptedReplay(trim_approach(demo)), seeds, ik_weighting="contact")
         rel_c = evaluate_policy(task, ScriptedReplay(robot), seeds, ik_weighting="contact")
@@ -90,7 +96,7 @@ def bench_evaluation(seeds=range(10), videos: Path | None = None, n_videos: int 
         row = {"demo_seed": demo.seed, "grip_style": demo.info.get("grip_style"), "demo_success": demo.success,
                "replay_own_placement": {"success": own.success, "reason": own.reason,
                                         "progress_max": round(own.progress_max, 3)},
-               "replay_relative": _rate(rel), "human_relative": _rate(human),
+               "replay_relative": _rate(rel), "replay_pose": _rate(pose), "human_relative": _rate(human),
                "human_relative_contact": _rate(human_c), "replay_relative_contact": _rate(rel_c),
                "hold_still": _rate(still),
                "timing": _timing(rel["results"]), "wall_s": round(time.perf_counter() - t0, 1)}
@@ -122,7 +128,7 @@ def sweep_pitch_offset(demo_seeds=SWEEP_DEMO_SEEDS, pitch_deg=SWEEP_PITCH_DEG) -
         out[task] = {}
         for deg in pitch_deg[task]:
             ok = [run_episode(task, ScriptedReplay(trim_approach(retarget_to_robot(d, pitch_offset=math.radians(deg))),
-                                                   relative=False), d.seed, placement=d.placement).success
+                                                   relative="none"), d.seed, placement=d.placement).success
                   for d in demos]
             out[task][deg] = {"successes": int(sum(ok)), "n": len(ok),
                               "failed_demo_seeds": [d.seed for d, o in zip(demos, ok) if not o]}
