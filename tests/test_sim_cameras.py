@@ -309,6 +309,13 @@ def test_add_sensor_noise():
     assert bright.astype(float).mean() == pytest.approx(200, abs=2)
     rgb = C.add_sensor_noise(np.full((20, 30, 3), 50, np.uint8), rng, gain=2.0, vignetting=0.0)
     assert rgb.shape == (20, 30, 3) and rgb.astype(float).mean() == pytest.approx(100, abs=2)
+    # shot + read noise: variance signal * 255 / full_well + read_noise^2 (DN), times gain^2
+    for level, gain in ((20, 1.0), (200, 1.0), (120, 2.0)):
+        flat = C.add_sensor_noise(np.full((400, 400), level, np.uint8), rng, vignetting=0.0, gain=gain)
+        want = gain * math.sqrt(level * 255 / 4000 + 1.5 ** 2)
+        assert flat.astype(float).std() == pytest.approx(want, rel=0.06)
+    dark = C.add_sensor_noise(np.zeros((100, 100), np.uint8), rng, vignetting=0.0)
+    assert dark.min() == 0 and dark.astype(float).mean() < 1.0  # read noise only, clipped at 0
 
 
 # ---------------------------------------------------------------- in-scene RGB-D rig

@@ -47,23 +47,48 @@ def unproject_tracks(tracks: np.ndarray, visible: np.ndarray, depth, K: np.ndarr
     points = np.full((T, N, 3), np.nan)
     vis3 = np.zeros((T, N), bool)
     fill = np.zeros((T, N), np.uint8)
-    last = np.full((N, 3), np.nan)
-    last_t = np.full(N, -10**9)
-    counts = {"measured": 0, "space_filled": 0, "time_filled": 0, "occluded": 0, "no_depth": 0}
+    lifter = TrackLifter(N, fill_radius_px=fill_radius_px, max_gap=max_gap, occlusion_margin_m=occlusion_margin_m)
     for t in range(T):
-        Tw = T_world_cam[t]
+        points[t], vis3[t], fill[t] = lifter.step(tracks[t], visible[t], depth[t] if visible[t].any() else None,
+                                                  K, T_world_cam[t])
+    return points, vis3, fill, lifter.counts
+
+
+class TrackLifter:
+    """Tracked pixels + depth → 3D, one frame at a time (causal: the offline stage and the
+    closed-loop observation use the same steps). Depth is looked up at the pixel (or filled
+    from valid pixels within ``fill_radius_px``), else the point's previous depth along this
+    camera's ray is kept for up to ``max_gap`` frames; a depth ``occlusion_margin_m`` nearer than
+    where the point was is an occluder in front of it, not the point. Points keep their last
+    known position while unseen (NaN before the first)."""
+
+    def __init__(self, n: int, *, fill_radius_px: int = 3, max_gap: int = 3, occlusion_margin_m: float = 0.03):
+        self.fill_radius_px, self.max_gap, self.occlusion_margin_m = fill_radius_px, max_gap, occlusion_margin_m
+        self.last = np.full((n, 3), np.nan)
+        self.last_t = np.full(n, -10**9)
+        self.t = -1
+        self.counts = {"measured": 0, "space_filled": 0, "time_filled": 0, "occluded": 0, "no_depth": 0}
+
+    def step(self, uv: np.ndarray, visible: np.ndarray, depth, K: np.ndarray, T_world_cam: np.ndarray):
+        """One frame: uv (N, 2) px, visible (N,) bool, depth (H, W) m (NaN invalid; unused when no
+        point is visible), T_world_cam (4, 4). Returns points (N, 3) m, visible (N,) bool and fill
+        (N,) uint8 codes."""
+        self.t += 1
+        t, last, last_t = self.t, self.last, self.last_t
+        N = len(last)
+        vis3, fill = np.zeros(N, bool), np.zeros(N, np.uint8)
+        Tw = T_world_cam
         if not np.isfinite(Tw).all():
-            points[t] = last
-            continue
-        idx = np.flatnonzero(visible[t])
+            return last.copy(), vis3, fill
+        idx = np.flatnonzero(visible)
         if idx.size:
-            uv = tracks[t, idx].astype(np.float64)
-            z, how = _lookup(np.asarray(depth[t]), uv, fill_radius_px)
+            uv = uv[idx].astype(np.float64)
+            z, how = _lookup(np.asarray(depth), uv, self.fill_radius_px)
             # where each point was, seen from this frame's camera (for time fill and occlusion)
             Tcw = np.linalg.inv(Tw)
             prev_cam = last[idx] @ Tcw[:3, :3].T + Tcw[:3, 3]
-            recent = (t - last_t[idx] <= max_gap) & np.isfinite(prev_cam).all(axis=1)
-            occluded = recent & np.isfinite(z) & (z < prev_cam[:, 2] - occlusion_margin_m)
+            recent = (t - last_t[idx] <= self.max_gap) & np.isfinite(prev_cam).all(axis=1)
+            occluded = recent & np.isfinite(z) & (z < prev_cam[:, 2] - self.occlusion_margin_m)
             timefill = ~np.isfinite(z) & recent
             z = np.where(timefill, prev_cam[:, 2], z)
             how = np.where(timefill, FILL_TIME, how)
@@ -72,15 +97,15 @@ def unproject_tracks(tracks: np.ndarray, visible: np.ndarray, depth, K: np.ndarr
             sel = idx[ok]
             last[sel] = P[ok]
             last_t[idx[ok & (how != FILL_TIME)]] = t  # a time fill does not restart the gap
-            vis3[t, sel] = True
-            fill[t, sel] = how[ok]
-            counts["occluded"] += int(occluded.sum())
-            counts["no_depth"] += int((~np.isfinite(z) & ~occluded).sum())
-            counts["measured"] += int((ok & (how == FILL_NONE)).sum())
-            counts["space_filled"] += int((ok & (how == FILL_SPACE)).sum())
-            counts["time_filled"] += int((ok & (how == FILL_TIME)).sum())
-        points[t] = last
-    return points, vis3, fill, counts
+            vis3[sel] = True
+            fill[sel] = how[ok]
+            c = self.counts
+            c["occluded"] += int(occluded.sum())
+            c["no_depth"] += int((~np.isfinite(z) & ~occluded).sum())
+            c["measured"] += int((ok & (how == FILL_NONE)).sum())
+            c["space_filled"] += int((ok & (how == FILL_SPACE)).sum())
+            c["time_filled"] += int((ok & (how == FILL_TIME)).sum())
+        return last.copy(), vis3, fill
 
 
 def hand_landmarks_world(landmarks_device: np.ndarray, T_world_device: np.ndarray,
