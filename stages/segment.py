@@ -94,28 +94,11 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
                                  dwell_frames=dwell_frames)
     except S.SegmentationError as exc:
         raise S.SegmentationError(f"recording {rid}: {exc}") from None
-    W, H = views[0].size
     objects = {p: S.merge_fragments(clusters, chosen[p]["cluster"], merge_gap_m) for p in prompts}
     for p, obj in objects.items():
         chosen[p]["points_merged"] = int(len(obj.points))
-    masks = np.zeros((len(views), len(prompts), H, W), bool)
-    for vi, v in enumerate(views):
-        known = np.zeros((H, W), bool)  # pixels of the plane or of any object, in this view
-        sel = view_of == vi
-        known[pixels[sel & inliers, 1], pixels[sel & inliers, 0]] = True
-        for c in clusters:
-            mine = c.pixels[:, 2] == vi
-            known[c.pixels[mine, 1], c.pixels[mine, 0]] = True
-        for k, p in enumerate(prompts):
-            obj = objects[p]
-            mine = obj.pixels[:, 2] == vi
-            if mine.sum() < 10:
-                continue  # not seen in this view
-            part = S.Cluster(obj.label, obj.points[mine], obj.pixels[mine, :2])
-            own = np.zeros((H, W), bool)
-            own[part.pixels[:, 1], part.pixels[:, 0]] = True
-            masks[vi, k] = S.cluster_mask(part, v.image(t0), known & ~own, close_px=close_px, grow_px=grow_px,
-                                          grabcut_iters=grabcut_iters)
+    masks = S.prompt_masks([v.image(t0) for v in views], points, np.c_[pixels, view_of], [objects[p] for p in prompts],
+                           background_gap_m=merge_gap_m, close_px=close_px, grow_px=grow_px, grabcut_iters=grabcut_iters)
     for k, p in enumerate(prompts):
         chosen[p]["mask_pixels_per_view"] = [int(masks[vi, k].sum()) for vi in range(len(views))]
     out.write("masks", masks, frame="image", views=[v.name for v in views], prompts=prompts, at_frame=t0)

@@ -200,6 +200,7 @@ class ScriptedReplay:
             c, s = math.cos(yaw), math.sin(yaw)
             T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
             T[:3, 3] = observed.mean(axis=0) + delta - T[:3, :3] @ P.mean(axis=0)
+            T[2, 3] = 0.0  # the same table: the object moved on it, not up or down (centroid heights are view-biased)
         return T
 
     def _lead_in(self, F: np.ndarray) -> np.ndarray:
@@ -224,7 +225,7 @@ class ScriptedReplay:
         if self.start is None:
             raise RuntimeError("ScriptedReplay needs reset(EpisodeStart) before the first call")
         if self.trajectory is None:
-            sel = self.start.point_prompt == self.demo.anchor_prompt
+            sel = (self.start.point_prompt == self.demo.anchor_prompt) & np.asarray(obs_mask, bool)
             T = self.T_episode_demo = self._object_transform(np.asarray(obs_objects, float)[-1][sel])
             F = self.demo.fingertips @ T[:3, :3].T + T[:3, 3]
             self.trajectory = np.concatenate([self._lead_in(F), F])

@@ -60,7 +60,7 @@ import numpy as np
 
 
 EVAL_STREAM = 0xE7A1  # separates evaluation seeds from the recordings' seed streams
-OBSERVATIONS = ("oracle", "oracle_surface")
+OBSERVATIONS = ("oracle", "oracle_surface", "perception")
 VISIBLE_CANDIDATES = 8  # oracle: surface points sampled per observed point, before the visibility test
 VISIBLE_TOL_M = 0.006   # a ray from the camera must hit within this of the point for it to count as seen
 
@@ -68,6 +68,7 @@ VISIBLE_TOL_M = 0.006   # a ray from the camera must hit within this of the poin
 SUCCESS, HORIZON = "success", "horizon"
 POLICY_ERROR, BAD_SHAPE, NAN_PREDICTION = "policy_error", "bad_prediction_shape", "nan_prediction"
 IK_ERROR, IK_UNREACHABLE, PHYSICS_UNSTABLE = "ik_error", "ik_unreachable", "physics_unstable"
+PERCEPTION_ERROR = "perception_error"
 
 
 @dataclass(frozen=True)
@@ -117,11 +118,11 @@ class RolloutConfig:
     contact_radius_m: float = 0.04
     far_weight: float = 0.05
     contact_thumb: bool = False
+    perception_reference: tuple | None = None
 
     def __post_init__(self):
         if self.obs not in OBSERVATIONS:
-            raise ValueError(f"obs must be one of {OBSERVATIONS} (perception in the loop is not built yet), "
-                             f"got {self.obs!r}")
+            raise ValueError(f"obs must be one of {OBSERVATIONS}, got {self.obs!r}")
         if self.execution not in ("receding", "ensemble"):
             raise ValueError(f"execution must be 'receding' or 'ensemble', got {self.execution!r}")
         if self.ik_weighting not in ("uniform", "contact"):
@@ -493,7 +494,20 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
     if cfg.hand_orientation_cost > 0:
         ik.set_hand_orientation(np.asarray(cfg.hand_orientation, float), cfg.hand_orientation_cost)
     kin = ik.kin
-    n_points = len(sim.point_prompt)
+    observer, reason, detail = None, HORIZON, ""
+    point_prompt = sim.point_prompt
+    if cfg.obs == "perception":
+        from aina_pipe.evaluation.perception import CameraObserver
+        from aina_pipe.perception.segment import SegmentationError
+        from aina_pipe.perception.track import TrackingError
+
+        try:
+            observer = CameraObserver(sim, cfg.n_points, rngs["obs"],
+                                      reference=dict(cfg.perception_reference) if cfg.perception_reference else None)
+            point_prompt = observer.prompt_of_point
+        except (SegmentationError, TrackingError, ValueError) as e:
+            reason, detail = PERCEPTION_ERROR, f"{type(e).__name__}: {e}"
+    n_points = cfg.n_points if cfg.obs == "perception" else len(sim.point_prompt)
     unreachable_steps = max(1, int(round(cfg.unreachable_s * cfg.control_hz)))
     mask = np.ones(n_points, bool)
     hist_obj: deque[np.ndarray] = deque(maxlen=cfg.obs_frames)
@@ -501,27 +515,34 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
     executor = _Executor(cfg)
     rec = {k: [] for k in STEP_FIELDS}
     plans, plan_steps = [], []
-    reason, detail, far_for = HORIZON, "", 0
+    far_for = 0
     q = sim.joints()
     try:
-        if hasattr(policy, "reset"):
+        if hasattr(policy, "reset") and reason == HORIZON:
             policy.reset(EpisodeStart(task, int(seed), cfg.control_dt, cfg.steps_per_call, sim.prompts,
-                                      sim.point_prompt.copy(), q.copy(), kin.fingertips(q)))
+                                      point_prompt.copy(), q.copy(), kin.fingertips(q)))
     except Exception as e:  # noqa: BLE001 - a policy bug ends the episode, not the evaluation
         reason, detail = POLICY_ERROR, f"reset: {type(e).__name__}: {e}"
     for step in range(int(round(cfg.horizon_s * cfg.control_hz)) if reason == HORIZON else 0):
         t_start = time.perf_counter()
-        obj = sim.object_points_base()
-        if cfg.obs_noise_m > 0:
-            obj = obj + rngs["obs"].normal(0.0, cfg.obs_noise_m, obj.shape)
+        if observer is not None:
+            obj, _ = observer.observe()
+        else:
+            obj = sim.object_points_base()
+            if cfg.obs_noise_m > 0:
+                obj = obj + rngs["obs"].normal(0.0, cfg.obs_noise_m, obj.shape)
         tips = kin.fingertips(q)
         hist_obj.extend([obj] * (cfg.obs_frames if not hist_obj else 1))
         hist_tip.extend([tips] * (cfg.obs_frames if not hist_tip else 1))
         t_policy = 0.0
         if executor.due(step):
             t0 = time.perf_counter()
+            history = np.stack(hist_obj)
+            if observer is not None:  # points without a 3D position in some history frame stay out
+                mask = np.isfinite(history).all(axis=(0, 2))
+                history = np.where(mask[None, :, None], history, 0.0)
             try:
-                out = policy(np.stack(hist_obj), mask.copy(), np.stack(hist_tip))
+                out = policy(history, mask.copy(), np.stack(hist_tip))
             except Exception as e:  # noqa: BLE001
                 reason, detail = POLICY_ERROR, f"step {step}: {type(e).__name__}: {e}"
                 break
@@ -539,7 +560,7 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
             target = apply_grasp_heuristic(predicted, threshold_m=cfg.grasp_threshold_m, gain=cfg.grasp_gain)
         weights = None
         if cfg.ik_weighting == "contact":
-            weights = contact_weights(predicted, obj, radius_m=cfg.contact_radius_m, far_weight=cfg.far_weight,
+            weights = contact_weights(predicted, obj[np.isfinite(obj).all(axis=1)], radius_m=cfg.contact_radius_m, far_weight=cfg.far_weight,
                                       thumb=cfg.contact_thumb)
         t0 = time.perf_counter()
         try:
@@ -584,7 +605,7 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
         progress_max=float(sim.progress_max), reason=reason, detail=detail, control_dt=cfg.control_dt,
         placement=sim.spec.placement, start_residual_m=sim.start_residual_m, steps=steps,
         plans=np.asarray(plans, float) if plans else np.zeros((0, tp, 5, 3)),
-        plan_steps=np.asarray(plan_steps, int), point_prompt=sim.point_prompt, prompts=sim.prompts)
+        plan_steps=np.asarray(plan_steps, int), point_prompt=point_prompt, prompts=sim.prompts)
 
 
 def config_dict(config: RolloutConfig) -> dict:

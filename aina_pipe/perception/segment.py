@@ -267,6 +267,36 @@ def merge_fragments(clusters: list[Cluster], index: int, gap_m: float) -> Cluste
                    np.concatenate([clusters[i].pixels for i in ms]))
 
 
+def prompt_masks(images: list[np.ndarray], points: np.ndarray, pixels: np.ndarray, objects: list[Cluster], *,
+                 background_gap_m: float = 0.04, close_px: int = 5, grow_px: int = 25,
+                 grabcut_iters: int = 4, min_pixels: int = 10) -> np.ndarray:
+    """Masks (V, K, H, W) bool of ``objects`` (K clusters, pixels (n, 3) u, v, view) in each
+    view's ``images``. ``points`` (M, 3) / ``pixels`` (M, 3) are every pixel with depth: those
+    farther than ``background_gap_m`` from an object's points — the support plane, other
+    objects, the floor beyond the table — are its background, so GrabCut cannot grow the mask
+    onto them (a mask pixel there would lift to a point off the object). An object seen by
+    fewer than ``min_pixels`` pixels in a view has an empty mask there."""
+    from scipy.spatial import cKDTree
+
+    H, W = images[0].shape[:2]
+    masks = np.zeros((len(images), len(objects), H, W), bool)
+    for k, obj in enumerate(objects):
+        far = ~np.isfinite(cKDTree(obj.points).query(points, distance_upper_bound=background_gap_m)[0])
+        for vi, image in enumerate(images):
+            mine = obj.pixels[:, 2] == vi
+            if mine.sum() < min_pixels:
+                continue
+            background = np.zeros((H, W), bool)
+            sel = far & (pixels[:, 2] == vi)
+            background[pixels[sel, 1], pixels[sel, 0]] = True
+            own = np.zeros((H, W), bool)
+            own[obj.pixels[mine, 1], obj.pixels[mine, 0]] = True
+            part = Cluster(obj.label, obj.points[mine], obj.pixels[mine, :2])
+            masks[vi, k] = cluster_mask(part, image, background & ~own, close_px=close_px, grow_px=grow_px,
+                                        grabcut_iters=grabcut_iters)
+    return masks
+
+
 def cluster_mask(cluster: Cluster, image: np.ndarray, background: np.ndarray, *, close_px: int = 5,
                  grow_px: int = 25, grabcut_iters: int = 4) -> np.ndarray:
     """(H, W) bool mask of a cluster: its pixels (closed, holes filled) grown by GrabCut over the
@@ -294,6 +324,7 @@ def cluster_mask(cluster: Cluster, image: np.ndarray, background: np.ndarray, *,
     img = image[y0:y1, x0:x1]
     img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else np.ascontiguousarray(img)
     if (gc == cv2.GC_FGD).any() and ((gc == cv2.GC_BGD) | (gc == cv2.GC_PR_BGD)).any():
+        cv2.setRNGSeed(0)  # GrabCut's k-means draws from OpenCV's global RNG: the same mask on every call
         cv2.grabCut(img, gc, None, np.zeros((1, 65)), np.zeros((1, 65)), grabcut_iters, cv2.GC_INIT_WITH_MASK)
     out = np.zeros((H, W), bool)
     out[y0:y1, x0:x1] = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)

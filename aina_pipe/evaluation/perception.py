@@ -1,0 +1,183 @@
+"""``obs=perception``: the closed loop observes the object the way the dataset's in-scene chain
+does — through the in-scene RGB-D pair, rendered every control step.
+
+First step (after the settle): both cameras' depth (mm-quantised, 0 = invalid, as the recording
+stores it) is lifted to the base frame with the robot's own pixels removed (self-filtering: the
+robot renders its model at its measured joints, as a real system masks itself from its
+URDF), the support plane is fitted, the objects standing on it are clustered
+(``aina_pipe.perception.segment``: the segment stage's functions and defaults), each prompt is
+given the cluster whose size is nearest the one the in-scene demo's segmentation measured for
+it (``reference``: prompt → extent in m; without one, a single-prompt task takes the largest
+cluster), and masks are grown by GrabCut. Query points are sampled on the masks and split over
+the views as the track stage does. Every step: LK tracking in each view
+(:class:`~aina_pipe.perception.track.LKTrack`) and the depth lift
+(:class:`~aina_pipe.geometry.unproject.TrackLifter`), with the track and unproject stages'
+defaults; points the robot occludes keep their last position, as the dataset's do. Points
+with no 3D position yet are masked out of the policy's input.
+
+Frames: base frame (m); pixels of each camera's 640 x 480 image.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from aina_pipe.perception.segment import SegmentationError
+
+
+@dataclass(frozen=True)
+class PerceptionParams:
+    """The segment / track / unproject stages' defaults (pipeline.yaml), but for the stride."""
+
+    plane_distance_m: float = 0.008
+    min_height_m: float = 0.012
+    max_height_m: float = 0.5
+    cluster_eps_m: float = 0.02
+    min_cluster_points: int = 40
+    min_object_points: int = 300
+    min_object_extent_m: float = 0.04
+    merge_gap_m: float = 0.04
+    close_px: int = 5
+    grow_px: int = 50
+    grabcut_iters: int = 4
+    grid_px: int = 4
+    seed: int = 0
+    window_px: int = 51
+    levels: int = 3
+    fb_max_px: float = 1.0
+    patch_px: int = 15
+    ncc_min: float = 0.6
+    redetect_radius_px: int = 24
+    fill_radius_px: int = 3
+    max_gap_frames: int = 3
+    occlusion_margin_m: float = 0.03
+    segment_stride_px: int = 2  # the plane fit and clusters from every 2nd pixel (the stage: every pixel; 4x faster)
+
+
+class CameraObserver:
+    """Object points of one episode from the in-scene RGB-D pair (see the module docstring).
+    ``observe()`` renders, tracks and lifts one step; ``prompt_of_point`` (N,) names each point's
+    prompt (index into ``prompts``); ``stats`` counts what happened (for the episode record)."""
+
+    def __init__(self, sim, n_points: int, rng: np.random.Generator, *, reference: dict | None = None,
+                 params: PerceptionParams = PerceptionParams()):
+        from aina_pipe.perception.track import LKParams, LKTracker
+        from aina_pipe.sim.cameras import make_table_rgbd_pair
+
+        cfg = sim.config
+        self.sim, self.rng, self.p = sim, rng, params
+        self.cameras = make_table_rgbd_pair((*cfg.table_center_xy, cfg.table_height_m))
+        self.is_robot = np.zeros(sim.model.nbody + 1, bool)  # indexed by body id + 1 (-1: no body)
+        self.is_robot[_robot_bodies(sim.model) + 1] = True
+        frames = [self._render(c) for c in self.cameras]
+        masks = self._segment(frames, list(sim.prompts), reference)
+        self._start_tracks(frames, masks, n_points, LKTracker(LKParams(
+            window_px=params.window_px, levels=params.levels, fb_max_px=params.fb_max_px, patch_px=params.patch_px,
+            ncc_min=params.ncc_min, redetect_radius_px=params.redetect_radius_px)))
+        self._first = frames
+
+    def _render(self, cam):
+        """(grey (H, W) uint8, depth (H, W) float32 m with NaN invalid and the robot removed, robot mask)."""
+        import cv2
+
+        sim = self.sim
+        fr = cam.render(sim.model, sim.data, self.rng, T_world_base=sim.T_world_base, seg="body")
+        depth = np.round(np.asarray(fr.depth, np.float64) * 1000.0) * 1e-3  # the recording's uint16 mm
+        depth = depth.astype(np.float32)
+        depth[depth <= 0] = np.nan
+        robot = self.is_robot[fr.seg + 1]
+        depth[robot] = np.nan
+        return cv2.cvtColor(fr.rgb, cv2.COLOR_RGB2GRAY), depth, robot, fr.rgb
+
+    def _segment(self, frames, prompts: list[str], reference: dict | None) -> np.ndarray:
+        """Masks (V, K, H, W) bool of the prompts in the first frame of each view."""
+        from aina_pipe.perception import segment as S
+
+        p = self.p
+        pts, pix = [], []
+        for vi, (cam, (_, depth, _, _)) in enumerate(zip(self.cameras, frames)):
+            P, uv = S.depth_to_world(depth, cam.K, cam.T_base_camera, stride=p.segment_stride_px)
+            pts.append(P)
+            pix.append(np.c_[uv, np.full(len(uv), vi)])
+        points, pixels = np.concatenate(pts), np.concatenate(pix)
+        n, d, inliers = S.fit_support_plane(points, distance_m=p.plane_distance_m)
+        clusters = S.objects_on_plane(points, pixels, n, d, inliers, min_height_m=p.min_height_m,
+                                      max_height_m=p.max_height_m, eps_m=p.cluster_eps_m,
+                                      min_points=p.min_cluster_points)
+        chosen = name_clusters_by_size(clusters, prompts, reference, min_points=p.min_object_points,
+                                       min_extent_m=p.min_object_extent_m)
+        self.segmentation = {pr: {"extent_m": float(clusters[i].extent_m), "points": int(len(clusters[i].points)),
+                                  "centroid": clusters[i].centroid.tolist()} for pr, i in chosen.items()}
+        objects = [S.merge_fragments(clusters, chosen[pr], p.merge_gap_m) for pr in prompts]
+        return S.prompt_masks([rgb for *_, rgb in frames], points, pixels, objects, background_gap_m=p.merge_gap_m,
+                              close_px=p.close_px, grow_px=p.grow_px, grabcut_iters=p.grabcut_iters)
+
+    def _start_tracks(self, frames, masks, n_points: int, tracker) -> None:
+        from aina_pipe.geometry.unproject import TrackLifter
+        from aina_pipe.perception.track import TrackingError, sample_queries
+
+        p = self.p
+        seen = [vi for vi in range(len(frames)) if masks[vi].any(axis=(1, 2)).all()]
+        seen = seen or [vi for vi in range(len(frames)) if masks[vi].any()]
+        if not seen:
+            raise TrackingError("every mask is empty: no query points")
+        self.views, owners = [], []
+        for j, vi in enumerate(seen):  # N split over the views, each view's share over its prompts
+            share = n_points // len(seen) + (1 if j < n_points % len(seen) else 0)
+            keep = masks[vi].any(axis=(1, 2))
+            q, owner = sample_queries(masks[vi][keep], share, seed=p.seed + vi, grid_px=p.grid_px)
+            owners.append(np.flatnonzero(keep)[owner])
+            lifter = TrackLifter(share, fill_radius_px=p.fill_radius_px, max_gap=p.max_gap_frames,
+                                 occlusion_margin_m=p.occlusion_margin_m)
+            self.views.append((vi, tracker.start(frames[vi][0], q, owners[-1]), lifter))
+        self.prompt_of_point = np.concatenate(owners).astype(np.int64)
+        self.stats = {"steps": 0, "visible_fraction_sum": 0.0}
+
+    def observe(self) -> tuple[np.ndarray, np.ndarray]:
+        """One control step: points (N, 3) base frame m (NaN where never lifted) and visible (N,)."""
+        frames = self._first if self._first is not None else [self._render(c) for c in self.cameras]
+        first, self._first = self._first is not None, None
+        pts, vis = [], []
+        for vi, track, lifter in self.views:
+            grey, depth = frames[vi][0], frames[vi][1]
+            uv, seen = (track.tracks[0], track.visible[0]) if first else track.step(grey)
+            P, v3, _ = lifter.step(uv, seen, depth, self.cameras[vi].K, self.cameras[vi].T_base_camera)
+            pts.append(P)
+            vis.append(v3)
+        P, V = np.concatenate(pts), np.concatenate(vis)
+        self.stats["steps"] += 1
+        self.stats["visible_fraction_sum"] += float(V.mean())
+        return P, V
+
+
+def name_clusters_by_size(clusters, prompts: list[str], reference: dict | None, *, min_points: int = 300,
+                          min_extent_m: float = 0.04) -> dict[str, int]:
+    """prompt → cluster index: the assignment (each cluster once) whose extents are nearest, in
+    log ratio, to ``reference`` {prompt: extent m} (the in-scene demo's segmentation); without a
+    reference a single prompt takes the cluster with the most points. Clusters below
+    ``min_points`` or ``min_extent_m`` are specks, never chosen."""
+    from itertools import permutations
+
+    ok = [i for i, c in enumerate(clusters) if len(c.points) >= min_points and c.extent_m >= min_extent_m]
+    if len(ok) < len(prompts):
+        raise SegmentationError(f"{len(ok)} object(s) on the support surface for {len(prompts)} prompt(s) {prompts}")
+    if reference is None:
+        if len(prompts) > 1:
+            raise SegmentationError(f"prompts {prompts}: naming several objects needs the in-scene demo's "
+                                    f"segmentation (their sizes) as the reference")
+        return {prompts[0]: max(ok, key=lambda i: len(clusters[i].points))}
+    missing = [p for p in prompts if p not in reference]
+    if missing:
+        raise SegmentationError(f"the reference names no size for prompt(s) {missing}")
+    best = min(permutations(ok, len(prompts)),
+               key=lambda pick: sum(abs(np.log(clusters[i].extent_m / float(reference[p]))) for p, i in zip(prompts, pick)))
+    return dict(zip(prompts, best))
+
+
+def _robot_bodies(model) -> np.ndarray:
+    """Body ids of the robot (every body under the arm's root body)."""
+    from aina_pipe.robot.model import ACTUATED_JOINTS
+
+    root = model.body_rootid[model.jnt_bodyid[model.joint(ACTUATED_JOINTS[0]).id]]
+    return np.flatnonzero(model.body_rootid == root)
