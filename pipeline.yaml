@@ -245,13 +245,15 @@ stages:
     fn: stages.evaluate:evaluate
     task_fields: [name, success]
     per: task
-    inputs: [train, {stage: retarget, roles: [in_scene], as: scene_hand}]
-    versions: [mujoco, mink, torch]
+    inputs: [train, {stage: retarget, roles: [in_scene], as: scene_hand},
+             {stage: segment, roles: [in_scene], as: scene_segment}]
+    versions: [mujoco, mink, torch, open3d-cpu, opencv-contrib-python-headless]
     params:
       episodes: 50
       seed0: 100000         # episode seeds seed0 .. seed0 + episodes - 1 (the same for every policy compared)
-      obs: oracle           # oracle: the surface points the in-scene cameras see, true positions + noise |
-                            # oracle_surface: points over the whole surface (perception in the loop: not yet)
+      obs: perception       # perception: the in-scene RGB-D pair rendered every step -> segment / track / lift
+                            # (the dataset's code; ~5x slower) | oracle: the surface points those cameras see,
+                            # true positions + noise (fast runs) | oracle_surface: points over the whole surface
       obs_noise_m: 0.003
       execution: receding   # receding (execute the first execute_steps, re-plan) | ensemble (temporal ensembling)
       execute_steps: 10     # 1 s of each 3 s plan (measured: re-planning every step drifts; README, evaluation)

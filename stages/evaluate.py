@@ -11,11 +11,13 @@ interval, end reasons), ``videos/*.mp4`` of the first episodes and ``rerun/rollo
 """
 from __future__ import annotations
 
-def evaluate(task, train, out, scene_hand=None, *, episodes: int = 50, seed0: int = 100_000, obs: str = "oracle",
+def evaluate(task, train, out, scene_hand=None, scene_segment=None, *, episodes: int = 50, seed0: int = 100_000,
+             obs: str = "perception",
              obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 1,
              horizon_s: float = 15.0, grasp_heuristic: bool = True, hand_orientation_cost: float = 0.0,
              videos: int = 2, rerun_episodes: int = 3):
     import json
+    import time
 
     import numpy as np
 
@@ -26,10 +28,10 @@ def evaluate(task, train, out, scene_hand=None, *, episodes: int = 50, seed0: in
 
     name = task["name"]
     if obs not in OBSERVATIONS:
-        raise ValueError(f"task {name}: evaluate.obs={obs!r} is not available; observations: {OBSERVATIONS} "
-                         f"(perception-in-the-loop observations are not built yet)")
+        raise ValueError(f"task {name}: evaluate.obs={obs!r} is not available; observations: {OBSERVATIONS}")
     if not task.get("success"):
         raise ValueError(f"task {name}: the registry gives no success criterion")
+    reference = _prompt_sizes(scene_segment, name) if obs == "perception" else None
     policy = FingertipPolicy.from_file(train.files("policy") / "policy.safetensors")
     cfg = dict(obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
                horizon_s=horizon_s, grasp_heuristic=grasp_heuristic,
@@ -40,8 +42,16 @@ def evaluate(task, train, out, scene_hand=None, *, episodes: int = 50, seed0: in
                              f"(exactly one in-scene recording, found {len(scene_hand or {})})")
         cfg.update(hand_orientation_cost=hand_orientation_cost,
                    hand_orientation=tuple(map(tuple, _task_hand_orientation(next(iter(scene_hand.values()))))))
+    if reference:
+        cfg["perception_reference"] = reference
     seeds = list(range(seed0, seed0 + int(episodes)))
-    res = evaluate_policy(name, policy, seeds, return_results=True, **cfg)
+    t_start = time.perf_counter()
+
+    def on_episode(done, total, summary):
+        eta = (time.perf_counter() - t_start) / done * (total - done)
+        out.progress(done / total, f"episode {done}/{total} ({summary['reason']}), ETA {eta / 60:.1f} min")
+
+    res = evaluate_policy(name, policy, seeds, return_results=True, on_episode=on_episode, **cfg)
     results = res.pop("results")
 
     S = max((r.n_steps for r in results if r is not None), default=0)
@@ -75,7 +85,9 @@ def evaluate(task, train, out, scene_hand=None, *, episodes: int = 50, seed0: in
              + ", ".join(f"{k}: {v}" for k, v in sorted(res["reasons"].items())) + " |", "",
              f"Task progress (the success criterion's measure, e.g. the lever's fraction of travel), best per "
              f"episode: mean {progress_mean:.2f}, episodes past half-way {int((best >= 0.5).sum())}/{len(best)}.", "",
-             f"observations `{obs}` (noise {1000 * obs_noise_m:.0f} mm), execution `{execution}`, "
+             f"observations `{obs}` "
+             + ("(the in-scene RGB-D pair through segment / track / lift)" if obs == "perception"
+                else f"(noise {1000 * obs_noise_m:.0f} mm)") + f", execution `{execution}`, "
              f"horizon {horizon_s:.0f} s, seeds {seeds[0]}–{seeds[-1]}; success: {task['success']}."]
     (report / "results.md").write_text("\n".join(lines) + "\n")
     vids = out.files("videos")
@@ -95,6 +107,16 @@ def evaluate(task, train, out, scene_hand=None, *, episodes: int = 50, seed0: in
                   success_rate=res["success_rate"], wilson_95=res["wilson_95"], reasons=res["reasons"],
                   progress_max_mean=progress_mean,
                   config=res["config"], wall_s=res["wall_s"], seeds=[seeds[0], seeds[-1]])
+
+
+def _prompt_sizes(scene_segment, task_name: str) -> tuple:
+    """((prompt, extent m), ...) of the in-scene demo's segmentation: how obs=perception tells the
+    prompts' objects apart on the robot's table."""
+    if len(scene_segment or {}) != 1:
+        raise ValueError(f"task {task_name}: evaluate.obs=perception names the objects by the in-scene demo's "
+                         f"segmentation (exactly one in-scene recording; found {len(scene_segment or {})})")
+    objects = next(iter(scene_segment.values())).attrs.get("objects") or {}
+    return tuple((p, float(o["extent_m"])) for p, o in objects.items() if "extent_m" in o)
 
 
 def _task_hand_orientation(retarget_entry):

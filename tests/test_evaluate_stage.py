@@ -10,8 +10,11 @@ from stereo_fixtures import FakeEntry
 
 def test_unavailable_observation_and_missing_success_criterion_are_clear_errors():
     train = FakeEntry({}, {"variant": "aina"})
-    with pytest.raises(ValueError, match="toaster: evaluate.obs='perception' is not available"):
-        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="perception")
+    with pytest.raises(ValueError, match="toaster: evaluate.obs='lidar' is not available"):
+        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="lidar")
+    with pytest.raises(ValueError, match="obs=perception names the objects by the in-scene demo's segmentation"):
+        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="perception",
+                 scene_segment={})
     with pytest.raises(ValueError, match="wiping: the registry gives no success criterion"):
         evaluate(task={"name": "wiping"}, train=train, out=None)
 

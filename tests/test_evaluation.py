@@ -260,3 +260,74 @@ def test_video_and_rerun_of_a_rollout(tmp_path):
     log_rollout_rerun(rec, r)
     rec.flush()
     assert len(memory.drain_as_bytes()) > 1000
+
+
+def _true_surface(task, seed, n=20000):
+    from aina_pipe.evaluation.rollout import RobotScene, episode_rngs
+
+    sim = RobotScene(task, episode_rngs(task, seed)["scene"], RolloutConfig(obs="oracle_surface", n_points=n))
+    return sim.object_points_base(), sim.point_prompt
+
+
+@pytest.mark.parametrize("task,seed", [("toaster", 5), ("toy", 2)])
+def test_perception_observes_the_object_where_it_is_and_names_the_prompts(task, seed):
+    """obs=perception's first observation: every prompt's points lie on that prompt's true surface
+    (median 5 mm, 95% within 2 cm: depth noise and mask edges), the toy's and the bowl's points
+    are told apart by size, and the same seed observes the same points."""
+    from aina_pipe.evaluation.perception import CameraObserver
+    from aina_pipe.evaluation.rollout import RobotScene, episode_rngs
+    from scipy.spatial import cKDTree
+
+    cfg = RolloutConfig(obs="perception")
+    truth, truth_prompt = _true_surface(task, seed)
+    reference = {"pink toy": 0.09, "bowl": 0.2} if task == "toy" else None
+    obs = []
+    for _ in range(2):
+        rngs = episode_rngs(task, seed)
+        sim = RobotScene(task, rngs["scene"], cfg)
+        ob = CameraObserver(sim, 500, rngs["obs"], reference=reference)
+        obs.append((ob.observe(), ob.prompt_of_point))
+    (P, V), prompt = obs[0]
+    assert np.array_equal(P, obs[1][0][0], equal_nan=True) and np.array_equal(prompt, obs[1][1])
+    assert P.shape == (500, 3) and V.mean() > 0.9
+    for k in range(len(sim.prompts)):
+        mine = P[(prompt == k) & V]
+        assert len(mine) >= 100
+        d_own, _ = cKDTree(truth[truth_prompt == k]).query(mine)
+        assert np.median(d_own) < 0.005 and np.percentile(d_own, 95) < 0.02, (sim.prompts[k], np.percentile(d_own, [50, 95]))
+        if len(sim.prompts) > 1:  # nearer its own prompt's surface than the other's
+            d_other, _ = cKDTree(truth[truth_prompt != k]).query(mine)
+            assert np.mean(d_own < d_other) > 0.95
+
+
+def test_pose_replay_succeeds_through_perception_and_bad_naming_is_a_failed_episode(demos):
+    """The closed loop observing through the cameras: the pose replay registers on perceived points
+    and presses the lever (toaster seed 5, the object turned 27 degrees); a reference that names
+    no size for a prompt ends the episode with reason perception_error, not an exception."""
+    demo = trim_approach(retarget_to_robot(demo_of(demos, "toaster")))
+    pose = ScriptedReplay(demo, relative="pose")
+    r = run_episode("toaster", pose, 5, RolloutConfig(obs="perception", horizon_s=6.0))
+    assert r.success, r.summary()
+    got = math.atan2(pose.T_episode_demo[1, 0], pose.T_episode_demo[0, 0])
+    assert abs(math.degrees(got - (r.placement["object_yaw_task"] - demo.placement["yaw"]))) < 2.0
+    bad = run_episode("toaster", pose, 5, RolloutConfig(obs="perception", perception_reference=(("kettle", 0.2),)))
+    assert bad.reason == "perception_error" and "no size for prompt(s) ['toaster']" in bad.detail and bad.n_steps == 0
+
+
+def test_name_clusters_by_size():
+    from aina_pipe.evaluation.perception import name_clusters_by_size
+    from aina_pipe.perception.segment import Cluster, SegmentationError
+
+    rng = np.random.default_rng(0)
+
+    def blob(size, n=400, at=(0, 0)):
+        return Cluster(0, rng.uniform(-size / 2, size / 2, (n, 3)) + [*at, 0.0], np.zeros((n, 3), int))
+
+    clusters = [blob(0.2, at=(0.5, 0)), blob(0.01, n=50), blob(0.09, at=(0, 0.5)), blob(0.3, n=2000)]
+    ref = {"pink toy": 0.08, "bowl": 0.18}
+    assert name_clusters_by_size(clusters, ["pink toy", "bowl"], ref) == {"pink toy": 2, "bowl": 0}
+    assert name_clusters_by_size(clusters, ["toaster"], None) == {"toaster": 3}
+    with pytest.raises(SegmentationError, match="needs the in-scene demo's segmentation"):
+        name_clusters_by_size(clusters, ["pink toy", "bowl"], None)
+    with pytest.raises(SegmentationError, match="1 object"):
+        name_clusters_by_size(clusters[:2], ["pink toy", "bowl"], ref)

@@ -21,19 +21,22 @@ EVALUATION_ERROR = "evaluation_error"
 
 
 def evaluate_policy(task: str, policy_fn: Callable, seeds: Iterable[int], *, placement: dict | None = None,
-                    return_results: bool = False, **cfg) -> dict:
+                    return_results: bool = False, on_episode: Callable[[int, int, dict], None] | None = None,
+                    **cfg) -> dict:
     """Evaluate ``policy_fn`` (a predictor ``(obs_objects, obs_mask, obs_fingertips) -> (Tp, 5, 3)``,
     optionally with ``reset(EpisodeStart)``) on ``task`` over ``seeds``; ``cfg`` are
     :class:`~aina_pipe.evaluation.rollout.RolloutConfig` fields; ``placement`` fixes the object's
     task-frame ``xy``/``yaw`` in every episode.  Returns ``task``, ``n``, ``successes``,
     ``success_rate``, ``wilson_95`` (lo, hi), ``reasons`` {reason: count}, ``episodes`` (each
     episode's summary), ``wall_s``, ``config`` and, with ``return_results``, ``results`` (the
-    :class:`~aina_pipe.evaluation.rollout.RolloutResult` objects; None for crashed episodes)."""
+    :class:`~aina_pipe.evaluation.rollout.RolloutResult` objects; None for crashed episodes).
+    ``on_episode(done, total, summary)`` is called after each episode (progress)."""
     from aina_pipe.metrics import wilson_interval
 
     config = RolloutConfig(**cfg)
     episodes, results = [], []
     t0 = time.perf_counter()
+    seeds = list(seeds)
     for seed in seeds:
         try:
             r = run_episode(task, policy_fn, int(seed), config, placement=placement)
@@ -43,6 +46,8 @@ def evaluate_policy(task: str, policy_fn: Callable, seeds: Iterable[int], *, pla
             episodes.append({"task": task, "seed": int(seed), "success": False, "reason": EVALUATION_ERROR,
                              "detail": f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"})
             results.append(None)
+        if on_episode is not None:
+            on_episode(len(episodes), len(seeds), episodes[-1])
     n = len(episodes)
     k = sum(bool(e["success"]) for e in episodes)
     out = {"task": task, "n": n, "successes": k, "success_rate": k / n if n else float("nan"),
