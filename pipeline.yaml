@@ -262,3 +262,4 @@ stages:
       hand_orientation_cost: 0.0  # > 0: IK prior towards the in-scene demo's retargeted hand at its press (0.05: README)
       videos: 2             # mp4s of the first episodes
       rerun_episodes: 3
+      jobs: 2               # episodes in parallel processes (results do not depend on it)

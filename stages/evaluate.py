@@ -15,7 +15,7 @@ def evaluate(task, train, out, scene_hand=None, scene_segment=None, *, episodes:
              obs: str = "perception",
              obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 1,
              horizon_s: float = 15.0, grasp_heuristic: bool = True, hand_orientation_cost: float = 0.0,
-             videos: int = 2, rerun_episodes: int = 3):
+             videos: int = 2, rerun_episodes: int = 3, jobs: int = 2):
     import json
     import time
 
@@ -51,7 +51,7 @@ def evaluate(task, train, out, scene_hand=None, scene_segment=None, *, episodes:
         eta = (time.perf_counter() - t_start) / done * (total - done)
         out.progress(done / total, f"episode {done}/{total} ({summary['reason']}), ETA {eta / 60:.1f} min")
 
-    res = evaluate_policy(name, policy, seeds, return_results=True, on_episode=on_episode, **cfg)
+    res = evaluate_policy(name, policy, seeds, return_results=True, on_episode=on_episode, jobs=jobs, **cfg)
     results = res.pop("results")
 
     S = max((r.n_steps for r in results if r is not None), default=0)

@@ -331,3 +331,15 @@ def test_name_clusters_by_size():
         name_clusters_by_size(clusters, ["pink toy", "bowl"], None)
     with pytest.raises(SegmentationError, match="1 object"):
         name_clusters_by_size(clusters[:2], ["pink toy", "bowl"], ref)
+
+
+def test_parallel_episodes_give_the_same_results(demos):
+    policy = ScriptedReplay(trim_approach(retarget_to_robot(demo_of(demos, "drawer"))))
+    seen = []
+    kw = dict(horizon_s=2.0, return_results=True)
+    one = evaluate_policy("drawer", policy, [3, 4, 5], **kw)
+    two = evaluate_policy("drawer", policy, [3, 4, 5], jobs=2, on_episode=lambda d, n, e: seen.append((d, n)), **kw)
+    assert sorted(seen) == [(1, 3), (2, 3), (3, 3)]
+    assert [e["seed"] for e in two["episodes"]] == [3, 4, 5]
+    for a, b in zip(one["results"], two["results"]):
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.object_points, b.object_points)

@@ -22,7 +22,7 @@ EVALUATION_ERROR = "evaluation_error"
 
 def evaluate_policy(task: str, policy_fn: Callable, seeds: Iterable[int], *, placement: dict | None = None,
                     return_results: bool = False, on_episode: Callable[[int, int, dict], None] | None = None,
-                    **cfg) -> dict:
+                    jobs: int = 1, **cfg) -> dict:
     """Evaluate ``policy_fn`` (a predictor ``(obs_objects, obs_mask, obs_fingertips) -> (Tp, 5, 3)``,
     optionally with ``reset(EpisodeStart)``) on ``task`` over ``seeds``; ``cfg`` are
     :class:`~aina_pipe.evaluation.rollout.RolloutConfig` fields; ``placement`` fixes the object's
@@ -30,24 +30,36 @@ def evaluate_policy(task: str, policy_fn: Callable, seeds: Iterable[int], *, pla
     ``success_rate``, ``wilson_95`` (lo, hi), ``reasons`` {reason: count}, ``episodes`` (each
     episode's summary), ``wall_s``, ``config`` and, with ``return_results``, ``results`` (the
     :class:`~aina_pipe.evaluation.rollout.RolloutResult` objects; None for crashed episodes).
-    ``on_episode(done, total, summary)`` is called after each episode (progress)."""
+    ``on_episode(done, total, summary)`` is called after each episode (progress). ``jobs`` > 1
+    runs episodes in that many processes (the policy must pickle; one torch thread each): every
+    episode is a function of (task, seed, config), so the result does not depend on ``jobs``."""
     from aina_pipe.metrics import wilson_interval
 
     config = RolloutConfig(**cfg)
-    episodes, results = [], []
+    seeds = [int(s) for s in seeds]
     t0 = time.perf_counter()
-    seeds = list(seeds)
-    for seed in seeds:
-        try:
-            r = run_episode(task, policy_fn, int(seed), config, placement=placement)
-            episodes.append(r.summary())
-            results.append(r)
-        except Exception as e:  # noqa: BLE001 - one broken episode must not end the evaluation
-            episodes.append({"task": task, "seed": int(seed), "success": False, "reason": EVALUATION_ERROR,
-                             "detail": f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"})
-            results.append(None)
+    outcomes: dict[int, tuple[dict, object]] = {}
+
+    def done(i: int, outcome) -> None:
+        outcomes[i] = outcome
         if on_episode is not None:
-            on_episode(len(episodes), len(seeds), episodes[-1])
+            on_episode(len(outcomes), len(seeds), outcome[0])
+
+    if jobs > 1 and len(seeds) > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        ctx = multiprocessing.get_context("forkserver")
+        with ProcessPoolExecutor(max_workers=min(int(jobs), len(seeds)), mp_context=ctx,
+                                 initializer=_one_torch_thread) as pool:
+            futures = {pool.submit(_episode, task, policy_fn, seed, config, placement): i for i, seed in enumerate(seeds)}
+            for f in as_completed(futures):
+                done(futures[f], f.result())
+    else:
+        for i, seed in enumerate(seeds):
+            done(i, _episode(task, policy_fn, seed, config, placement))
+    episodes = [outcomes[i][0] for i in range(len(seeds))]
+    results = [outcomes[i][1] for i in range(len(seeds))]
     n = len(episodes)
     k = sum(bool(e["success"]) for e in episodes)
     out = {"task": task, "n": n, "successes": k, "success_rate": k / n if n else float("nan"),
@@ -56,3 +68,23 @@ def evaluate_policy(task: str, policy_fn: Callable, seeds: Iterable[int], *, pla
     if return_results:
         out["results"] = results
     return out
+
+
+def _episode(task: str, policy_fn: Callable, seed: int, config: RolloutConfig, placement: dict | None):
+    """(summary, RolloutResult) of one episode; an episode that raises is a failure with its
+    traceback (summary) and no result."""
+    try:
+        r = run_episode(task, policy_fn, seed, config, placement=placement)
+        return r.summary(), r
+    except Exception as e:  # noqa: BLE001 - one broken episode must not end the evaluation
+        return ({"task": task, "seed": seed, "success": False, "reason": EVALUATION_ERROR,
+                 "detail": f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"}, None)
+
+
+def _one_torch_thread() -> None:
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
