@@ -14,6 +14,9 @@ aina_pipe/evaluation/replay.py):
   the robot does when it knows where the object is and how it is turned: the ceiling a learned
   policy on these scenes can reach (for the toy the toy's yaw is meaningless and the bowl stays
   put, so it does not apply);
+- ``replay_pose_perception`` (toaster, drawer): the pose replay observing through
+  ``obs=perception`` (the in-scene cameras rendered every step, segmented, tracked, lifted), 2
+  episodes in parallel, with its ``timing_perception`` per step (compare with ``timing``: oracle);
 - ``human_relative``: the same with the human fingertips as they are (no retargeting), which
   is what the IK gets from a policy trained on human fingertips;
 - ``human_relative_contact`` / ``replay_relative_contact``: the same two with the contact
@@ -48,6 +51,7 @@ sys.path.insert(0, str(REPO))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 TASKS = ("toaster", "drawer", "toy")
+PERCEPTION_TASKS = ("toaster", "drawer")  # the pose replay through obs=perception (the toy's yaw means nothing)
 
 
 def _in_scene_seed(task: str) -> int:
@@ -89,6 +93,8 @@ def bench_evaluation(seeds=range(10), videos: Path | None = None, n_videos: int 
         own = run_episode(task, ScriptedReplay(robot, relative="none"), 0, placement=demo.placement)
         rel = evaluate_policy(task, ScriptedReplay(robot), seeds, return_results=True)
         pose = evaluate_policy(task, ScriptedReplay(robot, relative="pose"), seeds)
+        pose_perc = evaluate_policy(task, ScriptedReplay(robot, relative="pose"), seeds, obs="perception", jobs=2,
+                                    return_results=True) if task in PERCEPTION_TASKS else None
         human = evaluate_policy(task, ScriptedReplay(trim_approach(demo)), seeds)
         human_c = evaluate_policy(task, ScriptedReplay(trim_approach(demo)), seeds, ik_weighting="contact")
         rel_c = evaluate_policy(task, ScriptedReplay(robot), seeds, ik_weighting="contact")
@@ -100,6 +106,9 @@ def bench_evaluation(seeds=range(10), videos: Path | None = None, n_videos: int 
                "human_relative_contact": _rate(human_c), "replay_relative_contact": _rate(rel_c),
                "hold_still": _rate(still),
                "timing": _timing(rel["results"]), "wall_s": round(time.perf_counter() - t0, 1)}
+        if pose_perc is not None:
+            row["replay_pose_perception"] = _rate(pose_perc)
+            row["timing_perception"] = _timing(pose_perc["results"])
         if videos is not None:
             from aina_pipe.evaluation.video import write_videos
 

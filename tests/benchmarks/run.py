@@ -367,6 +367,15 @@ def main() -> None:
                 print(f"training {t} (quick): " + ", ".join(f"{k} ADE {x.get('val_ade_cm')}" for k, x in v.items()), flush=True)
             results["robot"] = bench_robot()
             print(f"robot: {json.dumps({k: v for k, v in results['robot'].items() if not isinstance(v, dict)})}", flush=True)
+            from evaluation import bench_evaluation
+
+            results["evaluation"] = ev = bench_evaluation(range(10))
+            for t, v in ev["tasks"].items():
+                print(f"closed loop {t}: " + ", ".join(f"{k} {v[k]['successes']}/{v[k]['n']}" for k in (
+                    "replay_relative", "replay_pose", "replay_pose_perception", "human_relative", "hold_still")
+                    if k in v) + f"; ms/step oracle {v['timing']['ms_step_without_policy']['median']}"
+                    + (f", perception {v['timing_perception']['ms_step_without_policy']['median']}"
+                       if "timing_perception" in v else ""), flush=True)
         for s in results["store"]:
             print(f"store ({s['codec']}): write {s['store_write_MBps']:.0f} MB/s vs numpy {s['numpy_save_MBps']:.0f} "
                   f"(ratio {s['write_ratio_store_over_numpy']:.2f}); read {s['store_read_MBps']:.0f} vs "
