@@ -197,6 +197,10 @@ stages:
       refine_search_deg: 60.0  # refine the hand's yaw within +-this by overlaying the object clouds (0 = AINA exactly)
       object_fit: yaw_xy    # the overlay: yaw_xy (yaw + horizontal offset on the upward faces) | yaw (clouds centred on their centroids)
       height_from: support_plane  # z offset: the two demos' table planes (segment) | centroid (AINA)
+      fit_prompts: first    # the object fit uses the first prompt's points (the object acted on; the toy and the
+                            # bowl stand differently in every demo) | all
+      min_yaw_contrast: 0.15  # below this the object's shape does not tell the yaw (round: ~0.05, a box top ~0.8):
+                              # the hand's yaw stays, only the offset is fitted
       head_in_base_m: [0.15, 0.0, 0.48]  # the fixed head-to-workspace offset of the non-aligned variants (table top at z = 0)
   retarget:               # the person's fingertips mapped onto the Ability Hand (wrist pose + per-finger joints)
     fn: stages.retarget:retarget

@@ -10,7 +10,10 @@ yaw is refined within ±``refine_search_deg`` on the first-frame object clouds (
 different sides of an object, so the hand alone leaves ~20° of yaw error; 0 = the paper's method
 exactly), either overlaying them centred on their centroids (``object_fit: yaw``) or registering
 their upward-facing points in yaw and horizontal offset (``yaw_xy``, the default: the top faces
-both views see, so the x, y offset no longer carries the centroids' view bias).
+both views see, so the x, y offset no longer carries the centroids' view bias). The object fit
+uses the first prompt's points (``fit_prompts``: the toy, not the toy and the bowl, whose layout
+differs in every demo) and keeps the hand's yaw where the object's shape does not tell the yaw
+(a round toy: ``min_yaw_contrast``).
 
 Outputs (frame ``robot_base``, m): object_points (T, N, 3), object_visible (T, N),
 fingertips (T, 5, 3), fingertips_valid (T,), hand_landmarks (T, 21, 3); T_base_world (4, 4)
@@ -23,7 +26,7 @@ from __future__ import annotations
 
 def align(recording, ingest, unproject, scene, out, segment=None, scene_segment=None, *, keypoints: str = "landmarks",
           centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "yaw_xy",
-          height_from: str = "support_plane",
+          height_from: str = "support_plane", fit_prompts: str = "first", min_yaw_contrast: float = 0.15,
           head_in_base_m: tuple = (0.15, 0.0, 0.48)):
     import numpy as np
 
@@ -39,12 +42,17 @@ def align(recording, ingest, unproject, scene, out, segment=None, scene_segment=
     arrays = {k: np.asarray(unproject[k]) for k in ("object_points", "object_visible", "hand_landmarks",
                                                      "fingertips_valid")}
     s_arrays = {k: np.asarray(sc[k]) for k in ("object_points", "object_visible", "hand_landmarks")}
+    if fit_prompts not in ("first", "all"):
+        raise ValueError(f"align.fit_prompts must be 'first' (the object the hand acts on) or 'all', got {fit_prompts!r}")
+    fit = [np.asarray(u["prompt_index"]) == 0 if fit_prompts == "first" and "prompt_index" in u else None
+           for u in (unproject, sc)]
     try:
         a = align_wild_to_scene(arrays["object_points"], arrays["object_visible"], arrays["hand_landmarks"],
                                 s_arrays["object_points"], s_arrays["object_visible"], s_arrays["hand_landmarks"],
                                 keypoints=None if keypoints == "landmarks" else range(5),
                                 centroid_frames=centroid_frames, refine_search_deg=refine_search_deg,
-                                object_fit=object_fit)
+                                object_fit=object_fit, wild_fit=fit[0], scene_fit=fit[1],
+                                min_yaw_contrast=min_yaw_contrast)
     except ValueError as exc:
         raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
     notes = []
@@ -81,7 +89,8 @@ def align(recording, ingest, unproject, scene, out, segment=None, scene_segment=
     out.set_attrs(frame="robot_base", units="m", scene_recording=scene_id, yaw_rad=a.yaw,
                   yaw_deg=float(np.degrees(a.yaw)), hand_yaw_deg=float(np.degrees(a.hand_yaw)),
                   object_fit=object_fit, object_fit_m=a.object_fit_m,
-                  object_offset_m=a.object_offset_m.tolist(), kabsch_rms_m=a.kabsch_rms_m, yaw_only_rms_m=a.yaw_rms_m,
+                  object_offset_m=a.object_offset_m.tolist(), yaw_contrast=a.yaw_contrast,
+                  yaw_from="object" if a.yaw != a.hand_yaw else "hand", fit_prompts=fit_prompts, kabsch_rms_m=a.kabsch_rms_m, yaw_only_rms_m=a.yaw_rms_m,
                   tilt_discarded_deg=float(np.degrees(a.tilt_discarded_rad)),
                   pivot_world=a.wild_centroid.tolist(), scene_centroid_base=a.scene_centroid.tolist(),
                   translation_m=T[:3, 3].tolist(), wild_hand_frame=a.wild_hand_frame,

@@ -357,3 +357,38 @@ def test_upward_surface_registration_removes_the_view_bias_of_the_centroids():
     assert 0.9 < len(top) / np.sum(seen_scene & (N[:, 2] > 0.5)) < 1.1 and np.all(top[:, 2] > 0.19)
     with pytest.raises(ValueError, match="trim"):
         register_yaw_xy(A[0], B[0], 0.0, trim=0.0)
+
+
+def test_a_round_object_keeps_the_hands_yaw_and_the_fit_uses_the_first_prompt():
+    """A ball says nothing about the yaw: the object fit keeps the hand's yaw (and still fits the
+    offset); a second object standing elsewhere in the in-scene demo (the bowl) is left out of
+    the fit, which would otherwise turn the demo towards the two objects' layout."""
+    from aina_pipe.geometry.align import register_yaw_xy
+
+    rng = np.random.default_rng(5)
+
+    def ball(n=1500, r=0.05, at=(0.55, 0.0)):
+        v = rng.normal(size=(n, 3))
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        v[:, 2] = np.abs(v[:, 2])
+        return v * r + [*at, r]
+
+    _, _, H = scene_demo()
+    yaw_true, off = 0.7, np.array([1.0, 2.0, 0.3])
+    toy_s, bowl_s = ball(), ball(r=0.1, at=(0.55, 0.3))
+    toy_w, bowl_w = ball() @ rot_z(yaw_true).T + off, ball(r=0.1, at=(0.8, -0.1)) @ rot_z(yaw_true).T + off
+    Hw = H[:1] @ rot_z(yaw_true).T + off  # the hands agree exactly
+    S, W = np.concatenate([toy_s, bowl_s])[None], np.concatenate([toy_w, bowl_w])[None]
+    prompt = np.r_[np.zeros(len(toy_s), int), np.ones(len(bowl_s), int)]
+    V = np.ones(S.shape[:2], bool)
+    wrap = lambda x: abs(np.degrees((x + np.pi) % (2 * np.pi) - np.pi))  # noqa: E731
+    kw = dict(centroid_frames=1, refine_search_deg=60, object_fit="yaw_xy")
+    first = align_wild_to_scene(W, V, Hw, S, V, H[:1], wild_fit=prompt == 0, scene_fit=prompt == 0,
+                                min_yaw_contrast=0.15, **kw)
+    assert first.yaw == first.hand_yaw and wrap(first.yaw + yaw_true) < 0.5 and first.yaw_contrast < 0.15
+    both = align_wild_to_scene(W, V, Hw, S, V, H[:1], **kw)  # toy + bowl, no contrast test
+    assert wrap(both.yaw + yaw_true) > 5.0
+    # a box top is not round: its contrast is high and the fit turns it
+    box = rng.uniform([-0.14, -0.08, 0.19], [0.14, 0.08, 0.19], (2000, 3))
+    yaw, _, _, contrast = register_yaw_xy(box @ rot_z(0.4).T, box, 0.0, min_contrast=0.15)
+    assert contrast > 0.5 and wrap(yaw + 0.4) < 1.0

@@ -196,7 +196,7 @@ class ScriptedReplay:
             from aina_pipe.geometry.align import register_yaw_xy
 
             P = self.demo.anchor_points
-            yaw, delta, _ = register_yaw_xy(P, observed, 0.0, search_deg=self.pose_search_deg)
+            yaw, delta, _, _ = register_yaw_xy(P, observed, 0.0, search_deg=self.pose_search_deg)
             c, s = math.cos(yaw), math.sin(yaw)
             T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
             T[:3, 3] = observed.mean(axis=0) + delta - T[:3, :3] @ P.mean(axis=0)

@@ -121,7 +121,7 @@ def upward_surface(points: np.ndarray, *, min_cos: float = 0.85, neighbours: int
 
 def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: float, *,
                     search_deg: float = 60.0, step_deg: float = 2.0, trim: float = 0.7,
-                    iterations: int = 30) -> tuple[float, np.ndarray, float]:
+                    iterations: int = 30, min_contrast: float = 0.0) -> tuple[float, np.ndarray, float, float]:
     """Yaw and horizontal offset that best overlay a partial object cloud on another view of it.
 
     ``wild_points`` (M, 3) and ``scene_points`` (K, 3) are first-frame object clouds, each seen
@@ -131,9 +131,13 @@ def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: flo
     both clouds stand on a support plane) moves it by δ (only the ``trim`` closest pairs count, so
     the faces one view sees and the other does not are ignored). The best yaw is then refined
     together with δ by trimmed 2D Kabsch steps. The cost is the symmetric trimmed mean
-    nearest-neighbour distance.
+    nearest-neighbour distance. How much the shape says about the yaw is the grid's contrast in
+    the untrimmed cost, (median - min) / min: a round object (a ball, a bowl) overlays about as
+    well at every yaw (contrast ~0.05; a box's top ~0.8), and below ``min_contrast`` the yaw
+    stays ``yaw0`` (only δ is fitted).
 
-    Returns (yaw rad, δ (3,) with δz = 0 in m, cost m): p_scene ≈ R_z(yaw) (p - c_w) + c_s + δ.
+    Returns (yaw rad, δ (3,) with δz = 0 in m, cost m, contrast): p_scene ≈ R_z(yaw) (p - c_w) +
+    c_s + δ.
     """
     from scipy.spatial import cKDTree
 
@@ -151,8 +155,8 @@ def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: flo
     def trimmed_mean(d):
         return d[d <= kth(d)].mean()
 
-    def cost(r):
-        return 0.5 * (trimmed_mean(tree_b.query(r)[0]) + trimmed_mean(cKDTree(r).query(b)[0]))
+    def cost(r, mean=trimmed_mean):
+        return 0.5 * (mean(tree_b.query(r)[0]) + mean(cKDTree(r).query(b)[0]))
 
     def shift(r):
         """Trimmed ICP in x, y from δ = 0: the offset δ (3,) that moves ``r`` onto the scene cloud."""
@@ -167,13 +171,18 @@ def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: flo
                 break
         return delta
 
-    best = (np.inf, yaw0, np.zeros(3))
+    best, full = (np.inf, yaw0, np.zeros(3)), []
     for yaw in yaw0 + np.radians(np.arange(-search_deg, search_deg + 1e-9, step_deg)):
         r = a @ rot_z(yaw).T
         delta = shift(r)
         c = cost(r + delta)
+        full.append(cost(r + delta, np.mean))  # untrimmed: a rotated box's corners count
         if c < best[0]:
             best = (c, float(yaw), delta)
+    contrast = float((np.median(full) - min(full)) / max(min(full), 1e-9))
+    if contrast < min_contrast:  # the shape does not tell the yaw: keep yaw0, fit the offset there
+        delta = shift(a @ rot_z(yaw0).T)
+        return float(yaw0), delta, float(cost(a @ rot_z(yaw0).T + delta)), contrast
     _, yaw, delta = best
     for _ in range(iterations):  # joint refinement: yaw and δ by trimmed 2D Kabsch about the cloud's centre
         r = a @ rot_z(yaw).T + delta
@@ -189,7 +198,7 @@ def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: flo
         delta[:2] = R2 @ (delta[:2] - pc) + qc
         if abs(dyaw) < 1e-5 and np.linalg.norm(qc - pc) < 1e-4:
             break
-    return float(yaw), delta, float(cost(a @ rot_z(yaw).T + delta))
+    return float(yaw), delta, float(cost(a @ rot_z(yaw).T + delta)), contrast
 
 
 @dataclass
@@ -208,11 +217,13 @@ class Alignment:
     hand_yaw: float = 0.0       # rad, the yaw of the hand fit alone (before any object refinement)
     object_fit_m: float = float("nan")  # cloud distance after the object refinement (see object_fit)
     object_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # δ added to c_s ("yaw_xy")
+    yaw_contrast: float = float("nan")  # how much the object's shape constrains the yaw ("yaw_xy")
 
 
 def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scene_visible, scene_hand, *,
                         keypoints=None, required=(0, 1, 2, 3, 4), centroid_frames: int = 3,
-                        refine_search_deg: float = 0.0, object_fit: str = "yaw") -> Alignment:
+                        refine_search_deg: float = 0.0, object_fit: str = "yaw", wild_fit=None, scene_fit=None,
+                        min_yaw_contrast: float = 0.0) -> Alignment:
     """AINA's alignment of one in-the-wild demo to the in-scene demo.
 
     Object points (T, N, 3) with visibility (T, N) and hand keypoints (T, K, 3) (NaN = not
@@ -222,7 +233,10 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     ``refine_search_deg`` > 0 (not in AINA): then the yaw is refined within that range around the
     hand's yaw by overlaying the first-frame object clouds: ``object_fit="yaw"`` overlays them
     centred on their centroids (:func:`refine_yaw_on_objects`); ``"yaw_xy"`` also fits the
-    horizontal offset, so the centroids' view bias does not enter (:func:`register_yaw_xy`).
+    horizontal offset, so the centroids' view bias does not enter (:func:`register_yaw_xy`; the
+    hand's yaw is kept where the object's shape does not constrain it, ``min_yaw_contrast``).
+    ``wild_fit`` / ``scene_fit`` (N,) bool choose the points the object fit uses (default all),
+    e.g. the first prompt's only: two objects' layout differs between demos.
     """
     if object_fit not in ("yaw", "yaw_xy"):
         raise ValueError(f"object_fit must be 'yaw' or 'yaw_xy', got {object_fit!r}")
@@ -247,20 +261,24 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     tilt = float(np.arccos(np.clip((np.trace(Rz.T @ R) - 1.0) / 2.0, -1.0, 1.0)))
     c_w, fw = object_centroid(wild_points, wild_visible, centroid_frames)
     c_s, fs = object_centroid(scene_points, scene_visible, centroid_frames)
-    hand_yaw, fit, offset = yaw, float("nan"), np.zeros(3)
+    hand_yaw, fit, offset, contrast = yaw, float("nan"), np.zeros(3), float("nan")
     if refine_search_deg > 0:
-        cloud = lambda P, V, t: P[t][V[t] & np.isfinite(P[t]).all(axis=1)]  # noqa: E731
-        A, B = cloud(wild_points, wild_visible, fw[0]), cloud(scene_points, scene_visible, fs[0])
+        def cloud(P, V, t, sel):
+            keep = V[t] & np.isfinite(P[t]).all(axis=1)
+            return P[t][keep if sel is None else keep & np.asarray(sel, bool)]
+
+        A, B = cloud(wild_points, wild_visible, fw[0], wild_fit), cloud(scene_points, scene_visible, fs[0], scene_fit)
         if object_fit == "yaw":
             yaw, fit = refine_yaw_on_objects(A, B, yaw, search_deg=refine_search_deg)
         else:
             A, B = upward_surface(A), upward_surface(B)
-            yaw, delta, fit = register_yaw_xy(A, B, yaw, search_deg=refine_search_deg)
+            yaw, delta, fit, contrast = register_yaw_xy(A, B, yaw, search_deg=refine_search_deg,
+                                                        min_contrast=min_yaw_contrast)
             # B ~ R(p - mean A) + mean B + delta = R(p - c_w) + target, heights kept from the centroids
             target = B.mean(axis=0) + delta + rot_z(yaw) @ (c_w - A.mean(axis=0))
             offset = np.array([target[0] - c_s[0], target[1] - c_s[1], 0.0])
     return Alignment(yaw_about_pivot(yaw, c_w, c_s + offset), yaw, rms, yaw_rms, tilt, c_w, c_s, hw, hs, kp.tolist(),
-                     hand_yaw, fit, offset)
+                     hand_yaw, fit, offset, contrast)
 
 
 def head_frame_to_workspace(T_world_device0: np.ndarray, device_forward: np.ndarray,
