@@ -186,6 +186,7 @@ stages:
       min_visible_fraction: 0.05
   align:                  # in the wild -> robot base: Kabsch yaw of the initial hand, refined with the offset on the object clouds
     fn: stages.align:align
+    task_fields: [name, prompts, anchor_prompt]
     per: recording
     roles: [in_the_wild]
     inputs: [ingest, unproject, {stage: unproject, roles: [in_scene], as: scene}, segment,
@@ -197,8 +198,8 @@ stages:
       refine_search_deg: 60.0  # refine the hand's yaw within +-this by overlaying the object clouds (0 = AINA exactly)
       object_fit: yaw_xy    # the overlay: yaw_xy (yaw + horizontal offset on the upward faces) | yaw (clouds centred on their centroids)
       height_from: support_plane  # z offset: the two demos' table planes (segment) | centroid (AINA)
-      fit_prompts: first    # the object fit uses the first prompt's points (the object acted on; the toy and the
-                            # bowl stand differently in every demo) | all
+      fit_prompts: anchor   # centroids and object fit from the registry's anchor_prompt (default: the first prompt),
+                            # e.g. the toy task's fixed bowl: toy and bowl stand differently in every demo | all
       min_yaw_contrast: 0.15  # below this the object's shape does not tell the yaw (round: ~0.05, a box top ~0.8):
                               # the hand's yaw stays, only the offset is fitted
       head_in_base_m: [0.15, 0.0, 0.48]  # the fixed head-to-workspace offset of the non-aligned variants (table top at z = 0)

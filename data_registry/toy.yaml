@@ -2,6 +2,7 @@
 # preset=quick: 1 + 4 demos for tests and first runs. Seeds fix each demo (placement, person, motion).
 name: toy
 prompts: ["pink toy", "bowl"]
+anchor_prompt: bowl   # align on the bowl: it stays put (the evaluation fixes it); the toy lies elsewhere in every demo
 placement_range_m: [0.3, 0.3]
 success: "toy inside the bowl and at rest"
 recordings:

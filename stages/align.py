@@ -11,9 +11,11 @@ different sides of an object, so the hand alone leaves ~20° of yaw error; 0 = t
 exactly), either overlaying them centred on their centroids (``object_fit: yaw``) or registering
 their upward-facing points in yaw and horizontal offset (``yaw_xy``, the default: the top faces
 both views see, so the x, y offset no longer carries the centroids' view bias). The object fit
-uses the first prompt's points (``fit_prompts``: the toy, not the toy and the bowl, whose layout
-differs in every demo) and keeps the hand's yaw where the object's shape does not tell the yaw
-(a round toy: ``min_yaw_contrast``).
+and the centroids use the anchor prompt's points (``fit_prompts: anchor``: the registry's
+``anchor_prompt``, the object that stays put — the toy task's bowl, which the evaluation fixes
+too; by default the first prompt), not every object's, whose layout differs in every demo; the
+hand's yaw is kept where the object's shape does not tell the yaw (a round bowl:
+``min_yaw_contrast``).
 
 Outputs (frame ``robot_base``, m): object_points (T, N, 3), object_visible (T, N),
 fingertips (T, 5, 3), fingertips_valid (T,), hand_landmarks (T, 21, 3); T_base_world (4, 4)
@@ -24,9 +26,9 @@ along +x). Attrs: yaw, Kabsch residuals, the frames and keypoints used, notes.
 from __future__ import annotations
 
 
-def align(recording, ingest, unproject, scene, out, segment=None, scene_segment=None, *, keypoints: str = "landmarks",
+def align(recording, task, ingest, unproject, scene, out, segment=None, scene_segment=None, *, keypoints: str = "landmarks",
           centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "yaw_xy",
-          height_from: str = "support_plane", fit_prompts: str = "first", min_yaw_contrast: float = 0.15,
+          height_from: str = "support_plane", fit_prompts: str = "anchor", min_yaw_contrast: float = 0.15,
           head_in_base_m: tuple = (0.15, 0.0, 0.48)):
     import numpy as np
 
@@ -42,10 +44,15 @@ def align(recording, ingest, unproject, scene, out, segment=None, scene_segment=
     arrays = {k: np.asarray(unproject[k]) for k in ("object_points", "object_visible", "hand_landmarks",
                                                      "fingertips_valid")}
     s_arrays = {k: np.asarray(sc[k]) for k in ("object_points", "object_visible", "hand_landmarks")}
-    if fit_prompts not in ("first", "all"):
-        raise ValueError(f"align.fit_prompts must be 'first' (the object the hand acts on) or 'all', got {fit_prompts!r}")
-    fit = [np.asarray(u["prompt_index"]) == 0 if fit_prompts == "first" and "prompt_index" in u else None
-           for u in (unproject, sc)]
+    if fit_prompts not in ("anchor", "all"):
+        raise ValueError(f"align.fit_prompts must be 'anchor' (the task's anchor_prompt, else its first) or 'all', "
+                         f"got {fit_prompts!r}")
+    prompts = list(task.get("prompts") or [])
+    anchor = task.get("anchor_prompt") or (prompts[0] if prompts else None)
+    if anchor is not None and anchor not in prompts:
+        raise ValueError(f"recording {rid}: the task's anchor_prompt {anchor!r} is not one of its prompts {prompts}")
+    fit = [np.asarray(u["prompt_index"]) == prompts.index(anchor)
+           if fit_prompts == "anchor" and anchor is not None and "prompt_index" in u else None for u in (unproject, sc)]
     try:
         a = align_wild_to_scene(arrays["object_points"], arrays["object_visible"], arrays["hand_landmarks"],
                                 s_arrays["object_points"], s_arrays["object_visible"], s_arrays["hand_landmarks"],
@@ -90,7 +97,8 @@ def align(recording, ingest, unproject, scene, out, segment=None, scene_segment=
                   yaw_deg=float(np.degrees(a.yaw)), hand_yaw_deg=float(np.degrees(a.hand_yaw)),
                   object_fit=object_fit, object_fit_m=a.object_fit_m,
                   object_offset_m=a.object_offset_m.tolist(), yaw_contrast=a.yaw_contrast,
-                  yaw_from="object" if a.yaw != a.hand_yaw else "hand", fit_prompts=fit_prompts, kabsch_rms_m=a.kabsch_rms_m, yaw_only_rms_m=a.yaw_rms_m,
+                  yaw_from="object" if a.yaw != a.hand_yaw else "hand", fit_prompts=fit_prompts,
+                  anchor_prompt=anchor if fit_prompts == "anchor" else None, kabsch_rms_m=a.kabsch_rms_m, yaw_only_rms_m=a.yaw_rms_m,
                   tilt_discarded_deg=float(np.degrees(a.tilt_discarded_rad)),
                   pivot_world=a.wild_centroid.tolist(), scene_centroid_base=a.scene_centroid.tolist(),
                   translation_m=T[:3, 3].tolist(), wild_hand_frame=a.wild_hand_frame,

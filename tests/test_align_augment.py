@@ -13,6 +13,8 @@ from aina_pipe.dataset.windows import fill_gaps, make_episode, window_frames, wi
 from aina_pipe.geometry.align import (align_wild_to_scene, apply_transform, head_frame_to_workspace, rot_z, yaw_of,
                                       yaw_about_pivot)
 from stages.align import align as align_stage
+
+TASK = {"name": "toy", "prompts": ["toy"]}  # the align stage reads the prompts (its anchor: the first)
 from stages.augment import VARIANTS, augment as augment_stage
 from stereo_fixtures import FakeEntry, run_stage
 
@@ -192,7 +194,7 @@ def _wild_entries(n_wild=5):
 def test_align_stage_outputs_and_diagnostics(tmp_path):
     scene, ingest, unproject, truth = _wild_entries(2)
     rid = "wild-001"
-    entry, attrs = run_stage(align_stage, tmp_path / "a", recording={"id": rid}, ingest=ingest[rid],
+    entry, attrs = run_stage(align_stage, tmp_path / "a", recording={"id": rid}, task=TASK, ingest=ingest[rid],
                              unproject=unproject[rid], scene={"scene-000": scene})
     yaw, _ = truth[rid]
     assert abs((attrs["yaw_rad"] + yaw + np.pi) % (2 * np.pi) - np.pi) < 1e-6
@@ -201,7 +203,7 @@ def test_align_stage_outputs_and_diagnostics(tmp_path):
     assert np.allclose(entry["object_points"][0].mean(0), np.asarray(attrs["scene_centroid_base"]), atol=1e-4)
     assert entry["T_base_world"].shape == (4, 4) and entry["T_base_world_fixed"].shape == (4, 4)
     with pytest.raises(ValueError, match="wild-001.*exactly one in-scene demo"):
-        run_stage(align_stage, tmp_path / "b", recording={"id": rid}, ingest=ingest[rid], unproject=unproject[rid],
+        run_stage(align_stage, tmp_path / "b", recording={"id": rid}, task=TASK, ingest=ingest[rid], unproject=unproject[rid],
                   scene={})
 
 
@@ -209,7 +211,7 @@ def _dataset(tmp_path, variant, n_wild=5, seed=0, robot_hand=None):
     scene, ingest, unproject, _ = _wild_entries(n_wild)
     aligned = {}
     for rid in unproject:
-        aligned[rid], _ = run_stage(align_stage, tmp_path / f"align-{rid}", recording={"id": rid}, ingest=ingest[rid],
+        aligned[rid], _ = run_stage(align_stage, tmp_path / f"align-{rid}", recording={"id": rid}, task=TASK, ingest=ingest[rid],
                                     unproject=unproject[rid], scene={"scene-000": scene})
     return run_stage(augment_stage, tmp_path / f"aug-{variant}-{seed}", task={"name": "synthetic"}, align=aligned,
                      scene={"scene-000": scene}, wild=unproject, variant=variant, num_points=32, seed=seed,
@@ -223,7 +225,7 @@ def test_dataset_robot_fingertips_come_from_retarget_in_each_variants_frame(tmp_
     shift = np.array([0.01, -0.02, 0.03])  # stands in for retargeting: any per-recording fingertips
     robot = {rid: FakeEntry({"fingertips": np.asarray(e["fingertips"]) + shift}) for rid, e in
              {**unproject, "scene-000": scene}.items()}
-    aligned = {rid: run_stage(align_stage, tmp_path / f"al-{rid}", recording={"id": rid}, ingest=ingest[rid],
+    aligned = {rid: run_stage(align_stage, tmp_path / f"al-{rid}", recording={"id": rid}, task=TASK, ingest=ingest[rid],
                               unproject=unproject[rid], scene={"scene-000": scene})[0] for rid in unproject}
     for variant in VARIANTS:
         human, _ = _dataset(tmp_path / f"h-{variant}", variant)

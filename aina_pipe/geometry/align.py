@@ -235,8 +235,8 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     centred on their centroids (:func:`refine_yaw_on_objects`); ``"yaw_xy"`` also fits the
     horizontal offset, so the centroids' view bias does not enter (:func:`register_yaw_xy`; the
     hand's yaw is kept where the object's shape does not constrain it, ``min_yaw_contrast``).
-    ``wild_fit`` / ``scene_fit`` (N,) bool choose the points the object fit uses (default all),
-    e.g. the first prompt's only: two objects' layout differs between demos.
+    ``wild_fit`` / ``scene_fit`` (N,) bool choose the object points the centroids and the object
+    fit use (default all): the anchor prompt's, when the demos place several objects differently.
     """
     if object_fit not in ("yaw", "yaw_xy"):
         raise ValueError(f"object_fit must be 'yaw' or 'yaw_xy', got {object_fit!r}")
@@ -259,15 +259,16 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     b = scene_hand[hs, kp] - scene_hand[hs, kp].mean(axis=0)
     yaw_rms = float(np.sqrt(np.mean(np.sum((a @ Rz.T - b) ** 2, axis=1))))
     tilt = float(np.arccos(np.clip((np.trace(Rz.T @ R) - 1.0) / 2.0, -1.0, 1.0)))
+    if wild_fit is not None:
+        wild_points, wild_visible = wild_points[:, wild_fit], wild_visible[:, wild_fit]
+    if scene_fit is not None:
+        scene_points, scene_visible = scene_points[:, scene_fit], scene_visible[:, scene_fit]
     c_w, fw = object_centroid(wild_points, wild_visible, centroid_frames)
     c_s, fs = object_centroid(scene_points, scene_visible, centroid_frames)
     hand_yaw, fit, offset, contrast = yaw, float("nan"), np.zeros(3), float("nan")
     if refine_search_deg > 0:
-        def cloud(P, V, t, sel):
-            keep = V[t] & np.isfinite(P[t]).all(axis=1)
-            return P[t][keep if sel is None else keep & np.asarray(sel, bool)]
-
-        A, B = cloud(wild_points, wild_visible, fw[0], wild_fit), cloud(scene_points, scene_visible, fs[0], scene_fit)
+        cloud = lambda P, V, t: P[t][V[t] & np.isfinite(P[t]).all(axis=1)]  # noqa: E731
+        A, B = cloud(wild_points, wild_visible, fw[0]), cloud(scene_points, scene_visible, fs[0])
         if object_fit == "yaw":
             yaw, fit = refine_yaw_on_objects(A, B, yaw, search_deg=refine_search_deg)
         else:
