@@ -14,9 +14,10 @@ from aina_pipe.geometry.align import (align_wild_to_scene, apply_transform, head
                                       yaw_about_pivot)
 from stages.align import align as align_stage
 
-TASK = {"name": "toy", "prompts": ["toy"]}  # the align stage reads the prompts (its anchor: the first)
 from stages.augment import VARIANTS, augment as augment_stage
 from stereo_fixtures import FakeEntry, run_stage
+
+TASK = {"name": "toy", "prompts": ["toy"]}  # the align stage reads the prompts (its anchor: the first)
 
 T_FRAMES, N_PTS = 40, 60
 
