@@ -13,7 +13,6 @@ from aina_pipe.dataset.windows import fill_gaps, make_episode, window_frames, wi
 from aina_pipe.geometry.align import (align_wild_to_scene, apply_transform, head_frame_to_workspace, rot_z, yaw_of,
                                       yaw_about_pivot)
 from stages.align import align as align_stage
-
 from stages.augment import VARIANTS, augment as augment_stage
 from stereo_fixtures import FakeEntry, run_stage
 
