@@ -186,7 +186,7 @@ stages:
       min_visible_fraction: 0.05
   align:                  # in the wild -> robot base: Kabsch yaw of the initial hand, refined with the offset on the object clouds
     fn: stages.align:align
-    task_fields: [name, prompts, anchor_prompt]
+    task_fields: [name, prompts, anchor_prompt, align_yaw]
     per: recording
     roles: [in_the_wild]
     inputs: [ingest, unproject, {stage: unproject, roles: [in_scene], as: scene}, segment,
@@ -200,8 +200,6 @@ stages:
       height_from: support_plane  # z offset: the two demos' table planes (segment) | centroid (AINA)
       fit_prompts: anchor   # centroids and object fit from the registry's anchor_prompt (default: the first prompt),
                             # e.g. the toy task's fixed bowl: toy and bowl stand differently in every demo | all
-      min_yaw_contrast: 0.15  # below this the object's shape does not tell the yaw (round: ~0.05, a box top ~0.8):
-                              # the hand's yaw stays, only the offset is fitted
       head_in_base_m: [0.15, 0.0, 0.48]  # the fixed head-to-workspace offset of the non-aligned variants (table top at z = 0)
   retarget:               # the person's fingertips mapped onto the Ability Hand (wrist pose + per-finger joints)
     fn: stages.retarget:retarget

@@ -3,6 +3,7 @@
 name: toy
 prompts: ["pink toy", "bowl"]
 anchor_prompt: bowl   # align on the bowl: it stays put (the evaluation fixes it); the toy lies elsewhere in every demo
+align_yaw: hand       # the bowl is round: its cloud says nothing about the yaw, the hand does (objects: the default)
 placement_range_m: [0.3, 0.3]
 success: "toy inside the bowl and at rest"
 recordings:

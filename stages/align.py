@@ -14,8 +14,8 @@ both views see, so the x, y offset no longer carries the centroids' view bias). 
 and the centroids use the anchor prompt's points (``fit_prompts: anchor``: the registry's
 ``anchor_prompt``, the object that stays put — the toy task's bowl, which the evaluation fixes
 too; by default the first prompt), not every object's, whose layout differs in every demo; the
-hand's yaw is kept where the object's shape does not tell the yaw (a round bowl:
-``min_yaw_contrast``).
+registry's ``align_yaw: hand`` keeps the hand's yaw and fits the offset only (a round bowl says
+nothing about the yaw).
 
 Outputs (frame ``robot_base``, m): object_points (T, N, 3), object_visible (T, N),
 fingertips (T, 5, 3), fingertips_valid (T,), hand_landmarks (T, 21, 3); T_base_world (4, 4)
@@ -28,7 +28,7 @@ from __future__ import annotations
 
 def align(recording, task, ingest, unproject, scene, out, segment=None, scene_segment=None, *, keypoints: str = "landmarks",
           centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "yaw_xy",
-          height_from: str = "support_plane", fit_prompts: str = "anchor", min_yaw_contrast: float = 0.15,
+          height_from: str = "support_plane", fit_prompts: str = "anchor",
           head_in_base_m: tuple = (0.15, 0.0, 0.48)):
     import numpy as np
 
@@ -51,6 +51,10 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
     anchor = task.get("anchor_prompt") or (prompts[0] if prompts else None)
     if anchor is not None and anchor not in prompts:
         raise ValueError(f"recording {rid}: the task's anchor_prompt {anchor!r} is not one of its prompts {prompts}")
+    align_yaw = task.get("align_yaw") or "objects"
+    if align_yaw not in ("objects", "hand"):
+        raise ValueError(f"task {task.get('name')}: align_yaw must be 'objects' or 'hand', got {align_yaw!r}")
+    fit_yaw = align_yaw == "objects"
     fit = [np.asarray(u["prompt_index"]) == prompts.index(anchor)
            if fit_prompts == "anchor" and anchor is not None and "prompt_index" in u else None for u in (unproject, sc)]
     try:
@@ -58,8 +62,7 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
                                 s_arrays["object_points"], s_arrays["object_visible"], s_arrays["hand_landmarks"],
                                 keypoints=None if keypoints == "landmarks" else range(5),
                                 centroid_frames=centroid_frames, refine_search_deg=refine_search_deg,
-                                object_fit=object_fit, wild_fit=fit[0], scene_fit=fit[1],
-                                min_yaw_contrast=min_yaw_contrast)
+                                object_fit=object_fit, wild_fit=fit[0], scene_fit=fit[1], fit_yaw=fit_yaw)
     except ValueError as exc:
         raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
     notes = []

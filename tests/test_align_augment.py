@@ -205,6 +205,11 @@ def test_align_stage_outputs_and_diagnostics(tmp_path):
     with pytest.raises(ValueError, match="wild-001.*exactly one in-scene demo"):
         run_stage(align_stage, tmp_path / "b", recording={"id": rid}, task=TASK, ingest=ingest[rid], unproject=unproject[rid],
                   scene={})
+    for bad, match in (({"anchor_prompt": "bowl"}, "anchor_prompt 'bowl' is not one of its prompts"),
+                       ({"align_yaw": "sideways"}, "align_yaw must be 'objects' or 'hand'")):
+        with pytest.raises(ValueError, match=match):
+            run_stage(align_stage, tmp_path / "c", recording={"id": rid}, task={**TASK, **bad}, ingest=ingest[rid],
+                      unproject=unproject[rid], scene={"scene-000": scene})
 
 
 def _dataset(tmp_path, variant, n_wild=5, seed=0, robot_hand=None):
@@ -361,10 +366,11 @@ def test_upward_surface_registration_removes_the_view_bias_of_the_centroids():
         register_yaw_xy(A[0], B[0], 0.0, trim=0.0)
 
 
-def test_a_round_object_keeps_the_hands_yaw_and_the_fit_uses_the_first_prompt():
-    """A ball says nothing about the yaw: the object fit keeps the hand's yaw (and still fits the
-    offset); a second object standing elsewhere in the in-scene demo (the bowl) is left out of
-    the fit, which would otherwise turn the demo towards the two objects' layout."""
+def test_fit_yaw_off_keeps_the_hands_yaw_and_the_anchor_prompt_alone_is_fitted():
+    """A ball says nothing about the yaw: with fit_yaw off the hand's yaw stays and only the
+    offset is fitted; a second object standing elsewhere in the in-scene demo (the bowl) is left
+    out (the anchor's points only), which would otherwise turn the demo towards the two objects'
+    layout."""
     from aina_pipe.geometry.align import register_yaw_xy
 
     rng = np.random.default_rng(5)
@@ -385,12 +391,13 @@ def test_a_round_object_keeps_the_hands_yaw_and_the_fit_uses_the_first_prompt():
     V = np.ones(S.shape[:2], bool)
     wrap = lambda x: abs(np.degrees((x + np.pi) % (2 * np.pi) - np.pi))  # noqa: E731
     kw = dict(centroid_frames=1, refine_search_deg=60, object_fit="yaw_xy")
-    first = align_wild_to_scene(W, V, Hw, S, V, H[:1], wild_fit=prompt == 0, scene_fit=prompt == 0,
-                                min_yaw_contrast=0.15, **kw)
-    assert first.yaw == first.hand_yaw and wrap(first.yaw + yaw_true) < 0.5 and first.yaw_contrast < 0.15
-    both = align_wild_to_scene(W, V, Hw, S, V, H[:1], **kw)  # toy + bowl, no contrast test
+    first = align_wild_to_scene(W, V, Hw, S, V, H[:1], wild_fit=prompt == 0, scene_fit=prompt == 0, fit_yaw=False, **kw)
+    assert first.yaw == first.hand_yaw and wrap(first.yaw + yaw_true) < 0.5
+    centre = apply_transform(first.T_base_world, toy_w.mean(axis=0, keepdims=True))[0]
+    assert np.linalg.norm(centre[:2] - toy_s.mean(axis=0)[:2]) < 0.005  # the toy onto the toy
+    both = align_wild_to_scene(W, V, Hw, S, V, H[:1], **kw)  # toy + bowl, yaw fitted: turned by the layout
     assert wrap(both.yaw + yaw_true) > 5.0
-    # a box top is not round: its contrast is high and the fit turns it
+    # a box top seen whole picks its yaw sharply: the contrast diagnostic says so
     box = rng.uniform([-0.14, -0.08, 0.19], [0.14, 0.08, 0.19], (2000, 3))
-    yaw, _, _, contrast = register_yaw_xy(box @ rot_z(0.4).T, box, 0.0, min_contrast=0.15)
+    yaw, _, _, contrast = register_yaw_xy(box @ rot_z(0.4).T, box, 0.0)
     assert contrast > 0.5 and wrap(yaw + 0.4) < 1.0

@@ -121,7 +121,7 @@ def upward_surface(points: np.ndarray, *, min_cos: float = 0.85, neighbours: int
 
 def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: float, *,
                     search_deg: float = 60.0, step_deg: float = 2.0, trim: float = 0.7,
-                    iterations: int = 30, min_contrast: float = 0.0) -> tuple[float, np.ndarray, float, float]:
+                    iterations: int = 30, fit_yaw: bool = True) -> tuple[float, np.ndarray, float, float]:
     """Yaw and horizontal offset that best overlay a partial object cloud on another view of it.
 
     ``wild_points`` (M, 3) and ``scene_points`` (K, 3) are first-frame object clouds, each seen
@@ -131,10 +131,10 @@ def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: flo
     both clouds stand on a support plane) moves it by δ (only the ``trim`` closest pairs count, so
     the faces one view sees and the other does not are ignored). The best yaw is then refined
     together with δ by trimmed 2D Kabsch steps. The cost is the symmetric trimmed mean
-    nearest-neighbour distance. How much the shape says about the yaw is the grid's contrast in
-    the untrimmed cost, (median - min) / min: a round object (a ball, a bowl) overlays about as
-    well at every yaw (contrast ~0.05; a box's top ~0.8), and below ``min_contrast`` the yaw
-    stays ``yaw0`` (only δ is fitted).
+    nearest-neighbour distance. ``fit_yaw=False`` keeps ``yaw0`` and fits δ only (a round object
+    says nothing about the yaw). The contrast reported is the grid's in the untrimmed cost,
+    (median - min) / min: how sharply the shapes pick a yaw (a box top seen whole ~0.7; partial
+    clouds of the drawer or the bowl 0.06–0.19 alike, so it cannot tell round from square).
 
     Returns (yaw rad, δ (3,) with δz = 0 in m, cost m, contrast): p_scene ≈ R_z(yaw) (p - c_w) +
     c_s + δ.
@@ -171,6 +171,9 @@ def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: flo
                 break
         return delta
 
+    if not fit_yaw:
+        delta = shift(a @ rot_z(yaw0).T)
+        return float(yaw0), delta, float(cost(a @ rot_z(yaw0).T + delta)), float("nan")
     best, full = (np.inf, yaw0, np.zeros(3)), []
     for yaw in yaw0 + np.radians(np.arange(-search_deg, search_deg + 1e-9, step_deg)):
         r = a @ rot_z(yaw).T
@@ -180,9 +183,6 @@ def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: flo
         if c < best[0]:
             best = (c, float(yaw), delta)
     contrast = float((np.median(full) - min(full)) / max(min(full), 1e-9))
-    if contrast < min_contrast:  # the shape does not tell the yaw: keep yaw0, fit the offset there
-        delta = shift(a @ rot_z(yaw0).T)
-        return float(yaw0), delta, float(cost(a @ rot_z(yaw0).T + delta)), contrast
     _, yaw, delta = best
     for _ in range(iterations):  # joint refinement: yaw and δ by trimmed 2D Kabsch about the cloud's centre
         r = a @ rot_z(yaw).T + delta
@@ -217,13 +217,13 @@ class Alignment:
     hand_yaw: float = 0.0       # rad, the yaw of the hand fit alone (before any object refinement)
     object_fit_m: float = float("nan")  # cloud distance after the object refinement (see object_fit)
     object_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # δ added to c_s ("yaw_xy")
-    yaw_contrast: float = float("nan")  # how much the object's shape constrains the yaw ("yaw_xy")
+    yaw_contrast: float = float("nan")  # how sharply the object fit picked its yaw ("yaw_xy")
 
 
 def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scene_visible, scene_hand, *,
                         keypoints=None, required=(0, 1, 2, 3, 4), centroid_frames: int = 3,
                         refine_search_deg: float = 0.0, object_fit: str = "yaw", wild_fit=None, scene_fit=None,
-                        min_yaw_contrast: float = 0.0) -> Alignment:
+                        fit_yaw: bool = True) -> Alignment:
     """AINA's alignment of one in-the-wild demo to the in-scene demo.
 
     Object points (T, N, 3) with visibility (T, N) and hand keypoints (T, K, 3) (NaN = not
@@ -233,8 +233,8 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     ``refine_search_deg`` > 0 (not in AINA): then the yaw is refined within that range around the
     hand's yaw by overlaying the first-frame object clouds: ``object_fit="yaw"`` overlays them
     centred on their centroids (:func:`refine_yaw_on_objects`); ``"yaw_xy"`` also fits the
-    horizontal offset, so the centroids' view bias does not enter (:func:`register_yaw_xy`; the
-    hand's yaw is kept where the object's shape does not constrain it, ``min_yaw_contrast``).
+    horizontal offset, so the centroids' view bias does not enter (:func:`register_yaw_xy`;
+    ``fit_yaw=False``: the offset only, the hand's yaw kept — for a round object).
     ``wild_fit`` / ``scene_fit`` (N,) bool choose the object points the centroids and the object
     fit use (default all): the anchor prompt's, when the demos place several objects differently.
     """
@@ -273,8 +273,7 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
             yaw, fit = refine_yaw_on_objects(A, B, yaw, search_deg=refine_search_deg)
         else:
             A, B = upward_surface(A), upward_surface(B)
-            yaw, delta, fit, contrast = register_yaw_xy(A, B, yaw, search_deg=refine_search_deg,
-                                                        min_contrast=min_yaw_contrast)
+            yaw, delta, fit, contrast = register_yaw_xy(A, B, yaw, search_deg=refine_search_deg, fit_yaw=fit_yaw)
             # B ~ R(p - mean A) + mean B + delta = R(p - c_w) + target, heights kept from the centroids
             target = B.mean(axis=0) + delta + rot_z(yaw) @ (c_w - A.mean(axis=0))
             offset = np.array([target[0] - c_s[0], target[1] - c_s[1], 0.0])

@@ -39,9 +39,9 @@ def _episode_truth(task: str, kind: str, seed: int) -> dict:
         T_wb[2, 3] = 0.75
         _, ep, _ = R._scene_episode(task, seed, T_world_base=T_wb, table_height=0.0)
         T = np.linalg.inv(T_wb)  # -> robot base
-    P, _ = ep.object_points()
+    P, inst = ep.object_points()
     return {"T_world_obj": T @ np.asarray(ep.spec.placement[GT_FRAME[task]], float), "points": apply_transform(T, P),
-            "landmarks": apply_transform(T, ep.hand_state(0.0)["landmarks"])}
+            "prompt": np.asarray(inst) - 1, "landmarks": apply_transform(T, ep.hand_state(0.0)["landmarks"])}
 
 
 def _errors(T_est: np.ndarray, T_gt: np.ndarray, c: np.ndarray) -> tuple[float, float]:
@@ -62,14 +62,19 @@ def _summary(rows: list[tuple[str, float, float]]) -> dict:
             "per_demo": [{"id": r[0], "yaw_deg": round(r[1], 2), "translation_m": round(r[2], 4)} for r in rows]}
 
 
-def bench_alignment_method(limit: int | None = None, refine_search_deg: float = 0.0) -> dict:
+def bench_alignment_method(limit: int | None = None, refine_search_deg: float = 0.0, object_fit: str = "yaw_xy",
+                           fit_prompts: str = "anchor") -> dict:
+    """``refine_search_deg=0, fit_prompts="all"``: AINA's method exactly; the defaults otherwise
+    are the align stage's."""
     import yaml
 
     from aina_pipe.geometry.align import align_wild_to_scene
 
     out = {}
     for task in TASKS:
-        recs = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())["recordings"]
+        doc = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())
+        recs = doc["recordings"]
+        anchor = doc["prompts"].index(doc.get("anchor_prompt") or doc["prompts"][0])  # as the align stage does
         scene = next(r for r in recs if r["role"] == "in_scene")
         s = _episode_truth(task, "sim_scene", scene["seed"])
         rows = []
@@ -77,7 +82,10 @@ def bench_alignment_method(limit: int | None = None, refine_search_deg: float = 
             w = _episode_truth(task, "sim_wild", r["seed"])
             a = align_wild_to_scene(w["points"][None], np.ones((1, len(w["points"])), bool), w["landmarks"][None],
                                     s["points"][None], np.ones((1, len(s["points"])), bool), s["landmarks"][None],
-                                    centroid_frames=1, refine_search_deg=refine_search_deg)
+                                    centroid_frames=1, refine_search_deg=refine_search_deg,
+                                    wild_fit=w["prompt"] == anchor if fit_prompts == "anchor" else None,
+                                    scene_fit=s["prompt"] == anchor if fit_prompts == "anchor" else None,
+                                    object_fit=object_fit, fit_yaw=(doc.get("align_yaw") or "objects") == "objects")
             T_gt = s["T_world_obj"] @ np.linalg.inv(w["T_world_obj"])
             rows.append((r["id"], *_errors(a.T_base_world, T_gt, w["points"].mean(axis=0))))
         out[task] = _summary(rows)
@@ -124,7 +132,7 @@ if __name__ == "__main__":
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for the pipeline run, e.g. align.object_fit=yaw_xy")
     args = ap.parse_args()
     tasks = tuple(args.tasks.split(","))
-    res = {} if args.pipeline_only else {"method": bench_alignment_method(args.limit),
+    res = {} if args.pipeline_only else {"method": bench_alignment_method(args.limit, fit_prompts="all"),
                                          "method_refined": bench_alignment_method(args.limit, 60.0)}
     if args.pipeline_preset:
         preset = None if args.pipeline_preset == "full" else args.pipeline_preset

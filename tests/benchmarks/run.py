@@ -351,7 +351,7 @@ def main() -> None:
             from align import bench_alignment_method, bench_alignment_pipeline
             from robot import bench_robot
 
-            results["alignment"] = al = {"method_aina": bench_alignment_method(),
+            results["alignment"] = al = {"method_aina": bench_alignment_method(fit_prompts="all"),
                                          "method_refined": bench_alignment_method(refine_search_deg=60.0),
                                          "pipeline_quick": bench_alignment_pipeline("quick")}
             for mode, per_task in al.items():
