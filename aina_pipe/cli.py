@@ -102,7 +102,11 @@ def _print_summary(summary, quiet: bool) -> None:
     if summary.failed:
         out.print(f"[red]{len(summary.failed)} failed[/red], {len(summary.skipped)} skipped because of them; "
                   "everything else is done and cached.")
-        per_recording = sorted({o.item for o in summary.failed if o.item != summary.task})
+        changed = [o for o in summary.failed if (o.error or "").startswith("CodeChanged")]
+        if changed:  # the code was edited mid-run: nothing is wrong with those recordings
+            out.print(f"{len(changed)} of them failed because the code changed during the run: run the same command "
+                      "again.")
+        per_recording = sorted({o.item for o in summary.failed if o.item != summary.task and o not in changed})
         if per_recording and any(o.item == summary.task for o in summary.skipped):
             out.print(escape(f"To build the task's entries without them: 'exclude=[{','.join(per_recording)}]' "
                              "(with any exclusions already given)"))
