@@ -62,10 +62,11 @@ def _summary(rows: list[tuple[str, float, float]]) -> dict:
             "per_demo": [{"id": r[0], "yaw_deg": round(r[1], 2), "translation_m": round(r[2], 4)} for r in rows]}
 
 
-def bench_alignment_method(limit: int | None = None, refine_search_deg: float = 0.0, object_fit: str = "yaw_xy",
+def bench_alignment_method(limit: int | None = None, refine_search_deg: float = 0.0, object_fit: str = "yaw",
                            fit_prompts: str = "anchor") -> dict:
-    """``refine_search_deg=0, fit_prompts="all"``: AINA's method exactly; the defaults otherwise
-    are the align stage's."""
+    """``refine_search_deg=0, fit_prompts="all"``: AINA's method exactly. The whole surfaces are
+    known here (no view bias), so the refinement overlays them centred (``object_fit="yaw"``);
+    the anchor prompt and ``align_yaw`` as the align stage reads them from the registry."""
     import yaml
 
     from aina_pipe.geometry.align import align_wild_to_scene
