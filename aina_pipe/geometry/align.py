@@ -234,8 +234,7 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     hand's yaw by overlaying the first-frame object clouds: ``object_fit="yaw"`` overlays them
     centred on their centroids (:func:`refine_yaw_on_objects`); ``"yaw_xy"`` also fits the
     horizontal offset, so the centroids' view bias does not enter (:func:`register_yaw_xy`;
-    ``fit_yaw=False``: the hand's yaw kept — for a round object — and with ``yaw_xy`` the offset
-    still fitted).
+    ``fit_yaw=False``: the offset only, the hand's yaw kept — for a round object).
     ``wild_fit`` / ``scene_fit`` (N,) bool choose the object points the centroids and the object
     fit use (default all): the anchor prompt's, when the demos place several objects differently.
     """
@@ -271,8 +270,7 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
         cloud = lambda P, V, t: P[t][V[t] & np.isfinite(P[t]).all(axis=1)]  # noqa: E731
         A, B = cloud(wild_points, wild_visible, fw[0]), cloud(scene_points, scene_visible, fs[0])
         if object_fit == "yaw":
-            if fit_yaw:
-                yaw, fit = refine_yaw_on_objects(A, B, yaw, search_deg=refine_search_deg)
+            yaw, fit = refine_yaw_on_objects(A, B, yaw, search_deg=refine_search_deg)
         else:
             A, B = upward_surface(A), upward_surface(B)
             yaw, delta, fit, contrast = register_yaw_xy(A, B, yaw, search_deg=refine_search_deg, fit_yaw=fit_yaw)

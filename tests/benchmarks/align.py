@@ -81,12 +81,13 @@ def bench_alignment_method(limit: int | None = None, refine_search_deg: float = 
         rows = []
         for r in [r for r in recs if r["role"] == "in_the_wild"][:limit]:
             w = _episode_truth(task, "sim_wild", r["seed"])
+            fit_yaw = (doc.get("align_yaw") or "objects") == "objects"
             a = align_wild_to_scene(w["points"][None], np.ones((1, len(w["points"])), bool), w["landmarks"][None],
                                     s["points"][None], np.ones((1, len(s["points"])), bool), s["landmarks"][None],
-                                    centroid_frames=1, refine_search_deg=refine_search_deg,
+                                    centroid_frames=1, refine_search_deg=refine_search_deg if fit_yaw else 0.0,
                                     wild_fit=w["prompt"] == anchor if fit_prompts == "anchor" else None,
                                     scene_fit=s["prompt"] == anchor if fit_prompts == "anchor" else None,
-                                    object_fit=object_fit, fit_yaw=(doc.get("align_yaw") or "objects") == "objects")
+                                    object_fit=object_fit, fit_yaw=fit_yaw)
             T_gt = s["T_world_obj"] @ np.linalg.inv(w["T_world_obj"])
             rows.append((r["id"], *_errors(a.T_base_world, T_gt, w["points"].mean(axis=0))))
         out[task] = _summary(rows)
