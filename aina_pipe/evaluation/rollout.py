@@ -14,9 +14,12 @@ One episode (:func:`run_episode`):
    behind the robot (it cannot touch the robot anyway: their collision bits never meet);
 2. the robot starts at :func:`~aina_pipe.robot.workspace.start_configuration` (pre-grasp hand
    30 cm above the table centre) and the scene settles for ``settle_s`` with the joints held;
-3. every control step (``control_hz``, 10 Hz): observe ``n_points`` object points — the same
+3. every control step (``control_hz``, 10 Hz): observe ``n_points`` object points — with
+   ``obs="perception"`` through the in-scene RGB-D pair rendered each step and the dataset's
+   segment / track / lift code (:mod:`aina_pipe.evaluation.perception`; points without a 3D
+   position yet are masked out), otherwise the same
    physical points every step, at their true positions plus fresh N(0, ``obs_noise_m``) noise per
-   coordinate, all marked visible — chosen at the start by ``obs``: ``"oracle"`` (default) the
+   coordinate, all marked visible — chosen at the start by ``obs``: ``"oracle"`` the
    surface points the in-scene RGB-D pair (:func:`~aina_pipe.sim.cameras.make_table_rgbd_pair`,
    the cameras of the in-scene demo) sees unoccluded in its images after the settle, split
    evenly over the cameras and each camera's prompts, as the track stage splits the in-scene
@@ -35,7 +38,7 @@ One episode (:func:`run_episode`):
 An episode ends on success (with ``stop_on_success``), at the horizon, or as a failure with a
 reason: the policy raised, returned a wrong shape or non-finite values, the IK raised, the
 targets stayed out of reach (worst fingertip residual above ``unreachable_m`` for
-``unreachable_s``), or the physics became unstable.  None of these raises.  Success is the
+``unreachable_s``), the physics became unstable, or perception found no object for a prompt.  None of these raises.  Success is the
 scene's ``success()`` at any sampled instant (registry semantics: toaster lever >= 80 % of its
 travel; drawer >= 75 % open and at rest; toy in the bowl and at rest); ``success_final`` is its
 value at the end.  Everything random comes from ``SeedSequence((seed, crc32(task), 0xE7A1))``,
@@ -560,8 +563,8 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
             target = apply_grasp_heuristic(predicted, threshold_m=cfg.grasp_threshold_m, gain=cfg.grasp_gain)
         weights = None
         if cfg.ik_weighting == "contact":
-            weights = contact_weights(predicted, obj[np.isfinite(obj).all(axis=1)], radius_m=cfg.contact_radius_m, far_weight=cfg.far_weight,
-                                      thumb=cfg.contact_thumb)
+            weights = contact_weights(predicted, obj[np.isfinite(obj).all(axis=1)], radius_m=cfg.contact_radius_m,
+                                      far_weight=cfg.far_weight, thumb=cfg.contact_thumb)
         t0 = time.perf_counter()
         try:
             sol = ik.solve(target, q, weights=weights)
