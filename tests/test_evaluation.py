@@ -208,7 +208,7 @@ def test_oracle_observes_what_the_in_scene_cameras_see():
     # the seen clouds sit higher and nearer the cameras (both on the far side, +x) than the whole surface
     assert P[:, 2].mean() > Q[:, 2].mean() + 0.01 and P[:, 0].mean() > Q[:, 0].mean() + 0.01
     with pytest.raises(ValueError, match="obs must be one of"):
-        RolloutConfig(obs="perception")
+        RolloutConfig(obs="lidar")
     with pytest.raises(ValueError, match="needs hand_orientation"):
         RolloutConfig(hand_orientation_cost=0.05)
 
