@@ -102,7 +102,9 @@ def _print_summary(summary, quiet: bool) -> None:
     if summary.failed:
         out.print(f"[red]{len(summary.failed)} failed[/red], {len(summary.skipped)} skipped because of them; "
                   "everything else is done and cached.")
-        changed = [o for o in summary.failed if (o.error or "").startswith("CodeChanged")]
+        from aina_pipe.engine.job import CodeChanged
+
+        changed = [o for o in summary.failed if (o.error or "").startswith(f"{CodeChanged.__name__}:")]
         if changed:  # the code was edited mid-run: nothing is wrong with those recordings
             out.print(f"{len(changed)} of them failed because the code changed during the run: run the same command "
                       "again.")

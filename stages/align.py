@@ -26,8 +26,8 @@ along +x). Attrs: yaw, Kabsch residuals, the frames and keypoints used, notes.
 from __future__ import annotations
 
 
-def align(recording, task, ingest, unproject, scene, out, segment=None, scene_segment=None, *, keypoints: str = "landmarks",
-          centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "yaw_xy",
+def align(recording, task, ingest, unproject, scene, out, segment=None, scene_segment=None, *,
+          keypoints: str = "landmarks", centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "yaw_xy",
           height_from: str = "support_plane", fit_prompts: str = "anchor",
           head_in_base_m: tuple = (0.15, 0.0, 0.48)):
     import numpy as np
@@ -101,7 +101,8 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
                   object_fit=object_fit, object_fit_m=a.object_fit_m,
                   object_offset_m=a.object_offset_m.tolist(), yaw_contrast=a.yaw_contrast,
                   yaw_from="object" if a.yaw != a.hand_yaw else "hand", fit_prompts=fit_prompts,
-                  anchor_prompt=anchor if fit_prompts == "anchor" else None, kabsch_rms_m=a.kabsch_rms_m, yaw_only_rms_m=a.yaw_rms_m,
+                  anchor_prompt=anchor if fit_prompts == "anchor" else None, kabsch_rms_m=a.kabsch_rms_m,
+                  yaw_only_rms_m=a.yaw_rms_m,
                   tilt_discarded_deg=float(np.degrees(a.tilt_discarded_rad)),
                   pivot_world=a.wild_centroid.tolist(), scene_centroid_base=a.scene_centroid.tolist(),
                   translation_m=T[:3, 3].tolist(), wild_hand_frame=a.wild_hand_frame,

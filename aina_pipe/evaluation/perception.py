@@ -58,7 +58,7 @@ class PerceptionParams:
 class CameraObserver:
     """Object points of one episode from the in-scene RGB-D pair (see the module docstring).
     ``observe()`` renders, tracks and lifts one step; ``prompt_of_point`` (N,) names each point's
-    prompt (index into ``prompts``); ``stats`` counts what happened (for the episode record)."""
+    prompt (index into ``prompts``)."""
 
     def __init__(self, sim, n_points: int, rng: np.random.Generator, *, reference: dict | None = None,
                  params: PerceptionParams = PerceptionParams()):
@@ -78,7 +78,7 @@ class CameraObserver:
         self._first = frames
 
     def _render(self, cam):
-        """(grey (H, W) uint8, depth (H, W) float32 m with NaN invalid and the robot removed, robot mask)."""
+        """(grey (H, W) uint8, depth (H, W) float32 m with NaN invalid and the robot removed, RGB)."""
         import cv2
 
         sim = self.sim
@@ -86,9 +86,8 @@ class CameraObserver:
         depth = np.round(np.asarray(fr.depth, np.float64) * 1000.0) * 1e-3  # the recording's uint16 mm
         depth = depth.astype(np.float32)
         depth[depth <= 0] = np.nan
-        robot = self.is_robot[fr.seg + 1]
-        depth[robot] = np.nan
-        return cv2.cvtColor(fr.rgb, cv2.COLOR_RGB2GRAY), depth, robot, fr.rgb
+        depth[self.is_robot[fr.seg + 1]] = np.nan
+        return cv2.cvtColor(fr.rgb, cv2.COLOR_RGB2GRAY), depth, fr.rgb
 
     def _segment(self, frames, prompts: list[str], reference: dict | None) -> np.ndarray:
         """Masks (V, K, H, W) bool of the prompts in the first frame of each view."""
@@ -96,7 +95,7 @@ class CameraObserver:
 
         p = self.p
         pts, pix = [], []
-        for vi, (cam, (_, depth, _, _)) in enumerate(zip(self.cameras, frames)):
+        for vi, (cam, (_, depth, _)) in enumerate(zip(self.cameras, frames)):
             P, uv = S.depth_to_world(depth, cam.K, cam.T_base_camera, stride=p.segment_stride_px)
             pts.append(P)
             pix.append(np.c_[uv, np.full(len(uv), vi)])
@@ -107,10 +106,8 @@ class CameraObserver:
                                       min_points=p.min_cluster_points)
         chosen = name_clusters_by_size(clusters, prompts, reference, min_points=p.min_object_points,
                                        min_extent_m=p.min_object_extent_m)
-        self.segmentation = {pr: {"extent_m": float(clusters[i].extent_m), "points": int(len(clusters[i].points)),
-                                  "centroid": clusters[i].centroid.tolist()} for pr, i in chosen.items()}
         objects = [S.merge_fragments(clusters, chosen[pr], p.merge_gap_m) for pr in prompts]
-        return S.prompt_masks([rgb for *_, rgb in frames], points, pixels, objects, background_gap_m=p.merge_gap_m,
+        return S.prompt_masks([rgb for _, _, rgb in frames], points, pixels, objects, background_gap_m=p.merge_gap_m,
                               close_px=p.close_px, grow_px=p.grow_px, grabcut_iters=p.grabcut_iters)
 
     def _start_tracks(self, frames, masks, n_points: int, tracker) -> None:
@@ -132,7 +129,6 @@ class CameraObserver:
                                  occlusion_margin_m=p.occlusion_margin_m)
             self.views.append((vi, tracker.start(frames[vi][0], q, owners[-1]), lifter))
         self.prompt_of_point = np.concatenate(owners).astype(np.int64)
-        self.stats = {"steps": 0, "visible_fraction_sum": 0.0}
 
     def observe(self) -> tuple[np.ndarray, np.ndarray]:
         """One control step: points (N, 3) base frame m (NaN where never lifted) and visible (N,)."""
@@ -145,10 +141,7 @@ class CameraObserver:
             P, v3, _ = lifter.step(uv, seen, depth, self.cameras[vi].K, self.cameras[vi].T_base_camera)
             pts.append(P)
             vis.append(v3)
-        P, V = np.concatenate(pts), np.concatenate(vis)
-        self.stats["steps"] += 1
-        self.stats["visible_fraction_sum"] += float(V.mean())
-        return P, V
+        return np.concatenate(pts), np.concatenate(vis)
 
 
 def name_clusters_by_size(clusters, prompts: list[str], reference: dict | None, *, min_points: int = 300,

@@ -155,8 +155,13 @@ def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: flo
     def trimmed_mean(d):
         return d[d <= kth(d)].mean()
 
-    def cost(r, mean=trimmed_mean):
-        return 0.5 * (mean(tree_b.query(r)[0]) + mean(cKDTree(r).query(b)[0]))
+    def distances(r):
+        """Nearest-neighbour distances both ways between ``r`` and the scene cloud."""
+        return tree_b.query(r)[0], cKDTree(r).query(b)[0]
+
+    def cost(r):
+        d_rb, d_br = distances(r)
+        return 0.5 * (trimmed_mean(d_rb) + trimmed_mean(d_br))
 
     def shift(r):
         """Trimmed ICP in x, y from δ = 0: the offset δ (3,) that moves ``r`` onto the scene cloud."""
@@ -178,8 +183,9 @@ def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: flo
     for yaw in yaw0 + np.radians(np.arange(-search_deg, search_deg + 1e-9, step_deg)):
         r = a @ rot_z(yaw).T
         delta = shift(r)
-        c = cost(r + delta)
-        full.append(cost(r + delta, np.mean))  # untrimmed: a rotated box's corners count
+        d_rb, d_br = distances(r + delta)
+        c = 0.5 * (trimmed_mean(d_rb) + trimmed_mean(d_br))
+        full.append(0.5 * (d_rb.mean() + d_br.mean()))  # untrimmed: a rotated box's corners count
         if c < best[0]:
             best = (c, float(yaw), delta)
     contrast = float((np.median(full) - min(full)) / max(min(full), 1e-9))
