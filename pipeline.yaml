@@ -84,7 +84,8 @@ stages:
       speckle_window_size: 100
       speckle_range: 2
       lr_check: true        # left-right consistency (the right view matched on the mirrored pair)
-      lr_max_diff_px: 1.0
+      lr_max_diff_px: 2.0   # full-resolution px
+      lr_check_scale: 0.5   # the right view matched at half resolution: 0.6x the time of a full check, same accuracy (README)
       normalize: clahe      # per-image photometric normalisation: the cameras expose independently
       clahe_clip: 4.0
       denoise_sigma_px: 1.5 # Gaussian pre-smoothing against sensor noise

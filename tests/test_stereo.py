@@ -161,6 +161,33 @@ def test_motorcycle_sgbm_quality_floor():
     assert lr["bad"] < 0.16 and lr["bad_on_estimated"] < 0.06 and lr["density"] > 0.85
 
 
+def test_half_resolution_lr_check_sees_the_right_view_as_the_full_one():
+    """The check's right-view disparity matched at half resolution, scaled back to full-resolution
+    px, agrees with the full-resolution one; on real ground truth it still removes wrong matches
+    the unchecked output keeps, and an unsupported scale is refused."""
+    import cv2
+    from skimage import data
+
+    from aina_pipe.metrics import stereo_bad_rate
+
+    l, r, gt = data.stereo_motorcycle()
+    L, R = cv2.cvtColor(l, cv2.COLOR_RGB2GRAY), cv2.cvtColor(r, cv2.COLOR_RGB2GRAY)
+    full, half = (SGBMMatcher(SGBMParams(num_disparities=64, lr_check_scale=s, lr_max_diff_px=2.0)) for s in (1.0, 0.5))
+    pad = full._pad
+    lp, rp = (cv2.copyMakeBorder(x, 0, 0, pad, 0, cv2.BORDER_REPLICATE) for x in (L, R))
+    d_full, d_half = full._right_view_disparity(lp, rp), half._right_view_disparity(lp, rp)
+    assert d_half.shape == d_full.shape
+    both = np.isfinite(d_full) & np.isfinite(d_half)
+    assert both.mean() > 0.6
+    assert np.median(np.abs(d_full[both] - d_half[both])) < 0.5 and (np.abs(d_full[both] - d_half[both]) < 2).mean() > 0.85
+    unchecked = stereo_bad_rate(SGBMMatcher(SGBMParams(num_disparities=64, lr_check=False)).compute(L, R), gt)
+    checked = stereo_bad_rate(half.compute(L, R), gt)
+    assert checked["bad_on_estimated"] < unchecked["bad_on_estimated"] - 0.005
+    assert checked["density"] > 0.85 and checked["bad"] < 0.18
+    with pytest.raises(ValueError, match="lr_check_scale"):
+        SGBMParams(lr_check_scale=0.3)
+
+
 # ---------------------------------------------------------------- the stages and bad input
 
 def _ingest_entry(calibs, left, right, T=3):

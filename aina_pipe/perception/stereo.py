@@ -29,9 +29,13 @@ def disparity_range(f_px: float, baseline_m: float, min_depth_m: float, max_dept
 class SGBMParams:
     """OpenCV StereoSGBM settings (P1/P2 default to 8·b² and 32·b² for grey images).
 
-    ``lr_check``: the right view is matched too (SGBM on the mirrored pair, same settings) and
-    left pixels whose disparity the right view does not confirm within ``lr_max_diff_px`` are
+    ``lr_check``: the right view is matched too (SGBM on the mirrored pair) and left pixels whose
+    disparity the right view does not confirm within ``lr_max_diff_px`` (full-resolution px) are
     invalid (occlusions, mismatches). OpenCV's own ``disp12MaxDiff`` is not applied in 3-way mode.
+    ``lr_check_scale`` < 1 matches the right view on the pair downscaled by that factor (0.5: one
+    image pyramid level; search range and block scaled with it), so the check costs a fraction of
+    the full pass; its disparities, scaled back, carry that factor's coarser error, so pair it
+    with a tolerance of about 1 / scale px.
     """
 
     min_disparity: int = 0
@@ -45,6 +49,7 @@ class SGBMParams:
     pre_filter_cap: int = 63
     lr_check: bool = True
     lr_max_diff_px: float = 1.0
+    lr_check_scale: float = 1.0      # 1 | 0.5: resolution of the right-view match the check uses
     wls: bool = False
     wls_lambda: float = 2000.0
     wls_sigma: float = 0.8
@@ -60,6 +65,8 @@ class SGBMParams:
             raise ValueError(f"block_size must be odd and ≥ 1, got {self.block_size}")
         if self.min_disparity < 0:
             raise ValueError(f"min_disparity must be ≥ 0, got {self.min_disparity}")
+        if self.lr_check_scale not in (1.0, 0.5):
+            raise ValueError(f"lr_check_scale must be 1 (full resolution) or 0.5, got {self.lr_check_scale}")
         if self.normalize not in ("none", "clahe", "equalize"):
             raise ValueError(f"normalize must be none, clahe or equalize, got {self.normalize!r}")
 
@@ -91,6 +98,18 @@ class SGBMMatcher:
             disp12MaxDiff=-1, preFilterCap=p.pre_filter_cap, uniquenessRatio=p.uniqueness_ratio,
             speckleWindowSize=p.speckle_window_size, speckleRange=p.speckle_range,
             mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+        self._mirror, self._mirror_lo = self._left, p.min_disparity
+        if p.lr_check_scale != 1.0:
+            lo = int(math.floor(p.min_disparity * p.lr_check_scale))
+            hi = int(math.ceil((p.min_disparity + p.num_disparities) * p.lr_check_scale)) + 1
+            block = max(3, int(round(p.block_size * p.lr_check_scale)) | 1)
+            self._mirror, self._mirror_lo = cv2.StereoSGBM_create(
+                minDisparity=lo, numDisparities=16 * int(math.ceil((hi - lo) / 16.0)), blockSize=block,
+                P1=8 * block * block if p.p1 is None else int(round(p.p1 * block * block / b2)),
+                P2=32 * block * block if p.p2 is None else int(round(p.p2 * block * block / b2)),
+                disp12MaxDiff=-1, preFilterCap=p.pre_filter_cap, uniquenessRatio=p.uniqueness_ratio,
+                speckleWindowSize=max(1, int(p.speckle_window_size * p.lr_check_scale ** 2)),
+                speckleRange=p.speckle_range, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY), lo
         self._right = self._wls = None
         if p.wls:
             if not hasattr(cv2, "ximgproc"):
@@ -138,13 +157,27 @@ class SGBMMatcher:
         if conf is not None and p.wls_min_confidence > 0:
             d[conf < p.wls_min_confidence] = np.nan
         if p.lr_check and self._wls is None:
-            q = self._pad
-            mirrored = self._left.compute(cv2.copyMakeBorder(cv2.flip(rp, 1), 0, 0, q, 0, cv2.BORDER_REPLICATE),
-                                          cv2.copyMakeBorder(cv2.flip(lp, 1), 0, 0, q, 0, cv2.BORDER_REPLICATE))
-            d_right = cv2.flip(np.ascontiguousarray(mirrored[:, q:]), 1).astype(np.float32) / 16.0
-            d_right[d_right < p.min_disparity] = np.nan
-            d[~lr_consistent(d, d_right, p.lr_max_diff_px)] = np.nan
+            d[~lr_consistent(d, self._right_view_disparity(lp, rp), p.lr_max_diff_px)] = np.nan
         return d[:, P:]
+
+    def _right_view_disparity(self, lp: np.ndarray, rp: np.ndarray) -> np.ndarray:
+        """(H, W) float32 disparity of the padded right image ``rp`` in full-resolution px (NaN
+        invalid): SGBM on the mirrored pair, at ``lr_check_scale`` of the resolution."""
+        import cv2
+
+        h, w = rp.shape
+        if self.params.lr_check_scale != 1.0:
+            lp, rp = cv2.pyrDown(lp), cv2.pyrDown(rp)
+        m = self._mirror
+        q = m.getMinDisparity() + m.getNumDisparities()
+        mirrored = m.compute(cv2.copyMakeBorder(cv2.flip(rp, 1), 0, 0, q, 0, cv2.BORDER_REPLICATE),
+                             cv2.copyMakeBorder(cv2.flip(lp, 1), 0, 0, q, 0, cv2.BORDER_REPLICATE))
+        d = cv2.flip(np.ascontiguousarray(mirrored[:, q:]), 1).astype(np.float32) / 16.0
+        d[d < self._mirror_lo] = np.nan
+        if self.params.lr_check_scale != 1.0:
+            d = cv2.resize(d / np.float32(self.params.lr_check_scale), (w, h),
+                           interpolation=cv2.INTER_NEAREST)
+        return d
 
 
 def lr_consistent(d_left: np.ndarray, d_right: np.ndarray, max_diff_px: float) -> np.ndarray:
