@@ -10,9 +10,7 @@ yaw is refined within ±``refine_search_deg`` on the first-frame object clouds (
 different sides of an object, so the hand alone leaves ~20° of yaw error; 0 = the paper's method
 exactly), either overlaying them centred on their centroids (``object_fit: yaw``) or registering
 their upward-facing points in yaw and horizontal offset (``yaw_xy``, the default: the top faces
-both views see, so the x, y offset no longer carries the centroids' view bias); a registration
-that leaves the clouds more than ``max_yaw_fit_m`` apart keeps the hand's yaw (noisy clouds of
-a textureless box pick any yaw). The object fit
+both views see, so the x, y offset no longer carries the centroids' view bias). The object fit
 and the centroids use the anchor prompt's points (``fit_prompts: anchor``: the registry's
 ``anchor_prompt``, the object that stays put — the toy task's bowl, which the evaluation fixes
 too; by default the first prompt), not every object's, whose layout differs in every demo; the
@@ -30,7 +28,7 @@ from __future__ import annotations
 
 def align(recording, task, ingest, unproject, scene, out, segment=None, scene_segment=None, *,
           keypoints: str = "landmarks", centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "yaw_xy",
-          height_from: str = "support_plane", fit_prompts: str = "anchor", max_yaw_fit_m: float = 0.01,
+          height_from: str = "support_plane", fit_prompts: str = "anchor",
           head_in_base_m: tuple = (0.15, 0.0, 0.48)):
     import numpy as np
 
@@ -64,14 +62,10 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
                                 s_arrays["object_points"], s_arrays["object_visible"], s_arrays["hand_landmarks"],
                                 keypoints=None if keypoints == "landmarks" else range(5),
                                 centroid_frames=centroid_frames, refine_search_deg=refine_search_deg,
-                                object_fit=object_fit, wild_fit=fit[0], scene_fit=fit[1], fit_yaw=fit_yaw,
-                                max_yaw_fit_m=max_yaw_fit_m)
+                                object_fit=object_fit, wild_fit=fit[0], scene_fit=fit[1], fit_yaw=fit_yaw)
     except ValueError as exc:
         raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
     notes = []
-    if np.isfinite(a.rejected_yaw_fit_m):
-        notes.append(f"object fit {1e3 * a.rejected_yaw_fit_m:.1f} mm > max_yaw_fit_m: the clouds do not overlay, "
-                     "the hand's yaw kept (offset fitted)")
     T = a.T_base_world.copy()
     if height_from == "support_plane":
         # the objects stand on a table in both demos: match the tables' heights (the segment stage's
@@ -106,7 +100,6 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
                   yaw_deg=float(np.degrees(a.yaw)), hand_yaw_deg=float(np.degrees(a.hand_yaw)),
                   object_fit=object_fit, object_fit_m=a.object_fit_m,
                   object_offset_m=a.object_offset_m.tolist(), yaw_contrast=a.yaw_contrast,
-                  rejected_yaw_fit_m=a.rejected_yaw_fit_m,
                   yaw_from="object" if a.yaw != a.hand_yaw else "hand", fit_prompts=fit_prompts,
                   anchor_prompt=anchor if fit_prompts == "anchor" else None, kabsch_rms_m=a.kabsch_rms_m,
                   yaw_only_rms_m=a.yaw_rms_m,

@@ -366,30 +366,6 @@ def test_upward_surface_registration_removes_the_view_bias_of_the_centroids():
         register_yaw_xy(A[0], B[0], 0.0, trim=0.0)
 
 
-def test_a_registration_that_does_not_overlay_the_clouds_keeps_the_hands_yaw():
-    """Sparse clouds scattered by 4 cm (a textureless box's stereo: ~150 upward points) let the
-    registration pick a yaw the hand did not have; with the fit-distance gate the hand's yaw stays,
-    the rejected fit is recorded, and clean clouds pass the same gate with their own yaw."""
-    rng = np.random.default_rng(7)
-    P, N = _box_surface(rng)
-    top = P[N[:, 2] > 0.5][:150]
-    yaw_true, off = 1.2, np.array([0.4, -0.9, 0.0])
-    _, _, H = scene_demo()
-    Hw = H[:1] @ rot_z(yaw_true).T + off
-    Hw = (Hw - Hw[0].mean(0)) @ rot_z(np.radians(20)).T + Hw[0].mean(0)  # the hand is 20° off
-    noisy = (top + rng.normal(0.0, 0.04, top.shape) * [1, 1, 0.3]) @ rot_z(yaw_true).T + off
-    clean = top @ rot_z(yaw_true).T + off
-    V = np.ones((1, len(top)), bool)
-    kw = dict(centroid_frames=1, refine_search_deg=60, object_fit="yaw_xy")
-    free = align_wild_to_scene(noisy[None], V, Hw, top[None], V, H[:1], **kw)
-    gated = align_wild_to_scene(noisy[None], V, Hw, top[None], V, H[:1], max_yaw_fit_m=0.01, **kw)
-    assert free.yaw != free.hand_yaw and free.object_fit_m > 0.01
-    assert gated.yaw == gated.hand_yaw and gated.rejected_yaw_fit_m == pytest.approx(free.object_fit_m)
-    ok = align_wild_to_scene(clean[None], V, Hw, top[None], V, H[:1], max_yaw_fit_m=0.01, **kw)
-    wrap = lambda x: abs(np.degrees((x + np.pi) % (2 * np.pi) - np.pi))  # noqa: E731
-    assert np.isnan(ok.rejected_yaw_fit_m) and ok.object_fit_m < 0.01 and wrap(ok.yaw + yaw_true) < 1.0
-
-
 def test_fit_yaw_off_keeps_the_hands_yaw_and_the_anchor_prompt_alone_is_fitted():
     """A ball says nothing about the yaw: with fit_yaw off the hand's yaw stays and only the
     offset is fitted; a second object standing elsewhere in the in-scene demo (the bowl) is left

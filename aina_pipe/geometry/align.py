@@ -224,13 +224,12 @@ class Alignment:
     object_fit_m: float = float("nan")  # cloud distance after the object refinement (see object_fit)
     object_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # δ added to c_s ("yaw_xy")
     yaw_contrast: float = float("nan")  # how sharply the object fit picked its yaw ("yaw_xy")
-    rejected_yaw_fit_m: float = float("nan")  # the object fit's distance when over max_yaw_fit_m (hand's yaw kept)
 
 
 def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scene_visible, scene_hand, *,
                         keypoints=None, required=(0, 1, 2, 3, 4), centroid_frames: int = 3,
                         refine_search_deg: float = 0.0, object_fit: str = "yaw", wild_fit=None, scene_fit=None,
-                        fit_yaw: bool = True, max_yaw_fit_m: float = float("inf")) -> Alignment:
+                        fit_yaw: bool = True) -> Alignment:
     """AINA's alignment of one in-the-wild demo to the in-scene demo.
 
     Object points (T, N, 3) with visibility (T, N) and hand keypoints (T, K, 3) (NaN = not
@@ -244,9 +243,6 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     ``fit_yaw=False``: the offset only, the hand's yaw kept — for a round object).
     ``wild_fit`` / ``scene_fit`` (N,) bool choose the object points the centroids and the object
     fit use (default all): the anchor prompt's, when the demos place several objects differently.
-    ``max_yaw_fit_m`` ("yaw_xy"): a registration whose clouds stay further apart than this (its
-    trimmed mean nearest-neighbour distance) is no evidence of the yaw, so the hand's yaw is kept
-    and the offset alone fitted (``rejected_yaw_fit_m`` records the rejected fit's distance).
     """
     if object_fit not in ("yaw", "yaw_xy"):
         raise ValueError(f"object_fit must be 'yaw' or 'yaw_xy', got {object_fit!r}")
@@ -275,7 +271,7 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
         scene_points, scene_visible = scene_points[:, scene_fit], scene_visible[:, scene_fit]
     c_w, fw = object_centroid(wild_points, wild_visible, centroid_frames)
     c_s, fs = object_centroid(scene_points, scene_visible, centroid_frames)
-    hand_yaw, fit, offset, contrast, rejected = yaw, float("nan"), np.zeros(3), float("nan"), float("nan")
+    hand_yaw, fit, offset, contrast = yaw, float("nan"), np.zeros(3), float("nan")
     if refine_search_deg > 0:
         cloud = lambda P, V, t: P[t][V[t] & np.isfinite(P[t]).all(axis=1)]  # noqa: E731
         A, B = cloud(wild_points, wild_visible, fw[0]), cloud(scene_points, scene_visible, fs[0])
@@ -283,16 +279,12 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
             yaw, fit = refine_yaw_on_objects(A, B, yaw, search_deg=refine_search_deg)
         else:
             A, B = upward_surface(A), upward_surface(B)
-            hand = yaw
-            yaw, delta, fit, contrast = register_yaw_xy(A, B, hand, search_deg=refine_search_deg, fit_yaw=fit_yaw)
-            if fit_yaw and fit > max_yaw_fit_m:
-                rejected = fit
-                yaw, delta, fit, _ = register_yaw_xy(A, B, hand, fit_yaw=False)
+            yaw, delta, fit, contrast = register_yaw_xy(A, B, yaw, search_deg=refine_search_deg, fit_yaw=fit_yaw)
             # B ~ R(p - mean A) + mean B + delta = R(p - c_w) + target, heights kept from the centroids
             target = B.mean(axis=0) + delta + rot_z(yaw) @ (c_w - A.mean(axis=0))
             offset = np.array([target[0] - c_s[0], target[1] - c_s[1], 0.0])
     return Alignment(yaw_about_pivot(yaw, c_w, c_s + offset), yaw, rms, yaw_rms, tilt, c_w, c_s, hw, hs, kp.tolist(),
-                     hand_yaw, fit, offset, contrast, rejected)
+                     hand_yaw, fit, offset, contrast)
 
 
 def head_frame_to_workspace(T_world_device0: np.ndarray, device_forward: np.ndarray,
