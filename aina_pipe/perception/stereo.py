@@ -182,15 +182,16 @@ class SGBMMatcher:
 
 def lr_consistent(d_left: np.ndarray, d_right: np.ndarray, max_diff_px: float) -> np.ndarray:
     """(H, W) bool: left disparities the right view confirms, |d_L(x) − d_R(x − d_L(x))| ≤ max_diff_px.
-    Both maps are float px with NaN invalid; ``d_right`` is indexed by right-image x."""
+    Both maps are float px with NaN invalid; ``d_right`` is indexed by right-image x (rounded)."""
+    import cv2
+
     h, w = d_left.shape
-    xr = np.rint(np.arange(w, dtype=np.float32)[None, :] - np.nan_to_num(d_left, nan=-1e6)).astype(np.int64)
-    inside = np.isfinite(d_left) & (xr >= 0) & (xr < w)
-    rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
-    ok = np.zeros((h, w), dtype=bool)
+    xr = np.rint(np.arange(w, dtype=np.float32)[None, :] - d_left)  # NaN stays NaN: sampled as the border
+    rows = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
+    seen = cv2.remap(np.asarray(d_right, np.float32), xr, np.ascontiguousarray(rows), cv2.INTER_NEAREST,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
     with np.errstate(invalid="ignore"):
-        ok[inside] = np.abs(d_left[inside] - d_right[rows[inside], xr[inside]]) <= max_diff_px
-    return ok
+        return np.abs(d_left - seen) <= max_diff_px
 
 
 def depth_from_disparity(disparity: np.ndarray, f_px: float, baseline_m: float, *, min_disparity_px: float = 0.5,
