@@ -247,10 +247,10 @@ stages:
       threads: 1            # torch CPU threads (1 beat 2 by 10x on a loaded 2-core machine; -j runs jobs side by side)
   evaluate:               # closed-loop rollouts: the robot in the task scene, policy -> grasp heuristic -> IK -> physics
     fn: stages.evaluate:evaluate
-    task_fields: [name, success]
+    task_fields: [name, success, prompts, anchor_prompt]
     per: task
     inputs: [train, {stage: retarget, roles: [in_scene], as: scene_hand},
-             {stage: segment, roles: [in_scene], as: scene_segment}]
+             {stage: segment, roles: [in_scene], as: scene_segment}, {stage: unproject, roles: [in_scene], as: scene}]
     versions: [mujoco, mink, torch, open3d-cpu, opencv-contrib-python-headless]
     params:
       episodes: 50
@@ -264,6 +264,7 @@ stages:
       horizon_s: 15.0
       grasp_heuristic: true # thumb within 5 cm of a finger: pull those fingertips together
       hand_orientation_cost: 0.0  # > 0: IK prior towards the in-scene demo's retargeted hand at its press (0.05: README)
+      hand_orientation_follows_object: true  # that prior turned by the object's observed yaw vs the in-scene demo's
       videos: 2             # mp4s of the first episodes
       rerun_episodes: 3
       jobs: 2               # episodes in parallel processes (results do not depend on it)

@@ -3,7 +3,8 @@
 Each episode (seeds ``seed0 … seed0 + episodes − 1``: the same placements for every policy
 compared) observes the object points, predicts Tp fingertip positions, executes them through the
 grasp heuristic and the arm–hand IK at 10 Hz (``hand_orientation_cost`` > 0: the IK also pulls the
-hand towards the in-scene demo's retargeted hand orientation at its press / hook / grasp), and succeeds by the task's criterion
+hand towards the in-scene demo's retargeted hand orientation at its press / hook / grasp, turned by
+the object's observed yaw relative to the demo's with ``hand_orientation_follows_object``), and succeeds by the task's criterion
 (aina_pipe.evaluation). Outputs: per-episode arrays (success, reason code, progress, IK residual,
 step timing), the predicted / executed / achieved fingertips of every step (E, S, 5, 3, NaN after
 an episode ends), ``report/results.json`` and ``report/results.md`` (k/n with a Wilson 95 %
@@ -11,11 +12,11 @@ interval, end reasons), ``videos/*.mp4`` of the first episodes and ``rerun/rollo
 """
 from __future__ import annotations
 
-def evaluate(task, train, out, scene_hand=None, scene_segment=None, *, episodes: int = 50, seed0: int = 100_000,
-             obs: str = "perception",
+def evaluate(task, train, out, scene_hand=None, scene_segment=None, scene=None, *, episodes: int = 50,
+             seed0: int = 100_000, obs: str = "perception",
              obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 1,
              horizon_s: float = 15.0, grasp_heuristic: bool = True, hand_orientation_cost: float = 0.0,
-             videos: int = 2, rerun_episodes: int = 3, jobs: int = 2):
+             hand_orientation_follows_object: bool = True, videos: int = 2, rerun_episodes: int = 3, jobs: int = 2):
     import json
     import time
 
@@ -32,18 +33,21 @@ def evaluate(task, train, out, scene_hand=None, scene_segment=None, *, episodes:
     if not task.get("success"):
         raise ValueError(f"task {name}: the registry gives no success criterion")
     reference = _prompt_sizes(scene_segment, name) if obs == "perception" else None
-    policy = FingertipPolicy.from_file(train.files("policy") / "policy.safetensors")
     cfg = dict(obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
-               horizon_s=horizon_s, grasp_heuristic=grasp_heuristic,
-               n_points=policy.preset.n_points, obs_frames=policy.preset.obs_frames)
+               horizon_s=horizon_s, grasp_heuristic=grasp_heuristic)
     if hand_orientation_cost > 0:
         if len(scene_hand or {}) != 1:
             raise ValueError(f"task {name}: evaluate.hand_orientation_cost needs the in-scene demo's retarget entry "
                              f"(exactly one in-scene recording, found {len(scene_hand or {})})")
         cfg.update(hand_orientation_cost=hand_orientation_cost,
                    hand_orientation=tuple(map(tuple, _task_hand_orientation(next(iter(scene_hand.values()))))))
+        if hand_orientation_follows_object:
+            anchor, points = _scene_anchor_cloud(task, scene)
+            cfg.update(anchor_prompt=anchor, hand_orientation_reference=tuple(map(tuple, points)))
     if reference:
         cfg["perception_reference"] = reference
+    policy = FingertipPolicy.from_file(train.files("policy") / "policy.safetensors")
+    cfg.update(n_points=policy.preset.n_points, obs_frames=policy.preset.obs_frames)
     seeds = list(range(seed0, seed0 + int(episodes)))
     t_start = time.perf_counter()
 
@@ -117,6 +121,27 @@ def _prompt_sizes(scene_segment, task_name: str) -> tuple:
                          f"segmentation (exactly one in-scene recording; found {len(scene_segment or {})})")
     objects = next(iter(scene_segment.values())).attrs.get("objects") or {}
     return tuple((p, float(o["extent_m"])) for p, o in objects.items() if "extent_m" in o)
+
+
+def _scene_anchor_cloud(task, scene) -> tuple[int, np.ndarray]:
+    """(anchor prompt index, its points (M, 3) in the robot base frame at the in-scene demo's first
+    frame that sees them): where the hand-orientation prior was demonstrated."""
+    import numpy as np
+
+    name = task["name"]
+    if len(scene or {}) != 1:
+        raise ValueError(f"task {name}: evaluate.hand_orientation_follows_object needs the in-scene demo's unproject "
+                         f"entry (exactly one in-scene recording, found {len(scene or {})})")
+    u = next(iter(scene.values()))
+    prompts = list(task.get("prompts") or [])
+    anchor = prompts.index(task["anchor_prompt"]) if task.get("anchor_prompt") in prompts else 0
+    O, V = np.asarray(u["object_points"]), np.asarray(u["object_visible"])
+    sel = np.asarray(u["prompt_index"]) == anchor if "prompt_index" in u else np.ones(O.shape[1], bool)
+    ok = V & np.isfinite(O).all(axis=2) & sel[None]
+    if not ok.any():
+        raise ValueError(f"task {name}: the in-scene demo never sees prompt {anchor}'s points")
+    t = int(np.argmax(ok.any(axis=1)))
+    return anchor, O[t][ok[t]]
 
 
 def _task_hand_orientation(retarget_entry):

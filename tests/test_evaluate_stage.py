@@ -17,6 +17,13 @@ def test_unavailable_observation_and_missing_success_criterion_are_clear_errors(
                  scene_segment={})
     with pytest.raises(ValueError, match="wiping: the registry gives no success criterion"):
         evaluate(task={"name": "wiping"}, train=train, out=None)
+    import numpy as np
+
+    scene_hand = {"scene-000": FakeEntry({"fingertips": np.zeros((2, 5, 3)), "T_frame_hand": np.stack([np.eye(4)] * 2)},
+                                         {"contact_map": {"index": "index"}})}
+    with pytest.raises(ValueError, match="follows_object needs the in-scene demo's unproject entry"):
+        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="oracle",
+                 hand_orientation_cost=0.05, scene_hand=scene_hand, scene={})
 
 
 def test_ablation_rows_are_the_paper_table_and_every_variant():

@@ -213,6 +213,31 @@ def test_oracle_observes_what_the_in_scene_cameras_see():
         RolloutConfig(hand_orientation_cost=0.05)
 
 
+def test_hand_orientation_prior_turns_with_the_observed_object():
+    """The prior demonstrated on one placement is turned by the yaw between the demo's anchor points
+    and the ones observed now: a toaster turned by 0.4 rad turns the prior by 0.4 rad (±2°); too few
+    observed anchor points leave it as demonstrated; a reference that is not points is refused."""
+    from aina_pipe.evaluation.rollout import RobotScene, _turned_with_object, episode_rngs
+    from aina_pipe.geometry.align import rot_z, yaw_of
+
+    cfg = RolloutConfig(obs="oracle")
+    scenes = [RobotScene("toaster", episode_rngs("toaster", 3)["scene"], cfg, placement={"xy": (0.0, 0.0), "yaw": y})
+              for y in (0.0, 0.4)]
+    ref = scenes[0].object_points_base()[scenes[0].point_prompt == 0]
+    R = rot_z(0.3) @ np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # some hand orientation, fingers not up
+    turned_cfg = RolloutConfig(obs="oracle", hand_orientation_cost=0.05, hand_orientation=tuple(map(tuple, R)),
+                               hand_orientation_reference=tuple(map(tuple, ref)))
+    got = _turned_with_object(turned_cfg, scenes[1].object_points_base(), scenes[1].point_prompt)
+    np.testing.assert_allclose(got[:, 2], R[:, 2] @ rot_z(0.4).T, atol=0.04)  # its z-axis turned about z
+    assert abs(math.degrees(yaw_of(got @ R.T) - 0.4)) < 2.0
+    few = scenes[1].object_points_base().copy()
+    few[5:] = np.nan
+    np.testing.assert_array_equal(_turned_with_object(turned_cfg, few, scenes[1].point_prompt), R)
+    with pytest.raises(ValueError, match="hand_orientation_reference"):
+        RolloutConfig(hand_orientation_cost=0.05, hand_orientation=tuple(map(tuple, R)),
+                      hand_orientation_reference=(1.0, 2.0, 3.0))
+
+
 def test_contact_weighting_weighs_the_fingers_at_the_object():
     P = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
     F = np.array([[0.0, 0.0, 0.01], [0.1, 0.0, 0.03], [0.5, 0.0, 0.0], [0.5, 0.1, 0.0], [0.5, 0.2, 0.0]])

@@ -89,6 +89,10 @@ class RolloutConfig:
     ``contact_thumb``).  ``hand_orientation_cost`` > 0: the IK also pulls the hand base towards
     ``hand_orientation`` (3x3 nested tuple, base frame; e.g. the in-scene demo's retargeted hand at
     its press) with that cost per rad (:meth:`~aina_pipe.robot.ik.FingertipIK.set_hand_orientation`).
+    ``hand_orientation_reference`` ((M, 3) nested tuple, base frame m: the anchor prompt's points
+    where ``hand_orientation`` was taken, e.g. the in-scene demo's first cloud): the prior is then
+    turned about gravity by the yaw that registers these points onto the first observed anchor
+    points (:func:`~aina_pipe.geometry.align.register_yaw_xy`, ±60°) — the object's turn since the demo.
     """
 
     horizon_s: float = 15.0
@@ -118,6 +122,8 @@ class RolloutConfig:
     ik_weighting: str = "uniform"
     hand_orientation_cost: float = 0.0
     hand_orientation: tuple | None = None
+    hand_orientation_reference: tuple | None = None
+    anchor_prompt: int = 0
     contact_radius_m: float = 0.04
     far_weight: float = 0.05
     contact_thumb: bool = False
@@ -132,6 +138,9 @@ class RolloutConfig:
             raise ValueError(f"ik_weighting must be 'uniform' or 'contact', got {self.ik_weighting!r}")
         if self.hand_orientation_cost < 0 or (self.hand_orientation_cost > 0 and self.hand_orientation is None):
             raise ValueError("hand_orientation_cost must be >= 0, and > 0 needs hand_orientation (3x3, base frame)")
+        if self.hand_orientation_reference is not None and np.shape(self.hand_orientation_reference)[1:] != (3,):
+            raise ValueError(f"hand_orientation_reference must be (M, 3) points, got shape "
+                             f"{np.shape(self.hand_orientation_reference)}")
         if not (self.contact_radius_m > 0 and 0 < self.far_weight <= 1):
             raise ValueError(f"contact_radius_m must be > 0 and far_weight in (0, 1], got "
                              f"{self.contact_radius_m}, {self.far_weight}")
@@ -480,6 +489,20 @@ def _check_plan(plan, tp: int | None) -> tuple[np.ndarray | None, str, str]:
     return P, "", ""
 
 
+def _turned_with_object(cfg: RolloutConfig, observed: np.ndarray, point_prompt: np.ndarray) -> np.ndarray:
+    """``cfg.hand_orientation`` turned about z by the yaw that registers the reference anchor
+    points onto the observed ones (N, 3) of prompt ``cfg.anchor_prompt`` (base frame); unturned
+    when fewer than 10 anchor points are observed."""
+    from aina_pipe.geometry.align import register_yaw_xy, rot_z
+
+    R = np.asarray(cfg.hand_orientation, float)
+    P = observed[(np.asarray(point_prompt) == cfg.anchor_prompt) & np.isfinite(observed).all(axis=1)]
+    if len(P) < 10:
+        return R
+    yaw, _, _, _ = register_yaw_xy(np.asarray(cfg.hand_orientation_reference, float), P, 0.0, search_deg=60.0)
+    return rot_z(yaw) @ R
+
+
 def run_episode(task: str, policy: Policy | Callable, seed: int, config: RolloutConfig | None = None, *,
                 placement: dict | None = None, on_step: Callable | None = None) -> RolloutResult:
     """Roll ``policy`` out on ``task`` (episode ``seed``; ``placement`` may fix the object's
@@ -535,6 +558,8 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
             if cfg.obs_noise_m > 0:
                 obj = obj + rngs["obs"].normal(0.0, cfg.obs_noise_m, obj.shape)
         tips = kin.fingertips(q)
+        if step == 0 and cfg.hand_orientation_cost > 0 and cfg.hand_orientation_reference is not None:
+            ik.set_hand_orientation(_turned_with_object(cfg, obj, point_prompt), cfg.hand_orientation_cost)
         hist_obj.extend([obj] * (cfg.obs_frames if not hist_obj else 1))
         hist_tip.extend([tips] * (cfg.obs_frames if not hist_tip else 1))
         t_policy = 0.0
