@@ -4,6 +4,7 @@ name: toaster
 prompts: ["toaster"]
 placement_range_m: [0.3, 0.5]
 success: "lever at >= 80% of its travel"
+hints: {toaster: {size_m: [0.2, 0.45]}}  # segment: clusters of another extent (m) are not the toaster (pieces split off by stereo holes)
 recordings:
   - {id: scene-000, role: in_scene, kind: sim_scene, seed: 1000}
   - {id: wild-000, role: in_the_wild, kind: sim_wild, seed: 1001}

@@ -77,6 +77,30 @@ def test_the_distractor_is_never_chosen_and_an_unmatched_prompt_is_a_clear_error
     assert np.linalg.norm(chosen[:2] - np.asarray(where["distractor"][:2])) > 0.2
 
 
+def test_a_size_hint_prefers_the_object_over_a_piece_and_falls_back_with_a_note():
+    """Two touched clusters: the hand touches the small one first (a piece split off by stereo
+    holes), the other later; the size hint picks the later, object-sized one. A hint nothing
+    meets falls back to the unhinted choice and says so."""
+    rng = np.random.default_rng(2)
+    pts, pix, where = _scene(rng)
+    n, d, inl = S.fit_support_plane(pts)
+    clusters = S.objects_on_plane(pts, pix, n, d, inl)
+    ext = {name: min(clusters, key=lambda c: np.linalg.norm(c.centroid[:2] - np.asarray(where[name][:2])))
+           for name in ("target", "distractor")}
+    small, big = sorted(ext.values(), key=lambda c: c.extent_m)
+    assert big.extent_m > small.extent_m + 0.01
+    tips = _tips_path([(*small.centroid[:2], small.centroid[2] + small.extent_m / 2),
+                       (*big.centroid[:2], big.centroid[2] + big.extent_m / 2)])
+    kw = dict(min_object_points=500, contact_radius_m=0.15)
+    plain = S.name_clusters(clusters, ["toaster"], tips, **kw)["toaster"]
+    assert clusters[plain["cluster"]] is small
+    lo = (small.extent_m + big.extent_m) / 2
+    hinted = S.name_clusters(clusters, ["toaster"], tips, hints={"toaster": {"size_m": [lo, 1.0]}}, **kw)["toaster"]
+    assert clusters[hinted["cluster"]] is big and "size_hint_missed" not in hinted
+    missed = S.name_clusters(clusters, ["toaster"], tips, hints={"toaster": {"size_m": [2.0, 3.0]}}, **kw)["toaster"]
+    assert missed["cluster"] == plain["cluster"] and missed["size_hint_missed"] == [2.0, 3.0]
+
+
 def test_points_of_the_hand_are_not_objects():
     rng = np.random.default_rng(3)
     table = _plane(rng, 20000, 0.75, 0.5)

@@ -8,7 +8,8 @@ the task's prompts name.
 4. Name the clusters: prompt 1 is the object the fingertips first stay in contact with; every
    later prompt is the place the hand lingers over most afterwards (e.g. the bowl the toy is
    dropped into). Clusters the hand never dwells at (distractors) are never chosen. Optional
-   registry hints (``size_m``) filter.
+   registry hints (``size_m``: the object's extent range) are preferred: a cluster outside the
+   range is chosen only when none inside it qualifies, and the choice says so.
 5. Each chosen object's pixels (its pieces merged), closed and hole-filled and grown by GrabCut
    over the image, are its mask.
 
@@ -148,6 +149,9 @@ def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.nd
     distractor does not count); each later prompt: among the rest, the place the hand lingers
     over longest after that (the fingertips' centre horizontally within ``place_radius_m`` + half
     its size, and nearer to it than to the first object).
+    A ``hints[prompt]["size_m"]`` range is preferred (a piece split off the object by stereo holes
+    is smaller): clusters outside it are considered only when none inside it qualifies, and the
+    info then carries ``size_hint_missed``.
     Returns prompt → info; raises SegmentationError naming the prompt that matches nothing."""
     hints = hints or {}
     chosen: dict[str, dict] = {}
@@ -155,33 +159,13 @@ def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.nd
     after = 0
     first_centroid = np.zeros(3)
     for k, prompt in enumerate(prompts):
-        best = None
-        for i, c in enumerate(clusters):
-            if i in taken or c.extent_m < min_extent_m or len(c.points) < min_object_points:
-                continue  # specks: depth noise, pieces of the hand
-            size = hints.get(prompt, {}).get("size_m")
-            if size is not None and not (size[0] <= c.extent_m <= size[1]):
-                continue
-            if k == 0:
-                touch, closest = contact_frames(c, fingertips, contact_radius_m)
-                t = first_sustained(touch, dwell_frames)
-                score = None if t is None else (t, closest)
-            else:  # the place the hand goes after the first contact: it lingers above it, nearer
-                # to it than to the first object (so a place beside that object does not win)
-                tips = fingertips[after:]
-                ok = np.isfinite(tips).all(axis=(1, 2))
-                centre = np.full((len(tips), 2), np.nan)
-                centre[ok] = tips[ok].mean(axis=1)[:, :2]
-                d_c = np.linalg.norm(centre - c.centroid[:2], axis=1)
-                d_o = np.linalg.norm(centre - first_centroid[:2], axis=1)
-                with np.errstate(invalid="ignore"):
-                    near = (d_c <= place_radius_m + c.extent_m / 2) & (d_c < d_o)
-                closest = float(np.nanmin(d_c)) if np.isfinite(d_c).any() else float("inf")
-                t = first_sustained(near, dwell_frames)
-                t = None if t is None else t + after
-                score = None if t is None else (-int(near.sum()), closest)
-            if score is not None and (best is None or score < best[2]):
-                best = (i, t, score, closest)
+        size = hints.get(prompt, {}).get("size_m")
+        best = _best_cluster(clusters, taken, k, fingertips, after, first_centroid, size, contact_radius_m,
+                             place_radius_m, min_extent_m, min_object_points, dwell_frames)
+        missed = best is None and size is not None
+        if missed:
+            best = _best_cluster(clusters, taken, k, fingertips, after, first_centroid, None, contact_radius_m,
+                                 place_radius_m, min_extent_m, min_object_points, dwell_frames)
         if best is None:
             raise SegmentationError(
                 f"prompt {prompt!r} matches no object: none of the {len(clusters)} objects on the support surface "
@@ -193,7 +177,42 @@ def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.nd
             first_centroid = clusters[i].centroid
         chosen[prompt] = {"cluster": i, "frame": t, "closest_m": closest, "extent_m": clusters[i].extent_m,
                           "centroid_world": clusters[i].centroid.tolist(), "points": int(len(clusters[i].points))}
+        if missed:
+            chosen[prompt]["size_hint_missed"] = list(size)
     return chosen
+
+
+def _best_cluster(clusters, taken, k, fingertips, after, first_centroid, size, contact_radius_m, place_radius_m,
+                  min_extent_m, min_object_points, dwell_frames):
+    """(cluster index, frame, score, closest m) of prompt number ``k``'s best candidate among the
+    clusters not ``taken`` (extent within ``size`` when given), or None."""
+    best = None
+    for i, c in enumerate(clusters):
+        if i in taken or c.extent_m < min_extent_m or len(c.points) < min_object_points:
+            continue  # specks: depth noise, pieces of the hand
+        if size is not None and not (size[0] <= c.extent_m <= size[1]):
+            continue
+        if k == 0:
+            touch, closest = contact_frames(c, fingertips, contact_radius_m)
+            t = first_sustained(touch, dwell_frames)
+            score = None if t is None else (t, closest)
+        else:  # the place the hand goes after the first contact: it lingers above it, nearer
+            # to it than to the first object (so a place beside that object does not win)
+            tips = fingertips[after:]
+            ok = np.isfinite(tips).all(axis=(1, 2))
+            centre = np.full((len(tips), 2), np.nan)
+            centre[ok] = tips[ok].mean(axis=1)[:, :2]
+            d_c = np.linalg.norm(centre - c.centroid[:2], axis=1)
+            d_o = np.linalg.norm(centre - first_centroid[:2], axis=1)
+            with np.errstate(invalid="ignore"):
+                near = (d_c <= place_radius_m + c.extent_m / 2) & (d_c < d_o)
+            closest = float(np.nanmin(d_c)) if np.isfinite(d_c).any() else float("inf")
+            t = first_sustained(near, dwell_frames)
+            t = None if t is None else t + after
+            score = None if t is None else (-int(near.sum()), closest)
+        if score is not None and (best is None or score < best[2]):
+            best = (i, t, score, closest)
+    return best
 
 
 def hand_points(landmarks: np.ndarray, spacing_m: float = 0.01) -> np.ndarray:
