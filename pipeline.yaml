@@ -264,7 +264,7 @@ stages:
       horizon_s: 15.0
       grasp_heuristic: true # thumb within 5 cm of a finger: pull those fingertips together
       hand_orientation_cost: 0.0  # > 0: IK prior towards the in-scene demo's retargeted hand at its press (0.05: README)
-      hand_orientation_follows_object: true  # that prior turned by the object's observed yaw vs the in-scene demo's
+      hand_orientation_follows_object: false  # true: that prior turned by the object's observed yaw vs the in-scene demo's (no gain measured: README)
       videos: 2             # mp4s of the first episodes
       rerun_episodes: 3
       jobs: 2               # episodes in parallel processes (results do not depend on it)

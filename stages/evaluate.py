@@ -16,7 +16,7 @@ def evaluate(task, train, out, scene_hand=None, scene_segment=None, scene=None, 
              seed0: int = 100_000, obs: str = "perception",
              obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 1,
              horizon_s: float = 15.0, grasp_heuristic: bool = True, hand_orientation_cost: float = 0.0,
-             hand_orientation_follows_object: bool = True, videos: int = 2, rerun_episodes: int = 3, jobs: int = 2):
+             hand_orientation_follows_object: bool = False, videos: int = 2, rerun_episodes: int = 3, jobs: int = 2):
     import json
     import time
 

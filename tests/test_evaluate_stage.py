@@ -23,7 +23,7 @@ def test_unavailable_observation_and_missing_success_criterion_are_clear_errors(
                                          {"contact_map": {"index": "index"}})}
     with pytest.raises(ValueError, match="follows_object needs the in-scene demo's unproject entry"):
         evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="oracle",
-                 hand_orientation_cost=0.05, scene_hand=scene_hand, scene={})
+                 hand_orientation_cost=0.05, hand_orientation_follows_object=True, scene_hand=scene_hand, scene={})
 
 
 def test_ablation_rows_are_the_paper_table_and_every_variant():
