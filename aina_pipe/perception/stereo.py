@@ -92,24 +92,25 @@ class SGBMMatcher:
         self.params = p = params
         b2 = p.block_size * p.block_size
         self._pad = p.min_disparity + p.num_disparities
-        self._left = cv2.StereoSGBM_create(
-            minDisparity=p.min_disparity, numDisparities=p.num_disparities, blockSize=p.block_size,
-            P1=p.p1 if p.p1 is not None else 8 * b2, P2=p.p2 if p.p2 is not None else 32 * b2,
-            disp12MaxDiff=-1, preFilterCap=p.pre_filter_cap, uniquenessRatio=p.uniqueness_ratio,
-            speckleWindowSize=p.speckle_window_size, speckleRange=p.speckle_range,
-            mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+        def sgbm(lo: int, num: int, block: int, speckle_window: int):
+            """SGBM 3-way with these search and window settings, P1/P2 per block area as ``p`` says."""
+            area = block * block
+            return cv2.StereoSGBM_create(
+                minDisparity=lo, numDisparities=num, blockSize=block,
+                P1=8 * area if p.p1 is None else int(round(p.p1 * area / b2)),
+                P2=32 * area if p.p2 is None else int(round(p.p2 * area / b2)),
+                disp12MaxDiff=-1, preFilterCap=p.pre_filter_cap, uniquenessRatio=p.uniqueness_ratio,
+                speckleWindowSize=speckle_window, speckleRange=p.speckle_range, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+
+        self._left = sgbm(p.min_disparity, p.num_disparities, p.block_size, p.speckle_window_size)
         self._mirror, self._mirror_lo = self._left, p.min_disparity
         if p.lr_check_scale != 1.0:
             lo = int(math.floor(p.min_disparity * p.lr_check_scale))
             hi = int(math.ceil((p.min_disparity + p.num_disparities) * p.lr_check_scale)) + 1
             block = max(3, int(round(p.block_size * p.lr_check_scale)) | 1)
-            self._mirror, self._mirror_lo = cv2.StereoSGBM_create(
-                minDisparity=lo, numDisparities=16 * int(math.ceil((hi - lo) / 16.0)), blockSize=block,
-                P1=8 * block * block if p.p1 is None else int(round(p.p1 * block * block / b2)),
-                P2=32 * block * block if p.p2 is None else int(round(p.p2 * block * block / b2)),
-                disp12MaxDiff=-1, preFilterCap=p.pre_filter_cap, uniquenessRatio=p.uniqueness_ratio,
-                speckleWindowSize=max(1, int(p.speckle_window_size * p.lr_check_scale ** 2)),
-                speckleRange=p.speckle_range, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY), lo
+            self._mirror = sgbm(lo, 16 * int(math.ceil((hi - lo) / 16.0)), block,
+                                max(1, int(p.speckle_window_size * p.lr_check_scale ** 2)))
+            self._mirror_lo = lo
         self._right = self._wls = None
         if p.wls:
             if not hasattr(cv2, "ximgproc"):
