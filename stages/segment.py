@@ -89,7 +89,7 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
         if tips is None:
             raise S.SegmentationError("the recording has no hand trajectory, which names the objects")
         chosen = S.name_clusters(clusters, prompts, tips, contact_radius_m=contact_radius_m,
-                                 place_radius_m=place_radius_m, hints=task.get("hints"),
+                                 place_radius_m=place_radius_m, hints=task.get("hints"), merge_gap_m=merge_gap_m,
                                  min_object_points=min_object_points, min_extent_m=min_object_extent_m,
                                  dwell_frames=dwell_frames)
     except S.SegmentationError as exc:

@@ -131,3 +131,29 @@ def test_grabcut_grows_a_mask_over_the_part_stereo_missed():
     m = S.cluster_mask(cl, img, background, grow_px=50)
     iou = lambda a: (a & truth).sum() / (a | truth).sum()  # noqa: E731
     assert iou(m0) < 0.6 and iou(m) > 0.9
+
+
+def test_a_size_hint_is_checked_on_the_object_the_touched_piece_belongs_to():
+    """Stereo holes split the toaster into two halves 3 cm apart, each too small for the hint; the
+    hand touches one half first, then a toaster-sized distractor. On the pieces alone the hint
+    would pick the distractor; checked on the piece joined with its other half (as its mask
+    will be) it keeps the touched toaster."""
+    rng = np.random.default_rng(3)
+    table = _plane(rng, 20000, 0.75, 0.6)
+    half_a = _box(rng, 4000, (-0.085, 0.0, 0.79), (0.14, 0.12, 0.08))
+    half_b = _box(rng, 4000, (0.085, 0.0, 0.79), (0.14, 0.12, 0.08))
+    other = _box(rng, 8000, (0.0, 0.35, 0.79), (0.30, 0.12, 0.08))
+    pts = np.concatenate([table, half_a, half_b, other])
+    pix = np.c_[np.arange(len(pts)) % 512, np.arange(len(pts)) // 512 % 512]
+    n, d, inl = S.fit_support_plane(pts)
+    clusters = S.objects_on_plane(pts, pix, n, d, inl)
+    near = lambda xy: min(range(len(clusters)), key=lambda i: np.linalg.norm(clusters[i].centroid[:2] - xy))  # noqa: E731
+    ia, ib, io = near((-0.085, 0.0)), near((0.085, 0.0)), near((0.0, 0.35))
+    assert len({ia, ib, io}) == 3 and clusters[ia].extent_m < 0.2 and clusters[io].extent_m > 0.25
+    tips = _tips_path([(-0.085, 0.0, 0.85), (0.0, 0.35, 0.85)])
+    kw = dict(min_object_points=500, hints={"toaster": {"size_m": [0.25, 0.45]}})
+    pieces = S.name_clusters(clusters, ["toaster"], tips, **kw)["toaster"]
+    assert pieces["cluster"] == io
+    merged = S.name_clusters(clusters, ["toaster"], tips, merge_gap_m=0.04, **kw)["toaster"]
+    assert merged["cluster"] == ia and "size_hint_missed" not in merged
+    assert 0.25 < merged["extent_merged_m"] < 0.35

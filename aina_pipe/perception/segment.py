@@ -8,8 +8,9 @@ the task's prompts name.
 4. Name the clusters: prompt 1 is the object the fingertips first stay in contact with; every
    later prompt is the place the hand lingers over most afterwards (e.g. the bowl the toy is
    dropped into). Clusters the hand never dwells at (distractors) are never chosen. Optional
-   registry hints (``size_m``: the object's extent range) are preferred: a cluster outside the
-   range is chosen only when none inside it qualifies, and the choice says so.
+   registry hints (``size_m``: the object's extent range, checked on the cluster joined with its
+   pieces, as its mask will be) are preferred: a cluster outside the range is chosen only when
+   none inside it qualifies, and the choice says so.
 5. Each chosen object's pixels (its pieces merged), closed and hole-filled and grown by GrabCut
    over the image, are its mask.
 
@@ -142,8 +143,9 @@ def first_sustained(mask: np.ndarray, frames: int) -> int | None:
 
 
 def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.ndarray, *, contact_radius_m: float = 0.04,
-                  place_radius_m: float = 0.12, hints: dict | None = None, min_extent_m: float = 0.03,
-                  min_object_points: int = 800, dwell_frames: int = 5) -> dict[str, dict]:
+                  place_radius_m: float = 0.12, hints: dict | None = None, merge_gap_m: float | None = None,
+                  min_extent_m: float = 0.03, min_object_points: int = 800,
+                  dwell_frames: int = 5) -> dict[str, dict]:
     """Which cluster each prompt names (see the module docstring). The first prompt: the object
     the fingertips first stay in contact with for ``dwell_frames`` frames (a hand passing over a
     distractor does not count); each later prompt: among the rest, the place the hand lingers
@@ -151,21 +153,26 @@ def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.nd
     its size, and nearer to it than to the first object).
     A ``hints[prompt]["size_m"]`` range is preferred (a piece split off the object by stereo holes
     is smaller): clusters outside it are considered only when none inside it qualifies, and the
-    info then carries ``size_hint_missed``.
+    info then carries ``size_hint_missed``. With ``merge_gap_m`` the range is checked on each
+    cluster joined with its pieces (``merge_fragments``), so a touched piece of the object qualifies.
     Returns prompt → info; raises SegmentationError naming the prompt that matches nothing."""
     hints = hints or {}
+    sizes = None
+    if any("size_m" in h for h in hints.values()):
+        sizes = [c.extent_m if merge_gap_m is None else merge_fragments(clusters, i, merge_gap_m).extent_m
+                 for i, c in enumerate(clusters)]
     chosen: dict[str, dict] = {}
     taken: set[int] = set()
     after = 0
     first_centroid = np.zeros(3)
     for k, prompt in enumerate(prompts):
         size = hints.get(prompt, {}).get("size_m")
-        best = _best_cluster(clusters, taken, k, fingertips, after, first_centroid, size, contact_radius_m,
+        best = _best_cluster(clusters, taken, k, fingertips, after, first_centroid, size, sizes, contact_radius_m,
                              place_radius_m, min_extent_m, min_object_points, dwell_frames)
         missed = best is None and size is not None
         if missed:
-            best = _best_cluster(clusters, taken, k, fingertips, after, first_centroid, None, contact_radius_m,
-                                 place_radius_m, min_extent_m, min_object_points, dwell_frames)
+            best = _best_cluster(clusters, taken, k, fingertips, after, first_centroid, None, sizes,
+                                 contact_radius_m, place_radius_m, min_extent_m, min_object_points, dwell_frames)
         if best is None:
             raise SegmentationError(
                 f"prompt {prompt!r} matches no object: none of the {len(clusters)} objects on the support surface "
@@ -177,20 +184,23 @@ def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.nd
             first_centroid = clusters[i].centroid
         chosen[prompt] = {"cluster": i, "frame": t, "closest_m": closest, "extent_m": clusters[i].extent_m,
                           "centroid_world": clusters[i].centroid.tolist(), "points": int(len(clusters[i].points))}
+        if sizes is not None:
+            chosen[prompt]["extent_merged_m"] = sizes[i]
         if missed:
             chosen[prompt]["size_hint_missed"] = list(size)
     return chosen
 
 
-def _best_cluster(clusters, taken, k, fingertips, after, first_centroid, size, contact_radius_m, place_radius_m,
-                  min_extent_m, min_object_points, dwell_frames):
+def _best_cluster(clusters, taken, k, fingertips, after, first_centroid, size, sizes, contact_radius_m,
+                  place_radius_m, min_extent_m, min_object_points, dwell_frames):
     """(cluster index, frame, score, closest m) of prompt number ``k``'s best candidate among the
-    clusters not ``taken`` (extent within ``size`` when given), or None."""
+    clusters not ``taken`` (with ``sizes[i]``, the extent a hint is checked on, within ``size``
+    when given), or None."""
     best = None
     for i, c in enumerate(clusters):
         if i in taken or c.extent_m < min_extent_m or len(c.points) < min_object_points:
             continue  # specks: depth noise, pieces of the hand
-        if size is not None and not (size[0] <= c.extent_m <= size[1]):
+        if size is not None and not (size[0] <= sizes[i] <= size[1]):
             continue
         if k == 0:
             touch, closest = contact_frames(c, fingertips, contact_radius_m)
