@@ -354,12 +354,8 @@ class _Offscreen:
         mujoco.mjr_readPixels(rgb, None, self.rect, self.ctx)
         flags = self.scene.flags.copy()
         try:
-            f = mujoco.mjtRndFlag
-            self.scene.flags[f.mjRND_SEGMENT] = True
-            self.scene.flags[f.mjRND_IDCOLOR] = True
-            # effects that change neither ids nor depth (shadows alone cost ~3x the pass on llvmpipe)
-            for effect in (f.mjRND_SHADOW, f.mjRND_REFLECTION, f.mjRND_SKYBOX, f.mjRND_FOG, f.mjRND_HAZE):
-                self.scene.flags[effect] = False
+            self.scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = True
+            self.scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True
             ids = np.empty((self.height, self.width, 3), np.uint8)
             ndc = np.empty((self.height, self.width), np.float32)
             mujoco.mjr_render(self.rect, self.scene, self.ctx)
