@@ -29,6 +29,17 @@ def test_support_plane_is_the_table_not_the_floor_nor_an_object_top():
     assert inl[30000:42000].mean() > 0.95 and inl[:30000].mean() < 0.01
 
 
+def test_a_table_with_fewer_points_than_the_floor_and_a_speck_above_it_is_still_the_support():
+    """The table seen at a grazing angle has fewer inliers than the floor beyond it, and a small
+    plane 35 cm above it (a shelf edge, a noisy patch) must not make the table a floor."""
+    rng = np.random.default_rng(5)
+    floor = _plane(rng, 30000, 0.0, 2.0)
+    table = _plane(rng, 9000, 0.75, 0.5)
+    speck = _plane(rng, 800, 1.10, 0.05)
+    n, d, inl = S.fit_support_plane(np.concatenate([floor, table, speck]))
+    assert -d == pytest.approx(0.75, abs=0.005) and inl[30000:39000].mean() > 0.95
+
+
 def _scene(rng):
     table = _plane(rng, 20000, 0.75, 0.5)
     target = _box(rng, 9000, (0.1, 0.0, 0.85), (0.25, 0.15, 0.2))

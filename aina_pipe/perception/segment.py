@@ -54,10 +54,13 @@ def depth_to_world(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, st
 
 
 def fit_support_plane(points: np.ndarray, *, distance_m: float = 0.008, max_tilt_deg: float = 15.0,
-                      tries: int = 5, min_inliers: int = 500, floor_gap_m: float = 0.3, seed: int = 0):
-    """The support surface: the largest near-horizontal plane (RANSAC, open3d) among the few
+                      tries: int = 10, min_inliers: int = 500, floor_gap_m: float = 0.3, floor_ratio: float = 0.25,
+                      seed: int = 0):
+    """The support surface: the largest near-horizontal plane (RANSAC, open3d) among the ``tries``
     largest planes, after setting aside a floor — a plane with another horizontal plane at least
-    ``floor_gap_m`` above it. (An object's flat top is smaller than the table around it.)
+    ``floor_gap_m`` above it that has at least ``floor_ratio`` of its inliers (a table seen at a
+    grazing angle gives fewer inliers than the floor beyond it; a speck of a plane above the table
+    does not make the table a floor). An object's flat top is smaller than the table around it.
     Returns (normal (3,) pointing up, offset d with n·p + d = 0, inlier mask)."""
     import open3d as o3d
 
@@ -80,8 +83,8 @@ def fit_support_plane(points: np.ndarray, *, distance_m: float = 0.008, max_tilt
         remaining = np.setdiff1d(remaining, idx)
     if not candidates:
         raise SegmentationError("no horizontal support surface found in the first frame's depth")
-    top = max(c[3] for c in candidates)
-    above_floor = [c for c in candidates if c[3] > top - floor_gap_m]
+    above_floor = [c for c in candidates
+                   if not any(o[3] >= c[3] + floor_gap_m and len(o[2]) >= floor_ratio * len(c[2]) for o in candidates)]
     n, d, idx, _ = max(above_floor, key=lambda c: len(c[2]))
     mask = np.zeros(len(points), dtype=bool)
     mask[idx] = True
