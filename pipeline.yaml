@@ -198,7 +198,6 @@ stages:
       centroid_frames: 3    # object centroid = mean over the first frames that see the object
       refine_search_deg: 60.0  # refine the hand's yaw within +-this by overlaying the object clouds (0 = AINA exactly)
       object_fit: yaw_xy    # the overlay: yaw_xy (yaw + horizontal offset on the upward faces) | yaw (clouds centred on their centroids)
-      cloud_frames: 1       # the object fit's clouds: each point's median over the first frames that see the object
       height_from: support_plane  # z offset: the two demos' table planes (segment) | centroid (AINA)
       fit_prompts: anchor   # centroids and object fit from the registry's anchor_prompt (default: the first prompt),
                             # e.g. the toy task's fixed bowl: toy and bowl stand differently in every demo | all

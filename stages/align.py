@@ -28,7 +28,7 @@ from __future__ import annotations
 
 def align(recording, task, ingest, unproject, scene, out, segment=None, scene_segment=None, *,
           keypoints: str = "landmarks", centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "yaw_xy",
-          height_from: str = "support_plane", fit_prompts: str = "anchor", cloud_frames: int = 1,
+          height_from: str = "support_plane", fit_prompts: str = "anchor",
           head_in_base_m: tuple = (0.15, 0.0, 0.48)):
     import numpy as np
 
@@ -62,8 +62,7 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
                                 s_arrays["object_points"], s_arrays["object_visible"], s_arrays["hand_landmarks"],
                                 keypoints=None if keypoints == "landmarks" else range(5),
                                 centroid_frames=centroid_frames, refine_search_deg=refine_search_deg,
-                                object_fit=object_fit, wild_fit=fit[0], scene_fit=fit[1], fit_yaw=fit_yaw,
-                                cloud_frames=cloud_frames)
+                                object_fit=object_fit, wild_fit=fit[0], scene_fit=fit[1], fit_yaw=fit_yaw)
     except ValueError as exc:
         raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
     notes = []

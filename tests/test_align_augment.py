@@ -401,21 +401,3 @@ def test_fit_yaw_off_keeps_the_hands_yaw_and_the_anchor_prompt_alone_is_fitted()
     box = rng.uniform([-0.14, -0.08, 0.19], [0.14, 0.08, 0.19], (2000, 3))
     yaw, _, _, contrast = register_yaw_xy(box @ rot_z(0.4).T, box, 0.0)
     assert contrast > 0.5 and wrap(yaw + 0.4) < 1.0
-
-
-def test_median_cloud_takes_the_depth_noise_out_of_a_still_object_and_drops_unseen_points():
-    from aina_pipe.geometry.align import median_cloud
-
-    rng = np.random.default_rng(4)
-    true = rng.uniform(-0.1, 0.1, (200, 3))
-    P = true + rng.normal(0, 0.01, (5, 200, 3))
-    V = rng.random((5, 200)) > 0.2
-    V[:, :10] = False                                  # never seen
-    P[2, 20:30] = np.nan                               # lost depth in one frame
-    one = median_cloud(P, V, [0])
-    np.testing.assert_array_equal(one, P[0][V[0]])     # one frame: that frame's visible points
-    five = median_cloud(P, V, [0, 1, 2, 3, 4])
-    assert five.shape == (190, 3) and np.isfinite(five).all()
-    err1 = np.linalg.norm(one - true[V[0]], axis=1).mean()
-    err5 = np.linalg.norm(five - true[10:], axis=1).mean()
-    assert err5 < 0.7 * err1

@@ -72,17 +72,6 @@ def object_centroid(points: np.ndarray, visible: np.ndarray, frames: int) -> tup
     return np.mean(cents, axis=0), used
 
 
-def median_cloud(points: np.ndarray, visible: np.ndarray, frames: list[int]) -> np.ndarray:
-    """(M, 3): each point's median position over ``frames`` of (T, N, 3) / (T, N), over the
-    frames that see it; points no frame sees are left out. The object stands still before the
-    hand reaches it, so this takes the per-frame depth noise out of its first-frame cloud."""
-    P = np.asarray(points, float)[frames].copy()
-    ok = np.asarray(visible, bool)[frames] & np.isfinite(P).all(axis=2)
-    P[~ok] = np.nan
-    seen = ok.any(axis=0)
-    return np.nanmedian(P[:, seen], axis=0)
-
-
 def first_hand_frame(keypoints: np.ndarray, required: np.ndarray) -> int:
     """The first frame where every ``required`` keypoint index (of (T, K, 3)) is finite, else -1."""
     ok = np.isfinite(keypoints[:, required]).all(axis=(1, 2))
@@ -240,7 +229,7 @@ class Alignment:
 def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scene_visible, scene_hand, *,
                         keypoints=None, required=(0, 1, 2, 3, 4), centroid_frames: int = 3,
                         refine_search_deg: float = 0.0, object_fit: str = "yaw", wild_fit=None, scene_fit=None,
-                        fit_yaw: bool = True, cloud_frames: int = 1) -> Alignment:
+                        fit_yaw: bool = True) -> Alignment:
     """AINA's alignment of one in-the-wild demo to the in-scene demo.
 
     Object points (T, N, 3) with visibility (T, N) and hand keypoints (T, K, 3) (NaN = not
@@ -254,8 +243,6 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     ``fit_yaw=False``: the offset only, the hand's yaw kept — for a round object).
     ``wild_fit`` / ``scene_fit`` (N,) bool choose the object points the centroids and the object
     fit use (default all): the anchor prompt's, when the demos place several objects differently.
-    The object fit's clouds are each point's median over the first ``cloud_frames`` frames that
-    see the object (:func:`median_cloud`; 1 = the first frame's cloud).
     """
     if object_fit not in ("yaw", "yaw_xy"):
         raise ValueError(f"object_fit must be 'yaw' or 'yaw_xy', got {object_fit!r}")
@@ -286,8 +273,8 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     c_s, fs = object_centroid(scene_points, scene_visible, centroid_frames)
     hand_yaw, fit, offset, contrast = yaw, float("nan"), np.zeros(3), float("nan")
     if refine_search_deg > 0:
-        A = median_cloud(wild_points, wild_visible, object_centroid(wild_points, wild_visible, cloud_frames)[1])
-        B = median_cloud(scene_points, scene_visible, object_centroid(scene_points, scene_visible, cloud_frames)[1])
+        cloud = lambda P, V, t: P[t][V[t] & np.isfinite(P[t]).all(axis=1)]  # noqa: E731
+        A, B = cloud(wild_points, wild_visible, fw[0]), cloud(scene_points, scene_visible, fs[0])
         if object_fit == "yaw":
             yaw, fit = refine_yaw_on_objects(A, B, yaw, search_deg=refine_search_deg)
         else:
