@@ -360,6 +360,9 @@ def test_upward_surface_registration_removes_the_view_bias_of_the_centroids():
     assert err(centred) > 0.03
     assert err(fit) < 0.005 and wrap(fit.yaw + yaw_true) < 1.0
     assert np.allclose(fit.object_offset_m[2], 0.0)
+    then = align_wild_to_scene(A, VA, Hw, B, VB, H[:1], centroid_frames=1, refine_search_deg=60,
+                               object_fit="yaw_then_xy")  # the centred overlay's yaw, then the offset at it
+    assert then.yaw == centred.yaw and err(then) < 0.5 * err(centred)
     top = upward_surface(P[seen_scene])
     assert 0.9 < len(top) / np.sum(seen_scene & (N[:, 2] > 0.5)) < 1.1 and np.all(top[:, 2] > 0.19)
     with pytest.raises(ValueError, match="trim"):

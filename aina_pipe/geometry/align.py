@@ -240,12 +240,13 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     hand's yaw by overlaying the first-frame object clouds: ``object_fit="yaw"`` overlays them
     centred on their centroids (:func:`refine_yaw_on_objects`); ``"yaw_xy"`` also fits the
     horizontal offset, so the centroids' view bias does not enter (:func:`register_yaw_xy`;
-    ``fit_yaw=False``: the offset only, the hand's yaw kept — for a round object).
+    ``fit_yaw=False``: the offset only, the hand's yaw kept — for a round object);
+    ``"yaw_then_xy"`` takes the yaw of ``"yaw"`` and then fits the offset at that yaw.
     ``wild_fit`` / ``scene_fit`` (N,) bool choose the object points the centroids and the object
     fit use (default all): the anchor prompt's, when the demos place several objects differently.
     """
-    if object_fit not in ("yaw", "yaw_xy"):
-        raise ValueError(f"object_fit must be 'yaw' or 'yaw_xy', got {object_fit!r}")
+    if object_fit not in ("yaw", "yaw_xy", "yaw_then_xy"):
+        raise ValueError(f"object_fit must be 'yaw', 'yaw_xy' or 'yaw_then_xy', got {object_fit!r}")
     K = wild_hand.shape[1]
     cand = np.arange(K) if keypoints is None else np.asarray(keypoints, int)
     req = np.asarray(required, int)
@@ -278,8 +279,11 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
         if object_fit == "yaw":
             yaw, fit = refine_yaw_on_objects(A, B, yaw, search_deg=refine_search_deg)
         else:
+            if object_fit == "yaw_then_xy" and fit_yaw:
+                yaw, _ = refine_yaw_on_objects(A, B, yaw, search_deg=refine_search_deg)
             A, B = upward_surface(A), upward_surface(B)
-            yaw, delta, fit, contrast = register_yaw_xy(A, B, yaw, search_deg=refine_search_deg, fit_yaw=fit_yaw)
+            yaw, delta, fit, contrast = register_yaw_xy(A, B, yaw, search_deg=refine_search_deg,
+                                                        fit_yaw=fit_yaw and object_fit == "yaw_xy")
             # B ~ R(p - mean A) + mean B + delta = R(p - c_w) + target, heights kept from the centroids
             target = B.mean(axis=0) + delta + rot_z(yaw) @ (c_w - A.mean(axis=0))
             offset = np.array([target[0] - c_s[0], target[1] - c_s[1], 0.0])
