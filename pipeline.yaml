@@ -199,6 +199,7 @@ stages:
       refine_search_deg: 60.0  # refine the hand's yaw within +-this by overlaying the object clouds (0 = AINA exactly)
       object_fit: yaw_xy    # the overlay: yaw_xy (yaw + horizontal offset on the upward faces) | yaw (clouds centred on their centroids)
                             # | yaw_then_xy (the yaw of `yaw`, then yaw_xy's offset at it: drawer 5.6° / 5.8 cm vs 10.9° / 5.3 cm, toaster quick 13.9° vs 5.4°)
+                            # | hull (the wild cloud onto the faces of the in-scene object's visual hull on its table: a partial view is not pulled to the middle)
       height_from: support_plane  # z offset: the two demos' table planes (segment) | centroid (AINA)
       fit_prompts: anchor   # centroids and object fit from the registry's anchor_prompt (default: the first prompt),
                             # e.g. the toy task's fixed bowl: toy and bowl stand differently in every demo | all

@@ -10,7 +10,10 @@ yaw is refined within ±``refine_search_deg`` on the first-frame object clouds (
 different sides of an object, so the hand alone leaves ~20° of yaw error; 0 = the paper's method
 exactly), either overlaying them centred on their centroids (``object_fit: yaw``) or registering
 their upward-facing points in yaw and horizontal offset (``yaw_xy``, the default: the top faces
-both views see, so the x, y offset no longer carries the centroids' view bias). The object fit
+both views see, so the x, y offset no longer carries the centroids' view bias) or registering the
+in-the-wild cloud onto the faces of the in-scene object's visual hull (``hull``: the in-scene
+cloud's footprint extruded from its table; a cloud that saw only part of the object, e.g. the
+front of a white drawer, keeps its place on it instead of being slid to the middle). The object fit
 and the centroids use the anchor prompt's points (``fit_prompts: anchor``: the registry's
 ``anchor_prompt``, the object that stays put — the toy task's bowl, which the evaluation fixes
 too; by default the first prompt), not every object's, whose layout differs in every demo; the
@@ -57,20 +60,24 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
     fit_yaw = align_yaw == "objects"
     fit = [np.asarray(u["prompt_index"]) == prompts.index(anchor)
            if fit_prompts == "anchor" and anchor is not None and "prompt_index" in u else None for u in (unproject, sc)]
+    h_w, h_s = _table_height(segment), _table_height(next(iter((scene_segment or {}).values()), None))
+    notes = []
+    if object_fit == "hull" and (h_w is None or h_s is None):
+        notes.append("no support plane on one side: object_fit yaw_xy instead of hull")
+        object_fit = "yaw_xy"
     try:
         a = align_wild_to_scene(arrays["object_points"], arrays["object_visible"], arrays["hand_landmarks"],
                                 s_arrays["object_points"], s_arrays["object_visible"], s_arrays["hand_landmarks"],
                                 keypoints=None if keypoints == "landmarks" else range(5),
                                 centroid_frames=centroid_frames, refine_search_deg=refine_search_deg,
-                                object_fit=object_fit, wild_fit=fit[0], scene_fit=fit[1], fit_yaw=fit_yaw)
+                                object_fit=object_fit, wild_fit=fit[0], scene_fit=fit[1], fit_yaw=fit_yaw,
+                                wild_plane_height=h_w, scene_plane_height=h_s)
     except ValueError as exc:
         raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
-    notes = []
     T = a.T_base_world.copy()
     if height_from == "support_plane":
         # the objects stand on a table in both demos: match the tables' heights (the segment stage's
         # RANSAC planes), not the visible-surface centroids (each demo sees the object from its own side)
-        h_w, h_s = _table_height(segment), _table_height(next(iter((scene_segment or {}).values()), None))
         if h_w is None or h_s is None:
             notes.append("no support plane on one side: height from the object centroids")
         else:

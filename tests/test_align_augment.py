@@ -202,6 +202,9 @@ def test_align_stage_outputs_and_diagnostics(tmp_path):
     assert np.allclose(entry["fingertips"], scene["fingertips"] - [0.02, 0.0, 0.0], atol=1e-4)
     assert np.allclose(entry["object_points"][0].mean(0), np.asarray(attrs["scene_centroid_base"]), atol=1e-4)
     assert entry["T_base_world"].shape == (4, 4) and entry["T_base_world_fixed"].shape == (4, 4)
+    _, fallback = run_stage(align_stage, tmp_path / "h", recording={"id": rid}, task=TASK, ingest=ingest[rid],
+                            unproject=unproject[rid], scene={"scene-000": scene}, object_fit="hull")
+    assert fallback["object_fit"] == "yaw_xy" and any("instead of hull" in n for n in fallback["notes"])
     with pytest.raises(ValueError, match="wild-001.*exactly one in-scene demo"):
         run_stage(align_stage, tmp_path / "b", recording={"id": rid}, task=TASK, ingest=ingest[rid], unproject=unproject[rid],
                   scene={})
@@ -367,6 +370,48 @@ def test_upward_surface_registration_removes_the_view_bias_of_the_centroids():
     assert 0.9 < len(top) / np.sum(seen_scene & (N[:, 2] > 0.5)) < 1.1 and np.all(top[:, 2] > 0.19)
     with pytest.raises(ValueError, match="trim"):
         register_yaw_xy(A[0], B[0], 0.0, trim=0.0)
+
+
+def test_hull_registration_places_a_partial_cloud_on_the_in_scene_object():
+    """The drawer's case: the in-scene cameras see the box's whole top and its far faces; the
+    glasses' stereo finds only the near face and a strip of the top along its near edge (a white
+    top has no texture). Overlaying the clouds' upward points slides the strip to the middle of
+    the top (cm off); registering the wild cloud onto the faces of the in-scene hull does not."""
+    from aina_pipe.geometry.align import ObjectHull
+
+    rng = np.random.default_rng(7)
+    P, N = _box_surface(rng, size=(0.35, 0.25, 0.18), n=6000)
+    seen_scene = (np.einsum("ij,ij->i", np.array([0.9, 0.5, 0.7]) - P, N) > 0)
+    near = np.einsum("ij,ij->i", np.array([0.0, -0.6, 0.45]) - P, N) > 0
+    seen_wild = near & ((N[:, 2] < 0.5) | (P[:, 1] < -0.07))  # near face + a 5.5 cm strip of the top
+    table_w, table_s = 0.71, 0.0  # support-plane heights in each frame
+    yaw_true, off = -2.4, np.array([0.8, 1.9, table_w])
+    Pw = P @ rot_z(yaw_true).T + off
+    _, _, H = scene_demo()
+    Hw = H[:1] @ rot_z(yaw_true).T + off
+    Hw = (Hw - Hw[0].mean(0)) @ rot_z(np.radians(-20)).T + Hw[0].mean(0)  # the hand is 20° off
+    A, B = Pw[seen_wild][None], P[seen_scene][None]
+    VA, VB = np.ones(A.shape[:2], bool), np.ones(B.shape[:2], bool)
+    kw = dict(centroid_frames=1, refine_search_deg=60)
+    T_true = np.linalg.inv(yaw_about_pivot(yaw_true, np.zeros(3), off - [0, 0, table_w]))
+    centre = np.array([[0.0, 0.0, 0.09]]) @ rot_z(yaw_true).T + off
+    err = lambda a: np.linalg.norm((apply_transform(a.T_base_world, centre) - apply_transform(T_true, centre))[0, :2])  # noqa: E731
+    wrap = lambda x: abs(np.degrees((x + np.pi) % (2 * np.pi) - np.pi))  # noqa: E731
+    overlay = align_wild_to_scene(A, VA, Hw, B, VB, H[:1], object_fit="yaw_xy", **kw)
+    hull = align_wild_to_scene(A, VA, Hw, B, VB, H[:1], object_fit="hull", wild_plane_height=table_w,
+                               scene_plane_height=table_s, **kw)
+    assert err(overlay) > 0.03
+    assert err(hull) < 0.005 and wrap(hull.yaw + yaw_true) < 1.0 and hull.object_fit_m < 0.002
+    assert hull.object_offset_m[2] == 0.0 and hull.yaw_contrast > 0.5
+    kept = align_wild_to_scene(A, VA, Hw, B, VB, H[:1], object_fit="hull", wild_plane_height=table_w,
+                               scene_plane_height=table_s, fit_yaw=False, **kw)
+    assert kept.yaw == kept.hand_yaw and np.isnan(kept.yaw_contrast)
+    with pytest.raises(ValueError, match="support-plane heights"):
+        align_wild_to_scene(A, VA, Hw, B, VB, H[:1], object_fit="hull", **kw)
+    # the hull's faces: a point on the top, one 2 cm outside a side, one inside below the top
+    box = ObjectHull(P[seen_scene])
+    d = box.distance(np.array([[0.0, 0.0, 0.18], [0.175 + 0.02, 0.0, 0.09], [0.0, 0.0, 0.1]]))
+    assert np.allclose(d, [0.0, 0.02, 0.08], atol=0.004)
 
 
 def test_fit_yaw_off_keeps_the_hands_yaw_and_the_anchor_prompt_alone_is_fitted():

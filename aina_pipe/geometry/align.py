@@ -207,6 +207,122 @@ def register_yaw_xy(wild_points: np.ndarray, scene_points: np.ndarray, yaw0: flo
     return float(yaw), delta, float(cost(a @ rot_z(yaw).T + delta)), contrast
 
 
+class ObjectHull:
+    """The visual hull of an object standing on a support plane: the convex hull of its cloud's
+    horizontal footprint, extruded from the plane up to the cloud's top (the ``top_quantile`` of
+    its heights above the plane).
+
+    ``points`` (K, 3): x, y in the demo's frame and z = height above its support plane (m). Built
+    from the in-scene demo (two fixed RGB-D cameras measure the object's top and the sides they
+    face), it is the model a partial in-the-wild cloud is registered onto: each in-the-wild point
+    should lie on one of its faces, wherever the glasses happened to see the object. Convex, so a
+    concave footprint is filled in. Distances come from a 2D signed distance field of the
+    footprint on a ``resolution_m`` grid reaching ``margin_m`` beyond it.
+    """
+
+    def __init__(self, points: np.ndarray, *, top_quantile: float = 0.95, resolution_m: float = 0.0025,
+                 margin_m: float = 0.3):
+        import cv2
+        from scipy import ndimage
+        from scipy.spatial import ConvexHull
+
+        points = np.asarray(points, float)
+        if len(points) < 10:
+            raise ValueError(f"an object hull needs at least 10 points, got {len(points)}")
+        xy = points[:, :2]
+        self.top_m = float(np.quantile(points[:, 2], top_quantile))
+        self.footprint = xy[ConvexHull(xy).vertices]  # (P, 2), counter-clockwise
+        self.origin = xy.min(axis=0) - margin_m
+        self.resolution_m = resolution_m
+        shape = np.ceil((xy.max(axis=0) + margin_m - self.origin) / resolution_m).astype(int) + 1
+        inside = np.zeros((shape[1], shape[0]), np.uint8)
+        corners = np.round((self.footprint - self.origin) / resolution_m).astype(np.int32)
+        cv2.fillPoly(inside, [corners.reshape(-1, 1, 2)], 1)
+        inside = inside.astype(bool)
+        # signed distance to the footprint's outline: negative inside (m)
+        self.sdf = (ndimage.distance_transform_edt(~inside) - ndimage.distance_transform_edt(inside)) * resolution_m
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Unsigned distance (m) of points (..., 3) (z = height above the plane) to the hull's side
+        and top faces."""
+        from scipy import ndimage
+
+        points = np.asarray(points, float)
+        uv = (points[..., :2] - self.origin) / self.resolution_m
+        sd = ndimage.map_coordinates(self.sdf, [uv[..., 1].ravel(), uv[..., 0].ravel()], order=1,
+                                     mode="nearest").reshape(points.shape[:-1])
+        above = points[..., 2] - self.top_m
+        inner = np.where(above > 0, above, np.minimum(-sd, -above))  # inside the footprint: top or a side
+        return np.where(sd < 0, inner, np.hypot(sd, np.maximum(above, 0.0)))
+
+
+def register_on_hull(wild_points: np.ndarray, hull: ObjectHull, wild_pivot: np.ndarray, scene_pivot: np.ndarray,
+                     yaw0: float, *, search_deg: float = 60.0, step_deg: float = 3.0,
+                     offset_range_m: float | None = None, offset_step_m: float = 0.015, cap_m: float = 0.02,
+                     starts: int = 5, grid_points: int = 400,
+                     fit_yaw: bool = True) -> tuple[float, np.ndarray, float, float]:
+    """Yaw and horizontal offset that put a partial object cloud onto the faces of the in-scene
+    object's hull.
+
+    ``wild_points`` (M, 3): x, y in the Aria world and z = height above the demo's support plane
+    (m). A candidate maps p -> R_z(yaw) (p - ``wild_pivot``) + ``scene_pivot`` + δ in x, y (heights
+    kept). The cost is the mean distance of the points to the hull's faces, each capped at
+    ``cap_m`` (handles, noise and what the hull lacks cost at most that; a hard trim instead would
+    let a whole face of the cloud be dropped: a box's near face fits its far one once the top strip
+    seen with it is trimmed away). It is evaluated on a grid (yaw within
+    ``yaw0 ± search_deg`` at ``step_deg``; δ within ±``offset_range_m`` at ``offset_step_m``, by
+    default half the footprint's largest extent + 5 cm: two views from opposite sides put the
+    centroids up to that far apart; at most ``grid_points`` of the cloud), then refined by
+    Nelder–Mead on the whole cloud from the ``starts`` best grid cells. Unlike overlaying two clouds, a
+    cloud that saw only part of the object (the glasses' stereo finds no texture on a white top)
+    is not pulled towards the middle of the other: its front face must lie on the hull's front
+    face. ``fit_yaw=False`` keeps ``yaw0`` and fits δ only (a round object fixes no yaw).
+
+    Returns (yaw rad, δ (3,) with δz = 0 in m, cost m, contrast): the contrast is (median - min) /
+    min of the best cost per yaw (nan without a yaw search): how sharply the shape picks a yaw.
+    """
+    from scipy.optimize import minimize
+
+    if cap_m <= 0.0:
+        raise ValueError(f"cap_m must be > 0, got {cap_m}")
+    a = np.asarray(wild_points, float).copy()
+    a[:, :2] -= np.asarray(wild_pivot, float)[:2]
+
+    def placed(yaw, delta, a=a):
+        """The cloud ``a`` at yaw, offset by ``delta`` (..., 2): (..., M, 3)."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        xy = a[:, :2] @ np.array([[c, s], [-s, c]]) + np.asarray(scene_pivot, float)[:2]
+        xy = xy + np.asarray(delta, float)[..., None, :]
+        return np.concatenate([xy, np.broadcast_to(a[:, 2:], xy.shape[:-1] + (1,))], axis=-1)
+
+    def capped_cost(d):
+        return np.minimum(d, cap_m).mean(axis=-1)
+
+    if offset_range_m is None:
+        offset_range_m = 0.5 * float(np.ptp(hull.footprint, axis=0).max()) + 0.05
+    steps = np.arange(-offset_range_m, offset_range_m + 1e-9, offset_step_m)
+    grid = np.stack(np.meshgrid(steps, steps, indexing="ij"), axis=-1).reshape(-1, 2)
+    yaws = yaw0 + np.radians(np.arange(-search_deg, search_deg + 1e-9, step_deg)) if fit_yaw else np.array([yaw0])
+    coarse = a[np.linspace(0, len(a) - 1, min(len(a), grid_points)).astype(int)]
+    costs = np.stack([capped_cost(hull.distance(placed(y, grid, coarse))) for y in yaws])  # (yaws, offsets)
+    best_cells = np.argsort(costs, axis=None)[:starts]
+
+    def objective(x):
+        yaw, delta = (x[0], x[1:]) if fit_yaw else (yaw0, x)
+        return float(capped_cost(hull.distance(placed(yaw, delta))))
+
+    results = []
+    for cell in best_cells:
+        i, j = np.unravel_index(cell, costs.shape)
+        x0 = np.r_[yaws[i], grid[j]] if fit_yaw else grid[j]
+        results.append(minimize(objective, x0, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-6}))
+    best = min(results, key=lambda r: r.fun)
+    yaw, delta = (float(best.x[0]), best.x[1:]) if fit_yaw else (float(yaw0), best.x)
+    per_yaw = costs.min(axis=1)
+    contrast = float((np.median(per_yaw) - per_yaw.min()) / max(per_yaw.min(), 1e-9)) if fit_yaw else float("nan")
+    return yaw, np.array([delta[0], delta[1], 0.0]), float(best.fun), contrast
+
+
 @dataclass
 class Alignment:
     """T_base_world (4x4) and how it was found."""
@@ -229,7 +345,8 @@ class Alignment:
 def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scene_visible, scene_hand, *,
                         keypoints=None, required=(0, 1, 2, 3, 4), centroid_frames: int = 3,
                         refine_search_deg: float = 0.0, object_fit: str = "yaw", wild_fit=None, scene_fit=None,
-                        fit_yaw: bool = True) -> Alignment:
+                        fit_yaw: bool = True, wild_plane_height: float | None = None,
+                        scene_plane_height: float | None = None) -> Alignment:
     """AINA's alignment of one in-the-wild demo to the in-scene demo.
 
     Object points (T, N, 3) with visibility (T, N) and hand keypoints (T, K, 3) (NaN = not
@@ -241,12 +358,15 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     centred on their centroids (:func:`refine_yaw_on_objects`); ``"yaw_xy"`` also fits the
     horizontal offset, so the centroids' view bias does not enter (:func:`register_yaw_xy`;
     ``fit_yaw=False``: the offset only, the hand's yaw kept — for a round object);
-    ``"yaw_then_xy"`` takes the yaw of ``"yaw"`` and then fits the offset at that yaw.
+    ``"yaw_then_xy"`` takes the yaw of ``"yaw"`` and then fits the offset at that yaw; ``"hull"``
+    registers the wild cloud in yaw and offset onto the faces of the in-scene object's hull
+    (:func:`register_on_hull`; needs ``wild_plane_height`` / ``scene_plane_height``, the support
+    planes' z in each demo's frame, m).
     ``wild_fit`` / ``scene_fit`` (N,) bool choose the object points the centroids and the object
     fit use (default all): the anchor prompt's, when the demos place several objects differently.
     """
-    if object_fit not in ("yaw", "yaw_xy", "yaw_then_xy"):
-        raise ValueError(f"object_fit must be 'yaw', 'yaw_xy' or 'yaw_then_xy', got {object_fit!r}")
+    if object_fit not in ("yaw", "yaw_xy", "yaw_then_xy", "hull"):
+        raise ValueError(f"object_fit must be 'yaw', 'yaw_xy', 'yaw_then_xy' or 'hull', got {object_fit!r}")
     K = wild_hand.shape[1]
     cand = np.arange(K) if keypoints is None else np.asarray(keypoints, int)
     req = np.asarray(required, int)
@@ -278,6 +398,12 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
         A, B = cloud(wild_points, wild_visible, fw[0]), cloud(scene_points, scene_visible, fs[0])
         if object_fit == "yaw":
             yaw, fit = refine_yaw_on_objects(A, B, yaw, search_deg=refine_search_deg)
+        elif object_fit == "hull":
+            if wild_plane_height is None or scene_plane_height is None:
+                raise ValueError("object_fit='hull' needs both demos' support-plane heights")
+            hull = ObjectHull(B - [0.0, 0.0, scene_plane_height])
+            yaw, offset, fit, contrast = register_on_hull(A - [0.0, 0.0, wild_plane_height], hull, c_w, c_s, yaw,
+                                                          search_deg=refine_search_deg, fit_yaw=fit_yaw)
         else:
             if object_fit == "yaw_then_xy" and fit_yaw:
                 yaw, _ = refine_yaw_on_objects(A, B, yaw, search_deg=refine_search_deg)
