@@ -191,8 +191,8 @@ stages:
     per: recording
     roles: [in_the_wild]
     inputs: [ingest, unproject, {stage: unproject, roles: [in_scene], as: scene}, segment,
-             {stage: segment, roles: [in_scene], as: scene_segment}]
-    versions: [scipy, open3d-cpu]
+             {stage: segment, roles: [in_scene], as: scene_segment}, {stage: ingest, roles: [in_scene], as: scene_ingest}]
+    versions: [scipy, open3d-cpu, opencv-contrib-python-headless]
     params:
       keypoints: landmarks  # landmarks (all 21 both demos know at their first hand frame) | fingertips
       centroid_frames: 3    # object centroid = mean over the first frames that see the object

@@ -29,7 +29,7 @@ along +x). Attrs: yaw, Kabsch residuals, the frames and keypoints used, notes.
 from __future__ import annotations
 
 
-def align(recording, task, ingest, unproject, scene, out, segment=None, scene_segment=None, *,
+def align(recording, task, ingest, unproject, scene, out, segment=None, scene_segment=None, scene_ingest=None, *,
           keypoints: str = "landmarks", centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "yaw_xy",
           height_from: str = "support_plane", fit_prompts: str = "anchor",
           head_in_base_m: tuple = (0.15, 0.0, 0.48)):
@@ -60,18 +60,25 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
     fit_yaw = align_yaw == "objects"
     fit = [np.asarray(u["prompt_index"]) == prompts.index(anchor)
            if fit_prompts == "anchor" and anchor is not None and "prompt_index" in u else None for u in (unproject, sc)]
-    h_w, h_s = _table_height(segment), _table_height(next(iter((scene_segment or {}).values()), None))
-    notes = []
+    s_segment = (scene_segment or {}).get(scene_id)
+    h_w, h_s = _table_height(segment), _table_height(s_segment)
+    notes, hull_points = [], None
     if object_fit == "hull" and (h_w is None or h_s is None):
         notes.append("no support plane on one side: object_fit yaw_xy instead of hull")
         object_fit = "yaw_xy"
+    elif object_fit == "hull":
+        hull_points = _scene_object_pixels(scene_ingest.get(scene_id) if scene_ingest else None, s_segment,
+                                           prompts.index(anchor) if fit_prompts == "anchor" and anchor else None)
+        if hull_points is None:
+            notes.append("the object hull is built from the in-scene demo's tracked points "
+                         "(no in-scene depth and masks)")
     try:
         a = align_wild_to_scene(arrays["object_points"], arrays["object_visible"], arrays["hand_landmarks"],
                                 s_arrays["object_points"], s_arrays["object_visible"], s_arrays["hand_landmarks"],
                                 keypoints=None if keypoints == "landmarks" else range(5),
                                 centroid_frames=centroid_frames, refine_search_deg=refine_search_deg,
                                 object_fit=object_fit, wild_fit=fit[0], scene_fit=fit[1], fit_yaw=fit_yaw,
-                                wild_plane_height=h_w, scene_plane_height=h_s)
+                                wild_plane_height=h_w, scene_plane_height=h_s, scene_hull_points=hull_points)
     except ValueError as exc:
         raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
     T = a.T_base_world.copy()
@@ -126,8 +133,39 @@ def _table_height(segment_entry) -> float | None:
     return float(-d / n[2])
 
 
+def _scene_object_pixels(scene_ingest, scene_segment, prompt: int | None, stride: int = 2):
+    """Every measured pixel (every ``stride``-th) of the in-scene object (the ``prompt``-th mask;
+    None: all prompts) at the segment stage's frame, lifted to the robot base frame (m): (K, 3),
+    or None without the in-scene RGB-D depth and masks. Far denser than the tracked points, whose
+    sparse sample cuts the corners off the object's outline."""
+    import numpy as np
+
+    from aina_pipe.perception.segment import depth_to_world
+    from aina_pipe.perception.views import recording_views
+
+    if scene_ingest is None or scene_segment is None or "masks" not in scene_segment:
+        return None
+    try:
+        views, _ = recording_views(scene_ingest)
+    except ValueError:
+        return None
+    masks, t0 = np.asarray(scene_segment["masks"]), int(scene_segment.attrs["frame"])
+    names = list(scene_segment.attrs.get("views") or [v.name for v in views])
+    points = []
+    for v in views:
+        if v.name not in names:
+            continue
+        mask = masks[names.index(v.name)]
+        mask = mask.any(axis=0) if prompt is None else mask[prompt]
+        z = np.asarray(v.depth[t0], np.float32).copy()
+        z[~mask] = np.nan
+        points.append(depth_to_world(z, v.K, v.T_frame_cam[t0], stride=stride)[0])
+    points = np.concatenate(points) if points else np.zeros((0, 3))
+    return points if len(points) >= 100 else None
+
+
 def visualize(rec, entry, item: str = "demo", ingest=None, unproject=None, scene=None, segment=None,
-              scene_segment=None):
+              scene_segment=None, scene_ingest=None):
     """The aligned demo's object cloud (first frame) and fingertip paths over the in-scene demo's,
     in the robot base frame; one colour per demo (``aina inspect align`` with no item overlays
     every demo)."""

@@ -449,3 +449,28 @@ def test_fit_yaw_off_keeps_the_hands_yaw_and_the_anchor_prompt_alone_is_fitted()
     box = rng.uniform([-0.14, -0.08, 0.19], [0.14, 0.08, 0.19], (2000, 3))
     yaw, _, _, contrast = register_yaw_xy(box @ rot_z(0.4).T, box, 0.0)
     assert contrast > 0.5 and wrap(yaw + 0.4) < 1.0
+
+
+def test_scene_object_pixels_lift_the_masked_depth_of_the_segment_frame():
+    """The hull's dense cloud: the anchor prompt's mask at the segment stage's frame, every second
+    pixel lifted with the camera's depth and pose (a camera 1 m above the table looking down)."""
+    from stages.align import _scene_object_pixels
+
+    H, W, T = 48, 64, 3
+    K = np.array([[50.0, 0, W / 2], [0, 50.0, H / 2], [0, 0, 1]])
+    T_base_cam = np.diag([1.0, -1.0, -1.0, 1.0])  # looking down -z, image x along +x
+    T_base_cam[2, 3] = 1.0
+    depth = np.full((T, H, W), 0.8, np.float32)
+    depth[1, :, :8] = np.nan  # unmeasured pixels stay out
+    ingest = FakeEntry({"rgb_cam": np.zeros((T, H, W, 3), np.uint8), "depth_cam": depth, "K_cam": K,
+                        "T_base_cam": T_base_cam}, {"cameras": ["cam"]})
+    masks = np.zeros((1, 2, H, W), bool)
+    masks[0, 0, 10:30, 4:40] = True  # prompt 0: partly over the unmeasured columns
+    masks[0, 1, 35:45, 50:60] = True
+    segment = FakeEntry({"masks": masks}, {"frame": 1, "views": ["cam"]})
+    P = _scene_object_pixels(ingest, segment, 0)
+    assert len(P) == 10 * 16 and np.allclose(P[:, 2], 0.2, atol=1e-6)  # rows 10..28, columns 8..38, stride 2
+    u = P[:, 0] / 0.8 * 50.0 + W / 2
+    assert u.min() >= 8 - 1e-6 and u.max() <= 39 + 1e-6
+    assert len(_scene_object_pixels(ingest, segment, None)) == 10 * 16 + 5 * 5
+    assert _scene_object_pixels(None, segment, 0) is None

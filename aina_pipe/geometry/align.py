@@ -346,7 +346,7 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
                         keypoints=None, required=(0, 1, 2, 3, 4), centroid_frames: int = 3,
                         refine_search_deg: float = 0.0, object_fit: str = "yaw", wild_fit=None, scene_fit=None,
                         fit_yaw: bool = True, wild_plane_height: float | None = None,
-                        scene_plane_height: float | None = None) -> Alignment:
+                        scene_plane_height: float | None = None, scene_hull_points=None) -> Alignment:
     """AINA's alignment of one in-the-wild demo to the in-scene demo.
 
     Object points (T, N, 3) with visibility (T, N) and hand keypoints (T, K, 3) (NaN = not
@@ -361,7 +361,8 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     ``"yaw_then_xy"`` takes the yaw of ``"yaw"`` and then fits the offset at that yaw; ``"hull"``
     registers the wild cloud in yaw and offset onto the faces of the in-scene object's hull
     (:func:`register_on_hull`; needs ``wild_plane_height`` / ``scene_plane_height``, the support
-    planes' z in each demo's frame, m).
+    planes' z in each demo's frame, m; the hull is built from ``scene_hull_points`` (K, 3), e.g. the
+    in-scene object's every measured pixel at the first frame, else from its tracked points there).
     ``wild_fit`` / ``scene_fit`` (N,) bool choose the object points the centroids and the object
     fit use (default all): the anchor prompt's, when the demos place several objects differently.
     """
@@ -401,7 +402,8 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
         elif object_fit == "hull":
             if wild_plane_height is None or scene_plane_height is None:
                 raise ValueError("object_fit='hull' needs both demos' support-plane heights")
-            hull = ObjectHull(B - [0.0, 0.0, scene_plane_height])
+            hull = ObjectHull((B if scene_hull_points is None else np.asarray(scene_hull_points, float))
+                              - [0.0, 0.0, scene_plane_height])
             yaw, offset, fit, contrast = register_on_hull(A - [0.0, 0.0, wild_plane_height], hull, c_w, c_s, yaw,
                                                           search_deg=refine_search_deg, fit_yaw=fit_yaw)
         else:
