@@ -412,6 +412,10 @@ def test_hull_registration_places_a_partial_cloud_on_the_in_scene_object():
     box = ObjectHull(P[seen_scene])
     d = box.distance(np.array([[0.0, 0.0, 0.18], [0.175 + 0.02, 0.0, 0.09], [0.0, 0.0, 0.1]]))
     assert np.allclose(d, [0.0, 0.02, 0.08], atol=0.004)
+    # stray pixels far off and a mask's edge on the table do not stretch the footprint
+    stray = np.r_[rng.normal([-0.5, -0.4, 0.05], 0.003, (30, 3)), rng.uniform([-0.4, -0.3, 0.0], [0.4, 0.3, 0.005], (200, 3))]
+    dirty = ObjectHull(np.r_[P[seen_scene], stray])
+    assert np.allclose(np.ptp(dirty.footprint, axis=0), np.ptp(box.footprint, axis=0), atol=0.002)
 
 
 def test_fit_yaw_off_keeps_the_hands_yaw_and_the_anchor_prompt_alone_is_fitted():

@@ -216,19 +216,23 @@ class ObjectHull:
     from the in-scene demo (two fixed RGB-D cameras measure the object's top and the sides they
     face), it is the model a partial in-the-wild cloud is registered onto: each in-the-wild point
     should lie on one of its faces, wherever the glasses happened to see the object. Convex, so a
-    concave footprint is filled in. Distances come from a 2D signed distance field of the
-    footprint on a ``resolution_m`` grid reaching ``margin_m`` beyond it.
+    concave footprint is filled in, so the cloud is cleaned first: points within ``min_height_m``
+    of the plane (a mask's edge on the table) and specks (DBSCAN clusters under ``speck_ratio`` of
+    the largest, eps 5 median point spacings, at least 2 cm: a few stray pixels metres away would
+    stretch the hull) are left out. Distances come from a 2D signed distance field of the footprint
+    on a ``resolution_m`` grid reaching ``margin_m`` beyond it.
     """
 
     def __init__(self, points: np.ndarray, *, top_quantile: float = 0.95, resolution_m: float = 0.0025,
-                 margin_m: float = 0.3):
+                 margin_m: float = 0.3, min_height_m: float = 0.01, speck_ratio: float = 0.1):
         import cv2
         from scipy import ndimage
         from scipy.spatial import ConvexHull
 
         points = np.asarray(points, float)
+        points = _without_specks(points[points[:, 2] > min_height_m], speck_ratio)
         if len(points) < 10:
-            raise ValueError(f"an object hull needs at least 10 points, got {len(points)}")
+            raise ValueError(f"an object hull needs at least 10 points above its table, got {len(points)}")
         xy = points[:, :2]
         self.top_m = float(np.quantile(points[:, 2], top_quantile))
         self.footprint = xy[ConvexHull(xy).vertices]  # (P, 2), counter-clockwise
@@ -254,6 +258,22 @@ class ObjectHull:
         above = points[..., 2] - self.top_m
         inner = np.where(above > 0, above, np.minimum(-sd, -above))  # inside the footprint: top or a side
         return np.where(sd < 0, inner, np.hypot(sd, np.maximum(above, 0.0)))
+
+
+def _without_specks(points: np.ndarray, ratio: float) -> np.ndarray:
+    """``points`` (M, 3) without the DBSCAN clusters (and noise) smaller than ``ratio`` of the largest."""
+    import open3d as o3d
+    from scipy.spatial import cKDTree
+
+    if len(points) < 20:
+        return points
+    spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    labels = np.asarray(cloud.cluster_dbscan(eps=max(0.02, 5.0 * spacing), min_points=3))
+    if not (labels >= 0).any():
+        return points
+    ids, counts = np.unique(labels[labels >= 0], return_counts=True)
+    return points[np.isin(labels, ids[counts >= ratio * counts.max()])]
 
 
 def register_on_hull(wild_points: np.ndarray, hull: ObjectHull, wild_pivot: np.ndarray, scene_pivot: np.ndarray,
