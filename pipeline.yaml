@@ -197,9 +197,10 @@ stages:
       keypoints: landmarks  # landmarks (all 21 both demos know at their first hand frame) | fingertips
       centroid_frames: 3    # object centroid = mean over the first frames that see the object
       refine_search_deg: 60.0  # refine the hand's yaw within +-this by overlaying the object clouds (0 = AINA exactly)
-      object_fit: yaw_xy    # the overlay: yaw_xy (yaw + horizontal offset on the upward faces) | yaw (clouds centred on their centroids)
-                            # | yaw_then_xy (the yaw of `yaw`, then yaw_xy's offset at it: drawer 5.6° / 5.8 cm vs 10.9° / 5.3 cm, toaster quick 13.9° vs 5.4°)
-                            # | hull (the wild cloud onto the faces of the in-scene object's visual hull on its table: a partial view is not pulled to the middle)
+      object_fit: hull      # the wild cloud registered onto the faces of the in-scene object's visual hull (its measured pixels'
+                            # footprint extruded from its table: a partial view is not pulled to the middle; quick toaster 0.3° / 0.7 cm,
+                            # drawer 0.5° / 0.7 cm median) | yaw_xy (yaw + horizontal offset on the upward faces: 4.3° / 1.9 cm, 8.6° / 4.6 cm)
+                            # | yaw (clouds centred on their centroids) | yaw_then_xy (the yaw of `yaw`, then yaw_xy's offset at it)
       height_from: support_plane  # z offset: the two demos' table planes (segment) | centroid (AINA)
       fit_prompts: anchor   # centroids and object fit from the registry's anchor_prompt (default: the first prompt),
                             # e.g. the toy task's fixed bowl: toy and bowl stand differently in every demo | all

@@ -8,12 +8,12 @@ table planes; "centroid" = AINA); the rotation pivots about the in-the-wild cent
 centroid coincides with the in-scene one (aina_pipe.geometry.align). Not in AINA, by default: the
 yaw is refined within ±``refine_search_deg`` on the first-frame object clouds (people start from
 different sides of an object, so the hand alone leaves ~20° of yaw error; 0 = the paper's method
-exactly), either overlaying them centred on their centroids (``object_fit: yaw``) or registering
-their upward-facing points in yaw and horizontal offset (``yaw_xy``, the default: the top faces
-both views see, so the x, y offset no longer carries the centroids' view bias) or registering the
-in-the-wild cloud onto the faces of the in-scene object's visual hull (``hull``: the in-scene
-cloud's footprint extruded from its table; a cloud that saw only part of the object, e.g. the
-front of a white drawer, keeps its place on it instead of being slid to the middle). The object fit
+exactly), by default registering the in-the-wild cloud in yaw and horizontal offset onto the
+faces of the in-scene object's visual hull (``object_fit: hull``: the footprint of the in-scene
+object's measured pixels at its segment frame, extruded from its table; a cloud that saw only part
+of the object, e.g. the front of a white drawer, keeps its place on it instead of being slid to
+the middle of the other view), or overlaying the clouds centred on their centroids (``yaw``), or
+registering their upward-facing points (``yaw_xy``: the top faces both views see). The object fit
 and the centroids use the anchor prompt's points (``fit_prompts: anchor``: the registry's
 ``anchor_prompt``, the object that stays put — the toy task's bowl, which the evaluation fixes
 too; by default the first prompt), not every object's, whose layout differs in every demo; the
@@ -30,7 +30,7 @@ from __future__ import annotations
 
 
 def align(recording, task, ingest, unproject, scene, out, segment=None, scene_segment=None, scene_ingest=None, *,
-          keypoints: str = "landmarks", centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "yaw_xy",
+          keypoints: str = "landmarks", centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "hull",
           height_from: str = "support_plane", fit_prompts: str = "anchor",
           head_in_base_m: tuple = (0.15, 0.0, 0.48)):
     import numpy as np
