@@ -121,6 +121,8 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
                   pivot_world=a.wild_centroid.tolist(), scene_centroid_base=a.scene_centroid.tolist(),
                   translation_m=T[:3, 3].tolist(), wild_hand_frame=a.wild_hand_frame,
                   scene_hand_frame=a.scene_hand_frame, keypoints_used=a.keypoints, notes=notes,
+                  hull_footprint_base=None if a.hull is None else a.hull.footprint.tolist(),
+                  hull_z_base=None if a.hull is None else [h_s, h_s + a.hull.top_m],
                   pivot="vertical axis through the in-the-wild first-frames object centroid")
 
 
@@ -200,4 +202,12 @@ def visualize(rec, entry, item: str = "demo", ingest=None, unproject=None, scene
                 rec.log(f"align/in_scene/{sid}/fingertips/{name}",
                         rr.LineStrips3D([path], colors=[255, 255, 255], radii=0.002), static=True)
         written.append(f"align/in_scene/{sid}")
+    footprint, (z0, z1) = entry.attrs.get("hull_footprint_base"), entry.attrs.get("hull_z_base") or (None, None)
+    if footprint:  # the in-scene object's hull the demo was registered onto: its bottom and top outlines, its edges
+        fp = np.asarray(footprint, float)
+        ring = lambda z: np.c_[np.r_[fp, fp[:1]], np.full(len(fp) + 1, z)]  # noqa: E731
+        edges = [np.array([[x, y, z0], [x, y, z1]]) for x, y in fp]
+        rec.log("align/in_scene/hull", rr.LineStrips3D([ring(z0), ring(z1), *edges], colors=[255, 200, 0],
+                                                       radii=0.001), static=True)
+        written.append("align/in_scene/hull")
     return written

@@ -478,3 +478,25 @@ def test_scene_object_pixels_lift_the_masked_depth_of_the_segment_frame():
     assert u.min() >= 8 - 1e-6 and u.max() <= 39 + 1e-6
     assert len(_scene_object_pixels(ingest, segment, None)) == 10 * 16 + 5 * 5
     assert _scene_object_pixels(None, segment, 0) is None
+
+
+def test_align_view_shows_the_hull_the_demo_was_registered_onto(tmp_path):
+    """`aina inspect align`: the demo, the in-scene demo and the in-scene object's hull (its
+    footprint at the table and the top, from the entry's attrs), read back from the .rrd."""
+    from aina_pipe.viz import session
+    from stages.align import visualize
+
+    scene, ingest, unproject, _ = _wild_entries(1)
+    entry, attrs = run_stage(align_stage, tmp_path / "a", recording={"id": "wild-000"}, task=TASK,
+                             ingest=ingest["wild-000"], unproject=unproject["wild-000"], scene={"scene-000": scene})
+    assert attrs["hull_footprint_base"] is None  # no support planes: yaw_xy, no hull
+    hulled = FakeEntry({k: entry[k] for k in entry.keys()},
+                       {**attrs, "hull_footprint_base": [[0.4, -0.1], [0.7, -0.1], [0.7, 0.1], [0.4, 0.1]],
+                        "hull_z_base": [0.0, 0.18]})
+    rrd = tmp_path / "align.rrd"
+    rec = session.open_recording("aina_align_test", mode="save", rrd_path=rrd)
+    written = visualize(rec, hulled, item="wild-000", scene={"scene-000": scene})
+    session.close_recording(rec)
+    got = session.read_rrd(rrd)
+    assert "align/in_scene/hull" in written and "LineStrips3D:strips" in got["/align/in_scene/hull"]
+    assert "Points3D:positions" in got["/align/wild-000/objects_first_frame"]

@@ -359,7 +359,8 @@ class Alignment:
     hand_yaw: float = 0.0       # rad, the yaw of the hand fit alone (before any object refinement)
     object_fit_m: float = float("nan")  # cloud distance after the object refinement (see object_fit)
     object_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # δ added to c_s ("yaw_xy")
-    yaw_contrast: float = float("nan")  # how sharply the object fit picked its yaw ("yaw_xy")
+    yaw_contrast: float = float("nan")  # how sharply the object fit picked its yaw ("yaw_xy", "hull")
+    hull: "ObjectHull | None" = None     # the in-scene object's hull the wild cloud was registered onto ("hull")
 
 
 def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scene_visible, scene_hand, *,
@@ -413,7 +414,7 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
         scene_points, scene_visible = scene_points[:, scene_fit], scene_visible[:, scene_fit]
     c_w, fw = object_centroid(wild_points, wild_visible, centroid_frames)
     c_s, fs = object_centroid(scene_points, scene_visible, centroid_frames)
-    hand_yaw, fit, offset, contrast = yaw, float("nan"), np.zeros(3), float("nan")
+    hand_yaw, fit, offset, contrast, hull = yaw, float("nan"), np.zeros(3), float("nan"), None
     if refine_search_deg > 0:
         cloud = lambda P, V, t: P[t][V[t] & np.isfinite(P[t]).all(axis=1)]  # noqa: E731
         A, B = cloud(wild_points, wild_visible, fw[0]), cloud(scene_points, scene_visible, fs[0])
@@ -436,7 +437,7 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
             target = B.mean(axis=0) + delta + rot_z(yaw) @ (c_w - A.mean(axis=0))
             offset = np.array([target[0] - c_s[0], target[1] - c_s[1], 0.0])
     return Alignment(yaw_about_pivot(yaw, c_w, c_s + offset), yaw, rms, yaw_rms, tilt, c_w, c_s, hw, hs, kp.tolist(),
-                     hand_yaw, fit, offset, contrast)
+                     hand_yaw, fit, offset, contrast, hull)
 
 
 def head_frame_to_workspace(T_world_device0: np.ndarray, device_forward: np.ndarray,
