@@ -168,3 +168,30 @@ def test_a_size_hint_is_checked_on_the_object_the_touched_piece_belongs_to():
     merged = S.name_clusters(clusters, ["toaster"], tips, merge_gap_m=0.04, **kw)["toaster"]
     assert merged["cluster"] == ia and "size_hint_missed" not in merged
     assert 0.25 < merged["extent_merged_m"] < 0.35
+
+
+def test_a_toy_split_into_pieces_is_judged_whole_and_its_pieces_are_not_the_bowl():
+    """Stereo splits the toy into pieces 2.5 cm apart, each under the speck thresholds: judged
+    one by one nothing is touched; joined with its pieces (merge_gap_m) the touched toy is named,
+    and the place the hand goes next is the bowl, not a piece of the toy it just held."""
+    rng = np.random.default_rng(8)
+    table = _plane(rng, 20000, 0.75, 0.5)
+    pieces = [_box(rng, 200, (x, 0.0, 0.78), (0.03, 0.05, 0.05)) for x in (-0.055, 0.0, 0.055)]
+    bowl = _box(rng, 4000, (-0.25, 0.25, 0.80), (0.18, 0.18, 0.1))
+    pts = np.concatenate([table, *pieces, bowl])
+    pix = np.c_[np.arange(len(pts)) % 512, np.arange(len(pts)) // 512 % 512]
+    n, d, inl = S.fit_support_plane(pts)
+    clusters = S.objects_on_plane(pts, pix, n, d, inl)
+    toy = [i for i, c in enumerate(clusters) if abs(c.centroid[1]) < 0.05]
+    assert len(toy) >= 3 and all(len(clusters[i].points) < 300 for i in toy)
+    # the hand grasps the toy at its middle piece, lifts it over its last piece (longer than it
+    # then stays over the bowl), then drops it into the bowl
+    tips = _tips_path([(0.0, 0.0, 0.82), (0.06, 0.0, 0.83), (0.06, 0.0, 0.85), (-0.25, 0.25, 0.9)])
+    kw = dict(min_object_points=300, min_extent_m=0.04)
+    with pytest.raises(S.SegmentationError, match="'pink toy' matches no object"):
+        S.name_clusters(clusters, ["pink toy", "bowl"], tips, **kw)
+    named = S.name_clusters(clusters, ["pink toy", "bowl"], tips, merge_gap_m=0.04, **kw)
+    assert named["pink toy"]["cluster"] in toy
+    assert np.linalg.norm(clusters[named["bowl"]["cluster"]].centroid[:2] - (-0.25, 0.25)) < 0.03
+    assert len(S.merge_fragments(clusters, named["pink toy"]["cluster"], 0.04).points) == sum(
+        len(clusters[i].points) for i in toy)

@@ -156,35 +156,40 @@ def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.nd
     its size, and nearer to it than to the first object).
     A ``hints[prompt]["size_m"]`` range is preferred (a piece split off the object by stereo holes
     is smaller): clusters outside it are considered only when none inside it qualifies, and the
-    info then carries ``size_hint_missed``. With ``merge_gap_m`` the range is checked on each
-    cluster joined with its pieces (``merge_fragments``), so a touched piece of the object qualifies.
+    info then carries ``size_hint_missed``. With ``merge_gap_m`` each cluster is judged joined with
+    its pieces (``merge_fragments``): the size range, the speck thresholds (``min_extent_m``,
+    ``min_object_points``: a toy that stereo split into three 90–260-point pieces is not three
+    specks) and the contact or place test; once an object is named, all its pieces are taken.
     Returns prompt → info; raises SegmentationError naming the prompt that matches nothing."""
     hints = hints or {}
-    sizes = None
-    if any("size_m" in h for h in hints.values()):
-        sizes = [c.extent_m if merge_gap_m is None else merge_fragments(clusters, i, merge_gap_m).extent_m
-                 for i, c in enumerate(clusters)]
+    if merge_gap_m is None:
+        groups = [{i} for i in range(len(clusters))]
+        judged = list(clusters)
+    else:
+        groups = [fragment_members(clusters, i, merge_gap_m) for i in range(len(clusters))]
+        judged = [merge_fragments(clusters, i, merge_gap_m) for i in range(len(clusters))]
+    sizes = [c.extent_m for c in judged] if any("size_m" in h for h in hints.values()) else None
     chosen: dict[str, dict] = {}
     taken: set[int] = set()
     after = 0
     first_centroid = np.zeros(3)
     for k, prompt in enumerate(prompts):
         size = hints.get(prompt, {}).get("size_m")
-        best = _best_cluster(clusters, taken, k, fingertips, after, first_centroid, size, sizes, contact_radius_m,
+        best = _best_cluster(judged, taken, k, fingertips, after, first_centroid, size, sizes, contact_radius_m,
                              place_radius_m, min_extent_m, min_object_points, dwell_frames)
         missed = best is None and size is not None
         if missed:
-            best = _best_cluster(clusters, taken, k, fingertips, after, first_centroid, None, sizes,
+            best = _best_cluster(judged, taken, k, fingertips, after, first_centroid, None, sizes,
                                  contact_radius_m, place_radius_m, min_extent_m, min_object_points, dwell_frames)
         if best is None:
             raise SegmentationError(
                 f"prompt {prompt!r} matches no object: none of the {len(clusters)} objects on the support surface "
                 + ("is touched by the fingertips" if k == 0 else "is approached by the hand after the first contact"))
         i, t, _, closest = best
-        taken.add(i)
+        taken |= groups[i]
         after = t + 5
         if k == 0:
-            first_centroid = clusters[i].centroid
+            first_centroid = judged[i].centroid
         chosen[prompt] = {"cluster": i, "frame": t, "closest_m": closest, "extent_m": clusters[i].extent_m,
                           "centroid_world": clusters[i].centroid.tolist(), "points": int(len(clusters[i].points))}
         if sizes is not None:
@@ -276,9 +281,9 @@ def _fill(mask: np.ndarray, close_px: int) -> np.ndarray:
     return filled.astype(bool)
 
 
-def merge_fragments(clusters: list[Cluster], index: int, gap_m: float) -> Cluster:
-    """The cluster ``index`` joined with every cluster within ``gap_m`` of it (transitively):
-    one object that stereo holes split into pieces (e.g. a white box)."""
+def fragment_members(clusters: list[Cluster], index: int, gap_m: float) -> set[int]:
+    """The indices of the cluster ``index`` and of every cluster within ``gap_m`` of it
+    (transitively): the pieces of one object that stereo holes split."""
     from scipy.spatial import cKDTree
 
     members = {index}
@@ -291,6 +296,13 @@ def merge_fragments(clusters: list[Cluster], index: int, gap_m: float) -> Cluste
             if j not in members and np.isfinite(tree.query(c.points, distance_upper_bound=gap_m)[0]).any():
                 members.add(j)
                 grown = True
+    return members
+
+
+def merge_fragments(clusters: list[Cluster], index: int, gap_m: float) -> Cluster:
+    """The cluster ``index`` joined with its pieces (:func:`fragment_members`): one object that
+    stereo holes split (e.g. a white box)."""
+    members = fragment_members(clusters, index, gap_m)
     base = clusters[index]
     if len(members) == 1:
         return base
