@@ -199,7 +199,7 @@ stages:
       refine_search_deg: 60.0  # refine the hand's yaw within +-this by overlaying the object clouds (0 = AINA exactly)
       object_fit: hull      # the wild cloud registered onto the faces of the in-scene object's visual hull (its measured pixels'
                             # footprint extruded from its table: a partial view is not pulled to the middle; quick toaster 0.3° / 0.7 cm,
-                            # drawer 0.5° / 0.7 cm median) | yaw_xy (yaw + horizontal offset on the upward faces: 4.3° / 1.9 cm, 8.6° / 4.6 cm)
+                            # drawer wild-000…009 0.5° / 1.0 cm median) | yaw_xy (yaw + horizontal offset on the upward faces: 4.3° / 1.9 cm, 10.2° / 4.8 cm)
                             # | yaw (clouds centred on their centroids) | yaw_then_xy (the yaw of `yaw`, then yaw_xy's offset at it)
       height_from: support_plane  # z offset: the two demos' table planes (segment) | centroid (AINA)
       fit_prompts: anchor   # centroids and object fit from the registry's anchor_prompt (default: the first prompt),

@@ -167,7 +167,7 @@ def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.nd
         judged = list(clusters)
     else:
         groups = [fragment_members(clusters, i, merge_gap_m) for i in range(len(clusters))]
-        judged = [merge_fragments(clusters, i, merge_gap_m) for i in range(len(clusters))]
+        judged = [_joined(clusters, i, g) for i, g in enumerate(groups)]
     sizes = [c.extent_m for c in judged] if any("size_m" in h for h in hints.values()) else None
     chosen: dict[str, dict] = {}
     taken: set[int] = set()
@@ -302,7 +302,11 @@ def fragment_members(clusters: list[Cluster], index: int, gap_m: float) -> set[i
 def merge_fragments(clusters: list[Cluster], index: int, gap_m: float) -> Cluster:
     """The cluster ``index`` joined with its pieces (:func:`fragment_members`): one object that
     stereo holes split (e.g. a white box)."""
-    members = fragment_members(clusters, index, gap_m)
+    return _joined(clusters, index, fragment_members(clusters, index, gap_m))
+
+
+def _joined(clusters: list[Cluster], index: int, members: set[int]) -> Cluster:
+    """The cluster ``index`` with the points of its ``members`` (its label kept)."""
     base = clusters[index]
     if len(members) == 1:
         return base
