@@ -5,6 +5,11 @@ T_gt = T_base_obj(scene) · T_world_obj(wild)^-1 (both gravity-aligned), with "o
 own frame for the toaster and the drawer, and the task frame (the fixed bowl; the toy's own
 orientation means nothing) for the toy.
 Errors: yaw (deg, wrapped) and translation at the demo's object centroid, |T_est c - T_gt c| (m).
+Two more that need no object frame: the translation at the anchor prompt's centroid (the object
+the stage registers; the toy's bowl), and the yaw against the person's standing direction (the
+wild demo's "toward the user" axis mapped by T_est against the in-scene one, base -x). On the
+toy these are what alignment can recover: the round bowl fixes no yaw, and the simulated person
+stands at a random azimuth (±26°) about the task frame, so the task-frame yaw is not in the data.
 
 - ``bench_alignment_method``: AINA's alignment fed with true inputs (object surface points and
   hand landmarks at the first frame) over every in-the-wild demo of each registry (default
@@ -32,34 +37,59 @@ def _episode_truth(task: str, kind: str, seed: int) -> dict:
     from aina_pipe.geometry.align import apply_transform
 
     if kind == "sim_wild":
-        _, ep, _ = R._wild_episode(task, seed)
+        _, ep, layout = R._wild_episode(task, seed)
         T = np.eye(4)  # Aria world
+        toward_user = np.asarray(layout["toward_user"], float)
     else:  # the pipeline's in-scene layout (stages/simulate.py): base 0.75 m up, table top at z = 0
         T_wb = np.eye(4)
         T_wb[2, 3] = 0.75
         _, ep, _ = R._scene_episode(task, seed, T_world_base=T_wb, table_height=0.0)
         T = np.linalg.inv(T_wb)  # -> robot base
+        toward_user = np.array([-1.0, 0.0, 0.0])  # stages/simulate.py's in-scene person, in the base frame
     P, inst = ep.object_points()
     return {"T_world_obj": T @ np.asarray(ep.spec.placement[GT_FRAME[task]], float), "points": apply_transform(T, P),
-            "prompt": np.asarray(inst) - 1, "landmarks": apply_transform(T, ep.hand_state(0.0)["landmarks"])}
+            "prompt": np.asarray(inst) - 1, "landmarks": apply_transform(T, ep.hand_state(0.0)["landmarks"]),
+            "toward_user": toward_user}
 
 
-def _errors(T_est: np.ndarray, T_gt: np.ndarray, c: np.ndarray) -> tuple[float, float]:
+def _anchor_index(task: str) -> int:
+    import yaml
+
+    doc = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())
+    return doc["prompts"].index(doc.get("anchor_prompt") or doc["prompts"][0])  # as the align stage picks it
+
+
+def _wrap_deg(a: float) -> float:
+    return math.degrees((a + math.pi) % (2 * math.pi) - math.pi)
+
+
+def _errors(T_est: np.ndarray, T_gt: np.ndarray, task: str, wild: dict, scene: dict) -> tuple[float, ...]:
+    """(yaw deg, translation m at the wild object centroid, translation m at the wild anchor
+    centroid, yaw deg of the mapped person's direction against the in-scene person's)."""
     from aina_pipe.geometry.align import apply_transform, yaw_of
 
-    dyaw = math.degrees((yaw_of(T_est[:3, :3]) - yaw_of(T_gt[:3, :3]) + math.pi) % (2 * math.pi) - math.pi)
-    return dyaw, float(np.linalg.norm(apply_transform(T_est, c) - apply_transform(T_gt, c)))
+    P, anchor = wild["points"], wild["prompt"] == _anchor_index(task)
+    at = lambda c: float(np.linalg.norm(apply_transform(T_est, c) - apply_transform(T_gt, c)))  # noqa: E731
+    u, v = T_est[:3, :3] @ wild["toward_user"], scene["toward_user"]
+    return (_wrap_deg(yaw_of(T_est[:3, :3]) - yaw_of(T_gt[:3, :3])), at(P.mean(axis=0)), at(P[anchor].mean(axis=0)),
+            _wrap_deg(math.atan2(u[1], u[0]) - math.atan2(v[1], v[0])))
 
 
-def _summary(rows: list[tuple[str, float, float]]) -> dict:
+def _summary(rows: list[tuple[str, float, float, float, float]]) -> dict:
     yaw = np.abs([r[1] for r in rows])
-    tr = np.array([r[2] for r in rows])
+    tr, tr_anchor = np.array([r[2] for r in rows]), np.array([r[3] for r in rows])
+    yaw_person = np.abs([r[4] for r in rows])
     worst = int(np.argmax(yaw))
     return {"n": len(rows), "yaw_abs_deg_median": float(np.median(yaw)), "yaw_abs_deg_p90": float(np.percentile(yaw, 90)),
             "yaw_abs_deg_max": float(yaw.max()), "worst": rows[worst][0],
             "translation_m_median": float(np.median(tr)), "translation_m_p90": float(np.percentile(tr, 90)),
             "translation_m_max": float(tr.max()), "within_5deg_2cm": float(np.mean((yaw <= 5) & (tr <= 0.02))),
-            "per_demo": [{"id": r[0], "yaw_deg": round(r[1], 2), "translation_m": round(r[2], 4)} for r in rows]}
+            "anchor_translation_m_median": float(np.median(tr_anchor)),
+            "anchor_translation_m_max": float(tr_anchor.max()),
+            "person_yaw_abs_deg_median": float(np.median(yaw_person)),
+            "person_yaw_abs_deg_max": float(yaw_person.max()),
+            "per_demo": [{"id": r[0], "yaw_deg": round(r[1], 2), "translation_m": round(r[2], 4),
+                          "anchor_translation_m": round(r[3], 4), "person_yaw_deg": round(r[4], 2)} for r in rows]}
 
 
 def bench_alignment_method(limit: int | None = None, refine_search_deg: float = 0.0, object_fit: str = "yaw",
@@ -75,7 +105,7 @@ def bench_alignment_method(limit: int | None = None, refine_search_deg: float = 
     for task in TASKS:
         doc = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())
         recs = doc["recordings"]
-        anchor = doc["prompts"].index(doc.get("anchor_prompt") or doc["prompts"][0])  # as the align stage does
+        anchor = _anchor_index(task)
         scene = next(r for r in recs if r["role"] == "in_scene")
         s = _episode_truth(task, "sim_scene", scene["seed"])
         rows = []
@@ -89,7 +119,7 @@ def bench_alignment_method(limit: int | None = None, refine_search_deg: float = 
                                     scene_fit=s["prompt"] == anchor if fit_prompts == "anchor" else None,
                                     object_fit=object_fit, fit_yaw=fit_yaw)
             T_gt = s["T_world_obj"] @ np.linalg.inv(w["T_world_obj"])
-            rows.append((r["id"], *_errors(a.T_base_world, T_gt, w["points"].mean(axis=0))))
+            rows.append((r["id"], *_errors(a.T_base_world, T_gt, task, w, s)))
         out[task] = _summary(rows)
     return out
 
@@ -112,7 +142,7 @@ def bench_alignment_pipeline(preset: str | None = "quick", jobs: int = 2, overri
                 continue
             w = _episode_truth(task, "sim_wild", ctx.pipeline.recordings[rid]["seed"])
             T_gt = s["T_world_obj"] @ np.linalg.inv(w["T_world_obj"])
-            rows.append((rid, *_errors(np.asarray(e["T_base_world"]), T_gt, w["points"].mean(axis=0))))
+            rows.append((rid, *_errors(np.asarray(e["T_base_world"]), T_gt, task, w, s)))
         out[task] = _summary(rows) if rows else {"n": 0}
         out[task]["failed"] = [f"{o.stage}[{o.item}]: {o.error}" for o in summary.failed]
     return out
