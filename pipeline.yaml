@@ -138,8 +138,9 @@ stages:
       max_height_m: 0.5
       cluster_eps_m: 0.02   # DBSCAN neighbourhood
       min_cluster_points: 40
-      min_object_points: 300  # a cluster the prompts may name has at least this many depth pixels
-      min_object_extent_m: 0.04  # ... and is at least this large (pieces of the hand are smaller)
+      min_object_points: 120  # a cluster the prompts may name has at least this many depth pixels (the toy,
+                              # 8 cm at ~0.5 m from the glasses, has 160-250 above the table)
+      min_object_extent_m: 0.025  # ... and is at least this large
       contact_radius_m: 0.04  # fingertip-to-object distance that counts as touching (prompt 1)
       dwell_frames: 5         # touching / lingering must last this long (a hand passing a distractor does not)
       place_radius_m: 0.12    # hand-to-place horizontal distance for later prompts (e.g. the bowl)

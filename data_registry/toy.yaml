@@ -4,6 +4,8 @@ name: toy
 prompts: ["pink toy", "bowl"]
 anchor_prompt: bowl   # align on the bowl: it stays put (the evaluation fixes it); the toy lies elsewhere in every demo
 align_yaw: hand       # the bowl is round: its cloud says nothing about the yaw, the hand does (objects: the default)
+hints: {"pink toy": {size_m: [0.05, 0.12]}}  # segment: the toy is 8 cm long; a smaller cluster it is touched through
+                                            # first (wild-039: 3 cm, 7-9 cm above the table) is not the toy
 placement_range_m: [0.3, 0.3]
 success: "toy inside the bowl and at rest"
 recordings:

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=None, *, backend: str = "classical",
             plane_distance_m: float = 0.008, min_height_m: float = 0.012, max_height_m: float = 0.5,
-            cluster_eps_m: float = 0.02, min_cluster_points: int = 40, min_object_points: int = 300,
-            min_object_extent_m: float = 0.04, dwell_frames: int = 5,
+            cluster_eps_m: float = 0.02, min_cluster_points: int = 40, min_object_points: int = 120,
+            min_object_extent_m: float = 0.025, dwell_frames: int = 5,
             contact_radius_m: float = 0.04, place_radius_m: float = 0.12, hand_exclusion_m: float = 0.04,
             merge_gap_m: float = 0.04, close_px: int = 5, grow_px: int = 50, grabcut_iters: int = 4,
             code_path: str | None = None, gdino_weights_path: str | None = None, sam2_weights_path: str | None = None,
