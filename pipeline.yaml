@@ -197,15 +197,18 @@ stages:
     params:
       keypoints: landmarks  # landmarks (all 21 both demos know at their first hand frame) | fingertips
       centroid_frames: 3    # object centroid = mean over the first frames that see the object
-      refine_search_deg: 60.0  # refine the hand's yaw within +-this by overlaying the object clouds (0 = AINA exactly)
+      refine_search_deg: 90.0  # refine the hand's yaw within +-this on the object clouds (0 = AINA exactly); the hand alone
+                               # is up to 78° off with true inputs (drawer; toaster 65°): ±60 left drawer wild-040 at 90°
       object_fit: hull      # the wild cloud registered onto the faces of the in-scene object's visual hull (its measured pixels'
                             # footprint extruded from its table: a partial view is not pulled to the middle; quick toaster 0.3° / 0.7 cm,
-                            # drawer wild-000…009 0.5° / 1.0 cm median) | yaw_xy (yaw + horizontal offset on the upward faces: 4.3° / 1.9 cm, 10.2° / 4.8 cm)
+                            # full drawer 0.4° / 1.0 cm median) | yaw_xy (yaw + horizontal offset on the upward faces: 4.3° / 1.9 cm, 10.9° / 5.3 cm)
                             # | yaw (clouds centred on their centroids) | yaw_then_xy (the yaw of `yaw`, then yaw_xy's offset at it)
       height_from: support_plane  # z offset: the two demos' table planes (segment) | centroid (AINA)
       fit_prompts: anchor   # centroids and object fit from the registry's anchor_prompt (default: the first prompt),
                             # e.g. the toy task's fixed bowl: toy and bowl stand differently in every demo | all
       head_in_base_m: [0.15, 0.0, 0.48]  # the fixed head-to-workspace offset of the non-aligned variants (table top at z = 0)
+      doubt_min_yaw_contrast: 0.1    # attrs.doubts when the shape barely picks the yaw ((median - min) / min cost over yaw)
+      doubt_max_object_fit_m: 0.015  # ... or the fitted cloud stays this far from the in-scene object (mean capped distance)
   retarget:               # the person's fingertips mapped onto the Ability Hand (wrist pose + per-finger joints)
     fn: stages.retarget:retarget
     task_fields: [name]
@@ -235,6 +238,7 @@ stages:
       scale: [0.8, 1.2]
       yaw_deg: 60.0
       fingertip_noise_m: 0.02        # U(-a, a) on the observed fingertips only
+      drop_doubtful: true   # leave out the demos whose alignment the align stage doubts (attrs.dropped_doubtful)
   train:                  # the fingertip policy (vector-neuron point transformer), resumable
     fn: stages.train:train
     task_fields: [name]

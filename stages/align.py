@@ -24,18 +24,23 @@ Outputs (frame ``robot_base``, m): object_points (T, N, 3), object_visible (T, N
 fingertips (T, 5, 3), fingertips_valid (T,), hand_landmarks (T, 21, 3); T_base_world (4, 4)
 the alignment; T_base_world_fixed (4, 4) the "fixed camera-to-workspace offset" used by the
 dataset variants that do not align (the first-frame head pose put at ``head_in_base_m`` looking
-along +x). Attrs: yaw, Kabsch residuals, the frames and keypoints used, notes.
+along +x). Attrs: yaw, Kabsch residuals, the frames and keypoints used, notes, and ``doubts``:
+why the object fit should not be trusted (a yaw the shape barely picks, a cloud that stays off the
+in-scene object; aina_pipe.geometry.alignment_doubts), empty when there is none; the augment stage
+leaves doubtful demos out of the training set (``augment.drop_doubtful``).
 """
 from __future__ import annotations
 
 
 def align(recording, task, ingest, unproject, scene, out, segment=None, scene_segment=None, scene_ingest=None, *,
-          keypoints: str = "landmarks", centroid_frames: int = 3, refine_search_deg: float = 60.0, object_fit: str = "hull",
+          keypoints: str = "landmarks", centroid_frames: int = 3, refine_search_deg: float = 90.0, object_fit: str = "hull",
           height_from: str = "support_plane", fit_prompts: str = "anchor",
-          head_in_base_m: tuple = (0.15, 0.0, 0.48)):
+          head_in_base_m: tuple = (0.15, 0.0, 0.48), doubt_min_yaw_contrast: float = 0.1,
+          doubt_max_object_fit_m: float = 0.015):
     import numpy as np
 
-    from aina_pipe.geometry.align import align_wild_to_scene, apply_transform, head_frame_to_workspace
+    from aina_pipe.geometry.align import (align_wild_to_scene, alignment_doubts, apply_transform,
+                                          head_frame_to_workspace)
 
     rid = recording["id"]
     if len(scene) != 1:
@@ -81,6 +86,7 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
                                 wild_plane_height=h_w, scene_plane_height=h_s, scene_hull_points=hull_points)
     except ValueError as exc:
         raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
+    doubts = alignment_doubts(a, min_yaw_contrast=doubt_min_yaw_contrast, max_object_fit_m=doubt_max_object_fit_m)
     T = a.T_base_world.copy()
     if height_from == "support_plane":
         # the objects stand on a table in both demos: match the tables' heights (the segment stage's
@@ -120,7 +126,7 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
                   tilt_discarded_deg=float(np.degrees(a.tilt_discarded_rad)),
                   pivot_world=a.wild_centroid.tolist(), scene_centroid_base=a.scene_centroid.tolist(),
                   translation_m=T[:3, 3].tolist(), wild_hand_frame=a.wild_hand_frame,
-                  scene_hand_frame=a.scene_hand_frame, keypoints_used=a.keypoints, notes=notes,
+                  scene_hand_frame=a.scene_hand_frame, keypoints_used=a.keypoints, notes=notes, doubts=doubts,
                   hull_footprint_base=None if a.hull is None else a.hull.footprint.tolist(),
                   hull_z_base=None if a.hull is None else [h_s, h_s + a.hull.top_m],
                   pivot="vertical axis through the in-the-wild first-frames object centroid")

@@ -7,7 +7,9 @@ Variants (the rows of the paper's Table I; ``variant=…``):
   scene_transform_wild  in-the-wild demos aligned to the in-scene demo; the in-scene demo not trained on
   scene_train_wild      in-scene demo + in-the-wild demos by the fixed offset (not aligned)
 Validation is the same for every variant: held-out in-the-wild recordings (split by recording,
-seeded), aligned to the in-scene demo, never augmented.
+seeded), aligned to the in-scene demo, never augmented. ``drop_doubtful`` (default) leaves out
+every demo that enters through its alignment while the align stage doubts it (attrs
+``dropped_doubtful``: recording -> reasons); the split is drawn before, so it does not move.
 Fingertips (``fingertips=…``): ``robot`` (default) the retarget stage's Ability Hand fingertips,
 what the robot can reach and what it observes of itself at deployment; ``human`` the person's
 as they are (AINA).
@@ -32,7 +34,8 @@ VARIANTS = {  # variant -> (train on the in-scene demo, how in-the-wild demos en
 def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "aina", fingertips: str = "robot",
             num_points: int = 500, obs_frames: int = 10,
             pred_frames: int = 30, val_fraction: float = 0.1, seed: int = 0, translate_m: tuple = (0.3, 0.3, 0.3),
-            scale: tuple = (0.8, 1.2), yaw_deg: float = 60.0, fingertip_noise_m: float = 0.02):
+            scale: tuple = (0.8, 1.2), yaw_deg: float = 60.0, fingertip_noise_m: float = 0.02,
+            drop_doubtful: bool = True):
     import numpy as np
 
     from aina_pipe.dataset.augment import AugmentationSpec
@@ -61,13 +64,18 @@ def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "a
     val_ids = set(rng.permutation(wild_ids)[:n_val].tolist())
 
     episodes = []  # (recording, source, split, points, visible, fingertips)
+    dropped = {}   # recording -> the align stage's doubts about its alignment
     if use_scene:
         for sid, sc in sorted(scene.items()):
             episodes.append((sid, "in_scene", 0, np.asarray(sc["object_points"]), np.asarray(sc["object_visible"]),
                              tips(sid, sc)))
     for rid in wild_ids:
         a, w = align[rid], wild[rid]
-        if rid in val_ids or wild_mode == "aligned":
+        uses_alignment = rid in val_ids or wild_mode == "aligned"
+        if uses_alignment and drop_doubtful and a.attrs.get("doubts"):
+            dropped[rid] = list(a.attrs["doubts"])
+            continue
+        if uses_alignment:
             T = np.asarray(a["T_base_world"])
             episodes.append((rid, "aligned", int(rid in val_ids), np.asarray(a["object_points"]),
                              np.asarray(a["object_visible"]), apply_transform(T, tips(rid, w))))
@@ -76,7 +84,11 @@ def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "a
             episodes.append((rid, "fixed_offset", 0, apply_transform(T, np.asarray(w["object_points"])),
                              np.asarray(w["object_visible"]), apply_transform(T, tips(rid, w))))
     if not any(e[2] == 0 for e in episodes):
-        raise ValueError(f"task {task['name']}: variant {variant!r} has no training recording")
+        raise ValueError(f"task {task['name']}: variant {variant!r} has no training recording"
+                         + (f" (left out as doubtfully aligned: {sorted(dropped)})" if dropped else ""))
+    if n_val and not any(e[2] == 1 for e in episodes):
+        raise ValueError(f"task {task['name']}: every validation recording ({sorted(val_ids)}) is doubtfully aligned "
+                         f"and left out; keep them with augment.drop_doubtful=false")
 
     objects, tips, masks, lengths, splits, names, sources, filled = [], [], [], [], [], [], [], []
     for k, (rid, src, split, P, V, F) in enumerate(episodes):
@@ -105,7 +117,8 @@ def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "a
     out.set_attrs(variant=variant, fingertips=fingertips, recordings=names, sources=sources, obs_frames=int(obs_frames),
                   pred_frames=int(pred_frames), num_points=int(num_points), seed=int(seed),
                   augmentation=spec.to_dict(), frame="robot_base", units="m",
-                  val_recordings=sorted(val_ids), filled_fingertip_frames=filled,
+                  val_recordings=sorted(val_ids & set(names)), filled_fingertip_frames=filled,
+                  dropped_doubtful=dropped,
                   windows={"train": int(lengths[np.asarray(splits) == 0].sum()),
                            "val": int(lengths[np.asarray(splits) == 1].sum())})
 

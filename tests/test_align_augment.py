@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 from aina_pipe.dataset.augment import AugmentationSpec, augment_window, draw
 from aina_pipe.dataset.torch_dataset import WindowArrays
 from aina_pipe.dataset.windows import fill_gaps, make_episode, window_frames, window_index
-from aina_pipe.geometry.align import (align_wild_to_scene, apply_transform, head_frame_to_workspace, rot_z, yaw_of,
-                                      yaw_about_pivot)
+from aina_pipe.geometry.align import (Alignment, align_wild_to_scene, alignment_doubts, apply_transform,
+                                      head_frame_to_workspace, rot_z, yaw_of, yaw_about_pivot)
 from stages.align import align as align_stage
 from stages.augment import VARIANTS, augment as augment_stage
 from stereo_fixtures import FakeEntry, run_stage
@@ -294,6 +294,45 @@ def test_dataset_is_deterministic_and_augments_only_training(tmp_path):
     assert WindowArrays(e1, "val").augment is False
     e3, a3 = _dataset(tmp_path / "3", "aina", seed=5)
     assert a3["val_recordings"] != a1["val_recordings"] or not np.array_equal(e3["objects"], e1["objects"])
+
+
+def test_alignment_doubts_name_a_weak_yaw_and_a_cloud_off_the_object():
+    a = Alignment(np.eye(4), 0.0, 0.0, 0.0, 0.0, np.zeros(3), np.zeros(3), 0, 0, [0, 1, 2])
+    assert alignment_doubts(a, min_yaw_contrast=0.1, max_object_fit_m=0.015) == []  # no object fit ran
+    a.yaw_contrast, a.object_fit_m = 0.3, 0.008
+    assert alignment_doubts(a, min_yaw_contrast=0.1, max_object_fit_m=0.015) == []
+    a.yaw_contrast, a.object_fit_m = 0.02, 0.018
+    doubts = alignment_doubts(a, min_yaw_contrast=0.1, max_object_fit_m=0.015)
+    assert len(doubts) == 2 and "yaw contrast 0.020" in doubts[0] and "18.0 mm" in doubts[1]
+
+
+def test_dataset_leaves_out_demos_whose_alignment_is_doubted(tmp_path):
+    """The align stage's doubts (here forced by an unreachable contrast bar) take a demo out of
+    every split that uses its alignment, and only there; the seeded split does not move."""
+    scene, ingest, unproject, _ = _wild_entries(5)
+    kw = dict(task=TASK, scene={"scene-000": scene}, refine_search_deg=30.0, object_fit="yaw_xy")
+    doubted = {"wild-002", "wild-003"}  # with seed 0 and 2 of 5 held out: one validation, one training demo
+    aligned = {}
+    for rid in unproject:
+        bar = {"doubt_min_yaw_contrast": 1e9} if rid in doubted else {}
+        aligned[rid], attrs = run_stage(align_stage, tmp_path / f"al-{rid}", recording={"id": rid}, ingest=ingest[rid],
+                                        unproject=unproject[rid], **kw, **bar)
+        assert bool(attrs["doubts"]) == (rid in doubted), attrs["doubts"]
+
+    def dataset(variant, val_fraction=0.4, **extra):
+        return run_stage(augment_stage, tmp_path / f"aug-{variant}-{val_fraction}-{len(extra)}",
+                         task={"name": "synthetic"}, align=aligned, scene={"scene-000": scene}, wild=unproject,
+                         variant=variant, num_points=32, val_fraction=val_fraction, fingertips="human", **extra)[1]
+
+    kept = dataset("aina", drop_doubtful=False)
+    assert kept["val_recordings"] == ["wild-002", "wild-004"] and kept["dropped_doubtful"] == {}
+    aina = dataset("aina")
+    assert set(aina["recordings"]) == set(kept["recordings"]) - doubted and aina["val_recordings"] == ["wild-004"]
+    assert set(aina["dropped_doubtful"]) == doubted and "contrast" in aina["dropped_doubtful"]["wild-003"][0]
+    fixed = dataset("scene_train_wild")  # trains on the fixed offset (no alignment); validates aligned
+    assert "wild-003" in fixed["recordings"] and set(fixed["dropped_doubtful"]) == {"wild-002"}
+    with pytest.raises(ValueError, match=r"every validation recording \(\['wild-002'\]\).*drop_doubtful=false"):
+        dataset("aina", val_fraction=0.2)
 
 
 def test_unknown_variant_is_a_clear_error(tmp_path):

@@ -363,6 +363,24 @@ class Alignment:
     hull: "ObjectHull | None" = None     # the in-scene object's hull the wild cloud was registered onto ("hull")
 
 
+def alignment_doubts(a: Alignment, *, min_yaw_contrast: float, max_object_fit_m: float) -> list[str]:
+    """Why the object fit of an alignment should not be trusted (empty: no doubt).
+
+    A yaw the shape barely picks (``yaw_contrast`` under ``min_yaw_contrast``: the best yaw's cost
+    hardly below the median yaw's) or a cloud that stays far from the in-scene object after the
+    fit (``object_fit_m`` over ``max_object_fit_m``, m) is a guess: on the simulated drawer a
+    half-seen front gave contrast 0.02 and 18 mm while the right fits had 0.24-3.7 and 2-11 mm.
+    Checks that did not run (no object fit, no yaw search) raise no doubt.
+    """
+    doubts = []
+    if np.isfinite(a.yaw_contrast) and a.yaw_contrast < min_yaw_contrast:
+        doubts.append(f"yaw contrast {a.yaw_contrast:.3f} < {min_yaw_contrast:g}: the object's shape barely picks the yaw")
+    if np.isfinite(a.object_fit_m) and a.object_fit_m > max_object_fit_m:
+        doubts.append(f"object fit {a.object_fit_m * 1000:.1f} mm > {max_object_fit_m * 1000:.1f} mm: "
+                      "the cloud does not lie on the in-scene object")
+    return doubts
+
+
 def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scene_visible, scene_hand, *,
                         keypoints=None, required=(0, 1, 2, 3, 4), centroid_frames: int = 3,
                         refine_search_deg: float = 0.0, object_fit: str = "yaw", wild_fit=None, scene_fit=None,

@@ -75,12 +75,20 @@ def _errors(T_est: np.ndarray, T_gt: np.ndarray, task: str, wild: dict, scene: d
             _wrap_deg(math.atan2(u[1], u[0]) - math.atan2(v[1], v[0])))
 
 
-def _summary(rows: list[tuple[str, float, float, float, float]]) -> dict:
+def _summary(rows: list[tuple[str, float, float, float, float]], doubted: dict | None = None) -> dict:
+    """Medians, tails and per-demo errors; ``doubted`` (id -> the align stage's doubts): the worst
+    case is also given over the demos the training set keeps (augment.drop_doubtful)."""
+    doubted = doubted or {}
     yaw = np.abs([r[1] for r in rows])
     tr, tr_anchor = np.array([r[2] for r in rows]), np.array([r[3] for r in rows])
     yaw_person = np.abs([r[4] for r in rows])
     worst = int(np.argmax(yaw))
-    return {"n": len(rows), "yaw_abs_deg_median": float(np.median(yaw)), "yaw_abs_deg_p90": float(np.percentile(yaw, 90)),
+    kept = np.array([r[0] not in doubted for r in rows])
+    return {"doubted": doubted,
+            "kept_yaw_abs_deg_max": float(yaw[kept].max()) if kept.any() else None,
+            "kept_translation_m_max": float(tr[kept].max()) if kept.any() else None,
+            "kept_within_5deg_2cm": float(np.mean((yaw[kept] <= 5) & (tr[kept] <= 0.02))) if kept.any() else None,
+            "n": len(rows), "yaw_abs_deg_median": float(np.median(yaw)), "yaw_abs_deg_p90": float(np.percentile(yaw, 90)),
             "yaw_abs_deg_max": float(yaw.max()), "worst": rows[worst][0],
             "translation_m_median": float(np.median(tr)), "translation_m_p90": float(np.percentile(tr, 90)),
             "translation_m_max": float(tr.max()), "within_5deg_2cm": float(np.mean((yaw <= 5) & (tr <= 0.02))),
@@ -135,15 +143,17 @@ def bench_alignment_pipeline(preset: str | None = "quick", jobs: int = 2, overri
         summary = ctx.build("align", jobs=jobs)
         scene = next(i for i, r in ctx.pipeline.recordings.items() if r["role"] == "in_scene")
         s = _episode_truth(task, "sim_scene", ctx.pipeline.recordings[scene]["seed"])
-        rows = []
+        rows, doubted = [], {}
         for rid in ctx.pipeline.items("align"):
             e = ctx.entry("align", rid)
             if e is None:
                 continue
+            if e.attrs.get("doubts"):
+                doubted[rid] = list(e.attrs["doubts"])
             w = _episode_truth(task, "sim_wild", ctx.pipeline.recordings[rid]["seed"])
             T_gt = s["T_world_obj"] @ np.linalg.inv(w["T_world_obj"])
             rows.append((rid, *_errors(np.asarray(e["T_base_world"]), T_gt, task, w, s)))
-        out[task] = _summary(rows) if rows else {"n": 0}
+        out[task] = _summary(rows, doubted) if rows else {"n": 0}
         out[task]["failed"] = [f"{o.stage}[{o.item}]: {o.error}" for o in summary.failed]
     return out
 
@@ -165,7 +175,7 @@ if __name__ == "__main__":
     args = ap.parse_args()
     tasks = tuple(args.tasks.split(","))
     res = {} if args.pipeline_only else {"method": bench_alignment_method(args.limit, fit_prompts="all"),
-                                         "method_refined": bench_alignment_method(args.limit, 60.0)}
+                                         "method_refined": bench_alignment_method(args.limit, 90.0)}
     if args.pipeline_preset:
         preset = None if args.pipeline_preset == "full" else args.pipeline_preset
         res["pipeline"] = bench_alignment_pipeline(preset, overrides=tuple(args.overrides), tasks=tasks)

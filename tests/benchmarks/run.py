@@ -352,7 +352,7 @@ def main() -> None:
             from robot import bench_robot
 
             results["alignment"] = al = {"method_aina": bench_alignment_method(fit_prompts="all"),
-                                         "method_refined": bench_alignment_method(refine_search_deg=60.0),
+                                         "method_refined": bench_alignment_method(refine_search_deg=90.0),
                                          "pipeline_quick": bench_alignment_pipeline("quick")}
             for mode, per_task in al.items():
                 print(f"alignment {mode}: " + ", ".join(
