@@ -209,6 +209,7 @@ stages:
       head_in_base_m: [0.15, 0.0, 0.48]  # the fixed head-to-workspace offset of the non-aligned variants (table top at z = 0)
       doubt_min_yaw_contrast: 0.1    # attrs.doubts when the shape barely picks the yaw ((median - min) / min cost over yaw)
       doubt_max_object_fit_m: 0.015  # ... or the fitted cloud stays this far from the in-scene object (mean capped distance)
+      doubt_max_plane_tilt_deg: 2.0  # ... or a demo's support plane is this far off level (not the table; the right ones: < 0.7°)
   retarget:               # the person's fingertips mapped onto the Ability Hand (wrist pose + per-finger joints)
     fn: stages.retarget:retarget
     task_fields: [name]

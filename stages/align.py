@@ -36,11 +36,11 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
           keypoints: str = "landmarks", centroid_frames: int = 3, refine_search_deg: float = 90.0, object_fit: str = "hull",
           height_from: str = "support_plane", fit_prompts: str = "anchor",
           head_in_base_m: tuple = (0.15, 0.0, 0.48), doubt_min_yaw_contrast: float = 0.1,
-          doubt_max_object_fit_m: float = 0.015):
+          doubt_max_object_fit_m: float = 0.015, doubt_max_plane_tilt_deg: float = 2.0):
     import numpy as np
 
     from aina_pipe.geometry.align import (align_wild_to_scene, alignment_doubts, apply_transform,
-                                          head_frame_to_workspace)
+                                          head_frame_to_workspace, object_centroid)
 
     rid = recording["id"]
     if len(scene) != 1:
@@ -66,7 +66,15 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
     fit = [np.asarray(u["prompt_index"]) == prompts.index(anchor)
            if fit_prompts == "anchor" and anchor is not None and "prompt_index" in u else None for u in (unproject, sc)]
     s_segment = (scene_segment or {}).get(scene_id)
-    h_w, h_s = _table_height(segment), _table_height(s_segment)
+    # each table's height under its demo's object (a plane a fraction of a degree off level is
+    # centimetres off at the object when read at the frame's origin, metres away)
+    try:
+        at = [object_centroid(P if f is None else P[:, f], V if f is None else V[:, f], centroid_frames)[0]
+              for P, V, f in ((arrays["object_points"], arrays["object_visible"], fit[0]),
+                              (s_arrays["object_points"], s_arrays["object_visible"], fit[1]))]
+    except ValueError as exc:
+        raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
+    h_w, h_s = _table_height(segment, at[0]), _table_height(s_segment, at[1])
     notes, hull_points = [], None
     if object_fit == "hull" and (h_w is None or h_s is None):
         notes.append("no support plane on one side: object_fit yaw_xy instead of hull")
@@ -87,6 +95,11 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
     except ValueError as exc:
         raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
     doubts = alignment_doubts(a, min_yaw_contrast=doubt_min_yaw_contrast, max_object_fit_m=doubt_max_object_fit_m)
+    for who, seg in (("its", segment), (f"{scene_id}'s", s_segment)):
+        tilt = _plane_tilt_deg(seg)
+        if tilt is not None and tilt > doubt_max_plane_tilt_deg:
+            doubts.append(f"{who} support plane is {tilt:.1f}° off level (> {doubt_max_plane_tilt_deg:g}°): "
+                          "probably not the table, so the heights are off")
     T = a.T_base_world.copy()
     if height_from == "support_plane":
         # the objects stand on a table in both demos: match the tables' heights (the segment stage's
@@ -132,13 +145,31 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
                   pivot="vertical axis through the in-the-wild first-frames object centroid")
 
 
-def _table_height(segment_entry) -> float | None:
-    """Height (z, m, in the segment's own frame) of the support plane the segment stage found."""
+def _plane(segment_entry):
+    """The segment stage's support plane (unit normal (3,), d: n·p + d = 0) or None."""
+    import numpy as np
+
     plane = (segment_entry.attrs.get("plane") if segment_entry is not None else None) or {}
     n, d = plane.get("normal"), plane.get("d")
-    if n is None or d is None or abs(n[2]) < 0.9:
+    return None if n is None or d is None else (np.asarray(n, float), float(d))
+
+
+def _table_height(segment_entry, at) -> float | None:
+    """Height (z, m, in the segment's own frame) of the segment stage's support plane at the point
+    ``at``'s x, y."""
+    plane = _plane(segment_entry)
+    if plane is None or abs(plane[0][2]) < 0.9:
         return None
-    return float(-d / n[2])
+    (nx, ny, nz), d = plane
+    return float(-(d + nx * at[0] + ny * at[1]) / nz)
+
+
+def _plane_tilt_deg(segment_entry) -> float | None:
+    """Angle (deg) between the support plane's normal and the frame's z (gravity up)."""
+    import numpy as np
+
+    plane = _plane(segment_entry)
+    return None if plane is None else float(np.degrees(np.arccos(min(1.0, abs(plane[0][2])))))
 
 
 def _scene_object_pixels(scene_ingest, scene_segment, prompt: int | None, stride: int = 2):

@@ -215,6 +215,29 @@ def test_align_stage_outputs_and_diagnostics(tmp_path):
                       unproject=unproject[rid], scene={"scene-000": scene})
 
 
+def test_align_reads_each_table_under_its_object_and_doubts_one_off_level(tmp_path):
+    """The z offset is the two support planes' heights under the two objects (a plane 0.5° off
+    level is 1.3 cm lower at this object, 1.5 m from the origin, than at the origin), and a plane
+    far off level is a doubt."""
+    scene, ingest, unproject, _ = _wild_entries(1)
+    rid = "wild-000"
+
+    def segment(tilt_deg, z0):  # a plane tilted about y through (0, 0, z0)
+        t = np.radians(tilt_deg)
+        n = np.array([np.sin(t), 0.0, np.cos(t)])
+        return FakeEntry({}, {"plane": {"normal": n.tolist(), "d": float(-z0 * n[2])}})
+
+    c_w = np.asarray(unproject[rid]["object_points"])[0].mean(axis=0)
+    assert abs(c_w[0]) > 1.0
+    for tilt, doubted in ((0.5, False), (5.0, True)):
+        _, attrs = run_stage(align_stage, tmp_path / f"t{tilt}", recording={"id": rid}, task=TASK, ingest=ingest[rid],
+                             unproject=unproject[rid], scene={"scene-000": scene}, segment=segment(tilt, 0.7),
+                             scene_segment={"scene-000": segment(0.0, 0.75)}, object_fit="yaw_xy")
+        table_w = 0.7 - np.tan(np.radians(tilt)) * c_w[0]
+        assert attrs["translation_m"][2] == pytest.approx(0.75 - table_w, abs=1e-6)
+        assert any("support plane is 5.0° off level" in d for d in attrs["doubts"]) == doubted, attrs["doubts"]
+
+
 def _dataset(tmp_path, variant, n_wild=5, seed=0, robot_hand=None):
     scene, ingest, unproject, _ = _wild_entries(n_wild)
     aligned = {}

@@ -368,8 +368,9 @@ def alignment_doubts(a: Alignment, *, min_yaw_contrast: float, max_object_fit_m:
 
     A yaw the shape barely picks (``yaw_contrast`` under ``min_yaw_contrast``: the best yaw's cost
     hardly below the median yaw's) or a cloud that stays far from the in-scene object after the
-    fit (``object_fit_m`` over ``max_object_fit_m``, m) is a guess: on the simulated drawer a
-    half-seen front gave contrast 0.02 and 18 mm while the right fits had 0.24-3.7 and 2-11 mm.
+    fit (``object_fit_m`` over ``max_object_fit_m``, m) is a guess: on the simulated drawer, a
+    cloud put 4.7 cm off in height (its table read at the frame's origin) gave contrast 0.025 and
+    17.5 mm, the 49 right fits 0.20-3.7 and 2-10 mm (the toaster's 50: at least 0.37, at most 9.7 mm).
     Checks that did not run (no object fit, no yaw search) raise no doubt.
     """
     doubts = []
