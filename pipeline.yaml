@@ -200,10 +200,10 @@ stages:
       refine_search_deg: 90.0  # refine the hand's yaw within +-this on the object clouds (0 = AINA exactly); the hand alone
                                # is up to 78° off with true inputs (drawer; toaster 65°): ±60 left drawer wild-040 at 90°
       object_fit: hull      # the wild cloud registered onto the faces of the in-scene object's visual hull (its measured pixels'
-                            # footprint extruded from its table: a partial view is not pulled to the middle; quick toaster 0.3° / 0.7 cm,
-                            # full drawer 0.4° / 1.0 cm median) | yaw_xy (yaw + horizontal offset on the upward faces: 4.3° / 1.9 cm, 10.9° / 5.3 cm)
+                            # footprint extruded from its table: a partial view is not pulled to the middle; full registries: toaster
+                            # 0.20° / 1.0 cm, drawer 0.44° / 0.83 cm median) | yaw_xy (yaw + offset on the upward faces: 3.9° / 1.5 cm, 10.9° / 5.3 cm)
                             # | yaw (clouds centred on their centroids) | yaw_then_xy (the yaw of `yaw`, then yaw_xy's offset at it)
-      height_from: support_plane  # z offset: the two demos' table planes (segment) | centroid (AINA)
+      height_from: support_plane  # z offset: the two demos' table planes (segment), each read under its object | centroid (AINA)
       fit_prompts: anchor   # centroids and object fit from the registry's anchor_prompt (default: the first prompt),
                             # e.g. the toy task's fixed bowl: toy and bowl stand differently in every demo | all
       head_in_base_m: [0.15, 0.0, 0.48]  # the fixed head-to-workspace offset of the non-aligned variants (table top at z = 0)
