@@ -25,8 +25,9 @@ fingertips (T, 5, 3), fingertips_valid (T,), hand_landmarks (T, 21, 3); T_base_w
 the alignment; T_base_world_fixed (4, 4) the "fixed camera-to-workspace offset" used by the
 dataset variants that do not align (the first-frame head pose put at ``head_in_base_m`` looking
 along +x). Attrs: yaw, Kabsch residuals, the frames and keypoints used, notes, and ``doubts``:
-why the object fit should not be trusted (a yaw the shape barely picks, a cloud that stays off the
-in-scene object; aina_pipe.geometry.alignment_doubts), empty when there is none; the augment stage
+why the alignment should not be trusted (a yaw the shape barely picks, a cloud that stays off the
+in-scene object: aina_pipe.geometry.alignment_doubts; a support plane off level, so probably not the
+table), empty when there is none; the augment stage
 leaves doubtful demos out of the training set (``augment.drop_doubtful``).
 """
 from __future__ import annotations
