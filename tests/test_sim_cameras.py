@@ -318,6 +318,28 @@ def test_add_sensor_noise():
     assert dark.min() == 0 and dark.astype(float).mean() < 1.0  # read noise only, clipped at 0
 
 
+def test_highlight_limited_exposure_keeps_a_bright_surface_out_of_saturation():
+    rng = np.random.default_rng(3)
+    img = np.clip(rng.normal(200, 20, (300, 300)), 0, 255).astype(np.uint8)  # a lit white surface with texture
+    clipped = C.add_sensor_noise(img, rng, exposure=1.5, gain=1.2)
+    assert (clipped == 255).mean() > 0.5                                     # the drawn exposure blows it out
+    e = C.highlight_limited_exposure(img, 1.5, 1.2)
+    assert 0.7 < e < 1.5
+    kept = C.add_sensor_noise(img, rng, exposure=e, gain=1.2)
+    assert (kept == 255).mean() < 0.02 and kept.std() > 10                   # texture survives
+    dark = np.full((100, 100), 80, np.uint8)
+    assert C.highlight_limited_exposure(dark, 1.3, 1.2) == 1.3               # never raised, untouched when dim
+    masked = dark.copy()
+    masked[:, :50] = 255                                                     # bright, but outside the valid area
+    valid = np.zeros_like(masked, bool)
+    valid[:, 50:] = True
+    assert C.highlight_limited_exposure(masked, 1.3, 1.2, valid_mask=valid) == 1.3
+    assert C.highlight_limited_exposure(masked, 1.3, 1.2) < 1.0
+    rgb = np.zeros((50, 50, 3), np.uint8)
+    rgb[..., 0] = 240                                                        # RGB: the brightest channel decides
+    assert C.highlight_limited_exposure(rgb, 1.3, 1.0, vignetting=0.0) == pytest.approx(250 / 240)
+
+
 # ---------------------------------------------------------------- in-scene RGB-D rig
 
 

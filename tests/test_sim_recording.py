@@ -90,9 +90,18 @@ def test_wild_layout_and_summary(wild):
     for name, a in g.arrays():
         assert "frame" in a.attrs and "units" in a.attrs, name
     for name in ("slam-front-left", "slam-front-right", "camera-rgb"):
-        for sub in ("depth", "mask", "tracks_2d", "visible", "in_image", "hand_2d"):
+        for sub in ("depth", "mask", "tracks_2d", "visible", "in_image", "hand_2d", "exposure"):
             a = g[f"cameras/{name}/{sub}"]
             assert "frame" in a.attrs and "units" in a.attrs
+        # auto-exposure's highlight protection: never above the drawn exposure (x 1.1 for flicker), and
+        # no image clips more than a sliver of its pixels
+        e = g[f"cameras/{name}/exposure"][:]
+        assert e.shape == (WILD_FRAMES,) and np.all(e > 0)
+        assert np.all(e <= 1.1 * R.RENDER_HEADROOM * g[f"cameras/{name}"].attrs["exposure"])
+        for k in range(WILD_FRAMES):
+            im = cv2.imread(str(out / name / f"{k:06d}.png"), cv2.IMREAD_UNCHANGED)
+            lit = im.max(axis=2) if im.ndim == 3 else im
+            assert (lit[lit > 0] == 255).mean() < 0.02, (name, k)
     assert 0.55 <= g.attrs["table_height_m"] <= 1.05
     # world is gravity-aligned: device poses are proper rotations, head above the table
     T = g["T_world_device"][:]

@@ -19,7 +19,7 @@ What is here
   fisheye pixel through the calibration's ``unproject``; the remap tables are
   cached per (calibration, render parameters) (:func:`fisheye_remap`).
 - Sensor models: :func:`add_sensor_noise` (exposure, gain, shot + read noise,
-  vignetting) and :func:`realsense_depth_noise` (stereo depth noise growing with
+  vignetting), :func:`highlight_limited_exposure` (auto-exposure's highlight protection) and :func:`realsense_depth_noise` (stereo depth noise growing with
   depth^2, holes at depth edges and random dropouts, 1 mm quantisation).
 - :class:`RGBDCamera` and :func:`make_table_rgbd_pair` for the in-scene rig.
 
@@ -83,6 +83,7 @@ __all__ = [
     "add_sensor_noise",
     "close_renderers",
     "fisheye_remap",
+    "highlight_limited_exposure",
     "intrinsics_from_fov",
     "load_aria_gen2_rig",
     "look_at",
@@ -816,6 +817,39 @@ def add_sensor_noise(
     if valid_mask is not None:
         out[~np.asarray(valid_mask, dtype=bool)] = 0
     return out
+
+
+def highlight_limited_exposure(
+    img: np.ndarray,
+    exposure: float,
+    gain: float = 1.0,
+    *,
+    vignetting: float = 0.25,
+    valid_mask: np.ndarray | None = None,
+    clip_fraction: float = 0.01,
+    white_dn: float = 250.0,
+) -> float:
+    """``exposure`` lowered (never raised) so that at most ``clip_fraction`` of the valid pixels
+    of the rendered 8-bit ``img`` reach ``white_dn`` in :func:`add_sensor_noise`'s noise-free
+    signal (``img * exposure * vignetting map * gain``; RGB: the brightest channel).
+
+    Auto-exposure's highlight protection: a camera that exposes by itself (Aria's do) does not
+    leave a large bright surface clipped to a flat 255 — without this, a white drawer under a
+    drawn exposure × gain of up to 1.7 lost half its pixels, and its texture, to saturation.
+    """
+    if not 0 < clip_fraction < 1 or white_dn <= 0 or gain <= 0:
+        raise ValueError("0 < clip_fraction < 1, white_dn > 0, gain > 0")
+    x = np.asarray(img)
+    grey = x if x.ndim == 2 else x.max(axis=2)
+    signal = grey.astype(np.float32) * _vignetting_map(grey.shape[0], grey.shape[1], float(vignetting))
+    values = signal[np.asarray(valid_mask, dtype=bool)] if valid_mask is not None else signal.ravel()
+    if values.size == 0:
+        return float(exposure)
+    high = float(np.partition(values, int((1.0 - clip_fraction) * (values.size - 1)))[
+        int((1.0 - clip_fraction) * (values.size - 1))])
+    if high <= 0:
+        return float(exposure)
+    return float(min(exposure, white_dn / (high * gain)))
 
 
 @lru_cache(maxsize=16)

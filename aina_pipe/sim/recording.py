@@ -102,6 +102,12 @@ TIP_RADIUS = 0.0075
 BONE_RADIUS = 0.0075
 PALM_SEMI = (0.048, 0.040, 0.014)
 
+# Aria camera exposure: the wild scenes are rendered with every light dimmed by this factor and the
+# sensor model's exposure raised by it, so a white surface in full light is not clipped by the 8-bit
+# render itself (the white drawer lost 3-9% of each frame that way); the sensor's highlight protection
+# then keeps it out of saturation (cameras.highlight_limited_exposure).
+RENDER_HEADROOM = 1.5
+
 # MPS-like tracking noise
 HAND_DROPOUT_P = 0.03
 HAND_NOISE_M = 0.0025  # per axis: ~4 mm 3D error
@@ -742,6 +748,13 @@ def demo_outcome(task: str, seed: int, kind: str = "sim_wild", **kwargs) -> dict
             "progress_max": float(ep.progress_max)}
 
 
+def _dim_lights(model, factor: float) -> None:
+    """Scale every light of ``model`` (and its headlight) by ``factor``: rendering only, no physics."""
+    for arr in (model.light_ambient, model.light_diffuse, model.light_specular,
+                model.vis.headlight.ambient, model.vis.headlight.diffuse, model.vis.headlight.specular):
+        arr *= factor
+
+
 def simulate_wild_recording(
     task: str,
     seed: int,
@@ -774,11 +787,13 @@ def simulate_wild_recording(
 
     Returns a summary dict: frames, seconds, bytes, success, progress_max, sim_fps, wall_s, out_dir.
     """
-    from aina_pipe.sim.cameras import fisheye_remap, load_aria_gen2_rig, render_fisheye, add_sensor_noise
+    from aina_pipe.sim.cameras import (add_sensor_noise, fisheye_remap, highlight_limited_exposure,
+                                       load_aria_gen2_rig, render_fisheye)
 
     wall0 = time.perf_counter()
     out = _prepare_out(out_dir)
     r, ep, layout = _wild_episode(task, seed, distractors)
+    _dim_lights(ep.model, 1.0 / RENDER_HEADROOM)
     scene, spec = ep.scene, ep.spec
     table_height, world_yaw, origin_xy = layout["table_height"], layout["world_yaw"], layout["origin_xy"]
     toward_user, hd = layout["toward_user"], r["head"]
@@ -842,6 +857,7 @@ def simulate_wild_recording(
     in_img = {lab: np.zeros((n, N), bool) for lab in cams}
     vis = {lab: np.zeros((n, N), bool) for lab in cams}
     hand2d = {lab: np.full((n, 21, 2), np.nan) for lab in cams}
+    exposed = {lab: np.zeros(n, np.float32) for lab in cams}  # exposure after highlight protection
     hand_in_view = np.zeros(n, bool)
     render_s = 0.0
     for k in range(n):
@@ -858,8 +874,10 @@ def simulate_wild_recording(
             tr = time.perf_counter()
             img, depth, seg = render_fisheye(ep.model, ep.data, T_wc, c, seg="body", oversample=oversample)
             render_s += time.perf_counter() - tr
-            img = add_sensor_noise(img, img_rng[lab], exposure=exposure[lab] * (1.0 + flicker[k, ci]),
-                                   gain=gain[lab], valid_mask=valid_masks[lab])
+            drawn = RENDER_HEADROOM * exposure[lab] * (1.0 + flicker[k, ci])
+            exposed[lab][k] = highlight_limited_exposure(img, drawn, gain[lab], valid_mask=valid_masks[lab])
+            img = add_sensor_noise(img, img_rng[lab], exposure=float(exposed[lab][k]), gain=gain[lab],
+                                   valid_mask=valid_masks[lab])
             _imwrite(out / lab / f"{k:06d}.png", img)
             depth_arr[lab][k] = round_mantissa(depth)
             mask_arr[lab][k] = _mask_from_seg(seg, lut)
@@ -952,6 +970,10 @@ def simulate_wild_recording(
         g(f"cameras/{lab}/visible", vis[lab], attrs={"frame": lab, "units": "bool",
                                                      "tolerance_m": VISIBILITY_TOL_M})
         g(f"cameras/{lab}/hand_2d", hand2d[lab], attrs={"frame": lab, "units": "px"})
+        g(f"cameras/{lab}/exposure", exposed[lab], attrs={"frame": lab, "units": "x rendered signal",
+                                                          "note": "per frame, on the render (lights dimmed by RENDER_HEADROOM): "
+                                                                  "the drawn exposure x RENDER_HEADROOM x flicker, "
+                                                                  "lowered by highlight protection"})
         gt.root[f"cameras/{lab}"].attrs.update(_jsonable({"calibration": cams[lab].to_dict(),
                                                           "exposure": exposure[lab], "gain": gain[lab]}))
     gt.root.attrs.update(_jsonable({
