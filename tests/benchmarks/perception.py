@@ -140,7 +140,8 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dic
         import yaml
 
         registry = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())
-        try:
+        tables_s = _time_rectification_tables(ingest, {**_stage_params("rectify"), **(overrides or {}).get("rectify", {})})
+        try:  # the tables are cached now, as in a worker after its first recording from these glasses
             chain = _run_chain(ingest, workdir / f"chain-{task}", f"{task}-wild-000", overrides, task=registry)
         except ValueError as exc:  # a per-recording failure is a finding to report, not a crash
             out[task] = {"frames": n, "seed": seeds[task], "error": str(exc)}
@@ -157,6 +158,7 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dic
             z_gt = fisheye_depth_to_rectified(rect, np.asarray(gt["cameras/slam-front-left/depth"][t]))
             rows.append(depth_accuracy(chain["depth"]["depth"][t], z_gt, overlap, min_m=0.3, max_m=1.0))
         T = n
+        stereo_s = sum(chain["seconds"][k] for k in ("rectify", "disparity", "depth"))
         out[task] = {
             "frames": T, "seed": seeds[task],
             "median_abs_rel": float(np.median([x["median_abs_rel"] for x in rows])),
@@ -164,11 +166,29 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dic
             "density_gt_0.3_1.0m": float(np.mean([x["density"] for x in rows])),
             "valid_fraction_of_overlap": float(np.mean(chain["depth"]["valid_fraction"])),
             "stage_frames_per_s": {k: T / v for k, v in chain["seconds"].items()},
+            "rectify_tables_s": tables_s,
+            "stereo_frames_per_s": T / stereo_s,
+            "stereo_frames_per_s_with_tables": T / (stereo_s + tables_s),
             "chain_frames_per_s": T / sum(chain["seconds"].values()),
-            "chain_seconds": sum(chain["seconds"].values()),
+            "chain_seconds": sum(chain["seconds"].values()) + tables_s,
             **_score_objects(chain, gt, rect, T),
         }
     return out
+
+
+def _time_rectification_tables(ingest, params: dict) -> float:
+    """Seconds to build the rectify stage's remap tables for this recording's calibrations from
+    nothing (one projectaria_tools ``project`` per pixel); they stay cached in the process."""
+    from aina_pipe.geometry import rectify as rectify_lib
+    from aina_pipe.sources.aria import camera_calibration_from_dict
+
+    cl, cr = (camera_calibration_from_dict(ingest.attrs[k]) for k in ("calib_left", "calib_right"))
+    rectify_lib._CACHE.clear()
+    t = time.perf_counter()
+    margin = rectify_lib.right_margin_for(cl, cr, focal_scale=params["focal_scale"], min_depth_m=params["min_depth_m"])
+    rectify_lib.build_stereo_rectification(cl, cr, focal_scale=params["focal_scale"], width=params["width"],
+                                           height=params["height"], right_margin_px=margin)
+    return time.perf_counter() - t
 
 
 def _score_objects(chain: dict, gt, rect, T: int) -> dict:

@@ -344,8 +344,13 @@ def main() -> None:
                 f"{k} {v['bad']:.3f} (density {v['density']:.2f}, {v['ms_per_pair']:.0f} ms)"
                 for k, v in p["motorcycle"].items() if isinstance(v, dict)), flush=True)
             for task, v in p["sim_depth"].items():
+                if "error" in v:
+                    print(f"depth, simulated {task}: {v['error']}", flush=True)
+                    continue
                 print(f"depth, simulated {task}: median |rel| {v['median_abs_rel']:.4f}, density "
-                      f"{v['density_gt_0.3_1.0m']:.2f}; frames/s {v['stage_frames_per_s']}", flush=True)
+                      f"{v['density_gt_0.3_1.0m']:.2f}; rectify + disparity + depth {v['stereo_frames_per_s']:.1f} "
+                      f"frames/s ({v['stereo_frames_per_s_with_tables']:.1f} with the {v['rectify_tables_s']:.1f} s "
+                      f"remap tables); frames/s per stage {v['stage_frames_per_s']}", flush=True)
             print(f"aria sample: {p['aria_sample']}", flush=True)
         if not args.skip_learning:
             from align import bench_alignment_method, bench_alignment_pipeline
