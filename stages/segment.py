@@ -98,7 +98,8 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
     for p, obj in objects.items():
         chosen[p]["points_merged"] = int(len(obj.points))
     masks = S.prompt_masks([v.image(t0) for v in views], points, np.c_[pixels, view_of], [objects[p] for p in prompts],
-                           background_gap_m=merge_gap_m, close_px=close_px, grow_px=grow_px, grabcut_iters=grabcut_iters)
+                           background_gap_m=merge_gap_m, close_px=close_px, grow_px=grow_px, grabcut_iters=grabcut_iters,
+                           plane=(n, d), min_height_m=min_height_m)
     for k, p in enumerate(prompts):
         chosen[p]["mask_pixels_per_view"] = [int(masks[vi, k].sum()) for vi in range(len(views))]
     out.write("masks", masks, frame="image", views=[v.name for v in views], prompts=prompts, at_frame=t0)

@@ -144,6 +144,31 @@ def test_grabcut_grows_a_mask_over_the_part_stereo_missed():
     assert iou(m0) < 0.6 and iou(m) > 0.9
 
 
+def test_masks_do_not_grow_onto_the_table_around_the_object():
+    """The table within 4 cm of a box's base (as close to it in 3D as its lowest points) looks
+    like the box (a shadow, a patch of the same colour): without the support plane GrabCut
+    spreads the mask over it; with the plane those pixels, less than min_height_m above it, are
+    background."""
+    import cv2
+
+    rng = np.random.default_rng(5)
+    vv, uu = np.mgrid[0:200, 0:200]
+    box = (uu >= 80) & (uu < 120) & (vv >= 80) & (vv < 120)
+    ring = np.minimum.reduce([uu - 80, 119 - uu, vv - 80, 119 - vv])       # px inside the box's edge
+    alike = ring >= -15                                                    # the box and 3 cm of table
+    img = np.clip(rng.normal(np.where(alike, 200, 70), 20), 0, 255).astype(np.uint8)
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    z = np.where(box, 0.015 + 0.002 * np.clip(ring, 0, 17), 0.0)           # its sides reach down to 1.5 cm
+    points = np.c_[0.002 * uu.ravel(), 0.002 * vv.ravel(), z.ravel()]
+    pixels = np.c_[uu.ravel(), vv.ravel(), np.zeros(uu.size, int)]
+    obj = S.Cluster(0, points[box.ravel()], pixels[box.ravel()])
+    plain = S.prompt_masks([img], points, pixels, [obj], grow_px=25)[0, 0]
+    planed = S.prompt_masks([img], points, pixels, [obj], grow_px=25, plane=(np.array([0.0, 0.0, 1.0]), 0.0))[0, 0]
+    iou = lambda a: (a & box).sum() / (a | box).sum()  # noqa: E731
+    assert iou(plain) < 0.7                 # the table ring joined the box
+    assert iou(planed) > 0.95
+
+
 def test_a_size_hint_is_checked_on_the_object_the_touched_piece_belongs_to():
     """Stereo holes split the toaster into two halves 3 cm apart, each too small for the hint; the
     hand touches one half first, then a toaster-sized distractor. On the pieces alone the hint

@@ -317,19 +317,24 @@ def _joined(clusters: list[Cluster], index: int, members: set[int]) -> Cluster:
 
 def prompt_masks(images: list[np.ndarray], points: np.ndarray, pixels: np.ndarray, objects: list[Cluster], *,
                  background_gap_m: float = 0.04, close_px: int = 5, grow_px: int = 25,
-                 grabcut_iters: int = 4, min_pixels: int = 10) -> np.ndarray:
+                 grabcut_iters: int = 4, min_pixels: int = 10, plane: tuple[np.ndarray, float] | None = None,
+                 min_height_m: float = 0.012) -> np.ndarray:
     """Masks (V, K, H, W) bool of ``objects`` (K clusters, pixels (n, 3) u, v, view) in each
     view's ``images``. ``points`` (M, 3) / ``pixels`` (M, 3) are every pixel with depth: those
-    farther than ``background_gap_m`` from an object's points — the support plane, other
-    objects, the floor beyond the table — are its background, so GrabCut cannot grow the mask
-    onto them (a mask pixel there would lift to a point off the object). An object seen by
-    fewer than ``min_pixels`` pixels in a view has an empty mask there."""
+    farther than ``background_gap_m`` from an object's points — other objects, the floor beyond
+    the table — and, given the support ``plane`` (normal, d: n·p + d = height), those less than
+    ``min_height_m`` above it (the table around the object's base, its shadow) are its
+    background, so GrabCut cannot grow the mask onto them (a mask pixel there would lift to a
+    point off the object). An object seen by fewer than ``min_pixels`` pixels in a view has an
+    empty mask there."""
     from scipy.spatial import cKDTree
 
     H, W = images[0].shape[:2]
     masks = np.zeros((len(images), len(objects), H, W), bool)
+    on_plane = (points @ np.asarray(plane[0]) + float(plane[1]) < min_height_m) if plane is not None \
+        else np.zeros(len(points), bool)
     for k, obj in enumerate(objects):
-        far = ~np.isfinite(cKDTree(obj.points).query(points, distance_upper_bound=background_gap_m)[0])
+        far = ~np.isfinite(cKDTree(obj.points).query(points, distance_upper_bound=background_gap_m)[0]) | on_plane
         for vi, image in enumerate(images):
             mine = obj.pixels[:, 2] == vi
             if mine.sum() < min_pixels:
