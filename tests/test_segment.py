@@ -144,6 +144,26 @@ def test_grabcut_grows_a_mask_over_the_part_stereo_missed():
     assert iou(m0) < 0.6 and iou(m) > 0.9
 
 
+def test_grabcut_trims_the_depth_block_matching_spread_beside_an_object():
+    """Stereo gives the 2 px of table left of an object the object's depth (SGBM's blocks
+    straddle the edge): those pixels join the cluster, and GrabCut, which sees they look like
+    the table, takes them out of the mask again (the cluster's rim is its to decide)."""
+    import cv2
+
+    rng = np.random.default_rng(6)
+    img = cv2.GaussianBlur(np.clip(rng.normal(80, 20, (200, 240)), 0, 255).astype(np.uint8), (0, 0), 1.0)
+    img[60:140, 80:180] = np.clip(rng.normal(200, 10, (80, 100)), 0, 255).astype(np.uint8)
+    truth = np.zeros(img.shape, bool)
+    truth[60:140, 80:180] = True
+    vv, uu = np.mgrid[60:140, 78:180]                 # the object and the spread band (columns 78-79)
+    cl = S.Cluster(0, rng.normal(0, 0.01, (uu.size, 3)), np.c_[uu.ravel(), vv.ravel()])
+    m = S.cluster_mask(cl, img, np.zeros(img.shape, bool), grow_px=25)
+    band = np.zeros(img.shape, bool)
+    band[60:140, 78:80] = True
+    assert (m & band).sum() < 0.2 * band.sum()
+    assert (m & truth).sum() / (m | truth).sum() > 0.97
+
+
 def test_masks_do_not_grow_onto_the_table_around_the_object():
     """The table within 4 cm of a box's base (as close to it in 3D as its lowest points) looks
     like the box (a shadow, a patch of the same colour): without the support plane GrabCut
@@ -166,7 +186,8 @@ def test_masks_do_not_grow_onto_the_table_around_the_object():
     planed = S.prompt_masks([img], points, pixels, [obj], grow_px=25, plane=(np.array([0.0, 0.0, 1.0]), 0.0))[0, 0]
     iou = lambda a: (a & box).sum() / (a | box).sum()  # noqa: E731
     assert iou(plain) < 0.7                 # the table ring joined the box
-    assert iou(planed) > 0.95
+    assert (planed & ~box).sum() == 0       # not one table pixel; GrabCut may take the box's 2 px rim
+    assert iou(planed) > 0.8                # (it looks like the table there), never its interior
 
 
 def test_a_size_hint_is_checked_on_the_object_the_touched_piece_belongs_to():

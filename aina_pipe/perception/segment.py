@@ -353,7 +353,8 @@ def prompt_masks(images: list[np.ndarray], points: np.ndarray, pixels: np.ndarra
 def cluster_mask(cluster: Cluster, image: np.ndarray, background: np.ndarray, *, close_px: int = 5,
                  grow_px: int = 25, grabcut_iters: int = 4) -> np.ndarray:
     """(H, W) bool mask of a cluster: its pixels (closed, holes filled) grown by GrabCut over the
-    image to the parts stereo left without depth (e.g. a face only one camera sees well).
+    image to the parts stereo left without depth (e.g. a face only one camera sees well), and
+    trimmed by it at their rim (depth spread onto the background by block matching).
     ``background``: (H, W) bool pixels known not to be the object (the support plane, other
     objects). GrabCut may only add pixels within ``grow_px`` of the cluster's pixels."""
     import cv2
@@ -374,11 +375,14 @@ def cluster_mask(cluster: Cluster, image: np.ndarray, background: np.ndarray, *,
     gc[roi_near & ~background[y0:y1, x0:x1]] = cv2.GC_PR_FGD
     gc[cv2.erode(roi_core.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)] = cv2.GC_FGD
     gc[background[y0:y1, x0:x1] & ~roi_core] = cv2.GC_BGD
+    if not ((gc == cv2.GC_FGD).any() and ((gc == cv2.GC_BGD) | (gc == cv2.GC_PR_BGD)).any()):
+        return core  # nothing certain to grow from, or nothing to tell the object from
     img = image[y0:y1, x0:x1]
     img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else np.ascontiguousarray(img)
-    if (gc == cv2.GC_FGD).any() and ((gc == cv2.GC_BGD) | (gc == cv2.GC_PR_BGD)).any():
-        cv2.setRNGSeed(0)  # GrabCut's k-means draws from OpenCV's global RNG: the same mask on every call
-        cv2.grabCut(img, gc, None, np.zeros((1, 65)), np.zeros((1, 65)), grabcut_iters, cv2.GC_INIT_WITH_MASK)
+    cv2.setRNGSeed(0)  # GrabCut's k-means draws from OpenCV's global RNG: the same mask on every call
+    cv2.grabCut(img, gc, None, np.zeros((1, 65)), np.zeros((1, 65)), grabcut_iters, cv2.GC_INIT_WITH_MASK)
     out = np.zeros((H, W), bool)
     out[y0:y1, x0:x1] = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)
-    return _fill(out | core, close_px)
+    # only the core's interior is certain: its 2 px rim is GrabCut's to decide, since stereo's block
+    # matching spreads an object's depth a few pixels onto the background beside it
+    return _fill(out, close_px)
