@@ -334,13 +334,13 @@ def prompt_masks(images: list[np.ndarray], points: np.ndarray, pixels: np.ndarra
     on_plane = (points @ np.asarray(plane[0]) + float(plane[1]) < min_height_m) if plane is not None \
         else np.zeros(len(points), bool)
     for k, obj in enumerate(objects):
-        far = ~np.isfinite(cKDTree(obj.points).query(points, distance_upper_bound=background_gap_m)[0]) | on_plane
+        not_object = ~np.isfinite(cKDTree(obj.points).query(points, distance_upper_bound=background_gap_m)[0]) | on_plane
         for vi, image in enumerate(images):
             mine = obj.pixels[:, 2] == vi
             if mine.sum() < min_pixels:
                 continue
             background = np.zeros((H, W), bool)
-            sel = far & (pixels[:, 2] == vi)
+            sel = not_object & (pixels[:, 2] == vi)
             background[pixels[sel, 1], pixels[sel, 0]] = True
             own = np.zeros((H, W), bool)
             own[obj.pixels[mine, 1], obj.pixels[mine, 0]] = True

@@ -19,8 +19,9 @@ What is here
   fisheye pixel through the calibration's ``unproject``; the remap tables are
   cached per (calibration, render parameters) (:func:`fisheye_remap`).
 - Sensor models: :func:`add_sensor_noise` (exposure, gain, shot + read noise,
-  vignetting), :func:`highlight_limited_exposure` (auto-exposure's highlight protection) and :func:`realsense_depth_noise` (stereo depth noise growing with
-  depth^2, holes at depth edges and random dropouts, 1 mm quantisation).
+  vignetting), :func:`highlight_limited_exposure` (auto-exposure's highlight protection)
+  and :func:`realsense_depth_noise` (stereo depth noise growing with depth^2, holes at
+  depth edges and random dropouts, 1 mm quantisation).
 - :class:`RGBDCamera` and :func:`make_table_rgbd_pair` for the in-scene rig.
 
 Conventions
@@ -845,8 +846,8 @@ def highlight_limited_exposure(
     values = signal[np.asarray(valid_mask, dtype=bool)] if valid_mask is not None else signal.ravel()
     if values.size == 0:
         return float(exposure)
-    high = float(np.partition(values, int((1.0 - clip_fraction) * (values.size - 1)))[
-        int((1.0 - clip_fraction) * (values.size - 1))])
+    k = int((1.0 - clip_fraction) * (values.size - 1))
+    high = float(np.partition(values, k)[k])  # the (1 - clip_fraction) quantile, O(n)
     if high <= 0:
         return float(exposure)
     return float(min(exposure, white_dn / (high * gain)))
