@@ -89,6 +89,8 @@ stages:
       normalize: clahe      # per-image photometric normalisation: the cameras expose independently
       clahe_clip: 4.0
       denoise_sigma_px: 1.5 # Gaussian pre-smoothing against sensor noise
+      fill_holes: false     # SGM's scanline hole filling (occlusions take the background): dense, but it glues objects to the table (README)
+      fill_same_surface_px: 1.0  # a gap whose two sides differ by at most this is interpolated as one surface
       wls: false            # edge-aware WLS hole filling (dense output; see README for its accuracy)
       wls_lambda: 2000.0
       wls_sigma: 0.8

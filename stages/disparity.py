@@ -13,6 +13,7 @@ def disparity(recording, rectify, out, *, backend: str = "sgbm", min_depth_m: fl
               max_depth_m: float = 2.5, block_size: int = 7, p1_factor: int = 8, p2_factor: int = 64,
               uniqueness_ratio: int = 5, speckle_window_size: int = 100, speckle_range: int = 2,
               lr_check: bool = True, lr_max_diff_px: float = 2.0, lr_check_scale: float = 0.5,
+              fill_holes: bool = False, fill_same_surface_px: float = 1.0,
               normalize: str = "clahe", clahe_clip: float = 4.0,
               denoise_sigma_px: float = 1.5, wls: bool = False, wls_lambda: float = 2000.0, wls_sigma: float = 0.8,
               wls_min_confidence: float = 0.0,
@@ -28,7 +29,8 @@ def disparity(recording, rectify, out, *, backend: str = "sgbm", min_depth_m: fl
                            p1=p1_factor * b2, p2=p2_factor * b2, normalize=normalize, clahe_clip=clahe_clip,
                            denoise_sigma_px=denoise_sigma_px, uniqueness_ratio=uniqueness_ratio, speckle_window_size=speckle_window_size,
                            speckle_range=speckle_range, lr_check=lr_check, lr_max_diff_px=lr_max_diff_px,
-                           lr_check_scale=lr_check_scale, wls=wls,
+                           lr_check_scale=lr_check_scale, fill_holes=fill_holes,
+                           fill_same_surface_px=fill_same_surface_px, wls=wls,
                            wls_lambda=wls_lambda, wls_sigma=wls_sigma, wls_min_confidence=wls_min_confidence,
                            weights_path=weights_path, code_path=code_path,
                            recording=recording["id"])

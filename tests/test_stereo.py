@@ -8,7 +8,7 @@ from stereo_fixtures import FakeEntry, gen2_front_calibrations, render_plane_pai
 pytest.importorskip("projectaria_tools.core", reason="projectaria-tools is not installed")
 
 from aina_pipe.geometry.rectify import build_stereo_rectification  # noqa: E402
-from aina_pipe.perception.stereo import (SGBMMatcher, SGBMParams, depth_from_disparity,  # noqa: E402
+from aina_pipe.perception.stereo import (SGBMMatcher, SGBMParams, depth_from_disparity, fill_disparity_holes,  # noqa: E402
                                          disparity_range, lr_consistent)
 
 
@@ -145,6 +145,18 @@ def test_lr_check_rejects_disparities_the_right_view_contradicts():
     assert not ok[0, 0] and not ok[0, 1]            # match falls outside the right image
 
 
+def test_hole_filling_interpolates_one_surface_and_gives_occlusions_the_background():
+    n = np.nan
+    d = np.array([[n, 20, 20, n, n, n, 10, 10, n],      # occlusion: 20 | 10 -> the farther, 10
+                  [10, n, n, n, 10.8, n, n, n, n],      # one surface: 10 -> 10.8 linearly; right end: its neighbour
+                  [n, n, n, n, n, n, n, n, n]], np.float32)
+    f = fill_disparity_holes(d, same_surface_px=1.0)
+    assert f[0].tolist() == [20, 20, 20, 10, 10, 10, 10, 10, 10]
+    np.testing.assert_allclose(f[1], [10, 10.2, 10.4, 10.6, 10.8, 10.8, 10.8, 10.8, 10.8], atol=1e-5)
+    assert np.isnan(f[2]).all()                         # nothing to fill a row from
+    assert np.array_equal(f[np.isfinite(d)], d[np.isfinite(d)])   # measured pixels untouched
+
+
 def test_motorcycle_sgbm_quality_floor():
     """Real Middlebury ground truth (skimage): the default settings stay well under the 15% bad-2.0
     target (missing counted as error) with WLS, and under 16% with the plain left-right check."""
@@ -159,6 +171,8 @@ def test_motorcycle_sgbm_quality_floor():
     lr = stereo_bad_rate(SGBMMatcher(SGBMParams(num_disparities=64)).compute(L, R), gt)
     assert wls["bad"] < 0.12 and wls["density"] > 0.99
     assert lr["bad"] < 0.16 and lr["bad_on_estimated"] < 0.06 and lr["density"] > 0.85
+    filled = stereo_bad_rate(SGBMMatcher(SGBMParams(num_disparities=64, fill_holes=True)).compute(L, R), gt)
+    assert filled["density"] == 1.0 and filled["bad"] < lr["bad"] - 0.03
 
 
 def test_half_resolution_lr_check_sees_the_right_view_as_the_full_one():

@@ -1,8 +1,9 @@
 """Stereo matching on a rectified pair: disparity in pixels of the left image, NaN = no match.
 
 Default: OpenCV semi-global matching (SGBM, 3-way mode) with its left–right consistency
-check, and an optional weighted-least-squares edge-aware filter (opencv-contrib ximgproc)
-that fills holes along image edges. FoundationStereo is an adapter over local weights
+check, optional scanline hole filling (SGM's own interpolation: occlusions take the background's
+disparity, gaps within one surface are interpolated), and an optional weighted-least-squares
+edge-aware filter (opencv-contrib ximgproc) that fills holes along image edges. FoundationStereo is an adapter over local weights
 (:mod:`aina_pipe.perception.backends`).
 """
 from __future__ import annotations
@@ -36,6 +37,8 @@ class SGBMParams:
     image pyramid level; search range and block scaled with it), so the check costs a fraction of
     the full pass; its disparities, scaled back, carry that factor's coarser error, so pair it
     with a tolerance of about 1 / scale px.
+    ``fill_holes``: after the check, each row's runs of invalid pixels are filled
+    (:func:`fill_disparity_holes`), runs touching the image's side from their one neighbour.
     """
 
     min_disparity: int = 0
@@ -50,6 +53,8 @@ class SGBMParams:
     lr_check: bool = True
     lr_max_diff_px: float = 1.0
     lr_check_scale: float = 1.0      # 1 | 0.5: resolution of the right-view match the check uses
+    fill_holes: bool = False
+    fill_same_surface_px: float = 1.0  # a gap whose two sides differ by at most this is one surface
     wls: bool = False
     wls_lambda: float = 2000.0
     wls_sigma: float = 0.8
@@ -159,7 +164,10 @@ class SGBMMatcher:
             d[conf < p.wls_min_confidence] = np.nan
         if p.lr_check and self._wls is None:
             d[~lr_consistent(d, self._right_view_disparity(lp, rp), p.lr_max_diff_px)] = np.nan
-        return d[:, P:]
+        d = d[:, P:]
+        if p.fill_holes and self._wls is None:
+            d = fill_disparity_holes(d, p.fill_same_surface_px)
+        return d
 
     def _right_view_disparity(self, lp: np.ndarray, rp: np.ndarray) -> np.ndarray:
         """(H, W) float32 disparity of the padded right image ``rp`` in full-resolution px (NaN
@@ -193,6 +201,28 @@ def lr_consistent(d_left: np.ndarray, d_right: np.ndarray, max_diff_px: float) -
                      borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
     with np.errstate(invalid="ignore"):
         return np.abs(d_left - seen) <= max_diff_px
+
+
+def fill_disparity_holes(disparity: np.ndarray, same_surface_px: float = 1.0) -> np.ndarray:
+    """(H, W) float32 disparity with each row's runs of NaN filled from the valid pixels either
+    side, a (left) and b (right): linearly from a to b when |a − b| ≤ ``same_surface_px`` (one
+    surface, e.g. a textureless wall), else with min(a, b), the farther surface (an occlusion
+    shows the background; Hirschmüller 2008, §2.4). A run touching the row's end takes its one
+    neighbour; a row with no valid pixel stays NaN."""
+    d = np.asarray(disparity, dtype=np.float32)
+    h, w = d.shape
+    ok = np.isfinite(d)
+    cols = np.arange(w)[None, :]
+    left = np.maximum.accumulate(np.where(ok, cols, -1), axis=1)             # last valid column ≤ x, −1 none
+    right = np.minimum.accumulate(np.where(ok, cols, w)[:, ::-1], axis=1)[:, ::-1]  # first valid ≥ x, w none
+    rows = np.arange(h)[:, None]
+    a = np.where(left >= 0, d[rows, np.clip(left, 0, w - 1)], np.nan)
+    b = np.where(right < w, d[rows, np.clip(right, 0, w - 1)], np.nan)
+    with np.errstate(invalid="ignore"):
+        t = (cols - left) / np.maximum(right - left, 1).astype(np.float32)
+        fill = np.where(np.abs(a - b) <= same_surface_px, a + t * (b - a), np.fmin(a, b))
+    fill = np.where(np.isnan(a), b, np.where(np.isnan(b), a, fill))
+    return np.where(ok, d, fill).astype(np.float32)
 
 
 def depth_from_disparity(disparity: np.ndarray, f_px: float, baseline_m: float, *, min_disparity_px: float = 0.5,

@@ -50,10 +50,12 @@ def bench_motorcycle() -> dict:
         "sgbm_block3_lr_check": SGBMParams(num_disparities=64),
         "sgbm_block3_half_resolution_lr_check": SGBMParams(num_disparities=64, lr_check_scale=0.5, lr_max_diff_px=2.0),
         "sgbm_block3_wls": SGBMParams(num_disparities=64, wls=True),
-        "pipeline_defaults": SGBMParams(num_disparities=64, block_size=7, p1=8 * 49, p2=64 * 49, uniqueness_ratio=5,
-                                        normalize="clahe", clahe_clip=4.0, denoise_sigma_px=1.5, lr_check_scale=0.5,
-                                        lr_max_diff_px=2.0),
+        "sgbm_block3_lr_check_fill_holes": SGBMParams(num_disparities=64, fill_holes=True),
     }
+    defaults = dict(num_disparities=64, block_size=7, p1=8 * 49, p2=64 * 49, uniqueness_ratio=5, normalize="clahe",
+                    clahe_clip=4.0, denoise_sigma_px=1.5, lr_check_scale=0.5, lr_max_diff_px=2.0)
+    variants["pipeline_defaults"] = SGBMParams(**defaults)
+    variants["pipeline_defaults_fill_holes"] = SGBMParams(**defaults, fill_holes=True)
     out = {"image": "Middlebury 2014 Motorcycle, quarter resolution 741x500 (skimage)", "threshold_px": 2.0}
     for name, params in variants.items():
         m = SGBMMatcher(params)
