@@ -212,6 +212,16 @@ def test_wild_same_seed_identical_other_seed_differs(wild, tmp_path):
     assert a != b
 
 
+def test_a_recording_frees_the_gl_contexts_it_made(tmp_path):
+    """Each context holds ~100 MB of framebuffers for one model: a worker simulating recording after
+    recording kept them all (+310 MB per recording) until simulate freed its own."""
+    from aina_pipe.sim import cameras as C
+
+    before = dict(C._RENDERERS)
+    R.simulate_wild_recording("toaster", 2, tmp_path / "w", max_frames=1, render_rgb=False)
+    assert C._RENDERERS == before
+
+
 # ------------------------------------------------------------------------------------------ scene
 
 

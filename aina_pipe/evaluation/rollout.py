@@ -61,6 +61,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from aina_pipe.sim.cameras import renderers_freed
 
 EVAL_STREAM = 0xE7A1  # separates evaluation seeds from the recordings' seed streams
 OBSERVATIONS = ("oracle", "oracle_surface", "perception")
@@ -503,6 +504,7 @@ def _turned_with_object(cfg: RolloutConfig, observed: np.ndarray, point_prompt: 
     return rot_z(yaw) @ R
 
 
+@renderers_freed()
 def run_episode(task: str, policy: Policy | Callable, seed: int, config: RolloutConfig | None = None, *,
                 placement: dict | None = None, on_step: Callable | None = None) -> RolloutResult:
     """Roll ``policy`` out on ``task`` (episode ``seed``; ``placement`` may fix the object's

@@ -60,6 +60,7 @@ imported inside the functions that use them.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -83,6 +84,7 @@ __all__ = [
     "DEFAULT_GEN2_VRS",
     "add_sensor_noise",
     "close_renderers",
+    "renderers_freed",
     "fisheye_remap",
     "highlight_limited_exposure",
     "intrinsics_from_fov",
@@ -393,9 +395,9 @@ def _depth_from_buffer(ndc: np.ndarray, model) -> np.ndarray:
 def _geom_ids_from_colours(ids: np.ndarray, table: np.ndarray) -> np.ndarray:
     """Geom id per pixel (int32, -1 = background or a non-geom visual) from id colours (..., 3)."""
     mujoco = _mujoco()
-    seg = ids[..., 0].astype(np.int64) | (ids[..., 1].astype(np.int64) << 8) | (ids[..., 2].astype(np.int64) << 16)
-    obj = table[np.clip(seg, 0, len(table) - 1)]
-    return np.where(obj[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), obj[..., 0], -1).astype(np.int32)
+    seg = ids[..., 0].astype(np.int32) | (ids[..., 1].astype(np.int32) << 8) | (ids[..., 2].astype(np.int32) << 16)
+    geom_of_segment = np.where(table[:, 1] == int(mujoco.mjtObj.mjOBJ_GEOM), table[:, 0], -1).astype(np.int32)
+    return geom_of_segment.take(np.minimum(seg, len(table) - 1))
 
 
 def _renderer(model, width: int, height: int, msaa: bool = True) -> _Offscreen:
@@ -424,6 +426,21 @@ def _renderer(model, width: int, height: int, msaa: bool = True) -> _Offscreen:
         model.vis.quality.offsamples = samples
     _RENDERERS[key] = (model, r)  # the model reference keeps id(model) from being reused
     return r
+
+
+@contextlib.contextmanager
+def renderers_freed():
+    """Frees, on leaving the block (or the function it decorates), the renderers made inside it.
+    Each is a GL context with framebuffers for one model (~100 MB at the SLAM cameras' 1471²
+    pinhole); a worker simulating recording after recording would otherwise keep every one."""
+    with _RENDER_LOCK:
+        before = set(_RENDERERS)
+    try:
+        yield
+    finally:
+        with _RENDER_LOCK:
+            for key in [k for k in _RENDERERS if k not in before]:
+                _RENDERERS.pop(key)[1].close()
 
 
 def close_renderers() -> None:
@@ -571,9 +588,12 @@ class FisheyeRemap:
     face_index: np.ndarray  # (H, W) int8: which face each fisheye pixel samples, -1 = outside valid radius
     map_x: np.ndarray  # (H, W) float32 pinhole x per fisheye pixel (in its face), -1 where invalid
     map_y: np.ndarray
-    nearest: np.ndarray  # (H, W) int64 flat index into the face image (nearest pixel), 0 where invalid
     depth_scale: np.ndarray  # (H, W) float32: fisheye z = face z * depth_scale
     rays: np.ndarray = field(repr=False)  # (H, W, 3) float32 unit rays in the fisheye camera frame, NaN invalid
+    # per face, for resampling its OpenGL buffers (bottom row first) without flipping them:
+    face_maps: tuple[tuple[np.ndarray, np.ndarray], ...] = field(repr=False)  # cv2.remap (x, y) into the buffer, -1 off the face
+    face_pixels: tuple[np.ndarray, ...] = field(repr=False)   # flat fisheye pixel indices the face serves
+    face_samples: tuple[np.ndarray, ...] = field(repr=False)  # their nearest buffer pixels (flat index)
 
     @property
     def valid(self) -> np.ndarray:
@@ -691,17 +711,22 @@ def fisheye_remap(
             map_x[rows, cols] = f * q[:, 0] / q[:, 2] + c
             map_y[rows, cols] = f * q[:, 1] / q[:, 2] + c
             depth_scale[rows, cols] = r[sel][:, 2] / q[:, 2]
-    nearest = np.zeros((h, w), dtype=np.int64)
+    face_maps, face_pixels, face_samples = [], [], []
     for k, face in enumerate(faces):
         m = face_index == k
+        gl_y = np.where(m, (face.height - 1) - map_y, -1).astype(np.float32)  # OpenGL rows run bottom up
+        face_maps.append((np.where(m, map_x, -1).astype(np.float32), gl_y))
+        face_pixels.append(np.flatnonzero(m))
         ix = np.clip(np.rint(map_x[m]).astype(np.int64), 0, face.width - 1)
-        iy = np.clip(np.rint(map_y[m]).astype(np.int64), 0, face.height - 1)
-        nearest[m] = iy * face.width + ix
+        iy = np.clip(np.rint(gl_y[m]).astype(np.int64), 0, face.height - 1)
+        face_samples.append(iy * face.width + ix)
     table = FisheyeRemap(
         width=w, height=h, faces=tuple(faces), face_index=face_index, map_x=map_x, map_y=map_y,
-        nearest=nearest, depth_scale=depth_scale, rays=rays.astype(np.float32),
+        depth_scale=depth_scale, rays=rays.astype(np.float32), face_maps=tuple(face_maps),
+        face_pixels=tuple(face_pixels), face_samples=tuple(face_samples),
     )
-    for arr in (face_index, map_x, map_y, nearest, depth_scale):
+    for arr in (face_index, map_x, map_y, depth_scale, *face_pixels, *face_samples,
+                *(a for pair in face_maps for a in pair)):
         arr.setflags(write=False)
     if len(_REMAP_CACHE) >= _REMAP_CACHE_MAX:
         _REMAP_CACHE.pop(next(iter(_REMAP_CACHE)))
@@ -748,28 +773,26 @@ def render_fisheye(
         grey = "slam" in calib.label.lower()
     h, w = table.height, table.width
     image = np.zeros((h, w, 3), dtype=np.uint8)
-    depth = np.full((h, w), np.nan, dtype=np.float32)
-    segm = np.full((h, w), -1, dtype=np.int32)
+    depth = np.full(h * w, np.nan, dtype=np.float32)
+    segm = np.full(h * w, -1, dtype=np.int32)
     for k, face in enumerate(table.faces):
         T_world_face = T.copy()
         T_world_face[:3, :3] = T[:3, :3] @ face.R_camera_face
         rgb_f, ndc_f, ids_f, ids_table = _render_buffers(model, data, T_world_face, face.K, face.width, face.height,
                                                          scene_option, msaa)
-        m = table.face_index == k
+        mx, my = table.face_maps[k]
+        remapped = cv2.remap(rgb_f, mx, my, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                             borderValue=0)
         if len(table.faces) == 1:
-            mx, my = table.map_x, table.map_y
+            image = remapped  # pixels off the face map to -1: the border value, 0
         else:
-            mx = np.where(m, table.map_x, -1).astype(np.float32)
-            my = np.where(m, table.map_y, -1).astype(np.float32)
-        remapped = cv2.remap(np.ascontiguousarray(rgb_f[::-1]), mx, my, interpolation=cv2.INTER_LINEAR,
-                             borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        image[m] = remapped[m]
-        # depth and ids only at the sampled pinhole pixels (row order flipped: OpenGL reads bottom up)
-        iy, ix = np.divmod(table.nearest[m], face.width)
-        idx = (face.height - 1 - iy) * face.width + ix
-        depth_m, segm[m] = _depth_and_segmentation(model, ndc_f.reshape(-1)[idx], ids_f.reshape(-1, 3)[idx],
-                                                   ids_table, seg)
-        depth[m] = depth_m * table.depth_scale[m]
+            np.copyto(image, remapped, where=(table.face_index == k)[..., None])
+        # depth and ids only at the sampled pinhole pixels
+        pix, samples = table.face_pixels[k], table.face_samples[k]
+        depth_m, segm[pix] = _depth_and_segmentation(model, ndc_f.reshape(-1).take(samples),
+                                                     ids_f.reshape(-1, 3).take(samples, axis=0), ids_table, seg)
+        depth[pix] = depth_m * table.depth_scale.reshape(-1).take(pix)
+    depth, segm = depth.reshape(h, w), segm.reshape(h, w)
     if grey:
         image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
         image[~table.valid] = 0

@@ -72,6 +72,7 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from aina_pipe.sim import hand as H  # noqa: E402
+from aina_pipe.sim.cameras import renderers_freed  # noqa: E402
 
 __all__ = [
     "simulate_wild_recording",
@@ -456,7 +457,7 @@ class _GT:
 
         fill = np.nan if np.dtype(dtype).kind == "f" else 0
         a = self.root.create_array(name, shape=shape, dtype=dtype, chunks=chunks or "auto", fill_value=fill,
-                                   compressors=[BloscCodec(cname="zstd", clevel=5, shuffle="shuffle")],
+                                   compressors=[BloscCodec(cname="zstd", clevel=3, shuffle="shuffle")],
                                    attributes=_jsonable(attrs or {}))
         if data is not None:
             a[...] = data
@@ -755,6 +756,7 @@ def _dim_lights(model, factor: float) -> None:
         arr *= factor
 
 
+@renderers_freed()
 def simulate_wild_recording(
     task: str,
     seed: int,
@@ -1001,6 +1003,7 @@ def simulate_wild_recording(
 # --------------------------------------------------------------------------------------
 
 
+@renderers_freed()
 def simulate_scene_recording(
     task: str,
     seed: int,
