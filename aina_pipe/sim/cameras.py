@@ -54,8 +54,9 @@ Outputs
 
 Rendering needs an OpenGL context: ``MUJOCO_GL`` defaults here to ``egl``
 (set it before mujoco is imported elsewhere; ``osmesa`` also works, slower to
-set up on some machines). Heavy libraries (mujoco, cv2, projectaria_tools) are
-imported inside the functions that use them.
+set up on some machines). Contexts are cached per (model, size); code that builds model after
+model frees its own with :func:`renderers_freed` (the simulator and the rollouts do). Heavy
+libraries (mujoco, cv2, projectaria_tools) are imported inside the functions that use them.
 """
 
 from __future__ import annotations
@@ -84,7 +85,6 @@ __all__ = [
     "DEFAULT_GEN2_VRS",
     "add_sensor_noise",
     "close_renderers",
-    "renderers_freed",
     "fisheye_remap",
     "highlight_limited_exposure",
     "intrinsics_from_fov",
@@ -96,6 +96,7 @@ __all__ = [
     "realsense_depth_noise",
     "render_fisheye",
     "render_pinhole",
+    "renderers_freed",
     "rescale_calibration",
     "write_calibration_snapshot",
 ]
