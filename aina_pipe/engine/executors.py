@@ -93,10 +93,17 @@ class LocalExecutor:
                 queue = suspects if suspects else graph.ready
                 while queue and len(running) < limit:
                     job_id = queue.pop(0)
+                    try:
+                        fut = pool.submit(run_job, graph.jobs[job_id])
+                    except BrokenProcessPool:  # a worker died since the last wait: its job's future will say so
+                        queue.insert(0, job_id)
+                        if not running:
+                            pool = self._fresh_pool(pool, ctx)
+                        break
                     if job_id not in started:
                         started.add(job_id)
                         on_start(graph.jobs[job_id])
-                    running[pool.submit(run_job, graph.jobs[job_id])] = (job_id, bool(limit == 1 and suspects is queue))
+                    running[fut] = (job_id, bool(limit == 1 and suspects is queue))
                 finished, _ = wait(running, return_when=FIRST_COMPLETED)
                 broken = []
                 for fut in finished:
