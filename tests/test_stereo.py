@@ -155,6 +155,8 @@ def test_hole_filling_interpolates_one_surface_and_gives_occlusions_the_backgrou
     np.testing.assert_allclose(f[1], [10, 10.2, 10.4, 10.6, 10.8, 10.8, 10.8, 10.8, 10.8], atol=1e-5)
     assert np.isnan(f[2]).all()                         # nothing to fill a row from
     assert np.array_equal(f[np.isfinite(d)], d[np.isfinite(d)])   # measured pixels untouched
+    with pytest.raises(ValueError, match="choose one"):
+        SGBMParams(fill_holes=True, wls=True)
 
 
 def test_motorcycle_sgbm_quality_floor():

@@ -63,6 +63,7 @@ import numpy as np
 
 from aina_pipe.sim.cameras import renderers_freed
 
+
 EVAL_STREAM = 0xE7A1  # separates evaluation seeds from the recordings' seed streams
 OBSERVATIONS = ("oracle", "oracle_surface", "perception")
 VISIBLE_CANDIDATES = 8  # oracle: surface points sampled per observed point, before the visibility test

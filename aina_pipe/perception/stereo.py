@@ -3,8 +3,8 @@
 Default: OpenCV semi-global matching (SGBM, 3-way mode) with its left–right consistency
 check, optional scanline hole filling (SGM's own interpolation: occlusions take the background's
 disparity, gaps within one surface are interpolated), and an optional weighted-least-squares
-edge-aware filter (opencv-contrib ximgproc) that fills holes along image edges. FoundationStereo is an adapter over local weights
-(:mod:`aina_pipe.perception.backends`).
+edge-aware filter (opencv-contrib ximgproc) that fills holes along image edges. FoundationStereo
+is an adapter over local weights (:mod:`aina_pipe.perception.backends`).
 """
 from __future__ import annotations
 
@@ -72,6 +72,8 @@ class SGBMParams:
             raise ValueError(f"min_disparity must be ≥ 0, got {self.min_disparity}")
         if self.lr_check_scale not in (1.0, 0.5):
             raise ValueError(f"lr_check_scale must be 1 (full resolution) or 0.5, got {self.lr_check_scale}")
+        if self.fill_holes and self.wls:
+            raise ValueError("fill_holes and wls both fill the invalid pixels: choose one")
         if self.normalize not in ("none", "clahe", "equalize"):
             raise ValueError(f"normalize must be none, clahe or equalize, got {self.normalize!r}")
 
@@ -165,7 +167,7 @@ class SGBMMatcher:
         if p.lr_check and self._wls is None:
             d[~lr_consistent(d, self._right_view_disparity(lp, rp), p.lr_max_diff_px)] = np.nan
         d = d[:, P:]
-        if p.fill_holes and self._wls is None:
+        if p.fill_holes:
             d = fill_disparity_holes(d, p.fill_same_surface_px)
         return d
 
