@@ -17,7 +17,7 @@ def _all_entries_have_manifests(cache):
 
 
 def test_sigkill_during_a_write_publishes_nothing_and_the_next_run_completes(toy):
-    proc = subprocess.Popen([sys.executable, "-m", "aina_pipe.cli", "run", "-q", "smooth.sleep_s=0.05"],
+    proc = subprocess.Popen([sys.executable, "-m", "aina_pipe.cli", "run", "-q", "smooth.sleep_s=0.3"],
                             cwd=toy.root, env=toy.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             start_new_session=True)
     staging = toy.cache / "staging"
