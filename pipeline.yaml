@@ -161,7 +161,7 @@ stages:
   track:                  # query points on the masks, tracked through the recording (rect_left)
     fn: stages.track:track
     per: recording
-    inputs: [ingest, segment, {stage: rectify, optional: true}]
+    inputs: [ingest, segment, {stage: rectify, optional: true}, {stage: triangulate, optional: true}]
     versions: [opencv-contrib-python-headless, scipy]
     params:
       backend: lk           # pyramidal Lucas-Kanade + forward-backward check + template check + re-detection
@@ -175,6 +175,10 @@ stages:
       patch_px: 15          # appearance template (normalised cross-correlation check)
       ncc_min: 0.6
       redetect_radius_px: 24
+      motion_model: true    # each object's points follow one motion from the query frame (RANSAC homography /
+                            # affine): drifted points dropped, lost ones predicted through it
+      motion_ransac_px: 3.0
+      hand_occlusion: true  # the tracked hand's silhouette occludes points; a held object follows the hand
       min_visible_fraction: 0.05  # below this after the query frame: "all tracks lost", an error
       weights_path: null    # cotracker: scaled_offline.pth
       code_path: null       # cotracker: a checkout of facebookresearch/co-tracker

@@ -5,20 +5,24 @@ Outputs: tracks (T, N, 2) float32 px in the image of the point's view (the last 
 predicted position where invisible), visible (T, N) bool, queries (N, 2), prompt_index (N,)
 (which prompt's mask each point was sampled on), view_index (N,). Frames before the query frame
 (the segment frame) are invisible. Backend: ``lk`` (aina_pipe.perception.track: pyramidal LK +
-forward–backward check + template check + re-detection) or ``cotracker`` (CoTracker 3 offline from
-local weights: aina_pipe.perception.neural.CoTrackerTracker, ``weights_path`` + ``code_path``).
+forward–backward check + template check + each object's motion (RANSAC) + re-detection; with
+``hand_occlusion`` the tracked hand — device hand tracking in the wild, the triangulate stage in
+scene — marks the points it covers as occluded and carries the object it holds) or ``cotracker``
+(CoTracker 3 offline from local weights: aina_pipe.perception.neural.CoTrackerTracker,
+``weights_path`` + ``code_path``).
 """
 from __future__ import annotations
 
 
-def track(recording, ingest, segment, out, rectify=None, *, backend: str = "lk", num_points: int = 500,
-          grid_px: int = 4, seed: int = 0, window_px: int = 51, levels: int = 3, fb_max_px: float = 1.0,
-          patch_px: int = 15, ncc_min: float = 0.6, redetect_radius_px: int = 24, min_visible_fraction: float = 0.05,
-          weights_path: str | None = None, code_path: str | None = None):
+def track(recording, ingest, segment, out, rectify=None, triangulate=None, *, backend: str = "lk",
+          num_points: int = 500, grid_px: int = 4, seed: int = 0, window_px: int = 51, levels: int = 3,
+          fb_max_px: float = 1.0, patch_px: int = 15, ncc_min: float = 0.6, redetect_radius_px: int = 24,
+          motion_model: bool = True, motion_ransac_px: float = 3.0, hand_occlusion: bool = True,
+          min_visible_fraction: float = 0.05, weights_path: str | None = None, code_path: str | None = None):
     import numpy as np
 
-    from aina_pipe.perception.track import LKParams, LKTracker, TrackingError, sample_queries
-    from aina_pipe.perception.views import recording_views
+    from aina_pipe.perception.track import HandSilhouette, LKTracker, TrackingError, lk_params, sample_queries
+    from aina_pipe.perception.views import hand_in_frame, recording_views
 
     rid = recording["id"]
     if backend not in ("lk", "cotracker"):
@@ -36,8 +40,10 @@ def track(recording, ingest, segment, out, rectify=None, *, backend: str = "lk",
 
         tracker = CoTrackerTracker(weights_path, code_path)
     else:
-        tracker = LKTracker(LKParams(window_px=window_px, levels=levels, fb_max_px=fb_max_px, patch_px=patch_px,
-                                     ncc_min=ncc_min, redetect_radius_px=redetect_radius_px))
+        tracker = LKTracker(lk_params(dict(window_px=window_px, levels=levels, fb_max_px=fb_max_px, patch_px=patch_px,
+                                           ncc_min=ncc_min, redetect_radius_px=redetect_radius_px,
+                                           motion_model=motion_model, motion_ransac_px=motion_ransac_px)))
+    landmarks = hand_in_frame(ingest, triangulate)[1] if hand_occlusion else None
     parts = []
     for j, vi in enumerate(seen):  # N split over the views, each view's share over its prompts
         share = num_points // len(seen) + (1 if j < num_points % len(seen) else 0)
@@ -47,7 +53,9 @@ def track(recording, ingest, segment, out, rectify=None, *, backend: str = "lk",
         except TrackingError as exc:
             raise TrackingError(f"recording {rid}: view {views[vi].name}: {exc}") from None
         owner = np.flatnonzero(keep)[owner].astype(np.int16)
-        tr, vis = tracker.track(views[vi].grey, q, t0, groups=owner)
+        hand = None if landmarks is None else HandSilhouette.in_view(landmarks, views[vi].T_frame_cam, views[vi].K,
+                                                                     views[vi].size)
+        tr, vis = tracker.track(views[vi].grey, q, t0, groups=owner, hand=hand)
         parts.append((q, owner, np.full(share, vi, np.int16), tr, vis))
     queries, owner, view_index = (np.concatenate([part[i] for part in parts]) for i in range(3))
     tracks = np.concatenate([part[3] for part in parts], axis=1)
@@ -64,6 +72,7 @@ def track(recording, ingest, segment, out, rectify=None, *, backend: str = "lk",
     out.write("prompt_index", owner, prompts=segment.attrs.get("prompts", []))
     out.write("view_index", view_index, views=names)
     out.set_attrs(query_frame=t0, backend=backend, num_points=int(num_points), views=names, visible_fraction=frac,
+                  hand_occlusion=landmarks is not None,
                   per_frame_visible=[float(x) for x in visible.mean(axis=1)])
 
 

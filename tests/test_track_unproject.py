@@ -157,3 +157,85 @@ def test_hand_landmarks_go_to_the_world():
     w = hand_landmarks_world(lm, T, np.array([True, False, True]))
     np.testing.assert_allclose(w[0], lm[0] @ T[0, :3, :3].T + T[0, :3, 3])
     assert np.isnan(w[1]).all()
+
+
+def _sliding_occluder_sequence(T=16):
+    """The warped texture with a different texture (a hand) sliding across it at 4 px/frame;
+    returns frames, the homographies and the occluder's masks (T, H, W) bool."""
+    import cv2
+
+    frames, Hs = _warped_sequence(T)
+    hand = _texture(seed=5, size=(60, 50))
+    masks = np.zeros(frames.shape, bool)
+    for t in range(T):
+        x0 = 90 + 4 * t
+        frames[t, 100:160, x0:x0 + 50] = hand
+        masks[t, 98:162, x0 - 2:x0 + 52] = True
+    return frames, Hs, masks
+
+
+def test_points_under_the_hand_are_occluded_and_follow_their_object():
+    frames, Hs, masks = _sliding_occluder_sequence()
+    vv, uu = np.mgrid[70:170:8, 80:240:8]
+    q = np.c_[uu.ravel(), vv.ravel()].astype(np.float32)
+    truth = _true_tracks(q, Hs)
+    covered = np.zeros((len(frames), len(q)), bool)
+    for t in range(1, len(frames)):
+        u, v = np.round(truth[t]).astype(int).T
+        covered[t] = masks[t, np.clip(v, 0, 239), np.clip(u, 0, 319)]
+    assert covered.sum() > 100
+
+    def run(params, with_hand):
+        online = LKTracker(params).start(frames[0], q)
+        for t in range(1, len(frames)):
+            online.step(frames[t], None, masks[t] if with_hand else None)
+        return np.stack(online.tracks), np.stack(online.visible)
+
+    tracks, vis = run(LKParams(window_px=21), True)
+    err = np.linalg.norm(tracks - truth, axis=-1)
+    assert (~vis[covered]).mean() > 0.95                    # under the hand: occluded
+    assert np.median(err[covered]) < 1.0                    # ... and where the object's motion puts them
+    assert np.median(err[~covered & vis]) < 0.5
+    old, _ = run(LKParams(window_px=21, motion_model=False), False)
+    assert np.median(np.linalg.norm(old - truth, axis=-1)[covered]) > 2 * np.median(err[covered])
+
+
+def test_a_drifted_point_is_dropped_but_a_part_moving_with_its_neighbours_is_kept():
+    from aina_pipe.perception.track import LKTrack
+
+    frame = _texture()
+    vv, uu = np.mgrid[40:200:10, 40:280:10]
+    q = np.c_[uu.ravel(), vv.ravel()].astype(np.float32)
+    track = LKTrack(LKParams(), frame, q)
+    tr, vis = q + [3.0, -1.0], np.ones(len(q), bool)       # the object moved by (3, -1) px
+    part = (q[:, 0] >= 220) & (q[:, 1] >= 150)             # a corner part slid a further 10 px
+    tr[part] += [10.0, 0.0]
+    drifted = 0                                            # one point dragged 12 px off
+    tr[drifted] += [0.0, 12.0]
+    track._follow_objects(frame, q, tr, vis, None)
+    assert not vis[drifted]
+    assert vis[part].mean() > 0.9                          # off the object's motion, with its neighbours
+    assert vis[~part].sum() == (~part).sum() - 1
+    np.testing.assert_allclose(track._follow_objects(frame, q, tr.copy(), vis.copy(), None)[drifted],
+                               q[drifted] + [3.0, -1.0], atol=0.05)
+
+
+def test_hand_silhouette_covers_the_projected_hand():
+    from aina_pipe.perception.track import HandSilhouette
+    from aina_pipe.sim.hand import landmarks, open_hand
+
+    K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
+    lm = landmarks(open_hand(spread=1.0)) + [0.0, 0.0, 0.5]  # a flat hand 0.5 m in front of the camera
+    hand = HandSilhouette(np.stack([lm, np.full((21, 3), np.nan)]), K, (320, 240), radius_m=0.006, margin_px=0)
+    m = hand.mask(0)
+    px = np.round(hand.landmarks_px[0]).astype(int)
+    assert m[px[:, 1], px[:, 0]].all()
+    a, b = hand.landmarks_px[0][[9, 10]]                   # across the index finger's middle bone: 2 f r / z wide
+    mid, n = (a + b) / 2, np.array([-(b - a)[1], (b - a)[0]]) / np.linalg.norm(b - a)
+    width = sum(m[int(round(y)), int(round(x))] for x, y in mid + np.arange(-8, 9)[:, None] * n)
+    assert abs(width - 2 * 300.0 * 0.006 / 0.5) <= 2
+    assert not m[5, 5] and hand.mask(1) is None            # far from the hand; an untracked frame
+    T = np.repeat(np.eye(4)[None], 2, axis=0)
+    T[1] = np.nan                                          # no camera pose: no silhouette
+    seen = HandSilhouette.in_view(np.stack([lm, lm]), T, K, (320, 240))
+    assert seen.mask(0) is not None and seen.mask(1) is None

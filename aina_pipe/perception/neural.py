@@ -101,11 +101,11 @@ class CoTrackerTracker:
         self._predictor = predictor.to(self._device).eval()
         self._torch = torch
 
-    def track(self, frames, queries: np.ndarray, t0: int = 0, groups: np.ndarray | None = None):
+    def track(self, frames, queries: np.ndarray, t0: int = 0, groups: np.ndarray | None = None, hand=None):
         """frames: (T, H, W) uint8 grey; queries (N, 2) px (u, v) in frame ``t0``. Returns tracks
         (T, N, 2) float32 px (CoTracker's estimate where occluded; NaN before t0) and visible
-        (T, N) bool (False before t0). ``groups`` is accepted for LKTracker's interface; CoTracker
-        tracks all points jointly and needs no grouping."""
+        (T, N) bool (False before t0). ``groups`` and ``hand`` are accepted for LKTracker's
+        interface; CoTracker tracks all points jointly and infers occlusion itself."""
         torch = self._torch
         T = frames.shape[0]
         N = len(queries)

@@ -103,7 +103,7 @@ def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None, t
     t = time.perf_counter()
     z, _ = run_stage(depth, workdir / "depth", recording=rec, rectify=r, disparity=d, **params["depth"])
     times["depth"] = time.perf_counter() - t
-    out = {"rectify": r, "disparity": d, "depth": z, "seconds": times}
+    out = {"rectify": r, "disparity": d, "depth": z, "seconds": times, "ingest": ingest, "params": params}
     if task:
         from stages.segment import segment
         from stages.track import track
@@ -201,7 +201,8 @@ def _score_objects(chain: dict, gt, rect, T: int) -> dict:
 
     from aina_pipe.geometry.unproject import unproject_tracks
     from aina_pipe.metrics import tapvid_metrics
-    from aina_pipe.perception.track import LKParams, LKTracker
+    from aina_pipe.perception.track import HandSilhouette, LKTracker, lk_params
+    from aina_pipe.perception.views import hand_in_frame
 
     seg, r = chain["segment"], chain["rectify"]
     t0 = int(seg.attrs["frame"])
@@ -221,14 +222,14 @@ def _score_objects(chain: dict, gt, rect, T: int) -> dict:
     inside = (P[..., 2] > 0) & (uv[..., 0] >= 0) & (uv[..., 0] <= W - 1) & (uv[..., 1] >= 0) & (uv[..., 1] <= H - 1)
     gvis = np.asarray(gt["cameras/slam-front-left/visible"])[:T] & inside
     q = np.flatnonzero(gvis[t0])
-    tp = _stage_params("track")
-    tracker = LKTracker(LKParams(window_px=tp["window_px"], levels=tp["levels"], fb_max_px=tp["fb_max_px"],
-                                 patch_px=tp["patch_px"], ncc_min=tp["ncc_min"],
-                                 redetect_radius_px=tp["redetect_radius_px"]))
+    tp = chain["params"]["track"]
+    tracker = LKTracker(lk_params(tp))
     inst = np.asarray(gt["point_instance"])[q]
-    tracks, vis = tracker.track(r["rect_left"], uv[t0, q].astype(np.float32), t0, groups=inst)
+    landmarks = hand_in_frame(chain["ingest"])[1] if tp["hand_occlusion"] else None
+    hand = None if landmarks is None else HandSilhouette.in_view(landmarks, r["T_world_rect"], K, (W, H))
+    tracks, vis = tracker.track(r["rect_left"], uv[t0, q].astype(np.float32), t0, groups=inst, hand=hand)
     tap = tapvid_metrics(tracks, vis, uv[:, q], gvis[:, q], (W, H), query_frame=t0)
-    up = _stage_params("unproject")
+    up = chain["params"]["unproject"]
     P3, v3, _, counts = unproject_tracks(tracks, vis, chain["depth"]["depth"], K, r["T_world_rect"],
                                          fill_radius_px=up["fill_radius_px"], max_gap=up["max_gap_frames"],
                                          occlusion_margin_m=up["occlusion_margin_m"])
@@ -275,8 +276,8 @@ def bench_sim_scene(workdir: Path, frames: int | None = None) -> dict:
 
     from aina_pipe.geometry.unproject import unproject_tracks
     from aina_pipe.metrics import tapvid_metrics
-    from aina_pipe.perception.track import LKParams, LKTracker
-    from aina_pipe.perception.views import recording_views
+    from aina_pipe.perception.track import HandSilhouette, LKTracker, lk_params
+    from aina_pipe.perception.views import hand_in_frame, recording_views
     from aina_pipe.sim.recording import simulate_scene_recording
     from stages.hands2d import hands2d
     from stages.segment import segment
@@ -321,6 +322,7 @@ def bench_sim_scene(workdir: Path, frames: int | None = None) -> dict:
         t0 = int(sattrs["frame"])
         iou, taps, errs = {}, {}, []
         tp, up = _stage_params("track"), _stage_params("unproject")
+        landmarks = hand_in_frame(ingest, tri)[1] if tp["hand_occlusion"] else None
         O = np.asarray(gt["object_points"])[:frames]
         for vi, v in enumerate(views):
             gm = np.asarray(gt[f"cameras/{v.name}/mask"][t0])
@@ -330,11 +332,9 @@ def bench_sim_scene(workdir: Path, frames: int | None = None) -> dict:
             uv = np.asarray(gt[f"cameras/{v.name}/tracks_2d"])[:frames]
             gvis = np.asarray(gt[f"cameras/{v.name}/visible"])[:frames]
             q = np.flatnonzero(gvis[t0])
-            tracker = LKTracker(LKParams(window_px=tp["window_px"], levels=tp["levels"], fb_max_px=tp["fb_max_px"],
-                                         patch_px=tp["patch_px"], ncc_min=tp["ncc_min"],
-                                         redetect_radius_px=tp["redetect_radius_px"]))
-            tracks, vis = tracker.track(v.grey, uv[t0, q].astype(np.float32), t0,
-                                        groups=np.asarray(gt["point_instance"])[q])
+            hand = None if landmarks is None else HandSilhouette.in_view(landmarks, v.T_frame_cam, v.K, v.size)
+            tracks, vis = LKTracker(lk_params(tp)).track(v.grey, uv[t0, q].astype(np.float32), t0,
+                                                         groups=np.asarray(gt["point_instance"])[q], hand=hand)
             taps[v.name] = tapvid_metrics(tracks, vis, uv[:, q], gvis[:, q], v.size, query_frame=t0)["delta_avg"]
             P3, v3, _, _ = unproject_tracks(tracks, vis, v.depth, v.K, v.T_frame_cam, fill_radius_px=up["fill_radius_px"],
                                             max_gap=up["max_gap_frames"], occlusion_margin_m=up["occlusion_margin_m"])
@@ -342,7 +342,7 @@ def bench_sim_scene(workdir: Path, frames: int | None = None) -> dict:
             both[: t0 + 1] = False
             errs.append(np.linalg.norm(P3 - O[:, q], axis=-1)[both])
         err = np.concatenate(errs)
-        tr_entry, _ = run_stage(track, wd / "k", recording=rec, ingest=ingest, segment=seg, **tp)
+        tr_entry, _ = run_stage(track, wd / "k", recording=rec, ingest=ingest, segment=seg, triangulate=tri, **tp)
         un, uattrs = run_stage(unproject, wd / "u", recording=rec, ingest=ingest, track=tr_entry, triangulate=tri, **up)
         res.update({"segment_iou": iou, "tracking_delta_avg": taps,
                     "unproject_error_m": {"median": float(np.median(err)), "p90": float(np.percentile(err, 90))},
