@@ -125,8 +125,9 @@ class HandSilhouette:
         L = self.landmarks_cam[t]
         P = hand_points(L, spacing_m=0.005)
         R = np.full(len(P), self.radius_m)
-        if self.forearm_m > 0:  # the wrist's continuation away from the middle knuckle
-            back = (L[5] - L[11]) / np.linalg.norm(L[5] - L[11])
+        span = np.linalg.norm(L[5] - L[11])
+        if self.forearm_m > 0 and span > 1e-6:  # the wrist's continuation away from the middle knuckle
+            back = (L[5] - L[11]) / span
             arm = L[5] + np.linspace(0.0, self.forearm_m, max(2, int(self.forearm_m / 0.005)))[:, None] * back
             P, R = np.r_[P, arm], np.r_[R, np.full(len(arm), self.forearm_radius_m)]
         keep = P[:, 2] > 0.05
