@@ -239,3 +239,43 @@ def test_hand_silhouette_covers_the_projected_hand():
     T[1] = np.nan                                          # no camera pose: no silhouette
     seen = HandSilhouette.in_view(np.stack([lm, lm]), T, K, (320, 240))
     assert seen.mask(0) is not None and seen.mask(1) is None
+
+
+def _carried_object_sequence(T=12, speed=(18.0, 5.0)):
+    """A small textured object on another texture, static for 4 frames while a hand (21 landmarks
+    on a ring around it) closes in, then carried at ``speed`` px/frame with the hand's fingers
+    over its top third. Returns frames, the object's corner per frame, hand landmarks (T, 21, 2)
+    and the fingers' masks."""
+    background, obj = _texture(seed=1), _texture(seed=9, size=(28, 28))
+    ring = 26.0 * np.c_[np.cos(np.linspace(0, 2 * np.pi, 21, endpoint=False)),
+                        np.sin(np.linspace(0, 2 * np.pi, 21, endpoint=False))]
+    frames, corner, hands, masks = [], [], [], []
+    for t in range(T):
+        o = np.array([80.0, 100.0]) + np.array(speed) * max(0, t - 3)
+        x, y = int(round(o[0])), int(round(o[1]))
+        f, m = background.copy(), np.zeros(background.shape, bool)
+        f[y:y + 28, x:x + 28] = obj
+        if t > 3:
+            f[y - 4:y + 10, x - 4:x + 32] = 40
+            m[y - 6:y + 12, x - 6:x + 34] = True
+        frames.append(f)
+        corner.append(o)
+        hands.append((o + 14 + ring + [max(0.0, 30.0 - 10 * t), 0.0]).astype(np.float32))
+        masks.append(m)
+    return np.stack(frames), np.array(corner), np.stack(hands), np.stack(masks)
+
+
+def test_an_object_held_in_the_hand_moves_with_it():
+    frames, corner, hands, masks = _carried_object_sequence()
+    vv, uu = np.mgrid[113:126:3, 83:106:3]                 # below the fingers
+    q = np.c_[uu.ravel(), vv.ravel()].astype(np.float32)
+    truth = q[None] + (corner - corner[0])[:, None]
+
+    def run(carry_radius_px):
+        track = LKTracker(LKParams(window_px=21, carry_radius_px=carry_radius_px)).start(frames[0], q, None, hands[0])
+        for t in range(1, len(frames)):
+            track.step(frames[t], hands[t], masks[t])
+        return np.linalg.norm(np.stack(track.tracks) - truth, axis=-1)
+
+    assert np.median(run(60.0)[4:]) < 0.5                  # carried: on the object while it moves 18 px a frame
+    assert np.median(run(0.0)[-1]) > 20                    # without the hand's motion the tracks are left behind

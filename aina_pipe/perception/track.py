@@ -180,25 +180,27 @@ class LKTracker:
         T = frames.shape[0]
         tracks = np.full((T, len(queries), 2), np.nan, np.float32)
         visible = np.zeros((T, len(queries)), bool)
-        online = self.start(np.asarray(frames[t0]), queries, groups)
-        online.hand_px = hand.landmarks_px[t0] if hand is not None else None
+        online = self.start(np.asarray(frames[t0]), queries, groups,
+                            hand.landmarks_px[t0] if hand is not None else None)
         tracks[t0], visible[t0] = online.tracks[0], online.visible[0]
         for t in range(t0 + 1, T):
             hand_t = (hand.landmarks_px[t], hand.mask(t)) if hand is not None else (None, None)
             tracks[t], visible[t] = online.step(np.asarray(frames[t]), *hand_t)
         return tracks, visible
 
-    def start(self, frame: np.ndarray, queries: np.ndarray, groups: np.ndarray | None = None) -> "LKTrack":
-        """Begin tracking ``queries`` (N, 2) px of ``frame`` (H, W) uint8; feed later frames to
-        the returned track's ``step``."""
-        return LKTrack(self.p, frame, queries, groups)
+    def start(self, frame: np.ndarray, queries: np.ndarray, groups: np.ndarray | None = None,
+              hand_px: np.ndarray | None = None) -> "LKTrack":
+        """Begin tracking ``queries`` (N, 2) px of ``frame`` (H, W) uint8 (``hand_px`` (21, 2): the
+        hand in it, if known); feed later frames to the returned track's ``step``."""
+        return LKTrack(self.p, frame, queries, groups, hand_px)
 
 
 class LKTrack:
     """The state of one LK tracking run: ``tracks`` / ``visible`` hold every frame so far
     (lists of (N, 2) float32 px and (N,) bool, the query frame first)."""
 
-    def __init__(self, params: LKParams, frame: np.ndarray, queries: np.ndarray, groups: np.ndarray | None = None):
+    def __init__(self, params: LKParams, frame: np.ndarray, queries: np.ndarray, groups: np.ndarray | None = None,
+                 hand_px: np.ndarray | None = None):
         import cv2
         from scipy.spatial import cKDTree
 
@@ -208,7 +210,7 @@ class LKTrack:
         self.queries, self.ref, self.prev = queries, frame, frame
         self.groups = np.zeros(N, int) if groups is None else np.asarray(groups)
         self.motions: dict[int, np.ndarray] = {}  # object -> its map from the query frame to the last frame
-        self.hand_px = None                      # the hand's landmarks (21, 2) px in the last frame, if known
+        self.hand_px = hand_px                   # the hand's landmarks (21, 2) px in the last frame, if known
         self.tracks, self.visible = [queries.copy()], [np.ones(N, bool)]
         self.template = _patches(frame, queries, p.patch_px)
         self.last_seen = np.zeros(N, int)
