@@ -21,7 +21,7 @@ def track(recording, ingest, segment, out, rectify=None, triangulate=None, *, ba
           min_visible_fraction: float = 0.05, weights_path: str | None = None, code_path: str | None = None):
     import numpy as np
 
-    from aina_pipe.perception.track import HandSilhouette, LKTracker, TrackingError, lk_params, sample_queries
+    from aina_pipe.perception.track import HandSilhouette, LKParams, LKTracker, TrackingError, sample_queries
     from aina_pipe.perception.views import hand_in_frame, recording_views
 
     rid = recording["id"]
@@ -40,9 +40,9 @@ def track(recording, ingest, segment, out, rectify=None, triangulate=None, *, ba
 
         tracker = CoTrackerTracker(weights_path, code_path)
     else:
-        tracker = LKTracker(lk_params(dict(window_px=window_px, levels=levels, fb_max_px=fb_max_px, patch_px=patch_px,
-                                           ncc_min=ncc_min, redetect_radius_px=redetect_radius_px,
-                                           motion_model=motion_model, motion_ransac_px=motion_ransac_px)))
+        tracker = LKTracker(LKParams(window_px=window_px, levels=levels, fb_max_px=fb_max_px, patch_px=patch_px,
+                                     ncc_min=ncc_min, redetect_radius_px=redetect_radius_px,
+                                     motion_model=motion_model, motion_ransac_px=motion_ransac_px))
     landmarks = hand_in_frame(ingest, triangulate)[1] if hand_occlusion else None
     parts = []
     for j, vi in enumerate(seen):  # N split over the views, each view's share over its prompts

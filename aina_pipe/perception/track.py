@@ -75,7 +75,8 @@ class LKParams:
 
 
 def lk_params(params: dict) -> LKParams:
-    """LKParams from the track stage's parameters (the keys LKParams does not know are ignored)."""
+    """LKParams from the track stage's parameters (pipeline.yaml; the keys LKParams does not know,
+    such as ``backend`` or ``num_points``, are ignored)."""
     names = {f.name for f in fields(LKParams)}
     return LKParams(**{k: v for k, v in params.items() if k in names})
 
