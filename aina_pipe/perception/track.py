@@ -88,6 +88,7 @@ class HandSilhouette:
     the forearm (``forearm_m`` beyond the wrist, away from the middle knuckle)."""
 
     PALM = (5, 6, 8, 11, 14, 17)  # wrist, thumb and finger knuckles
+    MIN_Z_M = 0.05                # nearer than this to the camera (or behind it): not drawn
 
     def __init__(self, landmarks_cam: np.ndarray, K: np.ndarray, size: tuple[int, int], radius_m: float = 0.012,
                  margin_px: int = 2, forearm_m: float = 0.06, forearm_radius_m: float = 0.03):
@@ -99,7 +100,7 @@ class HandSilhouette:
         z = lm[..., 2:3]
         with np.errstate(invalid="ignore", divide="ignore"):
             px = (lm @ self.K.T)[..., :2] / z
-        ok = np.isfinite(px).all(axis=(1, 2)) & (z[..., 0] > 0.05).all(axis=1)
+        ok = np.isfinite(px).all(axis=(1, 2)) & (z[..., 0] > self.MIN_Z_M).all(axis=1)
         self.landmarks_px = np.where(ok[:, None, None], px, np.nan).astype(np.float32)
 
     @classmethod
@@ -131,7 +132,7 @@ class HandSilhouette:
             back = (L[5] - L[11]) / span
             arm = L[5] + np.linspace(0.0, self.forearm_m, max(2, int(self.forearm_m / 0.005)))[:, None] * back
             P, R = np.r_[P, arm], np.r_[R, np.full(len(arm), self.forearm_radius_m)]
-        keep = P[:, 2] > 0.05
+        keep = P[:, 2] > self.MIN_Z_M
         P, R = P[keep], R[keep]
         uv = (P @ self.K.T)[:, :2] / P[:, 2:3]
         radius = np.round(self.K[0, 0] * R / P[:, 2] + self.margin_px).astype(int)
@@ -148,6 +149,16 @@ def _patches(img: np.ndarray, pts: np.ndarray, size: int) -> np.ndarray:
 
     return np.stack([cv2.getRectSubPix(img, (size, size), (float(x), float(y))) for x, y in pts]).astype(np.float32) \
         if len(pts) else np.zeros((0, size, size), np.float32)
+
+
+def _under(mask: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """(n,) bool: the points (n, 2) px fall on ``mask`` (H, W) bool (nearest pixel, clipped to the
+    image; NaN points never do)."""
+    H, W = mask.shape
+    finite = np.isfinite(pts).all(axis=1)
+    u = np.clip(np.round(np.nan_to_num(pts[:, 0])).astype(int), 0, W - 1)
+    v = np.clip(np.round(np.nan_to_num(pts[:, 1])).astype(int), 0, H - 1)
+    return finite & mask[v, u]
 
 
 def _apply_map(M: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -270,10 +281,7 @@ class LKTrack:
                 tr[act[good]] = p1[good]
                 vis[act[good]] = True
         if hand_mask is not None:  # under the hand: occluded, whatever LK found
-            inside = np.isfinite(tr).all(axis=1)
-            u = np.clip(np.round(np.nan_to_num(tr[:, 0])).astype(int), 0, W - 1)
-            v = np.clip(np.round(np.nan_to_num(tr[:, 1])).astype(int), 0, H - 1)
-            vis[inside & hand_mask[v, u]] = False
+            vis[_under(hand_mask, tr)] = False
         guess = self._follow_objects(cur, last_tr, tr, vis, hand_px) if p.motion_model else None
         self.tracks.append(tr)
         self.visible.append(vis)
@@ -365,8 +373,7 @@ class LKTrack:
                 nb = self.nbrs[i][vis_L[self.nbrs[i]] & vis[self.nbrs[i]]]
                 shift = np.median(tr[nb] - tr_L[nb], axis=0) if nb.size else np.zeros(2, np.float32)
                 tr[i] = tr_L[i] + shift
-            if hand_mask is not None and hand_mask[int(np.clip(round(tr[i, 1]), 0, H - 1)),
-                                                   int(np.clip(round(tr[i, 0]), 0, W - 1))]:
+            if hand_mask is not None and _under(hand_mask, tr[i:i + 1])[0]:
                 continue
             guess_i = tr[i]
             r = p.redetect_radius_px
