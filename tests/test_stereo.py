@@ -7,7 +7,7 @@ from stereo_fixtures import FakeEntry, gen2_front_calibrations, render_plane_pai
 
 pytest.importorskip("projectaria_tools.core", reason="projectaria-tools is not installed")
 
-from aina_pipe.geometry.rectify import build_stereo_rectification  # noqa: E402
+from aina_pipe.geometry.rectify import build_stereo_rectification, seen_by_both  # noqa: E402
 from aina_pipe.perception.stereo import (SGBMMatcher, SGBMParams, depth_from_disparity, fill_disparity_holes,  # noqa: E402
                                          disparity_range, lr_consistent)
 
@@ -92,6 +92,41 @@ def test_right_margin_extends_the_right_image_to_the_left(rect, rect_margin):
     np.testing.assert_allclose(rect_margin.map_right[:, m:], rect.map_right, atol=1e-3)
     np.testing.assert_array_equal(rect_margin.overlap(), rect.overlap())
     assert rect_margin.valid_right[:, m // 2:m].mean() > 0.4     # real image content left of the old edge
+
+
+def _right_fisheye_depth_of_plane(rect, calib_right, depth_m):
+    """m along the right camera's z of the plane z = depth_m in the rect frame, per right fisheye pixel."""
+    from aina_pipe.sources.aria import unproject_pixels
+
+    vv, uu = np.mgrid[0:calib_right.height, 0:calib_right.width]
+    rays = unproject_pixels(calib_right, np.stack([uu.ravel(), vv.ravel()], 1).astype(float))
+    d_rect = rays @ rect.R_right_rect          # right camera → rect (its centre at x = B)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(d_rect[:, 2] > 1e-6, depth_m / d_rect[:, 2], np.nan)
+    return (s * rays[:, 2]).reshape(calib_right.height, calib_right.width).astype(np.float32)
+
+
+def test_seen_by_both_is_where_the_right_camera_sees_the_point_unoccluded(rect_margin, calibs):
+    rect, Z = rect_margin, 0.45
+    z_right = _right_fisheye_depth_of_plane(rect, calibs[1], Z)
+    depth = np.full((512, 512), Z, np.float32)
+    seen = seen_by_both(rect, depth, z_right)
+    # geometry alone: the match column x − f·B/Z + margin must lie in the right image's view
+    cols = np.rint(np.arange(512)[None, :] - rect.f_px * rect.baseline_m / Z).astype(int) + rect.right_margin_px
+    inside = (cols >= 0) & (cols < 512 + rect.right_margin_px)
+    expect = inside & np.take_along_axis(rect.valid_right, np.broadcast_to(np.clip(cols, 0, None), (512, 512)), 1)
+    assert (seen == expect).mean() > 0.99
+    assert 0.5 < seen.mean() < 0.95                 # part of the left band at 45 cm is out of the right camera's view
+    assert seen[:, :100].mean() < 0.6 and seen[:, 200:].all()
+    # something nearer in front of the right camera hides the plane there: those pixels are not seen
+    blocked = z_right.copy()
+    uv = np.rint(rect.map_right[200:300, 300:400].reshape(-1, 2)).astype(int)   # a block of the rectified right image
+    blocked[uv[:, 1], uv[:, 0]] *= 0.6
+    hidden = seen & ~seen_by_both(rect, depth, blocked)
+    assert hidden.sum() > 5000 and hidden[200:300].mean() > 0.1 and not hidden[:190].any()
+    assert (seen_by_both(rect, depth, blocked) <= seen).all()
+    # no depth, no point: NaN pixels are never seen
+    assert not seen_by_both(rect, np.full((512, 512), np.nan, np.float32), z_right).any()
 
 
 @pytest.mark.parametrize("depth_m", [0.45, 0.9])

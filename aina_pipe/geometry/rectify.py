@@ -198,3 +198,27 @@ def fisheye_depth_to_rectified(rect: StereoRectification, depth_left_fisheye: np
     with np.errstate(invalid="ignore", divide="ignore"):
         z = np.where((z_fish > 0) & rect.valid_left, z_fish / cos, np.nan)
     return z.astype(np.float32)
+
+
+def seen_by_both(rect: StereoRectification, depth_rect: np.ndarray, depth_right_fisheye: np.ndarray, *,
+                 rel_tol: float = 0.03) -> np.ndarray:
+    """(H, W) bool: rect_left pixels whose point (depth ``depth_rect``, m along the rect z, NaN
+    none) the right camera sees too — its match x − f·B/Z lands inside the right fisheye image and
+    the right camera's own depth there (``depth_right_fisheye``, m along its z; ground truth)
+    agrees within ``rel_tol`` (not occluded). Stereo can only measure these pixels."""
+    import cv2
+
+    H, W = depth_rect.shape
+    m = rect.right_margin_px
+    with np.errstate(invalid="ignore", divide="ignore"):
+        xr = np.rint(np.arange(W)[None, :] - rect.K[0, 0] * rect.baseline_m / depth_rect) + m
+    inside = np.isfinite(xr) & (xr >= 0) & (xr <= W + m - 1)
+    rows = np.broadcast_to(np.arange(H)[:, None], (H, W))
+    at = rect.map_right[rows, np.where(inside, xr, 0).astype(int)]
+    z_seen = cv2.remap(np.nan_to_num(depth_right_fisheye.astype(np.float32), nan=0.0), np.ascontiguousarray(at[..., 0]),
+                       np.ascontiguousarray(at[..., 1]), cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                       borderValue=0)
+    P = rect.rays() * depth_rect[..., None] - np.array([rect.baseline_m, 0.0, 0.0])
+    z_point = (P @ rect.R_right_rect.T)[..., 2]
+    with np.errstate(invalid="ignore"):
+        return inside & (at[..., 0] >= 0) & (z_seen > 0) & (np.abs(z_seen - z_point) <= rel_tol * z_point)

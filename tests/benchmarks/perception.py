@@ -127,7 +127,7 @@ def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None, t
 def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dict | None = None) -> dict:
     import zarr
 
-    from aina_pipe.geometry.rectify import build_stereo_rectification, fisheye_depth_to_rectified
+    from aina_pipe.geometry.rectify import build_stereo_rectification, fisheye_depth_to_rectified, seen_by_both
     from aina_pipe.metrics import depth_accuracy
     from aina_pipe.sim.recording import simulate_wild_recording
     from aina_pipe.sources.aria import camera_calibration_from_dict
@@ -155,10 +155,14 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dic
                                           height=r.attrs["height"], right_margin_px=r.attrs["right_margin_px"])
         gt = zarr.open_group(str(folder / "gt.zarr"), mode="r")
         overlap = r["overlap"]
-        rows = []
+        rows, both = [], []
         for t in range(n):
             z_gt = fisheye_depth_to_rectified(rect, np.asarray(gt["cameras/slam-front-left/depth"][t]))
-            rows.append(depth_accuracy(chain["depth"]["depth"][t], z_gt, overlap, min_m=0.3, max_m=1.0))
+            z = chain["depth"]["depth"][t]
+            rows.append(depth_accuracy(z, z_gt, overlap, min_m=0.3, max_m=1.0))
+            # the pixels stereo can measure: the right camera sees their point too (at its true depth)
+            seen = seen_by_both(rect, z_gt, np.asarray(gt["cameras/slam-front-right/depth"][t]))
+            both.append(depth_accuracy(z, z_gt, overlap & seen, min_m=0.3, max_m=1.0))
         T = n
         stereo_s = sum(chain["seconds"][k] for k in ("rectify", "disparity", "depth"))
         out[task] = {
@@ -166,6 +170,11 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dic
             "median_abs_rel": float(np.median([x["median_abs_rel"] for x in rows])),
             "p90_abs_rel": float(np.median([x["p90_abs_rel"] for x in rows])),
             "density_gt_0.3_1.0m": float(np.mean([x["density"] for x in rows])),
+            "seen_by_both": {"density": float(np.mean([x["density"] for x in both])),
+                             "median_abs_rel": float(np.median([x["median_abs_rel"] for x in both])),
+                             "p90_abs_rel": float(np.median([x["p90_abs_rel"] for x in both])),
+                             "fraction_of_the_overlap_pixels": float(np.sum([x["pixels"] for x in both])
+                                                                     / max(np.sum([x["pixels"] for x in rows]), 1))},
             "valid_fraction_of_overlap": float(np.mean(chain["depth"]["valid_fraction"])),
             "stage_frames_per_s": {k: T / v for k, v in chain["seconds"].items()},
             "rectify_tables_s": tables_s,
