@@ -211,7 +211,7 @@ def seen_by_both(rect: StereoRectification, depth_rect: np.ndarray, depth_right_
     H, W = depth_rect.shape
     m = rect.right_margin_px
     with np.errstate(invalid="ignore", divide="ignore"):
-        xr = np.rint(np.arange(W)[None, :] - rect.K[0, 0] * rect.baseline_m / depth_rect) + m
+        xr = np.rint(np.arange(W)[None, :] - rect.f_px * rect.baseline_m / depth_rect) + m
     inside = np.isfinite(xr) & (xr >= 0) & (xr <= W + m - 1)
     rows = np.broadcast_to(np.arange(H)[:, None], (H, W))
     at = rect.map_right[rows, np.where(inside, xr, 0).astype(int)]
