@@ -88,7 +88,8 @@ stages:
       lr_check_scale: 0.5   # the right view matched at half resolution: 0.6x the time of a full check, same accuracy (README)
       normalize: clahe      # per-image photometric normalisation: the cameras expose independently
       clahe_clip: 4.0
-      denoise_sigma_px: 1.5 # Gaussian pre-smoothing against sensor noise
+      denoise_sigma_px: 0.0 # Gaussian pre-smoothing (px); 1.5 was the default until 2026-12-20: it widens small
+                            # objects' depth edges (toy 3D error 1.56 -> 1.14 cm without it, README)
       fill_holes: false     # SGM's scanline hole filling (occlusions take the background): dense, but it glues objects to the table (README)
       fill_same_surface_px: 1.0  # a gap whose two sides differ by at most this is interpolated as one surface
       wls: false            # edge-aware WLS hole filling (dense output; see README for its accuracy)

@@ -15,7 +15,7 @@ def disparity(recording, rectify, out, *, backend: str = "sgbm", min_depth_m: fl
               lr_check: bool = True, lr_max_diff_px: float = 2.0, lr_check_scale: float = 0.5,
               fill_holes: bool = False, fill_same_surface_px: float = 1.0,
               normalize: str = "clahe", clahe_clip: float = 4.0,
-              denoise_sigma_px: float = 1.5, wls: bool = False, wls_lambda: float = 2000.0, wls_sigma: float = 0.8,
+              denoise_sigma_px: float = 0.0, wls: bool = False, wls_lambda: float = 2000.0, wls_sigma: float = 0.8,
               wls_min_confidence: float = 0.0,
               weights_path: str | None = None, code_path: str | None = None):
     import numpy as np
