@@ -375,9 +375,8 @@ class LKTrack:
                 tr[i] = tr_L[i] + shift
             if hand_mask is not None and _under(hand_mask, tr[i:i + 1])[0]:
                 continue
-            guess_i = tr[i]
             r = p.redetect_radius_px
-            x0, y0 = int(round(guess_i[0])) - r - half, int(round(guess_i[1])) - r - half
+            x0, y0 = int(round(tr[i, 0])) - r - half, int(round(tr[i, 1])) - r - half
             x1, y1 = x0 + 2 * (r + half) + 1, y0 + 2 * (r + half) + 1
             if x0 < 0 or y0 < 0 or x1 > W or y1 > H:
                 continue
