@@ -40,6 +40,11 @@ stages:
     params:
       rate_hz: 10.0
       render_rgb: true
+      render_for_rectify:     # in the wild: render only the SLAM pixels this rectification reads (1.4x faster); null = all
+        focal_scale: ${stages.rectify.params.focal_scale}
+        width: ${stages.rectify.params.width}
+        height: ${stages.rectify.params.height}
+        min_depth_m: ${stages.rectify.params.min_depth_m}
       table_height_scene: 0.0   # in scene: table top in the robot base frame (arm mounted level with it)
       base_height_scene: 0.75   # the robot base above the simulated floor
   ingest:

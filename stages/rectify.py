@@ -39,6 +39,8 @@ def rectify(recording, ingest, out, *, focal_scale: float = 1.25, width: int = 5
     margin = right_margin_for(cl, cr, focal_scale=focal_scale, min_depth_m=min_depth_m)
     rect = build_stereo_rectification(cl, cr, focal_scale=focal_scale, width=width, height=height,
                                       right_margin_px=margin)
+    _check_rendered_pixels(rid, attrs, rect, cl, cr, dict(focal_scale=focal_scale, width=width, height=height,
+                                                           min_depth_m=min_depth_m))
     overlap = rect.overlap()
     if overlap.mean() < min_overlap:
         raise ValueError(f"recording {rid}: the rectified views of {cl.label} and {cr.label} overlap on "
@@ -69,6 +71,23 @@ def rectify(recording, ingest, out, *, focal_scale: float = 1.25, width: int = 5
     out.set_attrs(f_px=rect.f_px, baseline_m=rect.baseline_m, width=width, height=height, focal_scale=focal_scale,
                   right_margin_px=margin,
                   left_label=cl.label, right_label=cr.label, frame="rect_left", bad_frames=int((~ok).sum()))
+
+
+def _check_rendered_pixels(rid, attrs, rect, cl, cr, params: dict) -> None:
+    """A simulated recording rendered only the SLAM pixels some rectification reads
+    (``slam_rendered_for_rectification`` in recording.json): this one must read no others."""
+    from aina_pipe.geometry.rectify import fisheye_pixels_read, sampled_fisheye_pixels
+
+    rendered = (attrs.get("recording") or {}).get("slam_rendered_for_rectification")
+    if not rendered or {k: float(rendered.get(k, -1)) for k in params} == {k: float(v) for k, v in params.items()}:
+        return
+    have = fisheye_pixels_read(cl, cr, **{k: rendered[k] for k in params})
+    need = dict(zip((cl.label, cr.label), sampled_fisheye_pixels(rect, cl, cr, grow_px=0)))
+    missing = {lab: int((need[lab] & ~have[lab]).sum()) for lab in need}
+    if any(missing.values()):
+        raise ValueError(f"recording {rid}: its SLAM images were rendered only for a rectification with {rendered}; "
+                         f"this one ({params}) reads {missing} pixels outside them. Simulate it again with "
+                         f"simulate.render_for_rectify matching rectify (the default follows it) or null")
 
 
 def frame_problem(left, right, dark_level: float, saturated_level: float, min_contrast: float) -> str | None:

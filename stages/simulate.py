@@ -6,12 +6,16 @@ record (seed, duration). Real recordings pass through (empty entry): ingest read
 In scene, the robot base stands ``base_height_scene`` above the simulated floor and the table top
 is at ``table_height_scene`` in the base frame (0: the arm mounted level with the table, where the
 Kinova reaches the whole workspace from above; tests/benchmarks/robot.py --workspace).
+In the wild, ``render_for_rectify`` (the rectify stage's focal_scale, width, height and min_depth_m)
+renders only the front SLAM pixels that rectification reads (half the render time, a simulation
+~1.4x faster); the rest of those images stays black. rectify refuses a recording rendered for a rectification that reads less
+than it needs. null renders the whole fisheye images.
 """
 from __future__ import annotations
 
 
 def simulate(recording, task, out, *, rate_hz: float = 10.0, render_rgb: bool = True,
-             table_height_scene: float = 0.0, base_height_scene: float = 0.75):
+             render_for_rectify: dict | None = None, table_height_scene: float = 0.0, base_height_scene: float = 0.75):
     kind = recording.get("kind")
     if kind not in ("sim_wild", "sim_scene"):
         out.set_attrs(passthrough=True, kind=kind)
@@ -23,7 +27,8 @@ def simulate(recording, task, out, *, rate_hz: float = 10.0, render_rgb: bool = 
     folder = out.files("recording")
     common = {"duration_s": recording.get("duration_s"), "rate_hz": rate_hz}
     if kind == "sim_wild":
-        summary = simulate_wild_recording(task["name"], int(recording["seed"]), folder, render_rgb=render_rgb, **common)
+        summary = simulate_wild_recording(task["name"], int(recording["seed"]), folder, render_rgb=render_rgb,
+                                          render_for_rectification=render_for_rectify, **common)
     else:
         T_world_base = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, float(base_height_scene)], [0, 0, 0, 1]]
         summary = simulate_scene_recording(task["name"], int(recording["seed"]), folder, T_world_base=T_world_base,

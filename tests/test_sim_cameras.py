@@ -256,6 +256,31 @@ def test_fisheye_rgb_and_right_camera(scene, rig):
         assert np.hypot(xs.mean() - uv[0], ys.mean() - uv[1]) < 1.0, name
 
 
+def test_fisheye_render_region_renders_only_those_pixels(scene, rig):
+    """With a region, the pinhole shrinks to a window of the same pixel grid; inside, the pixels are
+    the whole render's; outside, no image, NaN depth, no segment."""
+    model, data, ids = scene
+    calib = rig.slam_left
+    T = C.look_at([0.0, 0.05, 0.5], [0.6, 0.1, 0.3])
+    full = C.fisheye_remap(calib)
+    region = np.zeros((calib.height, calib.width), bool)
+    region[100:400, 150:350] = True
+    part = C.fisheye_remap(calib, region=region)
+    assert part.faces[0].width * part.faces[0].height < 0.25 * full.faces[0].width * full.faces[0].height
+    assert np.array_equal(part.valid, full.valid & region)
+    img_f, depth_f, seg_f = C.render_fisheye(model, data, T, calib)
+    img_r, depth_r, seg_r = C.render_fisheye(model, data, T, calib, region=region)
+    assert np.all(img_r[~region] == 0) and np.all(np.isnan(depth_r[~region])) and np.all(seg_r[~region] == -1)
+    inside = region & full.valid
+    assert np.array_equal(seg_r[inside], seg_f[inside])
+    assert np.array_equal(np.isfinite(depth_r[inside]), np.isfinite(depth_f[inside]))
+    both = inside & np.isfinite(depth_f)
+    assert both.sum() > 1000 and (np.abs(depth_r[both] - depth_f[both]) < 1e-4).mean() > 0.999
+    assert np.abs(img_r[inside].astype(int) - img_f[inside].astype(int)).max() <= 2
+    with pytest.raises(ValueError, match="render region"):
+        C.fisheye_remap(calib, region=region[:10])
+
+
 def test_remap_tables_cached(rig):
     cal = C.load_aria_gen2_rig(snapshot_only=True).slam_right  # a fresh calibration object
     t0 = time.perf_counter()

@@ -222,6 +222,26 @@ def test_a_recording_frees_the_gl_contexts_it_made(tmp_path):
     assert C._RENDERERS == before
 
 
+def test_rendering_for_a_rectification_keeps_what_it_reads_and_blacks_out_the_rest(tmp_path):
+    import cv2
+
+    from aina_pipe.geometry.rectify import fisheye_pixels_read
+
+    params = {"focal_scale": 1.25, "width": 512, "height": 512, "min_depth_m": 0.25}
+    out = tmp_path / "w"
+    R.simulate_wild_recording("toaster", 2, out, max_frames=1, render_rgb=False, render_for_rectification=params)
+    assert json.loads((out / "recording.json").read_text())["slam_rendered_for_rectification"] == params
+    cal = json.loads((out / "calibration.json").read_text())["cameras"]
+    cl, cr = (camera_calibration_from_dict(cal[k]) for k in ("slam-front-left", "slam-front-right"))
+    regions = fisheye_pixels_read(cl, cr, **params)
+    gt = zarr.open_group(str(out / "gt.zarr"), mode="r")
+    for label, region in regions.items():
+        img = cv2.imread(str(out / label / "000000.png"), cv2.IMREAD_UNCHANGED)
+        assert np.all(img[~region] == 0) and (img[region] > 0).mean() > 0.95
+        depth = np.asarray(gt[f"cameras/{label}/depth"][0])
+        assert np.all(np.isnan(depth[~region])) and np.isfinite(depth[region]).mean() > 0.9
+
+
 # ------------------------------------------------------------------------------------------ scene
 
 

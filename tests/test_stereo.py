@@ -375,3 +375,35 @@ def test_each_perception_stage_logs_its_view_to_rerun(tmp_path, calibs, plane_im
     T_rw = np.linalg.inv(r["T_world_rect"][0])
     z_rect = (O @ T_rw[:3, :3].T + T_rw[:3, 3])[:, 2]               # the plane is at z = 0.6 in rect_left
     assert np.isfinite(O).all() and np.median(np.abs(z_rect - 0.6)) < 0.006
+
+
+def test_the_fisheye_pixels_rectify_reads_are_all_it_needs(rect, calibs):
+    """Blacking out every fisheye pixel outside sampled_fisheye_pixels leaves the rectified pair
+    exactly as it was; blacking out one pixel inside changes it."""
+    from aina_pipe.geometry.rectify import sampled_fisheye_pixels
+
+    rng = np.random.default_rng(0)
+    left, right = (rng.integers(1, 255, (c.height, c.width), dtype=np.uint8) for c in calibs)
+    read_l, read_r = sampled_fisheye_pixels(rect, *calibs, grow_px=0)
+    assert 0.2 < read_l.mean() < 0.6 and 0.2 < read_r.mean() < 0.6  # a real part of each image
+    full = rect.rectify_pair(left, right)
+    cut = rect.rectify_pair(np.where(read_l, left, 0), np.where(read_r, right, 0))
+    assert all(np.array_equal(a, b) for a, b in zip(full, cut))
+    ys, xs = np.nonzero(read_l)
+    holed = left.copy()
+    holed[ys[len(ys) // 2], xs[len(xs) // 2]] = 0
+    assert not np.array_equal(rect.rectify_pair(holed, right)[0], full[0])
+    grown = sampled_fisheye_pixels(rect, *calibs)  # the default margin of 2 px only adds pixels
+    assert (grown[0] >= read_l).all() and grown[0].sum() > read_l.sum()
+
+
+def test_rectify_refuses_a_simulation_rendered_for_a_narrower_rectification(tmp_path, calibs, plane_images):
+    from stages.rectify import rectify
+
+    rendered = {"focal_scale": 1.25, "width": 512, "height": 512, "min_depth_m": 0.25}
+    ing = _ingest_entry(calibs, *plane_images)
+    ing.attrs["recording"] = {"slam_rendered_for_rectification": rendered}
+    run_stage(rectify, tmp_path / "same", recording={"id": "wild-s"}, ingest=ing, **rendered)
+    with pytest.raises(ValueError, match=r"wild-w: its SLAM images were rendered only for a rectification .* reads "
+                                         r".* pixels outside them"):
+        run_stage(rectify, tmp_path / "wide", recording={"id": "wild-w"}, ingest=ing, **{**rendered, "focal_scale": 1.0})

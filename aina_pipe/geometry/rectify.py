@@ -186,6 +186,39 @@ def build_stereo_rectification(calib_left, calib_right, *, focal_scale: float = 
     return rect
 
 
+def sampled_fisheye_pixels(rect: StereoRectification, calib_left, calib_right,
+                           grow_px: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """The fisheye pixels :meth:`StereoRectification.rectify_pair` reads: (H, W) bool of the left
+    and of the right camera (the 2 × 2 pixels around every bilinear sample, grown by ``grow_px``).
+    Everything else in the fisheye images can be left out without changing the rectified pair."""
+    import cv2
+
+    out = []
+    for m, c in ((rect.map_left, calib_left), (rect.map_right, calib_right)):
+        read = np.zeros((c.height, c.width), np.uint8)
+        xy = m.reshape(-1, 2)
+        xy = xy[(xy >= 0).all(axis=1)]
+        x0, y0 = np.floor(xy[:, 0]).astype(int), np.floor(xy[:, 1]).astype(int)
+        x1, y1 = np.minimum(x0 + 1, c.width - 1), np.minimum(y0 + 1, c.height - 1)
+        for yy, xx in ((y0, x0), (y0, x1), (y1, x0), (y1, x1)):
+            read[yy, xx] = 1
+        if grow_px > 0:
+            read = cv2.dilate(read, np.ones((2 * grow_px + 1,) * 2, np.uint8))
+        out.append(read.astype(bool))
+    return out[0], out[1]
+
+
+def fisheye_pixels_read(calib_left, calib_right, *, focal_scale: float, width: int, height: int,
+                        min_depth_m: float) -> dict[str, np.ndarray]:
+    """Per camera label, the (H, W) bool fisheye pixels the rectify stage reads with these
+    parameters (its right margin from ``min_depth_m`` included; :func:`sampled_fisheye_pixels`)."""
+    margin = right_margin_for(calib_left, calib_right, focal_scale=focal_scale, min_depth_m=min_depth_m)
+    rect = build_stereo_rectification(calib_left, calib_right, focal_scale=focal_scale, width=width, height=height,
+                                      right_margin_px=margin)
+    left, right = sampled_fisheye_pixels(rect, calib_left, calib_right)
+    return {calib_left.label: left, calib_right.label: right}
+
+
 def fisheye_depth_to_rectified(rect: StereoRectification, depth_left_fisheye: np.ndarray) -> np.ndarray:
     """A left-fisheye depth image (m along that camera's z, NaN empty) seen from rect_left:
     (H, W) float32 m along the rect z axis, nearest-pixel lookup (so depth edges stay sharp)."""

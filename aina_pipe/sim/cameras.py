@@ -62,6 +62,7 @@ libraries (mujoco, cv2, projectaria_tools) are imported inside the functions tha
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
@@ -602,6 +603,7 @@ class FisheyeRemap:
 
 
 _REMAP_CACHE: dict[tuple, FisheyeRemap] = {}
+_RAYS_CACHE: dict[tuple, np.ndarray] = {}
 _REMAP_CACHE_MAX = 16
 
 
@@ -610,7 +612,19 @@ def _calib_key(calib: AriaCameraCalibration) -> tuple:
 
 
 def _unproject_grid(calib: AriaCameraCalibration) -> np.ndarray:
-    """(H, W, 3) unit rays for every pixel centre (projectaria_tools ``unproject`` with checks), NaN invalid."""
+    """(H, W, 3) unit rays for every pixel centre (projectaria_tools ``unproject`` with checks), NaN
+    invalid; read-only, cached per calibration (a render region reuses the whole image's rays)."""
+    key = _calib_key(calib)
+    hit = _RAYS_CACHE.get(key)
+    if hit is None:
+        hit = _RAYS_CACHE[key] = _unproject_every_pixel(calib)
+        hit.setflags(write=False)
+        if len(_RAYS_CACHE) > _REMAP_CACHE_MAX:
+            _RAYS_CACHE.pop(next(iter(_RAYS_CACHE)))
+    return hit
+
+
+def _unproject_every_pixel(calib: AriaCameraCalibration) -> np.ndarray:
     cc = calib.calib
     h, w = calib.height, calib.width
     out = np.full((h * w, 3), np.nan)
@@ -636,7 +650,8 @@ def _frame_with_z(z: np.ndarray) -> np.ndarray:
 
 
 def fisheye_remap(
-    calib: AriaCameraCalibration, *, oversample: float = 1.0, max_half_fov_deg: float = 75.0
+    calib: AriaCameraCalibration, *, oversample: float = 1.0, max_half_fov_deg: float = 75.0,
+    region: np.ndarray | None = None,
 ) -> FisheyeRemap:
     """Remap tables for :func:`render_fisheye` (cached: the same object for the same inputs).
 
@@ -649,8 +664,13 @@ def fisheye_remap(
     samples the face its ray points into most. The pinhole focal length is the
     fisheye focal length times ``oversample``, i.e. the same angular resolution
     at the image centre (the pinhole over-samples towards its edges).
+
+    ``region`` (H, W) bool: render only these fisheye pixels (the rest is treated as outside the
+    valid radius: black, no depth, no segment), e.g. the ones a rectification reads
+    (:func:`aina_pipe.geometry.rectify.sampled_fisheye_pixels`); the frustum shrinks to them.
     """
-    key = (_calib_key(calib), float(oversample), float(max_half_fov_deg))
+    region_key = None if region is None else hashlib.sha1(np.packbits(np.asarray(region, bool))).hexdigest()
+    key = (_calib_key(calib), float(oversample), float(max_half_fov_deg), region_key)
     hit = _REMAP_CACHE.get(key)
     if hit is not None:
         return hit
@@ -668,6 +688,13 @@ def fisheye_remap(
     with np.errstate(divide="ignore", invalid="ignore"):
         tx, ty = r[:, 0] / r[:, 2], r[:, 1] / r[:, 2]
     lim = math.tan(math.radians(max_half_fov_deg))
+    inside = None  # with a region: which of the valid rays it keeps
+    if region is not None:
+        if np.shape(region) != (h, w):
+            raise ValueError(f"{calib.label}: the render region is {np.shape(region)}, the image {(h, w)}")
+        inside = np.asarray(region, bool)[valid]
+        if not inside.any():
+            raise ValueError(f"{calib.label}: no valid pixel inside the render region")
     face_index = np.full((h, w), -1, dtype=np.int8)
     map_x = np.full((h, w), -1.0, dtype=np.float32)
     map_y = np.full((h, w), -1.0, dtype=np.float32)
@@ -676,11 +703,22 @@ def fisheye_remap(
     faces: list[_Face] = []
     with np.errstate(divide="ignore", invalid="ignore"):
         single = bool(np.all(r[:, 2] > 1e-6)) and np.abs(tx).max() <= lim and np.abs(ty).max() <= lim
+    # the faces are laid out for the whole image; a region then renders only its own pixels
+    whole = (f * tx.min(), f * tx.max(), f * ty.min(), f * ty.max()) if single else None
+    if inside is not None:
+        valid &= np.asarray(region, bool)
+        r, tx, ty = r[inside], tx[inside], ty[inside]
     if single:
-        x0, x1, y0, y1 = f * tx.min(), f * tx.max(), f * ty.min(), f * ty.max()
+        x0, x1, y0, y1 = whole
         fw = int(math.ceil(x1 - x0)) + 2 * margin + 1
         fh = int(math.ceil(y1 - y0)) + 2 * margin + 1
         K = np.array([[f, 0.0, margin - x0], [0.0, f, margin - y0], [0.0, 0.0, 1.0]])
+        if inside is not None:  # a window of the same pixel grid (whole pixels): what it renders is unchanged
+            px, py = f * tx + K[0, 2], f * ty + K[1, 2]
+            ax, ay = max(0, int(math.floor(px.min())) - margin), max(0, int(math.floor(py.min())) - margin)
+            fw = min(fw, int(math.ceil(px.max())) + margin + 1) - ax
+            fh = min(fh, int(math.ceil(py.max())) + margin + 1) - ay
+            K = K - np.array([[0.0, 0.0, ax], [0.0, 0.0, ay], [0.0, 0.0, 0.0]])
         faces.append(_Face(np.eye(3), K, fw, fh))
         face_index[valid] = 0
         map_x[valid] = f * tx + K[0, 2]
@@ -747,6 +785,7 @@ def render_fisheye(
     max_half_fov_deg: float = 75.0,
     scene_option=None,
     msaa: bool = False,
+    region: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Render a fisheye camera (e.g. Fisheye624) described by a projectaria_tools calibration.
 
@@ -760,6 +799,7 @@ def render_fisheye(
         grey: grey-scale output; default: True for SLAM cameras (label contains "slam").
         msaa: multisampling in the pinhole render; off by default because the pinhole
             already over-samples the fisheye everywhere (and it costs ~2x on llvmpipe).
+        region: (H, W) bool, render only these pixels (see :func:`fisheye_remap`).
 
     Returns:
         image (H, W) uint8 if grey else (H, W, 3) uint8, 0 outside the valid radius;
@@ -769,7 +809,7 @@ def render_fisheye(
     import cv2
 
     T = _check_pose(T_world_camera)
-    table = fisheye_remap(calib, oversample=oversample, max_half_fov_deg=max_half_fov_deg)
+    table = fisheye_remap(calib, oversample=oversample, max_half_fov_deg=max_half_fov_deg, region=region)
     if grey is None:
         grey = "slam" in calib.label.lower()
     h, w = table.height, table.width

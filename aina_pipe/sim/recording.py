@@ -769,6 +769,7 @@ def simulate_wild_recording(
     rgb_size: tuple[int, int] = (336, 252),
     distractors: int | None = None,
     oversample: float = 1.0,
+    render_for_rectification: dict | None = None,
 ) -> dict:
     """Simulate one Aria Gen 2 in-the-wild demo of ``task`` into ``out_dir`` (replaced if present).
 
@@ -780,6 +781,11 @@ def simulate_wild_recording(
             needed.
         distractors: number of distractor objects (default: random 1-4).
         oversample: pinhole over-sampling of the fisheye renders (<1 is faster, blurrier).
+        render_for_rectification: the rectify stage's ``focal_scale``, ``width``, ``height`` and
+            ``min_depth_m``: render only the front SLAM pixels that rectification reads
+            (:func:`aina_pipe.geometry.rectify.fisheye_pixels_read`; half the render time), the
+            rest of those images black and without ground truth, as if outside the lens. Stored
+            in recording.json as ``slam_rendered_for_rectification``. None: the whole images.
 
     Layout::
 
@@ -789,6 +795,7 @@ def simulate_wild_recording(
 
     Returns a summary dict: frames, seconds, bytes, success, progress_max, sim_fps, wall_s, out_dir.
     """
+    from aina_pipe.geometry.rectify import fisheye_pixels_read
     from aina_pipe.sim.cameras import (add_sensor_noise, fisheye_remap, highlight_limited_exposure,
                                        load_aria_gen2_rig, render_fisheye)
 
@@ -829,7 +836,10 @@ def simulate_wild_recording(
     exposure = {c: float(ex.uniform(0.65, 1.35)) for c in ("slam-front-left", "slam-front-right", "camera-rgb")}
     gain = {c: float(ex.uniform(0.9, 1.25)) for c in exposure}
     flicker = ex.normal(0.0, 0.025, (n, 3))
-    valid_masks = {lab: fisheye_remap(c, oversample=oversample).valid for lab, c in cams.items()}
+    regions = {} if render_for_rectification is None else \
+        fisheye_pixels_read(rig.slam_left, rig.slam_right, **render_for_rectification)
+    valid_masks = {lab: fisheye_remap(c, oversample=oversample, region=regions.get(lab)).valid
+                   for lab, c in cams.items()}
     for lab in cams:
         (out / lab).mkdir()
 
@@ -874,7 +884,8 @@ def simulate_wild_recording(
         for ci, (lab, c) in enumerate(cams.items()):
             T_wc = T_wd[k] @ c.T_device_camera
             tr = time.perf_counter()
-            img, depth, seg = render_fisheye(ep.model, ep.data, T_wc, c, seg="body", oversample=oversample)
+            img, depth, seg = render_fisheye(ep.model, ep.data, T_wc, c, seg="body", oversample=oversample,
+                                             region=regions.get(lab))
             render_s += time.perf_counter() - tr
             drawn = RENDER_HEADROOM * exposure[lab] * (1.0 + flicker[k, ci])
             exposed[lab][k] = highlight_limited_exposure(img, drawn, gain[lab], valid_mask=valid_masks[lab])
@@ -942,6 +953,7 @@ def simulate_wild_recording(
         "prompts": list(scene.prompts), "frames": n, "rate_hz": float(rate_hz),
         "duration_s": float(t_rel[-1]), "device": "Aria Gen 2 (simulated)",
         "streams": list(cams), "success": success_any,
+        "slam_rendered_for_rectification": render_for_rectification,
     }
     _write_json(out / "recording.json", meta)
 

@@ -135,10 +135,13 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dic
     from aina_pipe.sources.aria import camera_calibration_from_dict
 
     seeds = {"toaster": 1001, "drawer": 2001, "toy": 3001}  # wild-000 of each registry
+    rect_params = {**_stage_params("rectify"), **(overrides or {}).get("rectify", {})}
+    render_for = {k: rect_params[k] for k in ("focal_scale", "width", "height", "min_depth_m")}  # as stages/simulate
     out = {}
     for task, n in frames.items():
         folder = workdir / f"sim-{task}"
-        simulate_wild_recording(task, seeds[task], folder, render_rgb=False, max_frames=n)
+        simulate_wild_recording(task, seeds[task], folder, render_rgb=False, max_frames=n,
+                                render_for_rectification=render_for)
         ingest = _sim_ingest_entry(folder)
         n = len(ingest["slam_left"])
         import yaml

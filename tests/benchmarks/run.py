@@ -198,21 +198,36 @@ def bench_remote(workdir: Path, items: int = 12, megabytes: float = 8.0) -> dict
         server.stop()
 
 
-def bench_simulation(workdir: Path, frames: int = 12) -> dict:
-    """Recording simulator speed (frames/s) and bytes per frame, in the wild and in scene."""
+def bench_simulation(workdir: Path, frames: int = 30) -> dict:
+    """Recording simulator speed (frames/s) and bytes per frame, in the wild and in scene. In the
+    wild twice, one after the other: rendering only the SLAM pixels the default rectification reads
+    (as the simulate stage does) and the whole fisheye images; their ratio is the figure to quote.
+    Each variant first simulates one frame, so the timed run finds its tables built, as a worker does
+    from its second recording on (rectification and remap tables: ~5 s once per process)."""
+    import functools
+
+    import yaml
+
     os.environ.setdefault("MUJOCO_GL", "egl")
     sys.path.insert(0, str(REPO))
     try:
         from aina_pipe.sim.recording import simulate_scene_recording, simulate_wild_recording
     except ImportError as exc:
         return {"skipped": str(exc)}
+    rect = yaml.safe_load((REPO / "pipeline.yaml").read_text())["stages"]["rectify"]["params"]
+    for_rect = {k: rect[k] for k in ("focal_scale", "width", "height", "min_depth_m")}
+    variants = {"wild_whole_fisheye": functools.partial(simulate_wild_recording, render_for_rectification=None),
+                "wild": functools.partial(simulate_wild_recording, render_for_rectification=for_rect),
+                "scene": simulate_scene_recording}
     out = {}
-    for label, fn in (("wild", simulate_wild_recording), ("scene", simulate_scene_recording)):
+    for label, fn in variants.items():
+        fn("toaster", 2, workdir / f"warm-{label}", max_frames=1)
         t = time.perf_counter()
         summary = fn("toaster", 1, workdir / f"sim-{label}", max_frames=frames)
         wall = time.perf_counter() - t
         out[label] = {"frames": summary["frames"], "wall_s": wall, "frames_per_s": summary["frames"] / wall,
                       "megabytes_per_frame": summary["bytes"] / 1e6 / summary["frames"]}
+    out["wild_speedup_rendering_for_rectification"] = out["wild_whole_fisheye"]["wall_s"] / out["wild"]["wall_s"]
     return out
 
 
