@@ -241,12 +241,10 @@ def project_points(calib: Any, points_camera: Any, *, checks: bool = True) -> np
     pts, single = _as_points(points_camera, 3, "points_camera")
     fn = cc.project if checks else cc.project_no_checks
     out = np.full((len(pts), 2), np.nan)
-    for i, p in enumerate(pts):
-        if not np.all(np.isfinite(p)):
-            continue
-        px = fn(p)
+    for i in np.flatnonzero(np.isfinite(pts).all(axis=1)):  # the finiteness test once, not per point
+        px = fn(pts[i])
         if px is not None:
-            out[i] = np.asarray(px, dtype=np.float64).reshape(2)
+            out[i] = px
     return out[0] if single else out
 
 
@@ -266,13 +264,10 @@ def unproject_pixels(calib: Any, pixels: Any, *, checks: bool = True) -> np.ndar
     pix, single = _as_points(pixels, 2, "pixels")
     fn = cc.unproject if checks else cc.unproject_no_checks
     out = np.full((len(pix), 3), np.nan)
-    for i, p in enumerate(pix):
-        if not np.all(np.isfinite(p)):
-            continue
-        ray = fn(p)
+    for i in np.flatnonzero(np.isfinite(pix).all(axis=1)):
+        ray = fn(pix[i])
         if ray is not None:
-            r = np.asarray(ray, dtype=np.float64).reshape(3)
-            out[i] = r / np.linalg.norm(r)
+            out[i] = ray / np.linalg.norm(ray)
     return out[0] if single else out
 
 
