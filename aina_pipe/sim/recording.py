@@ -384,20 +384,25 @@ class _Episode:
     def motion_duration(self) -> float:
         return float(self.times[-1])
 
-    def _interp(self, arr: np.ndarray, t: float) -> np.ndarray:
-        t = float(np.clip(t, self.times[0], self.times[-1]))
-        i = int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2))
-        a = (t - self.times[i]) / (self.times[i + 1] - self.times[i])
+    def _interp(self, arr: np.ndarray, t) -> np.ndarray:
+        """``arr`` (K, ...) at motion time(s) ``t`` (a float, or (n,) for (n, ...)), linearly."""
+        t = np.clip(np.asarray(t, float), self.times[0], self.times[-1])
+        i = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2)
+        a = ((t - self.times[i]) / (self.times[i + 1] - self.times[i])).reshape(np.shape(t) + (1,) * (arr.ndim - 1))
         return (1 - a) * arr[i] + a * arr[i + 1]
 
     def hand_targets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Proxy targets at motion time ``t`` (held at the last pose after the motion ends)."""
-        L = self._interp(self.landmarks, t)
-        T = np.eye(4)
-        tc = float(np.clip(t, self.times[0], self.times[-1]))
-        T[:3, :3] = self._palm_slerp(tc).as_matrix()
-        T[:3, 3] = self._interp(self.T_palm[:, :3, 3], t)
-        return L[list(H.FINGERTIP_INDICES)], T
+        F, T = self._hand_targets_at(np.array([t], float))
+        return F[0], T[0]
+
+    def _hand_targets_at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Fingertip targets (n, 5, 3) and palm poses (n, 4, 4) at motion times (n,), in one go."""
+        L = self._interp(self.landmarks, times)
+        T = np.repeat(np.eye(4)[None], len(times), axis=0)
+        T[:, :3, :3] = self._palm_slerp(np.clip(times, self.times[0], self.times[-1])).as_matrix()
+        T[:, :3, 3] = self._interp(self.T_palm[:, :3, 3], times)
+        return L[:, list(H.FINGERTIP_INDICES)], T
 
     def hand_state(self, t: float) -> dict[str, np.ndarray]:
         tc = float(np.clip(t, self.times[0], self.times[-1]))
@@ -414,9 +419,11 @@ class _Episode:
         m, d, mj = self.model, self.data, self.mj
         dt = m.opt.timestep
         target_steps = int(math.floor(t / dt + 1e-6))
-        while self.n_steps < target_steps:
+        if self.n_steps >= target_steps:
+            return
+        Fs, Ts = self._hand_targets_at(np.arange(self.n_steps + 1, target_steps + 1) * dt)
+        for F, T in zip(Fs, Ts):
             self.n_steps += 1
-            F, T = self.hand_targets(self.n_steps * dt)
             self.proxy.set_targets(d, F, T)
             mj.mj_step(m, d)
             if self.n_steps % PROGRESS_EVERY == 0:
