@@ -8,8 +8,8 @@ is at ``table_height_scene`` in the base frame (0: the arm mounted level with th
 Kinova reaches the whole workspace from above; tests/benchmarks/robot.py --workspace).
 In the wild, ``render_for_rectify`` (the rectify stage's focal_scale, width, height and min_depth_m)
 renders only the front SLAM pixels that rectification reads (half the render time, a simulation
-~1.4x faster); the rest of those images stays black. rectify refuses a recording rendered for a rectification that reads less
-than it needs. null renders the whole fisheye images.
+~1.4x faster); the rest of those images stays black. rectify refuses a recording rendered for a
+rectification that reads less than it needs. null renders the whole fisheye images.
 """
 from __future__ import annotations
 

@@ -280,13 +280,3 @@ def test_an_object_held_in_the_hand_moves_with_it():
     assert np.median(run(60.0)[4:]) < 0.5                  # carried: on the object while it moves 18 px a frame
     assert np.median(run(0.0)[-1]) > 20                    # without the hand's motion the tracks are left behind
 
-
-def test_the_one_point_hand_check_agrees_with_the_array_one():
-    from aina_pipe.perception.track import _under, _under_point
-
-    rng = np.random.default_rng(3)
-    mask = rng.random((40, 60)) < 0.3
-    pts = rng.uniform(-10, 70, (400, 2)).astype(np.float32)
-    pts[::7] = np.round(pts[::7]) + 0.5  # halves: both round to even
-    pts[::11, 0] = np.nan
-    assert [_under_point(mask, p) for p in pts] == _under(mask, pts).tolist()

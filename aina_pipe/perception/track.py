@@ -15,7 +15,6 @@ Coordinates: pixels (u, v) of the tracked image, pixel centres at integers.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -160,15 +159,6 @@ def _under(mask: np.ndarray, pts: np.ndarray) -> np.ndarray:
     u = np.clip(np.round(np.nan_to_num(pts[:, 0])).astype(int), 0, W - 1)
     v = np.clip(np.round(np.nan_to_num(pts[:, 1])).astype(int), 0, H - 1)
     return finite & mask[v, u]
-
-
-def _under_point(mask: np.ndarray, pt: np.ndarray) -> bool:
-    """:func:`_under` for one point (2,) px, without the array overhead (re-detection asks per point)."""
-    u, v = float(pt[0]), float(pt[1])
-    if not (math.isfinite(u) and math.isfinite(v)):
-        return False
-    H, W = mask.shape
-    return bool(mask[min(max(round(v), 0), H - 1), min(max(round(u), 0), W - 1)])
 
 
 def _apply_map(M: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -383,12 +373,13 @@ class LKTrack:
                 nb = self.nbrs[i][vis_L[self.nbrs[i]] & vis[self.nbrs[i]]]
                 shift = np.median(tr[nb] - tr_L[nb], axis=0) if nb.size else np.zeros(2, np.float32)
                 tr[i] = tr_L[i] + shift
-            if hand_mask is not None and _under_point(hand_mask, tr[i]):
-                continue
             r = p.redetect_radius_px
-            x0, y0 = int(round(tr[i, 0])) - r - half, int(round(tr[i, 1])) - r - half
+            u, v = int(round(tr[i, 0])), int(round(tr[i, 1]))
+            x0, y0 = u - r - half, v - r - half
             x1, y1 = x0 + 2 * (r + half) + 1, y0 + 2 * (r + half) + 1
             if x0 < 0 or y0 < 0 or x1 > W or y1 > H:
+                continue
+            if hand_mask is not None and hand_mask[v, u]:  # under the hand (inside the image: the window is)
                 continue
             res = cv2.matchTemplate(cur[y0:y1, x0:x1].astype(np.float32), self.template[i], cv2.TM_CCOEFF_NORMED)
             _, best, _, loc = cv2.minMaxLoc(res)

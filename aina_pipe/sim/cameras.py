@@ -669,7 +669,8 @@ def fisheye_remap(
     valid radius: black, no depth, no segment), e.g. the ones a rectification reads
     (:func:`aina_pipe.geometry.rectify.sampled_fisheye_pixels`); the frustum shrinks to them.
     """
-    region_key = None if region is None else hashlib.sha1(np.packbits(np.asarray(region, bool))).hexdigest()
+    region = None if region is None else np.asarray(region, bool)
+    region_key = None if region is None else hashlib.sha1(np.packbits(region)).hexdigest()
     key = (_calib_key(calib), float(oversample), float(max_half_fov_deg), region_key)
     hit = _REMAP_CACHE.get(key)
     if hit is not None:
@@ -692,7 +693,7 @@ def fisheye_remap(
     if region is not None:
         if np.shape(region) != (h, w):
             raise ValueError(f"{calib.label}: the render region is {np.shape(region)}, the image {(h, w)}")
-        inside = np.asarray(region, bool)[valid]
+        inside = region[valid]
         if not inside.any():
             raise ValueError(f"{calib.label}: no valid pixel inside the render region")
     face_index = np.full((h, w), -1, dtype=np.int8)
@@ -706,7 +707,7 @@ def fisheye_remap(
     # the faces are laid out for the whole image; a region then renders only its own pixels
     whole = (f * tx.min(), f * tx.max(), f * ty.min(), f * ty.max()) if single else None
     if inside is not None:
-        valid &= np.asarray(region, bool)
+        valid &= region
         r, tx, ty = r[inside], tx[inside], ty[inside]
     if single:
         x0, x1, y0, y1 = whole
