@@ -24,6 +24,11 @@ def simulate(recording, task, out, *, rate_hz: float = 10.0, render_rgb: bool = 
 
     if "seed" not in recording:
         raise ValueError(f"recording {recording['id']}: a simulated recording needs a seed in the registry")
+    need = ("focal_scale", "width", "height", "min_depth_m")
+    if kind == "sim_wild" and render_for_rectify is not None and \
+            (not isinstance(render_for_rectify, dict) or set(render_for_rectify) != set(need)):
+        raise ValueError(f"recording {recording['id']}: simulate.render_for_rectify must be null or give exactly "
+                         f"{', '.join(need)} (the rectify stage's), got {render_for_rectify!r}")
     folder = out.files("recording")
     common = {"duration_s": recording.get("duration_s"), "rate_hz": rate_hz}
     if kind == "sim_wild":

@@ -366,6 +366,16 @@ def test_scene_ground_truth_is_in_the_base_frame(scene, tmp_path):
     assert (vis0 == vis1).mean() > 0.97
 
 
+@pytest.mark.parametrize("bad", [{"focal_scale": 1.25}, "1.25", {"focal_scale": 1.25, "width": 512, "height": 512,
+                                                                "min_depth_m": 0.25, "size": 3}])
+def test_a_malformed_render_for_rectify_is_a_clear_error(bad):
+    from stages.simulate import simulate
+
+    with pytest.raises(ValueError, match=r"wild-007: simulate.render_for_rectify must be null or give exactly "
+                                         r"focal_scale, width, height, min_depth_m"):
+        simulate({"id": "wild-007", "kind": "sim_wild", "seed": 1}, {"name": "toaster"}, None, render_for_rectify=bad)
+
+
 def test_refuses_to_overwrite_unrelated_folder(tmp_path):
     (tmp_path / "precious.txt").write_text("keep me")
     with pytest.raises(FileExistsError):
