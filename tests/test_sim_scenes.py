@@ -138,6 +138,27 @@ def test_task_frame_transform():
         [np.c_[data.xmat[body_id(model, "toaster")].reshape(3, 3), p], [0, 0, 0, 1]]), atol=1e-6)
 
 
+def test_shadow_box_and_near_plane_follow_the_table():
+    """The key light's shadow box (half-width stat.extent x shadowclip, centred on the light's line)
+    and the near plane are fitted to the table wherever the task frame is, not to every body
+    (the parked hand, the floor) as the compiler's statistic would be."""
+    from aina_pipe.sim.scenes.base import WORKSPACE_RADIUS_M
+
+    spec = get_scene("toaster").build(np.random.default_rng(0), origin_xy=(1.0, -2.0), table_height=0.9)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    table = np.array([1.0, -2.0, 0.9])
+    assert model.stat.extent == pytest.approx(WORKSPACE_RADIUS_M)
+    assert np.linalg.norm(model.stat.center - table) < 0.3
+    assert model.vis.map.shadowclip * model.stat.extent >= 2.0  # covers the table and the floor beside it
+    assert model.vis.map.znear * model.stat.extent < 0.03        # a hand 3 cm from a camera is drawn
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_LIGHT, "key")
+    pos, d = data.light_xpos[key], data.light_xdir[key] / np.linalg.norm(data.light_xdir[key])
+    off = (table - pos) - np.dot(table - pos, d) * d  # the table centre's distance from the light's line
+    assert np.linalg.norm(off) < 0.25 and np.dot(table - pos, d) > 1.0
+
+
 # --------------------------------------------------------------------------- physics
 
 

@@ -56,6 +56,12 @@ HAND_FRICTION = (1.2, 0.02, 0.001)
 
 TIMESTEP = 0.002
 
+# rendering: the key light's shadow covers a box of this half-width around the table (table, objects,
+# hand, robot and the floor the cameras see; floor outside the box shows shadow-map acne); 1024
+# texels across it are 4.9 mm each
+WORKSPACE_RADIUS_M = 2.5
+SHADOW_MAP_SIZE = 1024
+
 
 def fmt(*xs: float) -> str:
     """Canonical float formatting for the MJCF (deterministic strings)."""
@@ -167,6 +173,14 @@ class MjcfBuilder:
         self.parts: dict[str, list[Part]] = {}
         self.object_bodies: dict[str, str] = {}
         self.texture_seed = 0  # base seed of the procedural textures (set from the scene's Appearance)
+        self.workspace: tuple[np.ndarray, float] | None = None  # (centre, radius m), see set_workspace
+
+    def set_workspace(self, centre, radius_m: float) -> None:
+        """Fix the model's ``<statistic>`` to the space the cameras look at: ``extent`` sets the
+        directional shadow's half-width (``vis.map.shadowclip`` x extent) and the near plane
+        (``vis.map.znear`` x extent). Left to the compiler, both follow every body, including
+        the parked hand and the 10 m floor (12 m: 1.2 cm shadow texels, a 12 cm near plane)."""
+        self.workspace = (np.asarray(centre, float), float(radius_m))
 
     def add_mesh(self, name: str, mesh) -> str:
         fname = f"{name}.stl"
@@ -223,7 +237,10 @@ class MjcfBuilder:
                  '<compiler angle="radian" autolimits="true"/>',
                  f'<option timestep="{fmt(TIMESTEP)}" integrator="implicitfast" cone="elliptic" '
                  'impratio="10" noslip_iterations="4"/>',
-                 '<visual><global offwidth="1280" offheight="960"/><quality shadowsize="2048"/></visual>',
+                 '<visual><global offwidth="1280" offheight="960"/>'
+                 f'<quality shadowsize="{SHADOW_MAP_SIZE}"/></visual>',
+                 *([f'<statistic center="{fmt(*self.workspace[0])}" extent="{fmt(self.workspace[1])}"/>']
+                   if self.workspace is not None else []),
                  "<asset>", *self.asset_xml, "</asset>",
                  "<worldbody>", *self.world_xml, "</worldbody>"]
         if self.equality_xml:
@@ -524,9 +541,13 @@ class TaskScene:
         b.asset_xml.append('<material name="floor_mat" texture="floor_tex" texuniform="true" texrepeat="0.5 0.5" '
                            'specular="0.1" shininess="0.1"/>')
         b.add_material("leg_mat", (0.3, 0.25, 0.2, 1))
-        d = app.light_dir
+        d = np.asarray(app.light_dir, float)
+        centre = T_world_task[:3, 3] + (0.0, 0.0, 0.2)
+        b.set_workspace(centre, WORKSPACE_RADIUS_M)
+        # a directional light's shadow box is centred on the line through its pos along dir
+        key_pos = centre - 3.0 * d / np.linalg.norm(d)
         b.world_xml.append(
-            f'<light name="key" directional="true" pos="0 0 3" dir="{fmt(*d)}" '
+            f'<light name="key" directional="true" pos="{fmt(*key_pos)}" dir="{fmt(*d)}" '
             f'diffuse="{fmt(app.light_diffuse, app.light_diffuse, app.light_diffuse)}" castshadow="true"/>')
         b.world_xml.append('<light name="fill" directional="true" pos="0 0 3" dir="0.3 0.3 -1" '
                            'diffuse="0.3 0.3 0.3" castshadow="false"/>')
