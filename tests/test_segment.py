@@ -190,6 +190,38 @@ def test_masks_do_not_grow_onto_the_table_around_the_object():
     assert iou(planed) > 0.8                # (it looks like the table there), never its interior
 
 
+def test_a_bowls_floor_at_table_height_is_in_its_mask_and_the_table_around_it_is_not():
+    """A bowl's inner floor is as low as the table (below min_height_m), but it lies well inside
+    the footprint of the bowl's walls, where the table is hidden: it is the bowl, not the table
+    background that the plane rule makes of every other low pixel."""
+    import cv2
+
+    rng = np.random.default_rng(7)
+    vv, uu = np.mgrid[0:200, 0:200]
+    r = np.hypot(uu - 100, vv - 100) * 0.002                     # 2 mm per px: the bowl is 16 cm across
+    wall, floor = (r >= 0.04) & (r < 0.08), r < 0.04
+    img = np.clip(rng.normal(np.where(r < 0.08, 200, 70), 20), 0, 255).astype(np.uint8)
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    z = np.where(wall, 0.02 + 0.5 * (r - 0.04), np.where(floor, 0.005, 0.0))
+    seen = ~(wall & (vv > 100) & (np.abs(uu - 100) < 30))        # no depth on the near wall: the floor is
+    points = np.c_[0.002 * uu[seen], 0.002 * vv[seen], z[seen]]  # not a hole the walls' pixels enclose
+    pixels = np.c_[uu[seen], vv[seen], np.zeros(seen.sum(), int)]
+    obj = S.Cluster(0, points[wall[seen]], pixels[wall[seen]])
+    plane = (np.array([0.0, 0.0, 1.0]), 0.0)
+    m = S.prompt_masks([img], points, pixels, [obj], grow_px=25, plane=plane)[0, 0]
+    no_rule = S.prompt_masks([img], points, pixels, [obj], grow_px=25, plane=plane, inner_floor_margin_m=1.0)[0, 0]
+    deep = r < 0.04 - 0.025 - 0.004                              # the floor beyond the margin (+2 px)
+    assert m[deep].all() and not no_rule[deep].any()
+    assert (m & (r >= 0.082)).sum() == 0                         # not one table pixel beyond its rim
+
+
+def test_inside_footprint_keeps_the_margin_and_ignores_degenerate_footprints():
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    xy = np.array([[0.5, 0.5], [0.15, 0.5], [0.05, 0.5], [1.5, 0.5]])
+    np.testing.assert_array_equal(S.inside_footprint(xy, square, 0.1), [True, True, False, False])
+    assert not S.inside_footprint(xy, square[:2], 0.0).any()            # fewer than 3 points
+    assert not S.inside_footprint(xy, np.c_[np.arange(5.0), np.zeros(5)], 0.0).any()  # collinear
+
 def test_a_size_hint_is_checked_on_the_object_the_touched_piece_belongs_to():
     """Stereo holes split the toaster into two halves 3 cm apart, each too small for the hint; the
     hand touches one half first, then a toaster-sized distractor. On the pieces alone the hint

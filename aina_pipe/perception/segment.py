@@ -318,15 +318,17 @@ def _joined(clusters: list[Cluster], index: int, members: set[int]) -> Cluster:
 def prompt_masks(images: list[np.ndarray], points: np.ndarray, pixels: np.ndarray, objects: list[Cluster], *,
                  background_gap_m: float = 0.04, close_px: int = 5, grow_px: int = 25,
                  grabcut_iters: int = 4, min_pixels: int = 10, plane: tuple[np.ndarray, float] | None = None,
-                 min_height_m: float = 0.012) -> np.ndarray:
+                 min_height_m: float = 0.012, inner_floor_margin_m: float = 0.025) -> np.ndarray:
     """Masks (V, K, H, W) bool of ``objects`` (K clusters, pixels (n, 3) u, v, view) in each
     view's ``images``. ``points`` (M, 3) / ``pixels`` (M, 3) are every pixel with depth: those
     farther than ``background_gap_m`` from an object's points — other objects, the floor beyond
     the table — and, given the support ``plane`` (normal, d: n·p + d = height), those less than
     ``min_height_m`` above it (the table around the object's base, its shadow) are its
     background, so GrabCut cannot grow the mask onto them (a mask pixel there would lift to a
-    point off the object). An object seen by fewer than ``min_pixels`` pixels in a view has an
-    empty mask there."""
+    point off the object), except those more than ``inner_floor_margin_m`` inside the object's
+    footprint (the convex hull of its points' x, y): the table there is hidden by the object, so
+    what is seen at table height is the object's own floor. An object seen by fewer than
+    ``min_pixels`` pixels in a view has an empty mask there."""
     from scipy.spatial import cKDTree
 
     H, W = images[0].shape[:2]
@@ -335,6 +337,9 @@ def prompt_masks(images: list[np.ndarray], points: np.ndarray, pixels: np.ndarra
         else np.zeros(len(points), bool)
     for k, obj in enumerate(objects):
         not_object = ~np.isfinite(cKDTree(obj.points).query(points, distance_upper_bound=background_gap_m)[0]) | on_plane
+        # at table height yet within the object's footprint: its inner floor (a bowl's), not the table
+        low = np.flatnonzero(on_plane)
+        not_object[low[inside_footprint(points[low, :2], obj.points[:, :2], inner_floor_margin_m)]] = False
         for vi, image in enumerate(images):
             mine = obj.pixels[:, 2] == vi
             if mine.sum() < min_pixels:
@@ -348,6 +353,20 @@ def prompt_masks(images: list[np.ndarray], points: np.ndarray, pixels: np.ndarra
             masks[vi, k] = cluster_mask(part, image, background & ~own, close_px=close_px, grow_px=grow_px,
                                         grabcut_iters=grabcut_iters)
     return masks
+
+
+def inside_footprint(xy: np.ndarray, footprint_xy: np.ndarray, margin_m: float) -> np.ndarray:
+    """(n,) bool: ``xy`` (n, 2) lies at least ``margin_m`` inside the convex hull of
+    ``footprint_xy`` (m, 2) (metres, world x, y; none when the hull is degenerate)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(xy) == 0 or len(footprint_xy) < 3:
+        return np.zeros(len(xy), bool)
+    try:
+        eq = ConvexHull(footprint_xy).equations  # unit outward normals n, offsets c: n·x + c <= 0 inside
+    except QhullError:
+        return np.zeros(len(xy), bool)
+    return (xy @ eq[:, :2].T + eq[:, 2]).max(axis=1) <= -margin_m
 
 
 def cluster_mask(cluster: Cluster, image: np.ndarray, background: np.ndarray, *, close_px: int = 5,
