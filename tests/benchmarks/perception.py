@@ -129,10 +129,9 @@ def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None, t
 def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dict | None = None) -> dict:
     import zarr
 
-    from aina_pipe.geometry.rectify import build_stereo_rectification, fisheye_depth_to_rectified, seen_by_both
+    from aina_pipe.geometry.rectify import fisheye_depth_to_rectified, seen_by_both
     from aina_pipe.metrics import depth_accuracy
     from aina_pipe.sim.recording import simulate_wild_recording
-    from aina_pipe.sources.aria import camera_calibration_from_dict
 
     seeds = {"toaster": 1001, "drawer": 2001, "toy": 3001}  # wild-000 of each registry
     rect_params = {**_stage_params("rectify"), **(overrides or {}).get("rectify", {})}
@@ -154,10 +153,7 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dic
             out[task] = {"frames": n, "seed": seeds[task], "error": str(exc)}
             continue
         r = chain["rectify"]
-        rect = build_stereo_rectification(camera_calibration_from_dict(ingest.attrs["calib_left"]),
-                                          camera_calibration_from_dict(ingest.attrs["calib_right"]),
-                                          focal_scale=r.attrs["focal_scale"], width=r.attrs["width"],
-                                          height=r.attrs["height"], right_margin_px=r.attrs["right_margin_px"])
+        rect = _rectification_of(ingest, r)
         gt = zarr.open_group(str(folder / "gt.zarr"), mode="r")
         overlap = r["overlap"]
         rows, both = [], []
@@ -207,12 +203,61 @@ def _time_rectification_tables(ingest, params: dict) -> float:
     return time.perf_counter() - t
 
 
+def _rectification_of(ingest, rectify):
+    """The rectification a wild recording's rectify entry used (remap tables included)."""
+    from aina_pipe.geometry.rectify import build_stereo_rectification
+    from aina_pipe.sources.aria import camera_calibration_from_dict
+
+    cl, cr = (camera_calibration_from_dict(ingest.attrs[k]) for k in ("calib_left", "calib_right"))
+    a = rectify.attrs
+    return build_stereo_rectification(cl, cr, focal_scale=a["focal_scale"], width=a["width"], height=a["height"],
+                                      right_margin_px=a["right_margin_px"])
+
+
+def _segment_iou(seg, gt, rect) -> dict:
+    """IoU per prompt of a wild segment entry's masks against the simulator's masks of the left
+    SLAM camera at the segment's frame, resampled into rect_left (nearest pixel)."""
+    import cv2
+
+    t0 = int(seg.attrs["frame"])
+    masks = np.asarray(seg["masks"][0])  # (prompts, H, W): the one view in the wild
+    gm = cv2.remap(np.asarray(gt["cameras/slam-front-left/mask"][t0]).astype(np.float32), rect.map_left[..., 0],
+                   rect.map_left[..., 1], cv2.INTER_NEAREST, borderValue=-1).astype(int)
+    return {prompt: float(((gm == k + 1) & masks[k]).sum() / max(((gm == k + 1) | masks[k]).sum(), 1))
+            for k, prompt in enumerate(seg.attrs["prompts"])}
+
+
+def bench_cached_segmentation(task: str, overrides: tuple[str, ...] = ()) -> dict:
+    """Segment IoU of every simulated in-the-wild recording of ``task`` whose segment entry is in
+    the cache (after ``make dataset TASK=...``; ``overrides`` as given to it, e.g.
+    ``cache.dir=...``): one demo's IoU moves by ±0.1 from seed to seed, so settings are judged
+    on the registry, not on wild-000. Nothing is computed; missing entries are skipped."""
+    import zarr
+
+    from aina_pipe.engine.project import Context
+
+    ctx = Context([f"task={task}", *overrides])
+    per = {}
+    for rid, rec in ctx.pipeline.recordings.items():
+        if rec.get("kind") != "sim_wild":
+            continue
+        seg, r, ingest, sim = (ctx.entry(s, rid) for s in ("segment", "rectify", "ingest", "simulate"))
+        if seg is None or r is None:
+            continue
+        gt = zarr.open_group(str(sim.files("recording") / "gt.zarr"), mode="r")
+        per[rid] = _segment_iou(seg, gt, _rectification_of(ingest, r))
+    ious = sorted((v, f"{rid}/{p}") for rid, d in per.items() for p, v in d.items())
+    summary = {"recordings": len(per), "min": ious[0][0] if ious else None,
+               "median": float(np.median([v for v, _ in ious])) if ious else None,
+               "mean": float(np.mean([v for v, _ in ious])) if ious else None,
+               "below_0.85": [name for v, name in ious if v < 0.85]}
+    return {"summary": summary, "per_recording": per}
+
+
 def _score_objects(chain: dict, gt, rect, T: int) -> dict:
     """Segment IoU per prompt (GT masks seen from rect_left); TAP-Vid metrics of the tracker run
     from the ground-truth points' first-frame projections; 3D error of those tracks lifted by our
     depth and the (noisy, MPS-like) device poses, against the true 3D points."""
-    import cv2
-
     from aina_pipe.geometry.unproject import unproject_tracks
     from aina_pipe.metrics import tapvid_metrics
     from aina_pipe.perception.track import HandSilhouette, LKTracker, lk_params
@@ -220,13 +265,7 @@ def _score_objects(chain: dict, gt, rect, T: int) -> dict:
 
     seg, r = chain["segment"], chain["rectify"]
     t0 = int(seg.attrs["frame"])
-    masks = seg["masks"][0]  # (views, prompts, H, W): the one view in the wild
-    gm = cv2.remap(np.asarray(gt["cameras/slam-front-left/mask"][t0]).astype(np.float32), rect.map_left[..., 0],
-                   rect.map_left[..., 1], cv2.INTER_NEAREST, borderValue=-1).astype(int)
-    iou = {}
-    for k, prompt in enumerate(seg.attrs["prompts"]):
-        g, m = gm == k + 1, masks[k]
-        iou[prompt] = float((g & m).sum() / max((g | m).sum(), 1))
+    iou = _segment_iou(seg, gt, rect)
     K, T_dr = r["K"], r["T_device_rect"]
     O, T_wd = np.asarray(gt["object_points"])[:T], np.asarray(gt["T_world_device"])[:T]
     T_rw = np.linalg.inv(T_wd @ T_dr)
@@ -437,8 +476,18 @@ def bench_perception(workdir: Path, frames: dict[str, int] | None = None, scene_
 
 
 if __name__ == "__main__":
+    import argparse
     import json
     import tempfile
 
-    with tempfile.TemporaryDirectory() as tmp:
-        print(json.dumps(bench_perception(Path(tmp), {"toaster": 40, "drawer": 40, "toy": 40}, 25), indent=1, default=str))
+    ap = argparse.ArgumentParser(description="perception figures (40-frame demos), or with --cached-segment the "
+                                             "segment IoU of a task's cached dataset build")
+    ap.add_argument("--cached-segment", metavar="TASK", help="score the cache of `make dataset TASK=...`")
+    ap.add_argument("overrides", nargs="*", help="with --cached-segment: the build's overrides, e.g. cache.dir=...")
+    args = ap.parse_args()
+    if args.cached_segment:
+        print(json.dumps(bench_cached_segmentation(args.cached_segment, tuple(args.overrides)), indent=1))
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            print(json.dumps(bench_perception(Path(tmp), {"toaster": 40, "drawer": 40, "toy": 40}, 25), indent=1,
+                             default=str))
