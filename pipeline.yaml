@@ -155,6 +155,7 @@ stages:
       hand_exclusion_m: 0.04  # first-frame points this close to the hand's bones are the hand, not an object
       merge_gap_m: 0.04     # pieces of the chosen object closer than this are one object (stereo holes split them)
       inner_floor_margin_m: 0.025  # table-height points this far inside an object's footprint are its floor (a bowl's)
+      extent_margin_m: 0.02  # a mask pixel's ray must meet the prism over the object's footprint, grown by this
       close_px: 5
       grow_px: 50           # GrabCut may grow a mask this far beyond its stereo points
       grabcut_iters: 4      # 0 = masks from the stereo points only

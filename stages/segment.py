@@ -18,8 +18,8 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
             cluster_eps_m: float = 0.02, min_cluster_points: int = 40, min_object_points: int = 120,
             min_object_extent_m: float = 0.025, dwell_frames: int = 5,
             contact_radius_m: float = 0.04, place_radius_m: float = 0.12, hand_exclusion_m: float = 0.04,
-            merge_gap_m: float = 0.04, inner_floor_margin_m: float = 0.025, close_px: int = 5, grow_px: int = 50,
-            grabcut_iters: int = 4,
+            merge_gap_m: float = 0.04, inner_floor_margin_m: float = 0.025, extent_margin_m: float = 0.02,
+            close_px: int = 5, grow_px: int = 50, grabcut_iters: int = 4,
             code_path: str | None = None, gdino_weights_path: str | None = None, sam2_weights_path: str | None = None,
             gdino_config: str = "grounding_dino/groundingdino/config/GroundingDINO_SwinT_OGC.py",
             sam2_config: str = "configs/sam2.1/sam2.1_hiera_l.yaml", box_threshold: float = 0.35,
@@ -100,7 +100,8 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
         chosen[p]["points_merged"] = int(len(obj.points))
     masks = S.prompt_masks([v.image(t0) for v in views], points, np.c_[pixels, view_of], [objects[p] for p in prompts],
                            background_gap_m=merge_gap_m, close_px=close_px, grow_px=grow_px, grabcut_iters=grabcut_iters,
-                           plane=(n, d), min_height_m=min_height_m, inner_floor_margin_m=inner_floor_margin_m)
+                           plane=(n, d), min_height_m=min_height_m, inner_floor_margin_m=inner_floor_margin_m,
+                           cameras=[(v.K, v.T_frame_cam[t0]) for v in views], extent_margin_m=extent_margin_m)
     for k, p in enumerate(prompts):
         chosen[p]["mask_pixels_per_view"] = [int(masks[vi, k].sum()) for vi in range(len(views))]
     out.write("masks", masks, frame="image", views=[v.name for v in views], prompts=prompts, at_frame=t0)

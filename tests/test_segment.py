@@ -215,6 +215,55 @@ def test_a_bowls_floor_at_table_height_is_in_its_mask_and_the_table_around_it_is
     assert (m & (r >= 0.082)).sum() == 0                         # not one table pixel beyond its rim
 
 
+def _top_down_camera(height_m=1.0, f=200.0, c=100.0):
+    """K and T_frame_cam of a camera ``height_m`` above the origin looking straight down."""
+    K = np.array([[f, 0, c], [0, f, c], [0, 0, 1.0]])
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # camera x = world x, camera z (forward) = world -z
+    T[2, 3] = height_m
+    return K, T
+
+
+def test_the_extent_mask_is_the_image_of_the_prism_over_the_objects_footprint():
+    rng = np.random.default_rng(8)
+    box = _box(rng, 2000, (0.0, 0.0, 0.05), (0.1, 0.1, 0.1))     # 10 cm cube on the plane z = 0
+    K, T = _top_down_camera()
+    m = S.object_extent_mask(box, (np.array([0.0, 0.0, 1.0]), 0.0), K, T, (200, 200), margin_m=0.02)
+    # footprint +-7 cm, top 12 cm: at most +-0.07 / 0.88 m * 200 px = +-15.9 px around the centre
+    assert m[100, 100] and m[100, 114] and m[86, 100]
+    assert not m[100, 118] and not m[82, 100] and m.sum() < 34 ** 2
+    behind = T.copy()
+    behind[2, 3] = 0.05                                           # the camera inside the prism
+    assert S.object_extent_mask(box, (np.array([0.0, 0.0, 1.0]), 0.0), K, behind, (200, 200), 0.02).all()
+
+
+def test_masks_do_not_spread_over_depthless_pixels_beyond_the_object():
+    """A bright patch beside a box, without depth (glare, a surface stereo missed), looks like
+    the box: GrabCut would grow the mask over it; no ray through it meets the box, so with the
+    cameras it is background."""
+    import cv2
+
+    rng = np.random.default_rng(9)
+    vv, uu = np.mgrid[0:200, 0:200]
+    K, T = _top_down_camera()
+    box = (np.abs(uu - 100) <= 11) & (np.abs(vv - 100) <= 11)     # its top (z = 0.1) seen from 0.9 m
+    patch = (uu > 111) & (uu < 150) & (np.abs(vv - 100) <= 11)
+    img = np.clip(rng.normal(np.where(box | patch, 200, 70), 15), 0, 255).astype(np.uint8)
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    z = np.where(box, 0.1, 0.0)
+    depth = 1.0 - z
+    x, y = (uu - 100) / 200.0 * depth, -(vv - 100) / 200.0 * depth
+    seen = ~patch
+    points = np.c_[x[seen], y[seen], z[seen]]
+    pixels = np.c_[uu[seen], vv[seen], np.zeros(seen.sum(), int)]
+    obj = S.Cluster(0, points[box[seen]], pixels[box[seen]])
+    plane = (np.array([0.0, 0.0, 1.0]), 0.0)
+    plain = S.prompt_masks([img], points, pixels, [obj], grow_px=40, plane=plane)[0, 0]
+    bounded = S.prompt_masks([img], points, pixels, [obj], grow_px=40, plane=plane, cameras=[(K, T)])[0, 0]
+    far = patch & (uu > 125)                                      # beyond the prism's image (+-16 px)
+    assert (plain & far).sum() > 0.5 * far.sum()
+    assert (bounded & far).sum() == 0 and bounded[box].mean() > 0.95
+
 def test_inside_footprint_keeps_the_margin_and_ignores_degenerate_footprints():
     square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
     xy = np.array([[0.5, 0.5], [0.15, 0.5], [0.05, 0.5], [1.5, 0.5]])

@@ -318,7 +318,8 @@ def _joined(clusters: list[Cluster], index: int, members: set[int]) -> Cluster:
 def prompt_masks(images: list[np.ndarray], points: np.ndarray, pixels: np.ndarray, objects: list[Cluster], *,
                  background_gap_m: float = 0.04, close_px: int = 5, grow_px: int = 25,
                  grabcut_iters: int = 4, min_pixels: int = 10, plane: tuple[np.ndarray, float] | None = None,
-                 min_height_m: float = 0.012, inner_floor_margin_m: float = 0.025) -> np.ndarray:
+                 min_height_m: float = 0.012, inner_floor_margin_m: float = 0.025,
+                 cameras: list[tuple[np.ndarray, np.ndarray]] | None = None, extent_margin_m: float = 0.02) -> np.ndarray:
     """Masks (V, K, H, W) bool of ``objects`` (K clusters, pixels (n, 3) u, v, view) in each
     view's ``images``. ``points`` (M, 3) / ``pixels`` (M, 3) are every pixel with depth: those
     farther than ``background_gap_m`` from an object's points — other objects, the floor beyond
@@ -327,8 +328,10 @@ def prompt_masks(images: list[np.ndarray], points: np.ndarray, pixels: np.ndarra
     background, so GrabCut cannot grow the mask onto them (a mask pixel there would lift to a
     point off the object), except those more than ``inner_floor_margin_m`` inside the object's
     footprint (the convex hull of its points' x, y): the table there is hidden by the object, so
-    what is seen at table height is the object's own floor. An object seen by fewer than
-    ``min_pixels`` pixels in a view has an empty mask there."""
+    what is seen at table height is the object's own floor. Given each view's camera (K,
+    T_frame_cam), a pixel whose ray misses the object's extent (:func:`object_extent_mask`) is
+    background too, depth or not: GrabCut cannot spread the mask over depthless pixels beyond the
+    object. An object seen by fewer than ``min_pixels`` pixels in a view has an empty mask there."""
     from scipy.spatial import cKDTree
 
     H, W = images[0].shape[:2]
@@ -345,6 +348,8 @@ def prompt_masks(images: list[np.ndarray], points: np.ndarray, pixels: np.ndarra
             if mine.sum() < min_pixels:
                 continue
             background = np.zeros((H, W), bool)
+            if cameras is not None and plane is not None:
+                background = ~object_extent_mask(obj.points, plane, *cameras[vi], (H, W), extent_margin_m)
             sel = not_object & (pixels[:, 2] == vi)
             background[pixels[sel, 1], pixels[sel, 0]] = True
             own = np.zeros((H, W), bool)
@@ -353,6 +358,36 @@ def prompt_masks(images: list[np.ndarray], points: np.ndarray, pixels: np.ndarra
             masks[vi, k] = cluster_mask(part, image, background & ~own, close_px=close_px, grow_px=grow_px,
                                         grabcut_iters=grabcut_iters)
     return masks
+
+
+def object_extent_mask(points: np.ndarray, plane: tuple[np.ndarray, float], K: np.ndarray, T_frame_cam: np.ndarray,
+                       shape: tuple[int, int], margin_m: float) -> np.ndarray:
+    """(H, W) bool: the pixels whose rays can meet an object standing on the support plane: the
+    image of the prism over its footprint (the convex hull of its ``points``' x, y, grown by
+    ``margin_m``) from ``margin_m`` below the plane to ``margin_m`` above its highest point.
+    ``points`` (n, 3) and ``T_frame_cam`` (camera -> frame, OpenCV axes) in the same frame (m);
+    every pixel when the prism reaches behind the camera or its footprint is degenerate."""
+    import cv2
+    from scipy.spatial import ConvexHull, QhullError
+
+    n, d = np.asarray(plane[0], float), float(plane[1])
+    try:
+        ring = points[ConvexHull(points[:, :2]).vertices]
+    except (QhullError, ValueError):
+        return np.ones(shape, bool)
+    out = ring[:, :2] - ring[:, :2].mean(axis=0)
+    xy = ring[:, :2] + margin_m * out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-9)
+    base = np.c_[xy, -(d + xy @ n[:2]) / n[2]]                   # on the plane below each hull vertex
+    top = float((points @ n + d).max()) + margin_m
+    prism = np.concatenate([base - margin_m * n, base + top * n])
+    R, t = T_frame_cam[:3, :3], T_frame_cam[:3, 3]
+    cam = (prism - t) @ R                                        # frame -> camera
+    if not np.all(cam[:, 2] > 0.02):
+        return np.ones(shape, bool)
+    uv = (cam @ K.T)[:, :2] / cam[:, 2:3]
+    mask = np.zeros(shape, np.uint8)
+    cv2.fillConvexPoly(mask, cv2.convexHull(np.round(uv).astype(np.int32)), 1)
+    return mask.astype(bool)
 
 
 def inside_footprint(xy: np.ndarray, footprint_xy: np.ndarray, margin_m: float) -> np.ndarray:
