@@ -228,10 +228,11 @@ def _segment_iou(seg, gt, rect) -> dict:
 
 
 def bench_cached_segmentation(task: str, overrides: tuple[str, ...] = ()) -> dict:
-    """Segment IoU of every simulated in-the-wild recording of ``task`` whose segment entry is in
-    the cache (after ``make dataset TASK=...``; ``overrides`` as given to it, e.g.
-    ``cache.dir=...``): one demo's IoU moves by ±0.1 from seed to seed, so settings are judged
-    on the registry, not on wild-000. Nothing is computed; missing entries are skipped."""
+    """Segment IoU of every simulated in-the-wild recording of ``task`` whose segment entry for the
+    current code and params is in the cache (after ``make dataset TASK=...``; ``overrides`` as
+    given to it, e.g. ``cache.dir=...``): one demo's IoU moves by ±0.1 from seed to seed, so
+    settings are judged on the registry, not on wild-000. Nothing is computed; missing entries
+    are skipped."""
     import zarr
 
     from aina_pipe.engine.project import Context
