@@ -39,7 +39,8 @@ stages:
     versions: [mujoco, opencv-contrib-python-headless, projectaria-tools, trimesh]
     params:
       rate_hz: 10.0
-      render_rgb: true
+      render_rgb: false       # the Aria RGB camera: no stage reads it, and it is a third of a wild simulation's
+                              # time under -j 2 (README); true records it (for viewing, or your own stages)
       render_for_rectify:     # in the wild: render only the SLAM pixels this rectification reads (1.4x faster); null = all
         focal_scale: ${stages.rectify.params.focal_scale}
         width: ${stages.rectify.params.width}

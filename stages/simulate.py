@@ -10,11 +10,13 @@ In the wild, ``render_for_rectify`` (the rectify stage's focal_scale, width, hei
 renders only the front SLAM pixels that rectification reads (half the render time, a simulation
 ~1.4x faster); the rest of those images stays black. rectify refuses a recording rendered for a
 rectification that reads less than it needs. null renders the whole fisheye images.
+``render_rgb`` (off by default: no stage reads the Aria RGB camera, whose 336 × 252 fisheye costs a
+75°-wide pinhole render per frame) adds the camera-rgb stream.
 """
 from __future__ import annotations
 
 
-def simulate(recording, task, out, *, rate_hz: float = 10.0, render_rgb: bool = True,
+def simulate(recording, task, out, *, rate_hz: float = 10.0, render_rgb: bool = False,
              render_for_rectify: dict | None = None, table_height_scene: float = 0.0, base_height_scene: float = 0.75):
     kind = recording.get("kind")
     if kind not in ("sim_wild", "sim_scene"):
