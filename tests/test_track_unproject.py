@@ -279,4 +279,3 @@ def test_an_object_held_in_the_hand_moves_with_it():
 
     assert np.median(run(60.0)[4:]) < 0.5                  # carried: on the object while it moves 18 px a frame
     assert np.median(run(0.0)[-1]) > 20                    # without the hand's motion the tracks are left behind
-
