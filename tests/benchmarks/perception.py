@@ -487,7 +487,11 @@ if __name__ == "__main__":
     ap.add_argument("overrides", nargs="*", help="with --cached-segment: the build's overrides, e.g. cache.dir=...")
     args = ap.parse_args()
     if args.cached_segment:
-        print(json.dumps(bench_cached_segmentation(args.cached_segment, tuple(args.overrides)), indent=1))
+        res = bench_cached_segmentation(args.cached_segment, tuple(args.overrides))
+        if not res["per_recording"]:
+            sys.exit(f"task {args.cached_segment}: no segment entry of a simulated wild recording is cached for the "
+                     f"current code and params (overrides {args.overrides}); run `make dataset TASK=...` first")
+        print(json.dumps(res, indent=1))
     else:
         with tempfile.TemporaryDirectory() as tmp:
             print(json.dumps(bench_perception(Path(tmp), {"toaster": 40, "drawer": 40, "toy": 40}, 25), indent=1,
