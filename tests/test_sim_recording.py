@@ -381,3 +381,23 @@ def test_refuses_to_overwrite_unrelated_folder(tmp_path):
     with pytest.raises(FileExistsError):
         R.simulate_scene_recording("toaster", 0, tmp_path, max_frames=1)
     assert (tmp_path / "precious.txt").exists()
+
+
+def test_camera_streams_write_every_frame_in_batches_and_refuse_a_skipped_one(tmp_path):
+    class Cam:
+        width, height = 6, 4
+
+    gt = R._GT(tmp_path / "gt.zarr")
+    depth, mask = gt.camera_streams({"cam": Cam()}, 37, "z-depth")  # 37 = 2 batches of 16 and 5 left over
+    frames = np.random.default_rng(0).random((37, 4, 6)).astype(np.float32)
+    for k in range(37):
+        depth["cam"][k] = frames[k]
+        mask["cam"][k] = np.full((4, 6), k, np.int16)
+    gt.flush()
+    stored = zarr.open_group(str(tmp_path / "gt.zarr"), mode="r")
+    np.testing.assert_array_equal(stored["cameras/cam/depth"][:], frames)
+    np.testing.assert_array_equal(stored["cameras/cam/mask"][:, 0, 0], np.arange(37))
+    with pytest.raises(IndexError, match="frame 2 written out of order"):
+        d2, _ = gt.camera_streams({"cam2": Cam()}, 4, "z-depth")
+        d2["cam2"][0] = frames[0]
+        d2["cam2"][2] = frames[2]

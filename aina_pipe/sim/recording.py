@@ -450,11 +450,15 @@ class _Episode:
 
 
 class _GT:
+    """gt.zarr of one recording. Blosc zstd level 1: level 3 took twice the CPU per image frame
+    for 15% fewer bytes."""
+
     def __init__(self, path: Path):
         import zarr
 
         self.zarr = zarr
         self.root = zarr.open_group(str(path), mode="w", zarr_format=3)
+        self._streams: list[_FrameBatcher] = []
 
     def array(self, name: str, data=None, *, shape=None, dtype=None, chunks=None, attrs: dict | None = None):
         if data is not None:
@@ -464,11 +468,61 @@ class _GT:
 
         fill = np.nan if np.dtype(dtype).kind == "f" else 0
         a = self.root.create_array(name, shape=shape, dtype=dtype, chunks=chunks or "auto", fill_value=fill,
-                                   compressors=[BloscCodec(cname="zstd", clevel=3, shuffle="shuffle")],
+                                   compressors=[BloscCodec(cname="zstd", clevel=1, shuffle="shuffle")],
                                    attributes=_jsonable(attrs or {}))
         if data is not None:
             a[...] = data
         return a
+
+    def camera_streams(self, cams: dict, n: int, depth_kind: str) -> tuple[dict, dict]:
+        """Per camera label, (n, H, W) z-depth (float32 m, NaN invalid) and instance-mask (int16)
+        arrays, one chunk per frame, written frame by frame through :class:`_FrameBatcher`."""
+        depth, mask = {}, {}
+        for lab, c in cams.items():
+            shape, chunks = (n, c.height, c.width), (1, c.height, c.width)
+            depth[lab] = self._stream(self.array(
+                f"cameras/{lab}/depth", shape=shape, dtype=np.float32, chunks=chunks,
+                attrs={"frame": lab, "units": "m", "kind": depth_kind, "mantissa_bits": DEPTH_MANTISSA_BITS,
+                       "invalid": "NaN"}))
+            mask[lab] = self._stream(self.array(
+                f"cameras/{lab}/mask", shape=shape, dtype=np.int16, chunks=chunks,
+                attrs={"frame": lab, "units": "instance id",
+                       "legend": "0 background, 1..K prompts, -1 hand, 100+i distractor i"}))
+        return depth, mask
+
+    def _stream(self, array) -> "_FrameBatcher":
+        s = _FrameBatcher(array)
+        self._streams.append(s)
+        return s
+
+    def flush(self) -> None:
+        """Write the frames the camera streams still hold."""
+        for s in self._streams:
+            s.flush()
+
+
+class _FrameBatcher:
+    """Frames 0, 1, 2, ... of a (T, H, W) zarr array, written ``batch`` at a time: one zarr call
+    per frame cost twice the CPU of the compression itself."""
+
+    def __init__(self, array, batch: int = 16):
+        self.array = array
+        self.buffer = np.empty((min(batch, array.shape[0]), *array.shape[1:]), array.dtype)
+        self.start = self.held = 0
+
+    def __setitem__(self, k: int, frame: np.ndarray) -> None:
+        if k != self.start + self.held:
+            raise IndexError(f"{self.array.name}: frame {k} written out of order (next is {self.start + self.held})")
+        self.buffer[self.held] = frame
+        self.held += 1
+        if self.held == len(self.buffer):
+            self.flush()
+
+    def flush(self) -> None:
+        if self.held:
+            self.array[self.start:self.start + self.held] = self.buffer[:self.held]
+            self.start += self.held
+            self.held = 0
 
 
 def round_mantissa(x: np.ndarray, keep_bits: int = DEPTH_MANTISSA_BITS) -> np.ndarray:
@@ -852,16 +906,7 @@ def simulate_wild_recording(
 
     gt = _GT(out / "gt.zarr")
     N = len(point_inst)
-    depth_arr, mask_arr = {}, {}
-    for lab, c in cams.items():
-        depth_arr[lab] = gt.array(f"cameras/{lab}/depth", shape=(n, c.height, c.width), dtype=np.float32,
-                                  chunks=(1, c.height, c.width),
-                                  attrs={"frame": lab, "units": "m", "kind": "z-depth along the camera axis", "mantissa_bits": DEPTH_MANTISSA_BITS,
-                                         "invalid": "NaN"})
-        mask_arr[lab] = gt.array(f"cameras/{lab}/mask", shape=(n, c.height, c.width), dtype=np.int16,
-                                 chunks=(1, c.height, c.width),
-                                 attrs={"frame": lab, "units": "instance id",
-                                        "legend": "0 background, 1..K prompts, -1 hand, 100+i distractor i"})
+    depth_arr, mask_arr = gt.camera_streams(cams, n, "z-depth along the camera axis")
     lut = instance_lut(ep.model, spec, scene.prompts)
 
     T_wd = np.zeros((n, 4, 4))
@@ -911,6 +956,7 @@ def simulate_wild_recording(
             hand2d[lab][k] = huv
             if lab.startswith("slam"):
                 hand_in_view[k] |= bool(np.any(np.all(np.isfinite(huv), axis=1)))
+    gt.flush()
 
     # ---- MPS-like outputs
     tn = r["traj"]
@@ -1081,15 +1127,7 @@ def simulate_scene_recording(
     gt = _GT(out / "gt.zarr")
     _, point_inst = ep.object_points()
     N = len(point_inst)
-    depth_arr, mask_arr = {}, {}
-    for lab, c in cams.items():
-        depth_arr[lab] = gt.array(f"cameras/{lab}/depth", shape=(n, c.height, c.width), dtype=np.float32,
-                                  chunks=(1, c.height, c.width),
-                                  attrs={"frame": lab, "units": "m", "kind": "true z-depth", "mantissa_bits": DEPTH_MANTISSA_BITS, "invalid": "NaN"})
-        mask_arr[lab] = gt.array(f"cameras/{lab}/mask", shape=(n, c.height, c.width), dtype=np.int16,
-                                 chunks=(1, c.height, c.width),
-                                 attrs={"frame": lab, "units": "instance id",
-                                        "legend": "0 background, 1..K prompts, -1 hand, 100+i distractor i"})
+    depth_arr, mask_arr = gt.camera_streams(cams, n, "true z-depth")
     lut = instance_lut(ep.model, spec, scene.prompts)
     O = np.zeros((n, N, 3))
     LM = np.zeros((n, 21, 3))
@@ -1130,6 +1168,7 @@ def simulate_scene_recording(
             tracks[lab][k] = uv
             in_img[lab][k], vis[lab][k] = _visibility(uv, Pc[:, 2], fr.depth_true, None)
             hand2d[lab][k] = _project_pinhole(c.K, _apply(T_cb, LM[k]))
+    gt.flush()
 
     # ---- simulated 2D hand detector
     det = r["det"]
