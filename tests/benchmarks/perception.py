@@ -55,7 +55,9 @@ def bench_motorcycle() -> dict:
     defaults = dict(num_disparities=64, block_size=7, p1=8 * 49, p2=64 * 49, uniqueness_ratio=5, normalize="clahe",
                     clahe_clip=4.0, denoise_sigma_px=0.0, lr_check_scale=0.5, lr_max_diff_px=2.0)
     variants["pipeline_defaults"] = SGBMParams(**defaults)
-    variants["pipeline_defaults_full_lr_check"] = SGBMParams(**{**defaults, "lr_check_scale": 1.0, "lr_max_diff_px": 1.0})
+    # disparity.lr_check_scale=1: the pipeline's settings (its 2 px tolerance) with the right view matched at full resolution
+    variants["pipeline_defaults_full_lr_check"] = SGBMParams(**{**defaults, "lr_check_scale": 1.0})
+    variants["pipeline_defaults_full_lr_check_1px"] = SGBMParams(**{**defaults, "lr_check_scale": 1.0, "lr_max_diff_px": 1.0})
     variants["pipeline_defaults_blur_1.5px"] = SGBMParams(**{**defaults, "denoise_sigma_px": 1.5})  # the default until 2026-12-20
     variants["pipeline_defaults_fill_holes"] = SGBMParams(**defaults, fill_holes=True)
     out = {"image": "Middlebury 2014 Motorcycle, quarter resolution 741x500 (skimage)", "threshold_px": 2.0}
