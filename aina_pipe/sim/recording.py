@@ -450,8 +450,8 @@ class _Episode:
 
 
 class _GT:
-    """gt.zarr of one recording. Blosc zstd level 1: level 3 took twice the CPU per image frame
-    for 15% fewer bytes."""
+    """gt.zarr of one recording. Blosc zstd level 1: level 3 took 1.8x the CPU per image frame
+    for 13% fewer bytes."""
 
     def __init__(self, path: Path):
         import zarr
@@ -502,8 +502,9 @@ class _GT:
 
 
 class _FrameBatcher:
-    """Frames 0, 1, 2, ... of a (T, H, W) zarr array, written ``batch`` at a time: one zarr call
-    per frame cost twice the CPU of the compression itself."""
+    """Frames 0, 1, 2, ... of a (T, H, W) zarr array, written ``batch`` at a time (a 512 x 512
+    depth + mask frame: 4.4 ms of CPU against 5.1 ms one call per frame, and zarr compresses the
+    batch's chunks on its threads)."""
 
     def __init__(self, array, batch: int = 16):
         self.array = array
