@@ -128,14 +128,20 @@ def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None, t
     return out
 
 
-def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dict | None = None) -> dict:
+WILD_000_SEEDS = {"toaster": 1001, "drawer": 2001, "toy": 3001}  # the registries' wild-k has seed wild-000's + k
+
+
+def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dict | None = None,
+                    demo: int = 0) -> dict:
+    """The perception chain on wild-``demo`` of each task in ``frames`` (its frame count, None =
+    the whole demo), simulated afresh, against the simulator's ground truth."""
     import zarr
 
     from aina_pipe.geometry.rectify import fisheye_depth_to_rectified, seen_by_both
     from aina_pipe.metrics import depth_accuracy
     from aina_pipe.sim.recording import simulate_wild_recording
 
-    seeds = {"toaster": 1001, "drawer": 2001, "toy": 3001}  # wild-000 of each registry
+    seeds = {task: seed + demo for task, seed in WILD_000_SEEDS.items()}
     rect_params = {**_stage_params("rectify"), **(overrides or {}).get("rectify", {})}
     render_for = {k: rect_params[k] for k in ("focal_scale", "width", "height", "min_depth_m")}  # as stages/simulate
     out = {}
@@ -150,7 +156,7 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dic
         registry = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())
         tables_s = _time_rectification_tables(ingest, {**_stage_params("rectify"), **(overrides or {}).get("rectify", {})})
         try:  # the tables are cached now, as in a worker after its first recording from these glasses
-            chain = _run_chain(ingest, workdir / f"chain-{task}", f"{task}-wild-000", overrides, task=registry)
+            chain = _run_chain(ingest, workdir / f"chain-{task}", f"{task}-wild-{demo:03d}", overrides, task=registry)
         except ValueError as exc:  # a per-recording failure is a finding to report, not a crash
             out[task] = {"frames": n, "seed": seeds[task], "error": str(exc)}
             continue
@@ -187,6 +193,54 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dic
             "chain_seconds": sum(chain["seconds"].values()) + tables_s,
             **_score_objects(chain, gt, rect, T),
         }
+    return out
+
+
+# the figures the issue sets targets for, as paths into a bench_sim_depth result
+DEMO_FIGURES = {"depth_median_abs_rel": ("median_abs_rel",), "density": ("density_gt_0.3_1.0m",),
+                "density_seen_by_both": ("seen_by_both", "density"),
+                "track_delta_avg": ("tracking_tapvid", "delta_avg"),
+                "track_occlusion_accuracy": ("tracking_tapvid", "occlusion_accuracy"),
+                "unproject_median_m": ("unproject_error_m", "median")}
+
+
+def bench_sim_demos(workdir: Path, demos: int, overrides: dict | None = None) -> dict:
+    """:func:`bench_sim_depth` on wild-000 .. wild-(demos - 1) of every task, each demo's folders
+    deleted once scored. One demo's IoU or δ_avg moves by about 0.1 from seed to seed, more than
+    most changes being judged, so each figure is summarised over the demos (median, min, max)."""
+    import shutil
+
+    per: dict[str, list[dict]] = {task: [] for task in WILD_000_SEEDS}
+    for k in range(demos):
+        res = bench_sim_depth(workdir / f"demo-{k:03d}", {task: None for task in WILD_000_SEEDS}, overrides, demo=k)
+        shutil.rmtree(workdir / f"demo-{k:03d}", ignore_errors=True)
+        for task, r in res.items():
+            per[task].append(r)
+            line = r.get("error") or ", ".join(f"{name} {v:.3f}" for name, v in _demo_figures(r).items())
+            print(f"{task} wild-{k:03d}: {line}", file=sys.stderr, flush=True)
+    summary = {}
+    for task, results in per.items():
+        figures = [_demo_figures(r) for r in results]
+        names = sorted({n for f in figures for n in f})
+        summary[task] = {"demos": len(results), "failed": [r["seed"] for r in results if "error" in r]}
+        for n in names:
+            v = [f[n] for f in figures if n in f]
+            summary[task][n] = {"median": float(np.median(v)), "min": float(np.min(v)), "max": float(np.max(v)),
+                                "values": v}
+    return {"summary": summary, "per_demo": per}
+
+
+def _demo_figures(result: dict) -> dict[str, float]:
+    """The DEMO_FIGURES of one bench_sim_depth result, and its segment IoU per prompt."""
+    out = {}
+    for name, path in DEMO_FIGURES.items():
+        v = result
+        for key in path:
+            v = v.get(key) if isinstance(v, dict) else None
+        if isinstance(v, (int, float)):
+            out[name] = float(v)
+    for prompt, iou in (result.get("segment_iou") or {}).items():
+        out[f"segment_iou {prompt}"] = float(iou)
     return out
 
 
@@ -483,12 +537,18 @@ if __name__ == "__main__":
     import json
     import tempfile
 
-    ap = argparse.ArgumentParser(description="perception figures (40-frame demos), or with --cached-segment the "
+    ap = argparse.ArgumentParser(description="perception figures (40-frame demos); with --demos N the perception "
+                                             "chain over N whole demos per task; with --cached-segment the "
                                              "segment IoU of a task's cached dataset build")
     ap.add_argument("--cached-segment", metavar="TASK", help="score the cache of `make dataset TASK=...`")
+    ap.add_argument("--demos", type=int, metavar="N", help="the perception chain on wild-000 .. wild-(N-1) of every "
+                                                            "task (whole demos): each figure's median / min / max")
     ap.add_argument("overrides", nargs="*", help="with --cached-segment: the build's overrides, e.g. cache.dir=...")
     args = ap.parse_args()
-    if args.cached_segment:
+    if args.demos:
+        with tempfile.TemporaryDirectory() as tmp:
+            print(json.dumps(bench_sim_demos(Path(tmp), args.demos), indent=1, default=str))
+    elif args.cached_segment:
         res = bench_cached_segmentation(args.cached_segment, tuple(args.overrides))
         if not res["per_recording"]:
             sys.exit(f"task {args.cached_segment}: no segment entry of a simulated wild recording is cached for the "
