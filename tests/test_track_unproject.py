@@ -279,3 +279,18 @@ def test_an_object_held_in_the_hand_moves_with_it():
 
     assert np.median(run(60.0)[4:]) < 0.5                  # carried: on the object while it moves 18 px a frame
     assert np.median(run(0.0)[-1]) > 20                    # without the hand's motion the tracks are left behind
+
+
+def test_a_homography_gives_no_prediction_beyond_its_line_at_infinity():
+    import warnings
+
+    from aina_pipe.perception.track import _apply_map
+
+    M = np.array([[1.0, 0.0, 5.0], [0.0, 1.0, -2.0], [0.01, 0.0, 1.0]])  # w = 0.01 x + 1: infinite at x = -100
+    pts = np.array([[10.0, 20.0], [-100.0, 3.0], [-150.0, 3.0]], np.float32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                     # no divide-by-zero warning either
+        out = _apply_map(M, pts)
+    np.testing.assert_allclose(out[0], [15.0 / 1.1, 18.0 / 1.1], rtol=1e-6)
+    assert np.isnan(out[1:]).all()                         # at (w = 0) and beyond (w < 0) the line
+    np.testing.assert_allclose(_apply_map(M[:2], pts[:1]), [[15.0, 18.0]])  # affine: as it was

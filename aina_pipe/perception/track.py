@@ -162,11 +162,14 @@ def _under(mask: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 
 def _apply_map(M: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Points (n, 2) through a 2 × 3 affine map or a 3 × 3 homography."""
+    """Points (n, 2) through a 2 × 3 affine map or a 3 × 3 homography (normalised to M[2, 2] > 0,
+    as OpenCV returns it); NaN for points it sends to or beyond its line at infinity (w ≤ 0: a
+    degenerate fit has no image for them)."""
     if M.shape[0] == 2:
         return (pts @ M[:, :2].T + M[:, 2]).astype(np.float32)
     h = np.c_[pts, np.ones(len(pts))] @ M.T
-    return (h[:, :2] / h[:, 2:3]).astype(np.float32)
+    w = h[:, 2:3]
+    return (h[:, :2] / np.where(w > 0, w, np.nan)).astype(np.float32)
 
 
 def _ncc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
