@@ -10,6 +10,8 @@
 """
 from __future__ import annotations
 
+import contextlib
+import os
 import statistics
 import sys
 import time
@@ -194,6 +196,21 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dic
             **_score_objects(chain, gt, rect, T),
         }
     return out
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """File descriptor 1 goes to stderr inside the block: projectaria_tools' readers print to it
+    from C++, and the command's stdout is to carry only its JSON."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 # the figures the issue sets targets for, as paths into a bench_sim_depth result
@@ -521,8 +538,6 @@ def bench_aria_sample(workdir: Path) -> dict:
 
 
 def bench_perception(workdir: Path, frames: dict[str, int] | None = None, scene_frames: int | None = None) -> dict:
-    import os
-
     os.environ.setdefault("MUJOCO_GL", "egl")
     sys.path.insert(0, str(REPO))
     out = {"motorcycle": bench_motorcycle()}
@@ -546,15 +561,17 @@ if __name__ == "__main__":
     ap.add_argument("overrides", nargs="*", help="with --cached-segment: the build's overrides, e.g. cache.dir=...")
     args = ap.parse_args()
     if args.demos:
-        with tempfile.TemporaryDirectory() as tmp:
-            print(json.dumps(bench_sim_demos(Path(tmp), args.demos), indent=1, default=str))
+        with tempfile.TemporaryDirectory() as tmp, _stdout_to_stderr():
+            res = bench_sim_demos(Path(tmp), args.demos)
+        print(json.dumps(res, indent=1, default=str))
     elif args.cached_segment:
-        res = bench_cached_segmentation(args.cached_segment, tuple(args.overrides))
+        with _stdout_to_stderr():
+            res = bench_cached_segmentation(args.cached_segment, tuple(args.overrides))
         if not res["per_recording"]:
             sys.exit(f"task {args.cached_segment}: no segment entry of a simulated wild recording is cached for the "
                      f"current code and params (overrides {args.overrides}); run `make dataset TASK=...` first")
         print(json.dumps(res, indent=1))
     else:
-        with tempfile.TemporaryDirectory() as tmp:
-            print(json.dumps(bench_perception(Path(tmp), {"toaster": 40, "drawer": 40, "toy": 40}, 25), indent=1,
-                             default=str))
+        with tempfile.TemporaryDirectory() as tmp, _stdout_to_stderr():
+            res = bench_perception(Path(tmp), {"toaster": 40, "drawer": 40, "toy": 40}, 25)
+        print(json.dumps(res, indent=1, default=str))
