@@ -322,3 +322,39 @@ def test_a_toy_split_into_pieces_is_judged_whole_and_its_pieces_are_not_the_bowl
     assert np.linalg.norm(clusters[named["bowl"]["cluster"]].centroid[:2] - (-0.25, 0.25)) < 0.03
     assert len(S.merge_fragments(clusters, named["pink toy"]["cluster"], 0.04).points) == sum(
         len(clusters[i].points) for i in toy)
+
+
+def _stereo_table(seed: int, size: int = 256) -> np.ndarray:
+    """A table (z = 0) with a box on it as SGBM sees it: a camera 0.5 m above, tilted 50° down,
+    f·B = 300 px × 0.135 m, disparities with 0.3 px noise quantised to 1/16 px (the depth comes in
+    layers, so many planes fit about as well)."""
+    rng = np.random.default_rng(seed)
+    f, B = 300.0, 0.135
+    v, u = np.mgrid[0:size, 0:size].astype(float)
+    rays = np.stack([(u - size / 2) / f, (v - size / 2) / f, np.ones_like(u)], -1).reshape(-1, 3)
+    tilt = np.radians(50)
+    R = np.array([[1, 0, 0], [0, -np.sin(tilt), np.cos(tilt)], [0, -np.cos(tilt), -np.sin(tilt)]])  # camera -> world
+    C = np.array([0.0, -0.45, 0.5])
+    dirs = rays @ R.T
+    t = -C[2] / dirs[:, 2]
+    hit = C + t[:, None] * dirs
+    keep = (t > 0) & (np.abs(hit[:, 0]) < 0.6) & (np.abs(hit[:, 1]) < 0.6) & \
+        ~((np.abs(hit[:, 0]) < 0.1) & (np.abs(hit[:, 1]) < 0.08))
+    disparity = np.round((f * B / (t * rays[:, 2]) + rng.normal(0, 0.3, len(t))) * 16) / 16
+    table = C + (f * B / disparity / rays[:, 2])[:, None] * dirs
+    top = np.c_[rng.uniform(-0.1, 0.1, 4000), rng.uniform(-0.08, 0.08, 4000), 0.2 + rng.normal(0, 0.002, 4000)]
+    return np.concatenate([table[keep], top])
+
+
+def test_the_support_plane_is_the_same_on_every_call():
+    """The same points give the same plane and inliers, call after call (open3d 0.20's seeded
+    segment_plane did not with more than one thread: on these clouds it gave two planes on
+    alternate calls for 4 of 6 seeds), and it is the table."""
+    for seed in range(6):
+        points = _stereo_table(seed)
+        fits = [S.fit_support_plane(points) for _ in range(4)]
+        n, d, inl = fits[0]
+        for n2, d2, inl2 in fits[1:]:
+            assert np.array_equal(n, n2) and d == d2 and np.array_equal(inl, inl2)
+        assert np.degrees(np.arccos(n[2])) < 0.5 and abs(d) < 0.003
+        assert inl[-4000:].sum() == 0                  # not the box's top

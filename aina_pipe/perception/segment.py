@@ -2,8 +2,8 @@
 the task's prompts name.
 
 1. Lift the first frame's depth to world points (gravity-aligned world, z up).
-2. Fit the support plane (open3d RANSAC): the largest near-horizontal plane once a floor below
-   another plane is set aside (neither the floor nor an object's flat top).
+2. Fit the support plane (seeded RANSAC, refined by least squares): the largest near-horizontal
+   plane once a floor below another plane is set aside (neither the floor nor an object's flat top).
 3. Cluster the points standing on it (open3d DBSCAN), within the table's footprint.
 4. Name the clusters: prompt 1 is the object the fingertips first stay in contact with; every
    later prompt is the place the hand lingers over most afterwards (e.g. the bowl the toy is
@@ -56,28 +56,22 @@ def depth_to_world(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, st
 def fit_support_plane(points: np.ndarray, *, distance_m: float = 0.008, max_tilt_deg: float = 15.0,
                       tries: int = 10, min_inliers: int = 500, floor_gap_m: float = 0.3, floor_ratio: float = 0.25,
                       seed: int = 0):
-    """The support surface: the largest near-horizontal plane (RANSAC, open3d) among the ``tries``
-    largest planes, after setting aside a floor — a plane with another horizontal plane at least
-    ``floor_gap_m`` above it that has at least ``floor_ratio`` of its inliers (a table seen at a
-    grazing angle gives fewer inliers than the floor beyond it; a speck of a plane above the table
-    does not make the table a floor). An object's flat top is smaller than the table around it.
-    Returns (normal (3,) pointing up, offset d with n·p + d = 0, inlier mask)."""
-    import open3d as o3d
-
-    o3d.utility.random.seed(seed)
+    """The support surface: the largest near-horizontal plane (:func:`ransac_plane`) among the
+    ``tries`` largest planes, after setting aside a floor — a plane with another horizontal plane at
+    least ``floor_gap_m`` above it that has at least ``floor_ratio`` of its inliers (a table seen at
+    a grazing angle gives fewer inliers than the floor beyond it; a speck of a plane above the
+    table does not make the table a floor). An object's flat top is smaller than the table around
+    it. Returns (normal (3,) pointing up, offset d with n·p + d = 0, inlier mask)."""
+    rng = np.random.default_rng(seed)
     remaining = np.arange(len(points))
     candidates = []
     for _ in range(tries):
         if len(remaining) < min_inliers:
             break
-        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[remaining]))
-        (a, b, c, d), idx = pc.segment_plane(distance_m, 3, 500)
-        n = np.array([a, b, c])
-        norm = np.linalg.norm(n)
-        n, d = n / norm, d / norm
+        n, d, idx = ransac_plane(points[remaining], distance_m, rng)
         if n[2] < 0:
             n, d = -n, -d
-        idx = remaining[np.asarray(idx)]
+        idx = remaining[idx]
         if len(idx) >= min_inliers and np.degrees(np.arccos(min(1.0, n[2]))) <= max_tilt_deg:
             candidates.append((n, d, idx, float(np.median(points[idx, 2]))))
         remaining = np.setdiff1d(remaining, idx)
@@ -89,6 +83,41 @@ def fit_support_plane(points: np.ndarray, *, distance_m: float = 0.008, max_tilt
     mask = np.zeros(len(points), dtype=bool)
     mask[idx] = True
     return n, d, mask
+
+
+def ransac_plane(points: np.ndarray, distance_m: float, rng: np.random.Generator, *, hypotheses: int = 500,
+                 scored_points: int = 8192, refinements: int = 2) -> tuple[np.ndarray, float, np.ndarray]:
+    """The plane through the most ``points`` (N, 3) within ``distance_m``: ``hypotheses`` planes
+    through 3 random points each, scored on one random subset of ``scored_points``, the best refit
+    by least squares to all its inliers ``refinements`` times. Returns (unit normal, d with
+    n·p + d = 0, inlier indices); no plane (fewer than 3 points, all collinear): empty indices.
+
+    Deterministic for a given ``rng`` state. open3d's ``segment_plane`` is not (0.20, more than
+    one thread, seeded or not: Open3D issue #7270): it gave the same recording's table two
+    different planes on alternate calls, so the same cache key held different masks."""
+    P = np.asarray(points, dtype=np.float64)
+    none = (np.array([0.0, 0.0, 1.0]), 0.0, np.zeros(0, int))
+    if len(P) < 3:
+        return none
+    tri = P[rng.integers(0, len(P), (hypotheses, 3))]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(normals, axis=1)
+    ok = length > 1e-12
+    if not ok.any():
+        return none
+    normals = normals[ok] / length[ok, None]
+    offsets = -np.einsum("ij,ij->i", normals, tri[ok, 0])
+    sub = P[rng.choice(len(P), scored_points, replace=False)] if len(P) > scored_points else P
+    score = (np.abs(sub @ normals.T + offsets) <= distance_m).sum(axis=0)
+    n, d = normals[int(np.argmax(score))], float(offsets[int(np.argmax(score))])
+    for _ in range(refinements):
+        inl = P[np.abs(P @ n + d) <= distance_m]
+        if len(inl) < 3:
+            break
+        c = inl.mean(axis=0)
+        n = np.linalg.eigh(np.cov((inl - c).T))[1][:, 0]  # the direction of least spread
+        d = -float(n @ c)
+    return n, d, np.flatnonzero(np.abs(P @ n + d) <= distance_m)
 
 
 def objects_on_plane(points: np.ndarray, pixels: np.ndarray, normal: np.ndarray, d: float, inliers: np.ndarray, *,
