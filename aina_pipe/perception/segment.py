@@ -109,7 +109,8 @@ def ransac_plane(points: np.ndarray, distance_m: float, rng: np.random.Generator
     offsets = -np.einsum("ij,ij->i", normals, tri[ok, 0])
     sub = P[rng.choice(len(P), scored_points, replace=False)] if len(P) > scored_points else P
     score = (np.abs(sub @ normals.T + offsets) <= distance_m).sum(axis=0)
-    n, d = normals[int(np.argmax(score))], float(offsets[int(np.argmax(score))])
+    best = int(np.argmax(score))
+    n, d = normals[best], float(offsets[best])
     for _ in range(refinements):
         inl = P[np.abs(P @ n + d) <= distance_m]
         if len(inl) < 3:

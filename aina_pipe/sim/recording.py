@@ -456,7 +456,6 @@ class _GT:
     def __init__(self, path: Path):
         import zarr
 
-        self.zarr = zarr
         self.root = zarr.open_group(str(path), mode="w", zarr_format=3)
         self._streams: list[_FrameBatcher] = []
 

@@ -156,7 +156,7 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dic
         import yaml
 
         registry = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())
-        tables_s = _time_rectification_tables(ingest, {**_stage_params("rectify"), **(overrides or {}).get("rectify", {})})
+        tables_s = _time_rectification_tables(ingest, rect_params)
         try:  # the tables are cached now, as in a worker after its first recording from these glasses
             chain = _run_chain(ingest, workdir / f"chain-{task}", f"{task}-wild-{demo:03d}", overrides, task=registry)
         except ValueError as exc:  # a per-recording failure is a finding to report, not a crash
