@@ -238,7 +238,7 @@ stages:
       min_contact_frames: 3
   augment:                # the training set of one variant: episodes in the robot base frame, split by recording
     fn: stages.augment:augment
-    task_fields: [name]
+    task_fields: [name, prompts]
     per: task
     inputs: [{stage: align, roles: [in_the_wild]}, {stage: unproject, roles: [in_scene], as: scene},
              {stage: unproject, roles: [in_the_wild], as: wild}, {stage: retarget, as: robot_hand}]
@@ -269,11 +269,32 @@ stages:
       preset_overrides: {}  # any PolicyPreset field, e.g. +train.preset_overrides.lr=3e-4
       checkpoint_every_s: 30.0
       threads: 1            # torch CPU threads (1 beat 2 by 10x on a loaded 2-core machine; -j runs jobs side by side)
+  replay:                 # the data's ceiling: every training episode executed as the dataset holds it, on the
+                          # evaluation's first seeds, through the evaluation's rollout (its settings below)
+    fn: stages.replay:replay
+    task_fields: [name, success, prompts, anchor_prompt, align_yaw]
+    per: task
+    inputs: [augment, {stage: unproject, roles: [in_scene], as: scene}]
+    versions: [mujoco, mink, scipy]
+    params:
+      seeds: 10             # placements per training episode: evaluate.seed0 .. + seeds - 1
+      seed0: ${stages.evaluate.params.seed0}
+      episodes: all         # all | in_scene | aligned | fixed_offset | train | val
+      obs: oracle           # the data's ceiling, not perception's (obs=perception costs ~30 s an episode)
+      obs_noise_m: ${stages.evaluate.params.obs_noise_m}
+      execution: ${stages.evaluate.params.execution}
+      execute_steps: ${stages.evaluate.params.execute_steps}
+      horizon_s: ${stages.evaluate.params.horizon_s}
+      grasp_heuristic: ${stages.evaluate.params.grasp_heuristic}
+      grasp_threshold_m: ${stages.evaluate.params.grasp_threshold_m}
+      push_m: ${stages.evaluate.params.push_m}
+      push_radius_m: ${stages.evaluate.params.push_radius_m}
+      jobs: ${stages.evaluate.params.jobs}
   evaluate:               # closed-loop rollouts: the robot in the task scene, policy -> grasp heuristic -> IK -> physics
     fn: stages.evaluate:evaluate
     task_fields: [name, success, prompts, anchor_prompt]
     per: task
-    inputs: [train, {stage: retarget, roles: [in_scene], as: scene_hand},
+    inputs: [train, replay, {stage: retarget, roles: [in_scene], as: scene_hand},
              {stage: segment, roles: [in_scene], as: scene_segment}, {stage: unproject, roles: [in_scene], as: scene}]
     versions: [mujoco, mink, torch, open3d-cpu, opencv-contrib-python-headless]
     params:
@@ -286,7 +307,10 @@ stages:
       execution: receding   # receding (execute the first execute_steps, re-plan) | ensemble (temporal ensembling)
       execute_steps: 10     # 1 s of each 3 s plan (measured: re-planning every step drifts; README, evaluation)
       horizon_s: 15.0
-      grasp_heuristic: true # thumb within 5 cm of a finger: pull those fingertips together
+      grasp_heuristic: true # thumb within grasp_threshold_m of a finger: pull those fingertips together
+      grasp_threshold_m: 0.05
+      push_m: 0.0           # > 0: fingertips within push_radius_m of the object pushed this far along their motion
+      push_radius_m: 0.03   # (aina_pipe.robot.contact)
       hand_orientation_cost: 0.0  # > 0: IK prior towards the in-scene demo's retargeted hand at its press (0.05: README)
       hand_orientation_follows_object: false  # true: that prior turned by the object's observed yaw vs the in-scene demo's (no gain measured: README)
       videos: 2             # mp4s of the first episodes

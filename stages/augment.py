@@ -15,7 +15,8 @@ what the robot can reach and what it observes of itself at deployment; ``human``
 as they are (AINA).
 
 Outputs: objects (ΣT, N, 3) float32 and fingertips (ΣT, 5, 3) float32 (robot_base, m) of every
-episode back to back; object_mask (E, N) bool; episode_start / episode_length (E,) int64;
+episode back to back; object_mask (E, N) bool; object_prompt (E, N) int16 each point's prompt
+index (-1 = padding); episode_start / episode_length (E,) int64;
 episode_split (E,) uint8 (0 train, 1 val). Windows (To observed frames, Tp targets) and the
 seeded augmentation are cut at load time (aina_pipe.dataset), so the entry stays one copy of
 the frames; attrs hold the recordings, the window sizes and the augmentation spec.
@@ -63,12 +64,17 @@ def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "a
     n_val = max(1, int(round(val_fraction * len(wild_ids)))) if len(wild_ids) > 1 and val_fraction > 0 else 0
     val_ids = set(rng.permutation(wild_ids)[:n_val].tolist())
 
-    episodes = []  # (recording, source, split, points, visible, fingertips)
+    def prompts_of(u, n_points):
+        """Each of the recording's points' prompt index (M,): the unproject entry's, else all 0."""
+        return np.asarray(u["prompt_index"], np.int16) if "prompt_index" in u else np.zeros(n_points, np.int16)
+
+    episodes = []  # (recording, source, split, points, visible, fingertips, prompt of each point)
     dropped = {}   # recording -> the align stage's doubts about its alignment
     if use_scene:
         for sid, sc in sorted(scene.items()):
-            episodes.append((sid, "in_scene", 0, np.asarray(sc["object_points"]), np.asarray(sc["object_visible"]),
-                             tips(sid, sc)))
+            P = np.asarray(sc["object_points"])
+            episodes.append((sid, "in_scene", 0, P, np.asarray(sc["object_visible"]), tips(sid, sc),
+                             prompts_of(sc, P.shape[1])))
     for rid in wild_ids:
         a, w = align[rid], wild[rid]
         uses_alignment = rid in val_ids or wild_mode == "aligned"
@@ -77,12 +83,14 @@ def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "a
             continue
         if uses_alignment:
             T = np.asarray(a["T_base_world"])
-            episodes.append((rid, "aligned", int(rid in val_ids), np.asarray(a["object_points"]),
-                             np.asarray(a["object_visible"]), apply_transform(T, tips(rid, w))))
+            P = np.asarray(a["object_points"])
+            episodes.append((rid, "aligned", int(rid in val_ids), P, np.asarray(a["object_visible"]),
+                             apply_transform(T, tips(rid, w)), prompts_of(w, P.shape[1])))
         elif wild_mode == "fixed":
             T = np.asarray(a["T_base_world_fixed"])
-            episodes.append((rid, "fixed_offset", 0, apply_transform(T, np.asarray(w["object_points"])),
-                             np.asarray(w["object_visible"]), apply_transform(T, tips(rid, w))))
+            P = apply_transform(T, np.asarray(w["object_points"]))
+            episodes.append((rid, "fixed_offset", 0, P, np.asarray(w["object_visible"]),
+                             apply_transform(T, tips(rid, w)), prompts_of(w, P.shape[1])))
     if not any(e[2] == 0 for e in episodes):
         raise ValueError(f"task {task['name']}: variant {variant!r} has no training recording"
                          + (f" (left out as doubtfully aligned: {sorted(dropped)})" if dropped else ""))
@@ -90,8 +98,8 @@ def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "a
         raise ValueError(f"task {task['name']}: every validation recording ({sorted(val_ids)}) is doubtfully aligned "
                          f"and left out; keep them with augment.drop_doubtful=false")
 
-    objects, tips, masks, lengths, splits, names, sources, filled = [], [], [], [], [], [], [], []
-    for k, (rid, src, split, P, V, F) in enumerate(episodes):
+    objects, tips, masks, lengths, splits, names, sources, filled, point_prompts = [], [], [], [], [], [], [], [], []
+    for k, (rid, src, split, P, V, F, prompt) in enumerate(episodes):
         ep_rng = np.random.default_rng([seed, k])
         try:
             ep = make_episode(P, V, F, num_points, ep_rng)
@@ -100,6 +108,7 @@ def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "a
         objects.append(ep.objects)
         tips.append(ep.fingertips)
         masks.append(ep.mask)
+        point_prompts.append(np.where(ep.point_index >= 0, prompt[np.maximum(ep.point_index, 0)], -1).astype(np.int16))
         lengths.append(len(ep.objects))
         splits.append(split)
         names.append(rid)
@@ -111,6 +120,7 @@ def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "a
     out.write("fingertips", np.concatenate(tips), frame="robot_base", units="m",
               order=["thumb", "index", "middle", "ring", "pinky"])
     out.write("object_mask", np.stack(masks))
+    out.write("object_prompt", np.stack(point_prompts), prompts=list(task.get("prompts") or []), padding=-1)
     out.write("episode_start", np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64))
     out.write("episode_length", lengths)
     out.write("episode_split", np.asarray(splits, np.uint8), codes=["train", "val"])

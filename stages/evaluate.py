@@ -12,10 +12,13 @@ interval, end reasons), ``videos/*.mp4`` of the first episodes and ``rerun/rollo
 """
 from __future__ import annotations
 
-def evaluate(task, train, out, scene_hand=None, scene_segment=None, scene=None, *, episodes: int = 50,
+import dataclasses
+
+def evaluate(task, train, out, replay=None, scene_hand=None, scene_segment=None, scene=None, *, episodes: int = 50,
              seed0: int = 100_000, obs: str = "perception",
              obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 1,
-             horizon_s: float = 15.0, grasp_heuristic: bool = True, hand_orientation_cost: float = 0.0,
+             horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
+             push_m: float = 0.0, push_radius_m: float = 0.03, hand_orientation_cost: float = 0.0,
              hand_orientation_follows_object: bool = False, videos: int = 2, rerun_episodes: int = 3, jobs: int = 2):
     import json
     import time
@@ -30,11 +33,11 @@ def evaluate(task, train, out, scene_hand=None, scene_segment=None, scene=None, 
     name = task["name"]
     if obs not in OBSERVATIONS:
         raise ValueError(f"task {name}: evaluate.obs={obs!r} is not available; observations: {OBSERVATIONS}")
-    if not task.get("success"):
-        raise ValueError(f"task {name}: the registry gives no success criterion")
+    cfg = dataclasses.asdict(rollout_config(
+        task, obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
+        horizon_s=horizon_s, grasp_heuristic=grasp_heuristic, grasp_threshold_m=grasp_threshold_m,
+        push_m=push_m, push_radius_m=push_radius_m))
     reference = _prompt_sizes(scene_segment, name) if obs == "perception" else None
-    cfg = dict(obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
-               horizon_s=horizon_s, grasp_heuristic=grasp_heuristic)
     if hand_orientation_cost > 0:
         if len(scene_hand or {}) != 1:
             raise ValueError(f"task {name}: evaluate.hand_orientation_cost needs the in-scene demo's retarget entry "
@@ -42,7 +45,7 @@ def evaluate(task, train, out, scene_hand=None, scene_segment=None, scene=None, 
         cfg.update(hand_orientation_cost=hand_orientation_cost,
                    hand_orientation=tuple(map(tuple, _task_hand_orientation(next(iter(scene_hand.values()))))))
         if hand_orientation_follows_object:
-            anchor, points = _scene_anchor_cloud(task, scene)
+            anchor, points = scene_anchor_cloud(task, scene)
             cfg.update(anchor_prompt=anchor, hand_orientation_reference=tuple(map(tuple, points)))
     if reference:
         cfg["perception_reference"] = reference
@@ -93,6 +96,13 @@ def evaluate(task, train, out, scene_hand=None, scene_segment=None, scene=None, 
              + ("(the in-scene RGB-D pair through segment / track / lift)" if obs == "perception"
                 else f"(noise {1000 * obs_noise_m:.0f} mm)") + f", execution `{execution}`, "
              f"horizon {horizon_s:.0f} s, seeds {seeds[0]}–{seeds[-1]}; success: {task['success']}."]
+    ceiling = _replay_ceiling(replay)
+    if ceiling:
+        clo, chi = ceiling["wilson_95"]
+        lines += ["", f"The training data replayed (the replay stage; its ceiling): {ceiling['successes']}/{ceiling['n']} "
+                      f"({100 * ceiling['success_rate']:.0f}%, [{100 * clo:.0f}%, {100 * chi:.0f}%]) over seeds "
+                      f"{ceiling['seeds'][0]}–{ceiling['seeds'][1]}; "
+                  + ", ".join(f"{k} {v['successes']}/{v['n']}" for k, v in ceiling["by_source"].items()) + "."]
     (report / "results.md").write_text("\n".join(lines) + "\n")
     vids = out.files("videos")
     for seed in seeds[:videos]:
@@ -109,8 +119,17 @@ def evaluate(task, train, out, scene_hand=None, scene_segment=None, scene=None, 
         rec.disconnect()
     out.set_attrs(task=name, variant=train.attrs.get("variant"), successes=res["successes"], n=res["n"],
                   success_rate=res["success_rate"], wilson_95=res["wilson_95"], reasons=res["reasons"],
-                  progress_max_mean=progress_mean,
+                  progress_max_mean=progress_mean, replay_ceiling=ceiling,
                   config=res["config"], wall_s=res["wall_s"], seeds=[seeds[0], seeds[-1]])
+
+
+def _replay_ceiling(replay) -> dict | None:
+    """The replay stage's summary (successes, n, rate, Wilson interval, by source, seeds), if it ran."""
+    if replay is None:
+        return None
+    a = replay.attrs
+    return {k: a.get(k) for k in ("successes", "n", "success_rate", "wilson_95", "progress_mean", "by_source",
+                                  "seeds", "obs")}
 
 
 def _prompt_sizes(scene_segment, task_name: str) -> tuple:
@@ -123,7 +142,24 @@ def _prompt_sizes(scene_segment, task_name: str) -> tuple:
     return tuple((p, float(o["extent_m"])) for p, o in objects.items() if "extent_m" in o)
 
 
-def _scene_anchor_cloud(task, scene) -> tuple[int, np.ndarray]:
+def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execute_steps: int, horizon_s: float,
+                   grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float):
+    """The :class:`~aina_pipe.evaluation.rollout.RolloutConfig` of the evaluate stage's rollout
+    parameters (the replay stage runs the same), a clear error naming the task for a bad value."""
+    from aina_pipe.evaluation.rollout import RolloutConfig
+
+    name = task["name"]
+    if not task.get("success"):
+        raise ValueError(f"task {name}: the registry gives no success criterion")
+    try:
+        return RolloutConfig(obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
+                             horizon_s=horizon_s, grasp_heuristic=grasp_heuristic,
+                             grasp_threshold_m=grasp_threshold_m, push_m=push_m, push_radius_m=push_radius_m)
+    except ValueError as e:
+        raise ValueError(f"task {name}: bad rollout parameter: {e}") from None
+
+
+def scene_anchor_cloud(task, scene) -> tuple[int, np.ndarray]:
     """(anchor prompt index, its points (M, 3) in the robot base frame at the in-scene demo's first
     frame that sees them): where the hand-orientation prior was demonstrated."""
     import numpy as np

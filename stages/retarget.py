@@ -24,7 +24,8 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None = No
 
     from aina_pipe.robot.model import FINGERTIP_NAMES as FINGERS
     from aina_pipe.robot.retarget import (CONTACT_STYLES, TASK_HAND, WRIST_LANDMARKS, TaskHand, contact_fingers,
-                                          contact_map, finger_contacts, retarget_fingertips, wrist_frames)
+                                          contact_map, finger_contacts, retarget_fingertips, tucked_fingers,
+                                          wrist_frames)
 
     rid, name = recording["id"], task["name"]
     hand = TASK_HAND.get(name, TaskHand("fingers", 0.0))
@@ -47,7 +48,9 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None = No
     fingers = contact_fingers(contacts, min_contact_frames)
     cmap = contact_map(style, fingers, F_ok, contacts.any(axis=1) & ok)
     T_wrist = wrist_frames(np.where(ok[:, None, None], L, np.nan))
-    R, T_hand, q_hand, valid = retarget_fingertips(F_ok, T_wrist, cmap, pitch_offset=np.radians(pitch_deg))
+    tucked = tucked_fingers(style, cmap)
+    R, T_hand, q_hand, valid = retarget_fingertips(F_ok, T_wrist, cmap, pitch_offset=np.radians(pitch_deg),
+                                                   tucked=tucked)
     moved = np.linalg.norm(R[valid] - F[valid], axis=-1)  # (V, 5) robot vs person, same finger
     frame = unproject.attrs.get("frame", "world")
     out.write("fingertips", R.astype(np.float32), frame=frame, units="m", order=list(FINGERS), hand="Ability Hand")
@@ -58,6 +61,7 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None = No
     out.set_attrs(frame=frame, units="m", contact_style=style, pitch_offset_deg=pitch_deg,
                   contact_fingers=[FINGERS[i] for i in fingers], contact_frames=contacts.sum(axis=0).tolist(),
                   contact_map={FINGERS[r]: FINGERS[h] for r, h in cmap.items()},
+                  tucked_fingers=[FINGERS[i] for i in tucked],
                   moved_median_m=np.median(moved, axis=0).round(4).tolist() if moved.size else None,
                   frames_valid=int(valid.sum()), frames=int(len(valid)))
 

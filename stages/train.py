@@ -34,7 +34,7 @@ def train(task, augment, out, *, preset: str = "cpu", seed: int = 0, max_epochs:
         raise ValueError(f"task {task['name']}: bad policy preset {preset!r} / overrides {preset_overrides}: {exc}") from None
     train_ds = as_torch_dataset(WindowArrays(augment, "train"))
     val_ds = as_torch_dataset(WindowArrays(augment, "val"))
-    n_epochs = p.epochs if max_epochs is None else int(max_epochs)
+    n_epochs = p.epochs_for(len(train_ds)) if max_epochs is None else int(max_epochs)
     t0 = time.perf_counter()
 
     def report(epoch, total, row):

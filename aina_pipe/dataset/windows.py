@@ -20,6 +20,7 @@ class Episode:
     mask: np.ndarray        # (N,) bool
     fingertips: np.ndarray  # (T, 5, 3) float32, m
     filled_fingertip_frames: int
+    point_index: np.ndarray  # (N,) int64: each point's index into the recording's points, -1 = padding
 
 
 def fill_gaps(x: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -63,7 +64,9 @@ def make_episode(points: np.ndarray, visible: np.ndarray, fingertips: np.ndarray
     if not tip_ok.any():
         raise ValueError("the fingertips are never known")
     F = fill_gaps(np.asarray(fingertips, np.float64), tip_ok).astype(np.float32)
-    return Episode(objects, mask, F, int((~tip_ok).sum()))
+    index = np.full(n_points, -1, np.int64)
+    index[:len(chosen)] = chosen
+    return Episode(objects, mask, F, int((~tip_ok).sum()), index)
 
 
 def window_frames(t: int, length: int, obs_frames: int, pred_frames: int) -> tuple[np.ndarray, np.ndarray]:

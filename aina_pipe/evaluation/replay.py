@@ -128,12 +128,13 @@ def retarget_to_robot(demo: SceneDemo, *, contact_map: dict[int, int] | None = N
     fingertips are placed on which human ones on average (default :func:`default_contact_map`);
     ``pitch_offset`` (rad) turns the robot hand about its lateral axis, fingers towards the
     palm, relative to the human wrist (default :data:`ROBOT_PITCH_OFFSET` of the task)."""
-    from aina_pipe.robot.retarget import retarget_fingertips
+    from aina_pipe.robot.retarget import TaskHand, retarget_fingertips, tucked_fingers
 
     pitch = ROBOT_PITCH_OFFSET.get(demo.task, 0.0) if pitch_offset is None else float(pitch_offset)
-    F, T_hand, q_hand, _ = retarget_fingertips(demo.fingertips, demo.T_base_wrist,
-                                               contact_map or default_contact_map(demo), pitch_offset=pitch,
-                                               iterations=iterations)
+    cmap = contact_map or default_contact_map(demo)
+    tucked = tucked_fingers(TASK_HAND.get(demo.task, TaskHand("fingers", 0.0)).contact, cmap)
+    F, T_hand, q_hand, _ = retarget_fingertips(demo.fingertips, demo.T_base_wrist, cmap, pitch_offset=pitch,
+                                               iterations=iterations, tucked=tucked)
     return replace(demo, fingertips=F, T_base_hand=T_hand, q_hand=q_hand)
 
 
@@ -154,11 +155,77 @@ def min_jerk(n: int) -> np.ndarray:
     return 10 * tau ** 3 - 15 * tau ** 4 + 6 * tau ** 5
 
 
+@dataclass(frozen=True)
+class TrainingEpisode:
+    """One episode of a training set (the augment stage's entry) as a replayable trajectory, robot
+    base frame, m: ``fingertips`` (T, 5, 3) every ``dt`` s from ``start`` (the entry's frame
+    index where the replay begins), ``anchor_points`` (M, 3) the anchor prompt's points at its
+    first frame, ``recording`` / ``source`` / ``split`` as the entry names them."""
+
+    recording: str
+    source: str
+    split: str
+    dt: float
+    start: int
+    fingertips: np.ndarray
+    anchor_points: np.ndarray
+    anchor_prompt: int
+    T_base_hand = None
+    q_hand = None
+
+    @property
+    def anchor(self) -> np.ndarray:
+        return self.anchor_points.mean(axis=0)
+
+    @property
+    def retargeted(self) -> bool:
+        return False
+
+
+ALIGNED_SOURCES = ("in_scene", "aligned")  # episodes in the in-scene demo's frame (augment's sources)
+
+
+def training_episodes(entry, *, dt: float, anchor_prompt: int = 0, contact_radius_m: float = 0.03,
+                      before_contact_s: float = 1.0, scene_anchor_points=None) -> list[TrainingEpisode]:
+    """Every episode of the augment ``entry`` (train and val) as it holds them, from
+    ``before_contact_s`` before the first frame where a fingertip comes within
+    ``contact_radius_m`` of the episode's object points (the person's reach before it starts
+    where the robot's base is; :func:`trim_approach` for the in-scene demo).  ``anchor_points``:
+    for the episodes in the in-scene demo's frame (:data:`ALIGNED_SOURCES`) ``scene_anchor_points``
+    (M, 3) when given — the in-scene cameras' view of the anchor object, the view an evaluation
+    observes, so the placement is registered like with like (a wild demo's cloud is the side the
+    glasses saw: on the toaster its centroid sits 5-9 cm from the in-scene one's while its press
+    lies within 1.5 cm) — otherwise prompt ``anchor_prompt``'s points at the episode's first
+    replayed frame (all points when the entry has no ``object_prompt``)."""
+    a = entry.attrs
+    starts, lengths = np.asarray(entry["episode_start"]), np.asarray(entry["episode_length"])
+    splits, masks = np.asarray(entry["episode_split"]), np.asarray(entry["object_mask"], bool)
+    prompt = np.asarray(entry["object_prompt"]) if "object_prompt" in entry else None
+    objects, tips = entry["objects"], entry["fingertips"]
+    out = []
+    for e, (s0, n) in enumerate(zip(starts, lengths)):
+        O = np.asarray(objects[s0:s0 + n], float)
+        F = np.asarray(tips[s0:s0 + n], float)
+        sel = masks[e] & (prompt[e] == anchor_prompt if prompt is not None else True)
+        if not sel.any():
+            sel = masks[e]
+        d = np.linalg.norm(F[:, :, None, :] - O[:, None, masks[e], :], axis=-1).min(axis=(1, 2))  # (T,)
+        first = int(np.argmax(d <= contact_radius_m)) if (d <= contact_radius_m).any() else 0
+        k = max(0, first - int(round(before_contact_s / dt)))
+        anchor = O[k][sel]
+        if scene_anchor_points is not None and a["sources"][e] in ALIGNED_SOURCES:
+            anchor = np.asarray(scene_anchor_points, float).reshape(-1, 3)
+        out.append(TrainingEpisode(a["recordings"][e], a["sources"][e], ("train", "val")[int(splits[e])], dt, k,
+                                   F[k:], anchor, anchor_prompt))
+    return out
+
+
 REPLAY_ANCHORS = ("none", "centroid", "pose")
 
 
 class ScriptedReplay:
-    """Policy replaying ``demo`` (see the module docstring); ``pred_frames`` = Tp.  The lead-in
+    """Policy replaying ``demo`` (a :class:`SceneDemo` or a :class:`TrainingEpisode`; see the module
+    docstring); ``pred_frames`` = Tp.  The lead-in
     lasts the longest fingertip path divided by ``lead_in_speed`` (m/s), at least
     ``min_lead_in_s``.  ``relative`` says how the demo is moved onto this episode's object, from
     the anchor prompt's observed points at the first call: ``"centroid"`` shifted by the offset

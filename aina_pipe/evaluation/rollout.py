@@ -109,6 +109,9 @@ class RolloutConfig:
     grasp_heuristic: bool = True
     grasp_threshold_m: float = 0.05
     grasp_gain: float = 0.3
+    push_m: float = 0.0
+    push_radius_m: float = 0.03
+    push_window_s: float = 0.5
     unreachable_m: float = 0.08
     unreachable_s: float = 2.0
     stop_on_success: bool = True
@@ -146,6 +149,9 @@ class RolloutConfig:
         if not (self.contact_radius_m > 0 and 0 < self.far_weight <= 1):
             raise ValueError(f"contact_radius_m must be > 0 and far_weight in (0, 1], got "
                              f"{self.contact_radius_m}, {self.far_weight}")
+        if not (self.push_m >= 0 and self.push_radius_m > 0 and self.push_window_s > 0):
+            raise ValueError(f"push_m must be >= 0, push_radius_m and push_window_s > 0, got "
+                             f"{self.push_m}, {self.push_radius_m}, {self.push_window_s}")
         for name in ("horizon_s", "control_hz", "unreachable_s", "unreachable_m", "grasp_threshold_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -513,6 +519,7 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
     called after each control step's physics with the :class:`RobotScene` and the step's
     record (``row``: one step of :data:`STEP_FIELDS`), e.g. to render.  Never raises for what the
     policy or the IK do: see the module docstring for the end reasons."""
+    from aina_pipe.robot.contact import ContactPush
     from aina_pipe.robot.grasp import apply_grasp_heuristic
     from aina_pipe.robot.ik import FingertipIK
 
@@ -542,6 +549,8 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
     hist_obj: deque[np.ndarray] = deque(maxlen=cfg.obs_frames)
     hist_tip: deque[np.ndarray] = deque(maxlen=cfg.obs_frames)
     executor = _Executor(cfg)
+    pusher = ContactPush(push_m=cfg.push_m, radius_m=cfg.push_radius_m,
+                         window=max(1, int(round(cfg.push_window_s * cfg.control_hz))))
     rec = {k: [] for k in STEP_FIELDS}
     plans, plan_steps = [], []
     far_for = 0
@@ -587,8 +596,10 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
             executor.add(step, plan)
         predicted = executor.target(step)
         target = predicted
+        if cfg.push_m > 0:
+            target, _ = pusher(predicted, obj)
         if cfg.grasp_heuristic:
-            target = apply_grasp_heuristic(predicted, threshold_m=cfg.grasp_threshold_m, gain=cfg.grasp_gain)
+            target = apply_grasp_heuristic(target, threshold_m=cfg.grasp_threshold_m, gain=cfg.grasp_gain)
         weights = None
         if cfg.ik_weighting == "contact":
             weights = contact_weights(predicted, obj[np.isfinite(obj).all(axis=1)], radius_m=cfg.contact_radius_m,

@@ -22,7 +22,11 @@ N_FINGERTIPS = 5
 class PolicyPreset:
     """Model and training hyper-parameters. ``object_tokens``: how many of the real object
     points become tokens (a random subset per sample while training, a fixed-seed subset in
-    eval mode); None keeps all N. ``use_objects=False`` is the no-objects ablation."""
+    eval mode); None keeps all N. ``use_objects=False`` is the no-objects ablation.
+    ``residual``: the head predicts each future fingertip as an offset from the last observed
+    one (False: absolute positions, as in the paper).  ``steps``: training length in optimizer
+    steps (the epochs follow from the training set's size, :meth:`epochs_for`); None trains
+    ``epochs`` epochs."""
 
     name: str
     n_points: int = 500
@@ -37,10 +41,26 @@ class PolicyPreset:
     head_hidden: int = 256
     object_tokens: int | None = None
     use_objects: bool = True
+    residual: bool = False
     batch_size: int = 32
     lr: float = 1e-4
     weight_decay: float = 1e-4
     epochs: int = 2000
+    steps: int | None = None
+
+    def __post_init__(self):
+        if self.steps is not None and int(self.steps) < 1:
+            raise ValueError(f"steps must be >= 1 or None, got {self.steps}")
+        if int(self.epochs) < 1 or int(self.batch_size) < 1:
+            raise ValueError(f"epochs and batch_size must be >= 1, got {self.epochs}, {self.batch_size}")
+
+    def epochs_for(self, train_windows: int) -> int:
+        """Epochs to train on ``train_windows`` windows: ``steps`` optimizer steps rounded up to
+        whole epochs, or ``epochs`` when ``steps`` is None."""
+        if self.steps is None:
+            return int(self.epochs)
+        per_epoch = max(1, -(-int(train_windows) // int(self.batch_size)))
+        return max(1, -(-int(self.steps) // per_epoch))
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), sort_keys=True)
@@ -57,11 +77,12 @@ class PolicyPreset:
 
 PRESETS: dict[str, PolicyPreset] = {
     "paper": PolicyPreset(name="paper"),
-    # Measured (tests/benchmarks/policy.py, N = 500): ~250 training windows/s on one CPU thread,
-    # so 30 epochs of 5,000 windows take ~10 min; 64 random object tokens (69 in all instead of
-    # 505) are what makes it fast, since the transformer's cost grows with the token count.
+    # Measured (tests/benchmarks/policy.py, N = 500): ~250 training windows/s on one CPU thread;
+    # 64 random object tokens (69 in all instead of 505) are what makes it fast, since the
+    # transformer's cost grows with the token count.  Its length is counted in optimizer steps,
+    # so a 4-demo set trains as long as a 50-demo one; residual outputs (docs/policy.md).
     "cpu": PolicyPreset(name="cpu", width=128, layers=2, heads=4, ff_width=256, dropout=0.1,
-                        object_tokens=64, batch_size=64, lr=1e-3, epochs=30),
+                        object_tokens=64, batch_size=64, lr=1e-3, epochs=30, steps=2000, residual=True),
 }
 
 
@@ -136,7 +157,8 @@ class PointPolicy(nn.Module):
     projected to ``width``; object tokens and the 5 fingertip tokens (the latter with a learned
     positional embedding) pass a non-causal transformer encoder in which absent object points
     are masked out; an MLP head maps each fingertip token to its Tp × 3 future positions (absolute,
-    as in the paper). All in normalised coordinates."""
+    as in the paper, or offsets from the last observed fingertips with ``preset.residual``). All in
+    normalised coordinates (one affine map for every point, so an offset stays an offset)."""
 
     def __init__(self, preset: PolicyPreset):
         super().__init__()
@@ -185,7 +207,8 @@ class PointPolicy(nn.Module):
             tokens = torch.cat([self.encode_points(objects), tokens], dim=1)
             padding = torch.cat([~mask, padding], dim=1)
         encoded = self.transformer(tokens, src_key_padding_mask=padding)[:, -N_FINGERTIPS:]
-        return self.head(encoded).reshape(batch, N_FINGERTIPS, -1, 3).transpose(1, 2)
+        out = self.head(encoded).reshape(batch, N_FINGERTIPS, -1, 3).transpose(1, 2)
+        return out + obs_fingertips[:, -1:] if self.preset.residual else out
 
 
 def parameter_count(model: nn.Module) -> int:

@@ -88,7 +88,8 @@ def train_policy(train_ds, val_ds, *, preset: PolicyPreset, seed: int, checkpoin
                  max_epochs: int | None = None, progress: ProgressCallback | None = None,
                  checkpoint_every_s: float = 30.0, device: str = "auto",
                  data_fingerprint: str = "") -> TrainResult:
-    """Train (or resume training) a PointPolicy for ``max_epochs`` (default ``preset.epochs``).
+    """Train (or resume training) a PointPolicy for ``max_epochs`` (default
+    ``preset.epochs_for(len(train_ds))``: its ``steps`` in whole epochs, or ``preset.epochs``).
 
     A checkpoint is written whenever ``checkpoint_every_s`` have passed since the last one
     (checked after every step and every epoch; 0 = after every step) and after the last epoch.
@@ -98,9 +99,9 @@ def train_policy(train_ds, val_ds, *, preset: PolicyPreset, seed: int, checkpoin
     part of the hash and a finished run can be extended. ``progress(epoch, n_epochs, metrics)`` is
     called after every epoch (and once on resume) with that epoch's history row."""
     device = resolve_device(device)
-    n_epochs = preset.epochs if max_epochs is None else int(max_epochs)
     if len(train_ds) == 0:
         raise ValueError("the training set is empty")
+    n_epochs = preset.epochs_for(len(train_ds)) if max_epochs is None else int(max_epochs)
     checkpoint_dir = Path(checkpoint_dir)
     checkpoint_dir.mkdir(parents=True, exist_ok=True)
     config = _config_record(train_ds, val_ds, preset, seed, data_fingerprint)

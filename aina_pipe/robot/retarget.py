@@ -21,7 +21,10 @@ fingertips that come within ``radius_m`` of the object points) and the task's co
 ``"fingers"`` maps each contact finger onto itself; ``"press"`` maps the robot's index onto the
 human's lowest finger while in contact (a press is made with the robot's index whatever finger the
 person used: the index is the hand's outermost finger on the thumb side, so the rest of the
-hand stays clear of the object the lever sticks out of).
+hand stays clear of the object the lever sticks out of) and tucks every other finger
+(:func:`tucked_fingers`: fingers curled, thumb folded across the palm — a pointing hand), since a
+free finger placed where the person's was meets the object before the press is down (the
+thumb's phalanx on the toaster's top, measured).
 
 Frames: any one right-handed frame with z up (world or robot base), metres, radians; fingers
 in Aria's order thumb, index, middle, ring, pinky (0–4); the wrist frame is Aria's / the
@@ -162,6 +165,22 @@ def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_f
     return {1: 1 + int(np.nanargmin(z))}
 
 
+def tucked_fingers(style: str, cmap: dict[int, int]) -> tuple[int, ...]:
+    """Robot fingers (0 = thumb .. 4) a contact ``style`` holds tucked: for ``"press"`` every finger
+    the contact map does not place, none for ``"fingers"`` (hooks and grasps use the whole hand)."""
+    if style not in CONTACT_STYLES:
+        raise ValueError(f"contact style must be one of {CONTACT_STYLES}, got {style!r}")
+    return tuple(i for i in range(5) if i not in cmap) if style == "press" else ()
+
+
+def tucked_joints() -> tuple[float, float, float]:
+    """(finger MCP, thumb rotator, thumb flexor) of a tucked finger, rad: fingers fully curled, the
+    thumb folded across the palm (2.4 cm in front of it, unrotated)."""
+    from aina_pipe.robot.model import FLEXOR_RANGE, MCP_RANGE
+
+    return float(MCP_RANGE[1]), 0.0, float(FLEXOR_RANGE[1])
+
+
 def pitch_rotation(pitch: float) -> np.ndarray:
     """Rotation of the robot hand about its x (lateral) axis by ``pitch`` rad, fingers towards the palm."""
     c, s = np.cos(pitch), np.sin(pitch)
@@ -169,9 +188,10 @@ def pitch_rotation(pitch: float) -> np.ndarray:
 
 
 def retarget_fingertips(fingertips, T_wrist, cmap: dict[int, int], *, pitch_offset: float = 0.0,
-                        iterations: int = 3):
+                        iterations: int = 3, tucked: tuple[int, ...] = ()):
     """Robot fingertips for human ``fingertips`` (T, 5, 3) with wrist poses ``T_wrist`` (T, 4, 4)
-    (see the module docstring).  Returns ``(F_robot (T, 5, 3), T_hand (T, 4, 4), q_hand (T, 6),
+    (see the module docstring); the robot fingers in ``tucked`` (not in ``cmap``) take
+    :func:`tucked_joints` instead of the person's.  Returns ``(F_robot (T, 5, 3), T_hand (T, 4, 4), q_hand (T, 6),
     valid (T,))``: robot fingertips, hand-base poses and hand joints (rad); frames whose input
     is not finite are NaN and not ``valid``."""
     (angles, finger), (pairs, thumb) = finger_tables()
@@ -180,6 +200,11 @@ def retarget_fingertips(fingertips, T_wrist, cmap: dict[int, int], *, pitch_offs
     n = len(F)
     valid = np.isfinite(F).all(axis=(1, 2)) & np.isfinite(Tw).all(axis=(1, 2))
     rob, hum = list(cmap), list(cmap.values())
+    if set(tucked) & set(rob):
+        raise ValueError(f"fingers {sorted(set(tucked) & set(rob))} are both mapped and tucked")
+    mcp, rotator, flexor = tucked_joints()
+    k_mcp = int(np.argmin(np.abs(angles - mcp)))
+    k_tuck = int(np.argmin(np.abs(pairs - [rotator, flexor]).sum(axis=1)))
     R = Tw[valid, :3, :3] @ (R_WRIST_HAND @ pitch_rotation(pitch_offset))  # (V, 3, 3) hand axes
     goal = np.einsum("tki,tij->tkj", F[valid] - Tw[valid, None, :3, 3], R)  # human tips in the hand frame
     goal[:, rob] = goal[:, hum]
@@ -188,6 +213,11 @@ def retarget_fingertips(fingertips, T_wrist, cmap: dict[int, int], *, pitch_offs
         g = goal - d[:, None]
         k_thumb = np.argmin(((thumb[None] - g[:, 0, None]) ** 2).sum(-1), axis=1)  # (V,)
         k_fing = np.argmin(((finger[None] - g[:, 1:, None]) ** 2).sum(-1), axis=2)  # (V, 4)
+        if 0 in tucked:
+            k_thumb[:] = k_tuck
+        for i in tucked:
+            if i > 0:
+                k_fing[:, i - 1] = k_mcp
         tips = np.concatenate([thumb[k_thumb][:, None], finger[np.arange(4)[None], k_fing]], axis=1)
         d = (goal[:, rob] - tips[:, rob]).mean(axis=1)
     T_hand = np.full((n, 4, 4), np.nan)

@@ -1,0 +1,100 @@
+"""replay: the training data's ceiling — every training episode executed as the dataset holds it (per task).
+
+Each episode of the `augment` entry (the in-scene demo and the aligned in-the-wild demos, robot
+fingertips in the robot base frame) is replayed on ``seeds`` evaluation placements (the
+evaluation's first seeds: the same episodes a policy is scored on) through the evaluation's own
+rollout — its observation, executor, contact handling, IK and physics
+(:mod:`aina_pipe.evaluation.rollout`): a lead-in from the robot's start, then the episode from
+1 s before its first contact, moved onto the episode's object by the pose registered from the
+observed anchor points (:class:`~aina_pipe.evaluation.replay.ScriptedReplay`; the in-scene
+cameras' view of the in-scene demo's first frame is the reference for every aligned episode; a
+task whose anchor is round, ``align_yaw: hand``, is moved by the centroid).  What succeeds here is
+what a policy that reproduced its training data exactly would do: the most any policy trained
+on this data can score, and a quality gate on the data itself.
+
+Outputs: ``success`` (E, S) and ``progress`` (E, S) per episode and seed, ``report/results.json``
+and ``report/results.md``; attrs: ``successes`` / ``n`` / ``success_rate`` / ``wilson_95`` over
+every (episode, seed), the same per source (``by_source``) and per episode (``episodes``).
+"""
+from __future__ import annotations
+
+
+def replay(task, augment, out, scene=None, *, seeds: int = 10, seed0: int = 100_000, episodes: str = "all",
+           obs: str = "oracle", obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 10,
+           horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
+           push_m: float = 0.0, push_radius_m: float = 0.03, jobs: int = 2):
+    import json
+
+    import numpy as np
+
+    from aina_pipe.evaluation.evaluate import evaluate_policy
+    from aina_pipe.evaluation.replay import ScriptedReplay, training_episodes
+    from aina_pipe.evaluation.rollout import OBSERVATIONS
+    from aina_pipe.metrics import wilson_interval
+    from stages.evaluate import rollout_config, scene_anchor_cloud
+
+    name = task["name"]
+    if obs not in OBSERVATIONS:
+        raise ValueError(f"task {name}: replay.obs={obs!r} is not available; observations: {OBSERVATIONS}")
+    if episodes not in EPISODE_SETS:
+        raise ValueError(f"task {name}: replay.episodes must be one of {EPISODE_SETS}, got {episodes!r}")
+    if int(seeds) < 1:
+        raise ValueError(f"task {name}: replay.seeds must be >= 1, got {seeds}")
+    cfg = rollout_config(task, obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
+                         horizon_s=horizon_s, grasp_heuristic=grasp_heuristic, grasp_threshold_m=grasp_threshold_m,
+                         push_m=push_m, push_radius_m=push_radius_m)
+    anchor, points = scene_anchor_cloud(task, scene) if scene else (0, None)
+    eps = training_episodes(augment, dt=1.0 / cfg.control_hz, anchor_prompt=anchor, scene_anchor_points=points)
+    eps = [e for e in eps if episodes == "all" or e.source == episodes or e.split == episodes]
+    if not eps:
+        raise ValueError(f"task {name}: the training set has no {episodes!r} episode to replay")
+    relative = "centroid" if task.get("align_yaw") == "hand" else "pose"
+    seed_list = list(range(int(seed0), int(seed0) + int(seeds)))
+    success = np.zeros((len(eps), len(seed_list)), bool)
+    progress = np.zeros((len(eps), len(seed_list)), np.float32)
+    rows = []
+    for i, ep in enumerate(eps):
+        res = evaluate_policy(name, ScriptedReplay(ep, relative=relative), seed_list, jobs=jobs, **_fields(cfg))
+        success[i] = [bool(e["success"]) for e in res["episodes"]]
+        progress[i] = [float(e.get("progress_max", 0.0) or 0.0) for e in res["episodes"]]
+        rows.append({"recording": ep.recording, "source": ep.source, "split": ep.split, "start_frame": ep.start,
+                     "successes": int(success[i].sum()), "n": len(seed_list), "reasons": res["reasons"],
+                     "progress_mean": float(progress[i].mean())})
+        out.progress((i + 1) / len(eps), f"{ep.recording}: {rows[-1]['successes']}/{len(seed_list)}")
+
+    def summary(sel):
+        k, n = int(success[sel].sum()), int(success[sel].size)
+        return {"successes": k, "n": n, "success_rate": k / n if n else float("nan"),
+                "wilson_95": list(wilson_interval(k, n)), "progress_mean": float(progress[sel].mean())}
+
+    sources = np.array([e.source for e in eps])
+    total = summary(np.ones(len(eps), bool))
+    by_source = {s: summary(sources == s) for s in sorted(set(sources))}
+    out.write("success", success, rows="training episodes (attrs episodes)", cols="seeds")
+    out.write("progress", progress, rows="training episodes (attrs episodes)", cols="seeds")
+    report = out.files("report")
+    (report / "results.json").write_text(json.dumps({"task": name, **total, "by_source": by_source,
+                                                     "episodes": rows, "seeds": seed_list}, indent=1))
+    lo, hi = total["wilson_95"]
+    lines = [f"# {name}: the training data replayed (its ceiling)", "",
+             f"Every training episode as the dataset holds it, on seeds {seed_list[0]}–{seed_list[-1]}, "
+             f"observations `{obs}`: **{total['successes']}/{total['n']}** ({100 * total['success_rate']:.0f}%, "
+             f"Wilson 95% [{100 * lo:.0f}%, {100 * hi:.0f}%]).", "",
+             "| source | success | mean best progress |", "|---|---|---|"]
+    lines += [f"| {s} | {v['successes']}/{v['n']} | {v['progress_mean']:.2f} |" for s, v in by_source.items()]
+    lines += ["", "| episode | source | split | success | mean best progress |", "|---|---|---|---|---|"]
+    lines += [f"| {r['recording']} | {r['source']} | {r['split']} | {r['successes']}/{r['n']} | "
+              f"{r['progress_mean']:.2f} |" for r in rows]
+    (report / "results.md").write_text("\n".join(lines) + "\n")
+    out.set_attrs(task=name, **total, by_source=by_source, episodes=rows, seeds=[seed_list[0], seed_list[-1]],
+                  obs=obs, relative=relative)
+
+
+EPISODE_SETS = ("all", "in_scene", "aligned", "fixed_offset", "train", "val")
+
+
+def _fields(cfg) -> dict:
+    """A RolloutConfig as evaluate_policy's keyword arguments."""
+    from dataclasses import fields
+
+    return {f.name: getattr(cfg, f.name) for f in fields(cfg)}
