@@ -289,17 +289,20 @@ stages:
       grasp_threshold_m: ${stages.evaluate.params.grasp_threshold_m}
       push_m: ${stages.evaluate.params.push_m}
       push_radius_m: ${stages.evaluate.params.push_radius_m}
+      start: ${stages.evaluate.params.start}
       jobs: ${stages.evaluate.params.jobs}
   evaluate:               # closed-loop rollouts: the robot in the task scene, policy -> grasp heuristic -> IK -> physics
     fn: stages.evaluate:evaluate
     task_fields: [name, success, prompts, anchor_prompt]
     per: task
-    inputs: [train, replay, {stage: retarget, roles: [in_scene], as: scene_hand},
+    inputs: [train, replay, augment, {stage: retarget, roles: [in_scene], as: scene_hand},
              {stage: segment, roles: [in_scene], as: scene_segment}, {stage: unproject, roles: [in_scene], as: scene}]
     versions: [mujoco, mink, torch, open3d-cpu, opencv-contrib-python-headless]
     params:
       episodes: 50
       seed0: 100000         # episode seeds seed0 .. seed0 + episodes - 1 (the same for every policy compared)
+      start: demo           # demo: the hand where a training demo's was 1 s before contact, relative to the object
+                            # (seeded per episode) | above_table: pre-grasp hand 30 cm above the table centre
       obs: perception       # perception: the in-scene RGB-D pair rendered every step -> segment / track / lift
                             # (the dataset's code; ~5x slower) | oracle: the surface points those cameras see,
                             # true positions + noise (fast runs) | oracle_surface: points over the whole surface

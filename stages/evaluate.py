@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 
-def evaluate(task, train, out, replay=None, scene_hand=None, scene_segment=None, scene=None, *, episodes: int = 50,
+def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene_segment=None, scene=None, *,
+             episodes: int = 50, start: str = "demo",
              seed0: int = 100_000, obs: str = "perception",
              obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 1,
              horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
@@ -36,7 +37,7 @@ def evaluate(task, train, out, replay=None, scene_hand=None, scene_segment=None,
     cfg = dataclasses.asdict(rollout_config(
         task, obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
         horizon_s=horizon_s, grasp_heuristic=grasp_heuristic, grasp_threshold_m=grasp_threshold_m,
-        push_m=push_m, push_radius_m=push_radius_m))
+        push_m=push_m, push_radius_m=push_radius_m, start=start, augment=augment, scene=scene))
     reference = _prompt_sizes(scene_segment, name) if obs == "perception" else None
     if hand_orientation_cost > 0:
         if len(scene_hand or {}) != 1:
@@ -143,20 +144,47 @@ def _prompt_sizes(scene_segment, task_name: str) -> tuple:
 
 
 def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execute_steps: int, horizon_s: float,
-                   grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float):
+                   grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
+                   start: str, augment=None, scene=None):
     """The :class:`~aina_pipe.evaluation.rollout.RolloutConfig` of the evaluate stage's rollout
-    parameters (the replay stage runs the same), a clear error naming the task for a bad value."""
-    from aina_pipe.evaluation.rollout import RolloutConfig
+    parameters (the replay stage runs the same), a clear error naming the task for a bad value.
+    ``start="demo"`` takes the start offsets from the training episodes of ``augment``, each
+    relative to the in-scene demo's anchor cloud (``scene``, the frame they are aligned to)."""
+    import numpy as np
+
+    from aina_pipe.evaluation.replay import demo_start_offsets, training_episodes
+    from aina_pipe.evaluation.rollout import STARTS, RolloutConfig
 
     name = task["name"]
     if not task.get("success"):
         raise ValueError(f"task {name}: the registry gives no success criterion")
+    if start not in STARTS:
+        raise ValueError(f"task {name}: start={start!r} is not available; starts: {STARTS}")
+    extra = {}
+    if start == "demo":
+        if augment is None:
+            raise ValueError(f"task {name}: start=demo needs the training set (the augment entry)")
+        anchor, points = scene_anchor_cloud(task, scene) if scene else (_anchor_index(task), None)
+        eps = training_episodes(augment, dt=0.1, anchor_prompt=anchor, scene_anchor_points=points)
+        extra = dict(start="demo", anchor_prompt=anchor,
+                     start_offsets=_nested_tuple(demo_start_offsets(eps)))
     try:
         return RolloutConfig(obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
                              horizon_s=horizon_s, grasp_heuristic=grasp_heuristic,
-                             grasp_threshold_m=grasp_threshold_m, push_m=push_m, push_radius_m=push_radius_m)
+                             grasp_threshold_m=grasp_threshold_m, push_m=push_m, push_radius_m=push_radius_m, **extra)
     except ValueError as e:
         raise ValueError(f"task {name}: bad rollout parameter: {e}") from None
+
+
+def _nested_tuple(a):
+    """An array as nested tuples (a frozen config's field)."""
+    x = a.tolist() if hasattr(a, "tolist") else a
+    return tuple(_nested_tuple(v) for v in x) if isinstance(x, (list, tuple)) else float(x)
+
+
+def _anchor_index(task) -> int:
+    prompts = list(task.get("prompts") or [])
+    return prompts.index(task["anchor_prompt"]) if task.get("anchor_prompt") in prompts else 0
 
 
 def scene_anchor_cloud(task, scene) -> tuple[int, np.ndarray]:
@@ -169,8 +197,7 @@ def scene_anchor_cloud(task, scene) -> tuple[int, np.ndarray]:
         raise ValueError(f"task {name}: evaluate.hand_orientation_follows_object needs the in-scene demo's unproject "
                          f"entry (exactly one in-scene recording, found {len(scene or {})})")
     u = next(iter(scene.values()))
-    prompts = list(task.get("prompts") or [])
-    anchor = prompts.index(task["anchor_prompt"]) if task.get("anchor_prompt") in prompts else 0
+    anchor = _anchor_index(task)
     O, V = np.asarray(u["object_points"]), np.asarray(u["object_visible"])
     sel = np.asarray(u["prompt_index"]) == anchor if "prompt_index" in u else np.ones(O.shape[1], bool)
     ok = V & np.isfinite(O).all(axis=2) & sel[None]

@@ -22,7 +22,7 @@ from __future__ import annotations
 def replay(task, augment, out, scene=None, *, seeds: int = 10, seed0: int = 100_000, episodes: str = "all",
            obs: str = "oracle", obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 10,
            horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
-           push_m: float = 0.0, push_radius_m: float = 0.03, jobs: int = 2):
+           push_m: float = 0.0, push_radius_m: float = 0.03, start: str = "demo", jobs: int = 2):
     import json
 
     import numpy as np
@@ -31,7 +31,7 @@ def replay(task, augment, out, scene=None, *, seeds: int = 10, seed0: int = 100_
     from aina_pipe.evaluation.replay import ScriptedReplay, training_episodes
     from aina_pipe.evaluation.rollout import OBSERVATIONS
     from aina_pipe.metrics import wilson_interval
-    from stages.evaluate import rollout_config, scene_anchor_cloud
+    from stages.evaluate import _anchor_index, rollout_config, scene_anchor_cloud
 
     name = task["name"]
     if obs not in OBSERVATIONS:
@@ -42,8 +42,8 @@ def replay(task, augment, out, scene=None, *, seeds: int = 10, seed0: int = 100_
         raise ValueError(f"task {name}: replay.seeds must be >= 1, got {seeds}")
     cfg = rollout_config(task, obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
                          horizon_s=horizon_s, grasp_heuristic=grasp_heuristic, grasp_threshold_m=grasp_threshold_m,
-                         push_m=push_m, push_radius_m=push_radius_m)
-    anchor, points = scene_anchor_cloud(task, scene) if scene else (0, None)
+                         push_m=push_m, push_radius_m=push_radius_m, start=start, augment=augment, scene=scene)
+    anchor, points = scene_anchor_cloud(task, scene) if scene else (_anchor_index(task), None)
     eps = training_episodes(augment, dt=1.0 / cfg.control_hz, anchor_prompt=anchor, scene_anchor_points=points)
     eps = [e for e in eps if episodes == "all" or e.source == episodes or e.split == episodes]
     if not eps:

@@ -35,7 +35,7 @@ def run_stage(fn, tmp: Path, **inputs) -> tuple[FakeEntry, dict]:
     from aina_pipe.engine.writer import EntryWriter
 
     tmp.mkdir(parents=True, exist_ok=True)
-    out = EntryWriter(tmp)
+    out = EntryWriter(tmp, checkpoint_dir=tmp.with_name(tmp.name + ".checkpoint"))
     fn(out=out, **inputs)
     out.finish()
     g = zarr.open_group(str(tmp), mode="r")

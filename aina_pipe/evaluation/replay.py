@@ -220,6 +220,16 @@ def training_episodes(entry, *, dt: float, anchor_prompt: int = 0, contact_radiu
     return out
 
 
+def demo_start_offsets(episodes: list[TrainingEpisode], split: str = "train") -> np.ndarray:
+    """(K, 5, 3) every ``split`` episode's first replayed fingertips relative to its anchor
+    points' centroid (base frame axes, m): where the demos' hands start relative to the object,
+    for :class:`~aina_pipe.evaluation.rollout.RolloutConfig`'s ``start="demo"``."""
+    rows = [ep.fingertips[0] - ep.anchor for ep in episodes if ep.split == split]
+    if not rows:
+        raise ValueError(f"no {split!r} episode to take a start from")
+    return np.stack(rows)
+
+
 REPLAY_ANCHORS = ("none", "centroid", "pose")
 
 

@@ -13,7 +13,12 @@ One episode (:func:`run_episode`):
    (or a given one), the robot is spliced in and the scene's human hand proxy is moved far
    behind the robot (it cannot touch the robot anyway: their collision bits never meet);
 2. the robot starts at :func:`~aina_pipe.robot.workspace.start_configuration` (pre-grasp hand
-   30 cm above the table centre) and the scene settles for ``settle_s`` with the joints held;
+   30 cm above the table centre; ``start="above_table"``) or, with ``start="demo"``, where a
+   demo's hand was 1 s before its first contact relative to the object: one of
+   ``start_offsets`` (fingertips relative to the anchor prompt's surface centroid, drawn in a
+   seeded order from the episode's ``start`` stream, the first the IK reaches), since a
+   policy trained on demos that approach from the person's side has never seen its hand start
+   above the object; the scene settles for ``settle_s`` with the joints held;
 3. every control step (``control_hz``, 10 Hz): observe ``n_points`` object points — with
    ``obs="perception"`` through the in-scene RGB-D pair rendered each step and the dataset's
    segment / track / lift code (:mod:`aina_pipe.evaluation.perception`; points without a 3D
@@ -66,6 +71,7 @@ from aina_pipe.sim.cameras import renderers_freed
 
 EVAL_STREAM = 0xE7A1  # separates evaluation seeds from the recordings' seed streams
 OBSERVATIONS = ("oracle", "oracle_surface", "perception")
+STARTS = ("above_table", "demo")
 VISIBLE_CANDIDATES = 8  # oracle: surface points sampled per observed point, before the visibility test
 VISIBLE_TOL_M = 0.006   # a ray from the camera must hit within this of the point for it to count as seen
 
@@ -123,6 +129,9 @@ class RolloutConfig:
     table_center_xy: tuple[float, float] = (0.55, 0.0)
     scene_yaw: float = -math.pi / 2
     start_clearance_m: float = 0.30
+    start: str = "above_table"
+    start_offsets: tuple | None = None
+    start_max_residual_m: float = 0.015
     park_offset_m: tuple[float, float, float] = (-2.0, 0.0, 0.5)
     ik_weighting: str = "uniform"
     hand_orientation_cost: float = 0.0
@@ -139,6 +148,12 @@ class RolloutConfig:
             raise ValueError(f"obs must be one of {OBSERVATIONS}, got {self.obs!r}")
         if self.execution not in ("receding", "ensemble"):
             raise ValueError(f"execution must be 'receding' or 'ensemble', got {self.execution!r}")
+        if self.start not in STARTS:
+            raise ValueError(f"start must be one of {STARTS}, got {self.start!r}")
+        if self.start == "demo" and (self.start_offsets is None or np.ndim(self.start_offsets) != 3
+                                     or np.shape(self.start_offsets)[1:] != (5, 3)):
+            raise ValueError("start='demo' needs start_offsets: (K, 5, 3) fingertips relative to the anchor object's "
+                             f"centroid, got shape {None if self.start_offsets is None else np.shape(self.start_offsets)}")
         if self.ik_weighting not in ("uniform", "contact"):
             raise ValueError(f"ik_weighting must be 'uniform' or 'contact', got {self.ik_weighting!r}")
         if self.hand_orientation_cost < 0 or (self.hand_orientation_cost > 0 and self.hand_orientation is None):
@@ -219,7 +234,9 @@ class RolloutResult:
     the end of the step; wall times (S,) in ms: ``ms_policy`` (0 on steps without a call),
     ``ms_ik``, ``ms_physics`` and ``ms_step`` (the whole step except the policy call).
     ``plans`` (P, Tp, 5, 3) every policy output, ``plan_steps`` (P,) the step of each call;
-    ``point_prompt`` (N,) each point's index into ``prompts``."""
+    ``point_prompt`` (N,) each point's index into ``prompts``; ``start_demo`` the index of the
+    ``start_offsets`` candidate it started from (-1: none reachable, the above-table start; None
+    with ``start="above_table"``)."""
 
     task: str
     seed: int
@@ -236,6 +253,7 @@ class RolloutResult:
     plan_steps: np.ndarray = field(repr=False)
     point_prompt: np.ndarray = field(repr=False)
     prompts: tuple[str, ...] = ()
+    start_demo: int | None = None
 
     def __getattr__(self, name):
         steps = self.__dict__.get("steps", {})
@@ -262,7 +280,7 @@ class RolloutResult:
         return {"task": self.task, "seed": self.seed, "success": self.success, "success_final": self.success_final,
                 "progress_max": self.progress_max, "reason": self.reason, "detail": self.detail,
                 "steps": self.n_steps, "duration_s": self.n_steps * self.control_dt,
-                "start_residual_m": self.start_residual_m,
+                "start_residual_m": self.start_residual_m, "start_demo": self.start_demo,
                 "ik_residual_worst_median_m": med(self.ik_residual.max(axis=1)) if self.n_steps else float("nan"),
                 "tracking_error_worst_median_m": med(track.max(axis=1)) if self.n_steps else float("nan"),
                 "object_xy_task": self.placement.get("object_xy_task"),
@@ -273,10 +291,11 @@ class RolloutResult:
 
 def episode_rngs(task: str, seed: int) -> dict[str, np.random.Generator]:
     """The episode's independent random streams: ``scene`` (placement, appearance, distractors,
-    surface points) and ``obs`` (observation noise)."""
+    surface points), ``obs`` (observation noise) and ``start`` (which demo start)."""
     ss = np.random.SeedSequence((int(seed), zlib.crc32(task.encode()), EVAL_STREAM))
-    scene, obs = ss.spawn(2)
-    return {"scene": np.random.default_rng(scene), "obs": np.random.default_rng(obs)}
+    scene, obs, start = ss.spawn(3)
+    return {"scene": np.random.default_rng(scene), "obs": np.random.default_rng(obs),
+            "start": np.random.default_rng(start)}
 
 
 @lru_cache(maxsize=8)
@@ -295,7 +314,7 @@ class RobotScene:
     """
 
     def __init__(self, task: str, rng: np.random.Generator, config: RolloutConfig = RolloutConfig(), *,
-                 placement: dict | None = None):
+                 placement: dict | None = None, start_rng: np.random.Generator | None = None):
         import mujoco
 
         from aina_pipe.robot.model import ACTUATED_JOINTS, PIP_JOINTS, RobotConfig, pip_from_mcp, robot_fragments
@@ -333,6 +352,9 @@ class RobotScene:
         T_park[:3, 3] = park
         proxy.set_targets(d, park + HandProxy.OPEN_TIPS_PALM, T_park, teleport=True)
         start = _start_configuration(cfg.table_height_m, tuple(cfg.table_center_xy), cfg.start_clearance_m)
+        self.start_demo = None
+        if cfg.start == "demo":
+            start, self.start_demo = self._demo_start(start, start_rng or np.random.default_rng(0))
         self.start_residual_m = float(start.residual_m.max())
         self.set_joints(start.q)
         mujoco.mj_forward(m, d)
@@ -388,6 +410,25 @@ class RobotScene:
                 count = share // len(cands) + (1 if k < share % len(cands) else 0)
                 picks.append(rng.choice(cand, count, replace=len(cand) < count))
         return np.concatenate(picks)
+
+    def _demo_start(self, above_table, rng: np.random.Generator):
+        """(IK result, candidate index) of a start like the demos': the candidates of
+        ``start_offsets`` (fingertips relative to the anchor prompt's surface centroid, base frame)
+        in a seeded order, the first the IK reaches within ``start_max_residual_m`` from the
+        above-table start; the above-table start (index -1) when none is reachable."""
+        from aina_pipe.robot.ik import FingertipIK
+
+        cfg = self.config
+        pts = self.scene.object_points_world(self.model, self.data, self.spec)
+        anchor = self.prompts[min(cfg.anchor_prompt, len(self.prompts) - 1)]
+        c = pts[anchor].mean(axis=0) @ self.T_base_world[:3, :3].T + self.T_base_world[:3, 3]
+        ik = FingertipIK(dt=None, max_iterations=200)
+        offsets = np.asarray(cfg.start_offsets, float)
+        for k in rng.permutation(len(offsets)):
+            sol = ik.solve(c + offsets[k], above_table.q)
+            if float(sol.residual_m.max()) <= cfg.start_max_residual_m:
+                return sol, int(k)
+        return above_table, -1
 
     def _surface_points_world(self) -> np.ndarray:
         pts = self.scene.object_points_world(self.model, self.data, self.spec)
@@ -525,7 +566,7 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
 
     cfg = config or RolloutConfig()
     rngs = episode_rngs(task, seed)
-    sim = RobotScene(task, rngs["scene"], cfg, placement=placement)
+    sim = RobotScene(task, rngs["scene"], cfg, placement=placement, start_rng=rngs["start"])
     ik = FingertipIK(dt=cfg.control_dt)
     if cfg.hand_orientation_cost > 0:
         ik.set_hand_orientation(np.asarray(cfg.hand_orientation, float), cfg.hand_orientation_cost)
@@ -647,7 +688,8 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
         progress_max=float(sim.progress_max), reason=reason, detail=detail, control_dt=cfg.control_dt,
         placement=sim.spec.placement, start_residual_m=sim.start_residual_m, steps=steps,
         plans=np.asarray(plans, float) if plans else np.zeros((0, tp, 5, 3)),
-        plan_steps=np.asarray(plan_steps, int), point_prompt=point_prompt, prompts=sim.prompts)
+        plan_steps=np.asarray(plan_steps, int), point_prompt=point_prompt, prompts=sim.prompts,
+        start_demo=sim.start_demo)
 
 
 def config_dict(config: RolloutConfig) -> dict:

@@ -1,0 +1,161 @@
+"""The data's ceiling and what it rests on: contact pushed along the motion, tucked press hands,
+demo-like starts, the training episodes replayed by the replay stage, residual policy outputs."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+import torch
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from aina_pipe.evaluation.replay import (demo_start_offsets, retarget_to_robot, scene_demo,  # noqa: E402
+                                         training_episodes, trim_approach)
+from aina_pipe.evaluation.rollout import RobotScene, RolloutConfig, episode_rngs, run_episode  # noqa: E402
+from aina_pipe.evaluation.replay import hold_still  # noqa: E402
+from aina_pipe.policy.model import PointPolicy, get_preset  # noqa: E402
+from aina_pipe.robot.contact import ContactPush, fingertips_in_contact, motion_directions  # noqa: E402
+from aina_pipe.robot.retarget import retarget_fingertips, tucked_fingers, tucked_joints  # noqa: E402
+from stereo_fixtures import FakeEntry, run_stage  # noqa: E402
+
+
+def test_contact_push_moves_touching_fingers_along_their_last_motion_and_keeps_pushing_at_rest():
+    push = ContactPush(push_m=0.01, radius_m=0.035, window=2)
+    obj = np.array([[0.0, 0.0, 0.0]])
+    F = np.tile([[0.5, 0.5, 0.5]], (5, 1))
+    F[1] = [0.0, 0.0, 0.05]                        # the index comes down onto the point
+    for z in (0.05, 0.03, 0.01):
+        F[1, 2] = z
+        out, touching = push(F, obj)
+    assert touching.tolist() == [False, True, False, False, False]
+    np.testing.assert_allclose(out[1], [0.0, 0.0, 0.0])  # 1 cm further down
+    np.testing.assert_array_equal(out[[0, 2, 3, 4]], F[[0, 2, 3, 4]])
+    for _ in range(4):                             # held still at the bottom: still pushed down
+        out, _ = push(F, obj)
+    np.testing.assert_allclose(out[1], [0.0, 0.0, 0.0])
+    F2 = F.copy()
+    F2[1, 2] = 0.03                                # the plan lifts it: the push turns with it
+    for _ in range(2):
+        out, _ = push(F2, obj)
+    assert out[1, 2] > F2[1, 2]
+    assert not fingertips_in_contact(F, np.full((3, 3), np.nan), 0.02).any()
+    assert np.array_equal(motion_directions(np.zeros((3, 5, 3))), np.zeros((5, 3)))
+    with pytest.raises(ValueError, match="push_m"):
+        ContactPush(push_m=-0.01)
+    with pytest.raises(ValueError, match="finite"):
+        push(np.full((5, 3), np.nan), obj)
+
+
+def test_a_press_hand_tucks_every_finger_it_does_not_place():
+    assert tucked_fingers("press", {1: 2}) == (0, 2, 3, 4)
+    assert tucked_fingers("fingers", {1: 1, 2: 2}) == ()
+    rng = np.random.default_rng(0)
+    F = rng.normal(0, 0.05, (6, 5, 3)) + [0.5, 0.0, 0.2]
+    T = np.stack([np.eye(4)] * 6)
+    T[:, :3, 3] = [0.45, 0.0, 0.2]
+    free = retarget_fingertips(F, T, {1: 1})
+    tucked = retarget_fingertips(F, T, {1: 1}, tucked=(0, 2, 3, 4))
+    mcp, rotator, flexor = tucked_joints()
+    q = tucked[2]
+    assert np.allclose(q[:, [1, 2, 3]], mcp, atol=0.02) and np.allclose(q[:, 4:], [rotator, flexor], atol=0.05)
+    np.testing.assert_allclose(q[:, 0], free[2][:, 0])   # the placed finger is the person's, as before
+    np.testing.assert_allclose(tucked[0][:, 1], F[:, 1], atol=0.03)
+    with pytest.raises(ValueError, match="both mapped and tucked"):
+        retarget_fingertips(F, T, {1: 1}, tucked=(1,))
+
+
+def _augment_entry(episodes):
+    """A training set of (objects (T, N, 3), fingertips (T, 5, 3), source, split) episodes."""
+    objects = np.concatenate([O for O, *_ in episodes]).astype(np.float32)
+    tips = np.concatenate([F for _, F, *_ in episodes]).astype(np.float32)
+    lengths = np.array([len(O) for O, *_ in episodes])
+    n = objects.shape[1]
+    return FakeEntry({"objects": objects, "fingertips": tips, "object_mask": np.ones((len(episodes), n), bool),
+                      "object_prompt": np.zeros((len(episodes), n), np.int16),
+                      "episode_start": np.concatenate([[0], np.cumsum(lengths)[:-1]]), "episode_length": lengths,
+                      "episode_split": np.array([0 if s == "train" else 1 for *_, s in episodes], np.uint8)},
+                     {"recordings": [f"rec-{i}" for i in range(len(episodes))],
+                      "sources": [src for *_, src, _ in episodes]})
+
+
+def test_training_episodes_start_before_contact_and_register_through_the_scene_cloud():
+    t = np.arange(40) * 0.1
+    O = np.tile(np.array([[0.6, 0.0, 0.1], [0.62, 0.02, 0.1]]), (40, 1, 1))
+    F = np.zeros((40, 5, 3)) + [0.3, 0.0, 0.3]
+    F[:, 1, 0] = 0.3 + 0.3 * np.minimum(t / 3.0, 1.0)    # the index reaches the object at t = 3 s
+    F[:, 1, 2] = 0.3 - 0.2 * np.minimum(t / 3.0, 1.0)
+    entry = _augment_entry([(O, F, "in_scene", "train"), (O + 0.5, F + 0.5, "aligned", "val")])
+    eps = training_episodes(entry, dt=0.1, contact_radius_m=0.03)
+    first = int(np.argmax(np.linalg.norm(F[:, 1] - O[0, 0], axis=1) <= 0.03))
+    assert eps[0].start == first - 10 and len(eps[0].fingertips) == 40 - eps[0].start
+    np.testing.assert_allclose(eps[0].anchor, O[0].mean(axis=0))
+    scene_cloud = np.array([[1.0, 1.0, 0.0]])
+    eps = training_episodes(entry, dt=0.1, scene_anchor_points=scene_cloud)
+    assert all(np.array_equal(e.anchor_points, scene_cloud) for e in eps)
+    off = demo_start_offsets(eps)
+    assert off.shape == (1, 5, 3)                        # the train split only
+    np.testing.assert_allclose(off[0], eps[0].fingertips[0] - scene_cloud[0])
+    with pytest.raises(ValueError, match="no 'val' episode"):
+        demo_start_offsets(eps[:1], split="val")
+
+
+def test_a_demo_start_puts_the_fingertips_where_the_demo_had_them_relative_to_the_object():
+    offsets = np.zeros((2, 5, 3))
+    offsets[0] = [[-0.05, -0.12, 0.12], [0.0, -0.2, 0.12], [0.02, -0.2, 0.12], [0.04, -0.2, 0.12],
+                  [0.06, -0.19, 0.12]]                    # out of reach: 3 m away
+    offsets[0] += [3.0, 0.0, 0.0]
+    above = run_episode("toaster", hold_still, 3, RolloutConfig(horizon_s=0.2))
+    sim = RobotScene("toaster", episode_rngs("toaster", 3)["scene"], RolloutConfig())
+    toaster = sim.scene.object_points_world(sim.model, sim.data, sim.spec)["toaster"]
+    centroid = toaster.mean(axis=0) @ sim.T_base_world[:3, :3].T + sim.T_base_world[:3, 3]
+    goal = above.observed_fingertips[0] - [0.05, 0.0, 0.0]   # 5 cm nearer the robot than the default start
+    offsets[1] = goal - centroid
+    cfg = RolloutConfig(horizon_s=0.2, start="demo", start_offsets=tuple(map(tuple, map(tuple, offsets))))
+    r = run_episode("toaster", hold_still, 3, cfg)
+    assert r.start_demo == 1 and r.start_residual_m < 0.015
+    assert np.abs(r.observed_fingertips[0] - goal).max() < 0.015
+    assert above.start_demo is None
+    with pytest.raises(ValueError, match="start='demo' needs start_offsets"):
+        RolloutConfig(start="demo")
+    with pytest.raises(ValueError, match="start must be one of"):
+        RolloutConfig(start="home")
+
+
+def test_residual_policy_predicts_offsets_from_the_last_observed_fingertips():
+    p = get_preset("cpu", n_points=8, obs_frames=3, pred_frames=4, residual=True)
+    model = PointPolicy(p).eval()
+    with torch.no_grad():
+        for layer in model.head:
+            if isinstance(layer, torch.nn.Linear):
+                layer.weight.zero_()
+                layer.bias.zero_()
+        tips = torch.randn(2, 3, 5, 3)
+        out = model(torch.randn(2, 3, 8, 3), torch.ones(2, 8, dtype=torch.bool), tips)
+    torch.testing.assert_close(out, tips[:, -1:].expand(-1, 4, -1, -1))
+    assert get_preset("cpu").residual and not get_preset("paper").residual
+    assert get_preset("cpu", steps=100, batch_size=10).epochs_for(45) == 20   # 5 steps an epoch
+    assert get_preset("paper").epochs_for(45) == 2000
+    with pytest.raises(ValueError, match="steps"):
+        get_preset("cpu", steps=0)
+
+
+def test_replay_stage_scores_each_training_episode_on_the_evaluation_seeds(tmp_path):
+    """The in-scene demo retargeted to the robot (the simulator's truth), stored as a training
+    episode, replays to success; an episode that never comes near the object fails; both are
+    reported per episode and by source."""
+    from stages.replay import replay
+
+    demo = trim_approach(retarget_to_robot(scene_demo("toaster", 1000, simulate=False)))
+    F = demo.fingertips
+    O = np.repeat(demo.anchor_points[None, :200], len(F), axis=0)
+    away = np.repeat(F[:1] + [0.0, 0.0, 0.3], len(F), axis=0)
+    entry = _augment_entry([(O, F, "in_scene", "train"), (O, away, "aligned", "train")])
+    task = {"name": "toaster", "success": "lever down", "prompts": ["toaster"]}
+    _, attrs = run_stage(replay, tmp_path / "r", task=task, augment=entry, seeds=1, seed0=5, execute_steps=10,
+                         start="above_table", jobs=1)
+    assert [e["successes"] for e in attrs["episodes"]] == [1, 0]
+    assert attrs["successes"] == 1 and attrs["n"] == 2
+    assert attrs["by_source"]["in_scene"]["successes"] == 1 and attrs["by_source"]["aligned"]["successes"] == 0
+    with pytest.raises(ValueError, match="replay.episodes must be one of"):
+        replay(task=task, augment=entry, out=None, episodes="some")
