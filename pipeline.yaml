@@ -238,7 +238,7 @@ stages:
       min_contact_frames: 3
   augment:                # the training set of one variant: episodes in the robot base frame, split by recording
     fn: stages.augment:augment
-    task_fields: [name, prompts]
+    task_fields: [name, prompts, anchor_prompt]
     per: task
     inputs: [{stage: align, roles: [in_the_wild]}, {stage: unproject, roles: [in_scene], as: scene},
              {stage: unproject, roles: [in_the_wild], as: wild}, {stage: retarget, as: robot_hand}]
@@ -255,6 +255,7 @@ stages:
       yaw_deg: 60.0
       fingertip_noise_m: 0.02        # U(-a, a) on the observed fingertips only
       drop_doubtful: true   # leave out the demos whose alignment the align stage doubts (attrs.dropped_doubtful)
+      wild_view: scene      # aligned wild demos' objects as the in-scene cameras see them (the robot's view) | glasses
   train:                  # the fingertip policy (vector-neuron point transformer), resumable
     fn: stages.train:train
     task_fields: [name]

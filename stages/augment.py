@@ -10,6 +10,10 @@ Validation is the same for every variant: held-out in-the-wild recordings (split
 seeded), aligned to the in-scene demo, never augmented. ``drop_doubtful`` (default) leaves out
 every demo that enters through its alignment while the align stage doubts it (attrs
 ``dropped_doubtful``: recording -> reasons); the split is drawn before, so it does not move.
+Objects of the aligned wild demos (``wild_view=…``): ``scene`` (default) the in-scene cameras'
+cloud of the object moved through the wild demo's tracks (aina_pipe.dataset.views: the view the
+robot has at deployment; the glasses see another side, 5-9 cm off in centroid on the toaster);
+``glasses`` the wild demo's own tracked points (AINA).
 Fingertips (``fingertips=…``): ``robot`` (default) the retarget stage's Ability Hand fingertips,
 what the robot can reach and what it observes of itself at deployment; ``human`` the person's
 as they are (AINA).
@@ -23,6 +27,7 @@ the frames; attrs hold the recordings, the window sizes and the augmentation spe
 """
 from __future__ import annotations
 
+WILD_VIEWS = ("scene", "glasses")  # how an aligned wild demo's objects are observed (aina_pipe.dataset.views)
 VARIANTS = {  # variant -> (train on the in-scene demo, how in-the-wild demos enter training: None | aligned | fixed)
     "aina": (True, "aligned"),
     "in_scene_only": (True, None),
@@ -36,10 +41,11 @@ def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "a
             num_points: int = 500, obs_frames: int = 10,
             pred_frames: int = 30, val_fraction: float = 0.1, seed: int = 0, translate_m: tuple = (0.3, 0.3, 0.3),
             scale: tuple = (0.8, 1.2), yaw_deg: float = 60.0, fingertip_noise_m: float = 0.02,
-            drop_doubtful: bool = True):
+            drop_doubtful: bool = True, wild_view: str = "scene"):
     import numpy as np
 
     from aina_pipe.dataset.augment import AugmentationSpec
+    from aina_pipe.dataset.views import filled_tracks, scene_view
     from aina_pipe.dataset.windows import make_episode
     from aina_pipe.geometry.align import apply_transform
 
@@ -64,9 +70,24 @@ def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "a
     n_val = max(1, int(round(val_fraction * len(wild_ids)))) if len(wild_ids) > 1 and val_fraction > 0 else 0
     val_ids = set(rng.permutation(wild_ids)[:n_val].tolist())
 
+    if wild_view not in WILD_VIEWS:
+        raise ValueError(f"task {task['name']}: augment.wild_view must be one of {WILD_VIEWS}, got {wild_view!r}")
+    prompts = list(task.get("prompts") or [])
+    anchor = prompts.index(task["anchor_prompt"]) if task.get("anchor_prompt") in prompts else 0
+
     def prompts_of(u, n_points):
         """Each of the recording's points' prompt index (M,): the unproject entry's, else all 0."""
         return np.asarray(u["prompt_index"], np.int16) if "prompt_index" in u else np.zeros(n_points, np.int16)
+
+    if wild_view == "scene" and (wild_mode == "aligned" or val_ids):  # validation is always aligned
+        if len(scene or {}) != 1:
+            raise ValueError(f"task {task['name']}: augment.wild_view=scene shows the aligned wild demos' objects as the "
+                             f"in-scene cameras saw them: it needs exactly one in-scene recording, found "
+                             f"{len(scene or {})} (augment.wild_view=glasses keeps the glasses' view)")
+        sc0 = next(iter(scene.values()))
+        first = filled_tracks(sc0["object_points"], sc0["object_visible"])[0]
+        ok = np.isfinite(first).all(axis=1)
+        scene_cloud, scene_prompt = first[ok], prompts_of(sc0, len(first))[ok]
 
     episodes = []  # (recording, source, split, points, visible, fingertips, prompt of each point)
     dropped = {}   # recording -> the align stage's doubts about its alignment
@@ -83,9 +104,12 @@ def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "a
             continue
         if uses_alignment:
             T = np.asarray(a["T_base_world"])
-            P = np.asarray(a["object_points"])
-            episodes.append((rid, "aligned", int(rid in val_ids), P, np.asarray(a["object_visible"]),
-                             apply_transform(T, tips(rid, w)), prompts_of(w, P.shape[1])))
+            P, V = np.asarray(a["object_points"]), np.asarray(a["object_visible"])
+            prompt = prompts_of(w, P.shape[1])
+            if wild_view == "scene":
+                P, prompt = scene_view(scene_cloud, scene_prompt, P, V, prompt, anchor_prompt=anchor)
+                V = np.ones(P.shape[:2], bool)
+            episodes.append((rid, "aligned", int(rid in val_ids), P, V, apply_transform(T, tips(rid, w)), prompt))
         elif wild_mode == "fixed":
             T = np.asarray(a["T_base_world_fixed"])
             P = apply_transform(T, np.asarray(w["object_points"]))

@@ -6,7 +6,8 @@ checkpoints into the engine's per-key checkpoint directory, so a killed `make tr
 where it stopped. Outputs: ``policy/policy.safetensors`` (weights, normaliser, preset; no
 pickle), ``plots/training_curves.png``; arrays ``history_*`` (per epoch: train/val loss in
 normalised units, val ADE/FDE in cm); attrs: the preset, parameter count, final validation
-ADE/FDE against the constant-velocity baseline, throughput.
+ADE/FDE against the constant-velocity baseline, the error at contact frames (``val_contact_error``:
+median and bias where the held-out targets touch the object, aina_pipe.policy.baselines), throughput.
 """
 from __future__ import annotations
 
@@ -20,7 +21,8 @@ def train(task, augment, out, *, preset: str = "cpu", seed: int = 0, max_epochs:
     import torch
 
     from aina_pipe.dataset.torch_dataset import WindowArrays, as_torch_dataset
-    from aina_pipe.policy.baselines import ade_fde_cm, constant_velocity
+    from aina_pipe.policy.baselines import ade_fde_cm, constant_velocity, contact_error_cm
+    from aina_pipe.policy.io import FingertipPolicy
     from aina_pipe.policy.io import save_policy
     from aina_pipe.policy.model import get_preset
     from aina_pipe.policy.training import plot_training_curves, train_policy
@@ -54,15 +56,20 @@ def train(task, augment, out, *, preset: str = "cpu", seed: int = 0, max_epochs:
     for key in ("train_loss", "val_loss", "val_ade_cm", "val_fde_cm"):
         out.write(f"history_{key}", np.array([np.nan if r.get(key) is None else r[key] for r in hist], np.float64),
                   units="cm" if key.endswith("_cm") else "normalised MSE")
-    cv = None
+    cv = contact = None
     if len(val_ds):
         arrays = val_ds.arrays
-        preds, targets = [], []
+        policy = FingertipPolicy.from_file(out.files("policy") / "policy.safetensors", device="cpu")
+        preds, model_preds, targets, objects, masks = [], [], [], [], []
         for i in range(len(arrays)):
             w = arrays.window(i)
             preds.append(constant_velocity(w["obs_fingertips"], p.pred_frames))
+            model_preds.append(policy(w["obs_objects"], w["obs_mask"], w["obs_fingertips"]))
             targets.append(w["target_fingertips"])
+            objects.append(w["obs_objects"][-1])
+            masks.append(w["obs_mask"])
         cv = ade_fde_cm(np.stack(preds), np.stack(targets))
+        contact = contact_error_cm(np.stack(model_preds), np.stack(targets), np.stack(objects), np.stack(masks))
     last = hist[-1] if hist else {}
     windows_trained = len(train_ds) * len(hist) if result.resumed_at_epoch is None else None  # this run's share only
     out.set_attrs(task=task["name"], variant=a["variant"], preset=p.to_json(), seed=seed, epochs=n_epochs,
@@ -71,6 +78,7 @@ def train(task, augment, out, *, preset: str = "cpu", seed: int = 0, max_epochs:
                   val_fde_cm=last.get("val_fde_cm"),
                   constant_velocity_ade_cm=None if cv is None else cv[0],
                   constant_velocity_fde_cm=None if cv is None else cv[1],
+                  val_contact_error=contact,
                   resumed_at_epoch=result.resumed_at_epoch, wall_s=wall,
                   train_windows_per_s=None if windows_trained is None else windows_trained / wall,
                   threads=torch.get_num_threads())

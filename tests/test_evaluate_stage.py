@@ -14,7 +14,14 @@ def test_unavailable_observation_and_missing_success_criterion_are_clear_errors(
         evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="lidar")
     with pytest.raises(ValueError, match="obs=perception names the objects by the in-scene demo's segmentation"):
         evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="perception",
-                 scene_segment={})
+                 scene_segment={}, start="above_table")
+    with pytest.raises(ValueError, match="start=demo needs the training set"):
+        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="oracle")
+    with pytest.raises(ValueError, match="start='home' is not available"):
+        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="oracle", start="home")
+    with pytest.raises(ValueError, match="toaster: bad rollout parameter: push_m must be >= 0"):
+        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="oracle",
+                 start="above_table", push_m=-1.0)
     with pytest.raises(ValueError, match="wiping: the registry gives no success criterion"):
         evaluate(task={"name": "wiping"}, train=train, out=None)
     import numpy as np
@@ -23,7 +30,8 @@ def test_unavailable_observation_and_missing_success_criterion_are_clear_errors(
                                          {"contact_map": {"index": "index"}})}
     with pytest.raises(ValueError, match="follows_object needs the in-scene demo's unproject entry"):
         evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="oracle",
-                 hand_orientation_cost=0.05, hand_orientation_follows_object=True, scene_hand=scene_hand, scene={})
+                 hand_orientation_cost=0.05, hand_orientation_follows_object=True, scene_hand=scene_hand, scene={},
+                 start="above_table")
 
 
 def test_ablation_rows_are_the_paper_table_and_every_variant():

@@ -159,3 +159,28 @@ def test_replay_stage_scores_each_training_episode_on_the_evaluation_seeds(tmp_p
     assert attrs["by_source"]["in_scene"]["successes"] == 1 and attrs["by_source"]["aligned"]["successes"] == 0
     with pytest.raises(ValueError, match="replay.episodes must be one of"):
         replay(task=task, augment=entry, out=None, episodes="some")
+
+
+def test_scene_view_moves_the_robots_view_of_the_object_through_the_wild_tracks():
+    from aina_pipe.dataset.views import filled_tracks, scene_view
+
+    rng = np.random.default_rng(1)
+    T = 5
+    body = rng.uniform([0.4, -0.1, 0.0], [0.6, 0.1, 0.2], (60, 3))
+    lever = rng.uniform([0.62, -0.02, 0.15], [0.66, 0.02, 0.17], (20, 3))
+    wild = np.repeat(np.concatenate([body, lever])[None], T, axis=0)
+    wild[:, 60:, 2] -= np.linspace(0, 0.07, T)[:, None]          # the lever goes down 7 cm
+    wild[3, 5] += [0.5, 0.0, 0.0]                                 # one lost track
+    visible = np.ones(wild.shape[:2], bool)
+    visible[0, 7] = False                                          # first seen at frame 1
+    scene_pts = np.array([[0.5, 0.1, 0.1], [0.64, 0.0, 0.16], [0.9, 0.0, 0.0]])
+    P, prompt = scene_view(scene_pts, np.array([0, 0, 1]), wild, visible, np.zeros(80, int))
+    assert P.shape == (T, 2, 3) and prompt.tolist() == [0, 0]     # prompt 1 is never seen in the wild: dropped
+    np.testing.assert_allclose(P[:, 0], np.repeat(scene_pts[:1], T, axis=0), atol=1e-9)  # body: static
+    np.testing.assert_allclose(P[:, 1, 2], 0.16 - np.linspace(0, 0.07, T), atol=1e-9)    # lever: down with it
+    toy = wild[:, :20] + [1.0, 0.0, 0.0]                           # a non-anchor prompt lying elsewhere
+    P, prompt = scene_view(np.array([[0.5, 0.0, 0.1], [0.52, 0.0, 0.1]]), np.array([1, 1]), toy, visible[:, :20],
+                           np.ones(20, int), anchor_prompt=0)
+    np.testing.assert_allclose(P[0].mean(axis=0), filled_tracks(toy, visible[:, :20])[0].mean(axis=0), atol=1e-9)
+    with pytest.raises(ValueError, match="never sees a prompt"):
+        scene_view(scene_pts[:1], np.array([2]), wild, visible, np.zeros(80, int))

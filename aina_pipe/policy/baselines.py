@@ -24,3 +24,29 @@ def ade_fde_cm(pred, target) -> tuple[float, float]:
         raise ValueError(f"prediction shape {pred.shape} != target shape {target.shape}")
     error_cm = 100.0 * np.linalg.norm(pred - target, axis=-1)
     return float(error_cm.mean()), float(error_cm[..., -1, :].mean())
+
+
+def contact_error_cm(pred, target, objects, mask, *, radius_m: float = 0.03) -> dict:
+    """Fingertip error where the target touches the object: the press, the hook, the grasp.
+
+    ``pred`` / ``target`` (W, Tp, 5, 3) fingertips, ``objects`` (W, N, 3) each window's object
+    points (the last observed frame), ``mask`` (W, N) the real ones; metres, one frame.  A contact
+    is a (window, frame, fingertip) whose target lies within ``radius_m`` of an object point.
+    Returns ``contacts`` (their count), ``median_cm`` (median error norm), ``bias_cm`` (the mean
+    error vector, x / y / z), ``abs_bias_cm`` (its norm); NaN figures without contacts."""
+    pred, target = np.asarray(pred, np.float64), np.asarray(target, np.float64)
+    P, M = np.asarray(objects, np.float64), np.asarray(mask, bool)
+    errs = []
+    for w in range(len(target)):
+        pts = P[w][M[w]]
+        if not len(pts):
+            continue
+        d2 = ((target[w][:, :, None, :] - pts[None, None]) ** 2).sum(-1).min(axis=-1)  # (Tp, 5)
+        near = d2 <= radius_m ** 2
+        errs.append((pred[w] - target[w])[near])
+    E = np.concatenate(errs) if errs else np.zeros((0, 3))
+    if not len(E):
+        return {"contacts": 0, "median_cm": float("nan"), "bias_cm": [float("nan")] * 3, "abs_bias_cm": float("nan")}
+    bias = 100.0 * E.mean(axis=0)
+    return {"contacts": int(len(E)), "median_cm": float(100.0 * np.median(np.linalg.norm(E, axis=1))),
+            "bias_cm": [round(float(b), 3) for b in bias], "abs_bias_cm": float(np.linalg.norm(bias))}
