@@ -50,7 +50,8 @@ def train(task, augment, out, *, preset: str = "cpu", seed: int = 0, max_epochs:
                           max_epochs=n_epochs, progress=report, checkpoint_every_s=checkpoint_every_s, device=device)
     wall = time.perf_counter() - t0
     hist = result.history
-    save_policy(out.files("policy") / "policy.safetensors", result.weights, result.normalizer_state, p,
+    policy_path = out.files("policy") / "policy.safetensors"
+    save_policy(policy_path, result.weights, result.normalizer_state, p,
                 metadata={"task": task["name"], "variant": a["variant"], "seed": seed, "epochs": n_epochs})
     plot_training_curves(hist, out.files("plots") / "training_curves.png")
     for key in ("train_loss", "val_loss", "val_ade_cm", "val_fde_cm"):
@@ -59,7 +60,7 @@ def train(task, augment, out, *, preset: str = "cpu", seed: int = 0, max_epochs:
     cv = contact = None
     if len(val_ds):
         arrays = val_ds.arrays
-        policy = FingertipPolicy.from_file(out.files("policy") / "policy.safetensors", device="cpu")
+        policy = FingertipPolicy.from_file(policy_path, device="cpu")
         preds, model_preds, targets, objects, masks = [], [], [], [], []
         for i in range(len(arrays)):
             w = arrays.window(i)

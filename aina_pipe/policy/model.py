@@ -18,6 +18,9 @@ from aina_pipe.policy.vector_neurons import VNPointEncoder
 N_FINGERTIPS = 5
 
 
+LR_SCHEDULES = ("constant", "cosine")
+
+
 @dataclass(frozen=True)
 class PolicyPreset:
     """Model and training hyper-parameters. ``object_tokens``: how many of the real object
@@ -26,7 +29,7 @@ class PolicyPreset:
     ``residual``: the head predicts each future fingertip as an offset from the last observed
     one (False: absolute positions, as in the paper).  ``steps``: training length in optimizer
     steps (the epochs follow from the training set's size, :meth:`epochs_for`); None trains
-    ``epochs`` epochs."""
+    ``epochs`` epochs.  ``lr_schedule``: ``"constant"`` or ``"cosine"`` (decayed to 0 over the run)."""
 
     name: str
     n_points: int = 500
@@ -44,6 +47,7 @@ class PolicyPreset:
     residual: bool = False
     batch_size: int = 32
     lr: float = 1e-4
+    lr_schedule: str = "constant"
     weight_decay: float = 1e-4
     epochs: int = 2000
     steps: int | None = None
@@ -51,6 +55,8 @@ class PolicyPreset:
     def __post_init__(self):
         if self.steps is not None and int(self.steps) < 1:
             raise ValueError(f"steps must be >= 1 or None, got {self.steps}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
         if int(self.epochs) < 1 or int(self.batch_size) < 1:
             raise ValueError(f"epochs and batch_size must be >= 1, got {self.epochs}, {self.batch_size}")
 
@@ -80,9 +86,11 @@ PRESETS: dict[str, PolicyPreset] = {
     # Measured (tests/benchmarks/policy.py, N = 500): ~250 training windows/s on one CPU thread;
     # 64 random object tokens (69 in all instead of 505) are what makes it fast, since the
     # transformer's cost grows with the token count.  Its length is counted in optimizer steps,
-    # so a 4-demo set trains as long as a 50-demo one; residual outputs (docs/policy.md).
+    # so a 4-demo set trains as long as a 50-demo one; residual outputs, the rate decayed over the
+    # run (docs/closed-loop.md: both underfit the press at a constant rate).
     "cpu": PolicyPreset(name="cpu", width=128, layers=2, heads=4, ff_width=256, dropout=0.1,
-                        object_tokens=64, batch_size=64, lr=1e-3, epochs=30, steps=2000, residual=True),
+                        object_tokens=64, batch_size=64, lr=1e-3, epochs=30, steps=2000, residual=True,
+                        lr_schedule="cosine"),
 }
 
 

@@ -95,8 +95,9 @@ def train_policy(train_ds, val_ds, *, preset: PolicyPreset, seed: int, checkpoin
     (checked after every step and every epoch; 0 = after every step) and after the last epoch.
     An existing checkpoint is resumed if its config hash (preset, seed, split sizes, sample
     shapes, ``data_fingerprint`` — pass the upstream cache key) matches; otherwise training
-    starts afresh with a warning. The learning rate is constant, so the number of epochs is not
-    part of the hash and a finished run can be extended. ``progress(epoch, n_epochs, metrics)`` is
+    starts afresh with a warning. With a constant learning rate the training length (epochs,
+    steps) is not part of the hash and a finished run can be extended; with a schedule
+    (:func:`learning_rate`) it is. ``progress(epoch, n_epochs, metrics)`` is
     called after every epoch (and once on resume) with that epoch's history row."""
     device = resolve_device(device)
     if len(train_ds) == 0:
@@ -104,7 +105,8 @@ def train_policy(train_ds, val_ds, *, preset: PolicyPreset, seed: int, checkpoin
     n_epochs = preset.epochs_for(len(train_ds)) if max_epochs is None else int(max_epochs)
     checkpoint_dir = Path(checkpoint_dir)
     checkpoint_dir.mkdir(parents=True, exist_ok=True)
-    config = _config_record(train_ds, val_ds, preset, seed, data_fingerprint)
+    config = _config_record(train_ds, val_ds, preset, seed, data_fingerprint, n_epochs)
+    total_steps = n_epochs * _steps_per_epoch(train_ds, preset)
     config_hash = hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()
 
     with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
@@ -154,6 +156,9 @@ def train_policy(train_ds, val_ds, *, preset: PolicyPreset, seed: int, checkpoin
                                              f"step {position['step'] + 1}")
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
+                for group in optimizer.param_groups:
+                    group["lr"] = learning_rate(preset, epoch * _steps_per_epoch(train_ds, preset) + position["step"],
+                                                total_steps)
                 optimizer.step()
                 position["step"] += 1
                 position["loss_sum"] += loss.item() * target_n.shape[0]
@@ -190,7 +195,18 @@ def _generator(seed: int, epoch: int, stream: str) -> torch.Generator:
     return torch.Generator().manual_seed(_derived_seed(seed, epoch, stream))
 
 
-def _config_record(train_ds, val_ds, preset: PolicyPreset, seed: int, data_fingerprint: str) -> dict:
+def learning_rate(preset: PolicyPreset, step: int, total_steps: int) -> float:
+    """The learning rate of optimizer step ``step`` (0-based) of ``total_steps``: ``preset.lr``
+    throughout (``lr_schedule="constant"``) or decayed to 0 along half a cosine (``"cosine"``)."""
+    if preset.lr_schedule == "constant":
+        return preset.lr
+    return 0.5 * preset.lr * (1.0 + math.cos(math.pi * min(step, total_steps) / max(total_steps, 1)))
+
+
+def _config_record(train_ds, val_ds, preset: PolicyPreset, seed: int, data_fingerprint: str,
+                   n_epochs: int) -> dict:
+    """What a checkpoint must match to be resumed; the training length enters only when the
+    learning rate depends on it (a constant-rate run can be extended)."""
     sample = train_ds[0]
     missing = [k for k in SAMPLE_KEYS if k not in sample]
     if missing:
@@ -200,10 +216,13 @@ def _config_record(train_ds, val_ds, preset: PolicyPreset, seed: int, data_finge
     for key, shape in expected.items():
         if shapes[key] != shape:
             raise ValueError(f"{key} has shape {shapes[key]}, the preset {preset.name!r} expects {shape}")
-    trajectory_fields = {k: v for k, v in dataclasses.asdict(preset).items() if k != "epochs"}
-    return {"format": CHECKPOINT_FORMAT, "preset": trajectory_fields, "seed": seed,
-            "train_windows": len(train_ds), "val_windows": 0 if val_ds is None else len(val_ds),
-            "sample_shapes": shapes, "data_fingerprint": data_fingerprint}
+    trajectory_fields = {k: v for k, v in dataclasses.asdict(preset).items() if k not in ("epochs", "steps")}
+    record = {"format": CHECKPOINT_FORMAT, "preset": trajectory_fields, "seed": seed,
+              "train_windows": len(train_ds), "val_windows": 0 if val_ds is None else len(val_ds),
+              "sample_shapes": shapes, "data_fingerprint": data_fingerprint}
+    if preset.lr_schedule != "constant":
+        record["schedule_epochs"] = int(n_epochs)
+    return record
 
 
 def _rng_tensors(device: torch.device) -> dict[str, torch.Tensor]:

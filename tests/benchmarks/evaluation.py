@@ -119,6 +119,47 @@ def bench_evaluation(seeds=range(10), videos: Path | None = None, n_videos: int 
     return out
 
 
+def bench_replay_ceiling(preset: str | None = "quick", tasks=TASKS) -> dict:
+    """{task: the replay stage's summary}: every training episode of the cached dataset replayed on
+    the evaluation's first seeds (the data's ceiling; stages/replay.py), built if missing."""
+    from aina_pipe.engine.project import Context
+
+    out = {}
+    for task in tasks:
+        ctx = Context([f"task={task}", *([f"preset={preset}"] if preset else [])])
+        summary = ctx.build("replay")
+        entry = ctx.entry("replay")
+        if summary.failed or entry is None:
+            out[task] = {"error": "; ".join(f"{f.stage}[{f.item}]: {f.error}" for f in summary.failed)}
+            continue
+        a = entry.attrs
+        out[task] = {k: a.get(k) for k in ("successes", "n", "success_rate", "wilson_95", "progress_mean",
+                                           "by_source", "seeds", "obs")}
+    return out
+
+
+def sweep_contact_thresholds(seeds=range(10), scale=(0.7, 1.0, 1.3), tasks=("toaster", "drawer")) -> dict:
+    """{task: {setting: k/n}}: the retargeted in-scene demo's pose replay with the contact
+    parameters (grasp threshold, push radius and depth when the push is on) scaled by ``scale``:
+    success must not hinge on them."""
+    from aina_pipe.evaluation.evaluate import evaluate_policy
+    from aina_pipe.evaluation.replay import ScriptedReplay, retarget_to_robot, scene_demo, trim_approach
+    from aina_pipe.evaluation.rollout import RolloutConfig
+
+    base = RolloutConfig(execute_steps=10)
+    out = {}
+    for task in tasks:
+        robot = trim_approach(retarget_to_robot(scene_demo(task, _in_scene_seed(task), simulate=False)))
+        row = {}
+        for f in scale:
+            res = evaluate_policy(task, ScriptedReplay(robot, relative="pose"), seeds, execute_steps=10,
+                                  grasp_threshold_m=f * base.grasp_threshold_m, push_m=f * base.push_m,
+                                  push_radius_m=f * base.push_radius_m)
+            row[f"x{f:g}"] = _rate(res)
+        out[task] = row
+    return out
+
+
 SWEEP_DEMO_SEEDS = {"toaster": range(1000, 1008), "drawer": range(2000, 2008), "toy": range(3100, 3108)}
 SWEEP_PITCH_DEG = {"toaster": (0, 15, 30, 45), "drawer": (0, 25, 40, 50, 60), "toy": (0, 10, 20)}
 

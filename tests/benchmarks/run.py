@@ -389,7 +389,13 @@ def main() -> None:
             print(f"robot: {json.dumps({k: v for k, v in results['robot'].items() if not isinstance(v, dict)})}", flush=True)
             from evaluation import bench_evaluation
 
+            from evaluation import bench_replay_ceiling, sweep_contact_thresholds
+
             results["evaluation"] = ev = bench_evaluation(range(10))
+            results["replay_ceiling"] = rc = bench_replay_ceiling("quick")
+            results["contact_threshold_sweep"] = sweep_contact_thresholds()
+            for t, v in rc.items():
+                print(f"replay ceiling {t} (quick): {v.get('successes')}/{v.get('n')}", flush=True)
             for t, v in ev["tasks"].items():
                 print(f"closed loop {t}: " + ", ".join(f"{k} {v[k]['successes']}/{v[k]['n']}" for k in (
                     "replay_relative", "replay_pose", "replay_pose_perception", "human_relative", "hold_still")
