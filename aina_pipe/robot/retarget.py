@@ -22,7 +22,7 @@ fingertips that come within ``radius_m`` of the object points) and the task's co
 human's lowest finger while in contact (a press is made with the robot's index whatever finger the
 person used: the index is the hand's outermost finger on the thumb side, so the rest of the
 hand stays clear of the object the lever sticks out of) and tucks every other finger
-(:func:`tucked_fingers`: fingers curled, thumb folded across the palm — a pointing hand), since a
+(:func:`tucked_fingers`: fingers curled, thumb into the palm — a pointing hand), since a
 free finger placed where the person's was meets the object before the press is down (the
 thumb's phalanx on the toaster's top, measured).
 
@@ -175,10 +175,12 @@ def tucked_fingers(style: str, cmap: dict[int, int]) -> tuple[int, ...]:
 
 def tucked_joints() -> tuple[float, float, float]:
     """(finger MCP, thumb rotator, thumb flexor) of a tucked finger, rad: fingers fully curled, the
-    thumb folded across the palm (2.4 cm in front of it, unrotated)."""
-    from aina_pipe.robot.model import FLEXOR_RANGE, MCP_RANGE
+    thumb rotated and flexed into the palm.  Folded across the palm unrotated, its tip 2.4 cm in
+    front of it, the thumb still met the toaster's top: the retargeted in-scene demo's pose replay
+    succeeded on 6 of 10 placements against 10 of 10 with it in the palm (docs/closed-loop.md)."""
+    from aina_pipe.robot.model import FLEXOR_RANGE, MCP_RANGE, ROTATOR_RANGE
 
-    return float(MCP_RANGE[1]), 0.0, float(FLEXOR_RANGE[1])
+    return float(MCP_RANGE[1]), float(ROTATOR_RANGE[0]), float(FLEXOR_RANGE[1])
 
 
 def pitch_rotation(pitch: float) -> np.ndarray:
