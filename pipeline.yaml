@@ -275,7 +275,8 @@ stages:
     fn: stages.replay:replay
     task_fields: [name, success, prompts, anchor_prompt, align_yaw]
     per: task
-    inputs: [augment, {stage: unproject, roles: [in_scene], as: scene}]
+    inputs: [augment, {stage: unproject, roles: [in_scene], as: scene},
+             {stage: retarget, roles: [in_scene], as: scene_hand}]
     versions: [mujoco, mink, scipy]
     params:
       seeds: 10             # placements per training episode: evaluate.seed0 .. + seeds - 1
@@ -291,6 +292,8 @@ stages:
       push_m: ${stages.evaluate.params.push_m}
       push_radius_m: ${stages.evaluate.params.push_radius_m}
       start: ${stages.evaluate.params.start}
+      hand_orientation_cost: ${stages.evaluate.params.hand_orientation_cost}
+      hand_orientation_follows_object: ${stages.evaluate.params.hand_orientation_follows_object}
       jobs: ${stages.evaluate.params.jobs}
   evaluate:               # closed-loop rollouts: the robot in the task scene, policy -> grasp heuristic -> IK -> physics
     fn: stages.evaluate:evaluate
@@ -313,9 +316,9 @@ stages:
       horizon_s: 15.0
       grasp_heuristic: true # thumb within grasp_threshold_m of a finger: pull those fingertips together
       grasp_threshold_m: 0.05
-      push_m: 0.0           # > 0: fingertips within push_radius_m of the object pushed this far along their motion
-      push_radius_m: 0.03   # (aina_pipe.robot.contact)
-      hand_orientation_cost: 0.0  # > 0: IK prior towards the in-scene demo's retargeted hand at its press (0.05: README)
+      push_m: 0.02          # fingertips within push_radius_m of the object pushed this far along their motion
+      push_radius_m: 0.03   # (aina_pipe.robot.contact; 0 = off; measured with the prior below: docs/closed-loop.md)
+      hand_orientation_cost: 0.05 # IK prior towards the in-scene demo's retargeted hand at its press (0 = off; docs/closed-loop.md)
       hand_orientation_follows_object: false  # true: that prior turned by the object's observed yaw vs the in-scene demo's (no gain measured: README)
       videos: 2             # mp4s of the first episodes
       rerun_episodes: 3

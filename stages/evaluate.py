@@ -37,17 +37,10 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
     cfg = dataclasses.asdict(rollout_config(
         task, obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
         horizon_s=horizon_s, grasp_heuristic=grasp_heuristic, grasp_threshold_m=grasp_threshold_m,
-        push_m=push_m, push_radius_m=push_radius_m, start=start, augment=augment, scene=scene))
+        push_m=push_m, push_radius_m=push_radius_m, start=start, hand_orientation_cost=hand_orientation_cost,
+        hand_orientation_follows_object=hand_orientation_follows_object, augment=augment, scene=scene,
+        scene_hand=scene_hand))
     reference = _prompt_sizes(scene_segment, name) if obs == "perception" else None
-    if hand_orientation_cost > 0:
-        if len(scene_hand or {}) != 1:
-            raise ValueError(f"task {name}: evaluate.hand_orientation_cost needs the in-scene demo's retarget entry "
-                             f"(exactly one in-scene recording, found {len(scene_hand or {})})")
-        cfg.update(hand_orientation_cost=hand_orientation_cost,
-                   hand_orientation=tuple(map(tuple, _task_hand_orientation(next(iter(scene_hand.values()))))))
-        if hand_orientation_follows_object:
-            anchor, points = scene_anchor_cloud(task, scene)
-            cfg.update(anchor_prompt=anchor, hand_orientation_reference=tuple(map(tuple, points)))
     if reference:
         cfg["perception_reference"] = reference
     policy = FingertipPolicy.from_file(train.files("policy") / "policy.safetensors")
@@ -145,11 +138,14 @@ def _prompt_sizes(scene_segment, task_name: str) -> tuple:
 
 def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execute_steps: int, horizon_s: float,
                    grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
-                   start: str, augment=None, scene=None):
+                   start: str, hand_orientation_cost: float = 0.0, hand_orientation_follows_object: bool = False,
+                   augment=None, scene=None, scene_hand=None):
     """The :class:`~aina_pipe.evaluation.rollout.RolloutConfig` of the evaluate stage's rollout
     parameters (the replay stage runs the same), a clear error naming the task for a bad value.
     ``start="demo"`` takes the start offsets from the training episodes of ``augment``, each
-    relative to the in-scene demo's anchor cloud (``scene``, the frame they are aligned to)."""
+    relative to the in-scene demo's anchor cloud (``scene``, the frame they are aligned to);
+    ``hand_orientation_cost`` > 0 the prior's orientation from the in-scene retarget entry
+    (``scene_hand``)."""
     import numpy as np
 
     from aina_pipe.evaluation.replay import demo_start_offsets, training_episodes
@@ -168,6 +164,15 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
         eps = training_episodes(augment, dt=0.1, anchor_prompt=anchor, scene_anchor_points=points)
         extra = dict(start="demo", anchor_prompt=anchor,
                      start_offsets=_nested_tuple(demo_start_offsets(eps)))
+    if hand_orientation_cost > 0:
+        if len(scene_hand or {}) != 1:
+            raise ValueError(f"task {name}: evaluate.hand_orientation_cost needs the in-scene demo's retarget entry "
+                             f"(exactly one in-scene recording, found {len(scene_hand or {})})")
+        extra.update(hand_orientation_cost=hand_orientation_cost,
+                     hand_orientation=_nested_tuple(_task_hand_orientation(next(iter(scene_hand.values())))))
+        if hand_orientation_follows_object:
+            anchor, points = scene_anchor_cloud(task, scene)
+            extra.update(anchor_prompt=anchor, hand_orientation_reference=_nested_tuple(points))
     try:
         return RolloutConfig(obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
                              horizon_s=horizon_s, grasp_heuristic=grasp_heuristic,

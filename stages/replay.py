@@ -19,10 +19,11 @@ every (episode, seed), the same per source (``by_source``) and per episode (``ep
 from __future__ import annotations
 
 
-def replay(task, augment, out, scene=None, *, seeds: int = 10, seed0: int = 100_000, episodes: str = "all",
+def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, seed0: int = 100_000, episodes: str = "all",
            obs: str = "oracle", obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 10,
            horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
-           push_m: float = 0.0, push_radius_m: float = 0.03, start: str = "demo", jobs: int = 2):
+           push_m: float = 0.0, push_radius_m: float = 0.03, start: str = "demo", hand_orientation_cost: float = 0.0,
+           hand_orientation_follows_object: bool = False, jobs: int = 2):
     import json
 
     import numpy as np
@@ -42,7 +43,10 @@ def replay(task, augment, out, scene=None, *, seeds: int = 10, seed0: int = 100_
         raise ValueError(f"task {name}: replay.seeds must be >= 1, got {seeds}")
     cfg = rollout_config(task, obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
                          horizon_s=horizon_s, grasp_heuristic=grasp_heuristic, grasp_threshold_m=grasp_threshold_m,
-                         push_m=push_m, push_radius_m=push_radius_m, start=start, augment=augment, scene=scene)
+                         push_m=push_m, push_radius_m=push_radius_m, start=start,
+                         hand_orientation_cost=hand_orientation_cost,
+                         hand_orientation_follows_object=hand_orientation_follows_object, augment=augment,
+                         scene=scene, scene_hand=scene_hand)
     anchor, points = scene_anchor_cloud(task, scene) if scene else (_anchor_index(task), None)
     eps = training_episodes(augment, dt=1.0 / cfg.control_hz, anchor_prompt=anchor, scene_anchor_points=points)
     eps = [e for e in eps if episodes == "all" or e.source == episodes or e.split == episodes]
