@@ -28,7 +28,7 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
 
     import numpy as np
 
-    from aina_pipe.evaluation.evaluate import evaluate_policy
+    from aina_pipe.evaluation.evaluate import evaluate_policies
     from aina_pipe.evaluation.replay import ScriptedReplay, training_episodes
     from aina_pipe.evaluation.rollout import OBSERVATIONS
     from aina_pipe.metrics import wilson_interval
@@ -57,14 +57,17 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
     success = np.zeros((len(eps), len(seed_list)), bool)
     progress = np.zeros((len(eps), len(seed_list)), np.float32)
     rows = []
-    for i, ep in enumerate(eps):
-        res = evaluate_policy(name, ScriptedReplay(ep, relative=relative), seed_list, jobs=jobs, **_fields(cfg))
+    def on_episode(done, total, summary):
+        out.progress(done / total, f"episode {done}/{total}")
+
+    results = evaluate_policies(name, [ScriptedReplay(ep, relative=relative) for ep in eps], seed_list, jobs=jobs,
+                                on_episode=on_episode, **_fields(cfg))
+    for i, (ep, res) in enumerate(zip(eps, results)):
         success[i] = [bool(e["success"]) for e in res["episodes"]]
         progress[i] = [float(e.get("progress_max", 0.0) or 0.0) for e in res["episodes"]]
         rows.append({"recording": ep.recording, "source": ep.source, "split": ep.split, "start_frame": ep.start,
                      "successes": int(success[i].sum()), "n": len(seed_list), "reasons": res["reasons"],
                      "progress_mean": float(progress[i].mean())})
-        out.progress((i + 1) / len(eps), f"{ep.recording}: {rows[-1]['successes']}/{len(seed_list)}")
 
     def summary(sel):
         k, n = int(success[sel].sum()), int(success[sel].size)

@@ -33,40 +33,54 @@ def evaluate_policy(task: str, policy_fn: Callable, seeds: Iterable[int], *, pla
     ``on_episode(done, total, summary)`` is called after each episode (progress). ``jobs`` > 1
     runs episodes in that many processes (the policy must pickle; one torch thread each): every
     episode is a function of (task, seed, config), so the result does not depend on ``jobs``."""
+    return evaluate_policies(task, [policy_fn], seeds, placement=placement, return_results=return_results,
+                             on_episode=on_episode, jobs=jobs, **cfg)[0]
+
+
+def evaluate_policies(task: str, policies: list[Callable], seeds: Iterable[int], *, placement: dict | None = None,
+                      return_results: bool = False, on_episode: Callable[[int, int, dict], None] | None = None,
+                      jobs: int = 1, **cfg) -> list[dict]:
+    """:func:`evaluate_policy` of each of ``policies`` on the same ``seeds`` (one summary each, in
+    order), every episode in one process pool: many short evaluations (the replay stage's one per
+    training episode) pay for starting the workers once.  ``on_episode`` counts over all of them."""
     from aina_pipe.metrics import wilson_interval
 
     config = RolloutConfig(**cfg)
     seeds = [int(s) for s in seeds]
     t0 = time.perf_counter()
-    outcomes: dict[int, tuple[dict, object]] = {}
+    runs = [(p, i) for p in range(len(policies)) for i in range(len(seeds))]
+    outcomes: dict[tuple[int, int], tuple[dict, object]] = {}
 
-    def done(i: int, outcome) -> None:
-        outcomes[i] = outcome
+    def done(key: tuple[int, int], outcome) -> None:
+        outcomes[key] = outcome
         if on_episode is not None:
-            on_episode(len(outcomes), len(seeds), outcome[0])
+            on_episode(len(outcomes), len(runs), outcome[0])
 
-    if jobs > 1 and len(seeds) > 1:
+    if jobs > 1 and len(runs) > 1:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         ctx = multiprocessing.get_context("forkserver")
-        with ProcessPoolExecutor(max_workers=min(int(jobs), len(seeds)), mp_context=ctx,
+        with ProcessPoolExecutor(max_workers=min(int(jobs), len(runs)), mp_context=ctx,
                                  initializer=_one_torch_thread) as pool:
-            futures = {pool.submit(_episode, task, policy_fn, seed, config, placement): i for i, seed in enumerate(seeds)}
+            futures = {pool.submit(_episode, task, policies[p], seeds[i], config, placement): (p, i) for p, i in runs}
             for f in as_completed(futures):
                 done(futures[f], f.result())
     else:
-        for i, seed in enumerate(seeds):
-            done(i, _episode(task, policy_fn, seed, config, placement))
-    episodes = [outcomes[i][0] for i in range(len(seeds))]
-    results = [outcomes[i][1] for i in range(len(seeds))]
-    n = len(episodes)
-    k = sum(bool(e["success"]) for e in episodes)
-    out = {"task": task, "n": n, "successes": k, "success_rate": k / n if n else float("nan"),
-           "wilson_95": list(wilson_interval(k, n)), "reasons": dict(Counter(e["reason"] for e in episodes)),
-           "episodes": episodes, "wall_s": time.perf_counter() - t0, "config": config_dict(config)}
-    if return_results:
-        out["results"] = results
+        for p, i in runs:
+            done((p, i), _episode(task, policies[p], seeds[i], config, placement))
+    wall = time.perf_counter() - t0
+    out = []
+    for p in range(len(policies)):
+        episodes = [outcomes[p, i][0] for i in range(len(seeds))]
+        n = len(episodes)
+        k = sum(bool(e["success"]) for e in episodes)
+        row = {"task": task, "n": n, "successes": k, "success_rate": k / n if n else float("nan"),
+               "wilson_95": list(wilson_interval(k, n)), "reasons": dict(Counter(e["reason"] for e in episodes)),
+               "episodes": episodes, "wall_s": wall, "config": config_dict(config)}
+        if return_results:
+            row["results"] = [outcomes[p, i][1] for i in range(len(seeds))]
+        out.append(row)
     return out
 
 
