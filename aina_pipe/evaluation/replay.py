@@ -182,15 +182,18 @@ class TrainingEpisode:
         return False
 
 
-ALIGNED_SOURCES = ("in_scene", "aligned")  # episodes in the in-scene demo's frame (augment's sources)
+ALIGNED_SOURCES = ("in_scene", "aligned")
+CONTACT_SLACK_M = 0.01  # a hand that never comes within the contact radius (a drawer's hook: the handle is not in
+                        # the cloud, the fingertips stay 3-5 cm from its points) is at its closest within this  # episodes in the in-scene demo's frame (augment's sources)
 
 
 def training_episodes(entry, *, dt: float, anchor_prompt: int = 0, contact_radius_m: float = 0.03,
                       before_contact_s: float = 1.0, scene_anchor_points=None) -> list[TrainingEpisode]:
     """Every episode of the augment ``entry`` (train and val) as it holds them, from
     ``before_contact_s`` before the first frame where a fingertip comes within
-    ``contact_radius_m`` of the episode's object points (the person's reach before it starts
-    where the robot's base is; :func:`trim_approach` for the in-scene demo).  ``anchor_points``:
+    ``contact_radius_m`` of the episode's object points, or within :data:`CONTACT_SLACK_M` of its
+    closest approach when it never does (the person's reach before it starts where the robot's
+    base is; :func:`trim_approach` for the in-scene demo).  ``anchor_points``:
     for the episodes in the in-scene demo's frame (:data:`ALIGNED_SOURCES`) ``scene_anchor_points``
     (M, 3) when given — the in-scene cameras' view of the anchor object, the view an evaluation
     observes, so the placement is registered like with like (a wild demo's cloud is the side the
@@ -210,7 +213,7 @@ def training_episodes(entry, *, dt: float, anchor_prompt: int = 0, contact_radiu
         if not sel.any():
             sel = masks[e]
         d = np.linalg.norm(F[:, :, None, :] - O[:, None, masks[e], :], axis=-1).min(axis=(1, 2))  # (T,)
-        first = int(np.argmax(d <= contact_radius_m)) if (d <= contact_radius_m).any() else 0
+        first = int(np.argmax(d <= max(contact_radius_m, d.min() + CONTACT_SLACK_M)))
         k = max(0, first - int(round(before_contact_s / dt)))
         anchor = O[k][sel]
         if scene_anchor_points is not None and a["sources"][e] in ALIGNED_SOURCES:
