@@ -19,8 +19,9 @@ every (episode, seed), the same per source (``by_source``) and per episode (``ep
 from __future__ import annotations
 
 
-def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, seed0: int = 100_000, episodes: str = "all",
-           obs: str = "oracle", obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 10,
+def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, seed0: int = 100_000,
+           episodes: str = "all", obs: str = "oracle", obs_noise_m: float = 0.003, execution: str = "receding",
+           execute_steps: int = 10,
            horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
            push_m: float = 0.0, push_radius_m: float = 0.03, start: str = "demo", hand_orientation_cost: float = 0.0,
            hand_orientation_follows_object: bool = False, jobs: int = 2):
@@ -57,6 +58,7 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
     success = np.zeros((len(eps), len(seed_list)), bool)
     progress = np.zeros((len(eps), len(seed_list)), np.float32)
     rows = []
+
     def on_episode(done, total, summary):
         out.progress(done / total, f"episode {done}/{total}")
 

@@ -99,7 +99,7 @@ def test_training_episodes_start_before_contact_and_register_through_the_scene_c
     with pytest.raises(ValueError, match="no 'val' episode"):
         demo_start_offsets(eps[:1], split="val")
     hook = F.copy()
-    hook[:, 1, 1] += 0.045                  # a hook whose fingertips stay 4.5 cm from the cloud (the handle is not in it)
+    hook[:, 1, 1] += 0.045                  # a hook 4.5 cm from the cloud all along (the handle is not in it)
     ep = training_episodes(_augment_entry([(O, hook, "in_scene", "train")]), dt=0.1, contact_radius_m=0.03)[0]
     d = np.linalg.norm(hook[:, 1, None] - O[0][None], axis=-1).min(axis=1)
     assert ep.start == int(np.argmax(d <= d.min() + 0.01)) - 10 > 0

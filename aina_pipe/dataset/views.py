@@ -8,8 +8,9 @@ in-scene demo's does, so the in-scene cameras' cloud of it is a view of the wild
 from the robot's side; :func:`scene_view` moves that cloud through the wild demo: each scene
 point follows the median displacement of its ``neighbours`` nearest wild points of the same
 prompt since the wild demo's first frame (the lever goes down with the lever's points, a drawer
-slides out with the drawer's, the static body stays; the median outvotes a lost track).  A prompt other than the anchor (the toy, which lies elsewhere
-in every demo) is first moved by the offset between the two clouds' centroids.
+slides out with the drawer's, the static body stays; the median outvotes a lost track).  A
+prompt other than the anchor (the toy, which lies elsewhere in every demo) is first moved by the
+offset between the two clouds' centroids.
 
 Frames: one frame for every argument (the robot base frame in the augment stage), metres.
 """

@@ -182,9 +182,10 @@ class TrainingEpisode:
         return False
 
 
-ALIGNED_SOURCES = ("in_scene", "aligned")
-CONTACT_SLACK_M = 0.01  # a hand that never comes within the contact radius (a drawer's hook: the handle is not in
-                        # the cloud, the fingertips stay 3-5 cm from its points) is at its closest within this  # episodes in the in-scene demo's frame (augment's sources)
+ALIGNED_SOURCES = ("in_scene", "aligned")  # episodes in the in-scene demo's frame (augment's sources)
+# A hand that never comes within the contact radius (a drawer's hook: the handle is not in the cloud,
+# its fingertips stay 3-5 cm from the nearest point) is in contact within this of its closest approach.
+CONTACT_SLACK_M = 0.01
 
 
 def training_episodes(entry, *, dt: float, anchor_prompt: int = 0, contact_radius_m: float = 0.03,

@@ -24,8 +24,8 @@ def bench_training(preset: str | None = "quick", variant: str = "aina") -> dict:
                 row[label] = {"error": "; ".join(f"{f.stage}[{f.item}]: {f.error}" for f in summary.failed)}
                 continue
             a = trained.attrs
-            row[label] = {k: a.get(k) for k in ("val_ade_cm", "val_fde_cm", "val_contact_error", "train_windows", "val_windows",
-                                                 "train_windows_per_s", "wall_s", "parameters", "epochs")}
+            row[label] = {k: a.get(k) for k in ("val_ade_cm", "val_fde_cm", "val_contact_error", "train_windows",
+                                                 "val_windows", "train_windows_per_s", "wall_s", "parameters", "epochs")}
             row["constant_velocity"] = {"val_ade_cm": a.get("constant_velocity_ade_cm"),
                                         "val_fde_cm": a.get("constant_velocity_fde_cm")}
         out[task] = row
