@@ -123,14 +123,13 @@ def bench_replay_ceiling(preset: str | None = "quick", tasks=TASKS) -> dict:
     """{task: the replay stage's summary}: every training episode of the cached dataset replayed on
     the evaluation's first seeds (the data's ceiling; stages/replay.py), built if missing."""
     from aina_pipe.engine.project import Context
+    from training import built_entry
 
     out = {}
     for task in tasks:
-        ctx = Context([f"task={task}", *([f"preset={preset}"] if preset else [])])
-        summary = ctx.build("replay")
-        entry = ctx.entry("replay")
-        if summary.failed or entry is None:
-            out[task] = {"error": "; ".join(f"{f.stage}[{f.item}]: {f.error}" for f in summary.failed)}
+        entry, error = built_entry(Context([f"task={task}", *([f"preset={preset}"] if preset else [])]), "replay")
+        if error is not None:
+            out[task] = {"error": error}
             continue
         a = entry.attrs
         out[task] = {k: a.get(k) for k in ("successes", "n", "success_rate", "wilson_95", "progress_mean",

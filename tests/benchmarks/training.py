@@ -10,6 +10,15 @@ REPO = Path(__file__).resolve().parents[2]
 TASKS = ("toaster", "drawer", "toy")
 
 
+def built_entry(ctx, stage: str):
+    """(the entry of ``stage`` in ``ctx``, built if missing, None) or (None, what failed)."""
+    summary = ctx.build(stage)
+    entry = ctx.entry(stage)
+    if summary.failed or entry is None:
+        return None, "; ".join(f"{f.stage}[{f.item}]: {f.error}" for f in summary.failed)
+    return entry, None
+
+
 def bench_training(preset: str | None = "quick", variant: str = "aina") -> dict:
     from aina_pipe.engine.project import Context
 
@@ -18,10 +27,9 @@ def bench_training(preset: str | None = "quick", variant: str = "aina") -> dict:
         row = {}
         for label, extra in (("model", []), ("no_objects", ["+train.preset_overrides.use_objects=false"])):
             ctx = Context([f"task={task}", f"variant={variant}", *([f"preset={preset}"] if preset else []), *extra])
-            summary = ctx.build("train")
-            trained = ctx.entry("train")
-            if summary.failed or trained is None:
-                row[label] = {"error": "; ".join(f"{f.stage}[{f.item}]: {f.error}" for f in summary.failed)}
+            trained, error = built_entry(ctx, "train")
+            if error is not None:
+                row[label] = {"error": error}
                 continue
             a = trained.attrs
             row[label] = {k: a.get(k) for k in ("val_ade_cm", "val_fde_cm", "val_contact_error", "train_windows",
