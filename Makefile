@@ -18,7 +18,7 @@ OVERRIDES = task=$(TASK) $(if $(PRESET),preset=$(PRESET)) $(if $(VARIANT),varian
 # OpenMP for numpy/scipy wheels, EGL + Mesa (llvmpipe) for MuJoCo offscreen rendering, libusb for open3d.
 DEBIAN_LIBS ?= libgomp1 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libusb-1.0-0
 
-.PHONY: setup system-libs dataset stage inspect train eval ablation status test bench clean
+.PHONY: setup system-libs dataset stage inspect train eval ablation status test bench chaos clean
 
 setup: $(STAMP)
 
@@ -68,6 +68,9 @@ test: setup
 
 bench: setup              ## figures to tests/benchmarks/results.json
 	$(BIN)/python tests/benchmarks/run.py --out tests/benchmarks/results.json
+
+chaos: setup              ## kill, corrupt and misuse the toy project; a table of tried / survived / lost
+	$(BIN)/python tests/chaos/run.py $(ARGS)
 
 clean:                    ## the venv and the default cache (not a shared cache.dir elsewhere)
 	rm -rf $(VENV) .aina-cache .pytest_cache .hypothesis
