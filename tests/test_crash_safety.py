@@ -91,6 +91,24 @@ def test_two_publishes_of_one_key_first_wins_atomically(tmp_path):
     assert not dirs[1].exists() and store.verify_entry("s", key) == []
 
 
+def test_a_forced_replace_never_leaves_the_entry_absent(tmp_path, monkeypatch):
+    """--force publishes over an existing entry; a kill at any rename must leave a readable entry."""
+    store = Store(tmp_path / "cache")
+    key = "cd" * 32
+    for payload, replace in ((b"old", False), (b"new", True)):
+        d = store.new_staging_dir()
+        (d / "data.bin").write_bytes(payload)
+        store.seal(d, {"stage": "s", "key": key, "record": {}, "arrays": {}, "attrs": {}})
+        if replace:
+            seen, rename = [], os.rename
+            monkeypatch.setattr(os, "rename", lambda a, b: (seen.append(store.read_manifest("s", key) is not None),
+                                                            rename(a, b)))
+        store.publish(d, "s", key, replace=replace)
+    assert all(seen), "an os.rename of the replace ran while the entry had no manifest (a kill there loses it)"
+    assert (store.layout.entry_dir("s", key) / "data.bin").read_bytes() == b"new"
+    assert store.verify_entry("s", key) == [] and not list(store.layout.staging.glob("replaced-*"))
+
+
 def test_two_runs_on_one_cache_at_once_both_succeed_and_compute_each_entry_once(toy):
     cmd = [sys.executable, "-m", "aina_pipe.cli", "run", "--json", "smooth.sleep_s=0.02"]
     procs = [subprocess.Popen(cmd, cwd=toy.root, env=toy.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -49,6 +49,24 @@ def _is_locked(staging: Path) -> bool:
     return False
 
 
+def exchange_dirs(a: Path, b: Path) -> bool:
+    """Swap two directories in one atomic step (Linux renameat2 RENAME_EXCHANGE), so a replaced
+    entry is never absent; False where the system or filesystem cannot."""
+    import ctypes
+    import errno
+
+    renameat2 = getattr(ctypes.CDLL(None, use_errno=True), "renameat2", None)
+    if renameat2 is None:
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    if renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP, errno.EXDEV):
+        return False
+    raise OSError(code, os.strerror(code), str(a), None, str(b))
+
+
 class CorruptEntry(RuntimeError):
     """An entry whose files do not match its manifest."""
 
@@ -263,10 +281,14 @@ class Store:
     def publish(self, staging: Path, stage: str, key: str, *, replace: bool = False) -> bool:
         """Atomically move a sealed staging dir into place. Returns False (and discards the
         staging dir) when an entry with this key already exists and `replace` is False:
-        the first publish of a key wins."""
+        the first publish of a key wins. `replace` (--force) swaps the new entry in with one
+        atomic exchange where the filesystem allows, so the key never reads as absent."""
         dest = self.layout.entry_dir(stage, key)
         dest.parent.mkdir(parents=True, exist_ok=True)
         try:
+            if replace and dest.is_dir() and exchange_dirs(staging, dest):  # staging now holds the old entry
+                os.rename(staging, self.layout.staging / f"replaced-{uuid.uuid4().hex}")
+                return True
             for _ in range(3):
                 if dest.is_dir() and (replace or self.read_manifest(stage, key) is None):
                     # replacing (--force), or a leftover without a valid manifest: set it aside

@@ -53,8 +53,8 @@ def install(point: str) -> None:
         _wrap(store.Store, "publish", before=lambda self, staging, stage, key, **k: stage == "smooth")
     elif point == "after-publish-before-ref":
         _wrap(store.Store, "write_ref", before=lambda self, task, stage, item, ref: stage == "smooth")
-    elif point == "between-force-renames":  # --force: the old entry is set aside, the new one not yet in place
-        _wrap(os, "rename", after=lambda src, dst, *a, **k: "replaced-" in str(dst))
+    elif point == "force-replacing":  # --force: the new entry swapped in, the old one not yet removed
+        _wrap(store, "exchange_dirs", after=lambda a, b: True)
     elif point == "mid-ledger-write":
         from aina_pipe.engine import ledger
 

@@ -131,7 +131,7 @@ def probes() -> list[tuple[str, object]]:
         ("sealing: before the manifest", killpoint_probe("before-seal", "run", "-q")),
         ("sealed, before the publish rename", killpoint_probe("after-seal-before-publish", "run", "-q")),
         ("published, before its ref", killpoint_probe("after-publish-before-ref", "run", "-q")),
-        ("--force between its two renames", killpoint_probe("between-force-renames", "run", "-q", "--force",
+        ("--force while replacing the entry", killpoint_probe("force-replacing", "run", "-q", "--force",
                                                             "smooth", prepare=_prepare_cached,
                                                             after_kill=_readable_before_rerun)),
         ("before the ledger write", killpoint_probe("mid-ledger-write", "run", "-q")),
