@@ -302,7 +302,8 @@ def cmd_gc(args) -> int:
     _, overrides = _split_positional(args.args, 0, ())
     ctx = Context(overrides)
     grace = _parse_duration(args.grace)
-    removed = ctx.store.gc(grace_seconds=grace, dry_run=args.dry_run)
+    links: list[Path] = []
+    removed = ctx.store.gc(grace_seconds=grace, dry_run=args.dry_run, links=links)
     remote = ctx.remote()
     if remote is not None:
         from aina_pipe.engine.remote import RemoteUnavailable
@@ -312,6 +313,8 @@ def cmd_gc(args) -> int:
         except RemoteUnavailable as exc:
             print(f"warning: {exc}", file=sys.stderr)
     verb = "would remove" if args.dry_run else "removed"
+    for link in links:
+        print(f"left {link} alone: a symlink (gc never follows links nor deletes their targets)")
     for reason, path, size in removed:
         print(f"{verb} {path} ({size / 1e6:.2f} MB, {reason})")
     print(f"{verb} {len(removed)} item(s), {sum(s for *_, s in removed) / 1e6:.2f} MB")
@@ -469,12 +472,12 @@ def main(argv: list[str] | None = None) -> int:
     args.args = [*args.args, *extra]
     from aina_pipe.engine.config import ConfigError
     from aina_pipe.engine.dag import PipelineError
-    from aina_pipe.engine.layout import InvalidName
+    from aina_pipe.engine.layout import InvalidName, NotACache
 
     previous = _sigterm_interrupts()
     try:
         return args.fn(args)
-    except (ConfigError, PipelineError, InvalidName) as exc:
+    except (ConfigError, PipelineError, InvalidName, NotACache) as exc:
         print(f"aina {args.command}: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -1,5 +1,7 @@
 """On-disk layout of a cache root, defined in one place.
 
+    aina-cache.json                    the marker: this directory is an aina cache ({"format": 1, ...});
+                                       written when the cache is created, required by gc and verify
     objects/<stage>/<key[:2]>/<key>/   one Zarr v3 group per entry, manifest.json inside
     staging/<uuid>/                    entries being written (garbage after a crash)
     refs/<task>/<stage>/<item>.json    last successful key (+ its key record) per item
@@ -10,6 +12,7 @@
     checkpoints/<stage>/<key>/         a long stage's resumable state (e.g. training), kept across
                                        a killed run, removed once the entry is published
     memo/                              memoised source hashes and code fingerprints
+    inspect/<task>/<stage>-<item>.rrd  recordings written by `aina inspect`
 """
 from __future__ import annotations
 
@@ -23,6 +26,10 @@ _KEY = re.compile(r"^[0-9a-f]{64}$")
 
 class InvalidName(ValueError):
     """A stage, item, task or key name that could escape the cache root."""
+
+
+class NotACache(ValueError):
+    """A cache directory that is not one: a file, or a non-empty folder without the marker."""
 
 
 @functools.lru_cache(maxsize=65536)
@@ -47,10 +54,18 @@ class CacheLayout:
     """Paths inside one cache root. Every path handed out is validated."""
 
     MANIFEST = "manifest.json"
+    MARKER = "aina-cache.json"
+    FORMAT = 1  # of the whole layout, recorded in the marker
+    TOP_LEVEL = frozenset({MARKER, "objects", "staging", "refs", "failures", "ledger", "logs", "locks",
+                           "checkpoints", "memo", "inspect"})
 
     def __init__(self, root: str | Path):
         self.root = Path(root).expanduser().resolve()
         self._root = str(self.root)
+
+    @property
+    def marker(self) -> Path:
+        return self.root / self.MARKER
 
     @property
     def objects(self) -> Path:

@@ -7,6 +7,17 @@ import sys
 from pathlib import Path
 
 
+def cache_dir(cfg: dict, root: Path) -> Path:
+    """cache.dir, relative to the project root unless absolute; an empty one is an error, never the root."""
+    from aina_pipe.engine.config import ConfigError
+
+    raw = (cfg.get("cache") or {}).get("dir", ".aina-cache")
+    if raw is None or not str(raw).strip():
+        raise ConfigError(f"cache.dir is empty ({raw!r}): give the cache directory, e.g. cache.dir=.aina-cache")
+    path = Path(os.path.expanduser(str(raw)))
+    return path if path.is_absolute() else root / path
+
+
 class Context:
     """Project root, composed config, pipeline and store for one invocation."""
 
@@ -20,8 +31,7 @@ class Context:
             sys.path.insert(0, str(self.root))
         self.cfg = compose_config(self.root, overrides)
         self.pipeline = Pipeline.from_config(self.cfg)
-        cache_dir = Path(os.path.expanduser(str(self.cfg.get("cache", {}).get("dir", ".aina-cache"))))
-        self.store = Store(cache_dir if cache_dir.is_absolute() else self.root / cache_dir)
+        self.store = Store(cache_dir(self.cfg, self.root))
 
     @property
     def task(self) -> str:

@@ -4,7 +4,9 @@ An entry is a Zarr v3 group at `objects/<stage>/<key[:2]>/<key>/` with a
 `manifest.json` that lists every file with its size and crc32c. Entries are
 written under `staging/<uuid>/`, sealed (checksums, then the manifest), and
 published with one atomic directory rename; readers trust only directories that
-hold a manifest. See layout.py for the whole tree.
+hold a manifest. A root is a cache only when it holds the marker `aina-cache.json`
+(Store._open writes it into a new cache; gc refuses a root without it). See layout.py for the
+whole tree.
 """
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
-from aina_pipe.engine.layout import CacheLayout
+from aina_pipe.engine.layout import CacheLayout, InvalidName, NotACache, check_key, check_name
 
 MANIFEST_FORMAT = 1
 _STAGING_LOCKS: dict[str, int] = {}  # staging dir -> fd holding its flock, in this process
@@ -47,6 +49,55 @@ def _is_locked(staging: Path) -> bool:
     finally:
         os.close(fd)
     return False
+
+
+def _children(d: Path, links: list[Path]) -> list[Path]:
+    """The sorted children of the real directory `d`, symlinks left out (appended to `links`, never
+    followed; so is `d` when it is one). [] when `d` is missing or not a directory."""
+    if d.is_symlink():
+        links.append(d)
+        return []
+    try:
+        with os.scandir(d) as it:
+            entries = sorted(it, key=lambda e: e.name)
+    except (FileNotFoundError, NotADirectoryError):
+        return []
+    kids: list[Path] = []
+    for e in entries:
+        (links if e.is_symlink() else kids).append(Path(e.path))
+    return kids
+
+
+def _tree_bytes(p: Path) -> int:
+    """Bytes of a file, or of the files below a directory, without following symlinks."""
+    if p.is_symlink() or not p.is_dir():
+        return p.lstat().st_size
+    return sum(os.lstat(os.path.join(d, f)).st_size for d, _, files in os.walk(p) for f in files)
+
+
+def _is_entry_name(stage: str, key: str) -> bool:
+    try:
+        check_name("stage", stage)
+        check_key(key)
+    except InvalidName:
+        return False
+    return True
+
+
+def _is_empty(d: Path) -> bool:
+    with os.scandir(d) as it:
+        return next(it, None) is None
+
+
+def _write_marker(layout: CacheLayout) -> None:
+    """Create the root and its marker (when two processes race, the first marker stands)."""
+    layout.root.mkdir(parents=True, exist_ok=True)
+    try:
+        fd = os.open(layout.marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+    except FileExistsError:
+        return
+    with os.fdopen(fd, "w") as fh:
+        json.dump({"format": CacheLayout.FORMAT, "created_at": time.time(), "host": socket.gethostname()}, fh)
 
 
 class CorruptEntry(RuntimeError):
@@ -167,11 +218,56 @@ class Entry:
 
 
 class Store:
-    """One local cache root."""
+    """One local cache root. Opening one creates the cache in a missing or empty directory and
+    refuses anything else that is not a cache (see `_open`)."""
 
     def __init__(self, root: str | Path):
+        if isinstance(root, str) and not root.strip():
+            raise NotACache("the cache directory is empty: give a path")
         self.layout = CacheLayout(root)
         self.root = self.layout.root
+        self._open()
+
+    # -- the root ------------------------------------------------------------------------
+    def _open(self) -> None:
+        """Keep a marked cache; write the marker into a missing or empty directory, or into a cache
+        an older aina-pipe made (see `_older_cache`: it is adopted); raise NotACache otherwise."""
+        if self.layout.marker.is_file():
+            return
+        problem = self._not_a_cache()
+        if problem is None:
+            _write_marker(self.layout)
+        elif not self.layout.marker.is_file():  # not created by a concurrent process meanwhile
+            raise NotACache(f"{self.root} is not an aina cache: {problem}")
+
+    def _not_a_cache(self) -> str | None:
+        """Why the unmarked root cannot become a cache, or None when it can."""
+        if not self.root.exists():
+            return None
+        if not self.root.is_dir():
+            return "it is a file"
+        if _is_empty(self.root) or self._older_cache():
+            return None
+        return (f"it is not empty and has no {CacheLayout.MARKER} (point cache.dir at a new or empty "
+                "directory, or at an existing cache)")
+
+    def _older_cache(self) -> bool:
+        """Whether the unmarked root is a cache made before the marker existed: nothing at its top
+        that the layout does not name, and an entry with a valid manifest in objects/ or a ref to a
+        64-hex key in refs/ (a bare staging/ or objects/ of other files is not enough)."""
+        with os.scandir(self.root) as it:
+            if any(e.name not in CacheLayout.TOP_LEVEL for e in it):
+                return False
+        if any(self.read_manifest(e.stage, e.key) is not None for e in self.iter_entries()):
+            return True
+        return any(_is_entry_name(stage, str(ref["key"])) for _, stage, _, ref in self.iter_refs())
+
+    def require_marker(self) -> None:
+        """Raise NotACache unless the root holds this version's marker; whatever deletes calls it first."""
+        m = read_json(self.layout.marker)
+        if not isinstance(m, dict) or m.get("format") != CacheLayout.FORMAT:
+            raise NotACache(f"{self.root} is not an aina cache (its {CacheLayout.MARKER} is missing, unreadable "
+                            f"or not format {CacheLayout.FORMAT}): refusing to delete anything in it")
 
     # -- entries -------------------------------------------------------------------------
     def has_entry(self, stage: str, key: str) -> bool:
@@ -210,16 +306,21 @@ class Store:
         return problems
 
     def iter_entries(self) -> Iterator[EntryRef]:
-        if not self.layout.objects.is_dir():
-            return
-        for stage_dir in sorted(self.layout.objects.iterdir()):
-            for shard in sorted(p for p in stage_dir.iterdir() if p.is_dir()):
-                for d in sorted(shard.iterdir()):
-                    if (d / CacheLayout.MANIFEST).is_file():
-                        yield EntryRef(stage_dir.name, d.name)
+        """Every published entry; symlinks under objects/ are not followed."""
+        for stage, d in self._entry_paths([]):
+            if _is_entry_name(stage, d.name) and (d / CacheLayout.MANIFEST).is_file():
+                yield EntryRef(stage, d.name)
+
+    def _entry_paths(self, links: list[Path]) -> Iterator[tuple[str, Path]]:
+        """(stage, path) of everything at objects/<stage>/<shard>/, symlinks appended to `links`."""
+        for stage_dir in _children(self.layout.objects, links):
+            for shard in _children(stage_dir, links):
+                for d in _children(shard, links):
+                    yield stage_dir.name, d
 
     def quarantine(self, stage: str, key: str) -> Path | None:
         """Move a corrupt entry out of objects/ (gc deletes it later); return where it went."""
+        self.require_marker()
         d = self.layout.entry_dir(stage, key)
         if not d.exists():
             return None
@@ -321,51 +422,67 @@ class Store:
                 yield path.parts[-3], path.parts[-2], path.stem, ref
 
     # -- garbage collection ---------------------------------------------------------------
-    def gc(self, *, grace_seconds: float = 3600.0, dry_run: bool = False) -> list[tuple[str, Path, int]]:
-        """Remove staging leftovers and entries no ref points to (a ref's current key and its
-        few recent ones count), if older than the grace period. Returns (reason, path, bytes)
-        for everything removed (or, dry, removable)."""
+    def gc(self, *, grace_seconds: float = 3600.0, dry_run: bool = False,
+           links: list[Path] | None = None) -> list[tuple[str, Path, int]]:
+        """Remove staging leftovers, abandoned leases and entries no ref points to (a ref's current key
+        and its few recent ones count), if older than the grace period. Refuses a root without the
+        marker. Symlinks under staging/, locks/ and objects/ are never followed nor removed: they are
+        appended to `links`. Returns (reason, path, bytes) for everything removed (or, dry, removable)."""
+        self.require_marker()
+        links = [] if links is None else links
         now = time.time()
         removed = []
 
-        def size_of(p: Path) -> int:
-            return sum(f.stat().st_size for f in p.rglob("*") if f.is_file()) if p.is_dir() else p.stat().st_size
-
         def drop(reason: str, p: Path) -> None:
-            removed.append((reason, p, size_of(p)))
-            if dry_run:
-                return
-            if p.is_dir():  # out of objects/ in one rename, then delete: never a half-deleted entry
-                aside = self.layout.staging / f"gc-{uuid.uuid4().hex}"
-                self.layout.staging.mkdir(parents=True, exist_ok=True)
-                os.rename(p, aside)
-                shutil.rmtree(aside, ignore_errors=True)
-            else:
-                p.unlink(missing_ok=True)
+            removed.append((reason, p, _tree_bytes(p)))
+            if not dry_run:
+                self._remove(p)
 
-        if self.layout.staging.is_dir():
-            for p in sorted(self.layout.staging.iterdir()):
-                if p.suffix == ".lock" or _is_locked(p) or now - p.stat().st_mtime < grace_seconds:
-                    continue
-                drop("staging leftover", p)
-                Path(f"{p}.lock").unlink(missing_ok=True)
-            for lock in self.layout.staging.glob("*.lock"):
-                if not Path(str(lock)[:-5]).exists() and not _is_locked(Path(str(lock)[:-5])):
-                    lock.unlink(missing_ok=True)
-        locks = self.root / "locks"
-        for p in sorted(locks.glob("*/*.lease")) if locks.is_dir() else []:
-            if now - p.stat().st_mtime >= max(grace_seconds, 120.0):  # live holders refresh theirs every few s
-                drop("abandoned lease", p)
-        reachable = {(stage, k) for _, stage, _, ref in self.iter_refs() for k in (ref["key"], *ref.get("recent", ()))}
-        if self.layout.objects.is_dir():
-            for stage_dir in sorted(self.layout.objects.iterdir()):
-                for shard in sorted(p for p in stage_dir.iterdir() if p.is_dir()):
-                    for d in sorted(shard.iterdir()):
-                        if (stage_dir.name, d.name) in reachable:
-                            continue
-                        marker = d / CacheLayout.MANIFEST
-                        age = now - (marker.stat().st_mtime if marker.exists() else d.stat().st_mtime)
-                        if age >= grace_seconds:
-                            drop("unreachable from refs" if marker.exists() else "entry without manifest", d)
+        for p in self._staging_leftovers(now - grace_seconds, links):
+            drop("staging leftover", p)
+        if not dry_run:
+            self._remove_orphan_locks()
+        for p in self._abandoned_leases(now - max(grace_seconds, 120.0), links):  # live ones refresh every few s
+            drop("abandoned lease", p)
+        for reason, p in self._unreachable_entries(now - grace_seconds, links):
+            drop(reason, p)
         return removed
 
+    def _remove(self, p: Path) -> None:
+        """Delete a file or a real directory (out of objects/ in one rename, then deleted: never a
+        half-deleted entry)."""
+        if p.is_symlink() or not p.is_dir():
+            p.unlink(missing_ok=True)
+            return
+        aside = self.layout.staging / f"gc-{uuid.uuid4().hex}"
+        self.layout.staging.mkdir(parents=True, exist_ok=True)
+        os.rename(p, aside)
+        shutil.rmtree(aside, ignore_errors=True)
+
+    def _staging_leftovers(self, cutoff: float, links: list[Path]) -> Iterator[Path]:
+        for p in _children(self.layout.staging, links):
+            if p.suffix != ".lock" and not _is_locked(p) and p.lstat().st_mtime <= cutoff:
+                yield p
+
+    def _remove_orphan_locks(self) -> None:
+        """Delete the lock files of staging dirs that are gone (and that no live process holds)."""
+        for lock in (p for p in _children(self.layout.staging, []) if p.suffix == ".lock"):
+            base = lock.with_suffix("")
+            if not os.path.lexists(base) and not _is_locked(base):
+                lock.unlink(missing_ok=True)
+
+    def _abandoned_leases(self, cutoff: float, links: list[Path]) -> Iterator[Path]:
+        for stage_dir in _children(self.root / "locks", links):
+            for p in _children(stage_dir, links):
+                if p.name.endswith(".lease") and p.lstat().st_mtime <= cutoff:
+                    yield p
+
+    def _unreachable_entries(self, cutoff: float, links: list[Path]) -> Iterator[tuple[str, Path]]:
+        reachable = {(stage, k) for _, stage, _, ref in self.iter_refs() for k in (ref["key"], *ref.get("recent", ()))}
+        for stage, d in self._entry_paths(links):
+            if (stage, d.name) in reachable:
+                continue
+            marker = d / CacheLayout.MANIFEST
+            sealed = marker.is_file()
+            if (marker if sealed else d).lstat().st_mtime <= cutoff:
+                yield ("unreachable from refs" if sealed else "entry without manifest"), d
