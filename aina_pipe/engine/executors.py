@@ -6,6 +6,7 @@ every job (dependents of a failed job get a "skipped" result without running).
 """
 from __future__ import annotations
 
+import os
 from typing import Callable, Protocol
 
 from aina_pipe.engine.job import JobResult, JobSpec, run_job
@@ -82,8 +83,8 @@ class LocalExecutor:
 
         ctx = multiprocessing.get_context("forkserver")
         # workers fork from a server that has already imported the engine and zarr (~0.4 s each)
-        ctx.set_forkserver_preload(["aina_pipe.engine.job", "zarr", "numpy"])
-        pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
+        ctx.set_forkserver_preload(["aina_pipe.engine.executors", "aina_pipe.engine.job", "zarr", "numpy"])
+        pool = self._fresh_pool(None, ctx)
         running: dict = {}
         suspects: list[str] = []
         started: set[str] = set()
@@ -135,8 +136,29 @@ class LocalExecutor:
     def _fresh_pool(self, pool, ctx):
         from concurrent.futures import ProcessPoolExecutor
 
-        pool.shutdown(wait=False, cancel_futures=True)
-        return ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+        return ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx, initializer=_exit_with_parent)
+
+
+def _exit_with_parent() -> None:
+    """Pool initializer: a daemon thread ends this worker once the run's process is gone
+    (SIGKILL and OOM included), so no worker outlives it holding the caller's stdout and stderr.
+    The forkserver and the resource tracker then exit by themselves: their pipes close with the workers."""
+    import multiprocessing
+    import threading
+
+    parent = multiprocessing.parent_process()  # the run's process (a forkserver worker's own parent is the server)
+    if parent is not None:
+        threading.Thread(target=_exit_when_ready, args=(parent.sentinel,), name="exit-with-parent", daemon=True).start()
+
+
+def _exit_when_ready(sentinel: int) -> None:
+    """Block until ``sentinel`` (a pipe the parent holds open) reaches EOF, then exit at once."""
+    from multiprocessing.connection import wait
+
+    wait([sentinel])
+    os._exit(1)
 
 
 def _terminate_workers(pool, grace_s: float = 5.0) -> None:
