@@ -255,6 +255,7 @@ def cmd_show(args) -> int:
              f"path    {ctx.store.layout.entry_dir(plain[0], key)}",
              f"made    on {m.get('host')} in {t.get('seconds', 0):.3f} s, peak {m.get('peak_rss_mb', 0):.0f} MB, "
              f"for {m.get('produced_for')}",
+             *([f"timings {json.dumps(t['stage'])}"] if t.get("stage") else []),
              f"size    {sum(s for s, _ in m['files'].values()) / 1e6:.2f} MB in {len(m['files'])} files", ""]
     rows = [("array", "shape", "dtype", "chunks", "frame", "units", "other attrs")]
     for name, a in m["arrays"].items():

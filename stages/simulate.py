@@ -10,10 +10,13 @@ In the wild, ``render_for_rectify`` (the rectify stage's focal_scale, width, hei
 renders only the front SLAM pixels that rectification reads (half the render time, a simulation
 ~1.4x faster); the rest of those images stays black. rectify refuses a recording rendered for a
 rectification that reads less than it needs. null renders the whole fisheye images.
+Its timings (wall_s, render_s, sim_fps) are in the manifest (``aina show``), not in the entry's attrs.
 ``render_rgb`` (off by default: no stage reads the Aria RGB camera, whose 336 × 252 fisheye costs a
 75°-wide pinhole render per frame) adds the camera-rgb stream.
 """
 from __future__ import annotations
+
+TIMINGS = ("wall_s", "render_s", "sim_fps")  # of the simulator's summary: into the manifest's timings, not attrs
 
 
 def simulate(recording, task, out, *, rate_hz: float = 10.0, render_rgb: bool = False,
@@ -41,4 +44,5 @@ def simulate(recording, task, out, *, rate_hz: float = 10.0, render_rgb: bool = 
         summary = simulate_scene_recording(task["name"], int(recording["seed"]), folder, T_world_base=T_world_base,
                                            table_height=table_height_scene, **common)
     summary.pop("out_dir", None)
+    out.set_timings(**{k: summary.pop(k) for k in TIMINGS})  # the manifest's: the entry's files stay the same bytes
     out.set_attrs(passthrough=False, kind=kind, **summary)

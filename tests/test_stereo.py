@@ -81,6 +81,25 @@ def test_remap_tables_are_built_once_per_calibration(calibs):
     assert build_stereo_rectification(*calibs, focal_scale=1.2, width=256, height=256) is not a
 
 
+def test_a_calibration_equal_only_to_rounding_gets_its_own_rectification(calibs):
+    """The cache keys on exact values: a calibration read back through sophus (1e-16 off) must not
+    get the rectification another one built first, or the poses depend on the process's history."""
+    import dataclasses
+
+    import aina_pipe.geometry.rectify as R
+
+    left, right = calibs
+    T = right.T_device_camera.copy()
+    T[0, 0] = np.nextafter(T[0, 0], 2.0)
+    near = dataclasses.replace(right, T_device_camera=T)
+    first = build_stereo_rectification(left, right, focal_scale=1.1, width=64, height=64)
+    second = build_stereo_rectification(left, near, focal_scale=1.1, width=64, height=64)
+    assert second is not first
+    R._CACHE.clear()
+    fresh = build_stereo_rectification(left, near, focal_scale=1.1, width=64, height=64)
+    np.testing.assert_array_equal(second.T_device_rect, fresh.T_device_rect)
+
+
 @pytest.fixture(scope="module")
 def rect_margin(calibs):
     return build_stereo_rectification(*calibs, focal_scale=1.25, width=512, height=512, right_margin_px=176)

@@ -71,6 +71,17 @@ def test_show_ls_history_and_status(toy):
     assert states[("pool", "demo")] == "stale"
 
 
+def test_stage_timings_go_to_the_manifest_and_show_not_into_the_entrys_files(toy):
+    toy.edit("toystages/smooth.py", "    out.set_attrs(window=window)", "    out.set_attrs(window=window)\n"
+             "    out.set_timings(wall_s=time.perf_counter())")
+    toy.run_json()
+    key = json.loads((toy.cache / "refs/demo/smooth/rec-0.json").read_text())["key"]
+    entry = toy.cache / "objects/smooth" / key[:2] / key
+    assert json.loads((entry / "manifest.json").read_text())["timings"]["stage"]["wall_s"] > 0
+    assert "wall_s" not in (entry / "zarr.json").read_text()
+    assert 'timings {"wall_s": ' in toy.aina("show", "smooth", "rec-0").stdout
+
+
 def test_inspect_writes_an_rrd_with_the_entry_and_its_upstream(toy, tmp_path):
     rrd = tmp_path / "lift.rrd"
     out = toy.aina("inspect", "lift", "rec-1", "--out", str(rrd)).stdout

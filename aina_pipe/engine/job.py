@@ -235,7 +235,7 @@ def _compute(spec: JobSpec, store: Store, log: Path) -> JobResult:
             "stage": spec.stage, "key": spec.key, "record": spec.record,
             "produced_for": {"task": spec.task, "item": spec.item, "run_id": spec.run_id},
             "arrays": writer.arrays, "file_dirs": writer.file_dirs, "attrs": writer.attrs,
-            "timings": {"started": started, "seconds": seconds}, "peak_rss_mb": _peak_rss_mb(),
+            "timings": {"started": started, "seconds": seconds, "stage": writer.timings}, "peak_rss_mb": _peak_rss_mb(),
         }, written)
         published = store.publish(staging, spec.stage, spec.key, replace=spec.replace)
         staging = None

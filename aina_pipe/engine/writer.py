@@ -134,6 +134,7 @@ class EntryWriter:
         self.arrays: dict[str, dict] = {}
         self.file_dirs: list[str] = []
         self.attrs: dict = {}
+        self.timings: dict = {}
         self._raw: set[str] = set()  # arrays whose chunks are written directly (no codec)
 
     def _compressors(self, dtype):
@@ -236,6 +237,11 @@ class EntryWriter:
 
     def set_attrs(self, **attrs) -> None:
         self.attrs.update(jsonable(attrs))
+
+    def set_timings(self, **figures) -> None:
+        """How long parts of the stage took (seconds, rates): they go into the manifest's
+        ``timings``, not into the Zarr metadata, so an entry's files are the same bytes for the same key."""
+        self.timings.update(jsonable(figures))
 
     def files(self, name: str) -> Path:
         """An empty directory inside the entry for outputs that are files in their own

@@ -8,7 +8,7 @@ frame shifted by the baseline B along x, so a 3D point at depth Z lands on the s
 both images with disparity d = f·B/Z (pixels).
 
 Remap tables come from projectaria_tools' own Fisheye624 ``project`` (with its validity
-checks), evaluated once per calibration and kept in a small in-process cache.
+checks), evaluated once per calibration (its exact values) and kept in a small in-process cache.
 """
 from __future__ import annotations
 
@@ -138,8 +138,10 @@ def _project_grid(calib, rays_camera: np.ndarray) -> np.ndarray:
 
 
 def _calib_fingerprint(c) -> tuple:
-    return (c.label, c.model, tuple(np.round(c.params, 12)), c.width, c.height, c.valid_radius_px,
-            tuple(np.round(c.T_device_camera.ravel(), 12)))
+    """The exact values: calibrations equal only to rounding (one read back through sophus, one
+    the simulator's) must not share a cached rectification, or its poses depend on which came first."""
+    return (c.label, c.model, np.asarray(c.params, np.float64).tobytes(), c.width, c.height, c.valid_radius_px,
+            np.asarray(c.T_device_camera, np.float64).tobytes())
 
 
 _CACHE: dict[tuple, StereoRectification] = {}
