@@ -114,7 +114,8 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
     out.set_attrs(task=name, variant=train.attrs.get("variant"), successes=res["successes"], n=res["n"],
                   success_rate=res["success_rate"], wilson_95=res["wilson_95"], reasons=res["reasons"],
                   progress_max_mean=progress_mean, replay_ceiling=ceiling,
-                  config=res["config"], wall_s=res["wall_s"], seeds=[seeds[0], seeds[-1]])
+                  config=res["config"], seeds=[seeds[0], seeds[-1]])
+    out.set_timings(wall_s=res["wall_s"])
 
 
 def _replay_ceiling(replay) -> dict | None:

@@ -80,9 +80,9 @@ def train(task, augment, out, *, preset: str = "cpu", seed: int = 0, max_epochs:
                   constant_velocity_ade_cm=None if cv is None else cv[0],
                   constant_velocity_fde_cm=None if cv is None else cv[1],
                   val_contact_error=contact,
-                  resumed_at_epoch=result.resumed_at_epoch, wall_s=wall,
-                  train_windows_per_s=None if windows_trained is None else windows_trained / wall,
-                  threads=torch.get_num_threads())
+                  resumed_at_epoch=result.resumed_at_epoch)
+    out.set_timings(wall_s=wall, train_windows_per_s=None if windows_trained is None else windows_trained / wall,
+                    threads=torch.get_num_threads())
 
 
 def visualize(rec, entry, item: str = "task", augment=None):

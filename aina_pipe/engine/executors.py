@@ -138,10 +138,10 @@ class LocalExecutor:
 
         if pool is not None:
             pool.shutdown(wait=False, cancel_futures=True)
-        return ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx, initializer=_exit_with_parent)
+        return ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx, initializer=exit_with_parent)
 
 
-def _exit_with_parent() -> None:
+def exit_with_parent() -> None:
     """Pool initializer: a daemon thread ends this worker once the run's process is gone
     (SIGKILL and OOM included), so no worker outlives it holding the caller's stdout and stderr.
     The forkserver and the resource tracker then exit by themselves: their pipes close with the workers."""

@@ -209,6 +209,11 @@ class Entry:
     def attrs(self) -> dict:
         return dict(self.manifest.get("attrs", {}))
 
+    @property
+    def timings(self) -> dict:
+        """The stage's own timing figures (seconds, rates; EntryWriter.set_timings): in the manifest only."""
+        return dict(self.manifest.get("timings", {}).get("stage", {}))
+
     def keys(self) -> list[str]:
         return list(self.manifest.get("arrays", {}))
 

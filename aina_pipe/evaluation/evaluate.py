@@ -62,7 +62,7 @@ def evaluate_policies(task: str, policies: list[Callable], seeds: Iterable[int],
 
         ctx = multiprocessing.get_context("forkserver")
         with ProcessPoolExecutor(max_workers=min(int(jobs), len(runs)), mp_context=ctx,
-                                 initializer=_one_torch_thread) as pool:
+                                 initializer=_episode_worker) as pool:
             futures = {pool.submit(_episode, task, policies[p], seeds[i], config, placement): (p, i) for p, i in runs}
             for f in as_completed(futures):
                 done(futures[f], f.result())
@@ -95,7 +95,11 @@ def _episode(task: str, policy_fn: Callable, seed: int, config: RolloutConfig, p
                  "detail": f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"}, None)
 
 
-def _one_torch_thread() -> None:
+def _episode_worker() -> None:
+    """Pool initializer: one torch thread per episode worker, and the worker ends with the run."""
+    from aina_pipe.engine.executors import exit_with_parent
+
+    exit_with_parent()
     try:
         import torch
 

@@ -31,7 +31,7 @@ def bench_training(preset: str | None = "quick", variant: str = "aina") -> dict:
             if error is not None:
                 row[label] = {"error": error}
                 continue
-            a = trained.attrs
+            a = {**trained.attrs, **trained.timings}
             row[label] = {k: a.get(k) for k in ("val_ade_cm", "val_fde_cm", "val_contact_error", "train_windows",
                                                  "val_windows", "train_windows_per_s", "wall_s", "parameters", "epochs")}
             row["constant_velocity"] = {"val_ade_cm": a.get("constant_velocity_ade_cm"),
