@@ -241,3 +241,9 @@ def test_codec_auto_compresses_float_sensor_arrays_losslessly(tmp_path, codec, c
     back = np.asarray(store.open_entry("disparity", key)["disparity"])
     assert np.array_equal(back, d, equal_nan=True)
     assert (on_disk < 0.5 * d.nbytes) if compressed else (on_disk >= d.nbytes)
+
+
+def test_an_unknown_executor_is_one_line_naming_it(toy):
+    proc = toy.aina("run", "executor.name=ray")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.strip() == "aina run: unknown executor.name 'ray'; available: local, dask"

@@ -176,10 +176,13 @@ def _terminate_workers(pool, grace_s: float = 5.0) -> None:
 
 
 def make_executor(name: str, jobs: int, **options) -> Executor:
+    """The executor `executor.name` names, with its `executor.*` options (the local one ignores the dask ones)."""
+    from aina_pipe.engine.config import ConfigError
+
     if name == "local":
         return LocalExecutor(jobs)
     if name == "dask":
         from aina_pipe.engine.dask_executor import DaskExecutor
 
         return DaskExecutor(jobs, **options)
-    raise ValueError(f"unknown executor {name!r}; available: local, dask")
+    raise ConfigError(f"unknown executor.name {name!r}; available: local, dask")
