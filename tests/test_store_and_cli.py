@@ -244,6 +244,6 @@ def test_codec_auto_compresses_float_sensor_arrays_losslessly(tmp_path, codec, c
 
 
 def test_an_unknown_executor_is_one_line_naming_it(toy):
-    proc = toy.aina("run", "executor.name=ray")
+    proc = toy.aina("run", "executor.name=ray", check=False)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.strip() == "aina run: unknown executor.name 'ray'; available: local, dask"
