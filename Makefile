@@ -18,9 +18,23 @@ OVERRIDES = task=$(TASK) $(if $(PRESET),preset=$(PRESET)) $(if $(VARIANT),varian
 # OpenMP for numpy/scipy wheels, EGL + Mesa (llvmpipe) for MuJoCo offscreen rendering, libusb for open3d.
 DEBIAN_LIBS ?= libgomp1 libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libusb-1.0-0
 
-.PHONY: setup system-libs dataset stage inspect train eval ablation status test bench chaos clean
+# LeRobot's own venv (its pins clash with ours: requirements-lerobot.txt); aina_pipe/export/lerobot_env.py looks here
+LEROBOT_VENV  := .venv-lerobot
+LEROBOT_STAMP := $(LEROBOT_VENV)/.installed
+# FFmpeg's shared libraries: torchcodec, LeRobot's video decoder, loads them from the system
+LEROBOT_DEBIAN_LIBS ?= libavdevice59 libavfilter8 libavformat59 libavcodec59 libavutil57 libswscale6 libswresample4
+
+.PHONY: setup system-libs lerobot-venv dataset stage inspect train eval ablation export status test bench chaos clean
 
 setup: $(STAMP)
+
+lerobot-venv: $(LEROBOT_STAMP)   ## LeRobot 0.4.4 and its pinned torch (~4 GB download, 8.3 GB on disk; ~17 min here)
+	@$(MAKE) --no-print-directory system-libs DEBIAN_LIBS="$(LEROBOT_DEBIAN_LIBS)"
+
+$(LEROBOT_STAMP): requirements-lerobot.txt
+	@test -x $(LEROBOT_VENV)/bin/python || $(PYTHON) -m venv $(LEROBOT_VENV)
+	$(LEROBOT_VENV)/bin/python -m pip install -q --disable-pip-version-check -r requirements-lerobot.txt
+	@sha256sum requirements-lerobot.txt > $(LEROBOT_STAMP)
 
 $(STAMP): requirements.txt requirements-nodeps.txt pyproject.toml
 	@$(MAKE) --no-print-directory system-libs
@@ -60,6 +74,10 @@ eval: setup
 ablation: setup           ## the paper's Table I in simulation: every dataset variant trained + evaluated on the same seeds
 	$(BIN)/python -m aina_pipe.evaluation.ablation $(OVERRIDES) -j $(JOBS)
 
+export: setup lerobot-venv  ## the training set and the robot executing it as LeRobot datasets (builds what they need)
+	$(BIN)/aina run export $(OVERRIDES) -j $(JOBS)
+	$(BIN)/aina export lerobot $(OVERRIDES)
+
 status: setup
 	$(BIN)/aina status $(OVERRIDES)
 
@@ -72,5 +90,5 @@ bench: setup              ## figures to tests/benchmarks/results.json
 chaos: setup              ## kill, corrupt and misuse the toy project; a table of tried / survived / lost
 	$(BIN)/python tests/chaos/run.py $(ARGS)
 
-clean:                    ## the venv and the default cache (not a shared cache.dir elsewhere)
-	rm -rf $(VENV) .aina-cache .pytest_cache .hypothesis
+clean:                    ## the venvs and the default cache (not a shared cache.dir elsewhere)
+	rm -rf $(VENV) $(LEROBOT_VENV) .aina-cache .pytest_cache .hypothesis

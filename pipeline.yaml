@@ -30,6 +30,7 @@ variant: aina             # training-set variant (the paper's Table I): aina | i
 
 targets:                  # named groups for `aina run <target>` / make
   dataset: [augment]
+  export: [lerobot_training, lerobot_robot]   # `aina export lerobot`, `make export`
 
 stages:
   simulate:               # simulated recordings (kind sim_wild | sim_scene); real ones pass through
@@ -323,3 +324,24 @@ stages:
       videos: 2             # mp4s of the first episodes
       rerun_episodes: 3
       jobs: 2               # episodes in parallel processes (results do not depend on it)
+  lerobot_training:       # the training set as a LeRobot dataset (v3), written by LeRobot 0.4.4 in .venv-lerobot
+    fn: stages.lerobot_training:lerobot_training
+    task_fields: [name, instruction]
+    per: task
+    inputs: [augment, {stage: align, roles: [in_the_wild]}, {stage: ingest}, {stage: rectify, roles: [in_the_wild]}]
+    versions: [lerobot@requirements-lerobot.txt]
+    params:
+      glasses_view: rect_left  # in the wild: rect_left (the rectified left SLAM image, grey as RGB) | rgb (the Aria
+                               # RGB image, where ingested: real recordings, or simulate.render_rgb=true) | none
+      scene_cameras: true   # in scene: each RGB-D camera's colour image as a video
+      vcodec: libsvtav1     # LeRobot's video codec (libsvtav1 | h264 | hevc)
+  lerobot_robot:          # the robot replaying the training episodes (the replay stage's executions) as a LeRobot dataset
+    fn: stages.lerobot_robot:lerobot_robot
+    task_fields: [name, instruction]
+    per: task
+    inputs: [replay, augment]
+    versions: [lerobot@requirements-lerobot.txt, mujoco]
+    params:
+      cameras: true         # the in-scene RGB-D pair's colour (front_left, front_right) re-rendered per step
+      camera_px: [320, 240] # their video size (width, height; the in-scene recordings' 640 x 480 scaled)
+      vcodec: ${stages.lerobot_training.params.vcodec}

@@ -5,6 +5,7 @@
     aina explain STAGE ITEM [key=value ...]
     aina ls [STAGE] | aina show STAGE ITEM | aina verify | aina gc | aina history STAGE
     aina inspect STAGE [ITEM] [--spawn | --serve] [--out FILE.rrd]
+    aina export lerobot [training | robot] [key=value ...]
 
 Overrides are Hydra's (`task=drawer`, `track.num_points=300`, `cache.dir=/data/aina`).
 Heavy libraries are imported only by the commands that need them.
@@ -422,6 +423,50 @@ def cmd_inspect(args) -> int:
     return 0
 
 
+# -- export ------------------------------------------------------------------------------
+EXPORTS = {"training": "lerobot_training", "robot": "lerobot_robot"}  # kind -> the stage writing it
+
+
+def cmd_export(args) -> int:
+    """The task's LeRobot datasets (default both kinds) from its cached training set; a kind whose
+    stage is cached is a no-op. Prints each dataset's repo id, size and folder."""
+    from aina_pipe.export.lerobot_env import LeRobotUnavailable, lerobot_python
+
+    plain, overrides = _split_positional(args.args, 2, ("FORMAT", "KIND"))
+    if not plain or plain[0] != "lerobot":
+        raise SystemExit("aina export: name the format: `aina export lerobot [training|robot] task=…`")
+    kinds = plain[1:] or list(EXPORTS)
+    if kinds[0] not in EXPORTS:
+        raise SystemExit(f"aina export: no kind {kinds[0]!r}; kinds are: {', '.join(EXPORTS)}")
+    ctx = Context(overrides)
+    if ctx.entry("augment") is None:
+        given = " ".join(o for o in overrides if o.split("=")[0] in ("preset", "variant", "exclude"))
+        raise SystemExit(f"aina export: task {ctx.task}'s training set is not built yet: build it with "
+                         f"`aina run dataset task={ctx.task}{' ' + given if given else ''}` (or `make export`, "
+                         "which builds everything it needs)")
+    try:
+        lerobot_python()
+    except LeRobotUnavailable as exc:
+        raise SystemExit(f"aina export: {exc}") from None
+    from aina_pipe.engine.executors import make_executor
+    from aina_pipe.engine.runner import run_pipeline
+
+    summary = run_pipeline(ctx.pipeline, ctx.store, ctx.root, make_executor("local", 1),
+                           targets=[EXPORTS[k] for k in kinds], quiet=args.quiet or bool(os.environ.get("CI")),
+                           remote=ctx.remote())
+    if summary.failed:
+        _print_summary(summary, True)
+        return 1
+    for kind in kinds:
+        e = ctx.entry(EXPORTS[kind])
+        a = e.attrs
+        print(f"{kind}: {a['repo_id']}  {a['episodes']} episodes, {a['frames']} frames, {a['fps']} fps\n"
+              f"  {e.path / a['dataset']}")
+    print("open one (LeRobot's viewer; .rrd with --save 1): .venv-lerobot/bin/lerobot-dataset-viz --repo-id REPO_ID "
+          "--root FOLDER --episode-index 0 --save 1 --output-dir /tmp/viz")
+    return 0
+
+
 # -- main --------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="aina", description=__doc__.split("\n\n")[0])
@@ -461,6 +506,9 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--spawn", action="store_true", help="open the native viewer")
     i.add_argument("--serve", action="store_true", help="serve the web viewer")
     i.add_argument("--out", help="where to write the .rrd (default: <cache>/inspect/<task>/<stage>-<item>.rrd)")
+    x = add("export", cmd_export, "the task's training set and robot episodes as LeRobot datasets (cached stages)",
+            "lerobot [training|robot] [overrides]")
+    x.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     return p
 
 

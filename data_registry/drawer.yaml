@@ -2,6 +2,7 @@
 # preset=quick: 1 + 4 demos for tests and first runs. Seeds fix each demo (placement, person, motion).
 name: drawer
 prompts: ["white box"]
+instruction: "slide the white drawer open"   # the task in words: the LeRobot episodes' task
 placement_range_m: [0.5, 0.3]
 success: "drawer at >= 75% of its travel and at rest"
 recordings:

@@ -2,6 +2,7 @@
 # preset=quick: 1 + 4 demos for tests and first runs. Seeds fix each demo (placement, person, motion).
 name: toaster
 prompts: ["toaster"]
+instruction: "push the toaster's lever down"   # the task in words: the LeRobot episodes' task
 placement_range_m: [0.3, 0.5]
 success: "lever at >= 80% of its travel"
 hints: {toaster: {size_m: [0.2, 0.45]}}  # segment: clusters of another extent (m) are not the toaster (pieces split off by stereo holes)

@@ -2,6 +2,7 @@
 # preset=quick: 1 + 4 demos for tests and first runs. Seeds fix each demo (placement, person, motion).
 name: toy
 prompts: ["pink toy", "bowl"]
+instruction: "pick up the pink toy and drop it into the bowl"   # the task in words: the LeRobot episodes' task
 anchor_prompt: bowl   # align on the bowl: it stays put (the evaluation fixes it); the toy lies elsewhere in every demo
 align_yaw: hand       # the bowl is round: its cloud says nothing about the yaw, the hand does (objects: the default)
 hints: {"pink toy": {size_m: [0.05, 0.12]}}  # segment: the toy is 8 cm long; a smaller cluster it is touched through

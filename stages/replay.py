@@ -15,6 +15,14 @@ on this data can score, and a quality gate on the data itself.
 Outputs: ``success`` (E, S) and ``progress`` (E, S) per episode and seed, ``report/results.json``
 and ``report/results.md``; attrs: ``successes`` / ``n`` / ``success_rate`` / ``wilson_95`` over
 every (episode, seed), the same per source (``by_source``) and per episode (``episodes``).
+The executions themselves, every control step of every (episode, seed) back to back (robot base
+frame, m; q13 in ``ACTUATED_JOINTS`` order, rad; what the LeRobot export's robot episodes hold):
+``rollout_q`` (ΣT, 13) the joints measured at the start of each step, ``rollout_q_target``
+(ΣT, 13) the set-points commanded, ``rollout_fingertips`` (ΣT, 5, 3) the measured joints' FK,
+``rollout_object_points`` (ΣT, N, 3) float16 the object points observed, ``rollout_qpos`` (ΣT, nq)
+MuJoCo's whole state then (what re-renders the scene's cameras); ``rollout_start`` /
+``rollout_length`` (E, S) where each execution's steps lie, ``rollout_reason`` (E, S) how it ended;
+attrs ``rollout_config`` the RolloutConfig they ran with (it rebuilds each seed's scene).
 """
 from __future__ import annotations
 
@@ -31,7 +39,7 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
 
     from aina_pipe.evaluation.evaluate import evaluate_policies
     from aina_pipe.evaluation.replay import ScriptedReplay, training_episodes
-    from aina_pipe.evaluation.rollout import OBSERVATIONS
+    from aina_pipe.evaluation.rollout import OBSERVATIONS, config_dict
     from aina_pipe.metrics import wilson_interval
     from stages.evaluate import _anchor_index, rollout_config, scene_anchor_cloud
 
@@ -63,7 +71,7 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
         out.progress(done / total, f"episode {done}/{total}")
 
     results = evaluate_policies(name, [ScriptedReplay(ep, relative=relative) for ep in eps], seed_list, jobs=jobs,
-                                on_episode=on_episode, **_fields(cfg))
+                                on_episode=on_episode, return_results=True, **_fields(cfg))
     for i, (ep, res) in enumerate(zip(eps, results)):
         success[i] = [bool(e["success"]) for e in res["episodes"]]
         progress[i] = [float(e.get("progress_max", 0.0) or 0.0) for e in res["episodes"]]
@@ -81,6 +89,8 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
     by_source = {s: summary(sources == s) for s in sorted(set(sources))}
     out.write("success", success, rows="training episodes (attrs episodes)", cols="seeds")
     out.write("progress", progress, rows="training episodes (attrs episodes)", cols="seeds")
+    _write_rollouts(out, [res.pop("results") for res in results], [[e["reason"] for e in res["episodes"]]
+                                                                     for res in results], cfg.n_points)
     report = out.files("report")
     (report / "results.json").write_text(json.dumps({"task": name, **total, "by_source": by_source,
                                                      "episodes": rows, "seeds": seed_list}, indent=1))
@@ -96,10 +106,37 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
               f"{r['progress_mean']:.2f} |" for r in rows]
     (report / "results.md").write_text("\n".join(lines) + "\n")
     out.set_attrs(task=name, **total, by_source=by_source, episodes=rows, seeds=[seed_list[0], seed_list[-1]],
-                  obs=obs, relative=relative)
+                  obs=obs, relative=relative, control_dt=cfg.control_dt, rollout_config=config_dict(cfg))
 
 
 EPISODE_SETS = ("all", "in_scene", "aligned", "fixed_offset", "train", "val")
+
+
+def _write_rollouts(out, rollouts, reasons, n_points: int) -> None:
+    """Every control step of the (E, S) executions back to back (see the module docstring); an
+    execution that crashed (no result) has no steps."""
+    import numpy as np
+
+    runs = [r for per_episode in rollouts for r in per_episode]
+    lengths = np.array([r.n_steps if r is not None else 0 for r in runs], np.int64)
+    shape = (len(rollouts), len(rollouts[0]) if rollouts else 0)
+
+    def steps(field, tail, dtype=np.float32):
+        parts = [np.asarray(getattr(r, field), dtype) for r in runs if r is not None and r.n_steps]
+        return np.concatenate(parts) if parts else np.zeros((0, *tail), dtype)
+
+    codes = sorted({k for per_episode in reasons for k in per_episode})
+    out.write("rollout_q", steps("observed_q", (13,)), units="rad", note="measured at the start of the step")
+    out.write("rollout_q_target", steps("q_target", (13,)), units="rad", note="the step's commanded set-points")
+    out.write("rollout_fingertips", steps("observed_fingertips", (5, 3)), frame="robot_base", units="m",
+              order=["thumb", "index", "middle", "ring", "pinky"])
+    out.write("rollout_object_points", steps("object_points", (n_points, 3), np.float16), frame="robot_base", units="m")
+    nq = next((r.sim_qpos.shape[1] for r in runs if r is not None), 0)
+    out.write("rollout_qpos", steps("sim_qpos", (nq,), np.float64), note="MuJoCo qpos at the start of the step")
+    out.write("rollout_start", (np.cumsum(lengths) - lengths).reshape(shape), rows="training episodes", cols="seeds")
+    out.write("rollout_length", lengths.reshape(shape), rows="training episodes", cols="seeds")
+    out.write("rollout_reason", np.array([[codes.index(k) for k in per_episode] for per_episode in reasons],
+                                         np.int16).reshape(shape), codes=codes)
 
 
 def _fields(cfg) -> dict:

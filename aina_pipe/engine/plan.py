@@ -18,7 +18,12 @@ from aina_pipe.engine.store import Store, write_json_atomic
 _VERSIONS: dict[str, str] = {}
 
 
-def package_version(dist: str) -> str:
+def package_version(dist: str, project_root: Path | None = None) -> str:
+    """The installed version of distribution ``dist``; for ``name@file`` (a package of another venv,
+    e.g. ``lerobot@requirements-lerobot.txt``) the pin of ``name`` in that requirements file
+    (relative to ``project_root``) and the file's sha256, since every pin there may change results."""
+    if "@" in dist:
+        return _pinned_version(*dist.split("@", 1), Path(project_root or "."))
     if dist not in _VERSIONS:
         from importlib import metadata
 
@@ -27,6 +32,17 @@ def package_version(dist: str) -> str:
         except metadata.PackageNotFoundError:
             _VERSIONS[dist] = "not-installed"
     return _VERSIONS[dist]
+
+
+def _pinned_version(name: str, requirements: str, project_root: Path) -> str:
+    path = project_root / requirements
+    try:
+        text = path.read_bytes()
+    except OSError:
+        return "no-requirements-file"
+    pins = [line.split("==", 1)[1].strip() for line in text.decode().splitlines()
+            if line.split("==", 1)[0].strip().lower() == name.lower() and "==" in line]
+    return f"{pins[0] if pins else 'unpinned'} (sha256 {hashlib.sha256(text).hexdigest()[:16]})"
 
 
 class SourceError(ValueError):
@@ -100,7 +116,7 @@ class Planner:
         if spec.name not in self._code_cache:
             self._code_cache[spec.name] = {
                 "modules": self.code.module_hashes(spec.module),
-                "versions": {d: package_version(d) for d in sorted(spec.versions)},
+                "versions": {d: package_version(d, self.project_root) for d in sorted(spec.versions)},
             }
         return self._code_cache[spec.name]
 

@@ -214,8 +214,9 @@ class Policy(Protocol):
                  obs_fingertips: np.ndarray) -> np.ndarray: ...
 
 
-STEP_FIELDS = {  # per-step record: name -> shape of one step (N = number of object points)
-    "object_points": ("N", 3), "observed_fingertips": (5, 3), "predicted": (5, 3), "targets": (5, 3),
+STEP_FIELDS = {  # per-step record: name -> shape of one step (N = number of object points, Q = the model's nq)
+    "object_points": ("N", 3), "observed_q": (13,), "observed_fingertips": (5, 3), "sim_qpos": ("Q",),
+    "predicted": (5, 3), "targets": (5, 3),
     "ik_weights": (5,), "ik_fingertips": (5, 3), "ik_residual": (5,), "q_target": (13,), "q": (13,), "achieved": (5, 3),
     "progress": (), "ms_policy": (), "ms_ik": (), "ms_physics": (), "ms_step": ()}
 
@@ -224,7 +225,9 @@ STEP_FIELDS = {  # per-step record: name -> shape of one step (N = number of obj
 class RolloutResult:
     """One episode.  Per control step s (S steps; base frame, m, rad), ``steps[name]`` holds:
     ``object_points`` (S, N, 3) as observed (noise included) at the start of the step;
-    ``observed_fingertips`` (S, 5, 3) FK of the joints at the start of the step; ``predicted``
+    ``observed_q`` (S, 13) the joints measured at the start of the step and
+    ``observed_fingertips`` (S, 5, 3) their FK; ``sim_qpos`` (S, nq) MuJoCo's whole ``qpos`` then
+    (robot, object and hand proxy: what a camera renders, e.g. the LeRobot export); ``predicted``
     (S, 5, 3) the step's fingertip targets from the policy (after receding horizon / ensembling,
     before the grasp heuristic); ``targets`` (S, 5, 3) what the IK was given; ``ik_weights``
     (S, 5) its per-fingertip weights (all 1 with ``ik_weighting="uniform"``); ``ik_fingertips``
@@ -610,7 +613,7 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
             obj = sim.object_points_base()
             if cfg.obs_noise_m > 0:
                 obj = obj + rngs["obs"].normal(0.0, cfg.obs_noise_m, obj.shape)
-        tips = kin.fingertips(q)
+        q_seen, qpos_seen, tips = q, sim.data.qpos.copy(), kin.fingertips(q)
         if step == 0 and cfg.hand_orientation_cost > 0 and cfg.hand_orientation_reference is not None:
             ik.set_hand_orientation(_turned_with_object(cfg, obj, point_prompt), cfg.hand_orientation_cost)
         hist_obj.extend([obj] * (cfg.obs_frames if not hist_obj else 1))
@@ -656,7 +659,8 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
         stable = sim.step(sol.q)
         t_phys = (time.perf_counter() - t0) * 1e3
         q = sim.joints() if stable else sol.q
-        row = {"object_points": obj, "observed_fingertips": tips, "predicted": predicted, "targets": target,
+        row = {"object_points": obj, "observed_q": q_seen, "observed_fingertips": tips, "sim_qpos": qpos_seen,
+               "predicted": predicted, "targets": target,
                "ik_weights": np.ones(5) if weights is None else weights, "ik_fingertips": sol.fingertips,
                "ik_residual": sol.residual_m, "q_target": sol.q, "q": q,
                "achieved": kin.fingertips(q), "progress": sim.progress(), "ms_policy": t_policy, "ms_ik": t_ik,
@@ -680,7 +684,8 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
             break
     if reason == HORIZON and sim.success_any:
         reason = SUCCESS
-    steps = {k: (np.asarray(v, float) if v else np.zeros((0, *(n_points if d == "N" else d for d in shp))))
+    sizes = {"N": n_points, "Q": sim.model.nq}
+    steps = {k: (np.asarray(v, float) if v else np.zeros((0, *(sizes.get(d, d) for d in shp))))
              for (k, v), shp in zip(rec.items(), STEP_FIELDS.values())}
     tp = len(plans[0]) if plans else 1
     return RolloutResult(

@@ -1,0 +1,1 @@
+"""Exports of the cache into other tools' formats (LeRobot datasets)."""
