@@ -26,8 +26,19 @@ def _split_positional(values: list[str], max_names: int, names: tuple[str, ...])
     plain = [v for v in values if "=" not in v]
     overrides = [v for v in values if "=" in v]
     if len(plain) > max_names:
-        raise SystemExit(f"aina: expected at most {max_names} name(s) ({', '.join(names)}), got {plain}")
+        expected = f"at most {max_names} name(s) ({', '.join(names)})" if max_names else "no names"
+        raise SystemExit(f"aina: {_no_equals(plain[max_names])} (expected {expected})")
     return plain, overrides
+
+
+def _no_equals(word: str) -> str:
+    return f"{word!r} is not an override: an override is key=value, e.g. {word}=VALUE"
+
+
+def _context(args, overrides: list[str]) -> Context:
+    """The command's Context, kept on args so that main can name cache.dir in an OSError."""
+    args.ctx = Context(overrides)
+    return args.ctx
 
 
 def _console():
@@ -42,8 +53,10 @@ def cmd_run(args) -> int:
     from aina_pipe.engine.runner import run_pipeline
 
     plain, overrides = _split_positional(args.args, 1, ("TARGET",))
-    ctx = Context(overrides)
+    ctx = _context(args, overrides)
     named = ctx.cfg.get("targets") or {}
+    if plain and plain[0] not in named and plain[0] not in ctx.pipeline.stages and "." in plain[0]:
+        raise SystemExit(f"aina run: {_no_equals(plain[0])}")
     targets = list(named[plain[0]]) if plain and plain[0] in named else plain
     ex_cfg = dict(ctx.cfg.get("executor") or {})
     jobs = args.jobs or int(ex_cfg.pop("jobs", 1) or 1)
@@ -108,7 +121,13 @@ def _print_summary(summary, quiet: bool) -> None:
         if changed:  # the code was edited mid-run: nothing is wrong with those recordings
             out.print(f"{len(changed)} of them failed because the code changed during the run: run the same command "
                       "again.")
-        per_recording = sorted({o.item for o in summary.failed if o.item != summary.task and o not in changed})
+        environment = summary.environment_failures()
+        for what, failures in environment.items():  # the machine, not the recordings: excluding them would not help
+            stages = ", ".join(dict.fromkeys(o.stage for o in failures))
+            out.print(escape(f"{len(failures)} of them ({stages}) failed because of the machine: {what}. "
+                             "Fix that and run the same command again."), soft_wrap=True)
+        per_recording = sorted({o.item for o in summary.failed if o.item != summary.task and o not in changed
+                                and not o.environment})
         if per_recording and any(o.item == summary.task for o in summary.skipped):
             out.print(escape(f"To build the task's entries without them: 'exclude=[{','.join(per_recording)}]' "
                              "(with any exclusions already given)"))
@@ -119,7 +138,7 @@ def cmd_status(args) -> int:
     from aina_pipe.engine.status import node_states
 
     _, overrides = _split_positional(args.args, 0, ())
-    ctx = Context(overrides)
+    ctx = _context(args, overrides)
     states = node_states(ctx.pipeline, ctx.store, ctx.root)
     remote = ctx.remote()
     warning = None
@@ -127,7 +146,8 @@ def cmd_status(args) -> int:
         from aina_pipe.engine.remote import RemoteUnavailable
 
         try:
-            keys = {st: remote.keys(st) for st in dict.fromkeys(s.stage for s in states)}
+            wanted = dict.fromkeys(s.stage for s in states if s.state in ("missing", "stale"))
+            keys = {st: remote.keys(st) for st in wanted}  # nothing to ask when all is cached
             for s in states:
                 if s.state in ("missing", "stale") and s.key in keys.get(s.stage, ()):
                     s.state = "remote"
@@ -174,7 +194,7 @@ def cmd_explain(args) -> int:
     plain, overrides = _split_positional(args.args, 2, ("STAGE", "ITEM"))
     if len(plain) != 2:
         raise SystemExit("aina explain: give STAGE and ITEM (see `aina status`)")
-    ctx = Context(overrides)
+    ctx = _context(args, overrides)
     print("\n".join(explain(ctx.pipeline, ctx.store, ctx.root, *plain)))
     return 0
 
@@ -183,7 +203,7 @@ def cmd_history(args) -> int:
     from aina_pipe.engine.ledger import read_rows
 
     plain, overrides = _split_positional(args.args, 1, ("STAGE",))
-    ctx = Context(overrides)
+    ctx = _context(args, overrides)
     rows = read_rows(ctx.store.layout.ledger, plain[0] if plain else None)
     if args.json:
         print(json.dumps(rows, indent=1, default=str))
@@ -205,7 +225,7 @@ def cmd_history(args) -> int:
 # -- ls / show / verify / gc -------------------------------------------------------------
 def cmd_ls(args) -> int:
     plain, overrides = _split_positional(args.args, 1, ("STAGE",))
-    ctx = Context(overrides)
+    ctx = _context(args, overrides)
     for task, stage, item, ref in ctx.store.iter_refs():
         if (task != ctx.task and not args.all) or (plain and stage != plain[0]):
             continue
@@ -242,7 +262,7 @@ def cmd_show(args) -> int:
     plain, overrides = _split_positional(args.args, 2, ("STAGE", "ITEM"))
     if len(plain) != 2:
         raise SystemExit("aina show: give STAGE and ITEM")
-    ctx = Context(overrides)
+    ctx = _context(args, overrides)
     key = _resolve_entry(ctx, *plain)
     m = ctx.store.read_manifest(plain[0], key)
     if m is None:
@@ -273,7 +293,7 @@ def cmd_show(args) -> int:
 
 def cmd_verify(args) -> int:
     _, overrides = _split_positional(args.args, 0, ())
-    ctx = Context(overrides)
+    ctx = _context(args, overrides)
     out = _console()
     n, bad = 0, 0
     for e in ctx.store.iter_entries():
@@ -300,7 +320,7 @@ def _parse_duration(text: str) -> float:
 
 def cmd_gc(args) -> int:
     _, overrides = _split_positional(args.args, 0, ())
-    ctx = Context(overrides)
+    ctx = _context(args, overrides)
     grace = _parse_duration(args.grace)
     removed = ctx.store.gc(grace_seconds=grace, dry_run=args.dry_run)
     remote = ctx.remote()
@@ -325,7 +345,7 @@ def cmd_cache(args) -> int:
     plain, overrides = _split_positional(args.args, 1, ("push|pull",))
     if not plain or plain[0] not in ("push", "pull"):
         raise SystemExit("aina cache: say push or pull, e.g. `aina cache push task=toaster cache.remote=s3://…`")
-    ctx = Context(overrides)
+    ctx = _context(args, overrides)
     remote = ctx.remote()
     if remote is None:
         raise SystemExit("aina cache: no remote configured (cache.remote=<fsspec URL>)")
@@ -378,7 +398,7 @@ def cmd_inspect(args) -> int:
     if not plain:
         raise SystemExit("aina inspect: give STAGE [ITEM] (no ITEM: every item of the stage, overlaid)")
     stage = plain[0]
-    ctx = Context(overrides)
+    ctx = _context(args, overrides)
     if stage not in ctx.pipeline.stages:
         raise SystemExit(f"aina: no stage {stage!r}; stages are: {', '.join(ctx.pipeline.stages)}")
     items = ctx.pipeline.items(stage) if len(plain) == 1 else [plain[1]]
@@ -477,6 +497,14 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, PipelineError, InvalidName) as exc:
         print(f"aina {args.command}: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `aina show … | head`: the reader has gone
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+    except OSError as exc:
+        if exc.filename is None:
+            raise
+        print(f"aina {args.command}: {_os_error(exc, getattr(args, 'ctx', None))}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"\naina {args.command}: interrupted. Everything published so far is kept; half-written entries "
               "stay in staging until `aina gc`.", file=sys.stderr)
@@ -484,6 +512,15 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _os_error(exc: OSError, ctx: Context | None) -> str:
+    """One line for an OSError, naming cache.dir when the path lies in it."""
+    what = f"{exc.strerror or exc}: {exc.filename}"
+    cache = ctx.store.root if ctx is not None else None
+    if cache is not None and Path(os.fsdecode(exc.filename)).absolute().is_relative_to(cache):
+        return f"cache.dir {cache}" + (" is not a folder" if cache.is_file() else "") + f": {what}"
+    return what
 
 
 def _raise_interrupt(signum, frame):

@@ -161,3 +161,18 @@ def test_sigkill_during_upload_leaves_both_tiers_consistent(toy, s3):
     manifests = {k.rsplit("/", 2)[-2] for k in _objects(s3) if k.endswith("manifest.json")}
     folders = {k.split("/")[4] for k in _objects(s3)}
     assert folders == manifests  # no entry folder without its manifest is left
+
+
+def test_credentials_in_the_url_reach_s3_and_are_never_printed_or_stored(toy, s3, tmp_path):
+    overrides = _machine(toy, s3, "a")
+    for k in s3["env"]:
+        toy.env.pop(k)  # the URL's credentials are the only ones
+    toy.env["AWS_DEFAULT_REGION"] = "us-east-1"
+    overrides[1] = f"cache.remote=s3://AKIAURLKEY:url-s3cret@{BUCKET}/aina"
+    proc = toy.aina("run", "--json", *overrides)
+    assert json.loads(proc.stdout)["warnings"] == []
+    assert sum(k.endswith("manifest.json") for k in _objects(s3)) == 13
+    assert "s3://***@lab-bucket/aina" in toy.aina("status", *overrides).stdout
+    for secret in ("AKIAURLKEY", "url-s3cret"):
+        assert secret not in proc.stdout + proc.stderr
+        assert [p for p in tmp_path.rglob("*") if p.is_file() and secret.encode() in p.read_bytes()] == []

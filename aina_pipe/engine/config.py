@@ -8,7 +8,12 @@ User-facing override spellings are translated to Hydra's:
 The composed, resolved config is memoised as JSON under the user cache dir,
 keyed by the contents of every YAML file that can take part and the overrides,
 so a cached `aina status` does not import Hydra at all. Configs that read the
-environment or the clock (${oc.env:…}, ${now:…}) are composed afresh every time.
+environment or the clock (${oc.env:…}, ${now:…}), and configs holding a URL with
+credentials (never written to disk), are composed afresh every time.
+
+Mistakes are one ConfigError line: a malformed YAML file (its name and line), an unknown
+task or stage parameter, a parameter whose value does not have the type of its value in
+pipeline.yaml (a number for a number, a list for a list; null is always accepted).
 """
 from __future__ import annotations
 
@@ -16,6 +21,8 @@ import hashlib
 import json
 import os
 from pathlib import Path
+
+from aina_pipe.engine.redact import has_userinfo, redact_text
 
 PIPELINE_FILE = "pipeline.yaml"
 REGISTRY_DIR = "data_registry"
@@ -78,12 +85,12 @@ def _inputs_digest(root: Path, overrides: list[str]) -> str | None:
 
 
 def translate_overrides(overrides: list[str], pipeline_yaml: dict) -> list[str]:
-    stages = set((pipeline_yaml.get("stages") or {}))
+    stages = pipeline_yaml.get("stages") or {}
     top = set(pipeline_yaml) - {"defaults"}
     out = []
     for o in overrides:
         if "=" not in o:
-            raise ConfigError(f"override {o!r} is not of the form key=value")
+            raise ConfigError(f"override {redact_text(o)!r} is not of the form key=value")
         key, _, value = o.partition("=")
         prefix = ""
         while key and key[0] in "+~":
@@ -97,9 +104,48 @@ def translate_overrides(overrides: list[str], pipeline_yaml: dict) -> list[str]:
         else:
             head = key.split(".", 1)[0]
             if head in stages and head not in top and "." in key:
+                if "+" not in prefix:
+                    _check_param_known(head, key.split(".")[1], stages[head])
                 key = f"stages.{head}.params.{key.split('.', 1)[1]}"
         out.append(f"{prefix}{key}={value}")
     return out
+
+
+def _check_param_known(stage: str, param: str, body: dict | None) -> None:
+    """An override of a stage parameter pipeline.yaml does not declare is a typo (+ adds one)."""
+    declared = list(((body or {}).get("params") or {}))
+    if param not in declared:
+        known = f"its params: {', '.join(declared)}" if declared else "it declares no params"
+        raise ConfigError(f"unknown parameter {stage}.{param} ({known}; +{stage}.{param}=… adds one)")
+
+
+def _fits(value, declared) -> bool:
+    """Whether an override's value has the type of the value pipeline.yaml declares."""
+    if declared is None or value is None or (isinstance(declared, str) and "${" in declared):
+        return True
+    if isinstance(declared, bool) or isinstance(value, bool):
+        return isinstance(value, bool) and isinstance(declared, bool)
+    if isinstance(declared, float):
+        return isinstance(value, (int, float))
+    if isinstance(declared, int):
+        return isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+    for kind in (str, list, dict):
+        if isinstance(declared, kind):
+            return isinstance(value, kind)
+    return True
+
+
+def check_param_types(pipeline_yaml: dict, resolved: dict) -> None:
+    """Every stage parameter must have the type of its value in pipeline.yaml."""
+    bad = []
+    for stage, body in (pipeline_yaml.get("stages") or {}).items():
+        given = ((resolved.get("stages") or {}).get(stage) or {}).get("params") or {}
+        for param, declared in ((body or {}).get("params") or {}).items():
+            if param in given and not _fits(given[param], declared):
+                bad.append(f"{stage}.{param}={given[param]!r}: expected {type(declared).__name__} "
+                           f"(pipeline.yaml has {declared!r})")
+    if bad:
+        raise ConfigError("wrong parameter type: " + "; ".join(bad))
 
 
 def compose_config(root: Path, overrides: list[str] = ()) -> dict:
@@ -114,6 +160,8 @@ def compose_config(root: Path, overrides: list[str] = ()) -> dict:
     except (OSError, ValueError):
         pass
     cfg = _compose_with_hydra(root, overrides)
+    if has_userinfo(json.dumps(cfg)):
+        return cfg  # a URL with credentials: secrets are not written to disk
     try:
         memo.parent.mkdir(parents=True, exist_ok=True)
         tmp = memo.with_suffix(f".{os.getpid()}.tmp")
@@ -124,6 +172,42 @@ def compose_config(root: Path, overrides: list[str] = ()) -> dict:
     return cfg
 
 
+def _load_yaml(path: Path, root: Path):
+    """A YAML file's content; a ConfigError naming the file and line if it is malformed."""
+    import yaml
+
+    try:
+        with open(path) as fh:
+            return yaml.safe_load(fh)
+    except yaml.YAMLError as exc:
+        raise ConfigError(_yaml_problem(exc, root)) from None
+
+
+def _yaml_problem(exc, root: Path) -> str:
+    """'data_registry/x.yaml, line 4, column 6: expected …' from a yaml error."""
+    mark = getattr(exc, "problem_mark", None)
+    if mark is None:
+        return f"malformed YAML: {exc}"
+    name = Path(mark.name)
+    where = name.relative_to(root) if name.is_relative_to(root) else name
+    return f"{where}, line {mark.line + 1}, column {mark.column + 1}: {exc.problem or exc}"
+
+
+def _check_task(root: Path, overrides: list[str]) -> None:
+    """task=<name> must be a file in data_registry/."""
+    for o in overrides:
+        name = o.split("=", 1)[1] if o.lstrip("+~").startswith("task=") else None
+        if name is not None and not (root / REGISTRY_DIR / f"{name}.yaml").is_file():
+            tasks = sorted(p.stem for p in (root / REGISTRY_DIR).glob("*.yaml"))
+            raise ConfigError(f"unknown task {name!r}; tasks in {REGISTRY_DIR}/: {', '.join(tasks)}")
+
+
+def _hydra_message(exc: Exception, overrides: list[str]) -> str:
+    """Hydra's message without its config search path, overrides without credentials."""
+    text = " ".join(str(exc).split("\nConfig search path", 1)[0].split())
+    return redact_text(f"cannot compose the config with overrides {overrides}: {text}")
+
+
 def _compose_with_hydra(root: Path, overrides: list[str]) -> dict:
     import yaml
     from hydra import compose, initialize_config_dir
@@ -131,18 +215,20 @@ def _compose_with_hydra(root: Path, overrides: list[str]) -> dict:
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
-    raw = yaml.safe_load((root / PIPELINE_FILE).read_text()) or {}
+    raw = _load_yaml(root / PIPELINE_FILE, root) or {}
     hydra_overrides = translate_overrides(overrides, raw)
+    _check_task(root, overrides)
     try:
         with initialize_config_dir(config_dir=str(root), version_base="1.3", job_name="aina"):
             cfg = compose(config_name=PIPELINE_FILE.removesuffix(".yaml"), overrides=hydra_overrides)
         resolved = OmegaConf.to_container(cfg, resolve=True)
+    except yaml.YAMLError as exc:
+        raise ConfigError(_yaml_problem(exc, root)) from None
     except (HydraException, OmegaConfBaseException) as exc:
-        tasks = sorted(p.stem for p in (root / REGISTRY_DIR).glob("*.yaml"))
-        raise ConfigError(f"cannot compose the config with overrides {overrides}: {exc}\n"
-                          f"(tasks in {REGISTRY_DIR}/: {', '.join(tasks)})") from None
+        raise ConfigError(_hydra_message(exc, overrides)) from None
     task = resolved.get("task") or {}
     choice = next((o.split("=", 1)[1] for o in reversed(hydra_overrides) if o.startswith(f"{REGISTRY_DIR}@task=")), None)
     if choice and task.get("name") != choice:
         raise ConfigError(f"{REGISTRY_DIR}/{choice}.yaml must say name: {choice} (it says {task.get('name')!r})")
+    check_param_types(raw, resolved)
     return resolved

@@ -8,6 +8,7 @@ the result into staging, seals and publishes it, and returns a small picklable
 from __future__ import annotations
 
 import contextlib
+import errno
 import importlib
 import os
 import socket
@@ -63,10 +64,38 @@ class JobResult:
     published: bool = False  # False for "done" means an identical entry was published first
     nbytes: int = 0
     remote_error: str | None = None  # the upload failed (the local entry is fine)
+    environment: str | None = None   # the failure is the machine's, not the item's (see environment_error)
 
 
 class StageOutputError(TypeError):
     pass
+
+
+_ENVIRONMENT_ERRNOS = {errno.ENOSPC: "disk full", errno.EDQUOT: "disk quota exceeded",
+                       errno.EROFS: "read-only file system", errno.EIO: "I/O error",
+                       errno.EMFILE: "too many open files", errno.ENFILE: "too many open files",
+                       errno.ENOMEM: "out of memory"}
+
+
+def environment_error(exc: BaseException) -> str | None:
+    """'disk full at /mount' when the exception (or one it was raised from) is an OSError of the
+    machine, not of the item; None otherwise."""
+    for _ in range(8):  # a few links of the chain are enough
+        if isinstance(exc, OSError) and exc.errno in _ENVIRONMENT_ERRNOS:
+            where = _mount_point(exc.filename) if exc.filename else None
+            return _ENVIRONMENT_ERRNOS[exc.errno] + (f" at {where}" if where else "")
+        if exc is None:
+            return None
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def _mount_point(path) -> str:
+    """The mount point (file system) a path is on."""
+    p = Path(os.fsdecode(path)).absolute()
+    while not os.path.ismount(p) and p != p.parent:
+        p = p.parent
+    return str(p)
 
 
 def _reset_peak_rss() -> None:
@@ -183,7 +212,10 @@ def _upload(spec: JobSpec, store: Store) -> str | None:
         tier.upload(spec.stage, spec.key, store)
         return None
     except Exception as exc:  # the entry is safe locally; the runner warns once
-        return f"upload of {spec.label} to the remote cache failed: {type(exc).__name__}: {exc}"
+        from aina_pipe.engine.redact import redact_text, url_secrets
+
+        return redact_text(f"upload of {spec.label} to the remote cache failed: {type(exc).__name__}: {exc}",
+                           url_secrets(spec.remote["url"]))
 
 
 def run_job(spec: JobSpec) -> JobResult:
@@ -246,10 +278,14 @@ def _compute(spec: JobSpec, store: Store, log: Path) -> JobResult:
                          published=published, nbytes=sum(s for s, _ in manifest["files"].values()),
                          remote_error=_upload(spec, store))
     except Exception as exc:  # a failing stage must not stop the other items
-        with open(log, "a") as fh:
-            fh.write(f"\nstage {spec.stage}, item {spec.item}, key {spec.key}\n\n{traceback.format_exc()}")
+        try:
+            with open(log, "a") as fh:
+                fh.write(f"\nstage {spec.stage}, item {spec.item}, key {spec.key}\n\n{traceback.format_exc()}")
+        except OSError:  # e.g. the disk is full: the error below still says what happened
+            pass
         return JobResult(spec.stage, spec.item, spec.key, "failed", seconds=time.perf_counter() - t0,
-                         peak_rss_mb=_peak_rss_mb(), error=f"{type(exc).__name__}: {exc}", log=str(log))
+                         peak_rss_mb=_peak_rss_mb(), error=f"{type(exc).__name__}: {exc}", log=str(log),
+                         environment=environment_error(exc))
     finally:
         if staging is not None:
             store.discard_staging(staging)

@@ -9,9 +9,11 @@ against the manifest's size and crc32c, then published locally; anything that do
 not match is reported, never used, and its remote manifest withdrawn so the entry
 is recomputed and re-uploaded. Write-through: a newly published local entry is
 uploaded, manifest last; the first manifest of a key wins. Manifests are JSON,
-never pickle. Every call has a deadline; the first failure marks the remote
-unavailable for the rest of the process, with one warning, and the run goes on
-locally.
+never pickle. Every call has a deadline, connecting included (the filesystem is made on
+the first call, so a run that needs nothing from the remote never contacts it); the first
+failure marks the remote unavailable for the rest of the process, with one warning, and
+the run goes on locally. Messages name the URL without its credentials; s3 credentials
+in the URL (s3://KEY:SECRET@bucket/x) reach s3fs as key/secret, not in the bucket name.
 """
 from __future__ import annotations
 
@@ -19,9 +21,10 @@ import json
 import threading
 import time
 from pathlib import Path
-from urllib.parse import urlsplit, urlunsplit
+from urllib.parse import unquote, urlsplit, urlunsplit
 
 from aina_pipe.engine.layout import CacheLayout, check_key, check_name
+from aina_pipe.engine.redact import redact_text, redact_url, url_secrets
 from aina_pipe.engine.store import Store, _manifest_checksum, file_crc32c
 
 
@@ -31,15 +34,6 @@ class RemoteUnavailable(RuntimeError):
 
 class RemoteCorrupt(RuntimeError):
     pass
-
-
-def redact(url: str) -> str:
-    """The URL without credentials, for messages."""
-    parts = urlsplit(url)
-    if parts.username or parts.password:
-        host = parts.hostname or ""
-        parts = parts._replace(netloc=f"***@{host}" + (f":{parts.port}" if parts.port else ""))
-    return urlunsplit(parts)
 
 
 def _with_deadline(fn, seconds: float, what: str):
@@ -69,25 +63,35 @@ def _with_deadline(fn, seconds: float, what: str):
 
 class RemoteTier:
     def __init__(self, url: str, options: dict | None = None, *, timeout_s: float = 20.0, retries: int = 2):
-        import fsspec
-
         self.url = url.rstrip("/")
-        self.display = redact(self.url)
+        self.display = redact_url(self.url)
         self.spec = {"url": self.url, "options": dict(options or {}), "timeout_s": timeout_s, "retries": retries}
         self.timeout_s = float(timeout_s)
-        options = dict(options or {})
-        protocol = urlsplit(self.url).scheme or "file"
-        if protocol in ("s3", "s3a"):  # bounded waits inside botocore too
-            ck = dict(options.pop("config_kwargs", {}) or {})
-            ck.setdefault("connect_timeout", min(5.0, self.timeout_s))
-            ck.setdefault("read_timeout", self.timeout_s)
-            ck.setdefault("retries", {"max_attempts": int(retries) + 1, "mode": "standard"})
-            options["config_kwargs"] = ck
-        self.fs, self.root = fsspec.core.url_to_fs(self.url, **options)
+        self._secrets = url_secrets(self.url)
+        self._fs_url, self._fs_options = _fs_arguments(self.url, dict(options or {}), self.timeout_s, retries)
+        self._fs = self._root = None
+        self._connect_lock = threading.Lock()
         self.available = True
         self.warning: str | None = None
 
     # -- plumbing ------------------------------------------------------------------------
+    def _connected(self):
+        """(filesystem, root), made on first use (an FTP filesystem connects as it is made)."""
+        import fsspec
+
+        with self._connect_lock:
+            if self._fs is None:
+                self._fs, self._root = fsspec.core.url_to_fs(self._fs_url, **self._fs_options)
+        return self._fs, self._root
+
+    @property
+    def fs(self):
+        return self._connected()[0]
+
+    @property
+    def root(self) -> str:
+        return self._connected()[1]
+
     def _call(self, what: str, fn, timeout: float | None = None):
         if not self.available:
             raise RemoteUnavailable(self.warning or "remote marked unavailable")
@@ -95,7 +99,8 @@ class RemoteTier:
             return _with_deadline(fn, timeout or self.timeout_s, what)
         except RemoteUnavailable as exc:
             self.available = False
-            self.warning = f"remote cache {self.display} unavailable ({exc}); continuing with the local cache only"
+            self.warning = (f"remote cache {self.display} unavailable ({redact_text(str(exc), self._secrets)}); "
+                            "continuing with the local cache only")
             raise RemoteUnavailable(self.warning) from None
 
     def _entry(self, stage: str, key: str) -> str:
@@ -203,9 +208,10 @@ class RemoteTier:
 
     def withdraw(self, stage: str, key: str) -> None:
         """Remove a bad entry's index and manifest (its files become orphans for gc)."""
-        for path in (self._index(stage, key), f"{self._entry(stage, key)}/{CacheLayout.MANIFEST}"):
+        paths = (lambda: self._index(stage, key), lambda: f"{self._entry(stage, key)}/{CacheLayout.MANIFEST}")
+        for path in paths:  # made inside the call: the root is known once connected
             try:
-                self._call(f"withdraw {stage}/{key[:12]}", lambda p=path: self.fs.rm_file(p))
+                self._call(f"withdraw {stage}/{key[:12]}", lambda p=path: self.fs.rm_file(p()))
             except FileNotFoundError:
                 pass
 
@@ -266,6 +272,24 @@ def check_relpath(rel: str) -> str:
     if rel.startswith("/") or any(p in ("", ".", "..") for p in parts) or "\\" in rel:
         raise RemoteCorrupt(f"manifest lists an unsafe path {rel!r}")
     return rel
+
+
+def _fs_arguments(url: str, options: dict, timeout_s: float, retries: int) -> tuple[str, dict]:
+    """The URL and options fsspec gets: for s3, bounded botocore waits and the URL's
+    credentials as key/secret (inside the URL s3fs would take them for the bucket name)."""
+    parts = urlsplit(url)
+    if parts.scheme not in ("s3", "s3a"):
+        return url, options
+    ck = dict(options.pop("config_kwargs", {}) or {})
+    ck.setdefault("connect_timeout", min(5.0, timeout_s))
+    ck.setdefault("read_timeout", timeout_s)
+    ck.setdefault("retries", {"max_attempts": int(retries) + 1, "mode": "standard"})
+    options["config_kwargs"] = ck
+    if parts.username or parts.password:
+        options.setdefault("key", unquote(parts.username or ""))
+        options.setdefault("secret", unquote(parts.password or ""))
+        url = urlunsplit(parts._replace(netloc=parts.netloc.rpartition("@")[2]))
+    return url, options
 
 
 _TIERS: dict[str, RemoteTier] = {}

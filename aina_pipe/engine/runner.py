@@ -6,6 +6,7 @@ failed is published; the summary says what failed, why, and where the log is.
 """
 from __future__ import annotations
 
+import fnmatch
 import threading
 import time
 import uuid
@@ -38,6 +39,7 @@ class Outcome:
     seconds: float = 0.0
     error: str | None = None
     log: str | None = None
+    environment: str | None = None   # the machine failed, not the item: "disk full at /data"
 
 
 @dataclass
@@ -66,6 +68,19 @@ class RunSummary:
     def exit_code(self) -> int:
         return 1 if self.failed or self.skipped else 0
 
+    def environment_failures(self) -> dict[str, list[Outcome]]:
+        """{what failed ("disk full at /data"): the failures it caused}."""
+        out: dict[str, list[Outcome]] = {}
+        for o in self.failed:
+            if o.environment:
+                out.setdefault(o.environment, []).append(o)
+        return out
+
+    def warn(self, text: str) -> None:
+        """Add a warning, once."""
+        if text not in self.warnings:
+            self.warnings.append(text)
+
     def counts(self) -> dict[str, dict[str, int]]:
         table: dict[str, dict[str, int]] = {}
         for o in self.outcomes:
@@ -85,6 +100,7 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
     task = pipeline.task_name
     targets = list(targets or pipeline.stages)
     nodes = pipeline.select_nodes(targets, items)
+    _check_items_glob(pipeline, targets, items)
     planned = Planner(pipeline, store, project_root).plan(nodes)
     summary = RunSummary(run_id, task)
 
@@ -94,29 +110,31 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
             raise PipelineError(f"--force names unknown stage {stage!r}; stages are: {', '.join(pipeline.stages)}")
         forced |= match_items(nodes, stage, items)
     wanted = {n for t in targets for n in match_items(nodes, t, items if pipeline.stages[t].per == "recording" else None)}
-    if items and not any(n.stage in targets for n in nodes):
-        summary.warnings.append(f"--items {items!r} matches no recording of {', '.join(targets)}")
     for stage in force:
         if not any(n.stage == stage for n in forced):
             summary.warnings.append(f"--force {stage}: nothing selected (--items {items!r} matches none of its items)")
-    remote_keys = _remote_keys(remote, nodes, summary)
+    remote_keys: dict[str, set[str]] = {}
 
-    # Work out what to compute and what to fetch, then fetch remote hits (verified) and verify the
-    # cached entries the computation will read; a corrupt entry (either tier) is set aside,
-    # reported and recomputed, so repeat until nothing changes.
+    # Work out what to compute and what to fetch (the remote is listed only for stages with something
+    # to compute), then fetch remote hits (verified) and verify the cached entries the computation
+    # will read; a corrupt entry (either tier) is set aside, reported and recomputed, so repeat until
+    # nothing changes.
     fetched: set[Node] = set()
     verified: set[Node] = set()
     while True:
         to_run, to_fetch = _work(nodes, planned, wanted | forced, forced, remote_keys)
+        if _list_remote(remote, [n.stage for n in nodes if n in to_run and n not in forced], remote_keys, summary):
+            continue
         changed = False
         for n, result in _fetch_all(remote, store, planned, to_fetch):
             if isinstance(result, Exception):
-                from aina_pipe.engine.remote import RemoteCorrupt
+                from aina_pipe.engine.remote import RemoteCorrupt, RemoteUnavailable
 
                 if isinstance(result, RemoteCorrupt):
                     summary.corrupt.append(str(result))
                 elif not isinstance(result, FileNotFoundError):
-                    summary.warnings.append(f"{type(result).__name__}: {result}")
+                    summary.warn(str(result) if isinstance(result, RemoteUnavailable)
+                                 else f"{type(result).__name__}: {result}")
                 remote_keys.get(n.stage, set()).discard(planned[n].key)
                 changed = True
             else:
@@ -171,7 +189,8 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
             was_running = f"{result.stage}[{result.item}]" in running
             running.discard(f"{result.stage}[{result.item}]")
             running_specs.pop(f"{result.stage}[{result.item}]", None)
-            outcomes[n] = Outcome(n.stage, n.item, result.key, result.status, result.seconds, result.error, result.log)
+            outcomes[n] = Outcome(n.stage, n.item, result.key, result.status, result.seconds, result.error, result.log,
+                                  result.environment)
             if result.status == "done":
                 _record_success(store, task, n, planned[n], run_id)
             elif result.status == "failed":
@@ -208,8 +227,8 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
             poller.join()
             ledger.flush()
 
-    if remote is not None and remote.warning and remote.warning not in summary.warnings:
-        summary.warnings.append(remote.warning)
+    if remote is not None and remote.warning:
+        summary.warn(remote.warning)
     summary.outcomes = [outcomes[n] for n in nodes if n in outcomes]
     summary.wall_seconds = time.perf_counter() - t0
     return summary
@@ -237,19 +256,32 @@ def _work(nodes: list[Node], planned: dict[Node, PlannedNode], need: set[Node], 
     return to_run, to_fetch[::-1]
 
 
-def _remote_keys(remote, nodes: list[Node], summary: RunSummary) -> dict[str, set[str]]:
-    if remote is None:
-        return {}
+def _check_items_glob(pipeline: Pipeline, targets: list[str], items: str | None) -> None:
+    """--items must match some recording of a per-recording target."""
+    per_recording = [t for t in targets if pipeline.stages[t].per == "recording"]
+    pool = list(dict.fromkeys(i for t in per_recording for i in pipeline.items(t)))
+    if not items or not pool or any(fnmatch.fnmatchcase(i, items) for i in pool):
+        return
+    shown = ", ".join(pool[:5]) + (f", … ({len(pool)} in all)" if len(pool) > 5 else "")
+    raise PipelineError(f"--items {items!r} matches no recording of {', '.join(targets)} (recordings: {shown})")
+
+
+def _list_remote(remote, stages: list[str], remote_keys: dict[str, set[str]], summary: RunSummary) -> bool:
+    """List the remote's keys of the stages not listed yet; whether any were. After one failure
+    the remote answers nothing more (its stages count as listed, empty)."""
+    todo = [s for s in dict.fromkeys(stages) if s not in remote_keys]
+    if remote is None or not todo:
+        return False
     from aina_pipe.engine.remote import RemoteUnavailable
 
-    out = {}
-    try:
-        for stage in dict.fromkeys(n.stage for n in nodes):
-            out[stage] = remote.keys(stage)
-    except RemoteUnavailable as exc:
-        summary.warnings.append(str(exc))
-        return {}
-    return out
+    for stage in todo:
+        try:
+            remote_keys[stage] = remote.keys(stage)
+        except RemoteUnavailable as exc:
+            remote_keys.update((s, set()) for s in todo if s not in remote_keys)
+            summary.warn(str(exc))
+            break
+    return True
 
 
 def _fetch_all(remote, store: Store, planned: dict[Node, PlannedNode], to_fetch: list[Node]):
