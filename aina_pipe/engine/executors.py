@@ -138,10 +138,10 @@ class LocalExecutor:
 
         if pool is not None:
             pool.shutdown(wait=False, cancel_futures=True)
-        return ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx, initializer=_exit_with_parent)
+        return ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx, initializer=exit_with_parent)
 
 
-def _exit_with_parent() -> None:
+def exit_with_parent() -> None:
     """Pool initializer: a daemon thread ends this worker once the run's process is gone
     (SIGKILL and OOM included), so no worker outlives it holding the caller's stdout and stderr.
     The forkserver and the resource tracker then exit by themselves: their pipes close with the workers."""
@@ -176,10 +176,13 @@ def _terminate_workers(pool, grace_s: float = 5.0) -> None:
 
 
 def make_executor(name: str, jobs: int, **options) -> Executor:
+    """The executor `executor.name` names, with its `executor.*` options (the local one ignores the dask ones)."""
+    from aina_pipe.engine.config import ConfigError
+
     if name == "local":
         return LocalExecutor(jobs)
     if name == "dask":
         from aina_pipe.engine.dask_executor import DaskExecutor
 
         return DaskExecutor(jobs, **options)
-    raise ValueError(f"unknown executor {name!r}; available: local, dask")
+    raise ConfigError(f"unknown executor.name {name!r}; available: local, dask")
