@@ -36,9 +36,9 @@ def _no_equals(word: str) -> str:
 
 
 def _context(args, overrides: list[str]) -> Context:
-    """The command's Context, kept on args so that main can name cache.dir in an OSError."""
-    args.ctx = Context(overrides)
-    return args.ctx
+    """The command's Context; its overrides are kept on args so that main can name cache.dir in an OSError."""
+    args.overrides = overrides
+    return Context(overrides)
 
 
 def _console():
@@ -507,7 +507,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         if exc.filename is None:
             raise
-        print(f"aina {args.command}: {_os_error(exc, getattr(args, 'ctx', None))}", file=sys.stderr)
+        print(f"aina {args.command}: {_os_error(exc, getattr(args, 'overrides', None))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"\naina {args.command}: interrupted. Everything published so far is kept; half-written entries "
@@ -518,13 +518,26 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
-def _os_error(exc: OSError, ctx: Context | None) -> str:
+def _os_error(exc: OSError, overrides: list[str] | None) -> str:
     """One line for an OSError, naming cache.dir when the path lies in it."""
     what = f"{exc.strerror or exc}: {exc.filename}"
-    cache = ctx.store.root if ctx is not None else None
-    if cache is not None and Path(os.fsdecode(exc.filename)).absolute().is_relative_to(cache):
+    cache = _cache_dir(overrides) if overrides is not None else None
+    if cache is not None and Path(os.fsdecode(exc.filename)).resolve().is_relative_to(cache):
         return f"cache.dir {cache}" + (" is not a folder" if cache.is_file() else "") + f": {what}"
     return what
+
+
+def _cache_dir(overrides: list[str]) -> Path | None:
+    """cache.dir under these overrides (the config is composed again: the command may have failed
+    making its Context), or None when that fails too."""
+    from aina_pipe.engine.config import ConfigError, compose_config, find_project_root
+    from aina_pipe.engine.project import cache_dir
+
+    try:
+        root = find_project_root()
+        return cache_dir(compose_config(root, overrides), root).resolve()
+    except (ConfigError, OSError):
+        return None
 
 
 def _raise_interrupt(signum, frame):

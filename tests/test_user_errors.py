@@ -76,10 +76,11 @@ def test_items_matching_nothing_fail_naming_the_pattern(aina):
     assert "'zzz*'" in line and "rec-0" in line
 
 
-def test_a_cache_dir_that_is_a_file_is_one_message(toy, aina):
+def test_a_cache_dir_that_is_or_is_under_a_file_is_one_message(toy, aina):
     (toy.root / "not-a-folder").write_text("")
-    line = _one_line_error(*aina("status", f"cache.dir={toy.root / 'not-a-folder'}"))
-    assert line.startswith("aina status: cache.dir") and "not-a-folder is not a folder" in line
+    assert "not-a-folder is not an aina cache" in _one_line_error(*aina("status", f"cache.dir={toy.root / 'not-a-folder'}"))
+    line = _one_line_error(*aina("run", f"cache.dir={toy.root / 'not-a-folder' / 'sub'}"))
+    assert line.startswith(f"aina run: cache.dir {toy.root / 'not-a-folder' / 'sub'}: Not a directory")
 
 
 def test_a_closed_pipe_ends_quietly(toy):
