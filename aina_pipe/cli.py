@@ -348,7 +348,8 @@ def cmd_cache(args) -> int:
 
     plain, overrides = _split_positional(args.args, 1, ("push|pull",))
     if not plain or plain[0] not in ("push", "pull"):
-        raise SystemExit("aina cache: say push or pull, e.g. `aina cache push task=toaster cache.remote=s3://…`")
+        said = f"unknown verb {plain[0]!r}; " if plain else ""
+        raise SystemExit(f"aina cache: {said}say push or pull, e.g. `aina cache push task=toaster cache.remote=s3://…`")
     ctx = _context(args, overrides)
     remote = ctx.remote()
     if remote is None:

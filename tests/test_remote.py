@@ -176,3 +176,15 @@ def test_credentials_in_the_url_reach_s3_and_are_never_printed_or_stored(toy, s3
     for secret in ("AKIAURLKEY", "url-s3cret"):
         assert secret not in proc.stdout + proc.stderr
         assert [p for p in tmp_path.rglob("*") if p.is_file() and secret.encode() in p.read_bytes()] == []
+
+
+def test_a_folder_remote_takes_a_push_and_gives_it_back(toy):
+    """file:// and plain-path remotes (a shared drive): push makes the entry folders it writes into."""
+    remote = f"cache.remote=file://{toy.root / 'shared-drive'}"
+    toy.run_json(f"cache.dir={toy.root / 'cache-a'}")
+    assert "uploaded 13 entries" in toy.aina("cache", "push", f"cache.dir={toy.root / 'cache-a'}", remote).stdout
+    import shutil
+
+    shutil.copytree(toy.root / "cache-a" / "refs", toy.root / "cache-b" / "refs")
+    assert "downloaded 13 entries" in toy.aina("cache", "pull", f"cache.dir={toy.root / 'cache-b'}", remote).stdout
+    assert toy.executed(toy.run_json(f"cache.dir={toy.root / 'cache-b'}", remote)) == set()

@@ -133,3 +133,8 @@ def test_credentials_in_a_remote_url_are_never_printed_or_stored(toy, tmp_path):
         assert secret not in proc.stdout + proc.stderr
         leaks = [p for p in tmp_path.rglob("*") if p.is_file() and secret.encode() in p.read_bytes()]
         assert leaks == []
+
+
+def test_an_unknown_cache_verb_is_named(aina):
+    line = _one_line_error(*aina("cache", "fly"))
+    assert "unknown verb 'fly'" in line and "push or pull" in line

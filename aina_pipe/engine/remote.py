@@ -275,9 +275,13 @@ def check_relpath(rel: str) -> str:
 
 
 def _fs_arguments(url: str, options: dict, timeout_s: float, retries: int) -> tuple[str, dict]:
-    """The URL and options fsspec gets: for s3, bounded botocore waits and the URL's
-    credentials as key/secret (inside the URL s3fs would take them for the bucket name)."""
+    """The URL and options fsspec gets: for a local folder, parents made on write; for s3,
+    bounded botocore waits and the URL's credentials as key/secret (inside the URL s3fs
+    would take them for the bucket name)."""
     parts = urlsplit(url)
+    if parts.scheme in ("", "file", "local"):
+        options.setdefault("auto_mkdir", True)  # an upload's put() writes into folders not made yet
+        return url, options
     if parts.scheme not in ("s3", "s3a"):
         return url, options
     ck = dict(options.pop("config_kwargs", {}) or {})
