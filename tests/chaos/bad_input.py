@@ -9,8 +9,9 @@ import time
 from sandbox import Sandbox, has_traceback
 
 
-def _blackhole() -> tuple[socket.socket, int]:
-    """A loopback port that accepts connections into a full backlog and never answers."""
+def _blackhole() -> tuple[list[socket.socket], int]:
+    """A loopback port that accepts connections into a full backlog and never answers:
+    the listening socket and the fillers of its backlog (close them all to end it)."""
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
     srv.listen(0)
@@ -20,8 +21,7 @@ def _blackhole() -> tuple[socket.socket, int]:
         c.setblocking(False)
         c.connect_ex(srv.getsockname())
         fillers.append(c)
-    srv._fillers = fillers  # keep them open with the server
-    return srv, srv.getsockname()[1]
+    return [srv, *fillers], srv.getsockname()[1]
 
 
 def _free_port() -> int:
@@ -56,8 +56,8 @@ def case(argv, names: tuple[str, ...], *, rc: str = "nonzero", prepare=None, sec
         t0 = time.time()
         proc = sb.shell(shell) if shell else sb.aina(*args, timeout=120)
         took = time.time() - t0
-        if hole:
-            hole.close()
+        for sock in hole or ():
+            sock.close()
         text = proc.stdout + proc.stderr
         problems = []
         if rc == "nonzero" and proc.returncode == 0:
@@ -68,8 +68,7 @@ def case(argv, names: tuple[str, ...], *, rc: str = "nonzero", prepare=None, sec
         if missing:
             problems.append(f"message does not name {missing}")
         if secret:
-            stored = [p for p in sb.cache.rglob("*") if p.is_file() and secret.encode() in p.read_bytes()] \
-                if sb.cache.is_dir() else []
+            stored = [p for p in sb.root.rglob("*") if p.is_file() and secret.encode() in p.read_bytes()]
             if secret in text or stored:
                 problems.append(f"the secret is printed or stored ({len(stored)} file(s))")
         if max_s is not None and took > max_s:
@@ -110,13 +109,14 @@ def probes() -> list[tuple[str, object]]:
         ("a stage fails on one recording", case(["run", "smooth.fail_items=[rec-2]"], ("rec-2",))),
         ("show an item that does not exist", case(["show", "lift", "nope-item"], ("nope-item",))),
         ("unknown cache verb", case(["cache", "fly"], ("fly",))),
-        ("remote that refuses connections", case(["run", "cache.remote=ftp://127.0.0.1:{free}/x",
+        # a fresh cache.dir: a run with nothing to compute never contacts the remote
+        ("remote that refuses connections", case(["run", "cache.remote=ftp://127.0.0.1:{free}/x", "cache.dir={root}/c2",
                                                   "cache.remote_timeout_s=3"], ("ftp://127.0.0.1",),
                                                  rc="any", max_s=15)),
-        ("remote that never answers", case(["run", "cache.remote=ftp://127.0.0.1:{hole}/x",
+        ("remote that never answers", case(["run", "cache.remote=ftp://127.0.0.1:{hole}/x", "cache.dir={root}/c2",
                                             "cache.remote_timeout_s=3"], ("ftp://127.0.0.1",), rc="any", max_s=15)),
         ("credentials in a remote URL", case(["run", "cache.remote=s3://AKIAKEY:S3CRETPW@bucket/x",
-                                              "cache.remote_timeout_s=3"], (), rc="any", secret="S3CRETPW",
-                                             max_s=30)),
+                                              "cache.dir={root}/c2", "cache.remote_timeout_s=3"],
+                                             ("s3://***@bucket/x",), rc="any", secret="S3CRETPW", max_s=30)),
         ("show --json into a closed pipe", case([], (), rc="any", shell="aina show pool demo --json | true")),
     ]
