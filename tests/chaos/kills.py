@@ -74,6 +74,8 @@ def killpoint_probe(point: str, *args: str, prepare=None, after_kill=None):
             return {"survived": False, "lost": 0, "traceback": False,
                     "note": f"the kill point was never reached (exit {proc.returncode})"}
         replaced = {e for e in before if e[0] == "smooth"} if "--force" in args else set()
+        if args[0] == "gc":  # gc deletes what no ref points to: only referenced entries can be lost
+            replaced = before - sb.referenced()
         early = after_kill(sb) if after_kill else None
         result = _finish(sb, proc, [], before, reference, replaced=replaced)
         if early:

@@ -65,6 +65,12 @@ class Sandbox:
         store = Store(self.cache)
         return {(s, k) for s, k in self.entries() if not store.verify_entry(s, k)}
 
+    def referenced(self) -> set[tuple[str, str]]:
+        """(stage, key) of every entry a ref points to (what gc must keep)."""
+        from aina_pipe.engine.store import Store
+
+        return {(stage, ref["key"]) for _, stage, _, ref in Store(self.cache).iter_refs()}
+
     def pooled(self):
         """The task's final output (pool's centroids) under the default params, or None."""
         import numpy as np
