@@ -40,7 +40,7 @@ stages:
     params:
       rate_hz: 10.0
       render_rgb: false       # the Aria RGB camera: no stage reads it, and it is a third of a wild simulation's
-                              # time under -j 2 (README); true records it (for viewing, or your own stages)
+                              # time under -j 2 (docs/perception.md); true records it (for viewing, or your own stages)
       render_for_rectify:     # in the wild: render only the SLAM pixels this rectification reads (1.4x faster); null = all
         focal_scale: ${stages.rectify.params.focal_scale}
         width: ${stages.rectify.params.width}
@@ -83,7 +83,7 @@ stages:
       backend: sgbm         # sgbm | foundation_stereo (needs weights_path + code_path)
       min_depth_m: 0.25     # the SGBM search range is sized from this depth range
       max_depth_m: 2.5
-      block_size: 7         # defaults chosen on simulated toaster/drawer/toy recordings (README, make bench)
+      block_size: 7         # defaults chosen on simulated toaster/drawer/toy recordings (docs/benchmarks.md, make bench)
       p1_factor: 8          # SGBM smoothness P1 = p1_factor * block_size^2, P2 likewise
       p2_factor: 64
       uniqueness_ratio: 5
@@ -91,14 +91,14 @@ stages:
       speckle_range: 2
       lr_check: true        # left-right consistency (the right view matched on the mirrored pair)
       lr_max_diff_px: 2.0   # full-resolution px
-      lr_check_scale: 0.5   # the right view matched at half resolution: 0.6x the time of a full check, same accuracy (README)
+      lr_check_scale: 0.5   # the right view matched at half resolution: 0.6x the time of a full check, same accuracy (docs/perception.md)
       normalize: clahe      # per-image photometric normalisation: the cameras expose independently
       clahe_clip: 4.0
       denoise_sigma_px: 0.0 # Gaussian pre-smoothing (px); 1.5 was the default until 2026-12-20: it widens small
-                            # objects' depth edges (toy 3D error 1.56 -> 1.14 cm without it, README)
-      fill_holes: false     # SGM's scanline hole filling (occlusions take the background): dense, but it glues objects to the table (README)
+                            # objects' depth edges (toy 3D error 1.56 -> 1.14 cm without it, docs/perception.md)
+      fill_holes: false     # SGM's scanline hole filling (occlusions take the background): dense, but it glues objects to the table (docs/perception.md)
       fill_same_surface_px: 1.0  # a gap whose two sides differ by at most this is interpolated as one surface
-      wls: false            # edge-aware WLS hole filling (dense output; see README for its accuracy)
+      wls: false            # edge-aware WLS hole filling (dense output; see docs/perception.md for its accuracy)
       wls_lambda: 2000.0
       wls_sigma: 0.8
       wls_min_confidence: 0.0  # 0..255: WLS pixels below this confidence stay invalid (0 = dense)
@@ -312,14 +312,14 @@ stages:
                             # true positions + noise (fast runs) | oracle_surface: points over the whole surface
       obs_noise_m: 0.003
       execution: receding   # receding (execute the first execute_steps, re-plan) | ensemble (temporal ensembling)
-      execute_steps: 10     # 1 s of each 3 s plan (measured: re-planning every step drifts; README, evaluation)
+      execute_steps: 10     # 1 s of each 3 s plan (measured: re-planning every step drifts; docs/closed-loop.md)
       horizon_s: 15.0
       grasp_heuristic: true # thumb within grasp_threshold_m of a finger: pull those fingertips together
       grasp_threshold_m: 0.05
       push_m: 0.02          # fingertips within push_radius_m of the object pushed this far along their motion
       push_radius_m: 0.03   # (aina_pipe.robot.contact; 0 = off; measured with the prior below: docs/closed-loop.md)
       hand_orientation_cost: 0.05 # IK prior towards the in-scene demo's retargeted hand at its press (0 = off; docs/closed-loop.md)
-      hand_orientation_follows_object: false  # true: that prior turned by the object's observed yaw vs the in-scene demo's (no gain measured: README)
+      hand_orientation_follows_object: false  # true: that prior turned by the object's observed yaw vs the in-scene demo's (no gain measured: docs/closed-loop.md)
       videos: 2             # mp4s of the first episodes
       rerun_episodes: 3
       jobs: 2               # episodes in parallel processes (results do not depend on it)

@@ -319,7 +319,7 @@ def main() -> None:
                "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                "reference": {"dvc_repro_noop_s": 3.8, "dvc_status_s": 1.8,
                              "note": "DVC on a DAG of the 51-recording shape, measured on this machine kind "
-                                     "(shared/DESIGN.md)"}}
+                                     "(the reference DVC figures the project was designed against)"}}
     with tempfile.TemporaryDirectory(prefix="aina-bench-") as tmp:
         tmp = Path(tmp)
         results["noop"] = []
