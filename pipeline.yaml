@@ -319,7 +319,7 @@ stages:
       push_m: 0.02          # fingertips within push_radius_m of the object pushed this far along their motion
       push_radius_m: 0.03   # (aina_pipe.robot.contact; 0 = off; measured with the prior below: docs/closed-loop.md)
       hand_orientation_cost: 0.05 # IK prior towards the in-scene demo's retargeted hand at its press (0 = off; docs/closed-loop.md)
-      hand_orientation_follows_object: false  # true: that prior turned by the object's observed yaw vs the in-scene demo's (no gain measured: docs/closed-loop.md)
+      hand_orientation_follows_object: false  # true: that prior turned by the object's observed yaw vs the in-scene demo's (no gain measured: docs/alignment-and-policy.md)
       videos: 2             # mp4s of the first episodes
       rerun_episodes: 3
       jobs: 2               # episodes in parallel processes (results do not depend on it)
