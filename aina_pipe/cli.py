@@ -466,7 +466,7 @@ def cmd_export(args) -> int:
                          f"`aina run dataset task={ctx.task}{' ' + given if given else ''}` (or `make export`, "
                          "which builds everything it needs)")
     try:
-        lerobot_python()
+        python = lerobot_python()
     except LeRobotUnavailable as exc:
         raise SystemExit(f"aina export: {exc}") from None
     from aina_pipe.engine.executors import make_executor
@@ -480,11 +480,11 @@ def cmd_export(args) -> int:
         return 1
     for kind in kinds:
         e = ctx.entry(EXPORTS[kind])
-        a = e.attrs
-        print(f"{kind}: {a['repo_id']}  {a['episodes']} episodes, {a['frames']} frames, {a['fps']} fps\n"
-              f"  {e.path / a['dataset']}")
-    print("open one (LeRobot's viewer; .rrd with --save 1): .venv-lerobot/bin/lerobot-dataset-viz --repo-id REPO_ID "
-          "--root FOLDER --episode-index 0 --save 1 --output-dir /tmp/viz")
+        a, folder = e.attrs, e.path / e.attrs["dataset"]
+        print(f"{kind}: {a['repo_id']}  {a['episodes']} episodes, {a['frames']} frames, {a['fps']} fps\n  {folder}\n"
+              f"  view episode 0 (a Rerun .rrd in /tmp/aina-viz): {python.parent / 'lerobot-dataset-viz'} "
+              f"--repo-id {a['repo_id']} --root {folder} --episode-index 0 --save 1 --output-dir /tmp/aina-viz "
+              "--num-workers 1")
     return 0
 
 

@@ -6,7 +6,7 @@ points as ``observation.environment_state`` (3N) with ``observation.object_mask`
 ``action`` the next frame's fingertips, the glasses' view and the in-scene cameras as videos, the
 registry's ``instruction`` as the episode's task; recording, source, split, variant and the
 alignment diagnostics as columns ``aina/*`` of LeRobot's episodes table (robot base frame, m;
-aina_pipe.export.episodes). LeRobot runs in its own venv (.venv-lerobot,
+aina_pipe.export.training_set). LeRobot runs in its own venv (.venv-lerobot,
 aina_pipe.export.lerobot_env).
 
 Outputs: ``lerobot/<task>-<variant>-demos/`` (LeRobot v3); attrs: repo_id, dataset (that folder
@@ -19,7 +19,7 @@ from __future__ import annotations
 def lerobot_training(task, augment, align, ingest, rectify, out, *, glasses_view: str, scene_cameras: bool,
                      vcodec: str):
     import aina_pipe.export.lerobot_writer  # noqa: F401 - what runs in the LeRobot venv is in this stage's key
-    from aina_pipe.export.episodes import training_dataset
+    from aina_pipe.export.training_set import training_dataset
     from aina_pipe.export.lerobot_env import export_dataset
 
     features, fps, episodes = training_dataset(task, augment, align, ingest, rectify, glasses_view=glasses_view,

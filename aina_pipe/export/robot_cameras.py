@@ -6,7 +6,9 @@ it (:class:`~aina_pipe.evaluation.rollout.RobotScene`, the episode's seeded stre
 set and the two cameras of :func:`~aina_pipe.sim.cameras.make_table_rgbd_pair` (front_left,
 front_right: the in-scene recordings' cameras, extrinsics in the robot base frame) render it, with
 their sensor noise, at ``width`` x ``height`` px (the intrinsics scaled from 640 x 480).
-Rendering is headless through EGL, as :mod:`aina_pipe.evaluation.video`'s.
+Rendering is headless through EGL, as :mod:`aina_pipe.evaluation.video`'s, and takes the colour
+pass alone: :class:`~aina_pipe.sim.cameras.RGBDCamera` also renders the id/depth pass, twice the
+time, and an RGB-only method there would change the key of every simulation cached.
 """
 from __future__ import annotations
 
@@ -53,8 +55,27 @@ def render_execution(task: str, seed: int, config, qpos: np.ndarray, *, width: i
         d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
         for c in cams:
-            frames[c.name][t] = c.render(m, d, noise, T_world_base=sim.T_world_base).rgb
+            frames[c.name][t] = _colour(c, m, d, noise, sim.T_world_base)
     return frames
+
+
+def _colour(cam, model, data, rng, T_world_base) -> np.ndarray:
+    """``cam.render(...).rgb`` without the id/depth pass: (H, W, 3) uint8, sensor noise included."""
+    import mujoco
+
+    from aina_pipe.sim import cameras as C
+
+    T = np.asarray(T_world_base, float) @ cam.T_base_camera
+    rgb = np.empty((cam.height, cam.width, 3), np.uint8)
+    with C._RENDER_LOCK:
+        r = C._renderer(model, cam.width, cam.height)
+        r.gl.make_current()
+        mujoco.mjv_updateScene(model, data, C._default_scene_option(), None, r.camera, mujoco.mjtCatBit.mjCAT_ALL,
+                               r.scene)
+        C._set_gl_camera(r.scene, model, T, cam.K, cam.width, cam.height)
+        mujoco.mjr_render(r.rect, r.scene, r.ctx)
+        mujoco.mjr_readPixels(rgb, None, r.rect, r.ctx)
+    return C.add_sensor_noise(np.ascontiguousarray(rgb[::-1]), rng, vignetting=0.1) if cam.rgb_noise else rgb[::-1]
 
 
 def _scaled(cam, width: int, height: int):
