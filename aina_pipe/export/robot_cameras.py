@@ -34,7 +34,15 @@ def rollout_config(config: dict):
 
 
 def render_execution(task: str, seed: int, config, qpos: np.ndarray, *, width: int, height: int) -> dict:
-    """{camera: (T, height, width, 3) uint8} of the execution whose states are ``qpos`` (T, nq)."""
+    """{camera: (T, height, width, 3) uint8} of the execution whose states are ``qpos`` (T, nq); the
+    rebuilt scene's GL context is freed on return (one per model: they would pile up)."""
+    from aina_pipe.sim.cameras import renderers_freed
+
+    with renderers_freed():
+        return _render(task, seed, config, qpos, width, height)
+
+
+def _render(task: str, seed: int, config, qpos: np.ndarray, width: int, height: int) -> dict:
     import mujoco
 
     from aina_pipe.evaluation.rollout import RobotScene, episode_rngs
