@@ -116,7 +116,8 @@ def test_training_set_export_loads_in_lerobot_with_the_cache_values(lerobot_venv
     wild = got["picked"][1]   # wild-000, frame 5
     np.testing.assert_array_equal(np.float32(wild["observation.state"]), aug["fingertips"][17].reshape(15))
     np.testing.assert_array_equal(np.float32(wild["action"]), aug["fingertips"][18].reshape(15))
-    np.testing.assert_array_equal(np.float32(wild["observation.environment_state"]), aug["objects"][17].reshape(24))
+    seen = np.where(aug["object_mask"][1][:, None], aug["objects"][17], 0.0)   # masked points are zeros
+    np.testing.assert_array_equal(np.float32(wild["observation.environment_state"]), seen.reshape(24))
     assert wild["observation.object_mask"] == [True] * 5 + [False] * 3
     assert abs(wild["observation.images.glasses"] - inputs["rectify"]["wild-000"]["rect_left"][5].mean()) < 3
     assert wild["observation.images.cam_a"] < 1            # no in-scene camera in the wild: black
@@ -211,3 +212,24 @@ def test_bad_export_input_is_one_line_without_a_traceback(tmp_path):
         err = proc.stderr.strip()
         assert proc.returncode != 0 and "Traceback" not in err and len(err.splitlines()) == 1, (args, err)
     assert "not built yet" in err and "aina run dataset task=toaster preset=quick" in err
+
+
+@pytest.mark.timeout(2400)
+def test_a_failing_export_is_one_line_and_leaves_no_writer_waiting(lerobot_venv, tmp_path):
+    """LeRobot rejecting a frame is one line naming the dataset; a recording that fails on our side
+    while the writer waits for it raises its own error and ends the writer."""
+    from aina_pipe.export.lerobot_env import write_dataset
+
+    spec = {"repo_id": "aina/bad", "root": str(tmp_path / "bad"), "fps": 10, "robot_type": "x",
+            "features": {"observation.state": {"dtype": "float32", "shape": [15], "names": None}}}
+    wrong = [({"task": "t", "length": 2, "metadata": {}}, {"observation.state": np.zeros((2, 14), np.float32)})]
+    with pytest.raises(RuntimeError) as err:
+        write_dataset(spec, wrong)
+    assert "aina/bad" in str(err.value) and "\n" not in str(err.value), err.value
+
+    def broken():
+        yield {"task": "t", "length": 2, "metadata": {}}, {"observation.state": np.zeros((2, 15), np.float32)}
+        raise ValueError("recording wild-007: no frames")
+
+    with pytest.raises(ValueError, match="wild-007"):
+        write_dataset({**spec, "root": str(tmp_path / "bad2")}, broken())

@@ -8,9 +8,11 @@ from other pins is reported as stale, not used.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import re
 import subprocess
 import tempfile
 from pathlib import Path
@@ -67,18 +69,30 @@ def write_dataset(spec: dict, episodes: Iterable[tuple[dict, dict]], *, checkout
                 for a in arrays.values():
                     send_array(proc.stdin, a)
             send_message(proc.stdin, {"end": True})
-            proc.stdin.close()
         except BrokenPipeError:
             pass  # the writer stopped early: its stderr says why
+        except BaseException:
+            proc.kill()  # our side failed (a bad recording): the writer would wait for input forever
+            raise
         finally:
+            with contextlib.suppress(BrokenPipeError):
+                proc.stdin.close()
             rc = proc.wait()
         out.seek(0)
         err.seek(0)
         lines = out.read().decode(errors="replace").strip().splitlines()
         if rc != 0 or not lines:
-            tail = "\n".join(err.read().decode(errors="replace").strip().splitlines()[-15:])
-            raise RuntimeError(f"the LeRobot writer exited {rc}:\n{tail}")
+            raise RuntimeError(f"the LeRobot writer of {spec['repo_id']} exited {rc}: "
+                               f"{last_error(err.read().decode(errors='replace'))}")
     return json.loads(lines[-1])
+
+
+def last_error(stderr: str) -> str:
+    """The line of ``stderr`` that says what failed: the last exception line (``XError: …``), else
+    the last line (the encoder's chatter and the traceback's frames are left out)."""
+    lines = [ln.strip() for ln in stderr.splitlines() if ln.strip()]
+    errors = [ln for ln in lines if re.match(r"^[\w.]*(Error|Exception|Exit)\b.*:", ln)]
+    return (errors or lines or ["no output"])[-1]
 
 
 def run_in_lerobot(code: str, *args: str, checkout: Path = CHECKOUT, timeout: float = 600) -> subprocess.CompletedProcess:

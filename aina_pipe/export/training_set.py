@@ -82,10 +82,11 @@ def training_dataset(task, augment, align, ingest, rectify, *, glasses_view: str
         for e, (rid, src) in enumerate(zip(names, sources)):
             s, n = int(start[e]), int(length[e])
             tips = np.asarray(augment["fingertips"][s:s + n], np.float32).reshape(n, 15)
+            mask = np.asarray(augment["object_mask"][e], bool)
+            objects = np.where(mask[None, :, None], np.asarray(augment["objects"][s:s + n], np.float32), 0.0)
             arrays = {"observation.state": tips,
-                      "observation.environment_state": np.asarray(augment["objects"][s:s + n],
-                                                                  np.float32).reshape(n, 3 * n_points),
-                      "observation.object_mask": np.repeat(np.asarray(augment["object_mask"][e], bool)[None], n, 0),
+                      "observation.environment_state": objects.astype(np.float32).reshape(n, 3 * n_points),
+                      "observation.object_mask": np.repeat(mask[None], n, 0),
                       "action": np.concatenate([tips[1:], tips[-1:]])}
             for key, by_rec in videos.items():
                 if rid in by_rec:
