@@ -448,6 +448,23 @@ def cmd_inspect(args) -> int:
 EXPORTS = {"training": "lerobot_training", "robot": "lerobot_robot"}  # kind -> the stage writing it
 
 
+def _cached_anywhere(ctx, stage: str) -> bool:
+    """Whether the task's ``stage`` entry (current code, params, inputs) is in the local cache or in
+    the remote tier (a run fetches it from there)."""
+    from aina_pipe.engine.dag import Node
+    from aina_pipe.engine.remote import RemoteUnavailable
+    from aina_pipe.engine.status import plan_task
+
+    if ctx.entry(stage) is not None:
+        return True
+    remote = ctx.remote()
+    key = plan_task(ctx.pipeline, ctx.store, ctx.root)[Node(stage, ctx.task)].key if remote else None
+    try:
+        return bool(key) and remote.manifest_exists(stage, key)
+    except RemoteUnavailable:
+        return False
+
+
 def cmd_export(args) -> int:
     """The task's LeRobot datasets (default both kinds) from its cached training set; a kind whose
     stage is cached is a no-op. Prints each dataset's repo id, size and folder."""
@@ -460,7 +477,7 @@ def cmd_export(args) -> int:
     if kinds[0] not in EXPORTS:
         raise SystemExit(f"aina export: no kind {kinds[0]!r}; kinds are: {', '.join(EXPORTS)}")
     ctx = Context(overrides)
-    if ctx.entry("augment") is None:
+    if not _cached_anywhere(ctx, "augment"):
         given = " ".join(o for o in overrides if o.split("=")[0] in ("preset", "variant", "exclude"))
         raise SystemExit(f"aina export: task {ctx.task}'s training set is not built yet: build it with "
                          f"`aina run dataset task={ctx.task}{' ' + given if given else ''}` (or `make export`, "
