@@ -2,8 +2,8 @@
 
 Frames: every camera frame uses OpenCV axes (x right, y down, z forward). The rectified
 frame ``rect`` shares the left camera's centre; its x axis is the baseline (left centre →
-right centre), its z axis (forward) is ``up × baseline`` with ``up`` the mean of the two
-cameras' up directions (−y), and y = z × x (down). The right rectified camera is the same
+right centre), its z axis (forward) the two cameras' mean orientation about that axis
+(:func:`rectified_frame`), and y = z × x (down). The right rectified camera is the same
 frame shifted by the baseline B along x, so a 3D point at depth Z lands on the same row in
 both images with disparity d = f·B/Z (pixels).
 
@@ -109,16 +109,25 @@ def right_margin_for(calib_left, calib_right, *, focal_scale: float, min_depth_m
 
 
 def rectified_frame(T_device_left: np.ndarray, T_device_right: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation rect → left camera: x = baseline, z = up × baseline, y = z × x."""
+    """(3, 3) rotation rect → left camera: x = baseline; z = the cameras' mean orientation about it.
+
+    Each camera proposes a forward direction orthogonal to x twice: its optical axis projected off x,
+    and x × its y axis projected off x (the forward that its "down" implies). Their sum weighs each
+    proposal by how far it lies from the baseline, so no near-parallel cross product decides the
+    frame: on Gen 1, whose baseline lies within ~1° of the cameras' up, "up × baseline" alone turned
+    the rectified view by ~19° for a 0.8° change of the right camera; this moves it by about half
+    that change on Gen 1 and Gen 2 alike. y = z × x (down).
+    """
     T_left_right = np.linalg.inv(T_device_left) @ T_device_right
     baseline = T_left_right[:3, 3]
     if np.linalg.norm(baseline) < 1e-6:
         raise ValueError("the two cameras share one centre: no stereo baseline")
     x = baseline / np.linalg.norm(baseline)
-    up = -(np.array([0.0, 1.0, 0.0]) + T_left_right[:3, 1])  # mean of both cameras' -y, in the left frame
-    z = np.cross(up, x)
+    axes = np.eye(3) + T_left_right[:3, :3]           # columns: the sum of both cameras' x, y, z (left frame)
+    off_x = np.eye(3) - np.outer(x, x)
+    z = off_x @ axes[:, 2] + np.cross(x, off_x @ axes[:, 1])
     if np.linalg.norm(z) < 1e-6:
-        raise ValueError("the baseline is parallel to the cameras' up direction")
+        raise ValueError("the cameras' mean orientation is degenerate about the baseline")
     z /= np.linalg.norm(z)
     y = np.cross(z, x)
     return np.stack([x, y, z], axis=1)
