@@ -63,7 +63,8 @@ stages:
     per: recording
     roles: [in_the_wild]
     inputs: [ingest]
-    versions: [projectaria-tools, opencv-contrib-python-headless]
+    source: mps_dir       # the MPS folder's content enters the key (its slam/online_calibration.jsonl)
+    versions: [projectaria-tools, opencv-contrib-python-headless, scipy]
     params:
       focal_scale: 1.25     # rectified focal = scale x SLAM focal
       width: 512
@@ -73,6 +74,18 @@ stages:
       dark_level: 8.0       # frames darker / brighter (mean) or flatter (std) than this are flagged
       saturated_level: 247.0
       min_contrast: 2.0
+      online_calibration: true  # rectify with the MPS folder's slam/online_calibration.jsonl when there is one
+      online_max_spread_deg: 0.1  # ... one robust estimate for the recording when its right->left rotation varies
+                                  # by at most this (p90; ~0.5 px of row at Gen 1's focal), else per frame
+      refine_extrinsics: auto   # the right camera's rotation refined from matched features: auto = real
+                                # recordings without online calibration; true / false (the simulator is exact)
+      refine_frames: 8          # frames sampled across the recording for the refinement
+      refine_detector: sift     # sift | akaze | orb (on the plane test: 0.012 / 0.02 / 0.15 deg error)
+      refine_ratio: 0.8         # Lowe's ratio test, among the candidates the factory rows allow (+-30 px)
+      refine_inlier_px: 2.0     # RANSAC / final inlier threshold on the rectified vertical residual
+      refine_min_matches: 100   # fewer inliers: refused (warning), the calibration as given is used
+      refine_max_deg: 2.0       # a larger correction is implausible: refused likewise
+      refine_focal: false       # also fit the right camera's focal scale
   disparity:
     fn: stages.disparity:disparity
     per: recording

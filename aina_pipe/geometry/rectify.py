@@ -157,18 +157,20 @@ _CACHE: dict[tuple, StereoRectification] = {}
 
 
 def build_stereo_rectification(calib_left, calib_right, *, focal_scale: float = 1.25, width: int = 512,
-                               height: int = 512, right_margin_px: int = 0) -> StereoRectification:
+                               height: int = 512, right_margin_px: int = 0,
+                               focal_px: float | None = None) -> StereoRectification:
     """The rectified pair for two :class:`~aina_pipe.sources.aria.AriaCameraCalibration` s.
 
     focal = focal_scale × the left SLAM camera's focal length (projectaria_tools' Fisheye624
-    ``f``); the principal point is the image centre (the right image adds ``right_margin_px``
-    columns on its left). Cached per (calibrations, scale, size, margin).
+    ``f``), or ``focal_px`` when given (rectifications of one recording's frames share it); the
+    principal point is the image centre (the right image adds ``right_margin_px`` columns on its
+    left). Cached per (calibrations, scale, size, margin, focal).
     """
     if focal_scale <= 0 or width < 16 or height < 16:
         raise ValueError(f"rectification needs focal_scale > 0 and a size of at least 16 px, got "
                          f"focal_scale={focal_scale}, {width}x{height}")
     key = (_calib_fingerprint(calib_left), _calib_fingerprint(calib_right), float(focal_scale), int(width), int(height),
-           int(right_margin_px))
+           int(right_margin_px), focal_px)
     hit = _CACHE.get(key)
     if hit is not None:
         return hit
@@ -176,7 +178,7 @@ def build_stereo_rectification(calib_left, calib_right, *, focal_scale: float = 
     R_left_rect = rectified_frame(T_dl, T_dr)
     T_right_left = np.linalg.inv(T_dr) @ T_dl
     R_right_rect = T_right_left[:3, :3] @ R_left_rect
-    f = focal_scale * float(calib_left.focal_lengths[0])
+    f = focal_scale * float(calib_left.focal_lengths[0]) if focal_px is None else float(focal_px)
     K = np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
     rays = _pixel_rays(K, width, height).reshape(-1, 3)
     map_left = _project_grid(calib_left, rays @ R_left_rect.T).reshape(height, width, 2)
