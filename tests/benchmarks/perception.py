@@ -6,7 +6,9 @@
   pipeline.yaml defaults) against the simulator's ground-truth depth: median / p90 absolute
   relative error and density on pixels whose true depth is 0.3–1.0 m; frames/s of each stage;
 - the real Aria Gen 2 sample: the chain runs, and stereo depth at the on-device hand landmarks'
-  pixels is compared with the landmarks' own depth.
+  pixels is compared with the landmarks' own depth, with the refined and the factory calibration;
+- a simulated recording whose calibration is turned by 0.3–1.0° (issue 26): depth with the turned
+  calibration as given and refined from the images, against the unperturbed figures.
 """
 from __future__ import annotations
 
@@ -20,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
-VRS = REPO.parent / "shared/data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
+# beside the repository; AINA_SHARED_DIR points elsewhere (a clone outside the project folder)
+VRS = Path(os.environ.get("AINA_SHARED_DIR", REPO.parent / "shared")) / "data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
 
 
 def _stage_params(name: str) -> dict:
@@ -86,7 +89,8 @@ def _sim_ingest_entry(folder: Path):
                      {"slam_left": {"frame": rec["left_label"]}, "slam_right": {"frame": rec["right_label"]}})
 
 
-def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None, task: dict | None = None) -> dict:
+def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None, task: dict | None = None,
+               kind: str = "sim_wild") -> dict:
     sys.path.insert(0, str(REPO / "tests"))
     sys.path.insert(0, str(REPO))
     from stereo_fixtures import run_stage
@@ -95,7 +99,7 @@ def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None, t
     from stages.disparity import disparity
     from stages.rectify import rectify
 
-    rec = {"id": rid}
+    rec = {"id": rid, "kind": kind}
     times = {}
     over = overrides or {}
     names = ("rectify", "disparity", "depth") + (("segment", "track", "unproject") if task else ())
@@ -478,6 +482,91 @@ def bench_sim_scene(workdir: Path, frames: int | None = None) -> dict:
     return out
 
 
+def _turned_right_camera(ingest, P: np.ndarray):
+    """The ingest entry with its right camera's calibration turned by ``P`` (its own frame)."""
+    from stereo_fixtures import FakeEntry
+
+    calib = dict(ingest.attrs["calib_right"])
+    T = np.asarray(calib["T_device_camera"], dtype=np.float64)
+    T[:3, :3] = T[:3, :3] @ P
+    calib["T_device_camera"] = T.tolist()
+    return FakeEntry({k: ingest[k] for k in ingest.keys()}, {**ingest.attrs, "calib_right": calib},
+                     {k: ingest.array_attrs(k) for k in ingest.keys()})
+
+
+def _depth_vs_truth(chain: dict, ingest, gt, fit_rotvec_deg=None) -> dict:
+    """Median |relative error| and density of the chain's depth on the true 0.3–1.0 m pixels, the
+    truth seen through the rectification the chain used (its right camera refined or not)."""
+    from aina_pipe.geometry.rectify import build_stereo_rectification, fisheye_depth_to_rectified
+    from aina_pipe.metrics import depth_accuracy
+    from aina_pipe.sources.aria import camera_calibration_from_dict
+
+    cl, cr = (camera_calibration_from_dict(ingest.attrs[k]) for k in ("calib_left", "calib_right"))
+    if fit_rotvec_deg is not None:
+        from aina_pipe.geometry.extrinsics import Refinement, corrected_calibration
+
+        w = np.radians(fit_rotvec_deg)
+        cr = corrected_calibration(cr, Refinement(w, 1.0, 0, 0, np.zeros(0), np.zeros(0), np.zeros(3)))
+    a = chain["rectify"].attrs
+    rect = build_stereo_rectification(cl, cr, focal_scale=a["focal_scale"], width=a["width"], height=a["height"],
+                                      right_margin_px=a["right_margin_px"])
+    assert np.allclose(rect.R_left_rect, chain["rectify"]["T_left_rect"][:3, :3], atol=1e-9)
+    rows = [depth_accuracy(chain["depth"]["depth"][t],
+                           fisheye_depth_to_rectified(rect, np.asarray(gt["cameras/slam-front-left/depth"][t])),
+                           chain["rectify"]["overlap"], min_m=0.3, max_m=1.0)
+            for t in range(len(chain["depth"]["depth"]))]
+    return {"median_abs_rel": float(np.median([x["median_abs_rel"] for x in rows])),
+            "density_gt_0.3_1.0m": float(np.mean([x["density"] for x in rows]))}
+
+
+def bench_perturbed_calibration(workdir: Path, task: str = "toaster", frames: int = 10, perturbations: int = 5,
+                                seed: int = 26) -> dict:
+    """Issue 26: a simulated wild-000 rendered with the true calibration, its recording's right camera
+    turned by 0.3–1.0° about seeded random axes; depth with the turned calibration as given and
+    refined from the images (rectify.refine_extrinsics=true), against the unperturbed figures."""
+    import zarr
+    from scipy.spatial.transform import Rotation
+
+    from aina_pipe.sim.recording import simulate_wild_recording
+
+    folder = workdir / f"sim-perturbed-{task}"
+    simulate_wild_recording(task, WILD_000_SEEDS[task], folder, render_rgb=False, max_frames=frames,
+                            render_for_rectification=None)  # whole images: a refined rectification reads other pixels
+    ingest = _sim_ingest_entry(folder)
+    gt = zarr.open_group(str(folder / "gt.zarr"), mode="r")
+    rid = f"{task}-wild-000"
+    true = _depth_vs_truth(_run_chain(ingest, workdir / "chain-true", rid), ingest, gt)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for k in range(perturbations):
+        axis = rng.normal(size=3)
+        angle = rng.uniform(0.3, 1.0)
+        P = Rotation.from_rotvec(np.radians(angle) * axis / np.linalg.norm(axis)).as_matrix()
+        bad = _turned_right_camera(ingest, P)
+        given = _run_chain(bad, workdir / f"chain-given-{k}", rid, {"rectify": {"refine_extrinsics": False}})
+        refined = _run_chain(bad, workdir / f"chain-refined-{k}", rid, {"rectify": {"refine_extrinsics": True}})
+        ref = refined["rectify"].attrs["extrinsics"]["refinement"]
+        row = {"turn_deg": angle, "axis": [float(v) for v in axis / np.linalg.norm(axis)],
+               "refinement": ref, "as_given": _depth_vs_truth(given, bad, gt)}
+        if ref["status"] == "applied":
+            fit = Rotation.from_rotvec(np.radians(ref["rotvec_deg"])).as_matrix()
+            row["rotation_error_deg"] = float(Rotation.from_matrix(P @ fit).magnitude() * 180 / np.pi)
+            row["refined"] = _depth_vs_truth(refined, bad, gt, ref["rotvec_deg"])
+        rows.append(row)
+    done = [r for r in rows if "refined" in r]
+
+    def med(key, which):
+        have = rows if which == "as_given" else done
+        return float(np.median([r[which][key] for r in have])) if have else None
+    return {"task": task, "frames": frames, "seed": seed, "true_calibration": true, "perturbations": rows,
+            "summary": {"applied": f"{len(done)}/{len(rows)}",
+                        "rotation_error_deg_median": float(np.median([r["rotation_error_deg"] for r in done]))
+                        if done else None,
+                        "refinement_seconds_median": float(np.median([r["refinement"]["seconds"] for r in rows])),
+                        **{f"{w}_{k}": med(k, w) for w in ("as_given", "refined")
+                           for k in ("median_abs_rel", "density_gt_0.3_1.0m")}}}
+
+
 def bench_aria_sample(workdir: Path) -> dict:
     if not VRS.is_file():
         return {"skipped": f"{VRS} not found"}
@@ -494,19 +583,27 @@ def bench_aria_sample(workdir: Path) -> dict:
                         "T_world_device": rec.T_world_device if rec.T_world_device is not None
                         else np.full((len(pairs), 4, 4), np.nan)},
                        rec.attrs(), {"slam_left": {"frame": rec.left_label}, "slam_right": {"frame": rec.right_label}})
-    near = {}  # the pipeline defaults: the left hand, seen by both cameras, is 0.3–0.4 m away
-    chain = _run_chain(ingest, workdir / "chain-aria", "gen2-sample", near)
-    r, z = chain["rectify"], chain["depth"]["depth"]
-    K, T_dr = r["K"], r["T_device_rect"]
     from aina_pipe.sources.aria import _open_vrs, _vrs_hands  # both hands of the on-device tracking
 
     hands, _ = _vrs_hands(_open_vrs(VRS, check_integrity=False), rec.timestamps_ns)
+    out = {}
+    for name, over in (("pipeline_defaults", {}), ("factory_calibration", {"rectify": {"refine_extrinsics": False}})):
+        chain = _run_chain(ingest, workdir / f"chain-aria-{name}", "gen2-sample", over, kind="aria_vrs")
+        out[name] = {**_hand_depth_row(chain, rec, hands, len(pairs)),
+                     "extrinsics": chain["rectify"].attrs["extrinsics"], "settings": over or "pipeline defaults"}
+    return {"frames": len(pairs), **out}
+
+
+def _hand_depth_row(chain: dict, rec, hands, n_frames: int) -> dict:
+    """Stereo depth at the on-device hand landmarks' pixels (both hands) against their own depth."""
+    r, z = chain["rectify"], chain["depth"]["depth"]
+    K, T_dr = r["K"], r["T_device_rect"]
     idx = np.abs(hands.timestamps_ns[None, :] - rec.timestamps_ns[:, None]).argmin(axis=1)  # nearest sample
     diffs, per_hand, per_hand_missing = [], {}, {}
     for side in ("left", "right"):
         lm_all, valid = getattr(hands, f"{side}_landmarks_device"), getattr(hands, f"{side}_valid")
         n_side = missing = 0
-        for t in range(len(pairs)):
+        for t in range(n_frames):
             if not valid[idx[t]]:
                 continue
             P = (np.c_[lm_all[idx[t]], np.ones(21)] @ np.linalg.inv(T_dr).T)[:, :3]
@@ -523,15 +620,14 @@ def bench_aria_sample(workdir: Path) -> dict:
                     missing += 1
         per_hand[side] = n_side
         per_hand_missing[side] = missing
-    lm = rec.right_hand_landmarks_device
     used = len(diffs)
-    return {"frames": len(pairs), "valid_fraction_of_overlap": float(np.mean(chain["depth"]["valid_fraction"])),
+    return {"valid_fraction_of_overlap": float(np.mean(chain["depth"]["valid_fraction"])),
             "hand_landmarks_compared": used, "landmarks_compared_per_hand": per_hand,
             "median_abs_diff_m": float(np.median(np.abs(diffs))) if diffs else None,
             "median_signed_diff_m": float(np.median(diffs)) if diffs else None,
             "p90_abs_diff_m": float(np.percentile(np.abs(diffs), 90)) if diffs else None,
             "fraction_within_5cm": float(np.mean(np.abs(diffs) < 0.05)) if diffs else None,
-            "landmarks_in_view_without_depth": per_hand_missing, "settings": near or "pipeline defaults",
+            "landmarks_in_view_without_depth": per_hand_missing,
             "note": "median stereo depth of the 3x3 pixels at each projected landmark vs the landmark's own z "
                     "(rect_left frame); landmarks at the hand's edge fall on the background behind it",
             "chain_seconds": sum(chain["seconds"].values())}
@@ -543,6 +639,7 @@ def bench_perception(workdir: Path, frames: dict[str, int] | None = None, scene_
     out = {"motorcycle": bench_motorcycle()}
     out["sim_depth"] = bench_sim_depth(workdir, frames or {"toaster": None, "drawer": None, "toy": None})
     out["aria_sample"] = bench_aria_sample(workdir)
+    out["perturbed_calibration"] = bench_perturbed_calibration(workdir)
     out["sim_scene"] = bench_sim_scene(workdir, scene_frames)
     return out
 

@@ -367,6 +367,9 @@ def main() -> None:
                       f"frames/s ({v['stereo_frames_per_s_with_tables']:.1f} with the {v['rectify_tables_s']:.1f} s "
                       f"remap tables); frames/s per stage {v['stage_frames_per_s']}", flush=True)
             print(f"aria sample: {p['aria_sample']}", flush=True)
+            pc = p["perturbed_calibration"]
+            print(f"calibration turned 0.3-1.0 deg ({pc['task']}, {pc['frames']} frames): true calibration "
+                  f"{pc['true_calibration']}; {pc['summary']}", flush=True)
         if not args.skip_learning:
             from align import bench_alignment_method, bench_alignment_pipeline
             from robot import bench_robot
