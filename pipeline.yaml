@@ -58,6 +58,10 @@ stages:
       rate_hz: 10.0
       max_frames: null
       rgb_scale: 0.25       # Aria RGB (2016x1512) -> 504x378, calibration rescaled; 0 = no RGB
+      hands: auto           # Aria right hand: mps (MPS hand tracking, else the on-device one) | stereo_mediapipe
+                            # (MediaPipe on both front SLAM images, triangulated: no MPS) | auto (mps when the
+                            # recording has hand tracking, else stereo_mediapipe). MediaPipe's version is in the
+                            # entry's attrs, not its key (a machine without it keys the simulated demos alike)
   rectify:                # front SLAM fisheye pair -> one rectified pinhole pair (AINA's construction)
     fn: stages.rectify:rectify
     per: recording
@@ -112,18 +116,20 @@ stages:
     params:
       min_depth_m: 0.2
       max_depth_m: 2.5
-  hands2d:                # in scene: 2D hand keypoints per view (the recording's detector output)
+  hands2d:                # in scene: 2D hand keypoints per view
     fn: stages.hands2d:hands2d
     per: recording
     roles: [in_scene]
     inputs: [ingest]
     params:
-      backend: recording    # recording (the detector output stored with it) | hamer (needs the three paths below)
+      backend: auto         # recording (the detector output stored with it) | mediapipe (MediaPipe's hand landmarker,
+                            # models from its wheel) | auto (recording when it has detections, else mediapipe)
+                            # | hamer (needs the three paths below)
       min_score: 0.3        # detections below this confidence are dropped
       weights_path: null    # hamer: the checkpoint's state dict (see aina_pipe/perception/neural.py)
       code_path: null       # hamer: a checkout of geopavlakos/hamer
       data_path: null       # hamer: its _DATA folder (model_config.yaml, MANO_RIGHT.pkl)
-      box_margin: 0.0       # hamer: hand boxes = the recording's detections' bounding box grown by this (HaMeR scales it x2)
+      box_margin: 0.0       # hamer: hand boxes = the detections' bounding box grown by this (HaMeR scales it x2)
   triangulate:            # in scene: DLT over the views -> hand landmarks in the robot base frame
     fn: stages.triangulate:triangulate
     per: recording

@@ -3,7 +3,12 @@
 Aria recordings (`kind: aria_vrs`): the front SLAM stereo pair resampled to
 `rate_hz` on the device clock, the RGB camera at the nearest times (downscaled by `rgb_scale`,
 its calibration rescaled alike; 0 skips it), device poses (on-device VIO or MPS) and the right
-hand's 21 landmarks (on-device hand tracking or MPS). Simulated recordings
+hand's 21 landmarks: ``hands=mps`` — MPS hand tracking, else the on-device hand tracking;
+``stereo_mediapipe`` — MediaPipe on both front SLAM images, triangulated with the stereo calibration
+(aina_pipe.perception.stereo_hands; no MPS needed); ``auto`` — ``mps`` when the recording has hand
+tracking, else ``stereo_mediapipe`` (when MediaPipe is installed). RGB-D folders (`rgbd_folder`,
+aina_pipe.sources.rgbd): per camera colour, depth (m) and calibration, in the schema of a
+simulated in-scene recording. Simulated recordings
 (`sim_wild`, `sim_scene`) are read from the folder the `simulate` stage made, in
 the same schema (in-scene: RGB-D per camera in the robot base frame). Images are
 streamed frame by frame so a long recording never sits in memory.
@@ -13,20 +18,28 @@ from __future__ import annotations
 from pathlib import Path
 
 
+HANDS = ("auto", "mps", "stereo_mediapipe")
+
+
 def ingest(recording, simulate, out, *, rate_hz: float = 10.0, max_frames: int | None = None,
-           rgb_scale: float = 0.25):
+           rgb_scale: float = 0.25, hands: str = "auto"):
     kind = recording.get("kind")
+    if hands not in HANDS:
+        raise ValueError(f"recording {recording['id']}: unknown ingest.hands={hands!r} (available: {', '.join(HANDS)})")
     if kind == "aria_vrs":
-        _ingest_aria(recording, out, rate_hz=rate_hz, max_frames=max_frames, rgb_scale=rgb_scale)
+        _ingest_aria(recording, out, rate_hz=rate_hz, max_frames=max_frames, rgb_scale=rgb_scale, hands=hands)
     elif kind == "sim_wild":
-        _ingest_sim_wild(simulate.files("recording"), out)
+        _ingest_sim_wild(simulate.files("recording"), out, hands=hands)
     elif kind == "sim_scene":
         _ingest_sim_scene(simulate.files("recording"), out)
+    elif kind == "rgbd_folder":
+        _ingest_rgbd(Path(recording["path"]), out, rate_hz=rate_hz, max_frames=max_frames)
     else:
-        raise ValueError(f"recording {recording['id']}: unknown kind {kind!r} (ingest reads: aria_vrs, sim_wild, sim_scene)")
+        raise ValueError(f"recording {recording['id']}: unknown kind {kind!r} "
+                         "(ingest reads: aria_vrs, rgbd_folder, sim_wild, sim_scene)")
 
 
-def _ingest_sim_wild(folder, out) -> None:
+def _ingest_sim_wild(folder, out, *, hands: str) -> None:
     """A simulated Aria folder: the same arrays as a real recording (frames at the simulator's rate)."""
     import cv2
     import numpy as np
@@ -35,11 +48,12 @@ def _ingest_sim_wild(folder, out) -> None:
 
     rec = read_sim_wild(folder)
     T = len(rec["timestamps_ns"])
-    for side, label, calib in (("slam_left", rec["left_label"], rec["calib_left"]),
-                               ("slam_right", rec["right_label"], rec["calib_right"])):
-        stream = out.stream(side, (T, calib.height, calib.width), np.uint8, frame=label, units="intensity")
-        for row in rec["rows"]:
-            stream.append(read_png(folder, row[label], cv2.IMREAD_GRAYSCALE))
+    streams = [out.stream(side, (T, calib.height, calib.width), np.uint8, frame=label, units="intensity")
+               for side, label, calib in (("slam_left", rec["left_label"], rec["calib_left"]),
+                                          ("slam_right", rec["right_label"], rec["calib_right"]))]
+    pairs = ((read_png(folder, row[rec["left_label"]], cv2.IMREAD_GRAYSCALE),
+              read_png(folder, row[rec["right_label"]], cv2.IMREAD_GRAYSCALE)) for row in rec["rows"])
+    stereo = _hands_from_images(hands, True, _streamed(pairs, *streams), rec["calib_left"], rec["calib_right"])
     if rec["calib_rgb"] is not None:
         c = rec["calib_rgb"]
         rgb = out.stream("rgb", (T, c.height, c.width, 3), np.uint8, frame=rec["rgb_label"], units="rgb")
@@ -48,10 +62,14 @@ def _ingest_sim_wild(folder, out) -> None:
     out.write("timestamps_ns", rec["timestamps_ns"], units="ns", clock="device")
     out.write("T_world_device", rec["T_world_device"], frame="world<-device", units="m", source="mps")
     out.write("pose_valid", rec["pose_valid"])
-    out.write("hand_landmarks", rec["hand_landmarks"], frame="device", units="m", hand="right", order="aria-21",
-              source="mps")
-    out.write("hand_valid", rec["hand_valid"])
-    out.set_attrs(**rec["attrs"], cameras=[rec["left_label"], rec["right_label"]], units="m")
+    if stereo is not None:
+        _write_stereo_hands(out, stereo)
+    else:
+        out.write("hand_landmarks", rec["hand_landmarks"], frame="device", units="m", hand="right", order="aria-21",
+                  source="mps")
+        out.write("hand_valid", rec["hand_valid"])
+    out.set_attrs(**rec["attrs"], cameras=[rec["left_label"], rec["right_label"]], units="m",
+                  hand_source="stereo_mediapipe" if stereo is not None else "mps")
 
 
 def _ingest_sim_scene(folder, out) -> None:
@@ -82,7 +100,35 @@ def _ingest_sim_scene(folder, out) -> None:
     out.set_attrs(**rec["attrs"], cameras=rec["cameras"], frame="robot_base")
 
 
-def _ingest_aria(recording, out, *, rate_hz: float, max_frames: int | None, rgb_scale: float) -> None:
+def _ingest_rgbd(folder: Path, out, *, rate_hz: float, max_frames: int | None) -> None:
+    """A real in-scene RGB-D folder (aina_pipe.sources.rgbd, docs/rgbd-recordings.md): the arrays of
+    a simulated in-scene recording, frames at ``rate_hz`` (or every frame of a slower recording)."""
+    import numpy as np
+
+    from aina_pipe.sources.rgbd import read_color, read_depth, read_rgbd_recording
+
+    rec = read_rgbd_recording(folder, rate_hz=rate_hz, max_frames=max_frames)
+    T = len(rec["timestamps_ns"])
+    for cam in rec["cameras"]:
+        w, h = rec["size"][cam]
+        rgb = out.stream(f"rgb_{cam}", (T, h, w, 3), np.uint8, frame=cam, units="rgb")
+        depth = out.stream(f"depth_{cam}", (T, h, w), np.float32, frame=cam, units="m", invalid="nan")
+        for k in range(T):
+            rgb.append(read_color(rec, folder, cam, k))
+            depth.append(read_depth(rec, folder, cam, k))
+        out.write(f"K_{cam}", rec["K"][cam], frame=cam, units="px")
+        out.write(f"T_base_{cam}", rec["T_base_camera"][cam], frame=f"robot_base<-{cam}", units="m")
+    out.write("timestamps_ns", rec["timestamps_ns"], units="ns", clock=f"camera {rec['cameras'][0]}")
+    out.write("frame_offsets_ns", rec["offsets_ns"], units="ns", columns=rec["cameras"],
+              note="each camera's frame time minus the frame time")
+    if rec["hands2d"] is not None:
+        kp, score = rec["hands2d"]
+        out.write("hands2d", kp, frame="image", units="px", cameras=rec["cameras"], order="aria-21", missing="nan")
+        out.write("hands2d_score", score, cameras=rec["cameras"])
+    out.set_attrs(**rec["attrs"], cameras=rec["cameras"], frame="robot_base", rate_hz=rate_hz)
+
+
+def _ingest_aria(recording, out, *, rate_hz: float, max_frames: int | None, rgb_scale: float, hands: str) -> None:
     import numpy as np
 
     from aina_pipe.sources.aria import iter_aria_stereo_frames, read_aria_recording, read_aria_rgb
@@ -95,11 +141,11 @@ def _ingest_aria(recording, out, *, rate_hz: float, max_frames: int | None, rgb_
     left = out.stream("slam_left", (T, h, w), np.uint8, frame=rec.left_label, units="intensity")
     right = out.stream("slam_right", (T, rec.calib_right.height, rec.calib_right.width), np.uint8,
                        frame=rec.right_label, units="intensity")
-    for _, img_l, img_r in iter_aria_stereo_frames(recording["path"], rec.left_frame_indices, rec.right_frame_indices,
-                                                   left_label=rec.left_label, right_label=rec.right_label,
-                                                   check_integrity=False):
-        left.append(img_l)
-        right.append(img_r)
+    pairs = ((img_l, img_r) for _, img_l, img_r in iter_aria_stereo_frames(
+        recording["path"], rec.left_frame_indices, rec.right_frame_indices, left_label=rec.left_label,
+        right_label=rec.right_label, check_integrity=False))
+    stereo = _hands_from_images(hands, rec.right_hand_landmarks_device is not None, _streamed(pairs, left, right),
+                                rec.calib_left, rec.calib_right)
     extra = {}
     found = read_aria_rgb(recording["path"], rec.timestamps_ns, scale=rgb_scale) if rgb_scale > 0 else None
     if found is not None:
@@ -116,11 +162,58 @@ def _ingest_aria(recording, out, *, rate_hz: float, max_frames: int | None, rgb_
         out.write("T_world_device", rec.T_world_device, frame="world<-device", units="m",
                   source=rec.trajectory_source, world=rec.trajectory_frame)
         out.write("pose_valid", rec.pose_valid)
-    if rec.right_hand_landmarks_device is not None:
+    if stereo is not None and "landmarks" in stereo:
+        _write_stereo_hands(out, stereo)
+        rec.hand_source, rec.hand_missing_reason = "stereo_mediapipe", None
+    elif rec.right_hand_landmarks_device is not None:
         out.write("hand_landmarks", rec.right_hand_landmarks_device, frame="device", units="m", hand="right",
                   order="aria-21", source=rec.hand_source)
         out.write("hand_valid", rec.right_hand_valid)
+    elif stereo is not None:
+        rec.hand_missing_reason += f"; {stereo['missing']}"
     out.set_attrs(**rec.attrs(), **extra)
+
+
+def _streamed(pairs, left, right):
+    """The (left, right) images of ``pairs``, each appended to its stream as it passes."""
+    for img_l, img_r in pairs:
+        left.append(img_l)
+        right.append(img_r)
+        yield img_l, img_r
+
+
+def _hands_from_images(hands: str, tracked: bool, pairs, calib_left, calib_right) -> dict | None:
+    """MediaPipe's stereo hands when ``hands`` asks for them (``auto``: only without tracked
+    hands); None when the tracked hands are used. Every pair is read either way. ``auto``
+    without MediaPipe gives {"missing": why} instead of failing."""
+    from aina_pipe.perception.backends import BackendUnavailable
+    from aina_pipe.perception.stereo_hands import stereo_mediapipe_hands
+
+    if hands == "mps" or (hands == "auto" and tracked):
+        for _ in pairs:
+            pass
+        return None
+    try:
+        return stereo_mediapipe_hands(pairs, calib_left, calib_right, setting=f"ingest.hands={hands}")
+    except BackendUnavailable as exc:
+        if hands != "auto":
+            raise
+        for _ in pairs:
+            pass
+        return {"missing": f"no hands from the SLAM images either: {exc}"}
+
+
+def _write_stereo_hands(out, stereo: dict) -> None:
+    import numpy as np
+
+    out.write("hand_landmarks", stereo["landmarks"], frame="device", units="m", hand="right", order="aria-21",
+              source="stereo_mediapipe", missing="nan")
+    out.write("hand_valid", stereo["valid"])
+    out.write("hand_keypoints_slam", stereo["keypoints"], frame="image", units="px", cameras=["left", "right"],
+              order="aria-21", missing="nan", note="MediaPipe's 2D landmarks in each front SLAM image")
+    out.write("hand_score_slam", stereo["score"], cameras=["left", "right"])
+    out.write("hand_reprojection_px", stereo["reprojection_px"].astype(np.float32), units="px")
+    out.set_attrs(mediapipe_version=stereo["mediapipe_version"], stereo_hand_frames=int(stereo["valid"].sum()))
 
 
 def visualize(rec, entry, simulate=None):

@@ -109,6 +109,27 @@ def read_sim_wild(folder: str | Path) -> dict:
     }
 
 
+def read_hands2d_csv(folder: Path, frame_of: dict[int, int], names: list[str], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``hands2d.csv`` (``frame,timestamp_ns,camera,score,u_0,v_0,...,u_20,v_20``; one row per frame and
+    camera, NaN = keypoint not found) -> keypoints (n, V, 21, 2) px and scores (n, V) in ``names``
+    order; ``frame_of`` maps the csv's frame numbers to output rows (others are skipped)."""
+    kp = np.full((n, len(names), 21, 2), np.nan)
+    score = np.zeros((n, len(names)))
+    try:
+        for r in csv.DictReader((folder / "hands2d.csv").open()):
+            f = frame_of.get(int(r["frame"]))
+            if f is None:
+                continue
+            v = names.index(r["camera"])
+            kp[f, v] = np.array([[float(r[f"u_{j}"]), float(r[f"v_{j}"])] for j in range(21)])
+            score[f, v] = float(r["score"])
+    except FileNotFoundError:
+        raise RecordingError(folder, "hands2d.csv is missing") from None
+    except (KeyError, ValueError) as exc:
+        raise RecordingError(folder, f"hands2d.csv is malformed ({exc})") from None
+    return kp, score
+
+
 def read_sim_scene(folder: str | Path) -> dict:
     """Arrays + attrs of a simulated in-scene RGB-D recording (see module docstring)."""
     folder = Path(folder)
@@ -118,20 +139,7 @@ def read_sim_scene(folder: str | Path) -> dict:
         raise RecordingError(folder, "calibration.json lists no cameras")
     ts, rows = read_frames_csv(folder)
     names = sorted(cams)
-    kp = np.full((len(ts), len(names), 21, 2), np.nan)
-    score = np.zeros((len(ts), len(names)))
-    frame_of = {int(r["frame"]): i for i, r in enumerate(rows)}
-    try:
-        for r in csv.DictReader((folder / "hands2d.csv").open()):
-            f, v = frame_of.get(int(r["frame"])), names.index(r["camera"])
-            if f is None:
-                continue
-            kp[f, v] = np.array([[float(r[f"u_{j}"]), float(r[f"v_{j}"])] for j in range(21)])
-            score[f, v] = float(r["score"])
-    except FileNotFoundError:
-        raise RecordingError(folder, "hands2d.csv is missing") from None
-    except (KeyError, ValueError) as exc:
-        raise RecordingError(folder, f"hands2d.csv is malformed ({exc})") from None
+    kp, score = read_hands2d_csv(folder, {int(r["frame"]): i for i, r in enumerate(rows)}, names, len(ts))
     return {"timestamps_ns": ts, "rows": rows, "cameras": names,
             "K": {n: np.asarray(cams[n]["K"], dtype=np.float64) for n in names},
             "T_base_camera": {n: np.asarray(cams[n]["T_base_camera"], dtype=np.float64) for n in names},
