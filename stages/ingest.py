@@ -165,6 +165,10 @@ def _ingest_aria(recording, out, *, rate_hz: float, max_frames: int | None, rgb_
     if stereo is not None and "landmarks" in stereo:
         _write_stereo_hands(out, stereo)
         rec.hand_source, rec.hand_missing_reason = "stereo_mediapipe", None
+        if not stereo["valid"].any():
+            seen = (stereo["score"] > 0).sum(axis=0)
+            rec.hand_missing_reason = (f"MediaPipe saw the right hand in {seen[0]} left and {seen[1]} right SLAM "
+                                       f"frames of {len(stereo['valid'])}, in both in none it could triangulate")
     elif rec.right_hand_landmarks_device is not None:
         out.write("hand_landmarks", rec.right_hand_landmarks_device, frame="device", units="m", hand="right",
                   order="aria-21", source=rec.hand_source)

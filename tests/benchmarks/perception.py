@@ -544,6 +544,9 @@ def bench_perception(workdir: Path, frames: dict[str, int] | None = None, scene_
     out["sim_depth"] = bench_sim_depth(workdir, frames or {"toaster": None, "drawer": None, "toy": None})
     out["aria_sample"] = bench_aria_sample(workdir)
     out["sim_scene"] = bench_sim_scene(workdir, scene_frames)
+    from real_hands import bench_real_hands  # real RGB-D folders, MediaPipe on the Gen 2 sample
+
+    out["real_hands"] = bench_real_hands(workdir / "real-hands", scene_frames)
     return out
 
 
