@@ -36,7 +36,8 @@ def hands2d(recording, ingest, out, *, backend: str = "auto", min_score: float =
         score = np.asarray(ingest["hands2d_score"], dtype=np.float32).copy()
         source = "recording"
     else:
-        kp, score, version = _mediapipe(ingest, cams)
+        kp, score, version = _mediapipe(ingest, cams, f"hands2d.backend={backend}"
+                                        + (" (hand boxes, the recording has no detections)" if backend == "hamer" else ""))
         source, extra = "mediapipe", {"mediapipe_version": version}
     kp[score < min_score] = np.nan
     if backend == "hamer":
@@ -60,13 +61,13 @@ def hands2d(recording, ingest, out, *, backend: str = "auto", min_score: float =
                   detections_per_view=[int(x) for x in (score >= min_score).sum(0)], **extra)
 
 
-def _mediapipe(ingest, cams):
+def _mediapipe(ingest, cams, setting: str):
     """MediaPipe's right hand in every view's RGB frames: (T, V, 21, 2) px, (T, V) scores, version."""
     import numpy as np
 
     from aina_pipe.perception.mediapipe_hands import MediaPipeHands
 
-    detector = MediaPipeHands(setting="hands2d.backend=mediapipe")
+    detector = MediaPipeHands(setting=setting)
     T = len(ingest["timestamps_ns"])
     kp = np.full((T, len(cams), 21, 2), np.nan, np.float32)
     score = np.zeros((T, len(cams)), np.float32)
