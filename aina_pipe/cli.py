@@ -276,7 +276,8 @@ def cmd_show(args) -> int:
              f"made    on {m.get('host')} in {t.get('seconds', 0):.3f} s, peak {m.get('peak_rss_mb', 0):.0f} MB, "
              f"for {m.get('produced_for')}",
              *([f"timings {json.dumps(t['stage'])}"] if t.get("stage") else []),
-             f"size    {sum(s for s, _ in m['files'].values()) / 1e6:.2f} MB in {len(m['files'])} files", ""]
+             f"size    {sum(s for s, _ in m['files'].values()) / 1e6:.2f} MB in {len(m['files'])} files",
+             *_entry_remarks(m.get("attrs") or {}), ""]
     rows = [("array", "shape", "dtype", "chunks", "frame", "units", "other attrs")]
     for name, a in m["arrays"].items():
         attrs = dict(a.get("attrs", {}))
@@ -290,6 +291,12 @@ def cmd_show(args) -> int:
     lines += ["", "record  " + json.dumps(m["record"], indent=1)]
     print("\n".join(lines))
     return 0
+
+
+def _entry_remarks(attrs: dict) -> list[str]:
+    """The stage's ``warnings`` (what it assumed) and ``notes`` (what it left out), one line each."""
+    return [f"{label} {text}" for label, key in (("warning", "warnings"), ("note   ", "notes"))
+            for text in attrs.get(key) or []]
 
 
 def cmd_verify(args) -> int:

@@ -65,6 +65,7 @@ class JobResult:
     nbytes: int = 0
     remote_error: str | None = None  # the upload failed (the local entry is fine)
     environment: str | None = None   # the failure is the machine's, not the item's (see environment_error)
+    warnings: list[str] = field(default_factory=list)  # the entry's attrs["warnings"]: what the stage assumed
 
 
 class StageOutputError(TypeError):
@@ -276,7 +277,7 @@ def _compute(spec: JobSpec, store: Store, log: Path) -> JobResult:
             log.unlink()
         return JobResult(spec.stage, spec.item, spec.key, "done", seconds=seconds, peak_rss_mb=manifest["peak_rss_mb"],
                          published=published, nbytes=sum(s for s, _ in manifest["files"].values()),
-                         remote_error=_upload(spec, store))
+                         remote_error=_upload(spec, store), warnings=list(writer.attrs.get("warnings") or []))
     except Exception as exc:  # a failing stage must not stop the other items
         try:
             with open(log, "a") as fh:

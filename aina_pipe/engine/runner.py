@@ -193,6 +193,8 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
                                   result.environment)
             if result.status == "done":
                 _record_success(store, task, n, planned[n], run_id)
+                for w in result.warnings:
+                    summary.warn(f"{n.stage}[{n.item}]: {w}")
             elif result.status == "failed":
                 store.write_failure(task, n.stage, n.item, {"key": result.key, "error": result.error, "log": result.log,
                                                           "run_id": run_id, "time": time.time()})
