@@ -7,6 +7,10 @@ hand's 21 landmarks (on-device hand tracking or MPS). Simulated recordings
 (`sim_wild`, `sim_scene`) are read from the folder the `simulate` stage made, in
 the same schema (in-scene: RGB-D per camera in the robot base frame). Images are
 streamed frame by frame so a long recording never sits in memory.
+
+Poses are in a z-up world: a trajectory's world is turned by its own gravity (attrs
+``gravity``). What ingest assumed (no gravity, no trajectory) is in attrs ``warnings``, what it
+left out (frames, by ``rate_hz``; attrs ``frame_rate``) in ``notes``; both go to the job log too.
 """
 from __future__ import annotations
 
@@ -19,14 +23,14 @@ def ingest(recording, simulate, out, *, rate_hz: float = 10.0, max_frames: int |
     if kind == "aria_vrs":
         _ingest_aria(recording, out, rate_hz=rate_hz, max_frames=max_frames, rgb_scale=rgb_scale)
     elif kind == "sim_wild":
-        _ingest_sim_wild(simulate.files("recording"), out)
+        _ingest_sim_wild(simulate.files("recording"), out, recording["id"])
     elif kind == "sim_scene":
         _ingest_sim_scene(simulate.files("recording"), out)
     else:
         raise ValueError(f"recording {recording['id']}: unknown kind {kind!r} (ingest reads: aria_vrs, sim_wild, sim_scene)")
 
 
-def _ingest_sim_wild(folder, out) -> None:
+def _ingest_sim_wild(folder, out, rid: str) -> None:
     """A simulated Aria folder: the same arrays as a real recording (frames at the simulator's rate)."""
     import cv2
     import numpy as np
@@ -51,7 +55,8 @@ def _ingest_sim_wild(folder, out) -> None:
     out.write("hand_landmarks", rec["hand_landmarks"], frame="device", units="m", hand="right", order="aria-21",
               source="mps")
     out.write("hand_valid", rec["hand_valid"])
-    out.set_attrs(**rec["attrs"], cameras=[rec["left_label"], rec["right_label"]], units="m")
+    out.set_attrs(**rec["attrs"], cameras=[rec["left_label"], rec["right_label"]], units="m",
+                  **_report(rid, rec["warnings"], []))
 
 
 def _ingest_sim_scene(folder, out) -> None:
@@ -116,11 +121,33 @@ def _ingest_aria(recording, out, *, rate_hz: float, max_frames: int | None, rgb_
         out.write("T_world_device", rec.T_world_device, frame="world<-device", units="m",
                   source=rec.trajectory_source, world=rec.trajectory_frame)
         out.write("pose_valid", rec.pose_valid)
+    warnings = list(rec.warnings)
+    if rec.trajectory_missing_reason:
+        warnings.append(f"{recording['path']}: no trajectory ({rec.trajectory_missing_reason}): segment and the "
+                        "stages after it need camera poses")
     if rec.right_hand_landmarks_device is not None:
         out.write("hand_landmarks", rec.right_hand_landmarks_device, frame="device", units="m", hand="right",
                   order="aria-21", source=rec.hand_source)
         out.write("hand_valid", rec.right_hand_valid)
-    out.set_attrs(**rec.attrs(), **extra)
+    out.set_attrs(**rec.attrs(), **extra, **_report(recording["id"], warnings, _rate_notes(rec.frame_rate, rate_hz)))
+
+
+def _rate_notes(rate: dict, rate_hz: float | None) -> list[str]:
+    """A note when ``rate_hz`` keeps fewer frames than the cameras recorded."""
+    if not rate["stride"] or rate["stride"] < 1.05:
+        return []
+    return [f"kept {rate['kept_rate_hz']:g} Hz of the cameras' {rate['source_rate_hz']:.3g} Hz, 1 frame in "
+            f"{rate['stride']:.3g} (ingest.rate_hz={rate_hz:g}; null keeps every frame)"]
+
+
+def _report(rid: str, warnings: list[str], notes: list[str]) -> dict:
+    """Print what ingest assumed (warnings) or left out (notes) to the job log, and return them as
+    entry attrs: the run summary repeats ``warnings``, `aina show` both."""
+    for w in warnings:
+        print(f"ingest {rid}: warning: {w}", flush=True)
+    for n in notes:
+        print(f"ingest {rid}: {n}", flush=True)
+    return {k: v for k, v in (("warnings", warnings), ("notes", notes)) if v}
 
 
 def visualize(rec, entry, simulate=None):

@@ -27,7 +27,7 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
     import numpy as np
 
     from aina_pipe.perception import segment as S
-    from aina_pipe.perception.views import hand_in_frame, recording_views
+    from aina_pipe.perception.views import hand_in_frame, no_pose_reason, recording_views
 
     rid = recording["id"]
     prompts = list(task.get("prompts") or [])
@@ -39,7 +39,7 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
     tips, hand = hand_in_frame(ingest, triangulate)
     usable = np.flatnonzero(np.all([v.frame_ok & np.isfinite(v.T_frame_cam).all(axis=(1, 2)) for v in views], axis=0))
     if not usable.size:
-        raise ValueError(f"recording {rid}: no frame has both usable depth and a camera pose")
+        raise ValueError(f"recording {rid}: no frame has both usable depth and a camera pose{no_pose_reason(ingest)}")
     t0 = int(usable[0])
     pts, pix, owner = [], [], []
     for i, v in enumerate(views):

@@ -110,3 +110,99 @@ def test_simulated_recordings_flow_through_simulate_and_ingest(tmp_path):
     # the preset switches the recording set; the shared recording is cached
     again = run("run", "--json", "ingest", "simulate.render_rgb=false", "preset=one")
     assert again.returncode == 0 and {o["status"] for o in json.loads(again.stdout)["outcomes"]} == {"cached"}
+
+
+def _mps_dir(root: Path, name: str, T_world_device: np.ndarray, ts_ns: np.ndarray) -> Path:
+    """An MPS folder whose closed-loop trajectory holds the given poses (z up, gravity -z)."""
+    from aina_pipe.sim.recording import _write_trajectory_csv
+
+    (root / name / "slam").mkdir(parents=True)
+    path = root / name / "slam" / "closed_loop_trajectory.csv"
+    _write_trajectory_csv(path, ts_ns, 0, T_world_device, "vio")
+    return path
+
+
+def test_gravity_rate_and_bad_trajectories_are_named_and_the_rest_goes_on(project, tmp_path):
+    """The Gen 2 sample's own VIO poses as MPS trajectories: turned y up (read back z up), without
+    gravity columns (z up assumed: a warning), with a gravity that tilts 5° (refused, naming the
+    csv); the plain recording keeps 1 frame in 3 (10 of 30 Hz), which its entry, log and
+    `aina show` say."""
+    from aina_pipe.sources.aria import read_aria_recording
+    from trajectory_fixtures import R_YUP_ZUP, drop_gravity_columns, rotate_trajectory_csv
+
+    root, env = project
+    vio = read_aria_recording(VRS, rate_hz=None, load_images=False)
+    pad = np.array([-50_000_000, *([0] * len(vio)), 50_000_000])          # cover the 10 Hz targets
+    ts = np.r_[vio.timestamps_ns[0], vio.timestamps_ns, vio.timestamps_ns[-1]] + pad
+    T = vio.T_world_device[np.r_[0, np.arange(len(vio)), len(vio) - 1]]
+    z_up = _mps_dir(tmp_path / "mps", "z_up", T, ts)
+    dirs = {}
+    for name in ("y_up", "no_gravity", "tilted"):
+        (tmp_path / "mps" / name / "slam").mkdir(parents=True)
+        dirs[name] = tmp_path / "mps" / name
+    csv_of = {n: d / "slam" / "closed_loop_trajectory.csv" for n, d in dirs.items()}
+    rotate_trajectory_csv(z_up, csv_of["y_up"], R_YUP_ZUP)
+    drop_gravity_columns(z_up, csv_of["no_gravity"])
+    tilt = np.radians(np.linspace(0, 5, len(ts)))[:, None]
+    rotate_trajectory_csv(z_up, csv_of["tilted"], np.eye(3), gravity=9.81 * np.c_[0 * tilt, np.sin(tilt), -np.cos(tilt)])
+    (root / "data_registry" / "aria_sample.yaml").write_text(
+        "name: aria_sample\nrecordings:\n" + f"  - {{id: vio, role: in_the_wild, kind: aria_vrs, path: {VRS}}}\n"
+        + "".join(f"  - {{id: {n}, role: in_the_wild, kind: aria_vrs, path: {VRS}, mps_dir: {d}}}\n"
+                  for n, d in dirs.items()))
+    aina = lambda *a: subprocess.run([sys.executable, "-m", "aina_pipe.cli", *a], cwd=root, env=env,  # noqa: E731
+                                     capture_output=True, text=True, timeout=300)
+    proc = aina("run", "--json", "ingest", "task=aria_sample", "ingest.rgb_scale=0")
+    assert proc.returncode == 1, proc.stderr
+    summary = json.loads(proc.stdout)
+    by = {o["item"]: o for o in summary["outcomes"]}
+    assert {i: o["status"] for i, o in by.items()} == {"vio": "done", "y_up": "done", "no_gravity": "done",
+                                                       "tilted": "failed"}
+    assert f"{csv_of['tilted']}: the trajectory's gravity direction strays up to 2.5°" in by["tilted"]["error"]
+    assert summary["warnings"] == [f"ingest[no_gravity]: {csv_of['no_gravity']}: the trajectory stores no gravity "
+                                   "(gravity_x/y/z_world): its world is assumed z up"]
+
+    def entry(item):
+        key = json.loads((root / ".aina-cache/refs/aria_sample/ingest" / f"{item}.json").read_text())["key"]
+        return zarr.open_group(str(root / ".aina-cache/objects/ingest" / key[:2] / key), mode="r")
+
+    plain, y_up, bare = entry("vio"), entry("y_up"), entry("no_gravity")
+    ok = y_up["pose_valid"][:]
+    assert ok.sum() >= 2 and y_up.attrs["gravity"]["rotation_deg"] == pytest.approx(90.0)
+    np.testing.assert_allclose(y_up["T_world_device"][:][ok], bare["T_world_device"][:][ok], atol=1e-8)
+    np.testing.assert_allclose(bare["T_world_device"][:][ok], plain["T_world_device"][:][ok], atol=1e-4)
+    assert bare.attrs["gravity"]["source"] == "assumed" and plain.attrs["gravity"]["rotation_deg"] == 0.0
+    rate = plain.attrs["frame_rate"]
+    assert rate["source_rate_hz"] == pytest.approx(30.0, rel=0.01) and rate["kept_rate_hz"] == 10.0
+    assert rate["stride"] == pytest.approx(3.0, rel=0.01) and rate["kept_frames"] == 3
+    note = "kept 10 Hz of the cameras' 30 Hz, 1 frame in 3 (ingest.rate_hz=10; null keeps every frame)"
+    assert plain.attrs["notes"] == [note]
+    log = next((root / ".aina-cache/logs").rglob("ingest/vio.log")).read_text()
+    assert f"ingest vio: {note}" in log
+    shown = aina("show", "ingest", "vio", "task=aria_sample", "ingest.rgb_scale=0")
+    assert shown.returncode == 0 and f"note    {note}" in shown.stdout
+    shown = aina("show", "ingest", "no_gravity", "task=aria_sample", "ingest.rgb_scale=0")
+    assert "warning " in shown.stdout and "its world is assumed z up" in shown.stdout
+
+
+def test_a_recording_without_a_trajectory_says_so_in_ingest_and_segment(monkeypatch, tmp_path):
+    """The Gen 2 sample read as if its VRS had no VIO (and no mps_dir was given): ingest warns,
+    naming the file and why, and segment's "no camera pose" error says the recording has no
+    trajectory."""
+    from aina_pipe.sources import aria
+    from stages.ingest import ingest
+    from stages.rectify import rectify
+    from stages.segment import segment
+    from stereo_fixtures import FakeEntry, run_stage
+
+    monkeypatch.setattr(aria, "_vrs_trajectory", lambda *a: None)
+    rec = {"id": "gen2-novio", "kind": "aria_vrs", "path": str(VRS)}
+    ing, attrs = run_stage(ingest, tmp_path / "i", recording=rec, simulate=None, rgb_scale=0)
+    why = "the VRS file has no 'vio_high_frequency' or 'vio' stream and no mps_dir was given"
+    assert "T_world_device" not in ing and attrs["trajectory_missing_reason"] == why
+    assert attrs["warnings"] == [f"{VRS}: no trajectory ({why}): segment and the stages after it need camera poses"]
+    r, _ = run_stage(rectify, tmp_path / "r", recording=rec, ingest=ing)
+    depth = FakeEntry({"depth": np.ones(r["rect_left"].shape, np.float32)})
+    with pytest.raises(ValueError, match=r"recording gen2-novio: no frame has both usable depth and a camera pose: "
+                                         rf"the recording has no trajectory \({why}\)"):
+        run_stage(segment, tmp_path / "s", recording=rec, task={"name": "t", "prompts": ["toaster"]}, ingest=ing,
+                  rectify=r, depth=depth)

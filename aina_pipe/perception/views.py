@@ -67,6 +67,18 @@ def recording_views(ingest, rectify=None, depth=None) -> tuple[list[View], str]:
     return views, "robot_base"
 
 
+def no_pose_reason(ingest) -> str:
+    """Why a recording has no camera pose, as ingest recorded it (": the recording has no
+    trajectory (…)"), or "" when it has poses or is in scene (fixed extrinsics)."""
+    if "T_world_device" in ingest:
+        valid = np.asarray(ingest["pose_valid"]) if "pose_valid" in ingest else np.ones(1, bool)
+        return "" if valid.any() else ": its trajectory gives a pose at none of its frames"
+    if any(k.startswith("T_base_") for k in ingest.keys()):
+        return ""
+    why = ingest.attrs.get("trajectory_missing_reason")
+    return ": the recording has no trajectory" + (f" ({why})" if why else "")
+
+
 def hand_in_frame(ingest, triangulate=None):
     """(T, 5, 3) fingertips and (T, 21, 3) landmarks of the right hand in the recording's 3D frame
     (in the wild: device tracking + poses → world; in scene: triangulated, robot base), NaN missing."""

@@ -43,6 +43,7 @@ complete recording by this check.
 
 from __future__ import annotations
 
+import csv
 import math
 import mmap
 import os
@@ -55,6 +56,7 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 
 from .errors import RecordingError
+from .gravity import level_world
 
 __all__ = [
     "FRONT_SLAM_LABELS",
@@ -540,19 +542,30 @@ class MpsTrajectory:
     utc_timestamps_ns: np.ndarray  # (N,) int64; microsecond resolution (the library returns timedelta)
     quality_score: np.ndarray  # (N,) float64
     graph_uids: list[str]
+    gravity_world: np.ndarray | None = None  # (N, 3) float64 m/s², world frame; None: the csv has none
 
     def __len__(self) -> int:
         return len(self.timestamps_ns)
 
 
+_GRAVITY_COLUMNS = ("gravity_x_world", "gravity_y_world", "gravity_z_world")
+_POSE_COLUMNS = ("tracking_timestamp_us", "tx_world_device", "ty_world_device", "tz_world_device",
+                 "qx_world_device", "qy_world_device", "qz_world_device", "qw_world_device")
+
+
 def read_mps_trajectory(csv_path: str | os.PathLike[str]) -> MpsTrajectory:
-    """Read an MPS ``closed_loop_trajectory.csv`` with ``projectaria_tools.core.mps``.
+    """Read an MPS ``closed_loop_trajectory.csv`` with ``projectaria_tools.core.mps``; a csv
+    without the gravity columns (which the library requires) is read by :func:`_read_poses_csv`.
 
     Raises:
         RecordingError: the file is missing, empty, or yields no pose.
     """
     path = Path(csv_path)
     _csv_precheck(path, "MPS closed-loop trajectory")
+    with path.open(newline="") as fh:
+        header = next(csv.reader(fh), [])
+    if not set(_GRAVITY_COLUMNS) <= set(header) and set(_POSE_COLUMNS) <= set(header):
+        return _read_poses_csv(path)
     from projectaria_tools.core import mps
 
     poses = mps.read_closed_loop_trajectory(str(path))  # returns [] (and prints) on failure
@@ -571,7 +584,33 @@ def read_mps_trajectory(csv_path: str | os.PathLike[str]) -> MpsTrajectory:
         utc_timestamps_ns=np.array([_td_ns(p.utc_timestamp) for p in poses], dtype=np.int64)[order],
         quality_score=np.array([p.quality_score for p in poses], dtype=np.float64)[order],
         graph_uids=[str(poses[i].graph_uid) for i in order],
+        gravity_world=np.array([np.asarray(p.gravity_world, dtype=np.float64) for p in poses])[order],
     )
+
+
+def _read_poses_csv(path: Path) -> MpsTrajectory:
+    """The poses of a closed-loop trajectory csv that has no gravity columns (device clock, world
+    frame, m; quaternions x, y, z, w); ``gravity_world`` is None."""
+    from scipy.spatial.transform import Rotation
+
+    with path.open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    try:
+        v = {c: np.array([float(r[c]) for r in rows]) for c in _POSE_COLUMNS}
+    except (TypeError, ValueError) as exc:
+        raise RecordingError(path, f"a pose value of this MPS closed-loop trajectory csv is not a number ({exc})") from None
+    if not rows:
+        raise RecordingError(path, "this MPS closed-loop trajectory csv has a header but no pose")
+    T = np.tile(np.eye(4), (len(rows), 1, 1))
+    T[:, :3, :3] = Rotation.from_quat(np.stack([v[f"q{a}_world_device"] for a in "xyzw"], axis=1)).as_matrix()
+    T[:, :3, 3] = np.stack([v[f"t{a}_world_device"] for a in "xyz"], axis=1)
+    ts = np.round(v["tracking_timestamp_us"]).astype(np.int64) * 1000
+    order = np.argsort(ts, kind="stable")
+    utc = np.array([int(r.get("utc_timestamp_ns") or 0) for r in rows], dtype=np.int64)
+    quality = np.array([float(r.get("quality_score") or "nan") for r in rows])
+    return MpsTrajectory(csv_path=str(path), timestamps_ns=ts[order], T_world_device=T[order],
+                         utc_timestamps_ns=utc[order], quality_score=quality[order],
+                         graph_uids=[str(rows[i].get("graph_uid", "")) for i in order], gravity_world=None)
 
 
 @dataclass(eq=False)
@@ -688,6 +727,8 @@ class AriaRecording:
     trajectory_source: str | None = None
     trajectory_frame: str | None = None
     trajectory_missing_reason: str | None = None
+    gravity: dict | None = None  # how the trajectory's world was turned z up (gravity.WorldLeveling.attrs)
+    warnings: list[str] = field(default_factory=list)  # what the reader assumed, naming the file
     right_hand_landmarks_device: np.ndarray | None = None  # (T, 21, 3) float64, NaN where invalid
     right_hand_valid: np.ndarray | None = None  # (T,) bool
     right_hand_confidence: np.ndarray | None = None  # (T,) float64
@@ -704,6 +745,15 @@ class AriaRecording:
         if self.right_hand_landmarks_device is None:
             return None
         return self.right_hand_landmarks_device[:, list(FINGERTIP_INDICES)]
+
+    @property
+    def frame_rate(self) -> dict[str, Any]:
+        """The cameras' rate (the slower of the pair), the rate kept and the stride between them
+        (1 frame kept in ``stride``), Hz."""
+        source = min(self.native_rate_hz.values())
+        kept = source if self.rate_hz is None else float(self.rate_hz)
+        return {"source_rate_hz": source, "kept_rate_hz": kept,
+                "stride": source / kept if math.isfinite(source) else None, "kept_frames": len(self)}
 
     def attrs(self) -> dict[str, Any]:
         """JSON-able summary for stage attrs: sources, frames, units, calibration."""
@@ -725,6 +775,8 @@ class AriaRecording:
             "trajectory_source": self.trajectory_source,
             "trajectory_frame": self.trajectory_frame,
             "trajectory_missing_reason": self.trajectory_missing_reason,
+            "gravity": self.gravity,
+            "frame_rate": self.frame_rate,
             "hand_source": self.hand_source,
             "hand_missing_reason": self.hand_missing_reason,
             "hand_frame": "device",
@@ -908,7 +960,8 @@ def _sample_poses(
 
 
 def _vrs_trajectory(provider, path: Path, targets: np.ndarray):
-    """(T_world_device, valid, source, frame) from on-device VIO, or None if the VRS has none."""
+    """(T_world_device, valid, source, frame, gravity (n, 3) of the samples read, odometry frame
+    m/s²) from on-device VIO, or None if the VRS has none."""
     from projectaria_tools.core.sensor_data import TimeDomain
 
     sid = provider.get_stream_id_from_label(VIO_HIGH_FREQ_LABEL)
@@ -929,14 +982,19 @@ def _vrs_trajectory(provider, path: Path, targets: np.ndarray):
             max_gap,
             get_session=lambda i: rec(i).session_uid,
         )
-        return T, valid, f"vrs:{VIO_HIGH_FREQ_LABEL}", "vio_odometry (gravity-aligned, z up)"
+        gravity = np.array([np.asarray(r.gravity_odometry, dtype=np.float64) for r in records.values()])
+        return T, valid, f"vrs:{VIO_HIGH_FREQ_LABEL}", "vio_odometry", gravity
     sid = provider.get_stream_id_from_label(VIO_LABEL)
     if sid is not None and provider.get_num_data(sid) > 0:
         ts = np.asarray(provider.get_timestamps_ns(sid, TimeDomain.DEVICE_TIME), dtype=np.int64)
         from projectaria_tools.core.sensor_data import VioStatus
 
+        frontend: dict[int, Any] = {}
+
         def pose(i: int) -> np.ndarray:
-            v = provider.get_vio_data_by_index(sid, i)
+            if i not in frontend:
+                frontend[i] = provider.get_vio_data_by_index(sid, i)
+            v = frontend[i]
             if v.status != VioStatus.VALID:
                 return np.full((4, 4), np.nan)
             return (np.asarray(v.transform_odometry_bodyimu.to_matrix(), dtype=np.float64)
@@ -947,7 +1005,9 @@ def _vrs_trajectory(provider, path: Path, targets: np.ndarray):
             ts, pose, targets, max_gap,
             get_session=lambda i: provider.get_vio_data_by_index(sid, i).frontend_session_uid,
         )
-        return T, valid, f"vrs:{VIO_LABEL}", "vio_odometry (gravity-aligned, z up)"
+        gravity = np.array([np.asarray(v.gravity_in_odometry, dtype=np.float64) for v in frontend.values()
+                            if v.status == VioStatus.VALID])
+        return T, valid, f"vrs:{VIO_LABEL}", "vio_odometry", gravity
     return None
 
 
@@ -1102,11 +1162,15 @@ def read_aria_recording(
         max_gap = max(int(5 * np.median(gaps)) if gaps.size else 0, 5_000_000)
         T, valid = _sample_poses(mt.timestamps_ns, lambda i: mt.T_world_device[i], targets, max_gap,
                                  get_session=lambda i: mt.graph_uids[i])
-        traj = (T, valid, f"mps:{mps_traj}", "mps_world (gravity-aligned, z up)")
+        traj = (T, valid, f"mps:{mps_traj}", "mps_world", mt.gravity_world)
     else:
         traj = _vrs_trajectory(provider, path, targets)
     if traj is not None:
-        rec.T_world_device, rec.pose_valid, rec.trajectory_source, rec.trajectory_frame = traj
+        T, rec.pose_valid, rec.trajectory_source, world, gravity = traj
+        leveling = level_world(gravity, mps_traj if mps_traj is not None else path)
+        rec.T_world_device, rec.gravity, rec.warnings = leveling.apply(T), leveling.attrs(), leveling.warnings
+        rec.trajectory_frame = (f"{world} turned {leveling.rotation_deg:.1f}° to put its gravity at -z (z up)"
+                                if leveling.rotation_deg else f"{world} (gravity-aligned, z up)")
     else:
         rec.trajectory_missing_reason = (
             f"the VRS file has no '{VIO_HIGH_FREQ_LABEL}' or '{VIO_LABEL}' stream"

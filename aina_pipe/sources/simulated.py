@@ -3,7 +3,7 @@ canonical arrays the real-Aria reader gives, read back from the files' own forma
 (PNG streams, calibration.json, MPS-format CSVs read by projectaria_tools).
 
 - in the wild (`format: aina-sim-aria/1`): front SLAM pair, device poses from
-  mps/slam/closed_loop_trajectory.csv, right-hand landmarks (device frame) from
+  mps/slam/closed_loop_trajectory.csv (its world turned z up by its gravity columns), right-hand landmarks (device frame) from
   mps/hand_tracking/hand_tracking_results.csv, both matched to the frame times.
 - in scene (`format: aina-sim-rgbd/…`): per camera RGB + depth (16-bit mm PNG, 0 =
   invalid) with K and T_base_camera, and the per-view 2D hand keypoints of hands2d.csv.
@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from aina_pipe.sources.errors import RecordingError
+from aina_pipe.sources.gravity import level_world
 
 
 def _read_json(path: Path) -> dict:
@@ -83,9 +84,10 @@ def read_sim_wild(folder: str | Path) -> dict:
     left = camera_calibration_from_dict(calib["cameras"][left_label])
     right = camera_calibration_from_dict(calib["cameras"][right_label])
     traj = read_mps_trajectory(folder / "mps" / "slam" / "closed_loop_trajectory.csv")
+    leveling = level_world(traj.gravity_world, traj.csv_path)
     pose_idx = _match(ts, traj.timestamps_ns, folder, "closed_loop_trajectory.csv")
     T_world_device = np.full((len(ts), 4, 4), np.nan)
-    T_world_device[pose_idx >= 0] = traj.T_world_device[pose_idx[pose_idx >= 0]]
+    T_world_device[pose_idx >= 0] = leveling.apply(traj.T_world_device)[pose_idx[pose_idx >= 0]]
     hands = read_mps_hand_tracking(folder / "mps" / "hand_tracking" / "hand_tracking_results.csv")
     hand_idx = _match(ts, hands.timestamps_ns, folder, "hand_tracking_results.csv")
     landmarks = np.full((len(ts), 21, 3), np.nan)
@@ -101,8 +103,8 @@ def read_sim_wild(folder: str | Path) -> dict:
         "timestamps_ns": ts, "rows": rows, "left_label": left_label, "right_label": right_label,
         "calib_left": left, "calib_right": right,
         "T_world_device": T_world_device, "pose_valid": pose_idx >= 0,
-        "hand_landmarks": landmarks, "hand_valid": valid,
-        "attrs": {"source": "sim_wild", "device": calib.get("device"), "baseline_m": float(np.linalg.norm(T_left_right[:3, 3])),
+        "hand_landmarks": landmarks, "hand_valid": valid, "warnings": leveling.warnings,
+        "attrs": {"gravity": leveling.attrs(), "source": "sim_wild", "device": calib.get("device"), "baseline_m": float(np.linalg.norm(T_left_right[:3, 3])),
                   "calib_left": left.to_dict(), "calib_right": right.to_dict(),
                   **({"calib_rgb": rgb.to_dict()} if rgb is not None else {}),
                   "recording": _read_json(folder / "recording.json")},
