@@ -108,3 +108,19 @@ def test_a_y_up_recording_is_ingested_z_up_and_segmented(sim_folder, tmp_path):
     task = {"name": "toaster", "prompts": ["toaster"], "hints": {"toaster": {"size_m": [0.2, 0.45]}}}
     s, sattrs = run_stage(segment, tmp_path / "s", recording=rec, task=task, ingest=ing, rectify=r, depth=z)
     assert sattrs["plane"]["normal"][2] > 0.999 and s["masks"].sum() > 1000
+
+
+def test_the_10_hz_vio_stream_gives_its_gravity_too(monkeypatch):
+    """Without the 800 Hz VIO stream the 10 Hz one gives the poses and its ``gravity_in_odometry``
+    (z up on the Gen 2 sample: no rotation)."""
+    pytest.importorskip("projectaria_tools.core")
+    from aina_pipe.sources import aria
+
+    vrs = REPO.parent / "shared/data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
+    if not vrs.is_file():
+        pytest.skip(f"Aria sample not found at {vrs}")
+    monkeypatch.setattr(aria, "VIO_HIGH_FREQ_LABEL", "no-such-stream")
+    rec = aria.read_aria_recording(vrs, rate_hz=None, load_images=False)
+    assert rec.trajectory_source == "vrs:vio" and rec.pose_valid.any()
+    assert rec.gravity["source"] == "trajectory" and rec.gravity["rotation_deg"] == 0.0 and rec.warnings == []
+    assert rec.gravity["gravity_world_m_s2"] == pytest.approx([0.0, 0.0, -9.81], abs=1e-5)

@@ -4,6 +4,7 @@ timestamps), and through the engine the other recordings of the task still compl
 import csv
 import shutil
 
+import numpy as np
 import pytest
 
 from aina_pipe.sources.errors import RecordingError
@@ -81,3 +82,22 @@ def test_ingest_reads_the_simulated_rgb_stream(tmp_path):
     out, attrs = run_stage(ingest, tmp_path / "entry", recording={"id": "w", "kind": "sim_wild"}, simulate=Simulated())
     assert out["rgb"].shape == (2, 252, 336, 3) and out["rgb"].std() > 5
     assert out.array_attrs("rgb")["frame"] == "camera-rgb" and attrs["calib_rgb"]["width"] == 336
+
+
+def test_trajectory_without_gravity_or_with_a_varying_one(folder, tmp_path):
+    from trajectory_fixtures import drop_gravity_columns, rotate_trajectory_csv
+
+    bare = _copy(folder, tmp_path, "no-gravity")
+    path = bare / "mps/slam/closed_loop_trajectory.csv"
+    drop_gravity_columns(folder / "mps/slam/closed_loop_trajectory.csv", path)
+    rec = read_sim_wild(bare)
+    assert rec["warnings"] == [f"{path}: the trajectory stores no gravity (gravity_x/y/z_world): its world is "
+                               "assumed z up"]
+    np.testing.assert_allclose(rec["T_world_device"], read_sim_wild(folder)["T_world_device"], atol=1e-8)
+    tilted = _copy(folder, tmp_path, "tilted")
+    g = np.tile([0.0, 0.0, -9.81], (5, 1))
+    g[-1] = [0.0, 9.81 * np.sin(0.1), -9.81 * np.cos(0.1)]                    # one sample 5.7° off
+    rotate_trajectory_csv(folder / "mps/slam/closed_loop_trajectory.csv",
+                          tilted / "mps/slam/closed_loop_trajectory.csv", np.eye(3), gravity=g)
+    with pytest.raises(RecordingError, match=r"tilted/mps/slam/closed_loop_trajectory.csv: .*gravity direction strays"):
+        read_sim_wild(tilted)
