@@ -598,7 +598,7 @@ def _read_poses_csv(path: Path) -> MpsTrajectory:
     try:
         v = {c: np.array([float(r[c]) for r in rows]) for c in _POSE_COLUMNS}
     except (TypeError, ValueError) as exc:
-        raise RecordingError(path, f"a pose value of this MPS closed-loop trajectory csv is not a number ({exc})") from None
+        raise RecordingError(path, f"a pose of this MPS closed-loop trajectory csv is not a number ({exc})") from None
     if not rows:
         raise RecordingError(path, "this MPS closed-loop trajectory csv has a header but no pose")
     T = np.tile(np.eye(4), (len(rows), 1, 1))

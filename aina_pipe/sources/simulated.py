@@ -3,8 +3,9 @@ canonical arrays the real-Aria reader gives, read back from the files' own forma
 (PNG streams, calibration.json, MPS-format CSVs read by projectaria_tools).
 
 - in the wild (`format: aina-sim-aria/1`): front SLAM pair, device poses from
-  mps/slam/closed_loop_trajectory.csv (its world turned z up by its gravity columns), right-hand landmarks (device frame) from
-  mps/hand_tracking/hand_tracking_results.csv, both matched to the frame times.
+  mps/slam/closed_loop_trajectory.csv (its world turned z up by its gravity columns),
+  right-hand landmarks (device frame) from mps/hand_tracking/hand_tracking_results.csv, both
+  matched to the frame times.
 - in scene (`format: aina-sim-rgbd/…`): per camera RGB + depth (16-bit mm PNG, 0 =
   invalid) with K and T_base_camera, and the per-view 2D hand keypoints of hands2d.csv.
 """
@@ -104,10 +105,10 @@ def read_sim_wild(folder: str | Path) -> dict:
         "calib_left": left, "calib_right": right,
         "T_world_device": T_world_device, "pose_valid": pose_idx >= 0,
         "hand_landmarks": landmarks, "hand_valid": valid, "warnings": leveling.warnings,
-        "attrs": {"gravity": leveling.attrs(), "source": "sim_wild", "device": calib.get("device"), "baseline_m": float(np.linalg.norm(T_left_right[:3, 3])),
+        "attrs": {"source": "sim_wild", "device": calib.get("device"), "baseline_m": float(np.linalg.norm(T_left_right[:3, 3])),
                   "calib_left": left.to_dict(), "calib_right": right.to_dict(),
                   **({"calib_rgb": rgb.to_dict()} if rgb is not None else {}),
-                  "recording": _read_json(folder / "recording.json")},
+                  "recording": _read_json(folder / "recording.json"), "gravity": leveling.attrs()},
     }
 
 
