@@ -56,7 +56,7 @@ def cmd_run(args) -> int:
                            remote=ctx.remote())
     if args.json:
         print(json.dumps({"run_id": summary.run_id, "task": summary.task, "wall_seconds": summary.wall_seconds,
-                          "corrupt": summary.corrupt, "warnings": summary.warnings,
+                          "corrupt": summary.corrupt, "damaged": summary.damaged, "warnings": summary.warnings,
                           "fetched_bytes": summary.fetched_bytes,
                           "outcomes": [o.__dict__ for o in summary.outcomes]}, indent=1))
     else:
@@ -73,6 +73,12 @@ def _print_summary(summary, quiet: bool) -> None:
                   "and recomputed:[/yellow]")
         for p in summary.corrupt[:20]:
             out.print(f"  {escape(p)}")
+    done = {(o.stage, o.item) for o in summary.outcomes if o.status == "done"}
+    for d in summary.damaged:
+        needed = (d["stage"], d["item"]) in done
+        fate = "set aside and recomputed" if needed else "set aside (this run does not need it)"
+        what = f"{d['stage']}[{d['item']}] (key {d['key'][:12]}): {d['problem']}; {fate}"
+        out.print(f"[yellow]damaged[/yellow] {escape(what)}", soft_wrap=True)
     for w in summary.warnings:
         out.print(f"[yellow]warning:[/yellow] {escape(w)}", soft_wrap=True)
     counts = summary.counts()
@@ -142,11 +148,13 @@ def cmd_status(args) -> int:
     items = list(dict.fromkeys(s.item for s in states))
     stages = list(dict.fromkeys(s.stage for s in states))
     grid = {(s.stage, s.item): s.state for s in states}
-    short = {"cached": "ok", "remote": "remote", "stale": "stale", "missing": ".", "failed": "FAIL", "invalid": "BAD"}
+    short = {"cached": "ok", "remote": "remote", "stale": "stale", "missing": ".", "failed": "FAIL", "invalid": "BAD",
+             "damaged": "damaged"}
     colour = sys.stdout.isatty() and not os.environ.get("NO_COLOR")
-    ansi = {"cached": "32", "remote": "36", "stale": "33", "missing": "2", "failed": "31", "invalid": "31"}
+    ansi = {"cached": "32", "remote": "36", "stale": "33", "missing": "2", "failed": "31", "invalid": "31",
+            "damaged": "31"}
     w_item = max(len("item"), *(len(i) for i in items))
-    widths = [max(len(st), 6) for st in stages]
+    widths = [max(len(st), 7) for st in stages]
 
     def cell(state: str | None, width: int) -> str:
         text = short.get(state, "").center(width)
@@ -158,11 +166,12 @@ def cmd_status(args) -> int:
         lines.append(item.ljust(w_item) + "  " + "  ".join(cell(grid.get((st, item)), w) for st, w in zip(stages, widths)))
     totals = {k: sum(1 for s in states if s.state == k) for k in short}
     lines.append("  ".join(f"{k} {v}" for k, v in totals.items() if v)
-                 + "   (ok = cached here, remote = in the remote cache only, . = missing)")
+                 + "   (ok = cached here, remote = in the remote cache only, . = missing, "
+                   "damaged = `aina run` sets it aside and recomputes it)")
     if warning:
         lines.append(f"warning: {warning}")
     for s in states:
-        if s.state in ("failed", "invalid"):
+        if s.state in ("failed", "invalid", "damaged"):
             lines.append(f"{s.state} {s.stage}[{s.item}]: {s.detail}")
     print("\n".join(lines))
     return 0
@@ -238,15 +247,24 @@ def _resolve_entry(ctx: Context, stage: str, item: str) -> str:
     return ref["key"]
 
 
+def _checked_manifest(store, stage: str, key: str) -> dict:
+    """The entry's manifest once every file matches it (show reads no array data, so it checks each
+    file's crc32c: a damaged chunk is one line naming the entry, and the entry is set aside)."""
+    from aina_pipe.engine.store import CorruptEntry
+
+    try:
+        return store.open_verified(stage, key).manifest
+    except CorruptEntry as exc:
+        raise SystemExit(f"aina: {exc}") from None
+
+
 def cmd_show(args) -> int:
     plain, overrides = _split_positional(args.args, 2, ("STAGE", "ITEM"))
     if len(plain) != 2:
         raise SystemExit("aina show: give STAGE and ITEM")
     ctx = Context(overrides)
     key = _resolve_entry(ctx, *plain)
-    m = ctx.store.read_manifest(plain[0], key)
-    if m is None:
-        raise SystemExit(f"aina: entry {plain[0]}/{key[:12]} has no valid manifest (run `aina verify`)")
+    m = _checked_manifest(ctx.store, plain[0], key)
     if args.json:
         print(json.dumps(m, indent=1))
         return 0
@@ -285,7 +303,7 @@ def cmd_verify(args) -> int:
             for p in problems:
                 out.print(f"[red]corrupt[/red] {p}")
             if not args.keep:
-                moved = ctx.store.quarantine(e.stage, e.key)
+                moved = ctx.store.quarantine(e.stage, e.key, problems[0])
                 out.print(f"  set aside as {moved}; the next run recomputes it")
     out.print(f"verified {n} entries: {n - bad} intact, {bad} corrupt")
     return 1 if bad else 0

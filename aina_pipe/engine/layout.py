@@ -11,6 +11,9 @@
     locks/<stage>/<key>.lease          who is computing an entry right now (lease.py)
     checkpoints/<stage>/<key>/         a long stage's resumable state (e.g. training), kept across
                                        a killed run, removed once the entry is published
+    quarantine/<stage>/<key>/          a damaged entry set aside (found by a read, a run or
+                                       `aina verify`); gc removes it after the grace period
+    quarantine/<stage>/<key>.json      why it was set aside; removed when the key is published again
     memo/                              memoised source hashes and code fingerprints
     inspect/<task>/<stage>-<item>.rrd  recordings written by `aina inspect`
 """
@@ -57,7 +60,7 @@ class CacheLayout:
     MARKER = "aina-cache.json"
     FORMAT = 1  # of the whole layout, recorded in the marker
     TOP_LEVEL = frozenset({MARKER, "objects", "staging", "refs", "failures", "ledger", "logs", "locks",
-                           "checkpoints", "memo", "inspect"})
+                           "checkpoints", "memo", "inspect", "quarantine"})
 
     def __init__(self, root: str | Path):
         self.root = Path(root).expanduser().resolve()
@@ -80,6 +83,10 @@ class CacheLayout:
         return self.root / "ledger"
 
     @property
+    def quarantine(self) -> Path:
+        return self.root / "quarantine"
+
+    @property
     def memo(self) -> Path:
         return self.root / "memo"
 
@@ -96,6 +103,15 @@ class CacheLayout:
         check_name("stage", stage)
         check_key(key)
         return f"{self._root}/objects/{stage}/{key[:2]}/{key}/{self.MANIFEST}"
+
+    def quarantine_dir(self, stage: str, key: str) -> Path:
+        return self.root / "quarantine" / check_name("stage", stage) / check_key(key)
+
+    def quarantine_note(self, stage: str, key: str) -> str:
+        """Why (stage, key) was set aside, as a string path (checked for every entry that is not cached)."""
+        check_name("stage", stage)
+        check_key(key)
+        return f"{self._root}/quarantine/{stage}/{key}.json"
 
     def lease_path(self, stage: str, key: str) -> Path:
         return self.root / "locks" / check_name("stage", stage) / f"{check_key(key)}.lease"

@@ -1,5 +1,6 @@
 """Planning: the key of every selected node, computed from keys alone (a Merkle
-chain), and what must run. No array data is read and no stage module imported.
+chain), and what must run. No array data is read and no stage module imported; a
+node is cached when its entry passes the store's cheap check (one stat per file).
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from pathlib import Path
 from aina_pipe.engine.dag import Node, Pipeline, StageSpec, TaskFields
 from aina_pipe.engine.fingerprint import CodeFingerprinter
 from aina_pipe.engine.keys import canonical, key_of
-from aina_pipe.engine.store import Store, write_json_atomic
+from aina_pipe.engine.store import Store, brief, write_json_atomic
 
 _VERSIONS: dict[str, str] = {}
 
@@ -80,6 +81,7 @@ class PlannedNode:
     record: dict | None
     cached: bool = False
     error: str | None = None          # planning failed for this node (e.g. bad source)
+    damaged: str | None = None        # why its entry is damaged (found now, or set aside earlier)
     inputs: dict = field(default_factory=dict)
     context: dict = field(default_factory=dict)
     deps: list[Node] = field(default_factory=list)
@@ -162,8 +164,15 @@ class Planner:
             except SourceError as exc:
                 return PlannedNode(node, None, None, error=str(exc), deps=deps)
         key = key_of(record)
-        return PlannedNode(node, key, record, cached=self.store.has_entry(spec.name, key),
+        problems = self.store.check_entry(spec.name, key)
+        return PlannedNode(node, key, record, cached=problems == [], damaged=self._damage(spec.name, key, problems),
                            inputs=inputs, context=context, deps=deps, wants_out="out" in args, params=params)
+
+    def _damage(self, stage: str, key: str, problems: list[str] | None) -> str | None:
+        """Why the entry is damaged: what the cheap check found now, or (no entry) why it was set aside."""
+        if problems:
+            return brief(problems)
+        return self.store.quarantined(stage, key) if problems is None else None
 
     def _source(self, spec: StageSpec, node: Node) -> tuple[dict, dict]:
         rec = dict(self.pipeline.recordings.get(node.item) or {})

@@ -1,5 +1,6 @@
-"""The runner: plan the selected nodes, verify the cached entries that will be read,
-hand the rest to an executor, record refs / failures / ledger rows, summarise.
+"""The runner: plan the selected nodes, set aside the entries the plan found damaged,
+verify the cached entries that will be read, hand the rest to an executor, record
+refs / failures / ledger rows, summarise.
 
 A failing item never stops the others; its dependents are skipped; nothing that
 failed is published; the summary says what failed, why, and where the log is.
@@ -46,6 +47,7 @@ class RunSummary:
     task: str
     outcomes: list[Outcome] = field(default_factory=list)
     corrupt: list[str] = field(default_factory=list)
+    damaged: list[dict] = field(default_factory=list)  # {stage, item, key, problem}: set aside, not cached
     warnings: list[str] = field(default_factory=list)
     fetched_bytes: int = 0
     wall_seconds: float = 0.0
@@ -100,6 +102,7 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
         if not any(n.stage == stage for n in forced):
             summary.warnings.append(f"--force {stage}: nothing selected (--items {items!r} matches none of its items)")
     remote_keys = _remote_keys(remote, nodes, summary)
+    _set_aside_damaged(store, nodes, planned, summary)
 
     # Work out what to compute and what to fetch, then fetch remote hits (verified) and verify the
     # cached entries the computation will read; a corrupt entry (either tier) is set aside,
@@ -128,7 +131,7 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
             verified.add(n)
             p = planned[n]
             if p.cached and (problems := store.verify_entry(n.stage, p.key)):
-                store.quarantine(n.stage, p.key)
+                store.quarantine(n.stage, p.key, problems[0])
                 summary.corrupt.extend(problems)
                 p.cached = False
                 changed = True
@@ -235,6 +238,16 @@ def _work(nodes: list[Node], planned: dict[Node, PlannedNode], need: set[Node], 
         to_run.add(n)
         need.update(p.deps)
     return to_run, to_fetch[::-1]
+
+
+def _set_aside_damaged(store: Store, nodes: list[Node], planned: dict[Node, PlannedNode], summary: RunSummary) -> None:
+    """Quarantine the entries the plan found damaged (they are not cached: the run recomputes
+    those it needs) and name them in the summary."""
+    for n in nodes:
+        p = planned[n]
+        if p.damaged:
+            store.quarantine(n.stage, p.key, p.damaged)
+            summary.damaged.append({"stage": n.stage, "item": n.item, "key": p.key, "problem": p.damaged})
 
 
 def _remote_keys(remote, nodes: list[Node], summary: RunSummary) -> dict[str, set[str]]:

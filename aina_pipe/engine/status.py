@@ -1,7 +1,7 @@
 """What is cached, stale, missing or failed, and why an entry is stale.
 
-Both read only refs, failure records and manifest existence: no array data,
-no stage module, no heavy library.
+Both read only refs, failure records, manifests and one stat per entry file: no
+array data, no stage module, no heavy library.
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from aina_pipe.engine.store import Store
 class NodeState:
     stage: str
     item: str
-    state: str                 # cached | stale | missing | failed | invalid
+    state: str                 # cached | damaged | stale | missing | failed | invalid
     key: str | None
     ref_key: str | None
     detail: str | None = None
@@ -40,6 +40,8 @@ def node_states(pipeline: Pipeline, store: Store, project_root: Path) -> list[No
             state, detail = "cached", None
         elif failure and failure.get("key") == p.key:
             state, detail = "failed", failure.get("error")
+        elif p.damaged:
+            state, detail = "damaged", p.damaged
         elif ref_key and ref_key != p.key:
             state, detail = "stale", None
         else:
@@ -81,6 +83,8 @@ def _explain(pipeline, store, planned, node: Node, depth: int) -> list[str]:
     if ref["key"] == p.key:
         if p.cached:
             return [f"{pad}{label}: up to date (key {p.key[:12]})"]
+        if p.damaged:
+            return [f"{pad}{label}: its entry {p.key[:12]} is damaged: {p.damaged}"]
         return [f"{pad}{label}: its entry {p.key[:12]} is gone from the cache (gc'd or corrupt)"]
     lines = [f"{pad}{label} is stale: last run {ref['key'][:12]} (run {ref.get('run_id')}), now {p.key[:12]}"
              + (" — already cached" if p.cached else "")]

@@ -7,10 +7,17 @@ published with one atomic directory rename; readers trust only directories that
 hold a manifest. A root is a cache only when it holds the marker `aina-cache.json`
 (Store._open writes it into a new cache; gc refuses a root without it). See layout.py for the
 whole tree.
+
+Reading checks as it goes: opening an entry stats every file against the manifest,
+metadata must match its manifest crc32c, and zarr checks each chunk's crc32c codec
+(entries written before it had none). Damage raises CorruptEntry naming the entry and
+sets the entry aside in quarantine/, so the next run recomputes it.
 """
 from __future__ import annotations
 
+import contextlib
 import fcntl
+import functools
 import json
 import os
 import shutil
@@ -122,6 +129,10 @@ class CorruptEntry(RuntimeError):
     """An entry whose files do not match its manifest."""
 
 
+class _StoreDamage(CorruptEntry):
+    """Damage the zarr store finds (Entry.checked names the entry and array)."""
+
+
 def file_crc32c(path: Path, block: int = 1 << 24) -> str:
     import google_crc32c
 
@@ -130,19 +141,6 @@ def file_crc32c(path: Path, block: int = 1 << 24) -> str:
         while chunk := fh.read(block):
             crc = google_crc32c.extend(crc, chunk)
     return f"{crc:08x}"
-
-
-def checksum_tree(root: Path, skip: tuple[str, ...] = (CacheLayout.MANIFEST,)) -> dict[str, list]:
-    """{relative posix path: [size, crc32c]} of every file below `root`."""
-    out = {}
-    for dirpath, _, files in os.walk(root):
-        for f in files:
-            p = Path(dirpath) / f
-            rel = p.relative_to(root).as_posix()
-            if rel in skip:
-                continue
-            out[rel] = [p.stat().st_size, file_crc32c(p)]
-    return dict(sorted(out.items()))
 
 
 def _manifest_checksum(body: dict) -> str:
@@ -167,16 +165,61 @@ def read_json(path: Path | str) -> dict | None:
         return None
 
 
-def strict_store(path: Path):
-    """A read-only zarr store over a published entry that raises on a missing chunk
-    (every chunk of an entry is written, so a missing one means damage, never zeros)."""
+def _valid_manifest(m) -> bool:
+    return (isinstance(m, dict) and m.get("format") == MANIFEST_FORMAT and isinstance(m.get("files"), dict)
+            and m.get("checksum") == _manifest_checksum(m))
+
+
+def _file_problems(base: str, files: dict, content: bool = False) -> list[str]:
+    """Missing or resized files of the manifest `files` under `base` (a path ending in '/'), one
+    stat each; with `content`, also files whose crc32c is not the manifest's (every byte read)."""
+    problems = []
+    for rel, (size, crc) in files.items():
+        try:
+            got = os.stat(base + rel).st_size
+        except OSError:
+            problems.append(f"file {rel} is missing")
+            continue
+        if got != size:
+            problems.append(f"file {rel} has {got} bytes, manifest says {size}")
+        elif content and (actual := file_crc32c(Path(base + rel))) != crc:
+            problems.append(f"file {rel} fails its checksum (crc32c {actual} != {crc})")
+    return problems
+
+
+def _relative_files(root: Path) -> list[str]:
+    """Every file below `root` as a relative posix path, the manifest left out."""
+    out = [(Path(d) / f).relative_to(root).as_posix() for d, _, files in os.walk(root) for f in files]
+    return [rel for rel in out if rel != CacheLayout.MANIFEST]
+
+
+def brief(problems: list[str], n: int = 3) -> str:
+    """The first few problems on one line."""
+    more = f" (and {len(problems) - n} more)" if len(problems) > n else ""
+    return "; ".join(problems[:n]) + more
+
+
+def _aside(moved: Path | None) -> str:
+    """The end of a damage error: where the entry went, when it could be set aside."""
+    return f"; set aside as {moved}, the next run recomputes it" if moved else ""
+
+
+def strict_store(path: Path, files: dict):
+    """A read-only zarr store over a published entry: a missing chunk or listed file raises
+    (every chunk of an entry is written, so a missing one means damage, never zeros), and
+    metadata must match its size and crc32c in the manifest `files`."""
+    import google_crc32c
     from zarr.storage import LocalStore
 
     class StrictStore(LocalStore):
         async def get(self, key, prototype, byte_range=None):
             value = await super().get(key, prototype, byte_range)
-            if value is None and "/c/" in f"/{key}":
-                raise CorruptEntry(f"{path}: chunk {key} is missing")
+            if value is None and (key in files or "/c/" in f"/{key}"):
+                raise _StoreDamage(f"{key} is missing")
+            if value is not None and byte_range is None and key.rpartition("/")[2] == "zarr.json":
+                got = [len(value), f"{google_crc32c.value(value.to_bytes()):08x}"]
+                if got != files.get(key):
+                    raise _StoreDamage(f"{key} does not match the manifest (size, crc32c {got} != {files.get(key)})")
             return value
 
     return StrictStore(str(path), read_only=True)
@@ -188,22 +231,86 @@ class EntryRef:
     key: str
 
 
-class Entry:
-    """Read-only, lazy view of a published entry: `entry["depth"]` is a zarr Array,
-    `entry.attrs` the group attributes; no array data is read until sliced."""
+class _Guarded:
+    """An array method or indexer (`oindex`, ...) whose reads go through Entry.checked."""
 
-    def __init__(self, path: Path, manifest: dict):
+    def __init__(self, target, entry: "Entry", name: str):
+        self._target, self._entry, self._name = target, entry, name
+
+    def __getitem__(self, selection):
+        with self._entry.checked(self._name):
+            return self._target[selection]
+
+    def __call__(self, *args, **kwargs):
+        with self._entry.checked(self._name):
+            return self._target(*args, **kwargs)
+
+
+class EntryArray(_Guarded):
+    """A zarr Array of an entry: a read that finds damage raises CorruptEntry."""
+
+    def __array__(self, *args, **kwargs):
+        with self._entry.checked(self._name):
+            return self._target.__array__(*args, **kwargs)
+
+    def __getattr__(self, attr: str):
+        if attr.startswith("__"):  # e.g. pickle's __setstate__ lookup before _target is set
+            raise AttributeError(attr)
+        value = getattr(self._target, attr)
+        if attr in ("oindex", "vindex", "blocks") or callable(value):
+            return _Guarded(value, self._entry, self._name)
+        return value
+
+    def __repr__(self) -> str:
+        t = self._target
+        return f"EntryArray({self._entry.label}, {self._name!r}, shape={t.shape}, dtype={t.dtype})"
+
+
+class Entry:
+    """Read-only, lazy view of a published entry: `entry["depth"]` is a zarr Array (as an
+    EntryArray), `entry.attrs` the group attributes; no array data is read until sliced."""
+
+    def __init__(self, path: Path, manifest: dict, on_damage=None):
         self.path = path
         self.manifest = manifest
         self._group = None
+        self._on_damage = on_damage  # problem -> where the entry was set aside (or None)
+
+    @property
+    def label(self) -> str:
+        return f"{self.manifest.get('stage')}/{self.manifest.get('key', '')[:12]} ({self.path})"
 
     @property
     def group(self):
         if self._group is None:
             import zarr
 
-            self._group = zarr.open_group(strict_store(self.path), mode="r")
+            with self.checked(None):
+                self._group = zarr.open_group(strict_store(self.path, self.manifest["files"]), mode="r")
         return self._group
+
+    @contextlib.contextmanager
+    def checked(self, name: str | None):
+        """Damage found while reading array `name` (None: the group) raises CorruptEntry naming the
+        entry and the array, and sets the entry aside so that the next run recomputes it."""
+        try:
+            yield
+        except _StoreDamage as exc:
+            raise self._damaged(name, str(exc)) from exc
+        except ValueError as exc:
+            if "checksum" not in str(exc):
+                raise
+            raise self._damaged(name, self._failing_files(name)) from exc
+
+    def _failing_files(self, name: str | None) -> str:
+        """Which files of array `name` fail their manifest crc32c (read again: on failure only)."""
+        files = {rel: v for rel, v in self.manifest["files"].items() if name is None or rel.startswith(f"{name}/")}
+        return brief(_file_problems(f"{self.path}/", files, content=True)) or "a chunk fails its crc32c checksum"
+
+    def _damaged(self, name: str | None, problem: str) -> CorruptEntry:
+        moved = self._on_damage(problem) if self._on_damage else None
+        array = f", array {name!r}" if name else ""
+        return CorruptEntry(f"{self.label}{array}: {problem}{_aside(moved)}")
 
     @property
     def attrs(self) -> dict:
@@ -224,7 +331,8 @@ class Entry:
         if name not in self:
             raise KeyError(f"entry {self.manifest.get('stage')}/{self.manifest.get('key', '')[:12]} has no array "
                            f"{name!r}; it has {self.keys()}")
-        return self.group[name]
+        with self.checked(name):
+            return EntryArray(self.group[name], self, name)
 
     def files(self, name: str) -> Path:
         """A directory of file outputs (see EntryWriter.files); read-only by convention."""
@@ -298,15 +406,56 @@ class Store:
 
     def read_manifest(self, stage: str, key: str) -> dict | None:
         m = read_json(self.layout.manifest_path(stage, key))
-        if m is None or m.get("format") != MANIFEST_FORMAT or m.get("checksum") != _manifest_checksum(m):
-            return None
-        return m
+        return m if _valid_manifest(m) else None
+
+    def check_entry(self, stage: str, key: str) -> list[str] | None:
+        """The cheap check (manifest valid, every listed file there at its size; one stat per
+        file, no data read): None when there is no entry, else its problems ([]: none found)."""
+        return self._stat_entry(stage, key)[1]
+
+    def _stat_entry(self, stage: str, key: str) -> tuple[dict | None, list[str] | None]:
+        path = self.layout.manifest_str(stage, key)
+        try:
+            with open(path, "rb") as fh:
+                m = json.loads(fh.read())
+        except FileNotFoundError:
+            return None, None
+        except (OSError, ValueError):
+            m = None
+        if not _valid_manifest(m):
+            return None, ["manifest unreadable or altered"]
+        return m, _file_problems(path[: -len(CacheLayout.MANIFEST)], m["files"])
 
     def open_entry(self, stage: str, key: str) -> Entry:
-        manifest = self.read_manifest(stage, key)
-        if manifest is None:
-            raise CorruptEntry(f"{stage}/{key[:12]}: no valid manifest at {self.layout.entry_dir(stage, key)}")
-        return Entry(self.layout.entry_dir(stage, key), manifest)
+        """A published entry, checked cheaply first; a damaged one is set aside and raises CorruptEntry."""
+        d = self.layout.entry_dir(stage, key)
+        manifest, problems = self._stat_entry(stage, key)
+        if problems is None:
+            raise CorruptEntry(f"{stage}/{key[:12]}: no valid manifest at {d}")
+        if problems:
+            raise self._damage(stage, key, problems)
+        return Entry(d, manifest, on_damage=functools.partial(self._set_aside, stage, key, manifest["checksum"]))
+
+    def open_verified(self, stage: str, key: str) -> Entry:
+        """open_entry, then every file's crc32c against the manifest: for commands that vouch for an
+        entry without reading its arrays (`aina show`); a damaged one is set aside and raises."""
+        entry = self.open_entry(stage, key)
+        if problems := _file_problems(f"{entry.path}/", entry.manifest["files"], content=True):
+            raise self._damage(stage, key, problems)
+        return entry
+
+    def _damage(self, stage: str, key: str, problems: list[str]) -> CorruptEntry:
+        """Set (stage, key) aside; the one-line error naming it."""
+        moved = self.quarantine(stage, key, brief(problems))
+        return CorruptEntry(f"{stage}/{key[:12]} ({self.layout.entry_dir(stage, key)}) is damaged: "
+                            f"{brief(problems)}{_aside(moved)}")
+
+    def _set_aside(self, stage: str, key: str, checksum: str, problem: str) -> Path | None:
+        """Quarantine (stage, key) unless it was replaced since it was opened (its manifest differs)."""
+        current = read_json(self.layout.manifest_path(stage, key))
+        if current is not None and current.get("checksum") != checksum:
+            return None
+        return self.quarantine(stage, key, problem)
 
     def verify_entry(self, stage: str, key: str) -> list[str]:
         """Problems found by re-reading every file of an entry (empty list: intact)."""
@@ -314,19 +463,9 @@ class Store:
         manifest = self.read_manifest(stage, key)
         if manifest is None:
             return [f"{stage}/{key[:12]}: manifest missing, unreadable or altered"]
-        problems = []
-        found = checksum_tree(d)
-        for rel, (size, crc) in manifest["files"].items():
-            got = found.get(rel)
-            if got is None:
-                problems.append(f"{stage}/{key[:12]}: file {rel} is missing")
-            elif got[0] != size:
-                problems.append(f"{stage}/{key[:12]}: file {rel} has {got[0]} bytes, manifest says {size}")
-            elif got[1] != crc:
-                problems.append(f"{stage}/{key[:12]}: file {rel} fails its checksum (crc32c {got[1]} != {crc})")
-        for rel in sorted(set(found) - set(manifest["files"])):
-            problems.append(f"{stage}/{key[:12]}: unexpected file {rel}")
-        return problems
+        problems = _file_problems(f"{d}/", manifest["files"], content=True)
+        problems += [f"unexpected file {rel}" for rel in sorted(set(_relative_files(d)) - set(manifest["files"]))]
+        return [f"{stage}/{key[:12]}: {p}" for p in problems]
 
     def iter_entries(self) -> Iterator[EntryRef]:
         """Every published entry; symlinks under objects/ are not followed."""
@@ -341,16 +480,29 @@ class Store:
                 for d in _children(shard, links):
                     yield stage_dir.name, d
 
-    def quarantine(self, stage: str, key: str) -> Path | None:
-        """Move a corrupt entry out of objects/ (gc deletes it later); return where it went."""
+    def quarantine(self, stage: str, key: str, reason: str = "") -> Path | None:
+        """Move a damaged entry out of objects/ into quarantine/ (gc deletes it later), with a note
+        saying why; return where it went (None: nothing there, or it cannot be moved)."""
         self.require_marker()
         d = self.layout.entry_dir(stage, key)
-        if not d.exists():
+        dest = self.layout.quarantine_dir(stage, key)
+        if not d.is_dir():
             return None
-        dest = self.layout.staging / f"corrupt-{stage}-{key[:12]}-{uuid.uuid4().hex[:8]}"
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        os.rename(d, dest)
+        try:
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.rmtree(dest, ignore_errors=True)  # an earlier damaged copy of this key
+            os.rename(d, dest)
+            os.utime(dest)  # gc's grace period counts from now
+            write_json_atomic(Path(self.layout.quarantine_note(stage, key)),
+                              {"reason": reason, "time": time.time(), "path": str(dest)})
+        except OSError:  # e.g. a read-only shared cache: the caller still reports the damage
+            return None
         return dest
+
+    def quarantined(self, stage: str, key: str) -> str | None:
+        """Why (stage, key) was set aside as damaged, while it is not published again."""
+        note = read_json(self.layout.quarantine_note(stage, key))
+        return (note.get("reason") or "set aside as damaged") if note else None
 
     # -- writing -------------------------------------------------------------------------
     def new_staging_dir(self) -> Path:
@@ -394,6 +546,7 @@ class Store:
         try:
             if replace and dest.is_dir() and exchange_dirs(staging, dest):  # staging now holds the old entry
                 os.rename(staging, self.layout.staging / f"replaced-{uuid.uuid4().hex}")
+                self._forget_quarantine(stage, key)
                 return True
             for _ in range(3):
                 if dest.is_dir() and (replace or self.read_manifest(stage, key) is None):
@@ -405,6 +558,7 @@ class Store:
                     replace = False
                 try:
                     os.rename(staging, dest)
+                    self._forget_quarantine(stage, key)
                     return True
                 except OSError:
                     if not dest.is_dir():
@@ -418,6 +572,11 @@ class Store:
             for old in self.layout.staging.glob("replaced-*"):
                 if not _is_locked(old):
                     shutil.rmtree(old, ignore_errors=True)
+
+    def _forget_quarantine(self, stage: str, key: str) -> None:
+        """Drop the note that (stage, key) was set aside: it is published again (gc removes the old copy)."""
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.layout.quarantine_note(stage, key))
 
     # -- refs and failures ----------------------------------------------------------------
     def read_ref(self, task: str, stage: str, item: str) -> dict | None:
@@ -469,6 +628,8 @@ class Store:
             drop("staging leftover", p)
         if not dry_run:
             self._remove_orphan_locks()
+        for p in self._quarantined(now - grace_seconds, links):
+            drop("quarantined (damaged)", p)
         for p in self._abandoned_leases(now - max(grace_seconds, 120.0), links):  # live ones refresh every few s
             drop("abandoned lease", p)
         for reason, p in self._unreachable_entries(now - grace_seconds, links):
@@ -497,6 +658,13 @@ class Store:
             base = lock.with_suffix("")
             if not os.path.lexists(base) and not _is_locked(base):
                 lock.unlink(missing_ok=True)
+
+    def _quarantined(self, cutoff: float, links: list[Path]) -> Iterator[Path]:
+        """Set-aside entries (and their notes) older than the cutoff."""
+        for stage_dir in _children(self.layout.quarantine, links):
+            for p in _children(stage_dir, links):
+                if p.lstat().st_mtime <= cutoff:
+                    yield p
 
     def _abandoned_leases(self, cutoff: float, links: list[Path]) -> Iterator[Path]:
         for stage_dir in _children(self.root / "locks", links):

@@ -3,6 +3,8 @@ large per-frame arrays can be streamed frame by frame with bounded memory.
 
 Chunking: arrays are chunked along their first (time) axis into ~4 MB chunks, so
 one frame or a few frames make a chunk and readers can slice frames cheaply.
+Every chunk ends with zarr's crc32c codec (after compression): zarr checks it on
+each read, so a damaged chunk raises instead of decoding to wrong values.
 """
 from __future__ import annotations
 
@@ -122,7 +124,8 @@ def read_progress(checkpoint_dir: Path) -> str | None:
 class EntryWriter:
     """Writes one entry's arrays into a staging directory (engine-owned)."""
 
-    def __init__(self, directory: Path, codec: str = "auto", checkpoint_dir: Path | None = None):
+    def __init__(self, directory: Path, codec: str = "auto", checkpoint_dir: Path | None = None,
+                 checksums: bool = True):
         import zarr
 
         self.directory = Path(directory)
@@ -130,23 +133,26 @@ class EntryWriter:
         self._store = checksumming_store(self.directory)
         self._group = zarr.open_group(self._store, mode="w")
         self._codec = codec
+        self._checksums = checksums  # False writes chunks as before the crc32c codec (benchmarks, tests)
         self._streams: list[FrameStream] = []
         self.arrays: dict[str, dict] = {}
         self.file_dirs: list[str] = []
         self.attrs: dict = {}
         self.timings: dict = {}
-        self._raw: set[str] = set()  # arrays whose chunks are written directly (no codec)
+        self._raw: set[str] = set()  # arrays whose chunks are written directly (no compressor)
 
-    def _compressors(self, dtype):
+    def _compressors(self, dtype) -> list:
+        """The bytes-to-bytes codecs: the compressor (if any), then the crc32c checksum."""
+        from zarr.codecs import BloscCodec, Crc32cCodec
+
+        checksum = [Crc32cCodec()] if self._checksums else []
         codec = self._codec
         if codec == "auto":  # see README: lz4 writes at ~0.7 GB/s, far faster than any stage computes
             codec = "lz4:3"
         if codec in (None, "none"):
-            return None
-        from zarr.codecs import BloscCodec
-
+            return checksum
         cname, _, level = codec.partition(":")
-        return BloscCodec(cname=cname, clevel=int(level or 3), shuffle="shuffle")
+        return [BloscCodec(cname=cname, clevel=int(level or 3), shuffle="shuffle"), *checksum]
 
     def _create(self, name: str, shape, dtype, attrs: dict):
         import numpy as np
@@ -167,14 +173,15 @@ class EntryWriter:
                                        # skip zarr's per-chunk "all equal to fill value?" scan (~40% of write time)
                                        config={"write_empty_chunks": True})
         self.arrays[name] = {"shape": list(shape), "dtype": dtype.str, "chunks": list(arr.chunks), "attrs": attrs}
-        if compressors is None and len(shape) >= 1 and dtype.str[0] in "<|":
+        if self._codec in (None, "none") and len(shape) >= 1 and dtype.str[0] in "<|":
             self._raw.add(name)
         return arr
 
     def _write_block(self, name: str, arr, start: int, data) -> None:
         """Frames [start, start + len(data)) of an array. Uncompressed little-endian arrays skip
         zarr's per-chunk pipeline: each chunk's bytes go straight to its file (the bytes zarr would
-        write: C order, the last chunk padded with the fill value 0), checksummed on the way."""
+        write: C order, the last chunk padded with the fill value 0, then the crc32c codec's
+        4-byte little-endian checksum), checksummed on the way."""
         import numpy as np
 
         if name not in self._raw:
@@ -198,9 +205,12 @@ class EntryWriter:
             path = self.directory / key
             path.parent.mkdir(parents=True, exist_ok=True)
             view = memoryview(block).cast("B")
+            crc = google_crc32c.value(view)
+            tail = crc.to_bytes(4, "little") if self._checksums else b""  # what zarr's Crc32cCodec appends
             with open(path, "wb") as f:  # crc32c and write release the GIL: chunks go in parallel
                 f.write(view)
-            return key, [view.nbytes, f"{google_crc32c.value(view):08x}"]
+                f.write(tail)
+            return key, [view.nbytes + len(tail), f"{google_crc32c.extend(crc, tail):08x}"]
 
         starts = range(0, len(data), c)
         if len(starts) > 1:
