@@ -56,12 +56,19 @@ DAMAGE = {  # name -> (what it does to an entry directory)
 
 
 def _read_fails_naming_it(sb: Sandbox, stage: str, key: str) -> tuple[bool, bool]:
-    """(a Python read of every array raises naming the entry, the read printed a traceback other than
-    the expected error's)."""
+    """(a Python read of every array ends in CorruptEntry naming the entry, it ended in another error)."""
     proc = subprocess.run([sys.executable, "-c", READ_ALL, str(sb.cache), stage, key], cwd=sb.root, env=sb.env,
                           capture_output=True, text=True, timeout=60)
-    named = proc.returncode != 0 and (key[:12] in proc.stderr or stage in proc.stderr)
-    return named, False
+    last = (proc.stderr.strip().splitlines() or [""])[-1]
+    named = last.startswith("aina_pipe.engine.store.CorruptEntry: ") and f"{stage}/{key[:12]}" in last
+    return named, proc.returncode != 0 and not named
+
+
+def _status_names_it(sb: Sandbox, stage: str, item: str, *extra: str) -> tuple[bool, subprocess.CompletedProcess]:
+    """(`aina status --json` shows the entry as damaged, the status process)."""
+    proc = sb.aina("status", "--json", *extra)
+    entries = (parse_json(proc.stdout) or {}).get("entries", [])
+    return any(e["stage"] == stage and e["item"] == item and e["state"] == "damaged" for e in entries), proc
 
 
 def damage_probe(kind: str, stage: str = "pool", item: str = "demo", codec: str | None = None):
@@ -74,9 +81,8 @@ def damage_probe(kind: str, stage: str = "pool", item: str = "demo", codec: str 
             sb.run_json(*extra)
         key, d = _entry_dir(sb, stage, item)
         DAMAGE[kind](d)
-        read_named, _ = _read_fails_naming_it(sb, stage, key)
-        status = sb.aina("status", *extra)
-        status_named = any(w in status.stdout.lower() for w in ("damaged", "corrupt"))
+        status_named, status = _status_names_it(sb, stage, item, *extra)  # before the read sets it aside
+        read_named, read_other_error = _read_fails_naming_it(sb, stage, key)
         rerun = sb.aina("run", "--json", *extra)
         summary = parse_json(rerun.stdout) or {}
         recomputed = any(o["stage"] == stage and o["item"] == item and o["status"] == "done"
@@ -87,15 +93,15 @@ def damage_probe(kind: str, stage: str = "pool", item: str = "demo", codec: str 
                              for o in summary.get("outcomes", []))
         output = sb.pooled()
         same = output is not None and np.array_equal(output, reference)
-        detected = read_named or status_named or bool(summary.get("corrupt"))
+        run_named = bool(summary.get("corrupt") or summary.get("damaged"))
+        detected = read_named or status_named or run_named
         problems = [t for c, t in ((not detected, "nothing on the read path noticed"),
                                    (not recomputed, "the next runs did not recompute it"),
                                    (not same, "the output after recovery differs"),
                                    (sb.aina("verify", "--keep").returncode != 0, "verify still finds damage")) if c]
-        how = ", ".join(w for w, c in (("read", read_named), ("status", status_named),
-                                       ("run", bool(summary.get("corrupt")))) if c)
+        how = ", ".join(w for w, c in (("read", read_named), ("status", status_named), ("run", run_named)) if c)
         return {"survived": not problems, "lost": 0 if same else 1,
-                "traceback": has_traceback(status.stderr, rerun.stderr),
+                "traceback": read_other_error or has_traceback(status.stderr, rerun.stderr),
                 "note": "; ".join(problems) or f"caught by: {how}"}
     return probe
 
