@@ -4,7 +4,9 @@
   (7 per-recording stages x R recordings + 2 per-task stages), R = 51 and larger,
   wall time of the whole command (interpreter start included), median of repeats;
 - store throughput: a ~200 MB float32 entry written (write + checksums + publish) and
-  read back through the store vs numpy.save / numpy.load on the same disk, as ratios.
+  read back through the store vs numpy.save / numpy.load on the same disk, as ratios;
+- read overhead of the per-chunk crc32c codec: the same entry written with and without
+  it, read back interleaved, as the with/without ratio per codec (budget: <= 1.10).
 Compare ratios, not absolute numbers: machines are noisy.
 """
 from __future__ import annotations
@@ -255,21 +257,81 @@ def bench_demo_success(limit: int | None = None) -> dict:
     return out
 
 
+def _depth_like(mb: int):
+    """(frames, 512, 512) float32, ~`mb` MB: a smooth surface plus sensor noise, metres."""
+    frames = mb * (1 << 20) // (512 * 512 * 4)
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:512, 0:512].astype(np.float32) / 512
+    base = 0.8 + 0.3 * xx + 0.1 * np.sin(6 * yy)
+    return (base[None] + rng.normal(0, 0.004, (frames, 512, 512))).astype(np.float32)
+
+
+def _write_entry(store, key: str, data, codec: str, checksums: bool = True) -> None:
+    from aina_pipe.engine.writer import EntryWriter
+
+    staging = store.new_staging_dir()
+    w = EntryWriter(staging, codec=codec, checksums=checksums)
+    w.write("depth", data, frame="rectified_left", units="m")
+    written = w.finish()
+    store.seal(staging, {"stage": "depth", "key": key, "record": {}, "arrays": w.arrays, "attrs": w.attrs}, written)
+    store.publish(staging, "depth", key)
+
+
+def bench_read_checksum_overhead(workdir: Path, mb: int = 200, repeats: int = 9) -> dict:
+    """One depth-like entry written with and without the crc32c codec, per cache codec; both read
+    through the store `repeats` times, interleaved (which goes first alternates), from the page
+    cache (the CPU cost is what the checksum adds). Ratios: the median of the paired with/without
+    times, and fastest over fastest (the least disturbed reads, for a busy machine); and one crc32c
+    pass over the same bytes alone, the checksum's own cost."""
+    sys.path.insert(0, str(REPO))
+    from aina_pipe.engine.store import Store
+
+    data = _depth_like(mb)
+    out = {"array": f"{len(data)}x512x512 float32 (depth-like)", "megabytes": data.nbytes / 1e6, "repeats": repeats}
+    for codec in ("none", "auto"):
+        store = Store(workdir / f"crc-{codec}")
+        keys = {True: "c1" * 32, False: "c0" * 32}
+        for checksums, key in keys.items():
+            _write_entry(store, key, data, codec, checksums)
+        times = {True: [], False: []}
+        for rep in range(repeats + 1):  # round 0 warms the page cache and is dropped
+            for checksums in ((True, False) if rep % 2 else (False, True)):
+                t = time.perf_counter()
+                back = store.open_entry("depth", keys[checksums])["depth"][:]
+                if rep:
+                    times[checksums].append(time.perf_counter() - t)
+                assert np.array_equal(back, data)
+        shutil.rmtree(store.root)
+        out[codec] = {"read_with_crc32c_s": statistics.median(times[True]),
+                      "read_without_s": statistics.median(times[False]),
+                      "ratio_with_over_without": statistics.median(a / b for a, b in zip(times[True], times[False])),
+                      "ratio_fastest": min(times[True]) / min(times[False])}
+    out["crc32c_alone_s"] = _crc32c_seconds(data)
+    return out
+
+
+def _crc32c_seconds(data, repeats: int = 5) -> float:
+    """The fastest of `repeats` crc32c passes over `data`: the work the codec adds to a read."""
+    import google_crc32c
+
+    view = memoryview(data).cast("B")
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        google_crc32c.value(view)
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
 def bench_store(workdir: Path, mb: int = 200, codec: str = "auto", repeats: int = 7) -> dict:
     """Interleaved rounds of numpy.save/load and store write/read on the same disk, each write
     starting after os.sync() (no earlier dirty pages throttling it); ratios are medians of the
     per-round ratios (paired, so machine noise largely cancels)."""
     sys.path.insert(0, str(REPO))
     from aina_pipe.engine.store import Store
-    from aina_pipe.engine.writer import EntryWriter
 
-    frames = mb * (1 << 20) // (512 * 512 * 4)
-    rng = np.random.default_rng(0)
-    # depth-like: a smooth surface plus sensor noise, metres
-    yy, xx = np.mgrid[0:512, 0:512].astype(np.float32) / 512
-    base = 0.8 + 0.3 * xx + 0.1 * np.sin(6 * yy)
-    data = (base[None] + rng.normal(0, 0.004, (frames, 512, 512))).astype(np.float32)
-    nbytes = data.nbytes
+    data = _depth_like(mb)
+    frames, nbytes = len(data), data.nbytes
     times: dict[str, list[float]] = {k: [] for k in ("numpy_save", "numpy_load", "store_write", "store_read", "store_verify")}
     for rep in range(repeats):
         npy = workdir / f"plain-{rep}.npy"
@@ -281,12 +343,7 @@ def bench_store(workdir: Path, mb: int = 200, codec: str = "auto", repeats: int 
         key = "ee" * 32
         os.sync()
         t = time.perf_counter()
-        staging = store.new_staging_dir()
-        w = EntryWriter(staging, codec=codec)
-        w.write("depth", data, frame="rectified_left", units="m")
-        written = w.finish()
-        store.seal(staging, {"stage": "depth", "key": key, "record": {}, "arrays": w.arrays, "attrs": w.attrs}, written)
-        store.publish(staging, "depth", key)
+        _write_entry(store, key, data, codec)
         times["store_write"].append(time.perf_counter() - t)
         t = time.perf_counter()
         back = store.open_entry("depth", key)["depth"][:]
@@ -338,6 +395,10 @@ def main() -> None:
                 "status_ms_per_entry_marginal": 1e3 * (b["status_s"] - a["status_s"]) / (b["entries"] - a["entries"]),
             }
         results["store"] = [bench_store(tmp, codec=c) for c in ("none", "auto")]
+        results["read_checksum_overhead"] = ro = bench_read_checksum_overhead(tmp)
+        print("crc32c read overhead (with / without, paired median; fastest): " + ", ".join(
+            f"{c} {ro[c]['ratio_with_over_without']:.3f}; {ro[c]['ratio_fastest']:.3f}" for c in ("none", "auto")),
+              flush=True)
         results["executors"] = bench_executors(tmp)
         e = results["executors"]
         print(f"executors: -j1 {e['local_j1_s']:.1f} s, -j2 {e['local_j2_s']:.1f} s (x{e['speedup_local_j2']:.2f})"
