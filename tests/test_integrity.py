@@ -133,3 +133,25 @@ def test_every_chunk_carries_a_crc32c_that_zarr_checks(tmp_path, codec):
     _flip(_chunk(d, "x"), at=7)
     with pytest.raises(CorruptEntry, match="crc32c"):
         store.open_entry("s", "cd" * 32)["x"][:]
+
+
+def test_the_fast_manifest_checksum_is_the_canonical_one():
+    """The cached path checks manifests from their bytes; it must agree with keys.canonical on any JSON."""
+    import math
+
+    from hypothesis import given, settings, strategies as st
+
+    from aina_pipe.engine.store import _manifest_checksum, _manifest_checksum_of
+
+    leaves = st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5) \
+        | st.sampled_from([1.0, -0.0, 2.0**63, 1e16, math.inf, -math.inf, math.nan])
+    values = st.recursive(leaves, lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=4), inner,
+                                                                                               max_size=4), max_leaves=20)
+
+    @settings(max_examples=300, deadline=None)
+    @given(st.dictionaries(st.text(max_size=4), values, max_size=5))
+    def agree(body):
+        raw = json.dumps({**body, "checksum": "x"}, indent=1, sort_keys=True).encode()
+        assert _manifest_checksum_of(raw) == _manifest_checksum(json.loads(raw))
+
+    agree()

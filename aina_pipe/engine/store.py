@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import hashlib
 import functools
 import json
+import math
 import os
 import shutil
 import socket
@@ -165,9 +167,34 @@ def read_json(path: Path | str) -> dict | None:
         return None
 
 
-def _valid_manifest(m) -> bool:
-    return (isinstance(m, dict) and m.get("format") == MANIFEST_FORMAT and isinstance(m.get("files"), dict)
-            and m.get("checksum") == _manifest_checksum(m))
+def _canonical_float(text: str):
+    """A JSON number as keys.canonical has it (an integral float is an int, inf a string)."""
+    v = float(text)
+    if math.isinf(v):
+        return "Infinity" if v > 0 else "-Infinity"
+    return int(v) if v.is_integer() and abs(v) < 2**63 else v
+
+
+def _manifest_checksum_of(raw: bytes) -> str | None:
+    """_manifest_checksum of the manifest serialised as `raw`, or None if it is not a JSON object.
+    Parsing with canonical's number rules gives canonical's value at C speed (JSON keys are
+    strings, so nothing else differs): the cached path checks every manifest this way."""
+    try:
+        body = json.loads(raw, parse_float=_canonical_float, parse_constant=str)
+    except ValueError:
+        return None
+    if not isinstance(body, dict):
+        return None
+    body.pop("checksum", None)
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _valid_manifest(m, raw: bytes | None = None) -> bool:
+    """Whether `m` is a sealed manifest whose checksum holds (`raw`: its bytes, the faster check)."""
+    if not (isinstance(m, dict) and m.get("format") == MANIFEST_FORMAT and isinstance(m.get("files"), dict)):
+        return False
+    return m.get("checksum") == (_manifest_checksum(m) if raw is None else _manifest_checksum_of(raw))
 
 
 def _file_problems(base: str, files: dict, content: bool = False) -> list[str]:
@@ -415,14 +442,16 @@ class Store:
 
     def _stat_entry(self, stage: str, key: str) -> tuple[dict | None, list[str] | None]:
         path = self.layout.manifest_str(stage, key)
+        raw = b""
         try:
             with open(path, "rb") as fh:
-                m = json.loads(fh.read())
+                raw = fh.read()
+            m = json.loads(raw)
         except FileNotFoundError:
             return None, None
         except (OSError, ValueError):
             m = None
-        if not _valid_manifest(m):
+        if not _valid_manifest(m, raw):
             return None, ["manifest unreadable or altered"]
         return m, _file_problems(path[: -len(CacheLayout.MANIFEST)], m["files"])
 
