@@ -59,12 +59,17 @@ stages:
       rate_hz: 10.0
       max_frames: null
       rgb_scale: 0.25       # Aria RGB (2016x1512) -> 504x378, calibration rescaled; 0 = no RGB
+      hands: auto           # Aria right hand: mps (MPS hand tracking, else the on-device one) | stereo_mediapipe
+                            # (MediaPipe on both front SLAM images, triangulated: no MPS) | auto (mps when the
+                            # recording has hand tracking, else stereo_mediapipe). MediaPipe's version is in the
+                            # entry's attrs, not its key (a machine without it keys the simulated demos alike)
   rectify:                # front SLAM fisheye pair -> one rectified pinhole pair (AINA's construction)
     fn: stages.rectify:rectify
     per: recording
     roles: [in_the_wild]
     inputs: [ingest]
-    versions: [projectaria-tools, opencv-contrib-python-headless]
+    source: mps_dir       # the MPS folder's content enters the key (its slam/online_calibration.jsonl)
+    versions: [projectaria-tools, opencv-contrib-python-headless, scipy]
     params:
       focal_scale: 1.25     # rectified focal = scale x SLAM focal
       width: 512
@@ -74,6 +79,18 @@ stages:
       dark_level: 8.0       # frames darker / brighter (mean) or flatter (std) than this are flagged
       saturated_level: 247.0
       min_contrast: 2.0
+      online_calibration: true  # rectify with the MPS folder's slam/online_calibration.jsonl when there is one
+      online_max_spread_deg: 0.1  # ... one robust estimate for the recording when its right->left rotation varies
+                                  # by at most this (p90; ~0.5 px of row at Gen 1's focal), else per frame
+      refine_extrinsics: auto   # the right camera's rotation refined from matched features: auto = real
+                                # recordings without online calibration; true / false (the simulator is exact)
+      refine_frames: 8          # frames sampled across the recording for the refinement
+      refine_detector: sift     # sift | akaze | orb (on the plane test: 0.012 / 0.02 / 0.15 deg error)
+      refine_ratio: 0.8         # Lowe's ratio test, among the candidates the factory rows allow (+-30 px)
+      refine_inlier_px: 2.0     # RANSAC / final inlier threshold on the rectified vertical residual
+      refine_min_matches: 100   # fewer inliers: refused (warning), the calibration as given is used
+      refine_max_deg: 2.0       # a larger correction is implausible: refused likewise
+      refine_focal: false       # also fit the right camera's focal scale
   disparity:
     fn: stages.disparity:disparity
     per: recording
@@ -113,18 +130,20 @@ stages:
     params:
       min_depth_m: 0.2
       max_depth_m: 2.5
-  hands2d:                # in scene: 2D hand keypoints per view (the recording's detector output)
+  hands2d:                # in scene: 2D hand keypoints per view
     fn: stages.hands2d:hands2d
     per: recording
     roles: [in_scene]
     inputs: [ingest]
     params:
-      backend: recording    # recording (the detector output stored with it) | hamer (needs the three paths below)
+      backend: auto         # recording (the detector output stored with it) | mediapipe (MediaPipe's hand landmarker,
+                            # models from its wheel) | auto (recording when it has detections, else mediapipe)
+                            # | hamer (needs the three paths below)
       min_score: 0.3        # detections below this confidence are dropped
       weights_path: null    # hamer: the checkpoint's state dict (see aina_pipe/perception/neural.py)
       code_path: null       # hamer: a checkout of geopavlakos/hamer
       data_path: null       # hamer: its _DATA folder (model_config.yaml, MANO_RIGHT.pkl)
-      box_margin: 0.0       # hamer: hand boxes = the recording's detections' bounding box grown by this (HaMeR scales it x2)
+      box_margin: 0.0       # hamer: hand boxes = the detections' bounding box grown by this (HaMeR scales it x2)
   triangulate:            # in scene: DLT over the views -> hand landmarks in the robot base frame
     fn: stages.triangulate:triangulate
     per: recording

@@ -2,8 +2,8 @@
 
 Frames: every camera frame uses OpenCV axes (x right, y down, z forward). The rectified
 frame ``rect`` shares the left camera's centre; its x axis is the baseline (left centre →
-right centre), its z axis (forward) is ``up × baseline`` with ``up`` the mean of the two
-cameras' up directions (−y), and y = z × x (down). The right rectified camera is the same
+right centre), its z axis (forward) the two cameras' mean orientation about that axis
+(:func:`rectified_frame`), and y = z × x (down). The right rectified camera is the same
 frame shifted by the baseline B along x, so a 3D point at depth Z lands on the same row in
 both images with disparity d = f·B/Z (pixels).
 
@@ -109,16 +109,25 @@ def right_margin_for(calib_left, calib_right, *, focal_scale: float, min_depth_m
 
 
 def rectified_frame(T_device_left: np.ndarray, T_device_right: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation rect → left camera: x = baseline, z = up × baseline, y = z × x."""
+    """(3, 3) rotation rect → left camera: x = baseline; z = the cameras' mean orientation about it.
+
+    Each camera proposes a forward direction orthogonal to x twice: its optical axis projected off x,
+    and x × its y axis projected off x (the forward that its "down" implies). Their sum weighs each
+    proposal by how far it lies from the baseline, so no near-parallel cross product decides the
+    frame: on Gen 1, whose baseline lies within ~1° of the cameras' up, "up × baseline" alone turned
+    the rectified view by ~19° for a 0.8° change of the right camera; this moves it by about half
+    that change on Gen 1 and Gen 2 alike. y = z × x (down).
+    """
     T_left_right = np.linalg.inv(T_device_left) @ T_device_right
     baseline = T_left_right[:3, 3]
     if np.linalg.norm(baseline) < 1e-6:
         raise ValueError("the two cameras share one centre: no stereo baseline")
     x = baseline / np.linalg.norm(baseline)
-    up = -(np.array([0.0, 1.0, 0.0]) + T_left_right[:3, 1])  # mean of both cameras' -y, in the left frame
-    z = np.cross(up, x)
+    axes = np.eye(3) + T_left_right[:3, :3]           # columns: the sum of both cameras' x, y, z (left frame)
+    off_x = np.eye(3) - np.outer(x, x)
+    z = off_x @ axes[:, 2] + np.cross(x, off_x @ axes[:, 1])
     if np.linalg.norm(z) < 1e-6:
-        raise ValueError("the baseline is parallel to the cameras' up direction")
+        raise ValueError("the cameras' mean orientation is degenerate about the baseline")
     z /= np.linalg.norm(z)
     y = np.cross(z, x)
     return np.stack([x, y, z], axis=1)
@@ -148,18 +157,20 @@ _CACHE: dict[tuple, StereoRectification] = {}
 
 
 def build_stereo_rectification(calib_left, calib_right, *, focal_scale: float = 1.25, width: int = 512,
-                               height: int = 512, right_margin_px: int = 0) -> StereoRectification:
+                               height: int = 512, right_margin_px: int = 0,
+                               focal_px: float | None = None) -> StereoRectification:
     """The rectified pair for two :class:`~aina_pipe.sources.aria.AriaCameraCalibration` s.
 
     focal = focal_scale × the left SLAM camera's focal length (projectaria_tools' Fisheye624
-    ``f``); the principal point is the image centre (the right image adds ``right_margin_px``
-    columns on its left). Cached per (calibrations, scale, size, margin).
+    ``f``), or ``focal_px`` when given (rectifications of one recording's frames share it); the
+    principal point is the image centre (the right image adds ``right_margin_px`` columns on its
+    left). Cached per (calibrations, scale, size, margin, focal).
     """
     if focal_scale <= 0 or width < 16 or height < 16:
         raise ValueError(f"rectification needs focal_scale > 0 and a size of at least 16 px, got "
                          f"focal_scale={focal_scale}, {width}x{height}")
     key = (_calib_fingerprint(calib_left), _calib_fingerprint(calib_right), float(focal_scale), int(width), int(height),
-           int(right_margin_px))
+           int(right_margin_px), focal_px)
     hit = _CACHE.get(key)
     if hit is not None:
         return hit
@@ -167,7 +178,7 @@ def build_stereo_rectification(calib_left, calib_right, *, focal_scale: float = 
     R_left_rect = rectified_frame(T_dl, T_dr)
     T_right_left = np.linalg.inv(T_dr) @ T_dl
     R_right_rect = T_right_left[:3, :3] @ R_left_rect
-    f = focal_scale * float(calib_left.focal_lengths[0])
+    f = focal_scale * float(calib_left.focal_lengths[0]) if focal_px is None else float(focal_px)
     K = np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
     rays = _pixel_rays(K, width, height).reshape(-1, 3)
     map_left = _project_grid(calib_left, rays @ R_left_rect.T).reshape(height, width, 2)

@@ -3,8 +3,9 @@ canonical arrays the real-Aria reader gives, read back from the files' own forma
 (PNG streams, calibration.json, MPS-format CSVs read by projectaria_tools).
 
 - in the wild (`format: aina-sim-aria/1`): front SLAM pair, device poses from
-  mps/slam/closed_loop_trajectory.csv, right-hand landmarks (device frame) from
-  mps/hand_tracking/hand_tracking_results.csv, both matched to the frame times.
+  mps/slam/closed_loop_trajectory.csv (its world turned z up by its gravity columns),
+  right-hand landmarks (device frame) from mps/hand_tracking/hand_tracking_results.csv, both
+  matched to the frame times.
 - in scene (`format: aina-sim-rgbd/…`): per camera RGB + depth (16-bit mm PNG, 0 =
   invalid) with K and T_base_camera, and the per-view 2D hand keypoints of hands2d.csv.
 """
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from aina_pipe.sources.errors import RecordingError
+from aina_pipe.sources.gravity import level_world
 
 
 def _read_json(path: Path) -> dict:
@@ -83,9 +85,10 @@ def read_sim_wild(folder: str | Path) -> dict:
     left = camera_calibration_from_dict(calib["cameras"][left_label])
     right = camera_calibration_from_dict(calib["cameras"][right_label])
     traj = read_mps_trajectory(folder / "mps" / "slam" / "closed_loop_trajectory.csv")
+    leveling = level_world(traj.gravity_world, traj.csv_path)
     pose_idx = _match(ts, traj.timestamps_ns, folder, "closed_loop_trajectory.csv")
     T_world_device = np.full((len(ts), 4, 4), np.nan)
-    T_world_device[pose_idx >= 0] = traj.T_world_device[pose_idx[pose_idx >= 0]]
+    T_world_device[pose_idx >= 0] = leveling.apply(traj.T_world_device)[pose_idx[pose_idx >= 0]]
     hands = read_mps_hand_tracking(folder / "mps" / "hand_tracking" / "hand_tracking_results.csv")
     hand_idx = _match(ts, hands.timestamps_ns, folder, "hand_tracking_results.csv")
     landmarks = np.full((len(ts), 21, 3), np.nan)
@@ -101,12 +104,33 @@ def read_sim_wild(folder: str | Path) -> dict:
         "timestamps_ns": ts, "rows": rows, "left_label": left_label, "right_label": right_label,
         "calib_left": left, "calib_right": right,
         "T_world_device": T_world_device, "pose_valid": pose_idx >= 0,
-        "hand_landmarks": landmarks, "hand_valid": valid,
+        "hand_landmarks": landmarks, "hand_valid": valid, "warnings": leveling.warnings,
         "attrs": {"source": "sim_wild", "device": calib.get("device"), "baseline_m": float(np.linalg.norm(T_left_right[:3, 3])),
                   "calib_left": left.to_dict(), "calib_right": right.to_dict(),
                   **({"calib_rgb": rgb.to_dict()} if rgb is not None else {}),
-                  "recording": _read_json(folder / "recording.json")},
+                  "recording": _read_json(folder / "recording.json"), "gravity": leveling.attrs()},
     }
+
+
+def read_hands2d_csv(folder: Path, frame_of: dict[int, int], names: list[str], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``hands2d.csv`` (``frame,timestamp_ns,camera,score,u_0,v_0,...,u_20,v_20``; one row per frame and
+    camera, NaN = keypoint not found) -> keypoints (n, V, 21, 2) px and scores (n, V) in ``names``
+    order; ``frame_of`` maps the csv's frame numbers to output rows (others are skipped)."""
+    kp = np.full((n, len(names), 21, 2), np.nan)
+    score = np.zeros((n, len(names)))
+    try:
+        for r in csv.DictReader((folder / "hands2d.csv").open()):
+            f = frame_of.get(int(r["frame"]))
+            if f is None:
+                continue
+            v = names.index(r["camera"])
+            kp[f, v] = np.array([[float(r[f"u_{j}"]), float(r[f"v_{j}"])] for j in range(21)])
+            score[f, v] = float(r["score"])
+    except FileNotFoundError:
+        raise RecordingError(folder, "hands2d.csv is missing") from None
+    except (KeyError, ValueError) as exc:
+        raise RecordingError(folder, f"hands2d.csv is malformed ({exc})") from None
+    return kp, score
 
 
 def read_sim_scene(folder: str | Path) -> dict:
@@ -118,20 +142,7 @@ def read_sim_scene(folder: str | Path) -> dict:
         raise RecordingError(folder, "calibration.json lists no cameras")
     ts, rows = read_frames_csv(folder)
     names = sorted(cams)
-    kp = np.full((len(ts), len(names), 21, 2), np.nan)
-    score = np.zeros((len(ts), len(names)))
-    frame_of = {int(r["frame"]): i for i, r in enumerate(rows)}
-    try:
-        for r in csv.DictReader((folder / "hands2d.csv").open()):
-            f, v = frame_of.get(int(r["frame"])), names.index(r["camera"])
-            if f is None:
-                continue
-            kp[f, v] = np.array([[float(r[f"u_{j}"]), float(r[f"v_{j}"])] for j in range(21)])
-            score[f, v] = float(r["score"])
-    except FileNotFoundError:
-        raise RecordingError(folder, "hands2d.csv is missing") from None
-    except (KeyError, ValueError) as exc:
-        raise RecordingError(folder, f"hands2d.csv is malformed ({exc})") from None
+    kp, score = read_hands2d_csv(folder, {int(r["frame"]): i for i, r in enumerate(rows)}, names, len(ts))
     return {"timestamps_ns": ts, "rows": rows, "cameras": names,
             "K": {n: np.asarray(cams[n]["K"], dtype=np.float64) for n in names},
             "T_base_camera": {n: np.asarray(cams[n]["T_base_camera"], dtype=np.float64) for n in names},
