@@ -294,6 +294,8 @@ stages:
       start: ${stages.evaluate.params.start}
       hand_orientation_cost: ${stages.evaluate.params.hand_orientation_cost}
       hand_orientation_follows_object: ${stages.evaluate.params.hand_orientation_follows_object}
+      register: phases      # phases: a pick and place (the toy) follows the picked object until it grasps it, the anchor
+                            # (its bowl) while it carries and drops it | anchor: every frame by the anchor object
       jobs: ${stages.evaluate.params.jobs}
   evaluate:               # closed-loop rollouts: the robot in the task scene, policy -> grasp heuristic -> IK -> physics
     fn: stages.evaluate:evaluate

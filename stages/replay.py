@@ -8,7 +8,12 @@ rollout — its observation, executor, contact handling, IK and physics
 1 s before its first contact, moved onto the episode's object by the pose registered from the
 observed anchor points (:class:`~aina_pipe.evaluation.replay.ScriptedReplay`; the in-scene
 cameras' view of the in-scene demo's first frame is the reference for every aligned episode; a
-task whose anchor is round, ``align_yaw: hand``, is moved by the centroid).  What succeeds here is
+task whose anchor is round, ``align_yaw: hand``, is moved by the centroid).  ``register="phases"``:
+an episode whose first contact is with another object than the anchor (the toy, dropped into its
+fixed bowl) is moved by that object's observed centroid while it approaches and grasps it and by
+the anchor's while it carries and drops it, blended along the carry
+(:func:`~aina_pipe.evaluation.replay.transport_weights`); ``"anchor"`` moves every frame by the
+anchor, which sends a toy's grasp to where the toy lay in its demo.  What succeeds here is
 what a policy that reproduced its training data exactly would do: the most any policy trained
 on this data can score, and a quality gate on the data itself.
 
@@ -24,7 +29,7 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
            execute_steps: int = 10,
            horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
            push_m: float = 0.0, push_radius_m: float = 0.03, start: str = "demo", hand_orientation_cost: float = 0.0,
-           hand_orientation_follows_object: bool = False, jobs: int = 2):
+           hand_orientation_follows_object: bool = False, register: str = "anchor", jobs: int = 2):
     import json
 
     import numpy as np
@@ -40,6 +45,8 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
         raise ValueError(f"task {name}: replay.obs={obs!r} is not available; observations: {OBSERVATIONS}")
     if episodes not in EPISODE_SETS:
         raise ValueError(f"task {name}: replay.episodes must be one of {EPISODE_SETS}, got {episodes!r}")
+    if register not in REGISTRATIONS:
+        raise ValueError(f"task {name}: replay.register must be one of {REGISTRATIONS}, got {register!r}")
     if int(seeds) < 1:
         raise ValueError(f"task {name}: replay.seeds must be >= 1, got {seeds}")
     cfg = rollout_config(task, obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
@@ -49,7 +56,8 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
                          hand_orientation_follows_object=hand_orientation_follows_object, augment=augment,
                          scene=scene, scene_hand=scene_hand)
     anchor, points = scene_anchor_cloud(task, scene) if scene else (_anchor_index(task), None)
-    eps = training_episodes(augment, dt=1.0 / cfg.control_hz, anchor_prompt=anchor, scene_anchor_points=points)
+    eps = training_episodes(augment, dt=1.0 / cfg.control_hz, anchor_prompt=anchor, scene_anchor_points=points,
+                            phases=register == "phases")
     eps = [e for e in eps if episodes == "all" or e.source == episodes or e.split == episodes]
     if not eps:
         raise ValueError(f"task {name}: the training set has no {episodes!r} episode to replay")
@@ -62,7 +70,8 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
     def on_episode(done, total, summary):
         out.progress(done / total, f"episode {done}/{total}")
 
-    results = evaluate_policies(name, [ScriptedReplay(ep, relative=relative) for ep in eps], seed_list, jobs=jobs,
+    policies = [ScriptedReplay(ep, relative="phases" if ep.transport is not None else relative) for ep in eps]
+    results = evaluate_policies(name, policies, seed_list, jobs=jobs,
                                 on_episode=on_episode, **_fields(cfg))
     for i, (ep, res) in enumerate(zip(eps, results)):
         success[i] = [bool(e["success"]) for e in res["episodes"]]
@@ -96,10 +105,12 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
               f"{r['progress_mean']:.2f} |" for r in rows]
     (report / "results.md").write_text("\n".join(lines) + "\n")
     out.set_attrs(task=name, **total, by_source=by_source, episodes=rows, seeds=[seed_list[0], seed_list[-1]],
-                  obs=obs, relative=relative)
+                  obs=obs, relative=relative, register=register,
+                  phased=[ep.recording for ep in eps if ep.transport is not None])
 
 
 EPISODE_SETS = ("all", "in_scene", "aligned", "fixed_offset", "train", "val")
+REGISTRATIONS = ("anchor", "phases")  # anchor: every frame by the anchor object | phases: see the module docstring
 
 
 def _fields(cfg) -> dict:

@@ -50,7 +50,9 @@ class SceneDemo:
     ``placement`` its object's ``xy``/``yaw`` in the task frame; ``info`` the motion planner's
     parameters (grip style, presser, ...); ``success`` whether the human demo itself succeeded in
     simulation (None if not simulated); ``phases`` (T,) each frame's motion phase (approach,
-    contact, act, release, retreat)."""
+    contact, act, release, retreat); for a pick and place ``grasp_prompt``, its points
+    ``grasp_points`` (K, 3) at the start and ``transport`` (T,) the weights of
+    :func:`transport_weights` (0: registered to the picked object, 1: to the anchor)."""
 
     task: str
     seed: int
@@ -67,6 +69,9 @@ class SceneDemo:
     T_base_hand: np.ndarray | None = None
     q_hand: np.ndarray | None = None
     anchor_points: np.ndarray | None = None
+    grasp_points: np.ndarray | None = None
+    grasp_prompt: int | None = None
+    transport: np.ndarray | None = None
 
     @property
     def retargeted(self) -> bool:
@@ -74,12 +79,14 @@ class SceneDemo:
 
 
 def scene_demo(task: str, seed: int, config: RolloutConfig = RolloutConfig(), *, anchor_prompt: int = 0,
-               simulate: bool = True) -> SceneDemo:
+               simulate: bool = True, grasp_prompt: int | None = None) -> SceneDemo:
     """The in-scene demo ``(task, seed)`` in ``config``'s layout, sampled every control period
     from the start of its motion to its end.  ``simulate`` runs the human-hand physics episode
     to report whether the demo itself succeeds (~1-2 s).  The anchor is the anchor prompt's
     centroid as ``config``'s observation model sees the demo's placement at an episode start
-    (the robot in the scene), so a replay's object offset compares like with like."""
+    (the robot in the scene), so a replay's object offset compares like with like.
+    ``grasp_prompt`` (a pick and place: the toy, anchored on its bowl) also records that
+    prompt's points and the transport weights for ``ScriptedReplay(relative="phases")``."""
     from aina_pipe.evaluation.rollout import RobotScene, episode_rngs
     from aina_pipe.sim.recording import _scene_episode
 
@@ -100,9 +107,14 @@ def scene_demo(task: str, seed: int, config: RolloutConfig = RolloutConfig(), *,
         success = bool(ep.success_any)
     info = {k: v for k, v in ep.motion.info.items() if k in ("grip_style", "presser", "pitch")}
     phase = np.array([ep.hand_state(t)["phase"] for t in times])
+    grasp = {}
+    if grasp_prompt is not None:
+        G = at_start.object_points_base()[at_start.point_prompt == grasp_prompt]
+        grasp = {"grasp_prompt": int(grasp_prompt), "grasp_points": G,
+                 "transport": transport_weights(F, G, anchor_points)}
     return SceneDemo(task, int(seed), config.control_dt, F, T_wrist, tuple(int(i) for i in ep.motion.contact_fingers),
                      anchor_points.mean(axis=0), anchor_prompt, placement, info, success,
-                     tuple(ep.phases[i] for i in phase), anchor_points=anchor_points)
+                     tuple(ep.phases[i] for i in phase), anchor_points=anchor_points, **grasp)
 
 
 # the robot hand's per-task pitch offset (rad), measured: see aina_pipe.robot.retarget.TASK_HAND
@@ -144,7 +156,7 @@ def trim_approach(demo: SceneDemo, before_contact_s: float = 1.0) -> SceneDemo:
     robot's own base and shoulder are (the first frames are out of the arm's reach)."""
     first = demo.phases.index("contact") if "contact" in demo.phases else 0
     k = max(0, first - int(round(before_contact_s / demo.dt)))
-    cut = {f: getattr(demo, f)[k:] for f in ("fingertips", "T_base_wrist", "T_base_hand", "q_hand")
+    cut = {f: getattr(demo, f)[k:] for f in ("fingertips", "T_base_wrist", "T_base_hand", "q_hand", "transport")
            if getattr(demo, f) is not None}
     return replace(demo, phases=demo.phases[k:], **cut)
 
@@ -160,7 +172,9 @@ class TrainingEpisode:
     """One episode of a training set (the augment stage's entry) as a replayable trajectory, robot
     base frame, m: ``fingertips`` (T, 5, 3) every ``dt`` s from ``start`` (the entry's frame
     index where the replay begins), ``anchor_points`` (M, 3) the anchor prompt's points at its
-    first frame, ``recording`` / ``source`` / ``split`` as the entry names them."""
+    first frame, ``recording`` / ``source`` / ``split`` as the entry names them; for a pick and
+    place (``training_episodes(phases=True)``) ``grasp_prompt``, ``grasp_points`` (K, 3) and
+    ``transport`` (T,) as :class:`SceneDemo` has them."""
 
     recording: str
     source: str
@@ -170,6 +184,9 @@ class TrainingEpisode:
     fingertips: np.ndarray
     anchor_points: np.ndarray
     anchor_prompt: int
+    grasp_points: np.ndarray | None = None
+    grasp_prompt: int | None = None
+    transport: np.ndarray | None = None
     T_base_hand = None
     q_hand = None
 
@@ -189,7 +206,8 @@ CONTACT_SLACK_M = 0.01
 
 
 def training_episodes(entry, *, dt: float, anchor_prompt: int = 0, contact_radius_m: float = 0.03,
-                      before_contact_s: float = 1.0, scene_anchor_points=None) -> list[TrainingEpisode]:
+                      before_contact_s: float = 1.0, scene_anchor_points=None,
+                      phases: bool = False) -> list[TrainingEpisode]:
     """Every episode of the augment ``entry`` (train and val) as it holds them, from
     ``before_contact_s`` before the first frame where a fingertip comes within
     ``contact_radius_m`` of the episode's object points, or within :data:`CONTACT_SLACK_M` of its
@@ -200,7 +218,11 @@ def training_episodes(entry, *, dt: float, anchor_prompt: int = 0, contact_radiu
     observes, so the placement is registered like with like (a wild demo's cloud is the side the
     glasses saw: on the toaster its centroid sits 5-9 cm from the in-scene one's while its press
     lies within 1.5 cm) — otherwise prompt ``anchor_prompt``'s points at the episode's first
-    replayed frame (all points when the entry has no ``object_prompt``)."""
+    replayed frame (all points when the entry has no ``object_prompt``).
+    ``phases``: an episode whose first contact is with another prompt than the anchor (the toy,
+    picked and dropped into its bowl) also gets that prompt (``grasp_prompt``), its points at
+    the first replayed frame (``grasp_points``) and the per-frame ``transport`` weights
+    (:func:`transport_weights`), for ``ScriptedReplay(relative="phases")``."""
     a = entry.attrs
     starts, lengths = np.asarray(entry["episode_start"]), np.asarray(entry["episode_length"])
     splits, masks = np.asarray(entry["episode_split"]), np.asarray(entry["object_mask"], bool)
@@ -217,11 +239,53 @@ def training_episodes(entry, *, dt: float, anchor_prompt: int = 0, contact_radiu
         first = int(np.argmax(d <= max(contact_radius_m, d.min() + CONTACT_SLACK_M)))
         k = max(0, first - int(round(before_contact_s / dt)))
         anchor = O[k][sel]
+        grasp = {}
+        if phases and prompt is not None:
+            grasp = _grasp_phase(O, F, masks[e], prompt[e], anchor_prompt, first, k, contact_radius_m)
         if scene_anchor_points is not None and a["sources"][e] in ALIGNED_SOURCES:
             anchor = np.asarray(scene_anchor_points, float).reshape(-1, 3)
         out.append(TrainingEpisode(a["recordings"][e], a["sources"][e], ("train", "val")[int(splits[e])], dt, k,
-                                   F[k:], anchor, anchor_prompt))
+                                   F[k:], anchor, anchor_prompt, **grasp))
     return out
+
+
+def _grasp_phase(O, F, mask, prompt, anchor_prompt: int, first: int, k: int, contact_radius_m: float) -> dict:
+    """TrainingEpisode fields of an episode that first touches another prompt than the anchor:
+    ``grasp_prompt``, ``grasp_points`` (its points at frame ``k``) and ``transport`` (from frame
+    ``k`` on); {} when the first contact (frame ``first``) is with the anchor.  ``O`` (T, N, 3)
+    object points, ``F`` (T, 5, 3) fingertips, ``mask`` / ``prompt`` (N,) per point."""
+    idx = np.flatnonzero(mask)
+    d = np.linalg.norm(F[first][:, None, :] - O[first][None, idx, :], axis=-1).min(axis=0)
+    touched = int(prompt[idx[int(np.argmin(d))]])
+    place = mask & (prompt == anchor_prompt)
+    held = mask & (prompt == touched)
+    if touched == anchor_prompt or not place.any() or not held.any():
+        return {}
+    w = transport_weights(F[k:], O[k][held], O[k][place], contact_radius_m=contact_radius_m)
+    return {"grasp_prompt": touched, "grasp_points": O[k][held], "transport": w}
+
+
+def transport_weights(F, grasp_points, place_points, *, contact_radius_m: float = 0.03) -> np.ndarray:
+    """(T,) how far each frame of a pick-and-place is registered to the place object rather than
+    the object picked: 0 until a fingertip of ``F`` (T, 5, 3) comes within ``contact_radius_m`` of
+    ``grasp_points`` (M, 3) (the approach and the grasp act on the picked object), then the
+    smoothstep of the fingertips' mean's progress in the table plane from where it was at that
+    contact towards the ``place_points``' (K, 3) centroid, never decreasing (the carry, then 1
+    for the drop over the place object).  Any one frame for all arguments, metres."""
+    F = np.asarray(F, float)
+    G = np.asarray(grasp_points, float).reshape(-1, 3)
+    d = np.linalg.norm(F[:, :, None, :] - G[None, None], axis=-1).min(axis=(1, 2))
+    near = d <= max(contact_radius_m, d.min() + CONTACT_SLACK_M)
+    c = int(np.argmax(near))
+    h = F.mean(axis=1)
+    span = (np.asarray(place_points, float).reshape(-1, 3).mean(axis=0) - h[c])[:2]
+    L2 = float(span @ span)
+    if L2 < 1e-6:
+        return (np.arange(len(F)) >= c).astype(float)
+    s = np.clip((h[:, :2] - h[c, :2]) @ span / L2, 0.0, 1.0)
+    s[:c] = 0.0
+    s = np.maximum.accumulate(s)
+    return s * s * (3.0 - 2.0 * s)
 
 
 def demo_start_offsets(episodes: list[TrainingEpisode], split: str = "train") -> np.ndarray:
@@ -234,7 +298,7 @@ def demo_start_offsets(episodes: list[TrainingEpisode], split: str = "train") ->
     return np.stack(rows)
 
 
-REPLAY_ANCHORS = ("none", "centroid", "pose")
+REPLAY_ANCHORS = ("none", "centroid", "pose", "phases")
 
 
 class ScriptedReplay:
@@ -246,7 +310,12 @@ class ScriptedReplay:
     of their centroid from the demo's; ``"pose"`` turned about gravity and shifted by the yaw and
     offset that register the demo's first observed cloud onto them
     (:func:`~aina_pipe.geometry.align.register_yaw_xy`, yaw within ±``pose_search_deg``), hand
-    poses included — the object's pose as the observations give it; ``"none"`` as recorded."""
+    poses included — the object's pose as the observations give it; ``"phases"`` (a pick and
+    place: ``demo.grasp_points`` / ``grasp_prompt`` / ``transport`` set, e.g. by
+    :func:`training_episodes` with ``phases=True``) each frame shifted in the table plane by the
+    offsets of the picked object's and the anchor's observed centroids from the demo's, blended
+    by ``transport`` (the approach and grasp follow the toy, the carry and drop the bowl; a demo
+    without them replays as ``"centroid"``); ``"none"`` as recorded."""
 
     def __init__(self, demo: SceneDemo, *, relative: str = "centroid", pred_frames: int = 30,
                  lead_in_speed: float = 0.25, min_lead_in_s: float = 1.0, pose_search_deg: float = 60.0):
@@ -271,7 +340,7 @@ class ScriptedReplay:
         """(4, 4) base-frame motion taking the demo's object onto this episode's (``observed``:
         the anchor prompt's points (M, 3) at the first call)."""
         T = np.eye(4)
-        if self.relative == "centroid":
+        if self.relative in ("centroid", "phases"):
             T[:3, 3] = observed.mean(axis=0) - self.demo.anchor
         elif self.relative == "pose":
             from aina_pipe.geometry.align import register_yaw_xy
@@ -283,6 +352,24 @@ class ScriptedReplay:
             T[:3, 3] = observed.mean(axis=0) + delta - T[:3, :3] @ P.mean(axis=0)
             T[2, 3] = 0.0  # the same table: the object moved on it, not up or down (centroid heights are view-biased)
         return T
+
+    def _registered(self, observed: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """The demo's fingertips (T, 5, 3) moved onto this episode's objects (``observed`` (N, 3)
+        points of the first call, ``mask`` (N,)); sets ``T_episode_demo`` (the first frame's)."""
+        def of(prompt):
+            return observed[(self.start.point_prompt == prompt) & mask]
+
+        if self.relative == "phases" and self.demo.transport is not None:
+            d_grasp = of(self.demo.grasp_prompt).mean(axis=0) - self.demo.grasp_points.mean(axis=0)
+            d_place = of(self.demo.anchor_prompt).mean(axis=0) - self.demo.anchor
+            d_grasp[2] = d_place[2] = 0.0  # the same table: the objects moved on it (centroid heights are view-biased)
+            w = np.asarray(self.demo.transport, float)[:, None]
+            shift = (1.0 - w) * d_grasp + w * d_place  # (T, 3)
+            self.T_episode_demo = np.eye(4)
+            self.T_episode_demo[:3, 3] = shift[0]
+            return self.demo.fingertips + shift[:, None, :]
+        T = self.T_episode_demo = self._object_transform(of(self.demo.anchor_prompt))
+        return self.demo.fingertips @ T[:3, :3].T + T[:3, 3]
 
     def _lead_in(self, F: np.ndarray) -> np.ndarray:
         F0 = self.start.start_fingertips
@@ -306,9 +393,7 @@ class ScriptedReplay:
         if self.start is None:
             raise RuntimeError("ScriptedReplay needs reset(EpisodeStart) before the first call")
         if self.trajectory is None:
-            sel = (self.start.point_prompt == self.demo.anchor_prompt) & np.asarray(obs_mask, bool)
-            T = self.T_episode_demo = self._object_transform(np.asarray(obs_objects, float)[-1][sel])
-            F = self.demo.fingertips @ T[:3, :3].T + T[:3, 3]
+            F = self._registered(np.asarray(obs_objects, float)[-1], np.asarray(obs_mask, bool))
             self.trajectory = np.concatenate([self._lead_in(F), F])
         idx = np.clip(np.arange(self.clock, self.clock + self.pred_frames), 0, len(self.trajectory) - 1)
         self.clock += self.start.steps_per_call
