@@ -294,6 +294,7 @@ stages:
       start: ${stages.evaluate.params.start}
       hand_orientation_cost: ${stages.evaluate.params.hand_orientation_cost}
       hand_orientation_follows_object: ${stages.evaluate.params.hand_orientation_follows_object}
+      start_object: ${stages.evaluate.params.start_object}
       register: phases      # phases: a pick and place (the toy) follows the picked object until it grasps it, the anchor
                             # (its bowl) while it carries and drops it | anchor: every frame by the anchor object
       jobs: ${stages.evaluate.params.jobs}
@@ -322,6 +323,8 @@ stages:
       push_radius_m: 0.03   # (aina_pipe.robot.contact; 0 = off; measured with the prior below: docs/closed-loop.md)
       hand_orientation_cost: 0.05 # IK prior towards the in-scene demo's retargeted hand at its press (0 = off; docs/closed-loop.md)
       hand_orientation_follows_object: false  # true: that prior turned by the object's observed yaw vs the in-scene demo's (no gain measured: README)
+      start_object: grasp   # start=demo relative to: grasp (a pick and place's picked object, the toy; else the anchor)
+                            # | anchor (the anchor prompt's object: the toy's bowl)
       videos: 2             # mp4s of the first episodes
       rerun_episodes: 3
       jobs: 2               # episodes in parallel processes (results do not depend on it)

@@ -20,7 +20,8 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
              obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 1,
              horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
              push_m: float = 0.0, push_radius_m: float = 0.03, hand_orientation_cost: float = 0.0,
-             hand_orientation_follows_object: bool = False, videos: int = 2, rerun_episodes: int = 3, jobs: int = 2):
+             hand_orientation_follows_object: bool = False, start_object: str = "anchor", videos: int = 2,
+             rerun_episodes: int = 3, jobs: int = 2):
     import json
     import time
 
@@ -38,8 +39,8 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
         task, obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
         horizon_s=horizon_s, grasp_heuristic=grasp_heuristic, grasp_threshold_m=grasp_threshold_m,
         push_m=push_m, push_radius_m=push_radius_m, start=start, hand_orientation_cost=hand_orientation_cost,
-        hand_orientation_follows_object=hand_orientation_follows_object, augment=augment, scene=scene,
-        scene_hand=scene_hand))
+        hand_orientation_follows_object=hand_orientation_follows_object, start_object=start_object,
+        augment=augment, scene=scene, scene_hand=scene_hand))
     reference = _prompt_sizes(scene_segment, name) if obs == "perception" else None
     if reference:
         cfg["perception_reference"] = reference
@@ -140,11 +141,13 @@ def _prompt_sizes(scene_segment, task_name: str) -> tuple:
 def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execute_steps: int, horizon_s: float,
                    grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
                    start: str, hand_orientation_cost: float = 0.0, hand_orientation_follows_object: bool = False,
-                   augment=None, scene=None, scene_hand=None):
+                   start_object: str = "anchor", augment=None, scene=None, scene_hand=None):
     """The :class:`~aina_pipe.evaluation.rollout.RolloutConfig` of the evaluate stage's rollout
     parameters (the replay stage runs the same), a clear error naming the task for a bad value.
     ``start="demo"`` takes the start offsets from the training episodes of ``augment``, each
-    relative to the in-scene demo's anchor cloud (``scene``, the frame they are aligned to);
+    relative to the in-scene demo's anchor cloud (``scene``, the frame they are aligned to), or with
+    ``start_object="grasp"`` relative to the object a pick and place picks (the toy; its points in
+    each episode, :func:`~aina_pipe.evaluation.replay.training_episodes` ``phases``) where it has one;
     ``hand_orientation_cost`` > 0 the prior's orientation from the in-scene retarget entry
     (``scene_hand``)."""
     import numpy as np
@@ -162,9 +165,15 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
         if augment is None:
             raise ValueError(f"task {name}: start=demo needs the training set (the augment entry)")
         anchor, points = scene_anchor_cloud(task, scene) if scene else (_anchor_index(task), None)
-        eps = training_episodes(augment, dt=0.1, anchor_prompt=anchor, scene_anchor_points=points)
-        extra = dict(start="demo", anchor_prompt=anchor,
-                     start_offsets=_nested_tuple(demo_start_offsets(eps)))
+        if start_object not in START_OBJECTS:
+            raise ValueError(f"task {name}: start_object must be one of {START_OBJECTS}, got {start_object!r}")
+        eps = training_episodes(augment, dt=0.1, anchor_prompt=anchor, scene_anchor_points=points,
+                                phases=start_object == "grasp")
+        picked = _start_prompt(eps)
+        if picked is not None:  # the starts of the episodes that pick it, relative to it
+            eps = [ep for ep in eps if ep.grasp_prompt == picked]
+        extra = dict(start="demo", anchor_prompt=anchor, start_prompt=picked,
+                     start_offsets=_nested_tuple(demo_start_offsets(eps, relative_to=start_object)))
     if hand_orientation_cost > 0:
         if len(scene_hand or {}) != 1:
             raise ValueError(f"task {name}: evaluate.hand_orientation_cost needs the in-scene demo's retarget entry "
@@ -180,6 +189,15 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
                              grasp_threshold_m=grasp_threshold_m, push_m=push_m, push_radius_m=push_radius_m, **extra)
     except ValueError as e:
         raise ValueError(f"task {name}: bad rollout parameter: {e}") from None
+
+
+START_OBJECTS = ("anchor", "grasp")  # what evaluate.start=demo's offsets are relative to
+
+
+def _start_prompt(episodes) -> int | None:
+    """The prompt most training episodes pick (their ``grasp_prompt``; the toy), None when none picks."""
+    picked = [ep.grasp_prompt for ep in episodes if ep.split == "train" and ep.grasp_prompt is not None]
+    return max(set(picked), key=picked.count) if picked else None
 
 
 def _nested_tuple(a):

@@ -65,14 +65,15 @@ def test_a_press_hand_tucks_every_finger_it_does_not_place():
         retarget_fingertips(F, T, {1: 1}, tucked=(1,))
 
 
-def _augment_entry(episodes):
-    """A training set of (objects (T, N, 3), fingertips (T, 5, 3), source, split) episodes."""
+def _augment_entry(episodes, prompt=None):
+    """A training set of (objects (T, N, 3), fingertips (T, 5, 3), source, split) episodes, every
+    point of prompt 0 or of ``prompt`` (N,)."""
     objects = np.concatenate([O for O, *_ in episodes]).astype(np.float32)
     tips = np.concatenate([F for _, F, *_ in episodes]).astype(np.float32)
     lengths = np.array([len(O) for O, *_ in episodes])
     n = objects.shape[1]
     return FakeEntry({"objects": objects, "fingertips": tips, "object_mask": np.ones((len(episodes), n), bool),
-                      "object_prompt": np.zeros((len(episodes), n), np.int16),
+                      "object_prompt": np.zeros((len(episodes), n), np.int16) + (0 if prompt is None else prompt),
                       "episode_start": np.concatenate([[0], np.cumsum(lengths)[:-1]]), "episode_length": lengths,
                       "episode_split": np.array([0 if s == "train" else 1 for *_, s in episodes], np.uint8)},
                      {"recordings": [f"rec-{i}" for i in range(len(episodes))],
@@ -189,3 +190,43 @@ def test_scene_view_moves_the_robots_view_of_the_object_through_the_wild_tracks(
     np.testing.assert_allclose(P[0].mean(axis=0), filled_tracks(toy, visible[:, :20])[0].mean(axis=0), atol=1e-9)
     with pytest.raises(ValueError, match="never sees a prompt"):
         scene_view(scene_pts[:1], np.array([2]), wild, visible, np.zeros(80, int))
+
+
+def _pick_and_place():
+    """A toy at (0.5, 0, 0.03) picked at t = 2 s and carried to a bowl at (0.5, 0.3, 0.03) by t = 4 s:
+    (objects (T, 2N, 3): toy points then bowl points, prompts (2N,), fingertips (T, 5, 3))."""
+    t = np.arange(50) * 0.1
+    carry = np.clip((t - 2.0) / 2.0, 0.0, 1.0)
+    toy = np.array([[0.5, 0.0, 0.03], [0.52, 0.01, 0.03]])
+    bowl = np.array([[0.5, 0.3, 0.03], [0.52, 0.31, 0.03]])
+    O = np.concatenate([np.tile(toy, (50, 1, 1)), np.tile(bowl, (50, 1, 1))], axis=1)
+    O[:, :2, 1] += 0.3 * carry[:, None]
+    F = np.zeros((50, 5, 3)) + [0.5, 0.0, 0.05]
+    F[:, :, 0] -= 0.2 * np.clip(1.0 - t / 2.0, 0.0, 1.0)[:, None]    # the reach to the toy
+    F[:, :, 1] += 0.3 * carry[:, None]
+    return O, np.array([0, 0, 1, 1], np.int16), F
+
+
+def test_a_pick_and_place_follows_the_picked_object_until_the_grasp_and_the_anchor_after_it():
+    from aina_pipe.evaluation.replay import ScriptedReplay, transport_weights
+    from aina_pipe.evaluation.rollout import EpisodeStart
+
+    O, prompt, F = _pick_and_place()
+    w = transport_weights(F, O[0, :2], O[0, 2:])
+    assert w[:15].max() == 0.0 and w[-1] == pytest.approx(1.0) and np.all(np.diff(w) >= 0)
+    entry = _augment_entry([(O, F, "in_scene", "train")], prompt)
+    ep, = training_episodes(entry, dt=0.1, anchor_prompt=1, phases=True)
+    assert ep.grasp_prompt == 0 and len(ep.transport) == len(ep.fingertips)
+    np.testing.assert_allclose(ep.grasp_points, O[ep.start, :2])
+    assert training_episodes(entry, dt=0.1, anchor_prompt=1)[0].transport is None   # phases off: as before
+    assert training_episodes(entry, dt=0.1, anchor_prompt=0, phases=True)[0].transport is None  # touches its anchor
+    now = np.concatenate([O[ep.start, :2] + [0.1, -0.05, 0.0], O[ep.start, 2:]])   # the toy elsewhere, the bowl put
+    start = EpisodeStart("toy", 0, 0.1, 10, ("pink toy", "bowl"), prompt, np.zeros(13), F[ep.start])
+    replay = ScriptedReplay(ep, relative="phases", min_lead_in_s=0.1, lead_in_speed=100.0)
+    replay.reset(start)
+    replay(now[None], np.ones(4, bool), F[:1])
+    shift = replay.trajectory[-len(ep.fingertips):] - ep.fingertips
+    np.testing.assert_allclose(shift[0], np.tile([0.1, -0.05, 0.0], (5, 1)), atol=1e-6)   # the grasp: at the toy
+    np.testing.assert_allclose(shift[-1], 0.0, atol=1e-6)                                # the drop: at the bowl
+    offsets = demo_start_offsets([ep], relative_to="grasp")
+    np.testing.assert_allclose(offsets[0], ep.fingertips[0] - ep.grasp_points.mean(axis=0))

@@ -270,8 +270,9 @@ def transport_weights(F, grasp_points, place_points, *, contact_radius_m: float 
     the object picked: 0 until a fingertip of ``F`` (T, 5, 3) comes within ``contact_radius_m`` of
     ``grasp_points`` (M, 3) (the approach and the grasp act on the picked object), then the
     smoothstep of the fingertips' mean's progress in the table plane from where it was at that
-    contact towards the ``place_points``' (K, 3) centroid, never decreasing (the carry, then 1
-    for the drop over the place object).  Any one frame for all arguments, metres."""
+    contact towards the ``place_points``' (K, 3) centroid, never decreasing and relative to the
+    furthest it gets (at least half-way; the carry, then 1 for the drop over the place object,
+    which a person releases a few cm off its centre).  Any one frame for all arguments, metres."""
     F = np.asarray(F, float)
     G = np.asarray(grasp_points, float).reshape(-1, 3)
     d = np.linalg.norm(F[:, :, None, :] - G[None, None], axis=-1).min(axis=(1, 2))
@@ -282,17 +283,27 @@ def transport_weights(F, grasp_points, place_points, *, contact_radius_m: float 
     L2 = float(span @ span)
     if L2 < 1e-6:
         return (np.arange(len(F)) >= c).astype(float)
-    s = np.clip((h[:, :2] - h[c, :2]) @ span / L2, 0.0, 1.0)
+    s = np.maximum((h[:, :2] - h[c, :2]) @ span / L2, 0.0)
     s[:c] = 0.0
-    s = np.maximum.accumulate(s)
+    s = np.clip(np.maximum.accumulate(s) / max(float(s.max()), 0.5), 0.0, 1.0)
     return s * s * (3.0 - 2.0 * s)
 
 
-def demo_start_offsets(episodes: list[TrainingEpisode], split: str = "train") -> np.ndarray:
-    """(K, 5, 3) every ``split`` episode's first replayed fingertips relative to its anchor
-    points' centroid (base frame axes, m): where the demos' hands start relative to the object,
-    for :class:`~aina_pipe.evaluation.rollout.RolloutConfig`'s ``start="demo"``."""
-    rows = [ep.fingertips[0] - ep.anchor for ep in episodes if ep.split == split]
+def demo_start_offsets(episodes: list[TrainingEpisode], split: str = "train", *,
+                       relative_to: str = "anchor") -> np.ndarray:
+    """(K, 5, 3) every ``split`` episode's first replayed fingertips relative to the centroid of
+    its anchor points (``relative_to="anchor"``) or of the object it picks (``"grasp"``: its
+    ``grasp_points``, the anchor's for an episode without them) (base frame axes, m): where the
+    demos' hands start relative to the object, for
+    :class:`~aina_pipe.evaluation.rollout.RolloutConfig`'s ``start="demo"``."""
+    if relative_to not in ("anchor", "grasp"):
+        raise ValueError(f"relative_to must be 'anchor' or 'grasp', got {relative_to!r}")
+
+    def centre(ep):
+        use_grasp = relative_to == "grasp" and ep.grasp_points is not None
+        return ep.grasp_points.mean(axis=0) if use_grasp else ep.anchor
+
+    rows = [ep.fingertips[0] - centre(ep) for ep in episodes if ep.split == split]
     if not rows:
         raise ValueError(f"no {split!r} episode to take a start from")
     return np.stack(rows)

@@ -101,6 +101,8 @@ class RolloutConfig:
     where ``hand_orientation`` was taken, e.g. the in-scene demo's first cloud): the prior is then
     turned about gravity by the yaw that registers these points onto the first observed anchor
     points (:func:`~aina_pipe.geometry.align.register_yaw_xy`, ±60°) — the object's turn since the demo.
+    ``start_prompt``: the prompt whose surface centroid ``start_offsets`` are relative to (None:
+    ``anchor_prompt``; the toy's demos start relative to the toy they pick, not the bowl).
     """
 
     horizon_s: float = 15.0
@@ -138,6 +140,7 @@ class RolloutConfig:
     hand_orientation: tuple | None = None
     hand_orientation_reference: tuple | None = None
     anchor_prompt: int = 0
+    start_prompt: int | None = None
     contact_radius_m: float = 0.04
     far_weight: float = 0.05
     contact_thumb: bool = False
@@ -413,14 +416,16 @@ class RobotScene:
 
     def _demo_start(self, above_table, rng: np.random.Generator):
         """(IK result, candidate index) of a start like the demos': the candidates of
-        ``start_offsets`` (fingertips relative to the anchor prompt's surface centroid, base frame)
+        ``start_offsets`` (fingertips relative to the surface centroid of prompt ``start_prompt``,
+        the anchor prompt when None; base frame)
         in a seeded order, the first the IK reaches within ``start_max_residual_m`` from the
         above-table start; the above-table start (index -1) when none is reachable."""
         from aina_pipe.robot.ik import FingertipIK
 
         cfg = self.config
         pts = self.scene.object_points_world(self.model, self.data, self.spec)
-        anchor = self.prompts[min(cfg.anchor_prompt, len(self.prompts) - 1)]
+        prompt = cfg.anchor_prompt if cfg.start_prompt is None else cfg.start_prompt
+        anchor = self.prompts[min(prompt, len(self.prompts) - 1)]
         c = pts[anchor].mean(axis=0) @ self.T_base_world[:3, :3].T + self.T_base_world[:3, 3]
         ik = FingertipIK(dt=None, max_iterations=200)
         offsets = np.asarray(cfg.start_offsets, float)
