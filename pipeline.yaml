@@ -297,6 +297,8 @@ stages:
       start_object: ${stages.evaluate.params.start_object}
       register: phases      # phases: a pick and place (the toy) follows the picked object until it grasps it, the anchor
                             # (its bowl) while it carries and drops it | anchor: every frame by the anchor object
+      grasp_reference: cloud # phases: an aligned pick's object where its own points are | hand: under its grip as the
+                            # in-scene demo's is under its own (the glasses' view puts the toy ~3 cm off; no gain measured)
       jobs: ${stages.evaluate.params.jobs}
   evaluate:               # closed-loop rollouts: the robot in the task scene, policy -> grasp heuristic -> IK -> physics
     fn: stages.evaluate:evaluate

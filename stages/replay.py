@@ -13,7 +13,9 @@ an episode whose first contact is with another object than the anchor (the toy, 
 fixed bowl) is moved by that object's observed centroid while it approaches and grasps it and by
 the anchor's while it carries and drops it, blended along the carry
 (:func:`~aina_pipe.evaluation.replay.transport_weights`); ``"anchor"`` moves every frame by the
-anchor, which sends a toy's grasp to where the toy lay in its demo.  What succeeds here is
+anchor, which sends a toy's grasp to where the toy lay in its demo.  ``grasp_reference="hand"``
+places an aligned episode's picked object under its grip as the in-scene episode's lies under its
+own (:func:`~aina_pipe.evaluation.replay.training_episodes`).  What succeeds here is
 what a policy that reproduced its training data exactly would do: the most any policy trained
 on this data can score, and a quality gate on the data itself.
 
@@ -30,7 +32,7 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
            horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
            push_m: float = 0.0, push_radius_m: float = 0.03, start: str = "demo", hand_orientation_cost: float = 0.0,
            hand_orientation_follows_object: bool = False, start_object: str = "anchor", register: str = "anchor",
-           jobs: int = 2):
+           grasp_reference: str = "cloud", jobs: int = 2):
     import json
 
     import numpy as np
@@ -59,7 +61,7 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
                          scene=scene, scene_hand=scene_hand)
     anchor, points = scene_anchor_cloud(task, scene) if scene else (_anchor_index(task), None)
     eps = training_episodes(augment, dt=1.0 / cfg.control_hz, anchor_prompt=anchor, scene_anchor_points=points,
-                            phases=register == "phases")
+                            phases=register == "phases", grasp_reference=grasp_reference)
     eps = [e for e in eps if episodes == "all" or e.source == episodes or e.split == episodes]
     if not eps:
         raise ValueError(f"task {name}: the training set has no {episodes!r} episode to replay")
@@ -107,7 +109,7 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
               f"{r['progress_mean']:.2f} |" for r in rows]
     (report / "results.md").write_text("\n".join(lines) + "\n")
     out.set_attrs(task=name, **total, by_source=by_source, episodes=rows, seeds=[seed_list[0], seed_list[-1]],
-                  obs=obs, relative=relative, register=register,
+                  obs=obs, relative=relative, register=register, grasp_reference=grasp_reference,
                   phased=[ep.recording for ep in eps if ep.transport is not None])
 
 

@@ -230,3 +230,16 @@ def test_a_pick_and_place_follows_the_picked_object_until_the_grasp_and_the_anch
     np.testing.assert_allclose(shift[-1], 0.0, atol=1e-6)                                # the drop: at the bowl
     offsets = demo_start_offsets([ep], relative_to="grasp")
     np.testing.assert_allclose(offsets[0], ep.fingertips[0] - ep.grasp_points.mean(axis=0))
+
+
+def test_an_aligned_pick_can_take_its_object_from_under_its_grip_as_the_in_scene_pick_has_it():
+    O, prompt, F = _pick_and_place()
+    seen_off = O.copy()
+    seen_off[:, :2, 0] += 0.01                      # a wild view: the toy's cloud 1 cm off where the hand grips it
+    entry = _augment_entry([(O, F, "in_scene", "train"), (seen_off, F, "aligned", "train")], prompt)
+    scene, wild = training_episodes(entry, dt=0.1, anchor_prompt=1, phases=True, grasp_reference="hand")
+    np.testing.assert_allclose(wild.grasp_points.mean(axis=0)[:2], scene.grasp_points.mean(axis=0)[:2], atol=1e-6)
+    _, as_held = training_episodes(entry, dt=0.1, anchor_prompt=1, phases=True)
+    assert as_held.grasp_points.mean(axis=0)[0] == pytest.approx(scene.grasp_points.mean(axis=0)[0] + 0.01, abs=1e-6)
+    with pytest.raises(ValueError, match="grasp_reference"):
+        training_episodes(entry, dt=0.1, grasp_reference="bowl")

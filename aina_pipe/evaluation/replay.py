@@ -207,7 +207,7 @@ CONTACT_SLACK_M = 0.01
 
 def training_episodes(entry, *, dt: float, anchor_prompt: int = 0, contact_radius_m: float = 0.03,
                       before_contact_s: float = 1.0, scene_anchor_points=None,
-                      phases: bool = False) -> list[TrainingEpisode]:
+                      phases: bool = False, grasp_reference: str = "cloud") -> list[TrainingEpisode]:
     """Every episode of the augment ``entry`` (train and val) as it holds them, from
     ``before_contact_s`` before the first frame where a fingertip comes within
     ``contact_radius_m`` of the episode's object points, or within :data:`CONTACT_SLACK_M` of its
@@ -222,7 +222,15 @@ def training_episodes(entry, *, dt: float, anchor_prompt: int = 0, contact_radiu
     ``phases``: an episode whose first contact is with another prompt than the anchor (the toy,
     picked and dropped into its bowl) also gets that prompt (``grasp_prompt``), its points at
     the first replayed frame (``grasp_points``) and the per-frame ``transport`` weights
-    (:func:`transport_weights`), for ``ScriptedReplay(relative="phases")``."""
+    (:func:`transport_weights`), for ``ScriptedReplay(relative="phases")``.  ``grasp_reference``
+    says where an aligned episode's picked object is: ``"cloud"`` its own points (for a wild demo
+    the in-scene cloud put at the glasses' view's centroid, which sits ~3 cm off the in-scene
+    cameras' on the toy); ``"hand"`` its points moved to lie under its grip centre
+    (:func:`grip_centre`) as the in-scene episode's lie under its grip (the in-scene cameras'
+    view of the picked object, registered like with like; ``"cloud"`` without an in-scene
+    episode that picks)."""
+    if grasp_reference not in GRASP_REFERENCES:
+        raise ValueError(f"grasp_reference must be one of {GRASP_REFERENCES}, got {grasp_reference!r}")
     a = entry.attrs
     starts, lengths = np.asarray(entry["episode_start"]), np.asarray(entry["episode_length"])
     splits, masks = np.asarray(entry["episode_split"]), np.asarray(entry["object_mask"], bool)
@@ -246,6 +254,33 @@ def training_episodes(entry, *, dt: float, anchor_prompt: int = 0, contact_radiu
             anchor = np.asarray(scene_anchor_points, float).reshape(-1, 3)
         out.append(TrainingEpisode(a["recordings"][e], a["sources"][e], ("train", "val")[int(splits[e])], dt, k,
                                    F[k:], anchor, anchor_prompt, **grasp))
+    return _grasped_like_in_scene(out) if grasp_reference == "hand" else out
+
+
+GRASP_REFERENCES = ("cloud", "hand")
+
+
+def grip_centre(ep: TrainingEpisode) -> np.ndarray:
+    """(3,) the fingertips' mean (m) at the frame of ``ep`` where its farthest fingertip is nearest
+    its ``grasp_points``: the grip on the picked object."""
+    d = np.linalg.norm(ep.fingertips[:, :, None] - ep.grasp_points[None, None], axis=-1).min(axis=2)  # (T, 5)
+    return ep.fingertips[int(np.argmin(d.max(axis=1)))].mean(axis=0)
+
+
+def _grasped_like_in_scene(episodes: list[TrainingEpisode]) -> list[TrainingEpisode]:
+    """``episodes`` with every aligned pick's ``grasp_points`` moved in the table plane so that its
+    grip centre sits on them as the in-scene episode's sits on its own (see training_episodes)."""
+    scene = next((ep for ep in episodes if ep.source == "in_scene" and ep.grasp_points is not None), None)
+    if scene is None:
+        return episodes
+    offset = grip_centre(scene) - scene.grasp_points.mean(axis=0)
+    out = []
+    for ep in episodes:
+        if ep.source == "aligned" and ep.grasp_points is not None:
+            shift = grip_centre(ep) - offset - ep.grasp_points.mean(axis=0)
+            shift[2] = 0.0
+            ep = replace(ep, grasp_points=ep.grasp_points + shift)
+        out.append(ep)
     return out
 
 
