@@ -236,6 +236,8 @@ stages:
       pitch_offset_deg: {}  # {task: deg} robot hand pitched down vs the wrist, e.g. +retarget.pitch_offset_deg.toaster=45
       contact_radius_m: 0.03  # fingertip-to-object distance that counts as contact
       min_contact_frames: 3
+      fill_palm: [toy]      # tasks whose frames missing one palm landmark take it from the rigid palm of the nearest
+                            # complete frame (the toy's in-scene index MCP is lost over the bowl: no release) | []
   augment:                # the training set of one variant: episodes in the robot base frame, split by recording
     fn: stages.augment:augment
     task_fields: [name, prompts, anchor_prompt]

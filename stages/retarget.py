@@ -7,7 +7,9 @@ name: aina_pipe.robot.retarget.TASK_HAND, measured; ``contact_style`` / ``pitch_
 {task: value} override it, e.g. ``+retarget.pitch_offset_deg.toaster=45``), then per frame the robot hand pose and joints whose
 fingertips the robot can reach exactly (aina_pipe.robot.retarget.retarget_fingertips).  The
 training set uses these fingertips by default (``augment.fingertips=robot``; ``human`` = AINA,
-the person's fingertips as they are).
+the person's fingertips as they are).  For the tasks in ``fill_palm`` a palm landmark a frame
+lacks is put where the rigid palm of the nearest complete frame says
+(:func:`aina_pipe.robot.retarget.fill_palm`), so one occluded MCP joint does not cost the wrist pose.
 
 Outputs, in the unproject stage's frame (``world`` in the wild, ``robot_base`` in scene), m:
 fingertips (T, 5, 3) the robot's, fingertips_valid (T,), T_frame_hand (T, 4, 4) robot hand-base
@@ -19,13 +21,14 @@ retargeting moved it; a mapped finger moves by the others' average misfit only).
 from __future__ import annotations
 
 def retarget(recording, task, unproject, out, *, contact_style: dict | None = None,
-             pitch_offset_deg: dict | None = None, contact_radius_m: float = 0.03, min_contact_frames: int = 3):
+             pitch_offset_deg: dict | None = None, contact_radius_m: float = 0.03, min_contact_frames: int = 3,
+             fill_palm: tuple | list = ()):
     import numpy as np
 
     from aina_pipe.robot.model import FINGERTIP_NAMES as FINGERS
     from aina_pipe.robot.retarget import (CONTACT_STYLES, TASK_HAND, WRIST_LANDMARKS, TaskHand, contact_fingers,
-                                          contact_map, finger_contacts, retarget_fingertips, tucked_fingers,
-                                          wrist_frames)
+                                          contact_map, fill_palm as fill_palm_landmarks, finger_contacts,
+                                          retarget_fingertips, tucked_fingers, wrist_frames)
 
     rid, name = recording["id"], task["name"]
     hand = TASK_HAND.get(name, TaskHand("fingers", 0.0))
@@ -35,6 +38,8 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None = No
                          f"{CONTACT_STYLES}, got {style!r}")
     pitch_deg = float((pitch_offset_deg or {}).get(name, hand.pitch_offset_deg))
     L = np.asarray(unproject["hand_landmarks"], np.float64)
+    if name in (fill_palm or ()):
+        L = fill_palm_landmarks(L)
     F = np.asarray(unproject["fingertips"], np.float64)
     ok = (np.asarray(unproject["fingertips_valid"], bool) & np.isfinite(F).all(axis=(1, 2))
           & np.isfinite(L[:, list(WRIST_LANDMARKS)]).all(axis=(1, 2)))

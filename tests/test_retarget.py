@@ -183,3 +183,20 @@ def test_finger_tables_cover_the_joint_ranges():
     assert np.isfinite(finger).all() and np.isfinite(thumb).all()
     # a finger's tip moves as its MCP closes (no degenerate table)
     assert np.linalg.norm(finger[:, -1] - finger[:, 0], axis=1).min() > 0.05
+
+
+def test_a_frame_missing_one_palm_landmark_takes_it_from_the_rigid_palm_of_the_nearest_full_frame():
+    from aina_pipe.robot.retarget import INDEX_MCP, fill_palm, wrist_frames
+
+    rng = np.random.default_rng(0)
+    L0 = rng.normal(0.0, 0.04, (21, 3))
+    c, s = np.cos(0.4), np.sin(0.4)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    L = np.stack([L0, L0 @ R.T + [0.1, 0.0, 0.05]])          # the hand turned and moved
+    lost = L.copy()
+    lost[1, INDEX_MCP] = np.nan
+    assert np.isnan(wrist_frames(lost)[1]).all()
+    filled = fill_palm(lost)
+    np.testing.assert_allclose(filled[1, INDEX_MCP], L[1, INDEX_MCP], atol=1e-9)
+    np.testing.assert_allclose(wrist_frames(filled), wrist_frames(L), atol=1e-9)
+    assert np.isnan(lost[1, INDEX_MCP]).all()               # the input is left alone

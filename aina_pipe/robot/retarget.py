@@ -124,6 +124,33 @@ def wrist_frames(landmarks) -> np.ndarray:
     return T
 
 
+def fill_palm(landmarks) -> np.ndarray:
+    """``landmarks`` (T, 21, 3) with a palm landmark (one of :data:`WRIST_LANDMARKS`) that a frame
+    lacks while it has the other three put where the rigid palm of the nearest frame that has all
+    four says (the rigid motion of the three onto that frame's, Kabsch): the wrist pose survives
+    an occluded MCP joint (in scene the index MCP is lost above the toy's bowl, the whole carry and
+    release).  Any one frame, m; a new array."""
+    L = np.array(landmarks, float)
+    idx = np.array(WRIST_LANDMARKS)
+    ok = np.isfinite(L[:, idx]).all(axis=2)  # (T, 4)
+    full = np.flatnonzero(ok.all(axis=1))
+    for t in np.flatnonzero(ok.sum(axis=1) == 3) if len(full) else ():
+        r = full[np.argmin(np.abs(full - t))]
+        have = idx[ok[t]]
+        R, c_ref, c_now = _rigid(L[r, have], L[t, have])
+        missing = idx[~ok[t]][0]
+        L[t, missing] = (L[r, missing] - c_ref) @ R.T + c_now
+    return L
+
+
+def _rigid(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(R, centroid of A, centroid of B) of the rotation taking points ``A`` (K, 3) onto ``B``."""
+    ca, cb = A.mean(axis=0), B.mean(axis=0)
+    U, _, Vt = np.linalg.svd((A - ca).T @ (B - cb))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+    return Vt.T @ D @ U.T, ca, cb
+
+
 def finger_contacts(fingertips, object_points, object_visible, *, radius_m: float = 0.03) -> np.ndarray:
     """(T, 5) bool: fingertip within ``radius_m`` of a visible object point in that frame.
     ``fingertips`` (T, 5, 3), ``object_points`` (T, N, 3), ``object_visible`` (T, N), one frame, m."""
