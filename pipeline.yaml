@@ -297,6 +297,7 @@ stages:
       hand_orientation_cost: ${stages.evaluate.params.hand_orientation_cost}
       hand_orientation_follows_object: ${stages.evaluate.params.hand_orientation_follows_object}
       start_object: ${stages.evaluate.params.start_object}
+      push_m_by_task: ${stages.evaluate.params.push_m_by_task}
       register: phases      # phases: a pick and place (the toy) follows the picked object until it grasps it, the anchor
                             # (its bowl) while it carries and drops it | anchor: every frame by the anchor object
       grasp_reference: cloud # phases: an aligned pick's object where its own points are | hand: under its grip as the
@@ -325,6 +326,8 @@ stages:
       grasp_threshold_m: 0.05
       push_m: 0.02          # fingertips within push_radius_m of the object pushed this far along their motion
       push_radius_m: 0.03   # (aina_pipe.robot.contact; 0 = off; measured with the prior below: docs/closed-loop.md)
+      push_m_by_task: {toy: 0.0}  # {task: m} over push_m: pushed along the carry, the toy's fingers run ahead of it and
+                            # drop it (docs/closed-loop.md); {} pushes the toy too
       hand_orientation_cost: 0.05 # IK prior towards the in-scene demo's retargeted hand at its press (0 = off; docs/closed-loop.md)
       hand_orientation_follows_object: false  # true: that prior turned by the object's observed yaw vs the in-scene demo's (no gain measured: README)
       start_object: grasp   # start=demo relative to: grasp (a pick and place's picked object, the toy; else the anchor)

@@ -43,3 +43,13 @@ def test_ablation_rows_are_the_paper_table_and_every_variant():
     md = ablation_markdown(report)
     assert "| AINA | 7/10 (70%) | [40%, 90%] | 0.61 | 8.2 | 86% |" in md
     assert "| In-The-Wild Only | failed: train[toaster]: boom | | | | 0% |" in md
+
+
+def test_the_contact_push_can_be_set_per_task():
+    from stages.evaluate import rollout_config
+
+    kw = dict(obs="oracle", obs_noise_m=0.003, execution="receding", execute_steps=10, horizon_s=1.0,
+              grasp_heuristic=True, grasp_threshold_m=0.05, push_m=0.02, push_radius_m=0.03, start="above_table",
+              push_m_by_task={"toy": 0.0})
+    assert rollout_config({"name": "toy", "success": "in the bowl"}, **kw).push_m == 0.0
+    assert rollout_config({"name": "toaster", "success": "lever down"}, **kw).push_m == 0.02
