@@ -7,8 +7,9 @@ hand towards the in-scene demo's retargeted hand orientation at its press / hook
 the object's observed yaw relative to the demo's with ``hand_orientation_follows_object``), and succeeds by the task's criterion
 (aina_pipe.evaluation). Outputs: per-episode arrays (success, reason code, progress, IK residual,
 step timing), the predicted / executed / achieved fingertips of every step (E, S, 5, 3, NaN after
-an episode ends), ``report/results.json`` and ``report/results.md`` (k/n with a Wilson 95 %
-interval, end reasons), ``videos/*.mp4`` of the first episodes and ``rerun/rollouts.rrd``.
+an episode ends), ``report/results.json``, ``report/results.md`` (k/n with a Wilson 95 %
+interval, end reasons), ``report/progress.png`` (each episode's progress over time and its best),
+``videos/*.mp4`` of the first episodes and ``rerun/rollouts.rrd``.
 """
 from __future__ import annotations
 
@@ -29,6 +30,7 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
     from aina_pipe.evaluation.evaluate import evaluate_policy
     from aina_pipe.evaluation.video import log_rollout_rerun, record_rollout_video
     from aina_pipe.evaluation.rollout import OBSERVATIONS, RolloutConfig
+    from aina_pipe.plots import episode_progress
     from aina_pipe.policy.io import FingertipPolicy
 
     name = task["name"]
@@ -72,7 +74,8 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
     for k, v in arrays.items():
         out.write(f"fingertips_{k}", v, frame="robot_base", units="m", missing="nan after the episode ended")
     out.write("progress", progress)
-    out.write("success", np.array([bool(ep["success"]) for ep in res["episodes"]]))
+    success = np.array([bool(ep["success"]) for ep in res["episodes"]])
+    out.write("success", success)
     out.write("reason", np.array([reasons.index(ep["reason"]) for ep in res["episodes"]], np.int16), codes=reasons)
     out.write("seed", np.array(seeds, np.int64))
 
@@ -97,6 +100,9 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
                       f"({100 * ceiling['success_rate']:.0f}%, [{100 * clo:.0f}%, {100 * chi:.0f}%]) over seeds "
                       f"{ceiling['seeds'][0]}–{ceiling['seeds'][1]}; "
                   + ", ".join(f"{k} {v['successes']}/{v['n']}" for k, v in ceiling["by_source"].items()) + "."]
+    episode_progress(progress, success, report / "progress.png", dt=1.0 / RolloutConfig(**cfg).control_hz,
+                     title=f"{name}: closed-loop evaluation (variant {train.attrs.get('variant')}, obs {obs})")
+    lines += ["", "![each episode's task progress](progress.png)"]
     (report / "results.md").write_text("\n".join(lines) + "\n")
     vids = out.files("videos")
     for seed in seeds[:videos]:

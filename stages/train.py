@@ -25,7 +25,8 @@ def train(task, augment, out, *, preset: str = "cpu", seed: int = 0, max_epochs:
     from aina_pipe.policy.io import FingertipPolicy
     from aina_pipe.policy.io import save_policy
     from aina_pipe.policy.model import get_preset
-    from aina_pipe.policy.training import plot_training_curves, train_policy
+    from aina_pipe.plots import training_curves
+    from aina_pipe.policy.training import train_policy
 
     torch.set_num_threads(max(1, int(threads)))  # 2 threads ran 10x slower than 1 on a loaded 2-core machine
     a = augment.attrs
@@ -53,7 +54,7 @@ def train(task, augment, out, *, preset: str = "cpu", seed: int = 0, max_epochs:
     policy_path = out.files("policy") / "policy.safetensors"
     save_policy(policy_path, result.weights, result.normalizer_state, p,
                 metadata={"task": task["name"], "variant": a["variant"], "seed": seed, "epochs": n_epochs})
-    plot_training_curves(hist, out.files("plots") / "training_curves.png")
+    training_curves(hist, out.files("plots") / "training_curves.png")
     for key in ("train_loss", "val_loss", "val_ade_cm", "val_fde_cm"):
         out.write(f"history_{key}", np.array([np.nan if r.get(key) is None else r[key] for r in hist], np.float64),
                   units="cm" if key.endswith("_cm") else "normalised MSE")

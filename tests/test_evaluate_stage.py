@@ -43,3 +43,32 @@ def test_ablation_rows_are_the_paper_table_and_every_variant():
     md = ablation_markdown(report)
     assert "| AINA | 7/10 (70%) | [40%, 90%] | 0.61 | 8.2 | 86% |" in md
     assert "| In-The-Wild Only | failed: train[toaster]: boom | | | | 0% |" in md
+
+
+def test_the_stage_draws_each_episodes_progress_next_to_its_report(tmp_path):
+    import torch
+
+    from aina_pipe.policy.io import save_policy
+    from aina_pipe.policy.model import Normalizer, PointPolicy, PolicyPreset
+    from stereo_fixtures import run_stage
+
+    torch.manual_seed(0)
+    preset = PolicyPreset(name="tiny", n_points=40, vn_channels=8, width=32, layers=1, heads=2, ff_width=64,
+                          dropout=0.0, head_hidden=32, object_tokens=16, batch_size=8, lr=3e-3, epochs=1)
+    normalizer = Normalizer(torch.zeros(3), torch.ones(3) * 0.1)
+    save_policy(tmp_path / "train" / "policy" / "policy.safetensors", PointPolicy(preset).state_dict(),
+                normalizer.state(), preset)
+
+    class Train(FakeEntry):
+        def files(self, name):
+            return tmp_path / "train" / name
+
+    run_stage(evaluate, tmp_path / "entry", task={"name": "toaster", "success": "lever down"},
+              train=Train({}, {"variant": "aina"}), obs="oracle", start="above_table", episodes=2,
+              horizon_s=0.3, videos=0, rerun_episodes=0, jobs=1)
+    report = tmp_path / "entry" / "report"
+    assert "(progress.png)" in (report / "results.md").read_text()
+    from PIL import Image
+
+    with Image.open(report / "progress.png") as image:
+        assert image.format == "PNG" and image.size[0] > 600

@@ -13,7 +13,7 @@ from aina_pipe.policy.baselines import ade_fde_cm, constant_velocity
 from aina_pipe.policy.io import FingertipPolicy, PolicyFileError, load_policy, save_policy
 from aina_pipe.policy.model import Normalizer, PointPolicy, PolicyPreset
 from aina_pipe.policy.synthetic import ReachDataset
-from aina_pipe.policy.training import evaluate, plot_training_curves, train_policy
+from aina_pipe.policy.training import evaluate, train_policy
 from aina_pipe.policy.vector_neurons import VNLeakyReLU, VNLinear, VNPointEncoder
 
 torch.set_num_threads(1)  # tiny models: a second thread only adds waiting on a shared machine
@@ -296,14 +296,3 @@ def test_constant_velocity_is_exact_on_linear_motion_and_metrics():
     shifted[:, -1] += np.array([0.0, 0.04, 0.0])                            # last frame 5 cm off
     ade, fde = ade_fde_cm(track[:, 10:], shifted)
     assert fde == pytest.approx(5.0) and ade == pytest.approx((29 * 3.0 + 5.0) / 30)
-
-
-def test_plot_training_curves(tmp_path):
-    from PIL import Image
-
-    history = [{"epoch": e, "train_loss": 1.0 / e, "val_loss": 1.2 / e, "val_ade_cm": 10.0 / e,
-                "val_fde_cm": 20.0 / e} for e in range(1, 6)]
-    path = plot_training_curves(history, tmp_path / "curves.png")
-    with Image.open(path) as image:
-        assert image.format == "PNG" and image.size[0] > image.size[1]
-        assert len(np.unique(np.asarray(image.convert("RGB")).reshape(-1, 3), axis=0)) > 3                 # lines were drawn

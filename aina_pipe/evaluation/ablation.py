@@ -3,7 +3,8 @@ evaluated on the same seeded episodes, next to the paper's real-robot numbers.
 
 `make ablation TASK=toaster` = ``python -m aina_pipe.evaluation.ablation task=toaster [overrides]``:
 runs `evaluate` (and what it needs, all cached) once per variant and writes
-``<cache>/reports/<task>/ablation.{md,json}``.
+``<cache>/reports/<task>/ablation.{md,json,png}`` (the figure: success per variant with its Wilson
+interval, beside the paper's).
 """
 from __future__ import annotations
 
@@ -28,6 +29,7 @@ PAPER = {  # real-robot success rates reported by the paper (Table I; drawer: AI
 
 def run_ablation(overrides: list[str], jobs: int = 1) -> dict:
     from aina_pipe.engine.project import Context
+    from aina_pipe.plots import success_by_variant
 
     rows = []
     task = None
@@ -52,6 +54,7 @@ def run_ablation(overrides: list[str], jobs: int = 1) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "ablation.json").write_text(json.dumps(report, indent=1))
     (out_dir / "ablation.md").write_text(ablation_markdown(report))
+    success_by_variant(rows, task, out_dir / "ablation.png")
     report["written"] = str(out_dir / "ablation.md")
     return report
 
@@ -72,7 +75,8 @@ def ablation_markdown(report: dict) -> str:
                      f"[{100 * lo:.0f}%, {100 * hi:.0f}%] | {prog} | {ade} | {paper} |")
     lines += ["", "Same seeded episodes for every row; overrides: " + (" ".join(report["overrides"]) or "none") + ".",
               "Mean best progress: each episode's best value of the task's success measure (e.g. the lever's fraction "
-              "of its travel; success at 0.8), averaged — it separates policies that all fail."]
+              "of its travel; success at 0.8), averaged — it separates policies that all fail.", "",
+              "![success per variant beside the paper's](ablation.png)"]
     return "\n".join(lines) + "\n"
 
 
