@@ -376,7 +376,7 @@ def cmd_inspect(args) -> int:
     from aina_pipe.engine.status import plan_task
     from aina_pipe.engine.dag import Node
     from aina_pipe.viz.entries import inspect_entry
-    from aina_pipe.viz.session import close_recording, how_to_open, open_recording
+    from aina_pipe.viz.session import application_id, close_recording, how_to_open, open_recording
 
     plain, overrides = _split_positional(args.args, 2, ("STAGE", "ITEM"))
     if not plain:
@@ -399,12 +399,13 @@ def cmd_inspect(args) -> int:
     label = plain[1] if len(plain) == 2 else "all"
     mode = "spawn" if args.spawn else "serve" if args.serve else "save"
     rrd = Path(args.out) if args.out else ctx.store.root / "inspect" / ctx.task / f"{stage}-{label}.rrd"
-    rec = open_recording(f"aina/{ctx.task}/{stage}", mode=mode, rrd_path=rrd if mode == "save" else None)
+    rec = open_recording(application_id("aina", ctx.task, stage), mode=mode,
+                         rrd_path=rrd if mode == "save" else None)
     written = []
-    for item in items:
+    for index, item in enumerate(items):
         p = plan[Node(stage, item)]
         written += inspect_entry(rec, ctx.pipeline.stages[stage], item, ctx.store.open_entry(stage, p.key),
-                                 open_inputs(ctx.store, p.inputs))
+                                 open_inputs(ctx.store, p.inputs), index=index, logged=frozenset(written))
     item = label
     close_recording(rec) if mode != "serve" else None
     print(f"logged {len(written)} entit{'y' if len(written) == 1 else 'ies'} of {stage}[{item}]: {', '.join(written)}")

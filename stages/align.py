@@ -204,48 +204,39 @@ def _scene_object_pixels(scene_ingest, scene_segment, prompt: int | None, stride
     return points if len(points) >= 100 else None
 
 
-def visualize(rec, entry, item: str = "demo", ingest=None, unproject=None, scene=None, segment=None,
-              scene_segment=None, scene_ingest=None):
-    """The aligned demo's object cloud (first frame) and fingertip paths over the in-scene demo's,
-    in the robot base frame; one colour per demo (``aina inspect align`` with no item overlays
-    every demo)."""
-    import zlib
-
+def visualize(rec, entry, item: str = "demo", index: int = 0, logged=frozenset(), ingest=None, unproject=None,
+              scene=None, segment=None, scene_segment=None, scene_ingest=None):
+    """The aligned demo's object cloud (first frame) and fingertip paths over the in-scene demo's
+    and its object's hull, in the robot base frame; each demo in its own colour, and what the
+    demos share (the in-scene demo, the hull, the blueprint) logged once however many are overlaid
+    (``aina inspect align`` with no item)."""
     import numpy as np
     import rerun as rr
+    import rerun.blueprint as rrb
 
-    written = []
-    rng = np.random.default_rng(zlib.crc32(item.encode()))
-    colour = (rng.uniform(60, 255, 3)).astype(np.uint8)
-    O = np.asarray(entry["object_points"])
-    V = np.asarray(entry["object_visible"])
-    F = np.asarray(entry["fingertips"])
-    t0 = int(np.argmax(V.any(axis=1)))
-    p0 = O[t0][V[t0] & np.isfinite(O[t0]).all(axis=1)]
-    rec.log(f"align/{item}/objects_first_frame", rr.Points3D(p0, colors=colour, radii=0.003), static=True)
-    for k, name in enumerate(("thumb", "index", "middle", "ring", "pinky")):
-        path = F[:, k][np.isfinite(F[:, k]).all(axis=1)]
-        if len(path) > 1:
-            rec.log(f"align/{item}/fingertips/{name}", rr.LineStrips3D([path], colors=colour, radii=0.0015), static=True)
-    written.append(f"align/{item}")
+    from aina_pipe.viz import palette
+    from aina_pipe.viz.views import eye_on, finite_rows, log_demo, log_hull
+
+    log_demo(rec, f"align/{item}", entry["object_points"], entry["object_visible"], entry["fingertips"],
+             palette.demo(index))
+    written = [f"align/{item}"]
+    framed = []
     for sid, sc in (scene or {}).items():
-        SO, SV, SF = (np.asarray(sc[k]) for k in ("object_points", "object_visible", "fingertips"))
-        s0 = int(np.argmax(SV.any(axis=1)))
-        rec.log(f"align/in_scene/{sid}/objects_first_frame",
-                rr.Points3D(SO[s0][SV[s0] & np.isfinite(SO[s0]).all(axis=1)], colors=[255, 255, 255], radii=0.004),
-                static=True)
-        for k, name in enumerate(("thumb", "index", "middle", "ring", "pinky")):
-            path = SF[:, k][np.isfinite(SF[:, k]).all(axis=1)]
-            if len(path) > 1:
-                rec.log(f"align/in_scene/{sid}/fingertips/{name}",
-                        rr.LineStrips3D([path], colors=[255, 255, 255], radii=0.002), static=True)
-        written.append(f"align/in_scene/{sid}")
-    footprint, (z0, z1) = entry.attrs.get("hull_footprint_base"), entry.attrs.get("hull_z_base") or (None, None)
-    if footprint:  # the in-scene object's hull the demo was registered onto: its bottom and top outlines, its edges
-        fp = np.asarray(footprint, float)
-        ring = lambda z: np.c_[np.r_[fp, fp[:1]], np.full(len(fp) + 1, z)]  # noqa: E731
-        edges = [np.array([[x, y, z0], [x, y, z1]]) for x, y in fp]
-        rec.log("align/in_scene/hull", rr.LineStrips3D([ring(z0), ring(z1), *edges], colors=[255, 200, 0],
-                                                       radii=0.001), static=True)
+        SO, SV = np.asarray(sc["object_points"]), np.asarray(sc["object_visible"])
+        t0 = int(np.argmax(SV.any(axis=1)))
+        framed += [SO[t0][SV[t0]], np.asarray(sc["fingertips"]).reshape(-1, 3)]
+        if f"align/in_scene/{sid}" not in logged:
+            log_demo(rec, f"align/in_scene/{sid}", SO, SV, sc["fingertips"], palette.IN_SCENE, radius_m=0.004)
+            written.append(f"align/in_scene/{sid}")
+    footprint, heights = entry.attrs.get("hull_footprint_base"), entry.attrs.get("hull_z_base")
+    if footprint and "align/in_scene/hull" not in logged:  # the hull the demo was registered onto
+        log_hull(rec, "align/in_scene/hull", footprint, heights, palette.HULL)
         written.append("align/in_scene/hull")
+    if not logged:
+        rec.log("align", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        centre = finite_rows(framed[0] if framed else np.asarray(entry["object_points"])[0]).mean(axis=0)
+        framed.append(np.asarray(entry["fingertips"]).reshape(-1, 3))
+        eye = eye_on(np.concatenate(framed), target=centre, distance=1.8)
+        rec.send_blueprint(rrb.Blueprint(rrb.Spatial3DView(origin="align", name="aligned demos (robot base)",
+                                                           eye_controls=eye)))
     return written

@@ -138,25 +138,32 @@ def _hand_pixels(ingest, view, index: int, hand, t0: int, shape, window: int = 3
 
 
 def visualize(rec, entry, ingest=None, rectify=None, depth=None, triangulate=None):
-    """The first frame of every view with each prompt's mask as a segmentation layer."""
+    """The segment frame of every view with each prompt's mask laid over it, half transparent
+    (the background, class 0, fully so), one view per camera side by side."""
     import numpy as np
     import rerun as rr
+    import rerun.blueprint as rrb
 
     from aina_pipe.perception.views import recording_views
+    from aina_pipe.viz import palette
 
     t0 = int(entry.attrs.get("frame", 0))
     prompts = entry.attrs.get("prompts", [])
     masks = np.asarray(entry["masks"])
     views = recording_views(ingest, rectify, depth)[0] if ingest is not None else []
-    rec.log("segment", rr.AnnotationContext([(k + 1, p) for k, p in enumerate(prompts)]), static=True)
-    written = []
-    for vi, name in enumerate(entry.attrs.get("views", [])):
+    classes = [rr.AnnotationInfo(id=0, label="background", color=palette.BACKGROUND)]
+    classes += [rr.AnnotationInfo(id=k + 1, label=p, color=palette.prompt(k)) for k, p in enumerate(prompts)]
+    rec.log("segment", rr.AnnotationContext(classes), static=True)
+    written, names = [], list(entry.attrs.get("views", []))
+    for vi, name in enumerate(names):
         seg = np.zeros(masks.shape[2:], np.uint8)
         for k in range(masks.shape[1]):
             seg[masks[vi, k]] = k + 1
         if vi < len(views):
             rec.log(f"segment/{name}/image", rr.Image(views[vi].image(t0)), static=True)
             written.append(f"segment/{name}/image")
-        rec.log(f"segment/{name}/masks", rr.SegmentationImage(seg), static=True)
+        rec.log(f"segment/{name}/masks", rr.SegmentationImage(seg, opacity=0.55), static=True)
         written.append(f"segment/{name}/masks")
+    side_by_side = [rrb.Spatial2DView(origin=f"segment/{n}", name=f"{n} · frame {t0}") for n in names]
+    rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(*side_by_side)))
     return written

@@ -61,23 +61,30 @@ def unproject(recording, ingest, track, out, rectify=None, depth=None, triangula
 
 
 def visualize(rec, entry, ingest=None, track=None, rectify=None, depth=None, triangulate=None):
-    """Object points (visible bright, held ones grey) and the fingertips in the recording's 3D
-    frame, with each camera view and its image placed by its pose."""
+    """Object points (seen: orange, held at their last position: grey) and the fingertips in the
+    recording's 3D frame, each camera view and its image placed by its pose. The main view holds
+    the frame with most points seen, looked at from the camera's side; a second one and the
+    images follow the time cursor."""
     import numpy as np
     import rerun as rr
+    import rerun.blueprint as rrb
 
     from aina_pipe.perception.views import recording_views
+    from aina_pipe.viz import palette
+    from aina_pipe.viz.views import at_frame, busiest_frame, eye_on
 
     O, vis, F = np.asarray(entry["object_points"]), np.asarray(entry["object_visible"]), np.asarray(entry["fingertips"])
     views = recording_views(ingest, rectify, depth)[0] if ingest is not None else []
+    frames = {v.name: np.asarray(v.colour if v.colour is not None else v.grey) for v in views}  # one read, not per frame
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     written = {"world/object_points", "world/fingertips"}
     for t in range(O.shape[0]):
         rec.set_time("frame", sequence=t)
         ok = np.isfinite(O[t]).all(axis=1)
-        colors = np.where(vis[t][ok, None], [[255, 140, 0]], [[120, 120, 120]]).astype(np.uint8)
+        colors = np.where(vis[t][ok, None], [palette.OBJECT], [palette.HELD]).astype(np.uint8)
         rec.log("world/object_points", rr.Points3D(O[t][ok], colors=colors, radii=0.003))
         if np.isfinite(F[t]).all():
-            rec.log("world/fingertips", rr.Points3D(F[t], colors=[[0, 160, 255]], radii=0.008))
+            rec.log("world/fingertips", rr.Points3D(F[t], colors=[palette.FINGERTIPS], radii=0.008))
         for v in views:
             T = v.T_frame_cam[t]
             if not np.isfinite(T).all():
@@ -85,6 +92,14 @@ def visualize(rec, entry, ingest=None, track=None, rectify=None, depth=None, tri
             W, H = v.size
             rec.log(f"world/{v.name}", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
             rec.log(f"world/{v.name}", rr.Pinhole(image_from_camera=v.K, width=W, height=H))
-            rec.log(f"world/{v.name}/image", rr.Image(v.image(t)))
+            rec.log(f"world/{v.name}/image", rr.Image(frames[v.name][t]))
             written |= {f"world/{v.name}", f"world/{v.name}/image"}
+    t0 = busiest_frame(vis)
+    cams = [v.T_frame_cam[t0][:3, 3] for v in views if np.isfinite(v.T_frame_cam[t0]).all()]
+    eye = eye_on(np.concatenate([O[t0][vis[t0]], F[t0]]), toward=cams[0] if cams else None, distance=4.5)
+    held = rrb.Spatial3DView(origin="world", name=f"frame {t0}: most points seen", eye_controls=eye,
+                             time_ranges=at_frame(t0))
+    cursor = [rrb.Spatial3DView(origin="world", name="time cursor", eye_controls=eye)]
+    cursor += [rrb.Spatial2DView(origin=f"world/{v.name}", name=v.name) for v in views]
+    rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(held, rrb.Vertical(*cursor), column_shares=[2, 1])))
     return sorted(written)

@@ -562,3 +562,30 @@ def test_align_view_shows_the_hull_the_demo_was_registered_onto(tmp_path):
     got = session.read_rrd(rrd)
     assert "align/in_scene/hull" in written and "LineStrips3D:strips" in got["/align/in_scene/hull"]
     assert "Points3D:positions" in got["/align/wild-000/objects_first_frame"]
+
+
+def test_align_view_logs_what_the_demos_share_once_and_each_demo_in_its_own_colour(tmp_path):
+    """`aina inspect align` overlays every demo: the in-scene demo and the hull go in once, each
+    demo's colour differs from the others' and the in-scene one's, and one blueprint frames them."""
+    from aina_pipe.viz import session
+    from stages.align import visualize
+
+    scene, ingest, unproject, _ = _wild_entries(2)
+    hull = {"hull_footprint_base": [[0.4, -0.1], [0.7, -0.1], [0.7, 0.1]], "hull_z_base": [0.0, 0.2]}
+    rrd = tmp_path / "align.rrd"
+    rec = session.open_recording("aina_align_test", mode="save", rrd_path=rrd)
+    written = []
+    for index, rid in enumerate(("wild-000", "wild-001")):
+        entry, attrs = run_stage(align_stage, tmp_path / rid, recording={"id": rid}, task=TASK, ingest=ingest[rid],
+                                 unproject=unproject[rid], scene={"scene-000": scene})
+        entry = FakeEntry({k: entry[k] for k in entry.keys()}, {**attrs, **hull})
+        written += visualize(rec, entry, item=rid, index=index, logged=frozenset(written), scene={"scene-000": scene})
+    session.close_recording(rec)
+    assert sorted(written) == sorted(set(written))
+    for shared in ("/align/in_scene/scene-000/objects_first_frame", "/align/in_scene/hull"):
+        assert len(session.read_rrd_column(rrd, shared, "positions" if "objects" in shared else "strips")) == 1
+    colours = [session.read_rrd_column(rrd, f"/align/{who}/objects_first_frame", "colors")[0][0]
+               for who in ("wild-000", "wild-001", "in_scene/scene-000")]
+    assert len(set(colours)) == 3
+    views = session.read_rrd(rrd, blueprint=True)
+    assert len([e for e, c in views.items() if "EyeControls3D:position" in c]) == 1

@@ -84,8 +84,14 @@ def test_stage_timings_go_to_the_manifest_and_show_not_into_the_entrys_files(toy
 
 def test_inspect_writes_an_rrd_with_the_entry_and_its_upstream(toy, tmp_path):
     rrd = tmp_path / "lift.rrd"
-    out = toy.aina("inspect", "lift", "rec-1", "--out", str(rrd)).stdout
-    assert str(rrd) in out and "rerun" in out
+    proc = toy.aina("inspect", "lift", "rec-1", "--out", str(rrd))
+    out = proc.stdout
+    assert str(rrd) in out and "rerun" in out and "?url=rerun%2Bhttp%3A%2F%2F" in out
+    assert "requires migration" not in proc.stderr  # an application id rerun takes as it is
+    from rerun.chunk import RrdReader
+
+    (rec,) = RrdReader(rrd).recordings()
+    assert rec.application_id.startswith("aina-") and rec.application_id.endswith("-lift")
     entities = read_rrd(rrd)
     assert {"/lift/rec-1/points", "/lift/rec-1/inputs/smooth/points"} <= set(entities)
     assert any("Points3D" in c for c in entities["/lift/rec-1/points"])

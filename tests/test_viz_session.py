@@ -201,6 +201,20 @@ def test_two_recordings_coexist(tmp_path: Path) -> None:
     np.testing.assert_array_equal(session.read_rrd_column(tmp_path / "b.rrd", "only_b", "positions")[0], [[2, 2, 2]])
 
 
+def test_application_id_is_kept_as_is_without_a_migration_warning(tmp_path: Path, capfd) -> None:
+    app = session.application_id("aina", "toaster", "unproject")
+    assert app == "aina-toaster-unproject"
+    assert session.application_id("aina", "my.task/v2", "seg ment") == "aina-my-task-v2-seg-ment"
+    rec = session.open_recording(app, mode="save", rrd_path=tmp_path / "app.rrd")
+    rec.log("p", rr.Points3D([[0.0, 0.0, 0.0]]))
+    session.close_recording(rec)
+    from rerun.chunk import RrdReader
+
+    (entry,) = RrdReader(tmp_path / "app.rrd").recordings()
+    assert entry.application_id == app
+    assert "requires migration" not in capfd.readouterr().err
+
+
 def test_open_recording_validation(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="mode"):
         session.open_recording("x", mode="bogus", rrd_path=tmp_path / "x.rrd")
@@ -212,6 +226,8 @@ def test_how_to_open(saved_rrd: Path) -> None:
     text = session.how_to_open(saved_rrd)
     assert str(saved_rrd.resolve()) in text
     assert "--web-viewer" in text
+    # the address that opens the recording, not the viewer's welcome screen
+    assert "http://localhost:9090/?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A9876%2Fproxy" in text
     first_cmd = text.splitlines()[0].split(":", 1)[1].split()[0]
     assert Path(first_cmd).name.startswith("rerun")
 
@@ -285,4 +301,4 @@ def test_serve_mode_hosts_web_viewer() -> None:
     )
     assert res.returncode == 0, res.stdout + res.stderr
     assert "SERVED" in res.stdout
-    assert f"http://localhost:{web_port}/?url=rerun%2Bhttp://127.0.0.1:{grpc_port}/proxy" in res.stdout
+    assert f"http://localhost:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy" in res.stdout

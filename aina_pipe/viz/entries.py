@@ -50,8 +50,14 @@ def visualizer_for(stage_spec):
     return getattr(importlib.import_module(module), name, None)
 
 
-def inspect_entry(rec, stage_spec, item: str, entry, inputs: dict) -> list[str]:
-    """Log one entry (with its upstream context, when the stage provides a visualizer)."""
+def inspect_entry(rec, stage_spec, item: str, entry, inputs: dict, *, index: int = 0,
+                  logged: frozenset = frozenset()) -> list[str]:
+    """Log one entry (with its upstream context, when the stage provides a visualizer).
+
+    A visualizer that takes them gets ``item``, ``index`` (the item's place among those
+    overlaid, for its colour) and ``logged`` (the entity paths already in the recording, so
+    what the items share is logged once).
+    """
     fn = visualizer_for(stage_spec)
     prefix = f"{stage_spec.name}/{item}"
     if fn is None:
@@ -62,5 +68,7 @@ def inspect_entry(rec, stage_spec, item: str, entry, inputs: dict) -> list[str]:
         return written
     import inspect
 
-    extra = {"item": item} if "item" in inspect.signature(fn).parameters else {}
+    offered = {"item": item, "index": index, "logged": logged}
+    wanted = inspect.signature(fn).parameters
+    extra = {k: v for k, v in offered.items() if k in wanted}
     return list(fn(rec, entry, **extra, **inputs) or [])

@@ -48,6 +48,7 @@ __all__ = [
     "DEFAULT_WEB_PORT",
     "MODES",
     "ViewerUnavailableError",
+    "application_id",
     "close_recording",
     "how_to_open",
     "open_recording",
@@ -56,6 +57,7 @@ __all__ = [
     "read_rrd_image",
     "read_rrd_rows",
     "rerun_executable",
+    "web_viewer_url",
 ]
 
 MODES = ("save", "spawn", "serve")
@@ -66,6 +68,9 @@ DEFAULT_WEB_PORT = 9090
 
 #: Recording properties (start time, name ...) live under this entity; hidden by ``read_rrd``.
 _PROPERTIES_ENTITY = "/__properties"
+
+#: Characters rerun keeps in an application id (an entry name); any other is replaced, with a warning.
+_APP_ID_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-")
 
 # Seconds to wait for a spawned viewer to accept connections before giving up.
 _SPAWN_CONNECT_TIMEOUT_S = 3.0
@@ -78,6 +83,20 @@ class ViewerUnavailableError(RuntimeError):
 # --------------------------------------------------------------------------------------
 # Writing
 # --------------------------------------------------------------------------------------
+
+
+def application_id(*parts: str) -> str:
+    """An application id rerun takes as it is: ``parts`` joined by ``-``, other characters as ``-``.
+
+    Rerun turns an id with ``/``, ``.`` and the like into an entry name with a hash suffix and
+    warns on every run; this one needs no such migration.
+    """
+    return "".join(c if c in _APP_ID_CHARS else "-" for c in "-".join(parts))
+
+
+def web_viewer_url(web_port: int, grpc_url: str) -> str:
+    """The web viewer's address that opens the recording served at ``grpc_url``, not the welcome screen."""
+    return f"http://localhost:{web_port}/?url={urllib.parse.quote(grpc_url, safe='')}"
 
 
 def rerun_executable() -> str | None:
@@ -199,7 +218,7 @@ def open_recording(
         wport = web_port if web_port is not None else DEFAULT_WEB_PORT
         grpc_url = rec.serve_grpc(grpc_port=gport)  # e.g. "rerun+http://127.0.0.1:9876/proxy"
         rr.serve_web_viewer(web_port=wport, open_browser=False, connect_to=grpc_url)
-        web_url = f"http://localhost:{wport}/?url={urllib.parse.quote(grpc_url, safe=':/')}"
+        web_url = web_viewer_url(wport, grpc_url)
         print(f"[aina_pipe.viz] Rerun web viewer: {web_url}", flush=True)
         print(f"[aina_pipe.viz] Native viewer:    rerun --connect {grpc_url}", flush=True)
         rec._aina_web_url = web_url  # type: ignore[attr-defined]
@@ -234,10 +253,11 @@ def how_to_open(rrd_path: Path | str) -> str:
         cmd = "rerun"
     else:  # e.g. venv not activated: give the full path so the command works as printed
         cmd = shlex.quote(exe)
+    grpc_url = f"rerun+http://localhost:{DEFAULT_GRPC_PORT}/proxy"
     return (
         f"Native viewer:  {cmd} {path}\n"
-        f"Web viewer:     {cmd} --web-viewer {path}   "
-        f"(then open http://localhost:{DEFAULT_WEB_PORT} if no browser opens)"
+        f"Web viewer:     {cmd} --web-viewer {path}\n"
+        f"                (if no browser opens: {web_viewer_url(DEFAULT_WEB_PORT, grpc_url)})"
     )
 
 
@@ -250,29 +270,35 @@ def _norm_entity(entity_path: str) -> str:
     return "/" + entity_path.strip("/")
 
 
-def _iter_chunks(rrd_path: Path | str) -> Iterator[Any]:
+def _iter_chunks(rrd_path: Path | str, blueprint: bool = False) -> Iterator[Any]:
+    """The chunks of the file's first recording, or (``blueprint``) of every blueprint it holds."""
     from rerun.chunk import RrdReader
 
     path = Path(rrd_path)
     if not path.is_file():
         raise FileNotFoundError(path)
-    # stream() with store=None -> the first *recording* store (blueprints are skipped).
-    yield from RrdReader(path).stream()
+    reader = RrdReader(path)
+    if not blueprint:  # stream() with store=None -> the first *recording* store (blueprints are skipped).
+        yield from reader.stream()
+        return
+    for store in reader.blueprints():
+        yield from reader.stream(store=store)
 
 
 def _field_meta(field: pa.Field) -> dict[str, str]:
     return {k.decode(): v.decode() for k, v in (field.metadata or {}).items()}
 
 
-def read_rrd(rrd_path: Path | str, *, include_properties: bool = False) -> dict[str, set[str]]:
+def read_rrd(rrd_path: Path | str, *, include_properties: bool = False, blueprint: bool = False) -> dict[str, set[str]]:
     """Per entity path, the set of component names logged there.
 
     Keys look like ``"/world/points"``; values like ``{"Points3D:positions", "Points3D:colors"}``.
     Timeline/index columns (``frame``, ``log_time``) and the row-id column are excluded.
     The recording-properties entity ``/__properties`` is hidden unless ``include_properties``.
+    ``blueprint`` reads the blueprints sent with the recording instead (``/view/<id>/...``).
     """
     out: dict[str, set[str]] = {}
-    for chunk in _iter_chunks(rrd_path):
+    for chunk in _iter_chunks(rrd_path, blueprint):
         entity = chunk.entity_path
         if entity.startswith(_PROPERTIES_ENTITY) and not include_properties:
             continue
@@ -322,12 +348,15 @@ def read_rrd_rows(
     entity_path: str,
     component: str,
     timeline: str | None = None,
+    *,
+    blueprint: bool = False,
 ) -> list[tuple[int | None, np.ndarray]]:
     """Like :func:`read_rrd_column` but each row is ``(time_on_timeline, data)``.
 
     ``time`` is the raw int64 index value (sequence number, or nanoseconds for
     duration/timestamp timelines); ``None`` for static rows or if ``timeline`` is None.
-    Rows are in logging order (sorted by rerun's time-ordered RowId).
+    Rows are in logging order (sorted by rerun's time-ordered RowId); ``blueprint`` reads the
+    blueprints' entities instead of the recording's.
     """
     import pyarrow as pa
 
@@ -335,7 +364,7 @@ def read_rrd_rows(
     rows: list[tuple[bytes, int | None, np.ndarray]] = []
     seen_components: set[str] = set()
     found_entity = False
-    for chunk in _iter_chunks(rrd_path):
+    for chunk in _iter_chunks(rrd_path, blueprint):
         if chunk.entity_path != entity:
             continue
         found_entity = True
@@ -377,7 +406,8 @@ def read_rrd_rows(
     return [(t, data) for _, t, data in rows]
 
 
-def read_rrd_column(rrd_path: Path | str, entity_path: str, component: str) -> list[np.ndarray]:
+def read_rrd_column(rrd_path: Path | str, entity_path: str, component: str, *,
+                    blueprint: bool = False) -> list[np.ndarray]:
     """All values logged for ``component`` on ``entity_path``, one numpy array per log call.
 
     ``component`` is rerun's full name (``"Points3D:positions"``) or just the field
@@ -387,7 +417,7 @@ def read_rrd_column(rrd_path: Path | str, entity_path: str, component: str) -> l
     :func:`read_rrd_image`); struct components (e.g. ``Image:format``) -> object array of dicts.
     Rows where the component is null are skipped.
     """
-    return [data for _, data in read_rrd_rows(rrd_path, entity_path, component)]
+    return [data for _, data in read_rrd_rows(rrd_path, entity_path, component, blueprint=blueprint)]
 
 
 # rerun.ChannelDatatype / rerun.ColorModel enum values (rerun/encodings/*.py, 0.41).
