@@ -256,6 +256,8 @@ stages:
       pitch_offset_deg: {}  # {task: deg} robot hand pitched down vs the wrist, e.g. +retarget.pitch_offset_deg.toaster=45
       contact_radius_m: 0.03  # fingertip-to-object distance that counts as contact
       min_contact_frames: 3
+      fill_palm: [toy]      # tasks whose frames missing one palm landmark take it from the rigid palm of the nearest
+                            # complete frame (the toy's in-scene index MCP is lost over the bowl: no release) | []
   augment:                # the training set of one variant: episodes in the robot base frame, split by recording
     fn: stages.augment:augment
     task_fields: [name, prompts, anchor_prompt]
@@ -314,6 +316,12 @@ stages:
       start: ${stages.evaluate.params.start}
       hand_orientation_cost: ${stages.evaluate.params.hand_orientation_cost}
       hand_orientation_follows_object: ${stages.evaluate.params.hand_orientation_follows_object}
+      start_object: ${stages.evaluate.params.start_object}
+      push_m_by_task: ${stages.evaluate.params.push_m_by_task}
+      register: phases      # phases: a pick and place (the toy) follows the picked object until it grasps it, the anchor
+                            # (its bowl) while it carries and drops it | anchor: every frame by the anchor object
+      grasp_reference: cloud # phases: an aligned pick's object where its own points are | hand: under its grip as the
+                            # in-scene demo's is under its own (the glasses' view puts the toy ~3 cm off; no gain measured)
       jobs: ${stages.evaluate.params.jobs}
   evaluate:               # closed-loop rollouts: the robot in the task scene, policy -> grasp heuristic -> IK -> physics
     fn: stages.evaluate:evaluate
@@ -338,8 +346,12 @@ stages:
       grasp_threshold_m: 0.05
       push_m: 0.02          # fingertips within push_radius_m of the object pushed this far along their motion
       push_radius_m: 0.03   # (aina_pipe.robot.contact; 0 = off; measured with the prior below: docs/closed-loop.md)
+      push_m_by_task: {toy: 0.0}  # {task: m} over push_m: pushed along the carry, the toy's fingers run ahead of it and
+                            # drop it (docs/closed-loop.md); {} pushes the toy too
       hand_orientation_cost: 0.05 # IK prior towards the in-scene demo's retargeted hand at its press (0 = off; docs/closed-loop.md)
       hand_orientation_follows_object: false  # true: that prior turned by the object's observed yaw vs the in-scene demo's (no gain measured: docs/alignment-and-policy.md)
+      start_object: grasp   # start=demo relative to: grasp (a pick and place's picked object, the toy; else the anchor)
+                            # | anchor (the anchor prompt's object: the toy's bowl)
       videos: 2             # mp4s of the first episodes
       rerun_episodes: 3
       jobs: 2               # episodes in parallel processes (results do not depend on it)
