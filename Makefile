@@ -24,7 +24,7 @@ LEROBOT_STAMP := $(LEROBOT_VENV)/.installed
 # FFmpeg's shared libraries: torchcodec, LeRobot's video decoder, loads them from the system
 LEROBOT_DEBIAN_LIBS ?= libavdevice59 libavfilter8 libavformat59 libavcodec59 libavutil57 libswscale6 libswresample4
 
-.PHONY: setup system-libs lerobot-venv dataset stage inspect train eval ablation export status test bench chaos clean
+.PHONY: setup system-libs lerobot-venv dataset stage inspect train eval ablation export status test test-lerobot bench chaos clean
 
 setup: $(STAMP)
 
@@ -83,6 +83,9 @@ status: setup
 
 test: setup
 	$(BIN)/python -m pytest -q
+
+test-lerobot: setup lerobot-venv  ## the LeRobot export tests, with LeRobot's venv built first
+	AINA_LEROBOT_TESTS=1 $(BIN)/python -m pytest -q tests/test_lerobot_export.py
 
 bench: setup              ## figures to tests/benchmarks/results.json
 	$(BIN)/python tests/benchmarks/run.py --out tests/benchmarks/results.json

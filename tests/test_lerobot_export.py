@@ -45,10 +45,14 @@ print(json.dumps({
 
 @pytest.fixture(scope="session")
 def lerobot_venv():
-    """LeRobot's venv and FFmpeg's Debian libraries, by `make lerobot-venv`: a dpkg check when built,
-    ~17 min and ~4 GB from PyPI (8.3 GB on disk) the first time."""
+    """LeRobot's venv and FFmpeg's Debian libraries, by `make lerobot-venv`: a dpkg check when built.
+    Building it the first time (~17 min, ~4 GB from PyPI, 8.3 GB on disk) would double the suite's
+    time, so it happens only under `make test-lerobot` (AINA_LEROBOT_TESTS=1); `make test` runs these
+    tests where the venv exists and names the command where it does not."""
     from aina_pipe.export.lerobot_env import lerobot_python
 
+    if not (REPO / ".venv-lerobot" / ".installed").is_file() and os.environ.get("AINA_LEROBOT_TESTS") != "1":
+        pytest.skip("LeRobot's venv is not built: `make test-lerobot` builds it (~17 min, 8.3 GB) and runs these tests")
     proc = subprocess.run(["make", "-s", "lerobot-venv"], cwd=REPO, capture_output=True, text=True, timeout=2400)
     assert proc.returncode == 0, f"make lerobot-venv failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     return lerobot_python()
