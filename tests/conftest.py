@@ -21,6 +21,18 @@ TOY = Path(__file__).resolve().parent / "toy_project"
 RECORDINGS = ["rec-0", "rec-1", "rec-2", "scene-0"]
 
 
+def repo_project(root: Path, task: str, registry: str) -> Path:
+    """A project at `root` that runs this checkout's pipeline.yaml and stages on one registry,
+    data_registry/<task>.yaml holding `registry` (YAML text)."""
+    root.mkdir()
+    shutil.copy(REPO / "pipeline.yaml", root)
+    for d in ("stages", "aina_pipe"):
+        (root / d).symlink_to(REPO / d)
+    (root / "data_registry").mkdir()
+    (root / "data_registry" / f"{task}.yaml").write_text(registry)
+    return root
+
+
 def make_raw(project: Path, frames: int = 12, points: int = 40) -> dict[str, np.ndarray]:
     raw = {}
     (project / "raw").mkdir(exist_ok=True)

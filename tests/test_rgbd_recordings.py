@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,9 +15,9 @@ import pytest
 
 from aina_pipe.sources.errors import RecordingError
 from aina_pipe.sources.rgbd import write_rgbd_recording
+from conftest import repo_project
 from stereo_fixtures import FakeEntry, run_stage
 
-REPO = Path(__file__).resolve().parents[1]
 CAMS = ("cam_a", "cam_b")
 
 
@@ -119,19 +118,13 @@ def test_bad_inputs_name_the_recording_and_the_file(tmp_path, kind):
 
 
 def test_a_bad_recording_fails_alone_and_the_rest_goes_on(tmp_path):
-    root = tmp_path / "proj"
-    root.mkdir()
-    shutil.copy(REPO / "pipeline.yaml", root)
-    for d in ("stages", "aina_pipe"):
-        (root / d).symlink_to(REPO / d)
-    (root / "data_registry").mkdir()
     good, *_ = _recording(tmp_path, n=3, period_ns=100_000_000, name="good")
     bad, *_ = _recording(tmp_path, n=3, period_ns=100_000_000, name="bad")
     (bad / "cam_b" / "depth" / "000001.png").unlink()
-    (root / "data_registry" / "rgbd.yaml").write_text(
-        "name: rgbd\nprompts: [box]\nrecordings:\n"
-        f"  - {{id: scene-good, role: in_scene, kind: rgbd_folder, path: {good}}}\n"
-        f"  - {{id: scene-bad, role: in_scene, kind: rgbd_folder, path: {bad}}}\n")
+    root = repo_project(tmp_path / "proj", "rgbd",
+                        "name: rgbd\nprompts: [box]\nrecordings:\n"
+                        f"  - {{id: scene-good, role: in_scene, kind: rgbd_folder, path: {good}}}\n"
+                        f"  - {{id: scene-bad, role: in_scene, kind: rgbd_folder, path: {bad}}}\n")
     env = {**os.environ, "AINA_PROJECT": str(root), "XDG_CACHE_HOME": str(tmp_path / "xdg"), "CI": "1"}
     proc = subprocess.run([sys.executable, "-m", "aina_pipe.cli", "run", "--json", "hands2d", "task=rgbd"], cwd=root,
                           env=env, capture_output=True, text=True, timeout=300)

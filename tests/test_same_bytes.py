@@ -2,14 +2,13 @@
 the entry a fresh process computes (only the manifest's run-specific fields may differ)."""
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from conftest import repo_project
 
-REPO = Path(__file__).resolve().parents[1]
 REGISTRY = ("name: toaster\nprompts: [toaster]\nrecordings:\n"
             "  - {id: wild-001, role: in_the_wild, kind: sim_wild, seed: 9, duration_s: 0.3}\n"
             "  - {id: wild-000, role: in_the_wild, kind: sim_wild, seed: 8, duration_s: 0.3}\n")
@@ -17,12 +16,7 @@ RUN_FIELDS = {"timings", "sealed_at", "peak_rss_mb", "produced_for", "host", "ch
 
 
 def _project(root: Path, env: dict):
-    root.mkdir()
-    shutil.copy(REPO / "pipeline.yaml", root)
-    for d in ("stages", "aina_pipe"):
-        (root / d).symlink_to(REPO / d)
-    (root / "data_registry").mkdir()
-    (root / "data_registry" / "toaster.yaml").write_text(REGISTRY)
+    repo_project(root, "toaster", REGISTRY)
 
     def aina(*args):
         proc = subprocess.run([sys.executable, "-m", "aina_pipe.cli", "run", "-q", "-j", "1", *args], cwd=root,

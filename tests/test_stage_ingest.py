@@ -1,7 +1,6 @@
 """The ingest stage on the real Aria Gen 2 sample, through the engine, and its errors."""
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -9,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zarr
+from conftest import repo_project
 
 REPO = Path(__file__).resolve().parents[1]
 VRS = REPO.parent / "shared/data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
@@ -18,18 +18,12 @@ pytest.importorskip("projectaria_tools.core", reason="projectaria-tools is not i
 
 @pytest.fixture
 def project(tmp_path):
-    root = tmp_path / "proj"
-    root.mkdir()
-    shutil.copy(REPO / "pipeline.yaml", root)
-    for d in ("stages", "aina_pipe"):
-        (root / d).symlink_to(REPO / d)
-    (root / "data_registry").mkdir()
     cut = tmp_path / "cut.vrs"
     cut.write_bytes(VRS.read_bytes()[: VRS.stat().st_size // 2])
-    (root / "data_registry" / "aria_sample.yaml").write_text(
-        "name: aria_sample\nrecordings:\n"
-        f"  - {{id: good, role: in_the_wild, kind: aria_vrs, path: {VRS}}}\n"
-        f"  - {{id: truncated, role: in_the_wild, kind: aria_vrs, path: {cut}}}\n")
+    root = repo_project(tmp_path / "proj", "aria_sample",
+                        "name: aria_sample\nrecordings:\n"
+                        f"  - {{id: good, role: in_the_wild, kind: aria_vrs, path: {VRS}}}\n"
+                        f"  - {{id: truncated, role: in_the_wild, kind: aria_vrs, path: {cut}}}\n")
     env = {**os.environ, "AINA_PROJECT": str(root), "XDG_CACHE_HOME": str(tmp_path / "xdg"), "CI": "1"}
     return root, env
 
@@ -66,13 +60,8 @@ def test_ingest_reads_the_real_recording_and_names_the_bad_one(project):
 
 def test_simulated_recordings_flow_through_simulate_and_ingest(tmp_path):
     pytest.importorskip("mujoco")
-    root = tmp_path / "sim"
-    root.mkdir()
-    shutil.copy(REPO / "pipeline.yaml", root)
-    for d in ("stages", "aina_pipe"):
-        (root / d).symlink_to(REPO / d)
-    (root / "data_registry").mkdir()
-    (root / "data_registry" / "toaster.yaml").write_text(
+    root = repo_project(
+        tmp_path / "sim", "toaster",
         "name: toaster\nprompts: [toaster]\nrecordings:\n"
         "  - {id: scene-000, role: in_scene, kind: sim_scene, seed: 7, duration_s: 0.3}\n"
         "  - {id: wild-000, role: in_the_wild, kind: sim_wild, seed: 8, duration_s: 0.3}\n"
