@@ -87,8 +87,8 @@ test: setup
 test-lerobot: setup lerobot-venv  ## the LeRobot export tests, with LeRobot's venv built first
 	AINA_LEROBOT_TESTS=1 $(BIN)/python -m pytest -q tests/test_lerobot_export.py
 
-bench: setup              ## figures to tests/benchmarks/results.json
-	$(BIN)/python tests/benchmarks/run.py --out tests/benchmarks/results.json
+bench: setup              ## figures to benchmarks/results.json
+	$(BIN)/python benchmarks/run.py --out benchmarks/results.json
 
 chaos: setup              ## kill, corrupt and misuse the toy project; a table of tried / survived / lost
 	$(BIN)/python tests/chaos/run.py $(ARGS)

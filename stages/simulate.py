@@ -5,7 +5,7 @@ its ground-truth gt.zarr. Keyed on the simulator's code, these params and the re
 record (seed, duration). Real recordings pass through (empty entry): ingest reads their files.
 In scene, the robot base stands ``base_height_scene`` above the simulated floor and the table top
 is at ``table_height_scene`` in the base frame (0: the arm mounted level with the table, where the
-Kinova reaches the whole workspace from above; tests/benchmarks/robot.py --workspace).
+Kinova reaches the whole workspace from above; benchmarks/robot.py --workspace).
 In the wild, ``render_for_rectify`` (the rectify stage's focal_scale, width, height and min_depth_m)
 renders only the front SLAM pixels that rectification reads (half the render time, a simulation
 ~1.4x faster); the rest of those images stays black. rectify refuses a recording rendered for a

@@ -83,7 +83,7 @@ class PolicyPreset:
 
 PRESETS: dict[str, PolicyPreset] = {
     "paper": PolicyPreset(name="paper"),
-    # Measured (tests/benchmarks/policy.py, N = 500): ~250 training windows/s on one CPU thread;
+    # Measured (benchmarks/policy.py, N = 500): ~250 training windows/s on one CPU thread;
     # 64 random object tokens (69 in all instead of 505) are what makes it fast, since the
     # transformer's cost grows with the token count.  Its length is counted in optimizer steps,
     # so a 4-demo set trains as long as a 50-demo one; residual outputs, the rate decayed over the

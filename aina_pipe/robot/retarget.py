@@ -5,7 +5,7 @@ A person's five fingertips are not a configuration the robot hand can take: its 
 longer.  Fed to the fingertip IK as they are, a person's pointing or hooking hand becomes a
 least-squares compromise 2–7 cm off every target, often turned fingers-up and colliding with
 the object (measured: the in-scene demo's human fingertips replayed through the IK succeed on
-0–2 of 10 placements, the retargeted ones on 3–5; tests/benchmarks/evaluation.py).
+0–2 of 10 placements, the retargeted ones on 3–5; benchmarks/evaluation.py).
 
 :func:`retarget_fingertips` maps each frame onto the robot hand: the hand base takes the human
 wrist's orientation (:data:`R_WRIST_HAND`: robot fingers along the human's distal axis, palm on
@@ -52,7 +52,7 @@ class TaskHand:
     pitch_offset_deg: float
 
 
-# Pitch offsets measured with tests/benchmarks/evaluation.py's sweep_pitch_offset (the in-scene demo
+# Pitch offsets measured with benchmarks/evaluation.py's sweep_pitch_offset (the in-scene demo
 # retargeted with the simulator's true wrist poses and replayed on its own placement, demo seeds
 # 1000-1007 / 2000-2007 / 3100-3107; successes of 8 per pitch offset in degrees):
 #   toaster  0: 1   15: 2   30: 4   45: 2

@@ -1,4 +1,4 @@
-"""`make bench`: engine figures written to a JSON file (default tests/benchmarks/results.json).
+"""`make bench`: engine figures written to a JSON file (default benchmarks/results.json).
 
 - no-op `aina run` / `aina status` on a fully cached pipeline shaped like the dataset
   (7 per-recording stages x R recordings + 2 per-task stages), R = 51 and larger,
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 PER_RECORDING = ["ingest", "rectify", "disparity", "depth", "segment", "track", "unproject"]
 
 STAGES_PY = '''"""Cheap stand-in stages with the real pipeline's shape."""
@@ -366,7 +366,7 @@ def bench_store(workdir: Path, mb: int = 200, codec: str = "auto", repeats: int 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--out", default=str(REPO / "tests" / "benchmarks" / "results.json"))
+    ap.add_argument("--out", default=str(REPO / "benchmarks" / "results.json"))
     ap.add_argument("--recordings", default="51,150,500")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--skip-perception", action="store_true", help="engine figures only")

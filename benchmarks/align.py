@@ -16,7 +16,7 @@ stands at a random azimuth (±26°) about the task frame, so the task-frame yaw 
   1 + 50): the method's own error, from how differently people start (no perception noise).
 - ``bench_alignment_pipeline``: the cached `align` entries of a pipeline run (perception
   included), e.g. after `make dataset TASK=... PRESET=quick`.
-Standalone: `.venv/bin/python tests/benchmarks/align.py [--pipeline-preset quick]`.
+Standalone: `.venv/bin/python benchmarks/align.py [--pipeline-preset quick]`.
 """
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 TASKS = ("toaster", "drawer", "toy")
 GT_FRAME = {"toaster": "T_world_object", "drawer": "T_world_object", "toy": "T_world_task"}
 

@@ -1,12 +1,12 @@
 """Policy validation error on the simulated tasks (the cached `train` stage, quick preset):
 the model vs the same model without object points vs constant velocity, per task.
-Standalone: `.venv/bin/python tests/benchmarks/training.py [--preset quick]`."""
+Standalone: `.venv/bin/python benchmarks/training.py [--preset quick]`."""
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 TASKS = ("toaster", "drawer", "toy")
 
 

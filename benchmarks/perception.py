@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 # beside the repository; AINA_SHARED_DIR points elsewhere (a clone outside the project folder)
 VRS = Path(os.environ.get("AINA_SHARED_DIR", REPO.parent / "shared")) / "data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
 

@@ -13,7 +13,7 @@
   palm-sideways (thumb up) at 0/30 deg, fingers along the radial direction from the base;
   ``bench_tracking()``: how many 0.1 s control periods the velocity-limited IK needs to get there.
 
-Standalone: ``.venv/bin/python tests/benchmarks/robot.py [--workspace]`` prints JSON.
+Standalone: ``.venv/bin/python benchmarks/robot.py [--workspace]`` prints JSON.
 Timings are wall clock on a shared machine: the load average is recorded with them.
 """
 from __future__ import annotations
@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 REGION_X, REGION_Y, REGION_DZ = (0.35, 0.75), (-0.25, 0.25), (0.02, 0.25)

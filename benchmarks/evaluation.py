@@ -33,7 +33,7 @@ in-scene demo seeds, per robot-hand pitch offset — the measurement behind
 so the replay's anchor does not enter).
 
 The machine is shared: the 1-minute load average is recorded; compare ratios, not absolutes.
-Standalone: ``.venv/bin/python tests/benchmarks/evaluation.py [--seeds 10] [--videos DIR]
+Standalone: ``.venv/bin/python benchmarks/evaluation.py [--seeds 10] [--videos DIR]
 [--sweep]`` prints JSON (~3 min on 2 cores; the sweep ~4 min more); ``--videos`` also writes an
 mp4 of the first seeds' relative replays per task.
 """
@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 os.environ.setdefault("MUJOCO_GL", "egl")
 

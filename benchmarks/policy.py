@@ -11,7 +11,7 @@
 The machine is shared: the 1-minute load average is recorded with the figures; compare
 ratios rather than absolute numbers.
 
-Standalone: ``.venv/bin/python tests/benchmarks/policy.py`` prints JSON (a few minutes).
+Standalone: ``.venv/bin/python benchmarks/policy.py`` prints JSON (a few minutes).
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 
 
 def _throughput(preset, batch_size: int, timed_steps: int) -> dict:
