@@ -20,16 +20,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from stage_params import stage_params, task_config
 
 REPO = Path(__file__).resolve().parents[1]
 # beside the repository; AINA_SHARED_DIR points elsewhere (a clone outside the project folder)
 VRS = Path(os.environ.get("AINA_SHARED_DIR", REPO.parent / "shared")) / "data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
-
-
-def _stage_params(name: str) -> dict:
-    import yaml
-
-    return dict(yaml.safe_load((REPO / "pipeline.yaml").read_text())["stages"][name]["params"])
 
 
 def _timed(fn, repeats: int = 5) -> tuple[object, float]:
@@ -103,7 +98,8 @@ def _run_chain(ingest, workdir: Path, rid: str, overrides: dict | None = None, t
     times = {}
     over = overrides or {}
     names = ("rectify", "disparity", "depth") + (("segment", "track", "unproject") if task else ())
-    params = {n: {**_stage_params(n), **over.get(n, {})} for n in names}
+    on_task = (f"task={task['name']}",) if task else ()
+    params = {n: {**stage_params(n, on_task), **over.get(n, {})} for n in names}
     t = time.perf_counter()
     r, _ = run_stage(rectify, workdir / "rectify", recording=rec, ingest=ingest, **params["rectify"])
     times["rectify"] = time.perf_counter() - t
@@ -148,7 +144,7 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dic
     from aina_pipe.sim.recording import simulate_wild_recording
 
     seeds = {task: seed + demo for task, seed in WILD_000_SEEDS.items()}
-    rect_params = {**_stage_params("rectify"), **(overrides or {}).get("rectify", {})}
+    rect_params = {**stage_params("rectify"), **(overrides or {}).get("rectify", {})}
     render_for = {k: rect_params[k] for k in ("focal_scale", "width", "height", "min_depth_m")}  # as stages/simulate
     out = {}
     for task, n in frames.items():
@@ -157,9 +153,7 @@ def bench_sim_depth(workdir: Path, frames: dict[str, int | None], overrides: dic
                                 render_for_rectification=render_for)
         ingest = _sim_ingest_entry(folder)
         n = len(ingest["slam_left"])
-        import yaml
-
-        registry = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())
+        registry = task_config(task)
         tables_s = _time_rectification_tables(ingest, rect_params)
         try:  # the tables are cached now, as in a worker after its first recording from these glasses
             chain = _run_chain(ingest, workdir / f"chain-{task}", f"{task}-wild-{demo:03d}", overrides, task=registry)
@@ -399,7 +393,6 @@ def bench_sim_scene(workdir: Path, frames: int | None = None) -> dict:
     tracking and 3D object points (tracked from the ground-truth points in each view, lifted by
     the measured depth) against the ground truth in the robot base frame."""
     import cv2
-    import yaml
     import zarr
 
     sys.path.insert(0, str(REPO / "tests"))
@@ -421,13 +414,14 @@ def bench_sim_scene(workdir: Path, frames: int | None = None) -> dict:
         folder = workdir / f"scene-{task}"
         simulate_scene_recording(task, seed, folder, max_frames=frames)
         ingest = _sim_scene_ingest_entry(folder)
-        registry = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())
+        registry = task_config(task)
+        on_task = (f"task={task}",)
         rec, wd = {"id": f"{task}-scene-000"}, workdir / f"scene-chain-{task}"
         t = time.perf_counter()
-        h, _ = run_stage(hands2d, wd / "h", recording=rec, ingest=ingest, **_stage_params("hands2d"))
+        h, _ = run_stage(hands2d, wd / "h", recording=rec, ingest=ingest, **stage_params("hands2d", on_task))
         try:
             tri, tattrs = run_stage(triangulate, wd / "t", recording=rec, ingest=ingest, hands2d=h,
-                                    **_stage_params("triangulate"))
+                                    **stage_params("triangulate", on_task))
         except ValueError as exc:
             out[task] = {"seed": seed, "error": str(exc)}
             continue
@@ -444,7 +438,7 @@ def bench_sim_scene(workdir: Path, frames: int | None = None) -> dict:
                "triangulate_s": t_tri}
         try:
             seg, sattrs = run_stage(segment, wd / "s", recording=rec, task=registry, ingest=ingest, triangulate=tri,
-                                    **_stage_params("segment"))
+                                    **stage_params("segment", on_task))
         except ValueError as exc:
             res["segment_error"] = str(exc)
             out[task] = res
@@ -452,7 +446,7 @@ def bench_sim_scene(workdir: Path, frames: int | None = None) -> dict:
         views, _ = recording_views(ingest)
         t0 = int(sattrs["frame"])
         iou, taps, errs = {}, {}, []
-        tp, up = _stage_params("track"), _stage_params("unproject")
+        tp, up = stage_params("track", on_task), stage_params("unproject", on_task)
         landmarks = hand_in_frame(ingest, tri)[1] if tp["hand_occlusion"] else None
         O = np.asarray(gt["object_points"])[:frames]
         for vi, v in enumerate(views):

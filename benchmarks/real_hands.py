@@ -19,15 +19,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from stage_params import stage_params, task_config
 
 REPO = Path(__file__).resolve().parents[1]
 VRS = REPO.parent / "shared/data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
-
-
-def _params(stage: str) -> dict:
-    import yaml
-
-    return dict(yaml.safe_load((REPO / "pipeline.yaml").read_text())["stages"][stage].get("params") or {})
 
 
 def _mediapipe_missing() -> str | None:
@@ -72,6 +67,7 @@ def sim_scene_as_rgbd(sim_folder: Path, out: Path, *, detections: bool) -> Path:
 
 
 def _scene_chain(recording: dict, simulate, wd: Path, task: dict, hands2d_backend: str) -> dict:
+    on_task = (f"task={task['name']}",)
     sys.path.insert(0, str(REPO / "tests"))
     sys.path.insert(0, str(REPO))
     from stereo_fixtures import run_stage
@@ -84,22 +80,22 @@ def _scene_chain(recording: dict, simulate, wd: Path, task: dict, hands2d_backen
     from stages.unproject import unproject
 
     out, t = {}, time.perf_counter()
-    out["ingest"], _ = run_stage(ingest, wd / "i", recording=recording, simulate=simulate, **_params("ingest"))
+    out["ingest"], _ = run_stage(ingest, wd / "i", recording=recording, simulate=simulate, **stage_params("ingest", on_task))
     out["hands2d"], out["hands2d_attrs"] = run_stage(hands2d, wd / "h", recording=recording, ingest=out["ingest"],
-                                                     **{**_params("hands2d"), "backend": hands2d_backend})
+                                                     **{**stage_params("hands2d", on_task), "backend": hands2d_backend})
     out["triangulate"], out["triangulate_attrs"] = run_stage(triangulate, wd / "t", recording=recording,
                                                              ingest=out["ingest"], hands2d=out["hands2d"],
-                                                             **_params("triangulate"))
+                                                             **stage_params("triangulate", on_task))
     try:
         out["segment"], _ = run_stage(segment, wd / "s", recording=recording, task=task, ingest=out["ingest"],
-                                      triangulate=out["triangulate"], **_params("segment"))
+                                      triangulate=out["triangulate"], **stage_params("segment", on_task))
     except ValueError as exc:  # e.g. fingertips too sparse to pick the object
         out["error"] = str(exc)
         return out
     out["track"], _ = run_stage(track, wd / "k", recording=recording, ingest=out["ingest"], segment=out["segment"],
-                                triangulate=out["triangulate"], **_params("track"))
+                                triangulate=out["triangulate"], **stage_params("track", on_task))
     out["unproject"], _ = run_stage(unproject, wd / "u", recording=recording, ingest=out["ingest"],
-                                    track=out["track"], triangulate=out["triangulate"], **_params("unproject"))
+                                    track=out["track"], triangulate=out["triangulate"], **stage_params("unproject", on_task))
     out["seconds"] = time.perf_counter() - t
     return out
 
@@ -113,12 +109,11 @@ def _diff(a: np.ndarray, b: np.ndarray) -> dict:
 
 
 def bench_rgbd_scene(workdir: Path, frames: int | None = 25, task_name: str = "toaster", seed: int = 1000) -> dict:
-    import yaml
     import zarr
 
     from aina_pipe.sim.recording import simulate_scene_recording
 
-    task = yaml.safe_load((REPO / "data_registry" / f"{task_name}.yaml").read_text())
+    task = task_config(task_name)
     sim = workdir / "sim-scene"
     simulate_scene_recording(task_name, seed, sim, max_frames=frames)
     gt = zarr.open_group(str(sim / "gt.zarr"), mode="r")
