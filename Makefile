@@ -24,7 +24,7 @@ LEROBOT_STAMP := $(LEROBOT_VENV)/.installed
 # FFmpeg's shared libraries: torchcodec, LeRobot's video decoder, loads them from the system
 LEROBOT_DEBIAN_LIBS ?= libavdevice59 libavfilter8 libavformat59 libavcodec59 libavutil57 libswscale6 libswresample4
 
-.PHONY: setup system-libs lerobot-venv dataset stage inspect train eval ablation export status test test-lerobot bench chaos clean
+.PHONY: setup system-libs lerobot-venv dataset stage inspect train eval ablation export status test test-lerobot bench bench-full bench-docs chaos clean
 
 setup: $(STAMP)
 
@@ -87,8 +87,16 @@ test: setup
 test-lerobot: setup lerobot-venv  ## the LeRobot export tests, with LeRobot's venv built first
 	AINA_LEROBOT_TESTS=1 $(BIN)/python -m pytest -q tests/test_lerobot_export.py
 
-bench: setup              ## figures to benchmarks/results.json
-	$(BIN)/python benchmarks/run.py --out benchmarks/results.json
+bench: setup              ## the default tier (<= 15 min on 2 cores) to benchmarks/results.json, then docs/benchmarks.md
+	$(BIN)/python benchmarks/run.py --tier default $(ARGS)
+	$(BIN)/python benchmarks/docs.py
+
+bench-full: setup         ## the full tier (hours) to benchmarks/results-full.json, then docs/benchmarks.md
+	$(BIN)/python benchmarks/run.py --tier full $(ARGS)
+	$(BIN)/python benchmarks/docs.py
+
+bench-docs:               ## docs/benchmarks.md from the benchmark JSON (no setup: the standard library only)
+	$(PYTHON) benchmarks/docs.py
 
 chaos: setup              ## kill, corrupt and misuse the toy project; a table of tried / survived / lost
 	$(BIN)/python tests/chaos/run.py $(ARGS)

@@ -1,5 +1,13 @@
-"""`make bench`: engine figures written to a JSON file (default benchmarks/results.json).
+"""`make bench` (the default tier, ≤ 15 min on 2 cores) and `make bench-full`: figures written to
+benchmarks/results.json and benchmarks/results-full.json; `benchmarks/docs.py` turns them into
+docs/benchmarks.md.
 
+The default tier: the engine figures below and one in-scene + one wild demo per task through the
+whole pipeline (benchmarks/pipeline.py). The full tier: the simulator, every registry demo's
+physics, the perception evaluation against the simulator's truth, alignment, policy, IK, the
+scripted closed-loop baselines, the replay ceiling and Table I (the ablation, quick preset).
+
+Engine figures:
 - no-op `aina run` / `aina status` on a fully cached pipeline shaped like the dataset
   (7 per-recording stages x R recordings + 2 per-task stages), R = 51 and larger,
   wall time of the whole command (interpreter start included), median of repeats;
@@ -364,115 +372,165 @@ def bench_store(workdir: Path, mb: int = 200, codec: str = "auto", repeats: int 
     return res
 
 
+TIERS = ("default", "full")
+OUT = {"default": REPO / "benchmarks" / "results.json", "full": REPO / "benchmarks" / "results-full.json"}
+ABLATION = ("task=toaster", "preset=quick", "evaluate.obs=oracle")  # Table I: `make ablation` with these
+
+
+def engine_sections(results: dict, tmp: Path, recordings: list[int], repeats: int) -> None:
+    results["noop"] = []
+    for r in recordings:
+        row = bench_noop(r, repeats, tmp)
+        results["noop"].append(row)
+        print(f"no-op R={r:4d} ({row['entries']} entries): run {row['noop_run_s']:.3f} s, "
+              f"status {row['status_s']:.3f} s (cold run -j2 {row['cold_run_j2_s']:.1f} s)", flush=True)
+    if len(results["noop"]) > 1:
+        a, b = results["noop"][0], results["noop"][-1]
+        results["noop_growth"] = {
+            "entries_ratio": b["entries"] / a["entries"],
+            "run_time_ratio": b["noop_run_s"] / a["noop_run_s"],
+            "status_time_ratio": b["status_s"] / a["status_s"],
+            "run_ms_per_entry_marginal": 1e3 * (b["noop_run_s"] - a["noop_run_s"]) / (b["entries"] - a["entries"]),
+            "status_ms_per_entry_marginal": 1e3 * (b["status_s"] - a["status_s"]) / (b["entries"] - a["entries"]),
+        }
+    results["store"] = [bench_store(tmp, codec=c) for c in ("none", "auto")]
+    for s in results["store"]:
+        print(f"store ({s['codec']}): write {s['store_write_MBps']:.0f} MB/s vs numpy {s['numpy_save_MBps']:.0f} "
+              f"(ratio {s['write_ratio_store_over_numpy']:.2f}); read {s['store_read_MBps']:.0f} vs "
+              f"{s['numpy_load_MBps']:.0f} (ratio {s['read_ratio_store_over_numpy']:.2f})", flush=True)
+    results["read_checksum_overhead"] = ro = bench_read_checksum_overhead(tmp)
+    print("crc32c read overhead (with / without, paired median; fastest): " + ", ".join(
+        f"{c} {ro[c]['ratio_with_over_without']:.3f}; {ro[c]['ratio_fastest']:.3f}" for c in ("none", "auto")),
+          flush=True)
+    results["executors"] = e = bench_executors(tmp)
+    print(f"executors: -j1 {e['local_j1_s']:.1f} s, -j2 {e['local_j2_s']:.1f} s (x{e['speedup_local_j2']:.2f})"
+          + (f", dask -j2 {e['dask_j2_s']:.1f} s" if "dask_j2_s" in e else "")
+          + "; overhead ms/task " + ", ".join(f"{k[21:]} {v:.0f}" for k, v in e.items() if k.startswith("overhead")),
+          flush=True)
+    results["remote"] = bench_remote(tmp)
+    print(f"remote: {results['remote']}", flush=True)
+
+
+def pipeline_section(results: dict, cache_dir: Path) -> None:
+    from pipeline import bench_pipeline
+
+    results["pipeline"] = p = bench_pipeline(cache_dir)
+    for task, v in p["tasks"].items():
+        print(f"pipeline {task}: {v['wall_s']:.0f} s ({v['executed']} entries), stage s {v['stage_s']}; "
+              f"train {v.get('train')}; evaluate {v.get('evaluate')}"
+              + (f"; failed {v['failed']}" if v["failed"] else ""), flush=True)
+
+
+def simulation_sections(results: dict, tmp: Path) -> None:
+    results["simulation"] = bench_simulation(tmp)
+    print(f"simulation: {results['simulation']}", flush=True)
+    results["demo_success"] = bench_demo_success()
+    print("simulated demos doing their task: " + ", ".join(
+        f"{t} {v['success']}/{v['n']} (failed {v['failed']})" for t, v in results["demo_success"].items()), flush=True)
+
+
+def perception_section(results: dict, tmp: Path) -> None:
+    from perception import bench_perception
+
+    results["perception"] = p = bench_perception(tmp / "perception")
+    print("stereo, Motorcycle bad-2.0 (missing = error): " + ", ".join(
+        f"{k} {v['bad']:.3f} (density {v['density']:.2f}, {v['ms_per_pair']:.0f} ms)"
+        for k, v in p["motorcycle"].items() if isinstance(v, dict)), flush=True)
+    for task, v in p["sim_depth"].items():
+        if "error" in v:
+            print(f"depth, simulated {task}: {v['error']}", flush=True)
+            continue
+        print(f"depth, simulated {task}: median |rel| {v['median_abs_rel']:.4f}, density "
+              f"{v['density_gt_0.3_1.0m']:.2f}; rectify + disparity + depth {v['stereo_frames_per_s']:.1f} "
+              f"frames/s ({v['stereo_frames_per_s_with_tables']:.1f} with the {v['rectify_tables_s']:.1f} s "
+              f"remap tables); frames/s per stage {v['stage_frames_per_s']}", flush=True)
+    print(f"aria sample: {p['aria_sample']}", flush=True)
+    pc = p["perturbed_calibration"]
+    print(f"calibration turned 0.3-1.0 deg ({pc['task']}, {pc['frames']} frames): true calibration "
+          f"{pc['true_calibration']}; {pc['summary']}", flush=True)
+
+
+def learning_sections(results: dict) -> None:
+    from align import bench_alignment_method, bench_alignment_pipeline
+    from evaluation import bench_evaluation, bench_replay_ceiling, sweep_contact_thresholds
+    from policy import bench_policy
+    from robot import bench_robot
+    from training import bench_training
+
+    results["alignment"] = al = {"method_aina": bench_alignment_method(fit_prompts="all"),
+                                 "method_refined": bench_alignment_method(refine_search_deg=90.0),
+                                 "pipeline_quick": bench_alignment_pipeline("quick")}
+    for mode, per_task in al.items():
+        print(f"alignment {mode}: " + ", ".join(
+            f"{t} yaw {v.get('yaw_abs_deg_median', float('nan')):.1f}° (max {v.get('yaw_abs_deg_max', float('nan')):.1f}°), "
+            f"translation {100 * v.get('translation_m_median', float('nan')):.1f} cm" for t, v in per_task.items()), flush=True)
+    results["policy"] = bench_policy()
+    results["training"] = tr = bench_training("quick")
+    for t, v in tr.items():
+        print(f"training {t} (quick): " + ", ".join(f"{k} ADE {x.get('val_ade_cm')}" for k, x in v.items()), flush=True)
+    results["robot"] = bench_robot()
+    print(f"robot: {json.dumps({k: v for k, v in results['robot'].items() if not isinstance(v, dict)})}", flush=True)
+    results["evaluation"] = ev = bench_evaluation(range(10))
+    results["replay_ceiling"] = rc = bench_replay_ceiling("quick")
+    results["contact_threshold_sweep"] = sweep_contact_thresholds()
+    for t, v in rc.items():
+        print(f"replay ceiling {t} (quick): {v.get('successes')}/{v.get('n')}", flush=True)
+    for t, v in ev["tasks"].items():
+        print(f"closed loop {t}: " + ", ".join(f"{k} {v[k]['successes']}/{v[k]['n']}" for k in (
+            "replay_relative", "replay_pose", "replay_pose_perception", "human_relative", "hold_still")
+            if k in v) + f"; ms/step oracle {v['timing']['ms_step_without_policy']['median']}"
+            + (f", perception {v['timing_perception']['ms_step_without_policy']['median']}"
+               if "timing_perception" in v else ""), flush=True)
+
+
+def ablation_section(results: dict, jobs: int = 2) -> None:
+    from aina_pipe.evaluation.ablation import run_ablation
+
+    report = run_ablation(list(ABLATION), jobs=jobs)
+    results["ablation"] = {"overrides": list(ABLATION), "task": report["task"], "rows": report["rows"]}
+    print("Table I: " + ", ".join(f"{r['variant']} {r.get('successes')}/{r.get('n')}" for r in report["rows"]),
+          flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--out", default=str(REPO / "benchmarks" / "results.json"))
-    ap.add_argument("--recordings", default="51,150,500")
+    ap.add_argument("--tier", choices=TIERS, default="default")
+    ap.add_argument("--out", default=None, help="default: benchmarks/results.json (results-full.json for --tier full)")
+    ap.add_argument("--recordings", default="51,150,500", help="no-op DAG sizes (default tier)")
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--skip-perception", action="store_true", help="engine figures only")
-    ap.add_argument("--skip-learning", action="store_true", help="no alignment / robot / policy figures")
+    ap.add_argument("--cache-dir", default=None, help="the default tier's pipeline cache, kept (default: a temporary one)")
+    ap.add_argument("--skip-perception", action="store_true", help="full tier: no perception evaluation")
+    ap.add_argument("--skip-learning", action="store_true", help="full tier: no alignment / robot / policy / Table I")
     args = ap.parse_args()
-    results = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "host": platform.node()},
+    sys.path.insert(0, str(REPO))
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("AINA_PROJECT", str(REPO))
+    t0 = time.perf_counter()
+    results = {"tier": args.tier,
+               "machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "host": platform.node()},
                "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+               "load_average_at_start": list(os.getloadavg()),
                "reference": {"dvc_repro_noop_s": 3.8, "dvc_status_s": 1.8,
                              "note": "DVC on a DAG of the 51-recording shape, measured on this machine kind "
                                      "(the reference DVC figures the project was designed against)"}}
     with tempfile.TemporaryDirectory(prefix="aina-bench-") as tmp:
         tmp = Path(tmp)
-        results["noop"] = []
-        for r in [int(x) for x in args.recordings.split(",")]:
-            row = bench_noop(r, args.repeats, tmp)
-            results["noop"].append(row)
-            print(f"no-op R={r:4d} ({row['entries']} entries): run {row['noop_run_s']:.3f} s, "
-                  f"status {row['status_s']:.3f} s (cold run -j2 {row['cold_run_j2_s']:.1f} s)", flush=True)
-        if len(results["noop"]) > 1:
-            a, b = results["noop"][0], results["noop"][-1]
-            results["noop_growth"] = {
-                "entries_ratio": b["entries"] / a["entries"],
-                "run_time_ratio": b["noop_run_s"] / a["noop_run_s"],
-                "status_time_ratio": b["status_s"] / a["status_s"],
-                "run_ms_per_entry_marginal": 1e3 * (b["noop_run_s"] - a["noop_run_s"]) / (b["entries"] - a["entries"]),
-                "status_ms_per_entry_marginal": 1e3 * (b["status_s"] - a["status_s"]) / (b["entries"] - a["entries"]),
-            }
-        results["store"] = [bench_store(tmp, codec=c) for c in ("none", "auto")]
-        results["read_checksum_overhead"] = ro = bench_read_checksum_overhead(tmp)
-        print("crc32c read overhead (with / without, paired median; fastest): " + ", ".join(
-            f"{c} {ro[c]['ratio_with_over_without']:.3f}; {ro[c]['ratio_fastest']:.3f}" for c in ("none", "auto")),
-              flush=True)
-        results["executors"] = bench_executors(tmp)
-        e = results["executors"]
-        print(f"executors: -j1 {e['local_j1_s']:.1f} s, -j2 {e['local_j2_s']:.1f} s (x{e['speedup_local_j2']:.2f})"
-              + (f", dask -j2 {e['dask_j2_s']:.1f} s" if "dask_j2_s" in e else "")
-              + "; overhead ms/task " + ", ".join(f"{k[21:]} {v:.0f}" for k, v in e.items() if k.startswith("overhead")),
-              flush=True)
-        results["simulation"] = bench_simulation(tmp)
-        print(f"simulation: {results['simulation']}", flush=True)
-        results["demo_success"] = bench_demo_success()
-        print("simulated demos doing their task: " + ", ".join(
-            f"{t} {v['success']}/{v['n']} (failed {v['failed']})" for t, v in results["demo_success"].items()), flush=True)
-        results["remote"] = bench_remote(tmp)
-        print(f"remote: {results['remote']}", flush=True)
-        if not args.skip_perception:
-            from perception import bench_perception
-
-            results["perception"] = p = bench_perception(tmp / "perception")
-            print("stereo, Motorcycle bad-2.0 (missing = error): " + ", ".join(
-                f"{k} {v['bad']:.3f} (density {v['density']:.2f}, {v['ms_per_pair']:.0f} ms)"
-                for k, v in p["motorcycle"].items() if isinstance(v, dict)), flush=True)
-            for task, v in p["sim_depth"].items():
-                if "error" in v:
-                    print(f"depth, simulated {task}: {v['error']}", flush=True)
-                    continue
-                print(f"depth, simulated {task}: median |rel| {v['median_abs_rel']:.4f}, density "
-                      f"{v['density_gt_0.3_1.0m']:.2f}; rectify + disparity + depth {v['stereo_frames_per_s']:.1f} "
-                      f"frames/s ({v['stereo_frames_per_s_with_tables']:.1f} with the {v['rectify_tables_s']:.1f} s "
-                      f"remap tables); frames/s per stage {v['stage_frames_per_s']}", flush=True)
-            print(f"aria sample: {p['aria_sample']}", flush=True)
-            pc = p["perturbed_calibration"]
-            print(f"calibration turned 0.3-1.0 deg ({pc['task']}, {pc['frames']} frames): true calibration "
-                  f"{pc['true_calibration']}; {pc['summary']}", flush=True)
-        if not args.skip_learning:
-            from align import bench_alignment_method, bench_alignment_pipeline
-            from robot import bench_robot
-
-            results["alignment"] = al = {"method_aina": bench_alignment_method(fit_prompts="all"),
-                                         "method_refined": bench_alignment_method(refine_search_deg=90.0),
-                                         "pipeline_quick": bench_alignment_pipeline("quick")}
-            for mode, per_task in al.items():
-                print(f"alignment {mode}: " + ", ".join(
-                    f"{t} yaw {v.get('yaw_abs_deg_median', float('nan')):.1f}° (max {v.get('yaw_abs_deg_max', float('nan')):.1f}°), "
-                    f"translation {100 * v.get('translation_m_median', float('nan')):.1f} cm" for t, v in per_task.items()), flush=True)
-            from policy import bench_policy
-            from training import bench_training
-
-            results["policy"] = bench_policy()
-            results["training"] = tr = bench_training("quick")
-            for t, v in tr.items():
-                print(f"training {t} (quick): " + ", ".join(f"{k} ADE {x.get('val_ade_cm')}" for k, x in v.items()), flush=True)
-            results["robot"] = bench_robot()
-            print(f"robot: {json.dumps({k: v for k, v in results['robot'].items() if not isinstance(v, dict)})}", flush=True)
-            from evaluation import bench_evaluation
-
-            from evaluation import bench_replay_ceiling, sweep_contact_thresholds
-
-            results["evaluation"] = ev = bench_evaluation(range(10))
-            results["replay_ceiling"] = rc = bench_replay_ceiling("quick")
-            results["contact_threshold_sweep"] = sweep_contact_thresholds()
-            for t, v in rc.items():
-                print(f"replay ceiling {t} (quick): {v.get('successes')}/{v.get('n')}", flush=True)
-            for t, v in ev["tasks"].items():
-                print(f"closed loop {t}: " + ", ".join(f"{k} {v[k]['successes']}/{v[k]['n']}" for k in (
-                    "replay_relative", "replay_pose", "replay_pose_perception", "human_relative", "hold_still")
-                    if k in v) + f"; ms/step oracle {v['timing']['ms_step_without_policy']['median']}"
-                    + (f", perception {v['timing_perception']['ms_step_without_policy']['median']}"
-                       if "timing_perception" in v else ""), flush=True)
-        for s in results["store"]:
-            print(f"store ({s['codec']}): write {s['store_write_MBps']:.0f} MB/s vs numpy {s['numpy_save_MBps']:.0f} "
-                  f"(ratio {s['write_ratio_store_over_numpy']:.2f}); read {s['store_read_MBps']:.0f} vs "
-                  f"{s['numpy_load_MBps']:.0f} (ratio {s['read_ratio_store_over_numpy']:.2f})", flush=True)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(results, indent=1))
-    print(f"wrote {args.out}")
+        if args.tier == "default":
+            engine_sections(results, tmp, [int(x) for x in args.recordings.split(",")], args.repeats)
+            pipeline_section(results, Path(args.cache_dir) if args.cache_dir else tmp / "pipeline-cache")
+        else:
+            simulation_sections(results, tmp)
+            if not args.skip_perception:
+                perception_section(results, tmp)
+            if not args.skip_learning:
+                learning_sections(results)
+                ablation_section(results)
+    results["wall_s"] = round(time.perf_counter() - t0, 1)
+    results["load_average_at_end"] = list(os.getloadavg())
+    out = Path(args.out) if args.out else OUT[args.tier]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=1))
+    print(f"wrote {out} ({results['wall_s'] / 60:.1f} min)")
 
 
 if __name__ == "__main__":
