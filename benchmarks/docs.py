@@ -23,8 +23,8 @@ PROTOCOL = """\
   records the load average at its start and end.
 - **Tiers.** `make bench` (the default tier, ≤ 15 min on 2 cores) measures the engine and runs one
   in-scene and one in-the-wild demo per task (the quick preset's `scene-000` and `wild-000`)
-  through the whole pipeline in a cold cache: perception, alignment, a 200-step training (the
-  wild demo held out), the replay and 10 oracle episodes; it writes `benchmarks/results.json`.
+  through the whole pipeline in a cold cache: perception, alignment, a 200-step training on both
+  demos, the replay and 10 oracle episodes; it writes `benchmarks/results.json`.
   `make bench-full` (hours) measures the simulator, every registry demo's physics, perception
   against the simulator's truth, alignment, the policy, IK, the scripted closed-loop baselines,
   the replay ceiling and Table I, and writes `benchmarks/results-full.json`. Both then regenerate
@@ -84,12 +84,13 @@ def run_line(res: dict | None, name: str) -> str:
 
 # --- default tier ---------------------------------------------------------------------------------
 
-def engine(res: dict | None) -> str:
+def engine(res: dict | None, large: dict | None = None) -> str:
+    """``large``: the full tier's no-op row at 500 recordings, when measured."""
     if not res or "noop" not in res:
         return NOT_MEASURED
-    noop = res["noop"]
-    rows = [[f"no-op `aina run` / `aina status`, {r['recordings']} recordings × 7 stages + 2 ({r['entries']} entries)",
-             f"{f(r['noop_run_s'], '.2f')} s / {f(r['status_s'], '.2f')} s"] for r in noop]
+    noop = res["noop"] + ([{**large, "tier": " (`make bench-full`)"}] if large else [])
+    rows = [[f"no-op `aina run` / `aina status`, {r['recordings']} recordings × 7 stages + 2 ({r['entries']} entries)"
+             + r.get("tier", ""), f"{f(r['noop_run_s'], '.2f')} s / {f(r['status_s'], '.2f')} s"] for r in noop]
     ref = res.get("reference") or {}
     rows[0][1] += f" (DVC on the same shape: `repro` {ref.get('dvc_repro_noop_s')} s, `status` {ref.get('dvc_status_s')} s)"
     g = res.get("noop_growth")
@@ -147,8 +148,9 @@ def pipeline(res: dict | None) -> str:
         ["alignment, wild-000: yaw; translation at the object centroid"] + [
             f"{f(get(T[t], 'alignment', 'yaw_abs_deg_median'), '.2f')}°; "
             f"{f(get(T[t], 'alignment', 'translation_m_median'), '.2f', 100)} cm" for t in tasks],
-        ["policy val ADE / FDE (cm), wild-000 held out"] + [
-            f"{f(get(T[t], 'train', 'val_ade_cm'), '.1f')} / {f(get(T[t], 'train', 'val_fde_cm'), '.1f')}" for t in tasks],
+        ["training: windows; windows/s"] + [
+            f"{get(T[t], 'train', 'train_windows', default='—')}; {f(get(T[t], 'train', 'train_windows_per_s'), '.0f')}"
+            for t in tasks],
         [f"oracle evaluation ({get(T[tasks[0]], 'evaluate', 'n', default='?')} episodes)"] + [
             rate(T[t].get("evaluate")) for t in tasks],
     ]
@@ -344,7 +346,7 @@ def closed_loop(res: dict | None) -> str:
 
 def render(default: dict | None, full: dict | None, by_hand: str) -> str:
     sections = [  # (title, body, the command that measures it)
-        ("Engine", engine(default), "make bench"),
+        ("Engine", engine(default, get(full, "noop_large")), "make bench"),
         ("One demo per task through the pipeline", pipeline(default), "make bench"),
         ("Simulation", simulation(full), "make bench-full"),
         ("Perception", perception(full), "make bench-full"),

@@ -4,8 +4,8 @@ evaluation), built by the engine as `aina run evaluate` builds it, in one cold c
 
 Per task: the wall time of the build and the stage time per stage (from the run's outcomes), the
 segment IoU of the wild demo against the simulator's masks, the alignment errors against the true
-transform, the policy's validation error (the wild demo is the held-out one) and the oracle
-evaluation's success. Standalone: `.venv/bin/python benchmarks/pipeline.py [--cache-dir DIR]`.
+transform, the training's windows and speed (both demos train: one wild demo leaves none to hold
+out) and the oracle evaluation's success. Standalone: `.venv/bin/python benchmarks/pipeline.py [--cache-dir DIR]`.
 """
 from __future__ import annotations
 
@@ -44,7 +44,8 @@ def bench_pipeline(cache_dir: Path, tasks: tuple[str, ...] = TASKS, jobs: int = 
         row["alignment"] = {k: v for k, v in align.items() if k != "failed"}
         trained, evaluated = ctx.entry("train"), ctx.entry("evaluate")
         if trained is not None:
-            row["train"] = {**{k: trained.attrs.get(k) for k in TRAIN_ATTRS}, "wall_s": trained.timings.get("wall_s")}
+            row["train"] = {**{k: trained.attrs.get(k) for k in TRAIN_ATTRS},
+                            **{k: trained.timings.get(k) for k in ("wall_s", "train_windows_per_s")}}
         if evaluated is not None:
             a = evaluated.attrs
             row["evaluate"] = {k: a.get(k) for k in ("successes", "n", "success_rate", "wilson_95", "obs")}

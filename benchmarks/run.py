@@ -496,7 +496,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--tier", choices=TIERS, default="default")
     ap.add_argument("--out", default=None, help="default: benchmarks/results.json (results-full.json for --tier full)")
-    ap.add_argument("--recordings", default="51,150,500", help="no-op DAG sizes (default tier)")
+    ap.add_argument("--recordings", default="51,150", help="no-op DAG sizes (default tier; the full tier adds 500)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--cache-dir", default=None, help="the default tier's pipeline cache, kept (default: a temporary one)")
     ap.add_argument("--skip-perception", action="store_true", help="full tier: no perception evaluation")
@@ -519,6 +519,7 @@ def main() -> None:
             engine_sections(results, tmp, [int(x) for x in args.recordings.split(",")], args.repeats)
             pipeline_section(results, Path(args.cache_dir) if args.cache_dir else tmp / "pipeline-cache")
         else:
+            results["noop_large"] = bench_noop(500, args.repeats, tmp)
             simulation_sections(results, tmp)
             if not args.skip_perception:
                 perception_section(results, tmp)

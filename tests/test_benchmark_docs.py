@@ -42,11 +42,13 @@ def test_partial_json_renders_what_it_has():
                "pipeline": {"overrides": ["preset=quick"], "tasks": {"toaster": {
                    "wall_s": 300.0, "executed": 20, "stage_s": {"simulate": 40.0, "track": 10.0}, "failed": [],
                    "evaluate": {"successes": 3, "n": 10, "wilson_95": [0.1, 0.6]}}}}}
-    full = {"ablation": {"overrides": ["task=toaster"], "task": "toaster",
+    full = {"noop_large": {"recordings": 500, "entries": 3502, "noop_run_s": 0.33, "status_s": 0.28},
+            "ablation": {"overrides": ["task=toaster"], "task": "toaster",
                          "rows": [{"variant": "aina", "row": "AINA", "successes": 13, "n": 50, "paper": 0.86},
                                   {"variant": "wild_only", "row": "In-The-Wild Only", "error": "train[toaster]: boom"}]}}
     page = docs.render(default, full, "")
     assert "| no-op `aina run` / `aina status`, 51 recordings × 7 stages + 2 (359 entries) | 0.16 s / 0.12 s" in page
+    assert "(3502 entries) (`make bench-full`) | 0.33 s / 0.28 s" in page
     assert "3/10 (10–60%)" in page and "| 40 s |" in page and "| 10 s |" in page
     assert "| AINA | 13/50 | 86% |" in page and "train[toaster]: boom" in page
     assert "Not measured: `make bench-full` has not written its JSON." in page  # perception etc.
