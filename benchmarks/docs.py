@@ -103,10 +103,12 @@ def engine(res: dict | None, large: dict | None = None) -> str:
                                                      f"read {f(s['read_ratio_store_over_numpy'], '.2f')}"])
     ro = res.get("read_checksum_overhead")
     if ro:
-        rows.append(["read with / without the crc32c codec (`none`; `auto`), paired median",
-                     f"{f(get(ro, 'none', 'ratio_with_over_without'), '.3f')}; "
-                     f"{f(get(ro, 'auto', 'ratio_with_over_without'), '.3f')} (crc32c alone "
-                     f"{f(ro.get('megabytes', 0) / 1e3 / ro['crc32c_alone_s'] if ro.get('crc32c_alone_s') else None, '.1f')} GB/s)"])
+        def crc(codec):  # through the entry (the read path stages use); an older JSON has one path per codec
+            r = get(ro, codec, "entry") or get(ro, codec) or {}
+            return f"{f(r.get('ratio_with_over_without'), '.3f')} (CPU {f(r.get('ratio_cpu'), '.3f')})"
+        alone = ro.get("megabytes", 0) / 1e3 / ro["crc32c_alone_s"] if ro.get("crc32c_alone_s") else None
+        rows.append(["read with / without the crc32c codec through the entry, `cache.codec=none`; `auto` "
+                     "(paired wall-time median)", f"{crc('none')}; {crc('auto')}; crc32c alone {f(alone, '.1f')} GB/s"])
     e = res.get("executors")
     if e:
         rows.append([f"CPU-bound stage, {e['items']} items × {e['cpu_seconds_per_item']} s: `-j 1` → `-j 2`",
