@@ -60,7 +60,7 @@ def test_a_failing_item_under_dask_fails_alone_and_skips_its_dependents(toy):
 def _run_killing_one_worker(toy, monkeypatch, retries):
     """Run the toy pipeline in-process on DaskExecutor(2) and SIGKILL the worker process running
     the first smooth task 0.5 s after it started (each smooth task runs ~2.4 s)."""
-    from aina_pipe.engine.dask_executor import DaskExecutor
+    from aina_pipe.engine.executors.dask import DaskExecutor
     from aina_pipe.engine.runner import run_pipeline
 
     for k, v in toy.env.items():
@@ -119,7 +119,7 @@ def test_a_worker_death_beyond_the_retries_fails_that_job_and_skips_its_dependen
     assert summary.exit_code == 1
     failure = json.loads((toy.cache / "failures" / "demo" / "smooth" / f"{item}.json").read_text())
     assert "worker died" in failure["error"]
-    # Dask also blames a task that was only waiting on the dead worker (see dask_executor's
+    # Dask also blames a task that was only waiting on the dead worker (see executors/dask.py's
     # docstring): every failure is a worker death, its dependents are skipped, the rest is done
     failed = {k for k, o in by.items() if o.status == "failed"}
     assert all("worker died" in by[k].error for k in failed)

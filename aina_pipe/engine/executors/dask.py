@@ -9,7 +9,7 @@ this process see under the same paths (a local cluster, or a shared mount).
 Behaviour, in the same terms as `LocalExecutor`:
 
 - **Skips.** A task whose upstream result is not "done" does not run its stage; it returns a
-  "skipped" result naming that upstream (as `executors.skipped`), and so on down the chain.
+  "skipped" result naming that upstream (as `base.skipped`), and so on down the chain.
 - **Stage errors** are caught by `run_job` and come back as a "failed" result; they are not
   retried (re-running a deterministic error is wasted time).
 - **Retries** (`executor.retries`, default 2) cover what escapes `run_job`: an exception in
@@ -58,6 +58,7 @@ import threading
 import uuid
 from typing import Callable
 
+from aina_pipe.engine.executors.base import failed, skipped
 from aina_pipe.engine.job import JobResult, JobSpec, run_job
 
 _PROCESS_LOCK = threading.Lock()  # one run_job per worker process at a time (see module docstring)
@@ -65,8 +66,6 @@ _PROCESS_LOCK = threading.Lock()  # one run_job per worker process at a time (se
 
 def _run_task(spec: JobSpec, topic: str | None, upstream_labels: list[str], *upstream_results) -> JobResult:
     """The Dask task of one job (a top-level function, so workers import it by reference)."""
-    from aina_pipe.engine.executors import skipped
-
     for label, result in zip(upstream_labels, upstream_results):
         if getattr(result, "status", None) != "done":
             return skipped(spec, label)
@@ -103,10 +102,6 @@ def _topological(jobs: dict[str, JobSpec], ups: dict[str, list[str]]) -> list[st
         if j not in seen:
             visit(j)
     return order
-
-
-def _failed(spec: JobSpec, error: str) -> JobResult:
-    return JobResult(spec.stage, spec.item, spec.key, "failed", error=error)
 
 
 class DaskExecutor:
@@ -168,11 +163,6 @@ class DaskExecutor:
         import queue
 
         ups = {j: sorted(set(deps.get(j, ())) & set(jobs)) for j in jobs}
-        dependents: dict[str, list[str]] = {j: [] for j in jobs}
-        for j, us in ups.items():
-            for u in us:
-                dependents[u].append(j)
-
         client, cluster = self._connect()
         self.client = client
         events: queue.Queue = queue.Queue()
@@ -180,74 +170,18 @@ class DaskExecutor:
         topic = f"aina-start-{run}"
         try:
             client.subscribe_topic(topic, lambda event: events.put(("start", event[1])))
-            futures, job_of_key, label_job = {}, {}, {jobs[j].label: j for j in jobs}
-            for j in _topological(jobs, ups):
-                spec = jobs[j]
-                key = f"{spec.stage}-{spec.item}-{spec.key[:8]}-{run}"
-                futures[j] = client.submit(_run_task, spec, topic, [jobs[u].label for u in ups[j]],
-                                           *(futures[u] for u in ups[j]), key=key, pure=False,
-                                           retries=self.retries)
-                job_of_key[key] = j
+            futures, job_of_key = self._submit(client, jobs, ups, topic, run)
             threading.Thread(target=self._feed, args=(client, list(futures.values()), events),
                              name="aina-dask-results", daemon=True).start()
-
-            started: set[str] = set()
-            status: dict[str, str] = {}
-            deferred: list[tuple] = []
-            waiting_dependents = {j: len(dependents[j]) for j in jobs}
-
-            def report(j: str, result: JobResult) -> None:
-                if result.status != "skipped" and j not in started:
-                    started.add(j)
-                    on_start(jobs[j])
-                status[j] = result.status
-                on_result(result)
-                # drop the future once nothing else needs its result, so a later worker death
-                # does not make Dask recompute a finished job
-                for u in ups[j]:
-                    waiting_dependents[u] -= 1
-                    if not waiting_dependents[u] and u in status:
-                        futures.pop(u, None)
-                if not waiting_dependents[j]:
-                    futures.pop(j, None)
-
-            while len(status) < len(jobs):
+            reports = _Reports(jobs, ups, futures, on_start, on_result)
+            while not reports.complete():
                 kind, *payload = events.get()
                 if kind == "start":
-                    msg = payload[0]
-                    j = label_job.get(msg.get("label")) if isinstance(msg, dict) else None
-                    if j is None:
-                        continue
-                    self.where[msg["label"]] = {"worker": msg.get("worker"), "pid": msg.get("pid")}
-                    if j not in started and j not in status:
-                        started.add(j)
-                        on_start(jobs[j])
+                    reports.started_on_worker(payload[0], self.where)
                 elif kind == "done":
-                    fut, res = payload
-                    j = job_of_key.get(fut.key)
-                    if j is None or j in status:
-                        continue
-                    result = self._result(jobs, ups, j, fut, res, status, fut.key)
-                    if result is None:  # erred, but the upstream that erred it is not reported yet
-                        deferred.append((j, fut, res))
-                        continue
-                    report(j, result)
-                    progress = True
-                    while progress and deferred:  # re-examine what waited for an upstream's report
-                        progress = False
-                        for item in list(deferred):
-                            dj, dfut, dres = item
-                            r = None if dj in status else self._result(jobs, ups, dj, dfut, dres, status, dfut.key)
-                            if dj in status or r is not None:
-                                deferred.remove(item)
-                                if r is not None:
-                                    report(dj, r)
-                                    progress = True
+                    reports.finished(job_of_key.get(payload[0].key), *payload)
                 else:  # the feeder ended: whatever is not reported cannot be waited for any more
-                    why = payload[0] or "no result came back from the Dask scheduler"
-                    for j in jobs:
-                        if j not in status:
-                            report(j, _failed(jobs[j], f"lost: {why}"))
+                    reports.lost(payload[0] or "no result came back from the Dask scheduler")
         finally:
             self.client = None
             for closing in (lambda: client.unsubscribe_topic(topic), client.close,
@@ -256,6 +190,20 @@ class DaskExecutor:
                     closing()
                 except Exception:
                     pass
+
+    def _submit(self, client, jobs: dict[str, JobSpec], ups: dict[str, list[str]], topic: str,
+                run: str) -> tuple[dict, dict[str, str]]:
+        """One Dask task per job, upstream first, each taking its upstream tasks' futures:
+        ({job id: future}, {Dask key: job id})."""
+        futures, job_of_key = {}, {}
+        for j in _topological(jobs, ups):
+            spec = jobs[j]
+            key = f"{spec.stage}-{spec.item}-{spec.key[:8]}-{run}"
+            futures[j] = client.submit(_run_task, spec, topic, [jobs[u].label for u in ups[j]],
+                                       *(futures[u] for u in ups[j]), key=key, pure=False,
+                                       retries=self.retries)
+            job_of_key[key] = j
+        return futures, job_of_key
 
     @staticmethod
     def _feed(client, futures: list, events) -> None:
@@ -275,14 +223,13 @@ class DaskExecutor:
     @staticmethod
     def _result(jobs, ups, j, fut, res, status, key) -> JobResult | None:
         """The JobResult of a finished future, or None when it must wait for an upstream's report."""
-        from aina_pipe.engine.executors import skipped
         from distributed import KilledWorker
 
         spec = jobs[j]
         if fut.status == "finished" and isinstance(res, JobResult):
             return res
         if fut.status != "error":
-            return _failed(spec, f"the Dask task was {fut.status} (scheduler connection lost or cluster shut down)")
+            return failed(spec, f"the Dask task was {fut.status} (scheduler connection lost or cluster shut down)")
         exc = res[1] if isinstance(res, tuple) and len(res) == 3 else res
         own_death = isinstance(exc, KilledWorker) and exc.task == key
         if not own_death:
@@ -295,6 +242,79 @@ class DaskExecutor:
                 return None
         if isinstance(exc, KilledWorker):
             last = getattr(exc.last_worker, "address", exc.last_worker)
-            return _failed(spec, f"worker died while running it ({exc.allowed_failures + 1} attempt(s): killed, "
+            return failed(spec, f"worker died while running it ({exc.allowed_failures + 1} attempt(s): killed, "
                                  f"out of memory or crashed; last worker {last}); gave up")
-        return _failed(spec, f"the Dask task raised {type(exc).__name__}: {exc}")
+        return failed(spec, f"the Dask task raised {type(exc).__name__}: {exc}")
+
+
+class _Reports:
+    """What one `execute` has reported: each job's start (once) and result (once, after its
+    upstream's), and the futures it still holds."""
+
+    def __init__(self, jobs: dict[str, JobSpec], ups: dict[str, list[str]], futures: dict,
+                 on_start: Callable[[JobSpec], None], on_result: Callable[[JobResult], None]):
+        self.jobs, self.ups, self.futures = jobs, ups, futures
+        self.on_start, self.on_result = on_start, on_result
+        self.label_job = {jobs[j].label: j for j in jobs}
+        self.started: set[str] = set()
+        self.status: dict[str, str] = {}
+        self.deferred: list[tuple] = []  # (job id, future, result) erred, waiting for an upstream's report
+        self.waiting_dependents = {j: 0 for j in jobs}
+        for us in ups.values():
+            for u in us:
+                self.waiting_dependents[u] += 1
+
+    def complete(self) -> bool:
+        return len(self.status) == len(self.jobs)
+
+    def started_on_worker(self, msg, where: dict[str, dict]) -> None:
+        """A task's start event: {"label", "worker", "pid"}."""
+        j = self.label_job.get(msg.get("label")) if isinstance(msg, dict) else None
+        if j is None:
+            return
+        where[msg["label"]] = {"worker": msg.get("worker"), "pid": msg.get("pid")}
+        if j not in self.started and j not in self.status:
+            self.started.add(j)
+            self.on_start(self.jobs[j])
+
+    def finished(self, j: str | None, fut, res) -> None:
+        """A finished future of job `j`: report it, or defer it until the upstream that erred it is."""
+        if j is None or j in self.status:
+            return
+        result = DaskExecutor._result(self.jobs, self.ups, j, fut, res, self.status, fut.key)
+        if result is None:
+            self.deferred.append((j, fut, res))
+            return
+        self.report(j, result)
+        progress = True
+        while progress and self.deferred:  # re-examine what waited for an upstream's report
+            progress = False
+            for item in list(self.deferred):
+                dj, dfut, dres = item
+                r = None if dj in self.status else DaskExecutor._result(self.jobs, self.ups, dj, dfut, dres,
+                                                                        self.status, dfut.key)
+                if dj in self.status or r is not None:
+                    self.deferred.remove(item)
+                    if r is not None:
+                        self.report(dj, r)
+                        progress = True
+
+    def lost(self, why: str) -> None:
+        for j in self.jobs:
+            if j not in self.status:
+                self.report(j, failed(self.jobs[j], f"lost: {why}"))
+
+    def report(self, j: str, result: JobResult) -> None:
+        if result.status != "skipped" and j not in self.started:
+            self.started.add(j)
+            self.on_start(self.jobs[j])
+        self.status[j] = result.status
+        self.on_result(result)
+        # drop the future once nothing else needs its result, so a later worker death
+        # does not make Dask recompute a finished job
+        for u in self.ups[j]:
+            self.waiting_dependents[u] -= 1
+            if not self.waiting_dependents[u] and u in self.status:
+                self.futures.pop(u, None)
+        if not self.waiting_dependents[j]:
+            self.futures.pop(j, None)

@@ -1,24 +1,10 @@
-"""Executors run a graph of jobs: {job id: JobSpec} with {job id: upstream job ids}.
-
-The runner knows only this interface, so a Dask executor is one more class.
-An executor calls `on_start(spec)` when a job starts and `on_result(result)` for
-every job (dependents of a failed job get a "skipped" result without running).
-"""
+"""The local executor: jobs in this process, in order, or in a pool of worker processes."""
 from __future__ import annotations
 
 import os
-from typing import Callable, Protocol
 
-from aina_pipe.engine.job import JobResult, JobSpec, run_job
-
-
-class Executor(Protocol):
-    def execute(self, jobs: dict[str, JobSpec], deps: dict[str, set[str]],
-                on_start: Callable[[JobSpec], None], on_result: Callable[[JobResult], None]) -> None: ...
-
-
-def skipped(spec: JobSpec, failed_upstream: str) -> JobResult:
-    return JobResult(spec.stage, spec.item, spec.key, "skipped", error=f"upstream {failed_upstream} failed")
+from aina_pipe.engine.executors.base import failed, skipped
+from aina_pipe.engine.job import run_job
 
 
 class _Graph:
@@ -83,7 +69,7 @@ class LocalExecutor:
 
         ctx = multiprocessing.get_context("forkserver")
         # workers fork from a server that has already imported the engine and zarr (~0.4 s each)
-        ctx.set_forkserver_preload(["aina_pipe.engine.executors", "aina_pipe.engine.job", "zarr", "numpy"])
+        ctx.set_forkserver_preload(["aina_pipe.engine.executors.local", "aina_pipe.engine.job", "zarr", "numpy"])
         pool = self._fresh_pool(None, ctx)
         running: dict = {}
         suspects: list[str] = []
@@ -116,9 +102,8 @@ class LocalExecutor:
                         if not isolated:
                             broken.append(job_id)
                             continue
-                        result = JobResult(spec.stage, spec.item, spec.key, "failed",
-                                           error="its worker process died while running it (killed by a signal, "
-                                                 "out of memory, or a crash in native code)")
+                        result = failed(spec, "its worker process died while running it (killed by a signal, "
+                                              "out of memory, or a crash in native code)")
                         pool = self._fresh_pool(pool, ctx)
                     on_result(result)
                     graph.finish(job_id, result.status == "done", on_result)
@@ -173,16 +158,3 @@ def _terminate_workers(pool, grace_s: float = 5.0) -> None:
         if p.is_alive():
             p.kill()
             p.join(timeout=grace_s)
-
-
-def make_executor(name: str, jobs: int, **options) -> Executor:
-    """The executor `executor.name` names, with its `executor.*` options (the local one ignores the dask ones)."""
-    from aina_pipe.engine.config import ConfigError
-
-    if name == "local":
-        return LocalExecutor(jobs)
-    if name == "dask":
-        from aina_pipe.engine.dask_executor import DaskExecutor
-
-        return DaskExecutor(jobs, **options)
-    raise ConfigError(f"unknown executor.name {name!r}; available: local, dask")
