@@ -486,7 +486,7 @@ def _cached_anywhere(ctx, stage: str) -> bool:
     remote = ctx.remote()
     key = plan_task(ctx.pipeline, ctx.store, ctx.root)[Node(stage, ctx.task)].key if remote else None
     try:
-        return bool(key) and remote.manifest_exists(stage, key)
+        return bool(key) and remote.has_entry(stage, key)
     except RemoteUnavailable:
         return False
 

@@ -141,7 +141,7 @@ def test_the_fast_manifest_checksum_is_the_canonical_one():
 
     from hypothesis import given, settings, strategies as st
 
-    from aina_pipe.engine.store import _manifest_checksum, _manifest_checksum_of
+    from aina_pipe.engine.store import _manifest_checksum_of, manifest_checksum
 
     leaves = st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5) \
         | st.sampled_from([1.0, -0.0, 2.0**63, 1e16, math.inf, -math.inf, math.nan])
@@ -152,6 +152,6 @@ def test_the_fast_manifest_checksum_is_the_canonical_one():
     @given(st.dictionaries(st.text(max_size=4), values, max_size=5))
     def agree(body):
         raw = json.dumps({**body, "checksum": "x"}, indent=1, sort_keys=True).encode()
-        assert _manifest_checksum_of(raw) == _manifest_checksum(json.loads(raw))
+        assert _manifest_checksum_of(raw) == manifest_checksum(json.loads(raw))
 
     agree()

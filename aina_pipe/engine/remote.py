@@ -25,7 +25,8 @@ from urllib.parse import unquote, urlsplit, urlunsplit
 
 from aina_pipe.engine.layout import CacheLayout, check_key, check_name
 from aina_pipe.engine.redact import redact_text, redact_url, url_secrets
-from aina_pipe.engine.store import Store, _manifest_checksum, file_crc32c
+from aina_pipe.engine.store import Store, brief, file_problems, manifest_checksum
+from aina_pipe.engine.tier import Tier
 
 
 class RemoteUnavailable(RuntimeError):
@@ -61,7 +62,9 @@ def _with_deadline(fn, seconds: float, what: str):
     return box.get("value")
 
 
-class RemoteTier:
+class RemoteTier(Tier):
+    """The remote tier at an fsspec URL (see the module docstring)."""
+
     def __init__(self, url: str, options: dict | None = None, *, timeout_s: float = 20.0, retries: int = 2):
         self.url = url.rstrip("/")
         self.display = redact_url(self.url)
@@ -121,7 +124,11 @@ class RemoteTier:
             return {n.rstrip("/").rsplit("/", 1)[-1] for n in names}
         return {k for k in self._call(f"list {stage}", ls) if len(k) == 64}
 
-    def manifest(self, stage: str, key: str) -> dict | None:
+    def has_entry(self, stage: str, key: str) -> bool:
+        return bool(self._call(f"stat {stage}/{key[:12]}",
+                               lambda: self.fs.exists(f"{self._entry(stage, key)}/{CacheLayout.MANIFEST}")))
+
+    def read_manifest(self, stage: str, key: str) -> dict | None:
         def cat():
             try:
                 return self.fs.cat_file(f"{self._entry(stage, key)}/{CacheLayout.MANIFEST}")
@@ -134,7 +141,7 @@ class RemoteTier:
             m = json.loads(raw)
         except ValueError:
             raise RemoteCorrupt(f"{stage}/{key[:12]}: remote manifest is not valid JSON") from None
-        if m.get("checksum") != _manifest_checksum(m) or m.get("key") != key or m.get("stage") != stage:
+        if m.get("checksum") != manifest_checksum(m) or m.get("key") != key or m.get("stage") != stage:
             raise RemoteCorrupt(f"{stage}/{key[:12]}: remote manifest fails its checksum")
         return m
 
@@ -142,7 +149,7 @@ class RemoteTier:
     def fetch(self, stage: str, key: str, store: Store) -> int:
         """Copy a remote entry into the local tier, verified. Returns bytes fetched.
         Raises RemoteCorrupt (and withdraws the remote manifest) if anything mismatches."""
-        m = self.manifest(stage, key)
+        m = self.read_manifest(stage, key)
         if m is None:
             raise FileNotFoundError(f"{stage}/{key[:12]} is not on {self.display}")
         staging = store.new_staging_dir()
@@ -158,20 +165,9 @@ class RemoteTier:
                 nbytes = sum(size for size, _ in m["files"].values())
                 self._call(f"download {stage}/{key[:12]}", lambda: self.fs.get(remote, local),
                            timeout=self.timeout_s + nbytes / 20e6)
-            bad = []
-            for rel in files:
-                p = staging / rel
-                size, crc = m["files"][rel]
-                if not p.is_file():
-                    bad.append(f"{rel} missing")
-                elif p.stat().st_size != size:
-                    bad.append(f"{rel} has {p.stat().st_size} bytes, manifest says {size}")
-                elif file_crc32c(p) != crc:
-                    bad.append(f"{rel} fails its checksum")
-            if bad:
+            if bad := file_problems(f"{staging}/", m["files"], content=True):
                 self.withdraw(stage, key)
-                raise RemoteCorrupt(f"{stage}/{key[:12]} on {self.display}: {'; '.join(bad[:3])}"
-                                    + (f" (+{len(bad) - 3} more)" if len(bad) > 3 else ""))
+                raise RemoteCorrupt(f"{stage}/{key[:12]} on {self.display}: {brief(bad)}")
             (staging / CacheLayout.MANIFEST).write_text(json.dumps(m, indent=1, sort_keys=True))
             store.publish(staging, stage, key)
             staging = None
@@ -183,7 +179,7 @@ class RemoteTier:
     def upload(self, stage: str, key: str, store: Store) -> int:
         """Upload a local entry (files, then manifest, then index). Returns bytes uploaded,
         0 if the remote already had it."""
-        if self.manifest_exists(stage, key):
+        if self.has_entry(stage, key):
             return 0
         d = store.layout.entry_dir(stage, key)
         m = store.read_manifest(stage, key)
@@ -202,12 +198,9 @@ class RemoteTier:
         self._call(f"index {stage}/{key[:12]}", lambda: self.fs.pipe_file(self._index(stage, key), b""))
         return sum(size for size, _ in m["files"].values())
 
-    def manifest_exists(self, stage: str, key: str) -> bool:
-        return bool(self._call(f"stat {stage}/{key[:12]}",
-                               lambda: self.fs.exists(f"{self._entry(stage, key)}/{CacheLayout.MANIFEST}")))
-
-    def withdraw(self, stage: str, key: str) -> None:
-        """Remove a bad entry's index and manifest (its files become orphans for gc)."""
+    def withdraw(self, stage: str, key: str, reason: str = "") -> None:
+        """Remove a bad entry's index and manifest (its files become orphans for gc); the remote
+        keeps no note of the reason, the run that found the damage reports it."""
         paths = (lambda: self._index(stage, key), lambda: f"{self._entry(stage, key)}/{CacheLayout.MANIFEST}")
         for path in paths:  # made inside the call: the root is known once connected
             try:

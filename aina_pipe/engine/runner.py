@@ -95,17 +95,51 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
                  targets: list[str] | None = None, items: str | None = None, force: list[str] = (),
                  verify_all: bool = False, codec: str = "auto", quiet: bool = False,
                  remote: "RemoteTier | None" = None) -> RunSummary:
+    """Plan, bring in what the tiers hold, execute the rest, record it: one run's summary."""
     from aina_pipe.engine.progress import StageProgress
 
     t0 = time.perf_counter()
     run_id = new_run_id()
-    task = pipeline.task_name
     targets = list(targets or pipeline.stages)
     nodes = pipeline.select_nodes(targets, items)
     _check_items_glob(pipeline, targets, items)
     planned = Planner(pipeline, store, project_root).plan(nodes)
-    summary = RunSummary(run_id, task)
+    summary = RunSummary(run_id, pipeline.task_name)
+    wanted, forced = _wanted_and_forced(pipeline, nodes, targets, items, force, summary)
+    _set_aside_damaged(store, nodes, planned, summary)
+    to_run, fetched = _bring_in(nodes, planned, wanted | forced, forced, store, remote, verify_all, summary)
+    remote_spec = remote.spec if remote is not None and remote.available else None
+    jobs = {_job_id(n): _job_spec(pipeline, store, project_root, planned[n], run_id, codec, replace=n in forced,
+                                  remote=remote_spec)
+            for n in nodes if n in to_run}
+    deps = {_job_id(n): {_job_id(d) for d in planned[n].deps if d in to_run} for n in to_run}
 
+    totals = {s: sum(1 for n in nodes if n.stage == s) for s in pipeline.upstream_stages(targets)}
+    with StageProgress(totals, quiet=quiet or not jobs) as progress:
+        recorder = _Recorder(store, pipeline.task_name, run_id, planned, summary, progress, remote, jobs)
+        for n in nodes:
+            if n not in to_run:
+                recorder.not_run(n, fetched=n in fetched)
+        for stage in totals:
+            progress.cached(stage, sum(1 for o in recorder.outcomes.values()
+                                       if o.stage == stage and o.status in ("cached", "fetched")))
+        _execute(executor, jobs, deps, recorder, store, progress)
+
+    if remote is not None and remote.warning:
+        summary.warn(remote.warning)
+    summary.outcomes = [recorder.outcomes[n] for n in nodes if n in recorder.outcomes]
+    summary.wall_seconds = time.perf_counter() - t0
+    return summary
+
+
+def _job_id(n: Node) -> str:
+    return f"{n.stage}/{n.item}"
+
+
+def _wanted_and_forced(pipeline: Pipeline, nodes: list[Node], targets: list[str], items: str | None,
+                       force: list[str], summary: RunSummary) -> tuple[set[Node], set[Node]]:
+    """The selected nodes of the targets, and those --force recomputes (a warning for a
+    --force stage that --items leaves empty)."""
     forced: set[Node] = set()
     for stage in force:
         if stage not in pipeline.stages:
@@ -115,35 +149,23 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
     for stage in force:
         if not any(n.stage == stage for n in forced):
             summary.warnings.append(f"--force {stage}: nothing selected (--items {items!r} matches none of its items)")
-    remote_keys: dict[str, set[str]] = {}
-    _set_aside_damaged(store, nodes, planned, summary)
+    return wanted, forced
 
-    # Work out what to compute and what to fetch (the remote is listed only for stages with something
-    # to compute), then fetch remote hits (verified) and verify the cached entries the computation
-    # will read; a corrupt entry (either tier) is set aside, reported and recomputed, so repeat until
-    # nothing changes.
+
+def _bring_in(nodes: list[Node], planned: dict[Node, PlannedNode], need: set[Node], forced: set[Node],
+              store: Store, remote, verify_all: bool, summary: RunSummary) -> tuple[set[Node], set[Node]]:
+    """What to compute, and what was fetched from the remote: work out what to compute and what
+    to fetch (the remote is listed only for stages with something to compute), then fetch remote
+    hits (verified) and verify the cached entries the computation will read. A corrupt entry
+    (either tier) is set aside, reported and recomputed, so repeat until nothing changes."""
+    remote_keys: dict[str, set[str]] = {}
     fetched: set[Node] = set()
     verified: set[Node] = set()
     while True:
-        to_run, to_fetch = _work(nodes, planned, wanted | forced, forced, remote_keys)
+        to_run, to_fetch = _work(nodes, planned, need, forced, remote_keys)
         if _list_remote(remote, [n.stage for n in nodes if n in to_run and n not in forced], remote_keys, summary):
             continue
-        changed = False
-        for n, result in _fetch_all(remote, store, planned, to_fetch):
-            if isinstance(result, Exception):
-                from aina_pipe.engine.remote import RemoteCorrupt, RemoteUnavailable
-
-                if isinstance(result, RemoteCorrupt):
-                    summary.corrupt.append(str(result))
-                elif not isinstance(result, FileNotFoundError):
-                    summary.warn(str(result) if isinstance(result, RemoteUnavailable)
-                                 else f"{type(result).__name__}: {result}")
-                remote_keys.get(n.stage, set()).discard(planned[n].key)
-                changed = True
-            else:
-                planned[n].cached = True
-                fetched.add(n)
-                summary.fetched_bytes += result
+        changed = _take_fetched(remote, store, planned, to_fetch, remote_keys, fetched, summary)
         check = {d for n in to_run for d in planned[n].deps} | (set(planned) if verify_all else set())
         for n in sorted(check - to_run - fetched - verified, key=nodes.index):
             verified.add(n)
@@ -154,89 +176,108 @@ def run_pipeline(pipeline: Pipeline, store: Store, project_root: Path, executor:
                 p.cached = False
                 changed = True
         if not changed:
-            break
+            return to_run, fetched
 
-    totals = {s: sum(1 for n in nodes if n.stage == s) for s in pipeline.upstream_stages(targets)}
-    remote_spec = remote.spec if remote is not None and remote.available else None
-    jobs: dict[str, JobSpec] = {f"{n.stage}/{n.item}": _job_spec(pipeline, store, project_root, planned[n], run_id,
-                                                               codec, replace=n in forced, remote=remote_spec)
-                                for n in nodes if n in to_run}
-    deps = {f"{n.stage}/{n.item}": {f"{d.stage}/{d.item}" for d in planned[n].deps if d in to_run} for n in to_run}
 
-    outcomes: dict[Node, Outcome] = {}
-    ledger = LedgerWriter(store.layout.ledger, run_id)
-    running: set[str] = set()
+def _take_fetched(remote, store: Store, planned: dict[Node, PlannedNode], to_fetch: list[Node],
+                  remote_keys: dict[str, set[str]], fetched: set[Node], summary: RunSummary) -> bool:
+    """Fetch `to_fetch`; a node fetched is cached, one that failed is dropped from the remote's
+    keys (reported unless it was simply gone). Whether any failed."""
+    changed = False
+    for n, result in _fetch_all(remote, store, planned, to_fetch):
+        if isinstance(result, Exception):
+            from aina_pipe.engine.remote import RemoteCorrupt, RemoteUnavailable
 
-    with StageProgress(totals, quiet=quiet or not jobs) as progress:
-        for n in nodes:
-            p = planned[n]
-            if p.error is not None:
-                outcomes[n] = Outcome(n.stage, n.item, None, "failed", error=p.error)
-                store.write_failure(task, n.stage, n.item, {"key": None, "error": p.error, "run_id": run_id, "time": time.time()})
-                progress.finished(n.stage, n.item, "failed", p.error, was_running=False)
-            elif n not in to_run and p.cached:
-                outcomes[n] = Outcome(n.stage, n.item, p.key, "fetched" if n in fetched else "cached")
-                _record_success(store, task, n, p, run_id)
-        for stage in totals:
-            progress.cached(stage, sum(1 for o in outcomes.values() if o.stage == stage and o.status in ("cached", "fetched")))
+            if isinstance(result, RemoteCorrupt):
+                summary.corrupt.append(str(result))
+            elif not isinstance(result, FileNotFoundError):
+                summary.warn(str(result) if isinstance(result, RemoteUnavailable)
+                             else f"{type(result).__name__}: {result}")
+            remote_keys.get(n.stage, set()).discard(planned[n].key)
+            changed = True
+        else:
+            planned[n].cached = True
+            fetched.add(n)
+            summary.fetched_bytes += result
+    return changed
 
-        running_specs: dict[str, JobSpec] = {}
 
-        def on_start(spec: JobSpec) -> None:
-            running.add(spec.label)
-            running_specs[spec.label] = spec
-            progress.started(spec.stage, spec.item)
+class _Recorder:
+    """Records each node's outcome: refs and failures in the store, ledger rows for what ran,
+    the progress display, and the summary's warnings (a remote that fails takes it off the
+    jobs not yet started)."""
 
-        def on_result(result: JobResult) -> None:
-            n = Node(result.stage, result.item)
-            was_running = f"{result.stage}[{result.item}]" in running
-            running.discard(f"{result.stage}[{result.item}]")
-            running_specs.pop(f"{result.stage}[{result.item}]", None)
-            outcomes[n] = Outcome(n.stage, n.item, result.key, result.status, result.seconds, result.error, result.log,
-                                  result.environment)
-            if result.status == "done":
-                _record_success(store, task, n, planned[n], run_id)
-                for w in result.warnings:
-                    summary.warn(f"{n.stage}[{n.item}]: {w}")
-            elif result.status == "failed":
-                store.write_failure(task, n.stage, n.item, {"key": result.key, "error": result.error, "log": result.log,
-                                                          "run_id": run_id, "time": time.time()})
-            if result.remote_error and remote is not None and remote.available:
-                remote.available = False  # one warning; jobs not yet started stay local
-                summary.warnings.append(result.remote_error)
-                for spec in jobs.values():
-                    spec.remote = None
-            if was_running:
-                ledger.add({"run_id": run_id, "time": time.time(), "task": task, "stage": n.stage, "item": n.item,
-                                    "key": result.key, "status": result.status, "published": result.published,
-                                    "seconds": result.seconds,
-                                    "peak_rss_mb": result.peak_rss_mb, "host": result.host, "error": result.error,
-                                    "nbytes": result.nbytes})
-            progress.finished(n.stage, n.item, result.status, result.error, was_running)
+    def __init__(self, store: Store, task: str, run_id: str, planned: dict[Node, PlannedNode],
+                 summary: RunSummary, progress, remote, jobs: dict[str, JobSpec]):
+        self.store, self.task, self.run_id, self.planned = store, task, run_id, planned
+        self.summary, self.progress, self.remote, self.jobs = summary, progress, remote, jobs
+        self.outcomes: dict[Node, Outcome] = {}
+        self.ledger = LedgerWriter(store.layout.ledger, run_id)
+        self.running: dict[str, JobSpec] = {}  # label -> spec of the jobs running now
 
-        stop = threading.Event()
+    def not_run(self, n: Node, fetched: bool) -> None:
+        """A node with nothing to compute: failed at planning, or cached (or fetched)."""
+        p = self.planned[n]
+        if p.error is not None:
+            self.outcomes[n] = Outcome(n.stage, n.item, None, "failed", error=p.error)
+            self.store.write_failure(self.task, n.stage, n.item, {"key": None, "error": p.error, "run_id": self.run_id,
+                                                                  "time": time.time()})
+            self.progress.finished(n.stage, n.item, "failed", p.error, was_running=False)
+        elif p.cached:
+            self.outcomes[n] = Outcome(n.stage, n.item, p.key, "fetched" if fetched else "cached")
+            _record_success(self.store, self.task, n, p, self.run_id)
 
-        def show_job_progress() -> None:  # what long stages report through out.progress(...)
-            while not stop.wait(1.0):
-                for spec in list(running_specs.values()):
-                    note = read_progress(store.layout.checkpoint_dir(spec.stage, spec.key))
-                    if note:
-                        progress.note(spec.stage, f"{spec.item}: {note}")
+    def on_start(self, spec: JobSpec) -> None:
+        self.running[spec.label] = spec
+        self.progress.started(spec.stage, spec.item)
 
-        poller = threading.Thread(target=show_job_progress, daemon=True)
-        poller.start()
-        try:
-            executor.execute(jobs, deps, on_start, on_result)
-        finally:
-            stop.set()
-            poller.join()
-            ledger.flush()
+    def on_result(self, result: JobResult) -> None:
+        n = Node(result.stage, result.item)
+        was_running = self.running.pop(f"{result.stage}[{result.item}]", None) is not None
+        self.outcomes[n] = Outcome(n.stage, n.item, result.key, result.status, result.seconds, result.error,
+                                   result.log, result.environment)
+        if result.status == "done":
+            _record_success(self.store, self.task, n, self.planned[n], self.run_id)
+            for w in result.warnings:
+                self.summary.warn(f"{n.stage}[{n.item}]: {w}")
+        elif result.status == "failed":
+            self.store.write_failure(self.task, n.stage, n.item, {"key": result.key, "error": result.error,
+                                                                  "log": result.log, "run_id": self.run_id,
+                                                                  "time": time.time()})
+        if result.remote_error and self.remote is not None and self.remote.available:
+            self.remote.available = False  # one warning; jobs not yet started stay local
+            self.summary.warnings.append(result.remote_error)
+            for spec in self.jobs.values():
+                spec.remote = None
+        if was_running:
+            self.ledger.add({"run_id": self.run_id, "time": time.time(), "task": self.task, "stage": n.stage,
+                             "item": n.item, "key": result.key, "status": result.status,
+                             "published": result.published, "seconds": result.seconds,
+                             "peak_rss_mb": result.peak_rss_mb, "host": result.host, "error": result.error,
+                             "nbytes": result.nbytes})
+        self.progress.finished(n.stage, n.item, result.status, result.error, was_running)
 
-    if remote is not None and remote.warning:
-        summary.warn(remote.warning)
-    summary.outcomes = [outcomes[n] for n in nodes if n in outcomes]
-    summary.wall_seconds = time.perf_counter() - t0
-    return summary
+
+def _execute(executor: Executor, jobs: dict[str, JobSpec], deps: dict[str, set[str]], recorder: _Recorder,
+             store: Store, progress) -> None:
+    """Run the jobs, showing what long stages report through out.progress(...) once a second."""
+    stop = threading.Event()
+
+    def show_job_progress() -> None:
+        while not stop.wait(1.0):
+            for spec in list(recorder.running.values()):
+                note = read_progress(store.layout.checkpoint_dir(spec.stage, spec.key))
+                if note:
+                    progress.note(spec.stage, f"{spec.item}: {note}")
+
+    poller = threading.Thread(target=show_job_progress, daemon=True)
+    poller.start()
+    try:
+        executor.execute(jobs, deps, recorder.on_start, recorder.on_result)
+    finally:
+        stop.set()
+        poller.join()
+        recorder.ledger.flush()
 
 
 def _work(nodes: list[Node], planned: dict[Node, PlannedNode], need: set[Node], forced: set[Node],

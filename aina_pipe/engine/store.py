@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Iterator
 
 from aina_pipe.engine.layout import CacheLayout, InvalidName, NotACache, check_key, check_name
+from aina_pipe.engine.tier import Tier
 
 MANIFEST_FORMAT = 1
 _STAGING_LOCKS: dict[str, int] = {}  # staging dir -> fd holding its flock, in this process
@@ -145,7 +146,8 @@ def file_crc32c(path: Path, block: int = 1 << 24) -> str:
     return f"{crc:08x}"
 
 
-def _manifest_checksum(body: dict) -> str:
+def manifest_checksum(body: dict) -> str:
+    """The checksum a sealed manifest carries: sha256 of its canonical JSON, the checksum field left out."""
     from aina_pipe.engine.keys import canonical_json
     import hashlib
 
@@ -176,7 +178,7 @@ def _canonical_float(text: str):
 
 
 def _manifest_checksum_of(raw: bytes) -> str | None:
-    """_manifest_checksum of the manifest serialised as `raw`, or None if it is not a JSON object.
+    """manifest_checksum of the manifest serialised as `raw`, or None if it is not a JSON object.
     Parsing with canonical's number rules gives canonical's value at C speed (JSON keys are
     strings, so nothing else differs): the cached path checks every manifest this way."""
     try:
@@ -194,10 +196,10 @@ def _valid_manifest(m, raw: bytes | None = None) -> bool:
     """Whether `m` is a sealed manifest whose checksum holds (`raw`: its bytes, the faster check)."""
     if not (isinstance(m, dict) and m.get("format") == MANIFEST_FORMAT and isinstance(m.get("files"), dict)):
         return False
-    return m.get("checksum") == (_manifest_checksum(m) if raw is None else _manifest_checksum_of(raw))
+    return m.get("checksum") == (manifest_checksum(m) if raw is None else _manifest_checksum_of(raw))
 
 
-def _file_problems(base: str, files: dict, content: bool = False) -> list[str]:
+def file_problems(base: str, files: dict, content: bool = False) -> list[str]:
     """Missing or resized files of the manifest `files` under `base` (a path ending in '/'), one
     stat each; with `content`, also files whose crc32c is not the manifest's (every byte read)."""
     problems = []
@@ -332,7 +334,7 @@ class Entry:
     def _failing_files(self, name: str | None) -> str:
         """Which files of array `name` fail their manifest crc32c (read again: on failure only)."""
         files = {rel: v for rel, v in self.manifest["files"].items() if name is None or rel.startswith(f"{name}/")}
-        return brief(_file_problems(f"{self.path}/", files, content=True)) or "a chunk fails its crc32c checksum"
+        return brief(file_problems(f"{self.path}/", files, content=True)) or "a chunk fails its crc32c checksum"
 
     def _damaged(self, name: str | None, problem: str) -> CorruptEntry:
         moved = self._on_damage(problem) if self._on_damage else None
@@ -375,15 +377,16 @@ class Entry:
         return f"Entry({self.manifest.get('stage')}, {self.manifest.get('key', '')[:12]}, arrays={self.keys()})"
 
 
-class Store:
-    """One local cache root. Opening one creates the cache in a missing or empty directory and
-    refuses anything else that is not a cache (see `_open`)."""
+class Store(Tier):
+    """One local cache root, the local tier. Opening one creates the cache in a missing or empty
+    directory and refuses anything else that is not a cache (see `_open`)."""
 
     def __init__(self, root: str | Path):
         if isinstance(root, str) and not root.strip():
             raise NotACache("the cache directory is empty: give a path")
         self.layout = CacheLayout(root)
         self.root = self.layout.root
+        self.display = str(self.root)
         self._open()
 
     # -- the root ------------------------------------------------------------------------
@@ -428,6 +431,11 @@ class Store:
                             f"or not format {CacheLayout.FORMAT}): refusing to delete anything in it")
 
     # -- entries -------------------------------------------------------------------------
+    def keys(self, stage: str) -> set[str]:
+        stage_dir = self.layout.objects / check_name("stage", stage)
+        return {d.name for shard in _children(stage_dir, []) for d in _children(shard, [])
+                if _is_entry_name(stage, d.name) and (d / CacheLayout.MANIFEST).is_file()}
+
     def has_entry(self, stage: str, key: str) -> bool:
         return os.path.isfile(self.layout.manifest_str(stage, key))
 
@@ -453,7 +461,7 @@ class Store:
             m = None
         if not _valid_manifest(m, raw):
             return None, ["manifest unreadable or altered"]
-        return m, _file_problems(path[: -len(CacheLayout.MANIFEST)], m["files"])
+        return m, file_problems(path[: -len(CacheLayout.MANIFEST)], m["files"])
 
     def open_entry(self, stage: str, key: str) -> Entry:
         """A published entry, checked cheaply first; a damaged one is set aside and raises CorruptEntry."""
@@ -469,7 +477,7 @@ class Store:
         """open_entry, then every file's crc32c against the manifest: for commands that vouch for an
         entry without reading its arrays (`aina show`); a damaged one is set aside and raises."""
         entry = self.open_entry(stage, key)
-        if problems := _file_problems(f"{entry.path}/", entry.manifest["files"], content=True):
+        if problems := file_problems(f"{entry.path}/", entry.manifest["files"], content=True):
             raise self._damage(stage, key, problems)
         return entry
 
@@ -492,7 +500,7 @@ class Store:
         manifest = self.read_manifest(stage, key)
         if manifest is None:
             return [f"{stage}/{key[:12]}: manifest missing, unreadable or altered"]
-        problems = _file_problems(f"{d}/", manifest["files"], content=True)
+        problems = file_problems(f"{d}/", manifest["files"], content=True)
         problems += [f"unexpected file {rel}" for rel in sorted(set(_relative_files(d)) - set(manifest["files"]))]
         return [f"{stage}/{key[:12]}: {p}" for p in problems]
 
@@ -528,6 +536,9 @@ class Store:
             return None
         return dest
 
+    def withdraw(self, stage: str, key: str, reason: str = "") -> None:
+        self.quarantine(stage, key, reason)
+
     def quarantined(self, stage: str, key: str) -> str | None:
         """Why (stage, key) was set aside as damaged, while it is not published again."""
         note = read_json(self.layout.quarantine_note(stage, key))
@@ -561,7 +572,7 @@ class Store:
                 files[rel] = known if known and known[0] == p.stat().st_size else [p.stat().st_size, file_crc32c(p)]
         manifest = {"format": MANIFEST_FORMAT, **body, "files": dict(sorted(files.items())),
                     "host": socket.gethostname(), "sealed_at": time.time()}
-        manifest["checksum"] = _manifest_checksum(json.loads(json.dumps(manifest, default=str)))
+        manifest["checksum"] = manifest_checksum(json.loads(json.dumps(manifest, default=str)))
         (staging / CacheLayout.MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True, default=str))
         return manifest
 
