@@ -136,12 +136,12 @@ class _StoreDamage(CorruptEntry):
 
 
 def file_crc32c(path: Path, block: int = 1 << 24) -> str:
-    import google_crc32c
+    from aina_pipe.engine.crc import crc32c
 
     crc = 0
     with open(path, "rb") as fh:
         while chunk := fh.read(block):
-            crc = google_crc32c.extend(crc, chunk)
+            crc = crc32c(chunk, crc)
     return f"{crc:08x}"
 
 
@@ -235,7 +235,7 @@ def strict_store(path: Path, files: dict):
     """A read-only zarr store over a published entry: a missing chunk or listed file raises
     (every chunk of an entry is written, so a missing one means damage, never zeros), and
     metadata must match its size and crc32c in the manifest `files`."""
-    import google_crc32c
+    from aina_pipe.engine.crc import crc32c
     from zarr.storage import LocalStore
 
     class StrictStore(LocalStore):
@@ -244,7 +244,7 @@ def strict_store(path: Path, files: dict):
             if value is None and (key in files or "/c/" in f"/{key}"):
                 raise _StoreDamage(f"{key} is missing")
             if value is not None and byte_range is None and key.rpartition("/")[2] == "zarr.json":
-                got = [len(value), f"{google_crc32c.value(value.to_bytes()):08x}"]
+                got = [len(value), f"{crc32c(value.to_bytes()):08x}"]
                 if got != files.get(key):
                     raise _StoreDamage(f"{key} does not match the manifest (size, crc32c {got} != {files.get(key)})")
             return value
@@ -274,11 +274,29 @@ class _Guarded:
 
 
 class EntryArray(_Guarded):
-    """A zarr Array of an entry: a read that finds damage raises CorruptEntry."""
+    """A zarr Array of an entry: a read that finds damage raises CorruptEntry. Reads of whole
+    frames (`a[:]`, `a[i]`, `a[i:j]`) go straight to the chunk files (engine/chunk_read.py)."""
 
-    def __array__(self, *args, **kwargs):
+    def __init__(self, target, entry: "Entry", name: str):
+        super().__init__(target, entry, name)
+        from aina_pipe.engine.chunk_read import FrameChunks
+
+        self._chunks = FrameChunks.of(target, entry.path / name)
+
+    def __getitem__(self, selection):
+        from aina_pipe.engine.chunk_read import frame_range
+
+        frames = frame_range(selection, self._target.shape) if self._chunks else None
         with self._entry.checked(self._name):
-            return self._target.__array__(*args, **kwargs)
+            if frames is None:
+                return self._target[selection]
+            start, stop, drop = frames
+            out = self._chunks.read(start, stop)
+            return out.reshape(out.shape[1:]) if drop else out
+
+    def __array__(self, dtype=None, copy=None):
+        out = self[...] if self._target.ndim else self._target[...]
+        return out if dtype is None else out.astype(dtype, copy=False)
 
     def __getattr__(self, attr: str):
         if attr.startswith("__"):  # e.g. pickle's __setstate__ lookup before _target is set
@@ -320,9 +338,11 @@ class Entry:
     def checked(self, name: str | None):
         """Damage found while reading array `name` (None: the group) raises CorruptEntry naming the
         entry and the array, and sets the entry aside so that the next run recomputes it."""
+        from aina_pipe.engine.chunk_read import ChunkDamage
+
         try:
             yield
-        except _StoreDamage as exc:
+        except (_StoreDamage, ChunkDamage) as exc:
             raise self._damaged(name, str(exc)) from exc
         except ValueError as exc:
             if "checksum" not in str(exc):

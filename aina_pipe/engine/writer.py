@@ -93,7 +93,7 @@ class FrameStream:
 def checksumming_store(directory: Path):
     """A zarr LocalStore that records (size, crc32c) of every object as it is written,
     so sealing an entry need not read its files back."""
-    import google_crc32c
+    from aina_pipe.engine.crc import crc32c
     from zarr.storage import LocalStore
 
     class ChecksummingStore(LocalStore):
@@ -101,7 +101,7 @@ def checksumming_store(directory: Path):
 
         async def _set(self, key, value, exclusive: bool = False):
             view = memoryview(value.as_buffer_like()).cast("B")
-            self.written[key] = [view.nbytes, f"{google_crc32c.value(view):08x}"]
+            self.written[key] = [view.nbytes, f"{crc32c(view):08x}"]
             await super()._set(key, value, exclusive=exclusive)
 
     store = ChecksummingStore(str(directory))
@@ -187,7 +187,7 @@ class EntryWriter:
         if name not in self._raw:
             arr[start:start + len(data)] = data
             return
-        import google_crc32c
+        from aina_pipe.engine.crc import crc32c
 
         c = arr.chunks[0]
         if start % c:
@@ -205,12 +205,12 @@ class EntryWriter:
             path = self.directory / key
             path.parent.mkdir(parents=True, exist_ok=True)
             view = memoryview(block).cast("B")
-            crc = google_crc32c.value(view)
+            crc = crc32c(view)
             tail = crc.to_bytes(4, "little") if self._checksums else b""  # what zarr's Crc32cCodec appends
             with open(path, "wb") as f:  # crc32c and write release the GIL: chunks go in parallel
                 f.write(view)
                 f.write(tail)
-            return key, [view.nbytes + len(tail), f"{google_crc32c.extend(crc, tail):08x}"]
+            return key, [view.nbytes + len(tail), f"{crc32c(tail, crc):08x}"]
 
         starts = range(0, len(data), c)
         if len(starts) > 1:

@@ -277,48 +277,62 @@ def _write_entry(store, key: str, data, codec: str, checksums: bool = True) -> N
     store.publish(staging, "depth", key)
 
 
-def bench_read_checksum_overhead(workdir: Path, mb: int = 200, repeats: int = 9) -> dict:
-    """One depth-like entry written with and without the crc32c codec, per cache codec; both read
-    through the store `repeats` times, interleaved (which goes first alternates), from the page
-    cache (the CPU cost is what the checksum adds). Ratios: the median of the paired with/without
-    times, and fastest over fastest (the least disturbed reads, for a busy machine); and one crc32c
-    pass over the same bytes alone, the checksum's own cost."""
+def bench_read_checksum_overhead(workdir: Path, mb: int = 200, repeats: int = 11) -> dict:
+    """One depth-like entry written with and without the crc32c codec, per cache codec, read whole
+    `repeats` times each way, interleaved (the order rotates), from the page cache (the CPU cost is
+    what the checksum adds): through the entry (`entry["depth"][:]`, the chunk-file path) and
+    through zarr's own pipeline (`._target[:]`). Per path: the median of the paired with/without
+    wall-time ratios, fastest over fastest, and the ratio of median process CPU times (threads
+    included; the least disturbed by other load). And one crc32c pass over the bytes alone."""
     sys.path.insert(0, str(REPO))
     from aina_pipe.engine.store import Store
 
     data = _depth_like(mb)
     out = {"array": f"{len(data)}x512x512 float32 (depth-like)", "megabytes": data.nbytes / 1e6, "repeats": repeats}
+    ways = {"entry_with": (True, "entry"), "entry_without": (False, "entry"),
+            "zarr_with": (True, "zarr"), "zarr_without": (False, "zarr")}
     for codec in ("none", "auto"):
         store = Store(workdir / f"crc-{codec}")
         keys = {True: "c1" * 32, False: "c0" * 32}
         for checksums, key in keys.items():
             _write_entry(store, key, data, codec, checksums)
-        times = {True: [], False: []}
+        wall: dict[str, list[float]] = {w: [] for w in ways}
+        cpu: dict[str, list[float]] = {w: [] for w in ways}
+        names = list(ways)
         for rep in range(repeats + 1):  # round 0 warms the page cache and is dropped
-            for checksums in ((True, False) if rep % 2 else (False, True)):
-                t = time.perf_counter()
-                back = store.open_entry("depth", keys[checksums])["depth"][:]
+            for way in names[rep % len(names):] + names[:rep % len(names)]:
+                checksums, path = ways[way]
+                t, c = time.perf_counter(), time.process_time()
+                array = store.open_entry("depth", keys[checksums])["depth"]
+                back = array[:] if path == "entry" else array._target[:]
                 if rep:
-                    times[checksums].append(time.perf_counter() - t)
+                    wall[way].append(time.perf_counter() - t)
+                    cpu[way].append(time.process_time() - c)
                 assert np.array_equal(back, data)
         shutil.rmtree(store.root)
-        out[codec] = {"read_with_crc32c_s": statistics.median(times[True]),
-                      "read_without_s": statistics.median(times[False]),
-                      "ratio_with_over_without": statistics.median(a / b for a, b in zip(times[True], times[False])),
-                      "ratio_fastest": min(times[True]) / min(times[False])}
+        out[codec] = {}
+        for path in ("entry", "zarr"):
+            w, wo = f"{path}_with", f"{path}_without"
+            out[codec][path] = {"read_with_crc32c_s": statistics.median(wall[w]),
+                                "read_without_s": statistics.median(wall[wo]),
+                                "ratio_with_over_without": statistics.median(a / b for a, b in zip(wall[w], wall[wo])),
+                                "ratio_fastest": min(wall[w]) / min(wall[wo]),
+                                "ratio_cpu": statistics.median(cpu[w]) / statistics.median(cpu[wo])}
+        out[codec]["entry_over_zarr_without"] = statistics.median(
+            a / b for a, b in zip(wall["entry_with"], wall["zarr_without"]))
     out["crc32c_alone_s"] = _crc32c_seconds(data)
     return out
 
 
 def _crc32c_seconds(data, repeats: int = 5) -> float:
-    """The fastest of `repeats` crc32c passes over `data`: the work the codec adds to a read."""
-    import google_crc32c
+    """The fastest of `repeats` crc32c passes over `data`: the work the checksum adds to a read."""
+    from aina_pipe.engine.chunk_read import crc32c
 
     view = memoryview(data).cast("B")
     best = float("inf")
     for _ in range(repeats):
         t = time.perf_counter()
-        google_crc32c.value(view)
+        crc32c(view)
         best = min(best, time.perf_counter() - t)
     return best
 
@@ -396,9 +410,9 @@ def main() -> None:
             }
         results["store"] = [bench_store(tmp, codec=c) for c in ("none", "auto")]
         results["read_checksum_overhead"] = ro = bench_read_checksum_overhead(tmp)
-        print("crc32c read overhead (with / without, paired median; fastest): " + ", ".join(
-            f"{c} {ro[c]['ratio_with_over_without']:.3f}; {ro[c]['ratio_fastest']:.3f}" for c in ("none", "auto")),
-              flush=True)
+        print("crc32c read overhead (with / without: paired wall median; fastest; CPU): " + ", ".join(
+            f"{c} {p} {r['ratio_with_over_without']:.3f}; {r['ratio_fastest']:.3f}; {r['ratio_cpu']:.3f}"
+            for c in ("none", "auto") for p, r in ((p, ro[c][p]) for p in ("entry", "zarr"))), flush=True)
         results["executors"] = bench_executors(tmp)
         e = results["executors"]
         print(f"executors: -j1 {e['local_j1_s']:.1f} s, -j2 {e['local_j2_s']:.1f} s (x{e['speedup_local_j2']:.2f})"
