@@ -73,3 +73,13 @@ def test_a_run_writes_the_marker_and_an_older_cache_is_adopted(toy):
     assert json.loads(marker.read_text())["format"] == 1
     marker.unlink()  # as an older aina-pipe left it: valid entries, no marker
     assert toy.aina("gc", "--grace", "0").returncode == 0 and marker.is_file()
+
+
+def test_a_ref_that_is_not_a_ref_is_skipped_not_a_crash(toy):
+    toy.run_json("ingest")
+    refs = toy.cache / "refs" / "demo" / "ingest"
+    for name, body in {"num": "5", "text": '"key"', "list": '["key"]', "nokey": '{"key": 3}'}.items():
+        (refs / f"{name}.json").write_text(body)
+    for args in (("status",), ("gc", "--grace", "0", "--dry-run")):
+        proc = toy.aina(*args, check=False)
+        assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr

@@ -653,7 +653,7 @@ class Store:
             return
         for path in sorted(base.glob("*/*/*.json")):
             ref = read_json(path)
-            if ref and "key" in ref:
+            if isinstance(ref, dict) and isinstance(ref.get("key"), str):  # anything else is not a ref
                 yield path.parts[-3], path.parts[-2], path.stem, ref
 
     # -- garbage collection ---------------------------------------------------------------
