@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Iterator
 
 from aina_pipe.engine.layout import CacheLayout, InvalidName, NotACache, check_key, check_name
+from aina_pipe.engine.tier import Tier
 
 MANIFEST_FORMAT = 1
 _STAGING_LOCKS: dict[str, int] = {}  # staging dir -> fd holding its flock, in this process
@@ -136,16 +137,17 @@ class _StoreDamage(CorruptEntry):
 
 
 def file_crc32c(path: Path, block: int = 1 << 24) -> str:
-    import google_crc32c
+    from aina_pipe.engine.crc import crc32c
 
     crc = 0
     with open(path, "rb") as fh:
         while chunk := fh.read(block):
-            crc = google_crc32c.extend(crc, chunk)
+            crc = crc32c(chunk, crc)
     return f"{crc:08x}"
 
 
-def _manifest_checksum(body: dict) -> str:
+def manifest_checksum(body: dict) -> str:
+    """The checksum a sealed manifest carries: sha256 of its canonical JSON, the checksum field left out."""
     from aina_pipe.engine.keys import canonical_json
     import hashlib
 
@@ -176,7 +178,7 @@ def _canonical_float(text: str):
 
 
 def _manifest_checksum_of(raw: bytes) -> str | None:
-    """_manifest_checksum of the manifest serialised as `raw`, or None if it is not a JSON object.
+    """manifest_checksum of the manifest serialised as `raw`, or None if it is not a JSON object.
     Parsing with canonical's number rules gives canonical's value at C speed (JSON keys are
     strings, so nothing else differs): the cached path checks every manifest this way."""
     try:
@@ -194,10 +196,10 @@ def _valid_manifest(m, raw: bytes | None = None) -> bool:
     """Whether `m` is a sealed manifest whose checksum holds (`raw`: its bytes, the faster check)."""
     if not (isinstance(m, dict) and m.get("format") == MANIFEST_FORMAT and isinstance(m.get("files"), dict)):
         return False
-    return m.get("checksum") == (_manifest_checksum(m) if raw is None else _manifest_checksum_of(raw))
+    return m.get("checksum") == (manifest_checksum(m) if raw is None else _manifest_checksum_of(raw))
 
 
-def _file_problems(base: str, files: dict, content: bool = False) -> list[str]:
+def file_problems(base: str, files: dict, content: bool = False) -> list[str]:
     """Missing or resized files of the manifest `files` under `base` (a path ending in '/'), one
     stat each; with `content`, also files whose crc32c is not the manifest's (every byte read)."""
     problems = []
@@ -235,7 +237,7 @@ def strict_store(path: Path, files: dict):
     """A read-only zarr store over a published entry: a missing chunk or listed file raises
     (every chunk of an entry is written, so a missing one means damage, never zeros), and
     metadata must match its size and crc32c in the manifest `files`."""
-    import google_crc32c
+    from aina_pipe.engine.crc import crc32c
     from zarr.storage import LocalStore
 
     class StrictStore(LocalStore):
@@ -244,7 +246,7 @@ def strict_store(path: Path, files: dict):
             if value is None and (key in files or "/c/" in f"/{key}"):
                 raise _StoreDamage(f"{key} is missing")
             if value is not None and byte_range is None and key.rpartition("/")[2] == "zarr.json":
-                got = [len(value), f"{google_crc32c.value(value.to_bytes()):08x}"]
+                got = [len(value), f"{crc32c(value.to_bytes()):08x}"]
                 if got != files.get(key):
                     raise _StoreDamage(f"{key} does not match the manifest (size, crc32c {got} != {files.get(key)})")
             return value
@@ -274,11 +276,29 @@ class _Guarded:
 
 
 class EntryArray(_Guarded):
-    """A zarr Array of an entry: a read that finds damage raises CorruptEntry."""
+    """A zarr Array of an entry: a read that finds damage raises CorruptEntry. Reads of whole
+    frames (`a[:]`, `a[i]`, `a[i:j]`) go straight to the chunk files (engine/chunk_read.py)."""
 
-    def __array__(self, *args, **kwargs):
+    def __init__(self, target, entry: "Entry", name: str):
+        super().__init__(target, entry, name)
+        from aina_pipe.engine.chunk_read import FrameChunks
+
+        self._chunks = FrameChunks.of(target, entry.path / name)
+
+    def __getitem__(self, selection):
+        from aina_pipe.engine.chunk_read import frame_range
+
+        frames = frame_range(selection, self._target.shape) if self._chunks else None
         with self._entry.checked(self._name):
-            return self._target.__array__(*args, **kwargs)
+            if frames is None:
+                return self._target[selection]
+            start, stop, drop = frames
+            out = self._chunks.read(start, stop)
+            return out.reshape(out.shape[1:]) if drop else out
+
+    def __array__(self, dtype=None, copy=None):
+        out = self[...] if self._target.ndim else self._target[...]
+        return out if dtype is None else out.astype(dtype, copy=False)
 
     def __getattr__(self, attr: str):
         if attr.startswith("__"):  # e.g. pickle's __setstate__ lookup before _target is set
@@ -320,9 +340,11 @@ class Entry:
     def checked(self, name: str | None):
         """Damage found while reading array `name` (None: the group) raises CorruptEntry naming the
         entry and the array, and sets the entry aside so that the next run recomputes it."""
+        from aina_pipe.engine.chunk_read import ChunkDamage
+
         try:
             yield
-        except _StoreDamage as exc:
+        except (_StoreDamage, ChunkDamage) as exc:
             raise self._damaged(name, str(exc)) from exc
         except ValueError as exc:
             if "checksum" not in str(exc):
@@ -332,7 +354,7 @@ class Entry:
     def _failing_files(self, name: str | None) -> str:
         """Which files of array `name` fail their manifest crc32c (read again: on failure only)."""
         files = {rel: v for rel, v in self.manifest["files"].items() if name is None or rel.startswith(f"{name}/")}
-        return brief(_file_problems(f"{self.path}/", files, content=True)) or "a chunk fails its crc32c checksum"
+        return brief(file_problems(f"{self.path}/", files, content=True)) or "a chunk fails its crc32c checksum"
 
     def _damaged(self, name: str | None, problem: str) -> CorruptEntry:
         moved = self._on_damage(problem) if self._on_damage else None
@@ -375,15 +397,16 @@ class Entry:
         return f"Entry({self.manifest.get('stage')}, {self.manifest.get('key', '')[:12]}, arrays={self.keys()})"
 
 
-class Store:
-    """One local cache root. Opening one creates the cache in a missing or empty directory and
-    refuses anything else that is not a cache (see `_open`)."""
+class Store(Tier):
+    """One local cache root, the local tier. Opening one creates the cache in a missing or empty
+    directory and refuses anything else that is not a cache (see `_open`)."""
 
     def __init__(self, root: str | Path):
         if isinstance(root, str) and not root.strip():
             raise NotACache("the cache directory is empty: give a path")
         self.layout = CacheLayout(root)
         self.root = self.layout.root
+        self.display = str(self.root)
         self._open()
 
     # -- the root ------------------------------------------------------------------------
@@ -428,6 +451,11 @@ class Store:
                             f"or not format {CacheLayout.FORMAT}): refusing to delete anything in it")
 
     # -- entries -------------------------------------------------------------------------
+    def keys(self, stage: str) -> set[str]:
+        stage_dir = self.layout.objects / check_name("stage", stage)
+        return {d.name for shard in _children(stage_dir, []) for d in _children(shard, [])
+                if _is_entry_name(stage, d.name) and (d / CacheLayout.MANIFEST).is_file()}
+
     def has_entry(self, stage: str, key: str) -> bool:
         return os.path.isfile(self.layout.manifest_str(stage, key))
 
@@ -453,7 +481,7 @@ class Store:
             m = None
         if not _valid_manifest(m, raw):
             return None, ["manifest unreadable or altered"]
-        return m, _file_problems(path[: -len(CacheLayout.MANIFEST)], m["files"])
+        return m, file_problems(path[: -len(CacheLayout.MANIFEST)], m["files"])
 
     def open_entry(self, stage: str, key: str) -> Entry:
         """A published entry, checked cheaply first; a damaged one is set aside and raises CorruptEntry."""
@@ -469,7 +497,7 @@ class Store:
         """open_entry, then every file's crc32c against the manifest: for commands that vouch for an
         entry without reading its arrays (`aina show`); a damaged one is set aside and raises."""
         entry = self.open_entry(stage, key)
-        if problems := _file_problems(f"{entry.path}/", entry.manifest["files"], content=True):
+        if problems := file_problems(f"{entry.path}/", entry.manifest["files"], content=True):
             raise self._damage(stage, key, problems)
         return entry
 
@@ -492,7 +520,7 @@ class Store:
         manifest = self.read_manifest(stage, key)
         if manifest is None:
             return [f"{stage}/{key[:12]}: manifest missing, unreadable or altered"]
-        problems = _file_problems(f"{d}/", manifest["files"], content=True)
+        problems = file_problems(f"{d}/", manifest["files"], content=True)
         problems += [f"unexpected file {rel}" for rel in sorted(set(_relative_files(d)) - set(manifest["files"]))]
         return [f"{stage}/{key[:12]}: {p}" for p in problems]
 
@@ -528,6 +556,9 @@ class Store:
             return None
         return dest
 
+    def withdraw(self, stage: str, key: str, reason: str = "") -> None:
+        self.quarantine(stage, key, reason)
+
     def quarantined(self, stage: str, key: str) -> str | None:
         """Why (stage, key) was set aside as damaged, while it is not published again."""
         note = read_json(self.layout.quarantine_note(stage, key))
@@ -561,7 +592,7 @@ class Store:
                 files[rel] = known if known and known[0] == p.stat().st_size else [p.stat().st_size, file_crc32c(p)]
         manifest = {"format": MANIFEST_FORMAT, **body, "files": dict(sorted(files.items())),
                     "host": socket.gethostname(), "sealed_at": time.time()}
-        manifest["checksum"] = _manifest_checksum(json.loads(json.dumps(manifest, default=str)))
+        manifest["checksum"] = manifest_checksum(json.loads(json.dumps(manifest, default=str)))
         (staging / CacheLayout.MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True, default=str))
         return manifest
 
@@ -633,7 +664,7 @@ class Store:
             return
         for path in sorted(base.glob("*/*/*.json")):
             ref = read_json(path)
-            if ref and "key" in ref:
+            if isinstance(ref, dict) and isinstance(ref.get("key"), str):  # anything else is not a ref
                 yield path.parts[-3], path.parts[-2], path.stem, ref
 
     # -- garbage collection ---------------------------------------------------------------
