@@ -105,7 +105,8 @@ def engine(res: dict | None, large: dict | None = None) -> str:
     if ro:
         def crc(codec):  # through the entry (the read path stages use); an older JSON has one path per codec
             r = get(ro, codec, "entry") or get(ro, codec) or {}
-            return f"{f(r.get('ratio_with_over_without'), '.3f')} (CPU {f(r.get('ratio_cpu'), '.3f')})"
+            cpu = f" (CPU {f(r['ratio_cpu'], '.3f')})" if "ratio_cpu" in r else ""
+            return f"{f(r.get('ratio_with_over_without'), '.3f')}{cpu}"
         alone = ro.get("megabytes", 0) / 1e3 / ro["crc32c_alone_s"] if ro.get("crc32c_alone_s") else None
         rows.append(["read with / without the crc32c codec through the entry, `cache.codec=none`; `auto` "
                      "(paired wall-time median)", f"{crc('none')}; {crc('auto')}; crc32c alone {f(alone, '.1f')} GB/s"])
