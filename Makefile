@@ -85,7 +85,7 @@ test: setup
 	$(BIN)/python -m pytest -q
 
 test-lerobot: setup lerobot-venv  ## the LeRobot export tests, with LeRobot's venv built first
-	AINA_LEROBOT_TESTS=1 $(BIN)/python -m pytest -q tests/test_lerobot_export.py
+	AINA_LEROBOT_TESTS=1 $(BIN)/python -m pytest -q tests/export/test_lerobot_export.py
 
 bench: setup              ## the default tier (<= 15 min on 2 cores) to benchmarks/results.json, then docs/benchmarks.md
 	$(BIN)/python benchmarks/run.py --tier default $(ARGS)

@@ -17,6 +17,8 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 REPO = Path(__file__).resolve().parents[1]
+# the shared helpers (stereo_fixtures, trajectory_fixtures) import from every package folder
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 TOY = Path(__file__).resolve().parent / "toy_project"
 RECORDINGS = ["rec-0", "rec-1", "rec-2", "scene-0"]
 

@@ -12,7 +12,7 @@ from stereo_fixtures import gen2_front_calibrations
 pytest.importorskip("projectaria_tools.core", reason="projectaria-tools is not installed")
 
 # beside the repository; AINA_SHARED_DIR points elsewhere (a clone outside the project's folder)
-ARIA = Path(os.environ.get("AINA_SHARED_DIR", Path(__file__).resolve().parents[2] / "shared")) / "data/aria"
+ARIA = Path(os.environ.get("AINA_SHARED_DIR", Path(__file__).resolve().parents[3] / "shared")) / "data/aria"
 ONLINE = ARIA / "gen1_mps/trajectory/online_calibration.jsonl"
 
 
@@ -264,7 +264,7 @@ def test_the_rectify_key_covers_the_mps_folder(tmp_path):
 
     from aina_pipe.engine.plan import SourceHasher
 
-    spec = yaml.safe_load((Path(__file__).resolve().parents[1] / "pipeline.yaml").read_text())["stages"]["rectify"]
+    spec = yaml.safe_load((Path(__file__).resolve().parents[2] / "pipeline.yaml").read_text())["stages"]["rectify"]
     assert spec["source"] == "mps_dir"
     (tmp_path / "slam").mkdir()
     f = tmp_path / "slam" / "online_calibration.jsonl"

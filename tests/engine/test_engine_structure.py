@@ -5,7 +5,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-ENGINE = Path(__file__).resolve().parents[1] / "aina_pipe" / "engine"
+ENGINE = Path(__file__).resolve().parents[2] / "aina_pipe" / "engine"
 
 
 def _modules() -> dict[str, Path]:

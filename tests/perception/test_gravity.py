@@ -11,7 +11,7 @@ from aina_pipe.sources.errors import RecordingError
 from aina_pipe.sources.gravity import level_world
 from trajectory_fixtures import R_YUP_ZUP, drop_gravity_columns, rotate_trajectory_csv
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 GEN1_TRAJ = REPO.parent / "shared/data/aria/gen1_mps/trajectory/closed_loop_trajectory_geo_available.csv"
 
 

@@ -12,7 +12,7 @@ import pytest
 from stereo_fixtures import gen2_front_calibrations, run_stage
 
 pytest.importorskip("projectaria_tools.core", reason="projectaria-tools is not installed")
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 VRS = REPO.parent / "shared/data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
 needs_sample = pytest.mark.skipif(not VRS.is_file(), reason=f"Aria sample not found at {VRS}")
 

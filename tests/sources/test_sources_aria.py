@@ -18,12 +18,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-DATA = Path(__file__).resolve().parents[2] / "shared/data/aria"
+DATA = Path(__file__).resolve().parents[3] / "shared/data/aria"
 GEN2_VRS = DATA / "gen2/aria_gen2_unit_test_sequence.vrs"
 MPS_DIR = DATA / "gen1_mps"
 MPS_TRAJ = MPS_DIR / "trajectory/closed_loop_trajectory_geo_available.csv"
 MPS_HANDS = {v: MPS_DIR / f"hand_tracking/hand_tracking_results_{v}.csv" for v in ("v1", "v2")}
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 if not GEN2_VRS.is_file():
     pytest.skip(

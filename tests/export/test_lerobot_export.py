@@ -17,7 +17,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from stereo_fixtures import FakeEntry, run_stage  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 # run in the LeRobot venv: load the dataset, iterate every frame, report what a test compares
 LOAD = r"""

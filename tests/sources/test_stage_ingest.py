@@ -10,7 +10,7 @@ import pytest
 import zarr
 from conftest import repo_project
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 VRS = REPO.parent / "shared/data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
 pytestmark = pytest.mark.skipif(not VRS.is_file(), reason=f"Aria sample not found at {VRS}")
 pytest.importorskip("projectaria_tools.core", reason="projectaria-tools is not installed")

@@ -22,7 +22,7 @@ from aina_pipe.evaluation.replay import (ScriptedReplay, hold_still, retarget_to
                                          trim_approach)
 from aina_pipe.evaluation.rollout import RolloutConfig, contact_weights, run_episode  # noqa: E402
 
-REGISTRY = Path(__file__).resolve().parents[1] / "data_registry"
+REGISTRY = Path(__file__).resolve().parents[2] / "data_registry"
 TASKS = ("toaster", "drawer", "toy")
 
 

@@ -5,7 +5,7 @@ from pathlib import Path
 
 from aina_pipe.engine.fingerprint import CodeFingerprinter, normalised_ast_hash
 
-TOY = Path(__file__).resolve().parent / "toy_project"
+TOY = Path(__file__).resolve().parents[1] / "toy_project"
 
 
 def _copy(tmp_path):

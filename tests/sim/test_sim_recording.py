@@ -26,7 +26,7 @@ from aina_pipe.sources.aria import (  # noqa: E402
     read_mps_trajectory,
 )
 
-SHARED_MPS = Path(__file__).resolve().parents[2] / "shared" / "data" / "aria" / "gen1_mps"
+SHARED_MPS = Path(__file__).resolve().parents[3] / "shared" / "data" / "aria" / "gen1_mps"
 WILD_FRAMES = 4
 SCENE_FRAMES = 4
 
@@ -325,7 +325,7 @@ def test_full_toaster_demo_presses_the_lever(tmp_path):
 def _quick_recordings():
     import yaml
 
-    reg = Path(__file__).resolve().parents[1] / "data_registry"
+    reg = Path(__file__).resolve().parents[2] / "data_registry"
     for task in ("toaster", "drawer", "toy"):
         doc = yaml.safe_load((reg / f"{task}.yaml").read_text())
         for rec in doc["presets"]["quick"]["recordings"]:
