@@ -318,6 +318,10 @@ stages:
       hand_orientation_follows_object: ${stages.evaluate.params.hand_orientation_follows_object}
       start_object: ${stages.evaluate.params.start_object}
       push_m_by_task: ${stages.evaluate.params.push_m_by_task}
+      grasp_closure: ${stages.evaluate.params.grasp_closure}
+      closure_reach_m: ${stages.evaluate.params.closure_reach_m}
+      closure_squeeze_m: ${stages.evaluate.params.closure_squeeze_m}
+      closure_release_m: ${stages.evaluate.params.closure_release_m}
       register: phases      # phases: a pick and place (the toy) follows the picked object until it grasps it, the anchor
                             # (its bowl) while it carries and drops it | anchor: every frame by the anchor object
       grasp_reference: cloud # phases: an aligned pick's object where its own points are | hand: under its grip as the
@@ -348,6 +352,11 @@ stages:
       push_radius_m: 0.03   # (aina_pipe.robot.contact; 0 = off; measured with the prior below: docs/closed-loop.md)
       push_m_by_task: {toy: 0.0}  # {task: m} over push_m: pushed along the carry, the toy's fingers run ahead of it and
                             # drop it (docs/closed-loop.md); {} pushes the toy too
+      grasp_closure: threshold  # object: a pick and place's hand closes on the picked object's points (the toy) when the
+                            # predicted thumb and a finger straddle it (aina_pipe.robot.closure) | threshold: AINA's heuristic
+      closure_reach_m: 0.02   # object: a pair engages within this of the object's width, each fingertip
+      closure_squeeze_m: 0.01 # commanded this far inside its surface, released when the prediction opens by
+      closure_release_m: 0.01 # this much (per fingertip; docs/closed-loop.md)
       hand_orientation_cost: 0.05 # IK prior towards the in-scene demo's retargeted hand at its press (0 = off; docs/closed-loop.md)
       hand_orientation_follows_object: false  # true: that prior turned by the object's observed yaw vs the in-scene demo's (no gain measured: docs/alignment-and-policy.md)
       start_object: grasp   # start=demo relative to: grasp (a pick and place's picked object, the toy; else the anchor)

@@ -22,7 +22,9 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
              horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
              push_m: float = 0.0, push_radius_m: float = 0.03, hand_orientation_cost: float = 0.0,
              hand_orientation_follows_object: bool = False, start_object: str = "anchor",
-             push_m_by_task: dict | None = None, videos: int = 2, rerun_episodes: int = 3, jobs: int = 2):
+             push_m_by_task: dict | None = None, grasp_closure: str = "threshold", closure_reach_m: float = 0.02,
+             closure_squeeze_m: float = 0.01, closure_release_m: float = 0.01,
+             videos: int = 2, rerun_episodes: int = 3, jobs: int = 2):
     import json
     import time
 
@@ -42,7 +44,9 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
         horizon_s=horizon_s, grasp_heuristic=grasp_heuristic, grasp_threshold_m=grasp_threshold_m,
         push_m=push_m, push_radius_m=push_radius_m, start=start, hand_orientation_cost=hand_orientation_cost,
         hand_orientation_follows_object=hand_orientation_follows_object, start_object=start_object,
-        push_m_by_task=push_m_by_task, augment=augment, scene=scene, scene_hand=scene_hand))
+        push_m_by_task=push_m_by_task, grasp_closure=grasp_closure, closure_reach_m=closure_reach_m,
+        closure_squeeze_m=closure_squeeze_m, closure_release_m=closure_release_m,
+        augment=augment, scene=scene, scene_hand=scene_hand))
     reference = _prompt_sizes(scene_segment, name) if obs == "perception" else None
     if reference:
         cfg["perception_reference"] = reference
@@ -147,8 +151,9 @@ def _prompt_sizes(scene_segment, task_name: str) -> tuple:
 def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execute_steps: int, horizon_s: float,
                    grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
                    start: str, hand_orientation_cost: float = 0.0, hand_orientation_follows_object: bool = False,
-                   start_object: str = "anchor", push_m_by_task: dict | None = None, augment=None, scene=None,
-                   scene_hand=None):
+                   start_object: str = "anchor", push_m_by_task: dict | None = None, grasp_closure: str = "threshold",
+                   closure_reach_m: float = 0.02, closure_squeeze_m: float = 0.01, closure_release_m: float = 0.01,
+                   augment=None, scene=None, scene_hand=None):
     """The :class:`~aina_pipe.evaluation.rollout.RolloutConfig` of the evaluate stage's rollout
     parameters (the replay stage runs the same), a clear error naming the task for a bad value.
     ``start="demo"`` takes the start offsets from the training episodes of ``augment``, each
@@ -156,7 +161,9 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
     ``start_object="grasp"`` relative to the object a pick and place picks (the toy; its points in
     each episode, :func:`~aina_pipe.evaluation.replay.training_episodes` ``phases``) where it has one;
     ``hand_orientation_cost`` > 0 the prior's orientation from the in-scene retarget entry
-    (``scene_hand``); ``push_m_by_task`` {task: m} overrides ``push_m`` for the tasks it names."""
+    (``scene_hand``); ``push_m_by_task`` {task: m} overrides ``push_m`` for the tasks it names;
+    ``grasp_closure="object"`` closes the hand on the prompt the training episodes pick (none on a
+    task that picks nothing: the threshold heuristic there)."""
     import numpy as np
 
     from aina_pipe.evaluation.replay import demo_start_offsets, training_episodes
@@ -169,6 +176,10 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
         raise ValueError(f"task {name}: start={start!r} is not available; starts: {STARTS}")
     push_m = float((push_m_by_task or {}).get(name, push_m))
     extra = {}
+    if grasp_closure == "object" and augment is not None:
+        anchor, points = scene_anchor_cloud(task, scene) if scene else (_anchor_index(task), None)
+        extra["grasp_prompt"] = _start_prompt(training_episodes(augment, dt=0.1, anchor_prompt=anchor,
+                                                                scene_anchor_points=points, phases=True))
     if start == "demo":
         if augment is None:
             raise ValueError(f"task {name}: start=demo needs the training set (the augment entry)")
@@ -194,7 +205,9 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
     try:
         return RolloutConfig(obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
                              horizon_s=horizon_s, grasp_heuristic=grasp_heuristic,
-                             grasp_threshold_m=grasp_threshold_m, push_m=push_m, push_radius_m=push_radius_m, **extra)
+                             grasp_threshold_m=grasp_threshold_m, push_m=push_m, push_radius_m=push_radius_m,
+                             grasp_closure=grasp_closure, closure_reach_m=closure_reach_m,
+                             closure_squeeze_m=closure_squeeze_m, closure_release_m=closure_release_m, **extra)
     except ValueError as e:
         raise ValueError(f"task {name}: bad rollout parameter: {e}") from None
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from aina_pipe.robot import model as M
+from aina_pipe.robot.closure import ObjectClosure
 from aina_pipe.robot.grasp import apply_grasp_heuristic, grasp_engaged
 from aina_pipe.robot.ik import FingertipIK, solve_ik, solve_ik_dls
 from aina_pipe.robot.kinematics import RobotKinematics, dh_T_base_flange
@@ -375,6 +376,62 @@ def test_grasp_heuristic_leaves_open_hands_and_respects_parameters():
 def test_grasp_heuristic_rejects_bad_input(F, kw, match):
     with pytest.raises(ValueError, match=match):
         apply_grasp_heuristic(F, **kw)
+
+
+# ------------------------------------------------------------------ closure on the picked object
+
+
+def _ball(radius=0.032, n=400, seed=0):
+    d = np.random.default_rng(seed).normal(size=(n, 3))
+    return radius * d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def _grip(gap_m, z=0.0):
+    """Thumb and index ``gap_m`` apart across the origin along x at height ``z``; the other
+    fingers curled back towards the thumb, out of the grip."""
+    F = np.array([[-gap_m / 2, 0, z], [gap_m / 2, 0, z], [0.005 - gap_m / 2, 0.03, z],
+                  [0.005 - gap_m / 2, 0.05, z], [0.005 - gap_m / 2, 0.07, z]])
+    return F
+
+
+def test_object_closure_squeezes_a_straddled_object_and_lets_go_when_the_hand_opens():
+    ball = _ball()
+    closure = ObjectClosure(reach_m=0.02, squeeze_m=0.01, release_m=0.01)
+    F = _grip(0.086)  # an open-ish grip: 1.1 cm each side of a 6.4 cm ball, which a 5 cm gap heuristic never closes
+    out = closure(F, ball)
+    assert closure.engaged.tolist() == [True, False, False, False]
+    width = np.linalg.norm(out[1] - out[0])
+    assert 0.064 - 0.02 - 0.004 < width < 0.064 - 0.02 + 0.002  # the ball's width less 2 squeeze_m
+    assert np.allclose(out[:2].mean(axis=0), F[:2].mean(axis=0))  # about the predicted midpoint
+    assert np.array_equal(out[2:], F[2:]) and np.array_equal(F, _grip(0.086))
+    moved = closure(F + [0.0, 0.0, 0.02], ball)  # the plan lifts: the pair stays closed and goes with it
+    assert closure.engaged[0] and np.isclose(moved[:2, 2].mean(), 0.02)
+    closure(_grip(0.086 + 2 * 0.008), ball)  # opens by less than release_m a side: still closed
+    assert closure.engaged[0]
+    assert np.array_equal(closure(_grip(0.086 + 2 * 0.012), ball), _grip(0.086 + 2 * 0.012))
+    assert not closure.engaged.any()
+
+
+@pytest.mark.parametrize("F", [
+    _grip(0.086 + 2 * 0.025),          # around the ball but 2.5 cm clear of it each side (reach 2 cm)
+    _grip(0.086, z=0.05),              # above the ball
+    _grip(0.086) + [0.05, 0.0, 0.0],   # both on one side of it
+])
+def test_object_closure_leaves_a_hand_that_does_not_straddle_the_object(F):
+    closure = ObjectClosure()
+    assert np.array_equal(closure(F, _ball()), F) and not closure.engaged.any()
+
+
+def test_object_closure_parameters_move_the_decision():
+    ball, F = _ball(), _grip(0.086 + 2 * 0.025)
+    assert ObjectClosure(reach_m=0.04)(F, ball)[1, 0] < F[1, 0]
+    gaps = [np.linalg.norm(np.subtract(*ObjectClosure(squeeze_m=sq)(_grip(0.07), ball)[:2])) for sq in (0.005, 0.01)]
+    assert np.isclose(gaps[0] - gaps[1], 0.01)
+    closure = ObjectClosure()
+    closure(_grip(0.07), ball)
+    assert np.array_equal(closure(_grip(0.07), np.full((5, 3), np.nan)), _grip(0.07))  # object lost: let go
+    with pytest.raises(ValueError, match="reach_m"):
+        ObjectClosure(reach_m=0.0)
 
 
 def test_rendering_works_after_mujoco_was_first_imported_for_kinematics():

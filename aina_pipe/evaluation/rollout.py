@@ -72,6 +72,7 @@ from aina_pipe.sim.cameras import renderers_freed
 EVAL_STREAM = 0xE7A1  # separates evaluation seeds from the recordings' seed streams
 OBSERVATIONS = ("oracle", "oracle_surface", "perception")
 STARTS = ("above_table", "demo")
+GRASP_CLOSURES = ("threshold", "object")  # how the hand closes: AINA's gap heuristic | on the picked object
 VISIBLE_CANDIDATES = 8  # oracle: surface points sampled per observed point, before the visibility test
 VISIBLE_TOL_M = 0.006   # a ray from the camera must hit within this of the point for it to count as seen
 
@@ -89,7 +90,10 @@ class RolloutConfig:
     ``execution``: ``"receding"`` (execute ``execute_steps`` predictions per policy call) or
     ``"ensemble"`` (temporal ensembling, a call every step).  ``grasp_*``: the AINA grasp
     heuristic (:func:`~aina_pipe.robot.grasp.apply_grasp_heuristic`; ``grasp_heuristic=False``
-    turns it off).  ``park_offset_m``: where the human hand proxy waits, relative to the base.
+    turns it off).  ``grasp_closure="object"`` with a ``grasp_prompt`` (a pick and place: the
+    prompt picked, the toy) closes the hand on that prompt's observed points instead
+    (:class:`~aina_pipe.robot.closure.ObjectClosure` with the ``closure_*`` lengths); ``"threshold"``
+    or no ``grasp_prompt``: the heuristic.  ``park_offset_m``: where the human hand proxy waits, relative to the base.
     ``ik_weighting``: ``"uniform"`` (every fingertip's IK position cost 1) or ``"contact"``
     (:func:`contact_weights` each step, from the step's predicted fingertips, before the grasp
     heuristic, and the observed object points: the fingers within ``contact_radius_m`` of the
@@ -117,6 +121,11 @@ class RolloutConfig:
     grasp_heuristic: bool = True
     grasp_threshold_m: float = 0.05
     grasp_gain: float = 0.3
+    grasp_closure: str = "threshold"
+    grasp_prompt: int | None = None
+    closure_reach_m: float = 0.02
+    closure_squeeze_m: float = 0.01
+    closure_release_m: float = 0.01
     push_m: float = 0.0
     push_radius_m: float = 0.03
     push_window_s: float = 0.5
@@ -149,6 +158,8 @@ class RolloutConfig:
     def __post_init__(self):
         if self.obs not in OBSERVATIONS:
             raise ValueError(f"obs must be one of {OBSERVATIONS}, got {self.obs!r}")
+        if self.grasp_closure not in GRASP_CLOSURES:
+            raise ValueError(f"grasp_closure must be one of {GRASP_CLOSURES}, got {self.grasp_closure!r}")
         if self.execution not in ("receding", "ensemble"):
             raise ValueError(f"execution must be 'receding' or 'ensemble', got {self.execution!r}")
         if self.start not in STARTS:
@@ -170,7 +181,10 @@ class RolloutConfig:
         if not (self.push_m >= 0 and self.push_radius_m > 0 and self.push_window_s > 0):
             raise ValueError(f"push_m must be >= 0, push_radius_m and push_window_s > 0, got "
                              f"{self.push_m}, {self.push_radius_m}, {self.push_window_s}")
-        for name in ("horizon_s", "control_hz", "unreachable_s", "unreachable_m", "grasp_threshold_m"):
+        if self.closure_squeeze_m < 0:
+            raise ValueError(f"closure_squeeze_m must be >= 0, got {self.closure_squeeze_m}")
+        for name in ("horizon_s", "control_hz", "unreachable_s", "unreachable_m", "grasp_threshold_m",
+                     "closure_reach_m", "closure_release_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         for name in ("n_points", "obs_frames", "execute_steps", "check_every"):
@@ -568,6 +582,7 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
     called after each control step's physics with the :class:`RobotScene` and the step's
     record (``row``: one step of :data:`STEP_FIELDS`), e.g. to render.  Never raises for what the
     policy or the IK do: see the module docstring for the end reasons."""
+    from aina_pipe.robot.closure import ObjectClosure
     from aina_pipe.robot.contact import ContactPush
     from aina_pipe.robot.grasp import apply_grasp_heuristic
     from aina_pipe.robot.ik import FingertipIK
@@ -600,6 +615,10 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
     executor = _Executor(cfg)
     pusher = ContactPush(push_m=cfg.push_m, radius_m=cfg.push_radius_m,
                          window=max(1, int(round(cfg.push_window_s * cfg.control_hz))))
+    closure = None
+    if cfg.grasp_closure == "object" and cfg.grasp_prompt is not None:
+        closure = ObjectClosure(reach_m=cfg.closure_reach_m, squeeze_m=cfg.closure_squeeze_m,
+                                release_m=cfg.closure_release_m)
     rec = {k: [] for k in STEP_FIELDS}
     plans, plan_steps = [], []
     far_for = 0
@@ -647,7 +666,9 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
         target = predicted
         if cfg.push_m > 0:
             target, _ = pusher(predicted, obj)
-        if cfg.grasp_heuristic:
+        if closure is not None:
+            target = closure(target, obj[point_prompt == cfg.grasp_prompt])
+        elif cfg.grasp_heuristic:
             target = apply_grasp_heuristic(target, threshold_m=cfg.grasp_threshold_m, gain=cfg.grasp_gain)
         weights = None
         if cfg.ik_weighting == "contact":
