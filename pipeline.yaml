@@ -354,8 +354,8 @@ stages:
                             # drop it (docs/closed-loop.md); {} pushes the toy too
       grasp_closure: threshold  # object: a pick and place's hand closes on the picked object's points (the toy) when the
                             # predicted thumb and a finger straddle it (aina_pipe.robot.closure) | threshold: AINA's heuristic
-      closure_reach_m: 0.02   # object: a pair engages within this of the object's width, each fingertip
-      closure_squeeze_m: 0.01 # commanded this far inside its surface, released when the prediction opens by
+      closure_reach_m: 0.015  # object: a pair engages within this of the object's width, each fingertip
+      closure_squeeze_m: 0.005 # commanded this far inside its surface, released when the prediction opens by
       closure_release_m: 0.01 # this much (per fingertip; docs/closed-loop.md)
       hand_orientation_cost: 0.05 # IK prior towards the in-scene demo's retargeted hand at its press (0 = off; docs/closed-loop.md)
       hand_orientation_follows_object: false  # true: that prior turned by the object's observed yaw vs the in-scene demo's (no gain measured: docs/alignment-and-policy.md)

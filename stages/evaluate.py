@@ -22,8 +22,8 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
              horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
              push_m: float = 0.0, push_radius_m: float = 0.03, hand_orientation_cost: float = 0.0,
              hand_orientation_follows_object: bool = False, start_object: str = "anchor",
-             push_m_by_task: dict | None = None, grasp_closure: str = "threshold", closure_reach_m: float = 0.02,
-             closure_squeeze_m: float = 0.01, closure_release_m: float = 0.01,
+             push_m_by_task: dict | None = None, grasp_closure: str = "threshold", closure_reach_m: float = 0.015,
+             closure_squeeze_m: float = 0.005, closure_release_m: float = 0.01,
              videos: int = 2, rerun_episodes: int = 3, jobs: int = 2):
     import json
     import time
@@ -152,7 +152,7 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
                    grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
                    start: str, hand_orientation_cost: float = 0.0, hand_orientation_follows_object: bool = False,
                    start_object: str = "anchor", push_m_by_task: dict | None = None, grasp_closure: str = "threshold",
-                   closure_reach_m: float = 0.02, closure_squeeze_m: float = 0.01, closure_release_m: float = 0.01,
+                   closure_reach_m: float = 0.015, closure_squeeze_m: float = 0.005, closure_release_m: float = 0.01,
                    augment=None, scene=None, scene_hand=None):
     """The :class:`~aina_pipe.evaluation.rollout.RolloutConfig` of the evaluate stage's rollout
     parameters (the replay stage runs the same), a clear error naming the task for a bad value.
@@ -191,7 +191,7 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
         picked = _start_prompt(eps)
         if picked is not None:  # the starts of the episodes that pick it, relative to it
             eps = [ep for ep in eps if ep.grasp_prompt == picked]
-        extra = dict(start="demo", anchor_prompt=anchor, start_prompt=picked,
+        extra.update(start="demo", anchor_prompt=anchor, start_prompt=picked,
                      start_offsets=_nested_tuple(demo_start_offsets(eps, relative_to=start_object)))
     if hand_orientation_cost > 0:
         if len(scene_hand or {}) != 1:

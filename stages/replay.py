@@ -40,8 +40,8 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
            horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
            push_m: float = 0.0, push_radius_m: float = 0.03, start: str = "demo", hand_orientation_cost: float = 0.0,
            hand_orientation_follows_object: bool = False, start_object: str = "anchor",
-           push_m_by_task: dict | None = None, grasp_closure: str = "threshold", closure_reach_m: float = 0.02,
-           closure_squeeze_m: float = 0.01, closure_release_m: float = 0.01,
+           push_m_by_task: dict | None = None, grasp_closure: str = "threshold", closure_reach_m: float = 0.015,
+           closure_squeeze_m: float = 0.005, closure_release_m: float = 0.01,
            register: str = "anchor", grasp_reference: str = "cloud", jobs: int = 2):
     import json
 

@@ -123,8 +123,8 @@ class RolloutConfig:
     grasp_gain: float = 0.3
     grasp_closure: str = "threshold"
     grasp_prompt: int | None = None
-    closure_reach_m: float = 0.02
-    closure_squeeze_m: float = 0.01
+    closure_reach_m: float = 0.015
+    closure_squeeze_m: float = 0.005
     closure_release_m: float = 0.01
     push_m: float = 0.0
     push_radius_m: float = 0.03

@@ -45,7 +45,7 @@ class ObjectClosure:
     at a time: it remembers per finger (index..pinky) whether its pair with the thumb is engaged,
     the object's width along the pair's axis when it engaged and the pair's smallest surplus since."""
 
-    def __init__(self, *, reach_m: float = 0.02, squeeze_m: float = 0.01, release_m: float = 0.01,
+    def __init__(self, *, reach_m: float = 0.015, squeeze_m: float = 0.005, release_m: float = 0.01,
                  min_points: int = 10):
         if not (reach_m > 0 and squeeze_m >= 0 and release_m > 0 and int(min_points) >= 1):
             raise ValueError(f"reach_m and release_m must be > 0, squeeze_m >= 0 and min_points >= 1, got "
@@ -54,6 +54,7 @@ class ObjectClosure:
         self.min_points = int(min_points)
         self.width = np.full(4, np.nan)    # the object's width along each engaged pair's axis (m)
         self.surplus = np.full(4, np.nan)  # each engaged pair's smallest surplus since it engaged (m)
+        self.shift = None                  # (3,) the grip's offset onto the object, taken when it engaged (m)
 
     @property
     def engaged(self) -> np.ndarray:
@@ -71,7 +72,7 @@ class ObjectClosure:
         P = P[np.isfinite(P).all(axis=1)]
         out = F.copy()
         if len(P) < self.min_points:
-            self.width[:], self.surplus[:] = np.nan, np.nan
+            self.width[:], self.surplus[:], self.shift = np.nan, np.nan, None
             return out
         thumbs = []
         for i in range(4):
@@ -85,9 +86,15 @@ class ObjectClosure:
             elif 0.0 < lam < 1.0 and perp <= width / 2 and surplus <= self.reach_m:
                 self.width[i], self.surplus[i] = width, surplus
             if self.engaged[i]:
-                mid, half = (F[0] + F[i + 1]) / 2, max(self.width[i] / 2 - self.squeeze_m, 0.0)
+                mid = (F[0] + F[i + 1]) / 2
+                half = min(max(self.width[i] / 2 - self.squeeze_m, 0.0), float(np.linalg.norm(F[i + 1] - mid)))
                 out[i + 1] = mid + half * u
                 thumbs.append(mid - half * u)
-        if thumbs:
-            out[0] = np.mean(thumbs, axis=0)
-        return out
+        if not thumbs:
+            self.shift = None
+            return out
+        out[0] = np.mean(thumbs, axis=0)
+        if self.shift is None:
+            self.shift = np.median(P, axis=0) - out[[0, *(1 + np.flatnonzero(self.engaged))]].mean(axis=0)
+            self.shift[2] = 0.0
+        return out + self.shift
