@@ -55,6 +55,19 @@ def test_the_contact_push_can_be_set_per_task():
     assert rollout_config({"name": "toaster", "success": "lever down"}, **kw).push_m == 0.02
 
 
+def test_a_bad_grasp_closure_is_one_line_naming_the_task():
+    from stages.evaluate import rollout_config
+
+    kw = dict(obs="oracle", obs_noise_m=0.003, execution="receding", execute_steps=10, horizon_s=1.0,
+              grasp_heuristic=True, grasp_threshold_m=0.05, push_m=0.02, push_radius_m=0.03, start="above_table")
+    with pytest.raises(ValueError, match="toy: bad rollout parameter: grasp_closure must be one of"):
+        rollout_config({"name": "toy", "success": "in the bowl"}, grasp_closure="magnet", **kw)
+    with pytest.raises(ValueError, match="toy: bad rollout parameter: closure_reach_m must be > 0"):
+        rollout_config({"name": "toy", "success": "in the bowl"}, grasp_closure="object", closure_reach_m=0.0, **kw)
+    # without a training set nothing says which prompt is picked: the threshold heuristic closes the hand
+    assert rollout_config({"name": "toy", "success": "in the bowl"}, grasp_closure="object", **kw).grasp_prompt is None
+
+
 def test_the_stage_draws_each_episodes_progress_next_to_its_report(tmp_path):
     import torch
 

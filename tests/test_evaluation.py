@@ -370,3 +370,28 @@ def test_parallel_episodes_give_the_same_results(demos):
     assert [e["seed"] for e in two["episodes"]] == [3, 4, 5]
     for a, b in zip(one["results"], two["results"]):
         assert np.array_equal(a.q, b.q) and np.array_equal(a.object_points, b.object_points)
+
+
+class _AroundTheToy:
+    """Holds the thumb and index 1 cm clear of the observed toy across x, the other fingers above it."""
+
+    def reset(self, start):
+        self.toy = start.point_prompt == 0
+
+    def __call__(self, obs_objects, obs_mask, obs_fingertips):
+        P = obs_objects[-1][self.toy]
+        c, half = np.median(P, axis=0), (np.ptp(P[:, 0]) / 2 + 0.01)
+        F = c + np.array([[-half, 0, 0], [half, 0, 0], [0, 0.02, 0.08], [0, 0.04, 0.08], [0, 0.06, 0.08]])
+        return np.repeat(F[None], 30, axis=0)
+
+
+def test_object_closure_closes_on_the_picked_toy_and_leaves_a_task_without_one_alone():
+    cfg = dict(horizon_s=0.3, n_points=200, obs_noise_m=0.0, stop_on_success=False)
+    heuristic = run_episode("toy", _AroundTheToy(), 4, RolloutConfig(**cfg))
+    closed = run_episode("toy", _AroundTheToy(), 4, RolloutConfig(grasp_closure="object", grasp_prompt=0, **cfg))
+    gap = lambda F: np.linalg.norm(F[:, 1] - F[:, 0], axis=-1)  # noqa: E731
+    assert np.allclose(heuristic.targets, heuristic.predicted)  # a 7 cm gap: the 5 cm heuristic does nothing
+    assert (gap(closed.targets) < gap(closed.predicted) - 0.02).all()  # 1 cm clear + 5 mm in, each side
+    toaster = [run_episode("toaster", hold_still, 0, RolloutConfig(grasp_closure=g, grasp_prompt=None, **cfg))
+               for g in ("threshold", "object")]
+    np.testing.assert_array_equal(toaster[0].targets, toaster[1].targets)

@@ -402,10 +402,11 @@ def test_object_closure_squeezes_a_straddled_object_and_lets_go_when_the_hand_op
     assert closure.engaged.tolist() == [True, False, False, False]
     width = np.linalg.norm(out[1] - out[0])
     assert 0.064 - 0.02 - 0.004 < width < 0.064 - 0.02 + 0.002  # the ball's width less 2 squeeze_m
-    assert np.allclose(out[:2].mean(axis=0), F[:2].mean(axis=0))  # about the predicted midpoint
-    assert np.array_equal(out[2:], F[2:]) and np.array_equal(F, _grip(0.086))
+    assert np.allclose(out[:2, :2].mean(axis=0), np.median(ball, axis=0)[:2])  # about the ball's centre
+    assert np.allclose(out[2:] - F[2:], closure.shift) and np.array_equal(F, _grip(0.086))  # moved, not closed
     moved = closure(F + [0.0, 0.0, 0.02], ball)  # the plan lifts: the pair stays closed and goes with it
     assert closure.engaged[0] and np.isclose(moved[:2, 2].mean(), 0.02)
+    assert np.isclose(np.linalg.norm(moved[1] - moved[0]), width)
     closure(_grip(0.086 + 2 * 0.008), ball)  # opens by less than release_m a side: still closed
     assert closure.engaged[0]
     assert np.array_equal(closure(_grip(0.086 + 2 * 0.012), ball), _grip(0.086 + 2 * 0.012))
@@ -420,6 +421,18 @@ def test_object_closure_squeezes_a_straddled_object_and_lets_go_when_the_hand_op
 def test_object_closure_leaves_a_hand_that_does_not_straddle_the_object(F):
     closure = ObjectClosure()
     assert np.array_equal(closure(F, _ball()), F) and not closure.engaged.any()
+
+
+def test_object_closure_moves_an_off_centre_grip_onto_the_object_in_the_table_plane():
+    ball, F = _ball(), _grip(0.086) + [0.01, 0.015, 0.01]
+    closure = ObjectClosure()
+    out = closure(F, ball)
+    assert closure.engaged[0]
+    centre = np.median(ball, axis=0)[:2]
+    assert np.allclose(out[:2, :2].mean(axis=0), centre) and np.isclose(out[:2, 2].mean(), 0.01)
+    assert np.allclose(out[2:] - F[2:], out[:2].mean(axis=0) - F[:2].mean(axis=0))  # the whole hand moves
+    later = closure(F + [0.0, 0.0, 0.02], ball)  # the plan lifts: the same offset, taken when it engaged
+    assert np.allclose(later[:2, :2].mean(axis=0), centre)
 
 
 def test_object_closure_parameters_move_the_decision():
