@@ -381,7 +381,7 @@ class _AroundTheToy:
     def __call__(self, obs_objects, obs_mask, obs_fingertips):
         P = obs_objects[-1][self.toy]
         c, half = np.median(P, axis=0), (np.ptp(P[:, 0]) / 2 + 0.01)
-        F = c + np.array([[-half, 0, 0], [half, 0, 0], [0, 0.02, 0.08], [0, 0.04, 0.08], [0, 0.06, 0.08]])
+        F = c + np.array([[-half, 0, -0.005], [half, 0, -0.005], [0, 0.02, 0.08], [0, 0.04, 0.08], [0, 0.06, 0.08]])
         return np.repeat(F[None], 30, axis=0)
 
 

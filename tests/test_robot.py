@@ -416,6 +416,7 @@ def test_object_closure_squeezes_a_straddled_object_and_lets_go_when_the_hand_op
 @pytest.mark.parametrize("F", [
     _grip(0.086 + 2 * 0.025),          # around the ball but 2.5 cm clear of it each side (reach 2 cm)
     _grip(0.086, z=0.05),              # above the ball
+    _grip(0.086, z=0.01),              # above its centre: still coming down onto it
     _grip(0.086) + [0.05, 0.0, 0.0],   # both on one side of it
 ])
 def test_object_closure_leaves_a_hand_that_does_not_straddle_the_object(F):
@@ -424,12 +425,12 @@ def test_object_closure_leaves_a_hand_that_does_not_straddle_the_object(F):
 
 
 def test_object_closure_moves_an_off_centre_grip_onto_the_object_in_the_table_plane():
-    ball, F = _ball(), _grip(0.086) + [0.01, 0.015, 0.01]
+    ball, F = _ball(), _grip(0.086) + [0.01, 0.015, -0.01]
     closure = ObjectClosure()
     out = closure(F, ball)
     assert closure.engaged[0]
     centre = np.median(ball, axis=0)[:2]
-    assert np.allclose(out[:2, :2].mean(axis=0), centre) and np.isclose(out[:2, 2].mean(), 0.01)
+    assert np.allclose(out[:2, :2].mean(axis=0), centre) and np.isclose(out[:2, 2].mean(), -0.01)
     assert np.allclose(out[2:] - F[2:], out[:2].mean(axis=0) - F[:2].mean(axis=0))  # the whole hand moves
     later = closure(F + [0.0, 0.0, 0.02], ball)  # the plan lifts: the same offset, taken when it engaged
     assert np.allclose(later[:2, :2].mean(axis=0), centre)

@@ -7,8 +7,10 @@ when it straddles the object instead:
 
 - **engage**: the object's centre ``c`` (median of its observed points) projects between the
   thumb and the finger (0 < lambda < 1 along their axis), lies within the object's half-width of
-  that axis, and the pair's surplus — half of its separation less the object's width along its
-  axis (the 2nd–98th percentile extent of the points projected on it) — is at most ``reach_m``;
+  that axis, the pair's midpoint is no higher than ``c`` (z up: a hand still coming down onto the
+  object does not close above it and push it into the table), and the pair's surplus — half of
+  its separation less the object's width along its axis (the 2nd–98th percentile extent of the
+  points projected on it) — is at most ``reach_m``;
 - **close**: an engaged pair is commanded about its predicted midpoint to the object's width
   (taken when it engaged) less 2 ``squeeze_m``: each fingertip ``squeeze_m`` inside the observed
   surface, as the person's pads press in, so the grip force does not hinge on the prediction;
@@ -74,7 +76,7 @@ class ObjectClosure:
         if len(P) < self.min_points:
             self.width[:], self.surplus[:], self.shift = np.nan, np.nan, None
             return out
-        thumbs = []
+        thumbs, centre = [], np.median(P, axis=0)
         for i in range(4):
             lam, perp, width, u = straddle(F[0], F[i + 1], P)
             surplus = (float(np.linalg.norm(F[i + 1] - F[0])) - (width if np.isnan(self.width[i]) else self.width[i])) / 2
@@ -83,7 +85,8 @@ class ObjectClosure:
                 if not (0.0 < lam < 1.0 and perp <= self.width[i] / 2 + self.reach_m
                         and surplus <= self.surplus[i] + self.release_m):
                     self.width[i] = self.surplus[i] = np.nan
-            elif 0.0 < lam < 1.0 and perp <= width / 2 and surplus <= self.reach_m:
+            elif (0.0 < lam < 1.0 and perp <= width / 2 and surplus <= self.reach_m
+                  and (F[0, 2] + F[i + 1, 2]) / 2 <= centre[2]):
                 self.width[i], self.surplus[i] = width, surplus
             if self.engaged[i]:
                 mid = (F[0] + F[i + 1]) / 2
