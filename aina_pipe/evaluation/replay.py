@@ -36,6 +36,7 @@ import numpy as np
 
 from aina_pipe.evaluation.rollout import EpisodeStart, RolloutConfig
 from aina_pipe.robot.retarget import TASK_HAND
+from aina_pipe.sim.motion import min_jerk
 
 
 @dataclass(frozen=True)
@@ -159,12 +160,6 @@ def trim_approach(demo: SceneDemo, before_contact_s: float = 1.0) -> SceneDemo:
     cut = {f: getattr(demo, f)[k:] for f in ("fingertips", "T_base_wrist", "T_base_hand", "q_hand", "transport")
            if getattr(demo, f) is not None}
     return replace(demo, phases=demo.phases[k:], **cut)
-
-
-def min_jerk(n: int) -> np.ndarray:
-    """(n,) min-jerk profile from 0 towards 1 (1 excluded)."""
-    tau = np.arange(n) / max(n, 1)
-    return 10 * tau ** 3 - 15 * tau ** 4 + 6 * tau ** 5
 
 
 @dataclass(frozen=True)
@@ -421,7 +416,7 @@ class ScriptedReplay:
         F0 = self.start.start_fingertips
         path = float(np.linalg.norm(F[0] - F0, axis=1).max())
         n = max(int(np.ceil(max(path / self.lead_in_speed, self.min_lead_in_s) / self.demo.dt)), 1)
-        s = min_jerk(n)
+        s = min_jerk(np.arange(n) / n)  # from 0 towards 1, 1 excluded
         if not self.demo.retargeted:
             return F0[None] + s[:, None, None] * (F[0] - F0)[None]
         from scipy.spatial.transform import Rotation, Slerp

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from aina_pipe.geometry.rotations import rot_z
+
 
 def kabsch_rotation(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, float]:
     """The rotation R minimising sum ||R (a_i - mean a) - (b_i - mean b)||² over matched points
@@ -35,11 +37,6 @@ def kabsch_rotation(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, float]:
 def yaw_of(R: np.ndarray) -> float:
     """The angle (rad) of the rotation about z closest to R (Frobenius): atan2(R10 - R01, R00 + R11)."""
     return float(np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1]))
-
-
-def rot_z(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def yaw_about_pivot(yaw: float, pivot: np.ndarray, target: np.ndarray) -> np.ndarray:

@@ -71,6 +71,7 @@ import numpy as np
 # MuJoCo reads MUJOCO_GL at its first import, which may happen below: headless EGL unless told otherwise
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from aina_pipe.geometry.rotations import so3_log  # noqa: E402
 from aina_pipe.sim import hand as H  # noqa: E402
 from aina_pipe.sim.cameras import renderers_freed  # noqa: E402
 
@@ -583,12 +584,6 @@ def mps_hand_tracking_header() -> str:
     return ",".join(cols)
 
 
-def _so3_log(R: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R).as_rotvec()
-
-
 def _write_trajectory_csv(path: Path, ts_ns: np.ndarray, utc0_ns: int, T: np.ndarray, graph_uid: str) -> None:
     n = len(ts_ns)
     t = ts_ns.astype(np.float64) * 1e-9
@@ -599,7 +594,7 @@ def _write_trajectory_csv(path: Path, ts_ns: np.ndarray, utc0_ns: int, T: np.nda
         w = np.zeros((n, 3))
         for k in range(n):
             a, b = max(k - 1, 0), min(k + 1, n - 1)
-            w[k] = _so3_log(R[a].T @ R[b]) / (t[b] - t[a])  # body-frame angular velocity
+            w[k] = so3_log(R[a].T @ R[b]) / (t[b] - t[a])  # body-frame angular velocity
     else:
         v_world, w = np.zeros((n, 3)), np.zeros((n, 3))
     v_dev = np.einsum("kji,kj->ki", R, v_world)

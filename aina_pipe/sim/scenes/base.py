@@ -36,6 +36,8 @@ import math
 from dataclasses import dataclass, field
 import numpy as np
 
+from aina_pipe.geometry.rotations import rot_z
+
 FINGER_NAMES = ("thumb", "index", "middle", "ring", "pinky")
 
 # collision bits
@@ -97,11 +99,6 @@ def mat2quat(R: np.ndarray) -> np.ndarray:
     q = np.asarray(q)
     q /= np.linalg.norm(q)
     return q if q[0] >= 0 else -q
-
-
-def rot_z(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def T_from(xyz, yaw: float = 0.0) -> np.ndarray:
