@@ -68,11 +68,13 @@ def test_stereo_mediapipe_hands_on_the_gen2_sample(tmp_path):
     3 cm (median) of the on-device hand tracking; its 2D landmarks within 12 px of it projected."""
     pytest.importorskip("mediapipe", reason="MediaPipe is not installed (make setup installs it)")
     from aina_pipe.perception.stereo_hands import stereo_mediapipe_hands
-    from aina_pipe.sources.aria import _nearest, _open_vrs, _vrs_hands, read_aria_recording
+    from aina_pipe.sources.aria import read_aria_recording, vrs_hand_tracking
+    from aina_pipe.sources.sampling import nearest
+    from aina_pipe.sources.vrs import open_vrs
 
     rec = read_aria_recording(VRS, rate_hz=None)
-    hands, _ = _vrs_hands(_open_vrs(VRS, check_integrity=False), rec.timestamps_ns)
-    idx, _ = _nearest(hands.timestamps_ns, rec.timestamps_ns)
+    hands, _ = vrs_hand_tracking(open_vrs(VRS, check_integrity=False), rec.timestamps_ns)
+    idx, _ = nearest(hands.timestamps_ns, rec.timestamps_ns)
     st = stereo_mediapipe_hands(zip(rec.slam_left, rec.slam_right), rec.calib_left, rec.calib_right, side="left")
     ref = hands.left_landmarks_device[idx]
     assert st["valid"].sum() >= 2
@@ -98,7 +100,9 @@ def test_mediapipe_hands2d_backend_on_real_rgb_frames(tmp_path):
     pytest.importorskip("mediapipe", reason="MediaPipe is not installed (make setup installs it)")
     from stereo_fixtures import FakeEntry
 
-    from aina_pipe.sources.aria import _nearest, _open_vrs, _vrs_hands, read_aria_recording, read_aria_rgb
+    from aina_pipe.sources.aria import read_aria_recording, read_aria_rgb, vrs_hand_tracking
+    from aina_pipe.sources.sampling import nearest
+    from aina_pipe.sources.vrs import open_vrs
     from stages.hands2d import hands2d
 
     rec = read_aria_recording(VRS, rate_hz=10.0, load_images=False)
@@ -107,8 +111,8 @@ def test_mediapipe_hands2d_backend_on_real_rgb_frames(tmp_path):
     ingest = FakeEntry({"rgb_aria": rgb, "timestamps_ns": rec.timestamps_ns}, {"cameras": ["aria"]})
     entry, attrs = run_stage(hands2d, tmp_path / "h", recording={"id": "gen2"}, ingest=ingest, backend="auto")
     assert attrs["backend"] == "mediapipe" and attrs["mediapipe_version"] == "0.10.21"
-    hands, _ = _vrs_hands(_open_vrs(VRS, check_integrity=False), rec.timestamps_ns)
-    ref = hands.right_landmarks_device[_nearest(hands.timestamps_ns, rec.timestamps_ns)[0]]
+    hands, _ = vrs_hand_tracking(open_vrs(VRS, check_integrity=False), rec.timestamps_ns)
+    ref = hands.right_landmarks_device[nearest(hands.timestamps_ns, rec.timestamps_ns)[0]]
     kp = entry["keypoints"][:, 0]
     seen = entry["score"][:, 0] > 0
     assert seen.sum() >= 2

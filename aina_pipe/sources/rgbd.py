@@ -110,17 +110,17 @@ def _frames(folder: Path, cam: str) -> tuple[np.ndarray, list[tuple[str, str]]]:
 def _sync(ref_ts: np.ndarray, others: dict[str, np.ndarray], rate_hz: float | None,
           max_frames: int | None) -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
     """Reference frame indices kept, each other camera's frame index per kept time, and the counts."""
-    from aina_pipe.sources.aria import _nearest
+    from aina_pipe.sources.sampling import nearest
 
     period = float(np.median(np.diff(ref_ts))) if ref_ts.size > 1 else np.inf
     native = 1e9 / period
     ref = np.arange(ref_ts.size)
     if rate_hz and ref_ts.size > 1 and rate_hz < 0.95 * native:
         steps = ref_ts[0] + np.round(np.arange(0, ref_ts[-1] - ref_ts[0] + 1, 1e9 / rate_hz)).astype(np.int64)
-        ref = np.unique(_nearest(ref_ts, steps)[0])
+        ref = np.unique(nearest(ref_ts, steps)[0])
     idx, ok = {}, np.ones(ref.size, bool)
     for cam, ts in others.items():
-        idx[cam], off = _nearest(ts, ref_ts[ref])
+        idx[cam], off = nearest(ts, ref_ts[ref])
         half = 0.5 * (float(np.median(np.diff(ts))) if ts.size > 1 else period)
         ok &= np.abs(off) <= half
     sel = np.flatnonzero(ok)[:max_frames]

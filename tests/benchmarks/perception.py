@@ -583,9 +583,10 @@ def bench_aria_sample(workdir: Path) -> dict:
                         "T_world_device": rec.T_world_device if rec.T_world_device is not None
                         else np.full((len(pairs), 4, 4), np.nan)},
                        rec.attrs(), {"slam_left": {"frame": rec.left_label}, "slam_right": {"frame": rec.right_label}})
-    from aina_pipe.sources.aria import _open_vrs, _vrs_hands  # both hands of the on-device tracking
+    from aina_pipe.sources.aria import vrs_hand_tracking  # both hands of the on-device tracking
+    from aina_pipe.sources.vrs import open_vrs
 
-    hands, _ = _vrs_hands(_open_vrs(VRS, check_integrity=False), rec.timestamps_ns)
+    hands, _ = vrs_hand_tracking(open_vrs(VRS, check_integrity=False), rec.timestamps_ns)
     out = {}
     for name, over in (("pipeline_defaults", {}), ("factory_calibration", {"rectify": {"refine_extrinsics": False}})):
         chain = _run_chain(ingest, workdir / f"chain-aria-{name}", "gen2-sample", over, kind="aria_vrs")

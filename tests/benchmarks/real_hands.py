@@ -173,11 +173,13 @@ def bench_aria_mediapipe() -> dict:
         return {"skipped": missing}
     from aina_pipe.perception.mediapipe_hands import MediaPipeHands
     from aina_pipe.perception.stereo_hands import stereo_mediapipe_hands
-    from aina_pipe.sources.aria import _nearest, _open_vrs, _vrs_hands, project_points, read_aria_recording, read_aria_rgb
+    from aina_pipe.sources.aria import project_points, read_aria_recording, read_aria_rgb, vrs_hand_tracking
+    from aina_pipe.sources.sampling import nearest
+    from aina_pipe.sources.vrs import open_vrs
 
     rec = read_aria_recording(VRS, rate_hz=None)                         # every frame (the sample is 0.3 s)
-    hands, _ = _vrs_hands(_open_vrs(VRS, check_integrity=False), rec.timestamps_ns)
-    idx, _ = _nearest(hands.timestamps_ns, rec.timestamps_ns)
+    hands, _ = vrs_hand_tracking(open_vrs(VRS, check_integrity=False), rec.timestamps_ns)
+    idx, _ = nearest(hands.timestamps_ns, rec.timestamps_ns)
     calib_rgb, _, rgb = read_aria_rgb(VRS, rec.timestamps_ns, scale=0.5)
     rgb = [img for _, img in rgb]
     det = MediaPipeHands(setting="bench")
