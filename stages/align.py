@@ -40,86 +40,48 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
           doubt_max_object_fit_m: float = 0.015, doubt_max_plane_tilt_deg: float = 2.0):
     import numpy as np
 
-    from aina_pipe.geometry.align import (align_wild_to_scene, alignment_doubts, apply_transform,
-                                          head_frame_to_workspace, object_centroid)
+    from aina_pipe.geometry import align_inputs as ai
+    from aina_pipe.geometry.align import align_wild_to_scene, alignment_doubts, apply_transform
 
     rid = recording["id"]
-    if len(scene) != 1:
-        raise ValueError(f"recording {rid}: the task needs exactly one in-scene demo to align to, "
-                         f"it has {len(scene)} ({sorted(scene)})")
-    (scene_id, sc), = scene.items()
-    if keypoints not in ("landmarks", "fingertips"):
+    scene_id, sc = ai.the_scene_demo(scene, rid)
+    if keypoints not in ai.KEYPOINTS:
         raise ValueError(f"align.keypoints must be 'landmarks' (all 21 both demos have) or 'fingertips', got {keypoints!r}")
     arrays = {k: np.asarray(unproject[k]) for k in ("object_points", "object_visible", "hand_landmarks",
                                                      "fingertips_valid")}
     s_arrays = {k: np.asarray(sc[k]) for k in ("object_points", "object_visible", "hand_landmarks")}
-    if fit_prompts not in ("anchor", "all"):
+    if fit_prompts not in ai.FIT_PROMPTS:
         raise ValueError(f"align.fit_prompts must be 'anchor' (the task's anchor_prompt, else its first) or 'all', "
                          f"got {fit_prompts!r}")
-    prompts = list(task.get("prompts") or [])
-    anchor = task.get("anchor_prompt") or (prompts[0] if prompts else None)
-    if anchor is not None and anchor not in prompts:
-        raise ValueError(f"recording {rid}: the task's anchor_prompt {anchor!r} is not one of its prompts {prompts}")
-    align_yaw = task.get("align_yaw") or "objects"
-    if align_yaw not in ("objects", "hand"):
-        raise ValueError(f"task {task.get('name')}: align_yaw must be 'objects' or 'hand', got {align_yaw!r}")
-    fit_yaw = align_yaw == "objects"
-    fit = [np.asarray(u["prompt_index"]) == prompts.index(anchor)
-           if fit_prompts == "anchor" and anchor is not None and "prompt_index" in u else None for u in (unproject, sc)]
+    prompts, anchor = ai.anchor_prompt(task, rid)
+    fit_yaw = ai.fits_yaw(task)
+    fit = ai.prompt_masks((unproject, sc), prompts, anchor, fit_prompts)
     s_segment = (scene_segment or {}).get(scene_id)
-    # each table's height under its demo's object (a plane a fraction of a degree off level is
-    # centimetres off at the object when read at the frame's origin, metres away)
     try:
-        at = [object_centroid(P if f is None else P[:, f], V if f is None else V[:, f], centroid_frames)[0]
-              for P, V, f in ((arrays["object_points"], arrays["object_visible"], fit[0]),
-                              (s_arrays["object_points"], s_arrays["object_visible"], fit[1]))]
+        heights = ai.table_heights([(arrays["object_points"], arrays["object_visible"], fit[0]),
+                                    (s_arrays["object_points"], s_arrays["object_visible"], fit[1])],
+                                   centroid_frames, (segment, s_segment))
     except ValueError as exc:
         raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
-    h_w, h_s = _table_height(segment, at[0]), _table_height(s_segment, at[1])
-    notes, hull_points = [], None
-    if object_fit == "hull" and (h_w is None or h_s is None):
-        notes.append("no support plane on one side: object_fit yaw_xy instead of hull")
-        object_fit = "yaw_xy"
-    elif object_fit == "hull":
-        hull_points = _scene_object_pixels(scene_ingest.get(scene_id) if scene_ingest else None, s_segment,
-                                           prompts.index(anchor) if fit_prompts == "anchor" and anchor else None)
-        if hull_points is None:
-            notes.append("the object hull is built from the in-scene demo's tracked points "
-                         "(no in-scene depth and masks)")
+    notes = []
+    object_fit, hull_points = ai.choose_object_fit(
+        object_fit, heights, scene_ingest.get(scene_id) if scene_ingest else None, s_segment,
+        prompts.index(anchor) if fit_prompts == "anchor" and anchor else None, notes)
     try:
         a = align_wild_to_scene(arrays["object_points"], arrays["object_visible"], arrays["hand_landmarks"],
                                 s_arrays["object_points"], s_arrays["object_visible"], s_arrays["hand_landmarks"],
                                 keypoints=None if keypoints == "landmarks" else range(5),
                                 centroid_frames=centroid_frames, refine_search_deg=refine_search_deg,
                                 object_fit=object_fit, wild_fit=fit[0], scene_fit=fit[1], fit_yaw=fit_yaw,
-                                wild_plane_height=h_w, scene_plane_height=h_s, scene_hull_points=hull_points)
+                                wild_plane_height=heights[0], scene_plane_height=heights[1],
+                                scene_hull_points=hull_points)
     except ValueError as exc:
         raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
     doubts = alignment_doubts(a, min_yaw_contrast=doubt_min_yaw_contrast, max_object_fit_m=doubt_max_object_fit_m)
-    for who, seg in (("its", segment), (f"{scene_id}'s", s_segment)):
-        tilt = _plane_tilt_deg(seg)
-        if tilt is not None and tilt > doubt_max_plane_tilt_deg:
-            doubts.append(f"{who} support plane is {tilt:.1f}° off level (> {doubt_max_plane_tilt_deg:g}°): "
-                          "probably not the table, so the heights are off")
-    T = a.T_base_world.copy()
-    if height_from == "support_plane":
-        # the objects stand on a table in both demos: match the tables' heights (the segment stage's
-        # RANSAC planes), not the visible-surface centroids (each demo sees the object from its own side)
-        if h_w is None or h_s is None:
-            notes.append("no support plane on one side: height from the object centroids")
-        else:
-            T[2, 3] = h_s - h_w
-    elif height_from != "centroid":
-        raise ValueError(f"align.height_from must be 'support_plane' or 'centroid', got {height_from!r}")
-    if a.wild_hand_frame > 0:
-        notes.append(f"hand first tracked at frame {a.wild_hand_frame}: the rotation uses that frame")
-    if a.scene_hand_frame > 0:
-        notes.append(f"in-scene hand first triangulated at frame {a.scene_hand_frame}")
-    T_wd = np.asarray(ingest["T_world_device"], dtype=np.float64)
-    pose_ok = np.asarray(ingest["pose_valid"], bool) if "pose_valid" in ingest else np.ones(len(T_wd), bool)
-    first_pose = int(np.flatnonzero(pose_ok)[0]) if pose_ok.any() else 0
-    z = [np.asarray(ingest.attrs[c]["T_device_camera"], float)[:3, 2] for c in ("calib_left", "calib_right")]
-    T_fixed = head_frame_to_workspace(T_wd[first_pose], z[0] + z[1], np.asarray(head_in_base_m, float))
+    doubts += ai.plane_doubts({"its": segment, f"{scene_id}'s": s_segment}, doubt_max_plane_tilt_deg)
+    T = ai.with_table_height(a.T_base_world, height_from, heights, notes)
+    notes += ai.hand_frame_notes(a)
+    T_fixed = ai.fixed_head_transform(ingest, head_in_base_m)
 
     out.write("object_points", apply_transform(T, arrays["object_points"]).astype(np.float32), frame="robot_base",
               units="m", missing="nan before first sight")
@@ -142,66 +104,8 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
                   translation_m=T[:3, 3].tolist(), wild_hand_frame=a.wild_hand_frame,
                   scene_hand_frame=a.scene_hand_frame, keypoints_used=a.keypoints, notes=notes, doubts=doubts,
                   hull_footprint_base=None if a.hull is None else a.hull.footprint.tolist(),
-                  hull_z_base=None if a.hull is None else [h_s, h_s + a.hull.top_m],
+                  hull_z_base=None if a.hull is None else [heights[1], heights[1] + a.hull.top_m],
                   pivot="vertical axis through the in-the-wild first-frames object centroid")
-
-
-def _plane(segment_entry):
-    """The segment stage's support plane (unit normal (3,), d: n·p + d = 0) or None."""
-    import numpy as np
-
-    plane = (segment_entry.attrs.get("plane") if segment_entry is not None else None) or {}
-    n, d = plane.get("normal"), plane.get("d")
-    return None if n is None or d is None else (np.asarray(n, float), float(d))
-
-
-def _table_height(segment_entry, at) -> float | None:
-    """Height (z, m, in the segment's own frame) of the segment stage's support plane at the point
-    ``at``'s x, y."""
-    plane = _plane(segment_entry)
-    if plane is None or abs(plane[0][2]) < 0.9:
-        return None
-    (nx, ny, nz), d = plane
-    return float(-(d + nx * at[0] + ny * at[1]) / nz)
-
-
-def _plane_tilt_deg(segment_entry) -> float | None:
-    """Angle (deg) between the support plane's normal and the frame's z (gravity up)."""
-    import numpy as np
-
-    plane = _plane(segment_entry)
-    return None if plane is None else float(np.degrees(np.arccos(min(1.0, abs(plane[0][2])))))
-
-
-def _scene_object_pixels(scene_ingest, scene_segment, prompt: int | None, stride: int = 2):
-    """Every measured pixel (every ``stride``-th) of the in-scene object (the ``prompt``-th mask;
-    None: all prompts) at the segment stage's frame, lifted to the robot base frame (m): (K, 3),
-    or None without the in-scene RGB-D depth and masks. Far denser than the tracked points, whose
-    sparse sample cuts the corners off the object's outline."""
-    import numpy as np
-
-    from aina_pipe.perception.segment import depth_to_world
-    from aina_pipe.perception.views import recording_views
-
-    if scene_ingest is None or scene_segment is None or "masks" not in scene_segment:
-        return None
-    try:
-        views, _ = recording_views(scene_ingest)
-    except ValueError:
-        return None
-    masks, t0 = np.asarray(scene_segment["masks"]), int(scene_segment.attrs["frame"])
-    names = list(scene_segment.attrs.get("views") or [v.name for v in views])
-    points = []
-    for v in views:
-        if v.name not in names:
-            continue
-        mask = masks[names.index(v.name)]
-        mask = mask.any(axis=0) if prompt is None else mask[prompt]
-        z = np.asarray(v.depth[t0], np.float32).copy()
-        z[~mask] = np.nan
-        points.append(depth_to_world(z, v.K, v.T_frame_cam[t0], stride=stride)[0])
-    points = np.concatenate(points) if points else np.zeros((0, 3))
-    return points if len(points) >= 100 else None
 
 
 def visualize(rec, entry, item: str = "demo", index: int = 0, logged=frozenset(), ingest=None, unproject=None,

@@ -520,7 +520,7 @@ def test_fit_yaw_off_keeps_the_hands_yaw_and_the_anchor_prompt_alone_is_fitted()
 def test_scene_object_pixels_lift_the_masked_depth_of_the_segment_frame():
     """The hull's dense cloud: the anchor prompt's mask at the segment stage's frame, every second
     pixel lifted with the camera's depth and pose (a camera 1 m above the table looking down)."""
-    from stages.align import _scene_object_pixels
+    from aina_pipe.geometry.align_inputs import scene_object_pixels
 
     H, W, T = 48, 64, 3
     K = np.array([[50.0, 0, W / 2], [0, 50.0, H / 2], [0, 0, 1]])
@@ -534,12 +534,12 @@ def test_scene_object_pixels_lift_the_masked_depth_of_the_segment_frame():
     masks[0, 0, 10:30, 4:40] = True  # prompt 0: partly over the unmeasured columns
     masks[0, 1, 35:45, 50:60] = True
     segment = FakeEntry({"masks": masks}, {"frame": 1, "views": ["cam"]})
-    P = _scene_object_pixels(ingest, segment, 0)
+    P = scene_object_pixels(ingest, segment, 0)
     assert len(P) == 10 * 16 and np.allclose(P[:, 2], 0.2, atol=1e-6)  # rows 10..28, columns 8..38, stride 2
     u = P[:, 0] / 0.8 * 50.0 + W / 2
     assert u.min() >= 8 - 1e-6 and u.max() <= 39 + 1e-6
-    assert len(_scene_object_pixels(ingest, segment, None)) == 10 * 16 + 5 * 5
-    assert _scene_object_pixels(None, segment, 0) is None
+    assert len(scene_object_pixels(ingest, segment, None)) == 10 * 16 + 5 * 5
+    assert scene_object_pixels(None, segment, 0) is None
 
 
 def test_align_view_shows_the_hull_the_demo_was_registered_onto(tmp_path):
