@@ -45,9 +45,9 @@ Per-demo variation (:class:`MotionStyle`, all drawn from the generator)
   (p = 0.3), plus an initial rest of 0.1–0.4 s.
 - hand orientation: yaw ±25°, roll ±15–20° and task-dependent pitch ranges.
 - grasp style and aperture: toaster ``point`` / ``point2`` (index or index+middle);
-  drawer ``hook`` / ``hook2``; toy ``pinch`` / ``tripod`` / ``power`` (``power`` for
-  objects too big to pinch), pre-shape aperture object size + 2–4 cm, squeeze
-  6–12 mm below the object size.
+  drawer ``hook`` / ``hook2``; toy ``pinch`` / ``tripod`` / ``power_sphere``
+  (``power_sphere`` for objects too big to pinch), pre-shape aperture the grasp's
+  + the squeeze + 1–2.5 cm (whole-hand grasps 3–5 cm), squeeze 6–12 mm.
 - retreat: 15–30 cm towards the user within ±50° azimuth, 10–60° elevation.
 - physiological tremor (optional, default on): two sinusoids at 8–12 Hz with random
   direction and phase, 0.3–1.0 mm total amplitude, on the wrist position.
@@ -633,6 +633,175 @@ def plan_drawer(targets: dict, rng: np.random.Generator, rate: float = 30.0, sha
 
 
 # ----------------------------------------------------------------------------- toy
+_TOY_GRIPS = ("pinch", "pinch_pad", "tripod", "power", "power_sphere")
+
+
+@dataclass(frozen=True)
+class _Toy:
+    """The toy as the planner sees it (world frame, m): centre ``G`` (the grasp point), ``place``
+    point, ``size``, half extents ``semi`` (3,) in the object frame, ``R_obj`` world <- object,
+    and the fingertip pads' contact radius ``pad``."""
+
+    G: np.ndarray
+    place: np.ndarray
+    size: float
+    semi: np.ndarray
+    R_obj: np.ndarray
+    pad: float
+
+    @classmethod
+    def from_targets(cls, targets: dict) -> "_Toy":
+        size = float(targets["object_size"])
+        return cls(G=_vec(targets, "grasp_point"), place=_vec(targets, "place_point"), size=size,
+                   semi=0.5 * np.asarray(targets.get("object_extents", (size, size, size)), float),
+                   R_obj=np.asarray(targets.get("object_rotation", np.eye(3)), float),
+                   pad=float(targets.get("fingertip_radius", 0.0)))
+
+    @property
+    def narrow(self) -> float:
+        """Direction (rad, about up) of the toy's shortest horizontal chord."""
+        thetas = np.linspace(0.0, np.pi, 90, endpoint=False)
+        dirs = np.stack([np.cos(thetas), np.sin(thetas), np.zeros_like(thetas)], axis=1) @ self.R_obj
+        return float(thetas[np.argmax(np.linalg.norm(dirs / self.semi, axis=1))])
+
+    @property
+    def support_z(self) -> float:
+        """Height of the toy's bottom: the table."""
+        return self.G[2] - float(np.linalg.norm(self.R_obj[2] * self.semi))
+
+    def pad_depths(self, pose, gs: str, R: np.ndarray, centre_w: np.ndarray) -> np.ndarray:
+        """How far the thumb and each opposing pad press into the toy (m, < 0: a gap) with the
+        grip centre at ``centre_w`` (the toy as its ellipsoid, radial distance)."""
+        lm = H._local_landmarks(pose)
+        tips = (lm[[0, *H.opposing_fingers(gs)]] - H.grip_centre(pose, gs, frame="wrist")) @ R.T + centre_w
+        q = (tips - self.G) @ self.R_obj
+        k = np.linalg.norm(q / self.semi, axis=1)
+        return self.pad - (1.0 - 1.0 / k) * np.linalg.norm(q, axis=1)
+
+
+@dataclass(frozen=True)
+class _ToyGrip:
+    """A planned grip: the closed pose and its closure, the hand rotation (world <- wrist), its
+    pitch (rad) and the grip centre (world, m)."""
+
+    closed: H.HandPose
+    closure: float
+    R: np.ndarray
+    pitch: float
+    centre: np.ndarray
+
+
+def _toy_grip_style(st: MotionStyle, grip_style: str | None) -> str:
+    gs = ("pinch", "tripod", "power_sphere")[min(2, int(st.u["style"] * 3))] if grip_style is None else grip_style
+    if gs not in _TOY_GRIPS:
+        raise ValueError(f"toy grip_style {gs!r} is not a grasp")
+    return gs
+
+
+def _toy_squeeze(st: MotionStyle) -> float:
+    """How far (m) the grip closes beyond the toy's chord: each pad presses in by half of it."""
+    return _lerp(0.006, 0.012, st.u["squeeze"])
+
+
+def _plan_toy_grip(toy: _Toy, gs: str, st: MotionStyle, shape: H.HandShape, tu) -> _ToyGrip:
+    """The grip of style ``gs``: the grip centre 4–10 mm below the toy's centre, the closed grip's
+    axis within ±5° of horizontal and across the toy's narrow side (±10°); the centre slides along
+    the axis until the thumb and the opposing pads press in equally, and the closure is the one
+    where they press ``squeeze / 2``."""
+    squeeze = _toy_squeeze(st)
+    tilt = np.radians(_lerp(-5.0, 5.0, st.pitch_u))
+    drop = _lerp(0.004, 0.010, st.u["hover"])  # grip centre below the toy's centre
+    aim = np.radians(_lerp(-10.0, 10.0, st.u["depth"]))  # grip axis vs the toy's narrow side
+    narrow = toy.narrow
+    opp = list(H.opposing_fingers(gs))
+    c = H.closure_for_aperture(gs, max(toy.size - squeeze, 0.0), shape)
+    centre_w = toy.G - UP * drop
+    for _ in range(3):
+        closed = H.grip(gs, c, shape)
+        lm = H._local_landmarks(closed)
+        axis = lm[opp].mean(axis=0) - lm[0]
+        pitch = _level_pitch(axis, tu) + tilt
+        # yaw the hand (about up, which turns the grip axis by the same angle) so the grip
+        # goes across the toy's narrow side, as people orient their hand to an object
+        a0 = _hand_rotation(-tu, pitch, st.yaw, st.roll) @ axis
+        turn = (narrow - np.arctan2(a0[1], a0[0]) + np.pi / 2) % np.pi - np.pi / 2 + aim
+        R = _hand_rotation(-tu, pitch, st.yaw + turn, st.roll)
+        a_w = _unit(R @ axis)
+        cs = np.linspace(0.0, 1.0, 101)
+        press = []
+        for ci in cs:
+            pose = H.grip(gs, float(ci), shape)
+            d = toy.pad_depths(pose, gs, R, centre_w)
+            shift = 0.5 * (d[1:].mean() - d[0])          # + along the axis: toward the fingers
+            d = toy.pad_depths(pose, gs, R, centre_w + shift * a_w)
+            press.append((min(d[0], d[1:].mean()), shift))
+        k = next((i for i, (p, _) in enumerate(press) if p >= 0.5 * squeeze), len(cs) - 1)
+        c, shift = float(cs[k]), press[k][1]
+    centre_w = centre_w + shift * a_w
+    return _ToyGrip(H.grip(gs, c, shape), c, R, pitch, centre_w)
+
+
+def _toy_preshape_aperture(grip: _ToyGrip, gs: str, st: MotionStyle, shape: H.HandShape) -> tuple[float, float]:
+    """(pre-shape aperture, the style's widest aperture), m: the grasp's aperture plus the squeeze
+    plus a clearance beyond the pads' contact (1–2.5 cm; whole-hand grasps 3–5 cm)."""
+    clearance = (_lerp(0.03, 0.05, st.u["preshape"]) if gs.startswith("power")
+                 else _lerp(0.01, 0.025, st.u["preshape"]))
+    pre_ap = H.grip_aperture(grip.closed, gs) + _toy_squeeze(st) + clearance
+    return pre_ap, H.grip_aperture(H.grip(gs, 0.0, shape), gs)
+
+
+def _toy_grasp(toy: _Toy, gs: str, st: MotionStyle, shape: H.HandShape, tu):
+    """(style, grip, pre-shape closure, pre-shape aperture): a pinch or tripod the hand cannot
+    open wide enough for becomes a whole-hand ``power_sphere``."""
+    grip = _plan_toy_grip(toy, gs, st, shape, tu)
+    pre_ap, max_ap = _toy_preshape_aperture(grip, gs, st, shape)
+    if pre_ap > max_ap and not gs.startswith("power"):
+        gs = "power_sphere"
+        grip = _plan_toy_grip(toy, gs, st, shape, tu)
+        pre_ap, max_ap = _toy_preshape_aperture(grip, gs, st, shape)
+    pre_ap = min(pre_ap, max_ap - 0.002)
+    return gs, grip, H.closure_for_aperture(gs, pre_ap, shape), pre_ap
+
+
+def _toy_pick(pl: _Planner, toy: _Toy, grip: _ToyGrip, pre, st: MotionStyle, tu) -> tuple[np.ndarray, float]:
+    """Approach, descend and close on the toy, its lowest landmark kept above the table; returns
+    the grip centre used and how far it was lifted for that (m)."""
+    R, Gc = grip.R, grip.centre
+    Tg = pl.wrist_for(R, grip.closed, Gc)
+    low = (H._local_landmarks(grip.closed) @ Tg[:3, :3].T + Tg[:3, 3])[:, 2].min()
+    lift_fix = float(np.clip(toy.support_z + toy.pad + 0.002 - low, 0.0, 0.3 * toy.size))
+    Gc = Gc + UP * lift_fix
+    above = Gc + UP * _lerp(0.06, 0.09, st.u["hover"])
+    via_dir = _direction(tu, st.approach_azimuth, max(st.approach_elevation, np.radians(30)))
+    pl.reach(pre, R, above, "approach", via_dir=via_dir, avoid=(-UP,))
+    pl.hold(st.hesitate_contact, "approach")
+    pl.add(pre, R, Gc, "contact", slow=1.2)
+    pl.add(grip.closed, R, Gc, "contact", duration=_lerp(0.25, 0.5, st.u["seg"]) * st.speed)
+    pl.hold(_lerp(0.05, 0.2, st.u["hold"]), "contact")
+    return Gc, lift_fix
+
+
+def _toy_carry_and_drop(pl: _Planner, toy: _Toy, grip: _ToyGrip, Gc: np.ndarray, gs: str, c_pre: float,
+                        st: MotionStyle, shape: H.HandShape, tu) -> tuple[float, float]:
+    """Lift 10–20 cm, carry (turning up to ±0.2 rad about up) to 6–12 cm above the place point,
+    open and retreat; returns (lift, release height), m."""
+    lift = _lerp(0.10, 0.20, st.u["lift"])
+    top = Gc + UP * lift
+    pl.add(grip.closed, grip.R, top, "act", slow=1.1)
+    release_h = _lerp(0.06, 0.12, st.u["release_h"])
+    over = toy.place + UP * release_h
+    carry_z = max(top[2], over[2] + 0.02)
+    R_carry = _rot_about(UP, _lerp(-0.2, 0.2, st.u["lateral"])) @ grip.R
+    carry = np.array([toy.place[0], toy.place[1], carry_z])
+    pl.add(grip.closed, R_carry, carry, "act")
+    pl.add(grip.closed, R_carry, over, "act")
+    pl.hold(_lerp(0.05, 0.25, st.u["extra"]), "act")
+    opened = H.grip(gs, max(0.0, c_pre - 0.1), shape)
+    pl.add(opened, R_carry, over + UP * 0.01, "release", duration=_lerp(0.25, 0.45, st.u["seg"]) * st.speed)
+    _retreat(pl, over, tu)
+    return lift, release_h
+
+
 def plan_toy(targets: dict, rng: np.random.Generator, rate: float = 30.0, shape: H.HandShape | None = None,
              toward_user=None, tremor: bool = True, style: MotionStyle | None = None,
              grip_style: str | None = None) -> HandMotion:
@@ -640,126 +809,31 @@ def plan_toy(targets: dict, rng: np.random.Generator, rate: float = 30.0, shape:
     optionally ``object_extents`` (3,) full extents in the object frame, ``object_rotation``
     (3, 3) world <- object, and ``fingertip_radius`` m (the pads' contact radius).
 
-    Pre-shape (aperture = size + 2–4 cm) above the toy, descend to a grip centre 0–6 mm below the
-    toy's centre with the grip axis within ±5° of horizontal (fingers above the equator squeeze
-    the toy into the table and slide off when lifting), close until each pad presses 3–6 mm into
-    the toy's chord along the grip axis, lift 10–20 cm, carry to 6–12 cm above ``place_point``,
-    open, retreat. ``effector`` is the grip centre (mid thumb tip / opposing tips);
-    ``contact_fingers`` are the thumb plus the opposing fingers.
+    Pre-shape (aperture = the grasp's + the squeeze + 1–2.5 cm, 3–5 cm for whole-hand grasps)
+    6–9 cm above the toy, descend to a grip centre 4–10 mm below the toy's centre with the grip
+    axis within ±5° of horizontal (fingers above the equator squeeze the toy into the table and
+    slide off when lifting), close until each pad presses 3–6 mm into the toy's chord along the
+    grip axis, lift 10–20 cm, carry to 6–12 cm above ``place_point``, open, retreat. ``effector``
+    is the grip centre (mid thumb tip / opposing tips); ``contact_fingers`` are the thumb plus the
+    opposing fingers.
     """
     shape, st, tu = _prepare(rng, shape, style, tremor, toward_user)
-    G = _vec(targets, "grasp_point")
-    Pp = _vec(targets, "place_point")
-    size = float(targets["object_size"])
-    semi = 0.5 * np.asarray(targets.get("object_extents", (size, size, size)), float)
-    R_obj = np.asarray(targets.get("object_rotation", np.eye(3)), float)
-    pad = float(targets.get("fingertip_radius", 0.0))
-    if grip_style is None:
-        gs = ("pinch", "tripod", "power_sphere")[min(2, int(st.u["style"] * 3))]
-    else:
-        gs = grip_style
-    if gs not in ("pinch", "pinch_pad", "tripod", "power", "power_sphere"):
-        raise ValueError(f"toy grip_style {gs!r} is not a grasp")
-    squeeze = _lerp(0.006, 0.012, st.u["squeeze"])
-    tilt = np.radians(_lerp(-5.0, 5.0, st.pitch_u))
-    drop = _lerp(0.004, 0.010, st.u["hover"])  # grip centre below the toy's centre
-    aim = np.radians(_lerp(-10.0, 10.0, st.u["depth"]))  # grip axis vs the toy's narrow side
-    thetas = np.linspace(0.0, np.pi, 90, endpoint=False)
-    dirs = np.stack([np.cos(thetas), np.sin(thetas), np.zeros_like(thetas)], axis=1) @ R_obj
-    narrow = float(thetas[np.argmax(np.linalg.norm(dirs / semi, axis=1))])  # the shortest chord
-
-    def pad_depths(pose, gs, R, centre_w):
-        """How far the thumb and each opposing pad press into the toy (m, < 0: a gap) with the
-        grip centre at ``centre_w`` (the toy as its ellipsoid, radial distance)."""
-        lm = H._local_landmarks(pose)
-        tips = (lm[[0, *H.opposing_fingers(gs)]] - H.grip_centre(pose, gs, frame="wrist")) @ R.T + centre_w
-        q = (tips - G) @ R_obj
-        k = np.linalg.norm(q / semi, axis=1)
-        return pad - (1.0 - 1.0 / k) * np.linalg.norm(q, axis=1)
-
-    def plan_grip(gs):
-        """Closed pose, closure, hand rotation and grip centre for style ``gs``: the closed grip's
-        axis sets the pitch; the centre slides along the axis until the thumb and the opposing
-        pads press in equally, and the closure is the one where they press ``squeeze / 2``."""
-        opp = list(H.opposing_fingers(gs))
-        c = H.closure_for_aperture(gs, max(size - squeeze, 0.0), shape)
-        centre_w = G - UP * drop
-        for _ in range(3):
-            closed = H.grip(gs, c, shape)
-            lm = H._local_landmarks(closed)
-            axis = lm[opp].mean(axis=0) - lm[0]
-            pitch = _level_pitch(axis, tu) + tilt
-            # yaw the hand (about up, which turns the grip axis by the same angle) so the grip
-            # goes across the toy's narrow side, as people orient their hand to an object
-            a0 = _hand_rotation(-tu, pitch, st.yaw, st.roll) @ axis
-            turn = (narrow - np.arctan2(a0[1], a0[0]) + np.pi / 2) % np.pi - np.pi / 2 + aim
-            R = _hand_rotation(-tu, pitch, st.yaw + turn, st.roll)
-            a_w = _unit(R @ axis)
-            cs = np.linspace(0.0, 1.0, 101)
-            press = []
-            for ci in cs:
-                pose = H.grip(gs, float(ci), shape)
-                d = pad_depths(pose, gs, R, centre_w)
-                shift = 0.5 * (d[1:].mean() - d[0])          # + along the axis: toward the fingers
-                d = pad_depths(pose, gs, R, centre_w + shift * a_w)
-                press.append((min(d[0], d[1:].mean()), shift))
-            k = next((i for i, (p, _) in enumerate(press) if p >= 0.5 * squeeze), len(cs) - 1)
-            c, shift = float(cs[k]), press[k][1]
-        centre_w = centre_w + shift * a_w
-        return H.grip(gs, c, shape), c, R, pitch, centre_w
-
-    def clearance(gs):  # pre-shape aperture beyond the pads' contact: whole-hand grasps open wider
-        return _lerp(0.03, 0.05, st.u["preshape"]) if gs.startswith("power") else _lerp(0.01, 0.025, st.u["preshape"])
-
-    closed, c_grasp, R, pitch, Gc = plan_grip(gs)
-    pre_ap = H.grip_aperture(closed, gs) + squeeze + clearance(gs)
-    max_ap = H.grip_aperture(H.grip(gs, 0.0, shape), gs)
-    if pre_ap > max_ap and not gs.startswith("power"):
-        gs = "power_sphere"
-        closed, c_grasp, R, pitch, Gc = plan_grip(gs)
-        pre_ap = H.grip_aperture(closed, gs) + squeeze + clearance(gs)
-        max_ap = H.grip_aperture(H.grip(gs, 0.0, shape), gs)
-    pre_ap = min(pre_ap, max_ap - 0.002)
-    c_pre = H.closure_for_aperture(gs, pre_ap, shape)
+    toy = _Toy.from_targets(targets)
+    gs, grip, c_pre, pre_ap = _toy_grasp(toy, _toy_grip_style(st, grip_style), st, shape, tu)
     pre = H.grip(gs, c_pre, shape)
     fingers = (0, *H.opposing_fingers(gs))
 
     def centre(pose):
         return H.grip_centre(pose, gs, frame="wrist")
     pl = _Planner(shape, st, centre)
-    support_z = G[2] - float(np.linalg.norm(R_obj[2] * semi))  # the toy's bottom: the table
-    sample_start(pl, G, tu, support_z=support_z)
-
-    # keep the lowest landmark above the support by lifting a little
-    Tg = pl.wrist_for(R, closed, Gc)
-    low = (H._local_landmarks(closed) @ Tg[:3, :3].T + Tg[:3, 3])[:, 2].min()
-    lift_fix = float(np.clip(support_z + pad + 0.002 - low, 0.0, 0.3 * size))
-    Gc = Gc + UP * lift_fix
-    above = Gc + UP * _lerp(0.06, 0.09, st.u["hover"])
-    via_dir = _direction(tu, st.approach_azimuth, max(st.approach_elevation, np.radians(30)))
-    pl.reach(pre, R, above, "approach", via_dir=via_dir, avoid=(-UP,))
-    pl.hold(st.hesitate_contact, "approach")
-    pl.add(pre, R, Gc, "contact", slow=1.2)
-    pl.add(closed, R, Gc, "contact", duration=_lerp(0.25, 0.5, st.u["seg"]) * st.speed)
-    pl.hold(_lerp(0.05, 0.2, st.u["hold"]), "contact")
-    lift = _lerp(0.10, 0.20, st.u["lift"])
-    top = Gc + UP * lift
-    pl.add(closed, R, top, "act", slow=1.1)
-    release_h = _lerp(0.06, 0.12, st.u["release_h"])
-    over = Pp + UP * release_h
-    carry_z = max(top[2], over[2] + 0.02)
-    R_carry = _rot_about(UP, _lerp(-0.2, 0.2, st.u["lateral"])) @ R
-    carry = np.array([Pp[0], Pp[1], carry_z])
-    pl.add(closed, R_carry, carry, "act")
-    pl.add(closed, R_carry, over, "act")
-    pl.hold(_lerp(0.05, 0.25, st.u["extra"]), "act")
-    opened = H.grip(gs, max(0.0, c_pre - 0.1), shape)
-    pl.add(opened, R_carry, over + UP * 0.01, "release", duration=_lerp(0.25, 0.45, st.u["seg"]) * st.speed)
-    _retreat(pl, over, tu)
+    sample_start(pl, toy.G, tu, support_z=toy.support_z)
+    Gc, lift_fix = _toy_pick(pl, toy, grip, pre, st, tu)
+    lift, release_h = _toy_carry_and_drop(pl, toy, grip, Gc, gs, c_pre, st, shape, tu)
     return pl.motion(rate, "toy", fingers, {
-        "grip_style": gs, "closure_pre": c_pre, "closure_grasp": c_grasp, "pre_aperture": pre_ap,
-        "grasp_aperture": H.grip_aperture(closed, gs), "squeeze": squeeze, "lift": lift,
-        "release_height": release_h, "pitch": float(pitch), "lift_fix": lift_fix, "targets": _jsonable(targets)})
+        "grip_style": gs, "closure_pre": c_pre, "closure_grasp": grip.closure, "pre_aperture": pre_ap,
+        "grasp_aperture": H.grip_aperture(grip.closed, gs), "squeeze": _toy_squeeze(st), "lift": lift,
+        "release_height": release_h, "pitch": float(grip.pitch), "lift_fix": lift_fix,
+        "targets": _jsonable(targets)})
 
 
 def _level_pitch(axis_local, toward_user) -> float:
