@@ -675,10 +675,7 @@ def fisheye_remap(
     hit = _REMAP_CACHE.get(key)
     if hit is not None:
         return hit
-    if calib.model == "LINEAR":
-        f_fish = float(np.mean(calib.focal_lengths))
-    else:
-        f_fish = float(calib.focal_lengths[0])
+    f_fish = float(np.mean(calib.focal_lengths)) if calib.model == "LINEAR" else float(calib.focal_lengths[0])
     f = f_fish * float(oversample)
     h, w = calib.height, calib.width
     rays = _unproject_grid(calib)
@@ -689,19 +686,7 @@ def fisheye_remap(
     with np.errstate(divide="ignore", invalid="ignore"):
         tx, ty = r[:, 0] / r[:, 2], r[:, 1] / r[:, 2]
     lim = math.tan(math.radians(max_half_fov_deg))
-    inside = None  # with a region: which of the valid rays it keeps
-    if region is not None:
-        if np.shape(region) != (h, w):
-            raise ValueError(f"{calib.label}: the render region is {np.shape(region)}, the image {(h, w)}")
-        inside = region[valid]
-        if not inside.any():
-            raise ValueError(f"{calib.label}: no valid pixel inside the render region")
-    face_index = np.full((h, w), -1, dtype=np.int8)
-    map_x = np.full((h, w), -1.0, dtype=np.float32)
-    map_y = np.full((h, w), -1.0, dtype=np.float32)
-    depth_scale = np.full((h, w), np.nan, dtype=np.float32)
-    margin = 2
-    faces: list[_Face] = []
+    inside = None if region is None else _region_of_valid(calib, region, valid)  # the valid rays it keeps
     with np.errstate(divide="ignore", invalid="ignore"):
         single = bool(np.all(r[:, 2] > 1e-6)) and np.abs(tx).max() <= lim and np.abs(ty).max() <= lim
     # the faces are laid out for the whole image; a region then renders only its own pixels
@@ -709,68 +694,126 @@ def fisheye_remap(
     if inside is not None:
         valid &= region
         r, tx, ty = r[inside], tx[inside], ty[inside]
+    maps = _FaceMaps.empty(h, w)
     if single:
-        x0, x1, y0, y1 = whole
-        fw = int(math.ceil(x1 - x0)) + 2 * margin + 1
-        fh = int(math.ceil(y1 - y0)) + 2 * margin + 1
-        K = np.array([[f, 0.0, margin - x0], [0.0, f, margin - y0], [0.0, 0.0, 1.0]])
-        if inside is not None:  # a window of the same pixel grid (whole pixels): what it renders is unchanged
-            px, py = f * tx + K[0, 2], f * ty + K[1, 2]
-            ax, ay = max(0, int(math.floor(px.min())) - margin), max(0, int(math.floor(py.min())) - margin)
-            fw = min(fw, int(math.ceil(px.max())) + margin + 1) - ax
-            fh = min(fh, int(math.ceil(py.max())) + margin + 1) - ay
-            K = K - np.array([[0.0, 0.0, ax], [0.0, 0.0, ay], [0.0, 0.0, 0.0]])
-        faces.append(_Face(np.eye(3), K, fw, fh))
-        face_index[valid] = 0
-        map_x[valid] = f * tx + K[0, 2]
-        map_y[valid] = f * ty + K[1, 2]
-        depth_scale[valid] = 1.0
+        faces = [_pinhole_face(f, whole, tx, ty, inside is not None, valid, maps)]
     else:
-        axes = [np.array(a, dtype=np.float64) for a in ((0, 0, 1), (1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0))]
-        dots = np.stack([r @ a for a in axes], axis=1)
-        choice = np.argmax(dots, axis=1)
-        behind = dots.max(axis=1) < 0.3  # pointing backwards (> ~107 deg off axis): not rendered
-        if behind.any():
-            rows, cols = np.unravel_index(np.flatnonzero(valid.ravel())[behind], (h, w))
-            valid[rows, cols] = False
-            r, choice = r[~behind], choice[~behind]
-        size = int(math.ceil(2 * f)) + 2 * margin + 1
-        c = (size - 1) / 2.0
-        K = np.array([[f, 0.0, c], [0.0, f, c], [0.0, 0.0, 1.0]])
-        flat = np.flatnonzero(valid.ravel())
-        for k, a in enumerate(axes):
-            sel = choice == k
-            if not sel.any():
-                continue
-            R = _frame_with_z(a)
-            q = r[sel] @ R  # ray in face coordinates
-            idx = len(faces)
-            faces.append(_Face(R, K, size, size))
-            rows, cols = np.unravel_index(flat[sel], (h, w))
-            face_index[rows, cols] = idx
-            map_x[rows, cols] = f * q[:, 0] / q[:, 2] + c
-            map_y[rows, cols] = f * q[:, 1] / q[:, 2] + c
-            depth_scale[rows, cols] = r[sel][:, 2] / q[:, 2]
-    face_maps, face_pixels, face_samples = [], [], []
-    for k, face in enumerate(faces):
-        m = face_index == k
-        gl_y = np.where(m, (face.height - 1) - map_y, -1).astype(np.float32)  # OpenGL rows run bottom up
-        face_maps.append((np.where(m, map_x, -1).astype(np.float32), gl_y))
-        face_pixels.append(np.flatnonzero(m))
-        ix = np.clip(np.rint(map_x[m]).astype(np.int64), 0, face.width - 1)
-        iy = np.clip(np.rint(gl_y[m]).astype(np.int64), 0, face.height - 1)
-        face_samples.append(iy * face.width + ix)
-    table = FisheyeRemap(
-        width=w, height=h, faces=tuple(faces), face_index=face_index, map_x=map_x, map_y=map_y,
-        depth_scale=depth_scale, rays=rays.astype(np.float32), face_maps=tuple(face_maps),
-        face_pixels=tuple(face_pixels), face_samples=tuple(face_samples),
-    )
-    for arr in (face_index, map_x, map_y, depth_scale, *face_pixels, *face_samples,
-                *(a for pair in face_maps for a in pair)):
-        arr.setflags(write=False)
+        faces = _cube_faces(f, r, valid, maps)
+    table = _remap_table(w, h, faces, maps, rays)
     if len(_REMAP_CACHE) >= _REMAP_CACHE_MAX:
         _REMAP_CACHE.pop(next(iter(_REMAP_CACHE)))
     _REMAP_CACHE[key] = table
+    return table
+
+
+_FACE_MARGIN = 2  # px of each rendered face beyond the outermost ray it serves
+
+
+@dataclass
+class _FaceMaps:
+    """Per fisheye pixel (H, W): the face it samples (-1: none), where on that face (px, OpenCV
+    rows top down) and the ratio of the fisheye ray's z to the face's (depth along the face's axis
+    to depth along the camera's)."""
+
+    face_index: np.ndarray
+    map_x: np.ndarray
+    map_y: np.ndarray
+    depth_scale: np.ndarray
+
+    @classmethod
+    def empty(cls, h: int, w: int) -> "_FaceMaps":
+        return cls(np.full((h, w), -1, dtype=np.int8), np.full((h, w), -1.0, dtype=np.float32),
+                   np.full((h, w), -1.0, dtype=np.float32), np.full((h, w), np.nan, dtype=np.float32))
+
+
+def _region_of_valid(calib: AriaCameraCalibration, region: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Which of the ``valid`` pixels' rays the render ``region`` keeps (checked: its shape, not empty)."""
+    if np.shape(region) != (calib.height, calib.width):
+        raise ValueError(f"{calib.label}: the render region is {np.shape(region)}, the image "
+                         f"{(calib.height, calib.width)}")
+    inside = region[valid]
+    if not inside.any():
+        raise ValueError(f"{calib.label}: no valid pixel inside the render region")
+    return inside
+
+
+def _pinhole_face(f: float, whole: tuple, tx: np.ndarray, ty: np.ndarray, windowed: bool, valid: np.ndarray,
+                  maps: _FaceMaps) -> _Face:
+    """One pinhole along the optical axis, its frustum tight around the whole image's rays
+    (``whole``: x0, x1, y0, y1 in px at focal ``f``) or, ``windowed``, a window of the same pixel
+    grid around the region's rays ``tx``, ``ty`` (x/z, y/z), so what it renders is unchanged."""
+    margin = _FACE_MARGIN
+    x0, x1, y0, y1 = whole
+    fw = int(math.ceil(x1 - x0)) + 2 * margin + 1
+    fh = int(math.ceil(y1 - y0)) + 2 * margin + 1
+    K = np.array([[f, 0.0, margin - x0], [0.0, f, margin - y0], [0.0, 0.0, 1.0]])
+    if windowed:
+        px, py = f * tx + K[0, 2], f * ty + K[1, 2]
+        ax, ay = max(0, int(math.floor(px.min())) - margin), max(0, int(math.floor(py.min())) - margin)
+        fw = min(fw, int(math.ceil(px.max())) + margin + 1) - ax
+        fh = min(fh, int(math.ceil(py.max())) + margin + 1) - ay
+        K = K - np.array([[0.0, 0.0, ax], [0.0, 0.0, ay], [0.0, 0.0, 0.0]])
+    maps.face_index[valid] = 0
+    maps.map_x[valid] = f * tx + K[0, 2]
+    maps.map_y[valid] = f * ty + K[1, 2]
+    maps.depth_scale[valid] = 1.0
+    return _Face(np.eye(3), K, fw, fh)
+
+
+def _cube_faces(f: float, r: np.ndarray, valid: np.ndarray, maps: _FaceMaps) -> list[_Face]:
+    """Up to 5 cube faces (front, +-x, +-y; 90 deg each, focal ``f``), each valid pixel's ray ``r``
+    sampling the face it points into most; rays pointing backwards (> ~107 deg off axis) are
+    dropped from ``valid``."""
+    h, w = valid.shape
+    axes = [np.array(a, dtype=np.float64) for a in ((0, 0, 1), (1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0))]
+    dots = np.stack([r @ a for a in axes], axis=1)
+    choice = np.argmax(dots, axis=1)
+    behind = dots.max(axis=1) < 0.3
+    if behind.any():
+        rows, cols = np.unravel_index(np.flatnonzero(valid.ravel())[behind], (h, w))
+        valid[rows, cols] = False
+        r, choice = r[~behind], choice[~behind]
+    size = int(math.ceil(2 * f)) + 2 * _FACE_MARGIN + 1
+    c = (size - 1) / 2.0
+    K = np.array([[f, 0.0, c], [0.0, f, c], [0.0, 0.0, 1.0]])
+    flat = np.flatnonzero(valid.ravel())
+    faces: list[_Face] = []
+    for k, a in enumerate(axes):
+        sel = choice == k
+        if not sel.any():
+            continue
+        R = _frame_with_z(a)
+        q = r[sel] @ R  # ray in face coordinates
+        idx = len(faces)
+        faces.append(_Face(R, K, size, size))
+        rows, cols = np.unravel_index(flat[sel], (h, w))
+        maps.face_index[rows, cols] = idx
+        maps.map_x[rows, cols] = f * q[:, 0] / q[:, 2] + c
+        maps.map_y[rows, cols] = f * q[:, 1] / q[:, 2] + c
+        maps.depth_scale[rows, cols] = r[sel][:, 2] / q[:, 2]
+    return faces
+
+
+def _remap_table(w: int, h: int, faces: list[_Face], maps: _FaceMaps, rays: np.ndarray) -> FisheyeRemap:
+    """The read-only remap table: per face its cv2 remap maps (OpenGL rows, bottom up), the fisheye
+    pixels it serves and the nearest face pixel each of them samples."""
+    face_maps, face_pixels, face_samples = [], [], []
+    for k, face in enumerate(faces):
+        m = maps.face_index == k
+        gl_y = np.where(m, (face.height - 1) - maps.map_y, -1).astype(np.float32)  # OpenGL rows run bottom up
+        face_maps.append((np.where(m, maps.map_x, -1).astype(np.float32), gl_y))
+        face_pixels.append(np.flatnonzero(m))
+        ix = np.clip(np.rint(maps.map_x[m]).astype(np.int64), 0, face.width - 1)
+        iy = np.clip(np.rint(gl_y[m]).astype(np.int64), 0, face.height - 1)
+        face_samples.append(iy * face.width + ix)
+    table = FisheyeRemap(
+        width=w, height=h, faces=tuple(faces), face_index=maps.face_index, map_x=maps.map_x, map_y=maps.map_y,
+        depth_scale=maps.depth_scale, rays=rays.astype(np.float32), face_maps=tuple(face_maps),
+        face_pixels=tuple(face_pixels), face_samples=tuple(face_samples),
+    )
+    for arr in (maps.face_index, maps.map_x, maps.map_y, maps.depth_scale, *face_pixels, *face_samples,
+                *(a for pair in face_maps for a in pair)):
+        arr.setflags(write=False)
     return table
 
 
