@@ -36,7 +36,7 @@ import numpy as np
 
 from aina_pipe.evaluation.rollout import EpisodeStart, RolloutConfig
 from aina_pipe.robot.retarget import TASK_HAND
-from aina_pipe.sim.motion import min_jerk
+from aina_pipe.sim.keyframes import min_jerk
 
 
 @dataclass(frozen=True)
