@@ -75,6 +75,7 @@ from typing import Any, NamedTuple, Sequence
 import numpy as np
 
 from aina_pipe.sources.aria import AriaCameraCalibration, camera_calibration_from_dict
+from aina_pipe.sources.aria_calibration import FrontStereoPair
 
 __all__ = [
     "AriaRig",
@@ -121,7 +122,7 @@ R_CV_MUJOCO = np.diag([1.0, -1.0, -1.0])
 
 
 @dataclass(frozen=True, eq=False)
-class AriaRig:
+class AriaRig(FrontStereoPair):
     """The simulated Aria Gen 2 cameras: calibrations (with live projectaria_tools objects)."""
 
     slam_left: AriaCameraCalibration
@@ -136,15 +137,6 @@ class AriaRig:
     def T_device_camera(self, name: str) -> np.ndarray:
         """(4, 4) camera -> device for ``slam_left`` / ``slam_right`` / ``rgb``."""
         return self.cameras[name].T_device_camera.copy()
-
-    @property
-    def T_left_right(self) -> np.ndarray:
-        """(4, 4): maps points in the right front SLAM camera frame to the left one."""
-        return np.linalg.inv(self.slam_left.T_device_camera) @ self.slam_right.T_device_camera
-
-    @property
-    def baseline_m(self) -> float:
-        return float(np.linalg.norm(self.T_left_right[:3, 3]))
 
     @property
     def stereo_axis_angle_deg(self) -> float:

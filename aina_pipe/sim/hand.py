@@ -93,6 +93,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from aina_pipe.sources.mps import (FINGERTIP_INDICES, HAND_LANDMARK_NAMES, NUM_HAND_LANDMARKS, PALM_CENTER_INDEX,
+                                   WRIST_INDEX)
+
 __all__ = [
     "LANDMARK_NAMES", "NUM_LANDMARKS", "FINGERTIP_INDICES", "WRIST_INDEX", "PALM_CENTER_INDEX",
     "FINGER_NAMES", "FINGER_LANDMARKS", "BONES", "DIP_PIP_RATIO", "JOINT_NAMES", "NUM_JOINTS",
@@ -103,20 +106,8 @@ __all__ = [
 ]
 
 # ----------------------------------------------------------------------------- landmark table
-LANDMARK_NAMES: tuple[str, ...] = (
-    "thumb_fingertip", "index_fingertip", "middle_fingertip", "ring_fingertip", "pinky_fingertip",
-    "wrist",
-    "thumb_intermediate", "thumb_distal",
-    "index_proximal", "index_intermediate", "index_distal",
-    "middle_proximal", "middle_intermediate", "middle_distal",
-    "ring_proximal", "ring_intermediate", "ring_distal",
-    "pinky_proximal", "pinky_intermediate", "pinky_distal",
-    "palm_center",
-)
-NUM_LANDMARKS = 21
-FINGERTIP_INDICES: tuple[int, ...] = (0, 1, 2, 3, 4)
-WRIST_INDEX = 5
-PALM_CENTER_INDEX = 20
+# Aria's 21-landmark order, whose home is the MPS hand tracking reader
+LANDMARK_NAMES, NUM_LANDMARKS = HAND_LANDMARK_NAMES, NUM_HAND_LANDMARKS
 FINGER_NAMES: tuple[str, ...] = ("thumb", "index", "middle", "ring", "pinky")
 # Landmarks of each finger from proximal to tip (thumb: MCP, IP, tip; others: MCP, PIP, DIP, tip).
 FINGER_LANDMARKS: dict[str, tuple[int, ...]] = {

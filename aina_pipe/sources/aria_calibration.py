@@ -192,8 +192,23 @@ def find_front_slam_labels(labels: Sequence[str]) -> tuple[str, str] | None:
     return None
 
 
+class FrontStereoPair:
+    """The geometry of a front SLAM pair, for classes with ``slam_left`` / ``slam_right``
+    :class:`AriaCameraCalibration` s."""
+
+    @property
+    def T_left_right(self) -> np.ndarray:
+        """(4, 4): maps points in the right front SLAM camera frame to the left one."""
+        return np.linalg.inv(self.slam_left.T_device_camera) @ self.slam_right.T_device_camera
+
+    @property
+    def baseline_m(self) -> float:
+        """Distance between the front SLAM camera centres, metres."""
+        return float(np.linalg.norm(self.T_left_right[:3, 3]))
+
+
 @dataclass(frozen=True, eq=False)
-class AriaDeviceCalibration:
+class AriaDeviceCalibration(FrontStereoPair):
     """The device calibration of one recording: every camera, plus the front SLAM pair."""
 
     vrs_path: str
@@ -220,15 +235,6 @@ class AriaDeviceCalibration:
     def slam_right(self) -> AriaCameraCalibration:
         return self._front(1)
 
-    @property
-    def T_left_right(self) -> np.ndarray:
-        """(4, 4): maps points in the right front SLAM camera frame to the left one."""
-        return np.linalg.inv(self.slam_left.T_device_camera) @ self.slam_right.T_device_camera
-
-    @property
-    def baseline_m(self) -> float:
-        """Distance between the front SLAM camera centres, metres."""
-        return float(np.linalg.norm(self.T_left_right[:3, 3]))
 
 
 def device_calibration(provider, path: Path) -> AriaDeviceCalibration:
