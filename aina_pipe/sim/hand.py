@@ -7,7 +7,7 @@ module is cheap.
 Frames and conventions
 ----------------------
 Metres, radians; 4x4 float64 transforms ``T_a_b`` map points from frame b to
-frame a (DESIGN.md). The **wrist frame** has its origin at the wrist joint
+frame a. The **wrist frame** has its origin at the wrist joint
 centre (landmark 5), **x distal** (towards the middle-finger MCP), **z dorsal**
 (out of the back of the hand) and **y = z × x radial** (towards the thumb; for
 a right hand held palm-down with fingers forward, y points left). Finger
@@ -403,7 +403,7 @@ def palm_T_world(pose: HandPose) -> np.ndarray:
     return pose.T_world_wrist @ make_T(p=_palm_centre_local(pose.shape))
 
 
-T_world_palm = palm_T_world  # the same function under the DESIGN.md naming
+T_world_palm = palm_T_world  # the same function, named as the package names transforms (T_a_b)
 
 
 def joint_frames(pose: HandPose) -> dict[str, np.ndarray]:

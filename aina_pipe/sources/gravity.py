@@ -1,7 +1,7 @@
 """Gravity-aligned worlds: the rotation that turns a trajectory's world frame z up.
 
 A trajectory stores gravity in its world frame (MPS ``gravity_x/y/z_world``, VIO
-``gravity_odometry``), pointing down, m/s². The pipeline's ``world`` is z up (DESIGN.md), so
+``gravity_odometry``), pointing down, m/s². The pipeline's ``world`` is z up, so
 the world is turned by the smallest rotation taking gravity onto -z: a y-up world with gravity
 (0, -9.81, 0) becomes z up, a z-up one is left exactly as it is (identity, no arithmetic).
 
