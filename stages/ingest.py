@@ -253,7 +253,7 @@ def visualize(rec, entry, simulate=None):
     import numpy as np
     import rerun as rr
 
-    from aina_pipe.sim.hand import BONES
+    from aina_pipe.world.hand_topology import BONES
 
     base = "ingest"
     images = [n for n in entry.keys() if n.startswith(("slam_", "rgb_"))]

@@ -63,7 +63,7 @@ def visualize(rec, entry, ingest=None, hands2d=None):
     import rerun as rr
 
     from aina_pipe.geometry.triangulate import projection_matrix
-    from aina_pipe.sim.hand import BONES
+    from aina_pipe.world.hand_topology import BONES
 
     L = np.asarray(entry["landmarks"])
     cams = entry.array_attrs("reprojection_error").get("cameras", [])

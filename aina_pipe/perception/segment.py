@@ -266,7 +266,7 @@ def _best_cluster(clusters, taken, k, fingertips, after, first_centroid, size, s
 def hand_points(landmarks: np.ndarray, spacing_m: float = 0.01) -> np.ndarray:
     """Points along the bones of a 21-landmark hand (Aria order), ~``spacing_m`` apart (for
     excluding the hand from the first frame's objects). NaN landmarks are skipped."""
-    from aina_pipe.sim.hand import BONES
+    from aina_pipe.world.hand_topology import BONES
 
     pts = [landmarks[np.isfinite(landmarks).all(axis=1)]]
     for a, b in BONES:
@@ -283,7 +283,7 @@ def hand_pixel_mask(keypoints: np.ndarray, shape: tuple[int, int], thickness_px:
     hand from the first frame's depth when it is seen in a view but not (or badly) in 3D."""
     import cv2
 
-    from aina_pipe.sim.hand import BONES
+    from aina_pipe.world.hand_topology import BONES
 
     m = np.zeros(shape, np.uint8)
     ok = np.isfinite(keypoints).all(axis=1)

@@ -30,8 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aina_pipe.sim.scenes.base import (HAND_CONAFF, HAND_CONTACT, HAND_CONTYPE, HAND_FRICTION,
-                                       TIMESTEP, fmt, mat2quat)
+from aina_pipe.world.mjcf import HAND_CONAFF, HAND_CONTACT, HAND_CONTYPE, HAND_FRICTION, TIMESTEP, fmt, mat2quat
 
 FINGERTIP_NAMES = ("thumb", "index", "middle", "ring", "pinky")
 FINGERTIP_SITES = tuple(f"tip_{n}" for n in FINGERTIP_NAMES)

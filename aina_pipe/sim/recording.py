@@ -261,7 +261,7 @@ class VisibleHand:
             data.mocap_pos[self.bone_mocap[k]] = 0.5 * (pa + pb)
             data.mocap_quat[self.bone_mocap[k]] = _quat_z_to(d / n if n > 1e-9 else np.array([0.0, 0.0, 1.0]))
             self.model.geom_size[self.bone_geom[k], 1] = max(0.5 * n, 1e-4)
-        from aina_pipe.sim.scenes.base import mat2quat
+        from aina_pipe.world.mjcf import mat2quat
 
         data.mocap_pos[self.palm_mocap] = T_world_palm[:3, 3]
         data.mocap_quat[self.palm_mocap] = mat2quat(T_world_palm[:3, :3])
@@ -280,7 +280,7 @@ def _quat_z_to(d: np.ndarray) -> np.ndarray:
 
 def add_visible_hand(mjcf: str) -> str:
     """Insert the visible-hand mocap bodies (see :class:`VisibleHand`) into a scene MJCF string."""
-    from aina_pipe.sim.scenes.base import fmt
+    from aina_pipe.world.mjcf import fmt
 
     skin = fmt(*SKIN_RGBA)
     skin2 = fmt(*(np.array(SKIN_RGBA) * np.array([0.93, 0.9, 0.9, 1.0])))

@@ -36,11 +36,9 @@ import math
 from dataclasses import dataclass, field
 import numpy as np
 
-FINGER_NAMES = ("thumb", "index", "middle", "ring", "pinky")
-
-# collision bits
-OBJ_CONTYPE, OBJ_CONAFF = 1, 3
-HAND_CONTYPE, HAND_CONAFF = 2, 1
+from aina_pipe.world.hand_topology import FINGER_NAMES
+from aina_pipe.world.mjcf import (HAND_CONAFF, HAND_CONTACT, HAND_CONTYPE, HAND_FRICTION, OBJ_CONAFF,  # noqa: F401
+                                  OBJ_CONTYPE, TIMESTEP, fmt, mat2quat)
 
 # hand proxy physical parameters
 FINGERTIP_RADIUS = 0.009
@@ -49,12 +47,6 @@ PALM_HALF = (0.045, 0.042, 0.012)
 PALM_MASS = 0.4
 HAND_WELD_SOLREF = (0.02, 1.0)
 HAND_WELD_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
-# hand contacts are stiffer than the weld (and dominate the mix), so a pressing fingertip stops
-# at the surface and the weld stretches instead of the fingertip tunnelling into the object
-HAND_CONTACT = 'solref="0.004 1" solimp="0.95 0.99 0.001" solmix="10"'
-HAND_FRICTION = (1.2, 0.02, 0.001)
-
-TIMESTEP = 0.002
 
 # rendering: the key light's shadow covers a box of this half-width around the table (table, objects,
 # hand, robot and the floor the cameras see; floor outside the box shows shadow-map acne); 1024
@@ -63,40 +55,8 @@ WORKSPACE_RADIUS_M = 2.5
 SHADOW_MAP_SIZE = 1024
 
 
-def fmt(*xs: float) -> str:
-    """Canonical float formatting for the MJCF (deterministic strings)."""
-    out = []
-    for x in np.asarray(xs, dtype=float).ravel():
-        v = float(x)
-        if abs(v) < 1e-12:
-            v = 0.0
-        out.append(f"{v:.9g}")
-    return " ".join(out)
-
-
 def rgba_str(c) -> str:
     return fmt(*c)
-
-
-def mat2quat(R: np.ndarray) -> np.ndarray:
-    """Rotation matrix -> MuJoCo quaternion (w, x, y, z)."""
-    R = np.asarray(R, dtype=float)
-    tr = np.trace(R)
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2
-        q = [(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
-    elif R[1, 1] > R[2, 2]:
-        s = math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2
-        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s]
-    else:
-        s = math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2
-        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
-    q = np.asarray(q)
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0 else -q
 
 
 def rot_z(yaw: float) -> np.ndarray:
