@@ -28,6 +28,13 @@ exclude: []              # recordings (ids or globs) left out of the task, e.g. 
 variant: aina             # training-set variant (the paper's Table I): aina | in_scene_only | wild_only |
                           # scene_transform_wild | scene_train_wild — each its own cached dataset
 
+layout:                   # the in-scene layout (aina_pipe.world.layout), read by simulate, replay and evaluate;
+                          # robot base frame (z up, x forward), m, rad
+  base_height: 0.75       # the robot base above the simulated floor
+  table_height: 0.0       # the table top in the base frame (0: the arm mounted level with it)
+  table_center_xy: [0.55, 0.0]  # the table's centre in the base frame
+  scene_yaw: -1.5707963267948966  # the task frame's yaw in the base frame (-pi/2: the person's side towards the robot)
+
 targets:                  # named groups for `aina run <target>` / make
   dataset: [augment]
   export: [lerobot_training, lerobot_robot]   # `aina export lerobot`, `make export`
@@ -47,8 +54,7 @@ stages:
         width: ${stages.rectify.params.width}
         height: ${stages.rectify.params.height}
         min_depth_m: ${stages.rectify.params.min_depth_m}
-      table_height_scene: 0.0   # in scene: table top in the robot base frame (arm mounted level with it)
-      base_height_scene: 0.75   # the robot base above the simulated floor
+      layout: ${layout}       # in scene: where the robot, its table and the task stand
   ingest:
     fn: stages.ingest:ingest
     per: recording
@@ -318,6 +324,7 @@ stages:
       hand_orientation_follows_object: ${stages.evaluate.params.hand_orientation_follows_object}
       start_object: ${stages.evaluate.params.start_object}
       push_m_by_task: ${stages.evaluate.params.push_m_by_task}
+      layout: ${stages.evaluate.params.layout}
       register: phases      # phases: a pick and place (the toy) follows the picked object until it grasps it, the anchor
                             # (its bowl) while it carries and drops it | anchor: every frame by the anchor object
       grasp_reference: cloud # phases: an aligned pick's object where its own points are | hand: under its grip as the
@@ -355,6 +362,7 @@ stages:
       videos: 2             # mp4s of the first episodes
       rerun_episodes: 3
       jobs: 2               # episodes in parallel processes (results do not depend on it)
+      layout: ${layout}
   lerobot_training:       # the training set as a LeRobot dataset (v3), written by LeRobot 0.4.4 in .venv-lerobot
     fn: stages.lerobot_training:lerobot_training
     task_fields: [name, instruction]

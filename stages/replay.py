@@ -40,8 +40,8 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
            horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
            push_m: float = 0.0, push_radius_m: float = 0.03, start: str = "demo", hand_orientation_cost: float = 0.0,
            hand_orientation_follows_object: bool = False, start_object: str = "anchor",
-           push_m_by_task: dict | None = None, register: str = "anchor", grasp_reference: str = "cloud",
-           jobs: int = 2):
+           push_m_by_task: dict | None = None, layout: dict | None = None, register: str = "anchor",
+           grasp_reference: str = "cloud", jobs: int = 2):
     import json
 
     import numpy as np
@@ -66,7 +66,7 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
                          push_m=push_m, push_radius_m=push_radius_m, start=start,
                          hand_orientation_cost=hand_orientation_cost,
                          hand_orientation_follows_object=hand_orientation_follows_object, start_object=start_object,
-                         push_m_by_task=push_m_by_task,
+                         push_m_by_task=push_m_by_task, layout=layout,
                          augment=augment,
                          scene=scene, scene_hand=scene_hand)
     anchor, points = scene_anchor_cloud(task, scene) if scene else (_anchor_index(task), None)

@@ -3,9 +3,8 @@ sim_scene`), written in its own file formats into the entry (`out.files("recordi
 an Aria-like folder (PNG streams, calibration.json, MPS CSVs) or an RGB-D folder, each with
 its ground-truth gt.zarr. Keyed on the simulator's code, these params and the registry
 record (seed, duration). Real recordings pass through (empty entry): ingest reads their files.
-In scene, the robot base stands ``base_height_scene`` above the simulated floor and the table top
-is at ``table_height_scene`` in the base frame (0: the arm mounted level with the table, where the
-Kinova reaches the whole workspace from above; tests/benchmarks/robot.py --workspace).
+In scene, the robot, its table and the task stand where ``layout`` (pipeline.yaml's `layout:`
+block, :class:`~aina_pipe.world.layout.SceneLayout`) puts them; evaluate reads the same block.
 In the wild, ``render_for_rectify`` (the rectify stage's focal_scale, width, height and min_depth_m)
 renders only the front SLAM pixels that rectification reads (half the render time, a simulation
 ~1.4x faster); the rest of those images stays black. rectify refuses a recording rendered for a
@@ -20,12 +19,13 @@ TIMINGS = ("wall_s", "render_s", "sim_fps")  # of the simulator's summary: into 
 
 
 def simulate(recording, task, out, *, rate_hz: float = 10.0, render_rgb: bool = False,
-             render_for_rectify: dict | None = None, table_height_scene: float = 0.0, base_height_scene: float = 0.75):
+             render_for_rectify: dict | None = None, layout: dict | None = None):
     kind = recording.get("kind")
     if kind not in ("sim_wild", "sim_scene"):
         out.set_attrs(passthrough=True, kind=kind)
         return
     from aina_pipe.sim.recording import simulate_scene_recording, simulate_wild_recording
+    from aina_pipe.world.layout import SceneLayout
 
     if "seed" not in recording:
         raise ValueError(f"recording {recording['id']}: a simulated recording needs a seed in the registry")
@@ -40,9 +40,8 @@ def simulate(recording, task, out, *, rate_hz: float = 10.0, render_rgb: bool = 
         summary = simulate_wild_recording(task["name"], int(recording["seed"]), folder, render_rgb=render_rgb,
                                           render_for_rectification=render_for_rectify, **common)
     else:
-        T_world_base = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, float(base_height_scene)], [0, 0, 0, 1]]
-        summary = simulate_scene_recording(task["name"], int(recording["seed"]), folder, T_world_base=T_world_base,
-                                           table_height=table_height_scene, **common)
+        summary = simulate_scene_recording(task["name"], int(recording["seed"]), folder,
+                                           layout=SceneLayout.of(layout), **common)
     summary.pop("out_dir", None)
     out.set_timings(**{k: summary.pop(k) for k in TIMINGS})  # the manifest's: the entry's files stay the same bytes
     out.set_attrs(passthrough=False, kind=kind, **summary)

@@ -82,3 +82,40 @@ def test_the_stage_draws_each_episodes_progress_next_to_its_report(tmp_path):
 
     with Image.open(report / "progress.png") as image:
         assert image.format == "PNG" and image.size[0] > 600
+
+
+def test_the_layout_block_reaches_the_evaluated_scene():
+    """`layout.base_height=…` on the command line moves the robot in simulate's, replay's and
+    evaluate's worlds alike: the evaluated robot stands that high, the table stays at the layout's
+    height in its base frame."""
+    import inspect
+
+    import numpy as np
+
+    from aina_pipe.engine.config import compose_config
+    from aina_pipe.evaluation.rollout import RobotScene, episode_rngs
+    from conftest import REPO
+    from stages.evaluate import rollout_config
+
+    stages = compose_config(REPO, ["task=toaster", "layout.base_height=1.1"])["stages"]
+    for stage in ("simulate", "replay", "evaluate"):
+        assert stages[stage]["params"]["layout"]["base_height"] == 1.1, stage
+    params = stages["evaluate"]["params"]
+    accepted = inspect.signature(rollout_config).parameters
+    cfg = rollout_config({"name": "toaster", "success": "lever down"},
+                         **{**{k: v for k, v in params.items() if k in accepted}, "start": "above_table",
+                            "hand_orientation_cost": 0.0})
+    sim = RobotScene("toaster", episode_rngs("toaster", 0)["scene"], cfg)
+    base = sim.model.body("base_link").id
+    assert sim.data.xpos[base][2] == pytest.approx(1.1)
+    table_z = np.min(sim.object_points_base()[:, 2])
+    assert table_z == pytest.approx(params["layout"]["table_height"], abs=0.01)
+
+
+def test_a_bad_layout_is_a_one_line_error():
+    from stages.evaluate import rollout_config
+
+    kw = dict(obs="oracle", obs_noise_m=0.003, execution="receding", execute_steps=10, horizon_s=1.0,
+              grasp_heuristic=True, grasp_threshold_m=0.05, push_m=0.02, push_radius_m=0.03, start="above_table")
+    with pytest.raises(ValueError, match="toaster: bad rollout parameter: layout: unknown key.*base_hieght"):
+        rollout_config({"name": "toaster", "success": "lever down"}, layout={"base_hieght": 1.0}, **kw)

@@ -12,6 +12,7 @@ from aina_pipe.robot.grasp import apply_grasp_heuristic, grasp_engaged
 from aina_pipe.robot.ik import FingertipIK, solve_ik, solve_ik_dls
 from aina_pipe.robot.kinematics import RobotKinematics, dh_T_base_flange
 from aina_pipe.robot.workspace import approach_rotation, pregrasp_fingertips, start_configuration
+from aina_pipe.world.layout import SceneLayout
 
 STEP = M.Q13_VELOCITY_LIMIT * 0.1  # motion allowed in one 0.1 s control period
 
@@ -325,7 +326,7 @@ def test_approach_rotation_axes():
 
 
 def test_start_configuration_and_region_corners_on_a_base_level_table(kin):
-    start = start_configuration(0.0)
+    start = start_configuration(SceneLayout(table_height=0.0))
     assert start.residual_m.max() <= 2e-3
     assert np.allclose(kin.fingertips(start.q).mean(axis=0), (0.55, 0.0, 0.30), atol=2e-3)
     assert kin.T_base_hand(start.q)[2, 1] < -0.6  # palm down

@@ -336,14 +336,9 @@ def _quick_recordings():
 def test_quick_preset_demos_succeed(task, kind, seed):
     """Every demo of the quick preset does its task in the physics (lever pressed, drawer
     opened, toy lifted and dropped into the bowl, at rest), by contact alone."""
-    import inspect
+    from aina_pipe.world.layout import SceneLayout
 
-    from stages.simulate import simulate
-
-    d = {k: v.default for k, v in inspect.signature(simulate).parameters.items()}
-    T_world_base = np.eye(4)
-    T_world_base[2, 3] = d["base_height_scene"]  # the in-scene layout the pipeline simulates
-    kw = {"T_world_base": T_world_base, "table_height": d["table_height_scene"]} if kind == "sim_scene" else {}
+    kw = {"layout": SceneLayout()} if kind == "sim_scene" else {}  # the in-scene layout the pipeline simulates
     out = R.demo_outcome(task, seed, kind, **kw)
     assert out["success"], (task, kind, seed, out)
     if task != "toaster":  # the lever springs back when released; drawer and toy stay put

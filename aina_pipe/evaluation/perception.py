@@ -67,7 +67,7 @@ class CameraObserver:
 
         cfg = sim.config
         self.sim, self.rng, self.p = sim, rng, params
-        self.cameras = make_table_rgbd_pair((*cfg.table_center_xy, cfg.table_height_m))
+        self.cameras = make_table_rgbd_pair(cfg.layout.table_center_base)
         self.is_robot = np.zeros(sim.model.nbody + 1, bool)  # indexed by body id + 1 (-1: no body)
         self.is_robot[_robot_bodies(sim.model) + 1] = True
         frames = [self._render(c) for c in self.cameras]

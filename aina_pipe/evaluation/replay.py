@@ -91,8 +91,7 @@ def scene_demo(task: str, seed: int, config: RolloutConfig = RolloutConfig(), *,
     from aina_pipe.sim.recording import _scene_episode
 
     T_wb = config.T_world_base
-    _, ep, _ = _scene_episode(task, seed, T_world_base=T_wb, table_height=config.table_height_m,
-                              table_center_xy=config.table_center_xy, scene_yaw=config.scene_yaw)
+    _, ep, _ = _scene_episode(task, seed, layout=config.layout)
     T_bw = np.linalg.inv(T_wb)
     pl = ep.spec.placement
     placement = {"xy": tuple(pl["object_xy_task"]), "yaw": float(pl["object_yaw_task"])}

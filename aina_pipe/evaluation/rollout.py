@@ -1,10 +1,8 @@
 """Closed-loop rollouts of a fingertip policy on the Kinova Gen3 + Ability Hand in MuJoCo.
 
-Layout (the in-scene recordings' layout, ``stages/simulate.py``): the robot base sits at
-``T_world_base`` = a translation ``base_height_m`` (0.75 m) up in the MuJoCo world; in the base
-frame the table top is at z = ``table_height_m`` (0) with its centre at ``table_center_xy``
-(0.55, 0) m and the task frame yawed by ``scene_yaw`` (-pi/2: the person's side of the task, e.g.
-the drawer's front, towards the robot).  Every array a rollout records or hands to the policy is
+Layout: the in-scene recordings' (``config.layout``, :class:`~aina_pipe.world.layout.SceneLayout`,
+pipeline.yaml's `layout:` block): the robot base ``layout.base_height`` up in the MuJoCo world, the
+table and the task frame where the layout puts them in the base frame.  Every array a rollout records or hands to the policy is
 in the **robot base frame**, metres; joint vectors are q13 (``ACTUATED_JOINTS`` order), radians.
 
 One episode (:func:`run_episode`):
@@ -56,7 +54,6 @@ before the episode's first step (stateful policies such as the scripted replay u
 
 from __future__ import annotations
 
-import math
 import time
 import zlib
 from collections import deque
@@ -67,6 +64,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from aina_pipe.sim.cameras import renderers_freed
+from aina_pipe.world.layout import SceneLayout
 
 
 EVAL_STREAM = 0xE7A1  # separates evaluation seeds from the recordings' seed streams
@@ -126,10 +124,7 @@ class RolloutConfig:
     settle_s: float = 0.3
     check_every: int = 5
     distractors: int = 0
-    base_height_m: float = 0.75
-    table_height_m: float = 0.0
-    table_center_xy: tuple[float, float] = (0.55, 0.0)
-    scene_yaw: float = -math.pi / 2
+    layout: SceneLayout = SceneLayout()
     start_clearance_m: float = 0.30
     start: str = "above_table"
     start_offsets: tuple | None = None
@@ -147,6 +142,7 @@ class RolloutConfig:
     perception_reference: tuple | None = None
 
     def __post_init__(self):
+        object.__setattr__(self, "layout", SceneLayout.of(self.layout))  # its dict form (asdict, JSON) too
         if self.obs not in OBSERVATIONS:
             raise ValueError(f"obs must be one of {OBSERVATIONS}, got {self.obs!r}")
         if self.execution not in ("receding", "ensemble"):
@@ -190,9 +186,7 @@ class RolloutConfig:
 
     @property
     def T_world_base(self) -> np.ndarray:
-        T = np.eye(4)
-        T[2, 3] = self.base_height_m
-        return T
+        return self.layout.T_world_base
 
 
 @dataclass(frozen=True)
@@ -305,10 +299,10 @@ def episode_rngs(task: str, seed: int) -> dict[str, np.random.Generator]:
 
 
 @lru_cache(maxsize=8)
-def _start_configuration(table_height_m: float, table_center_xy: tuple, clearance_m: float):
+def _start_configuration(layout: SceneLayout, clearance_m: float):
     from aina_pipe.robot.workspace import start_configuration
 
-    return start_configuration(table_height_m, table_center_xy=table_center_xy, clearance_m=clearance_m)
+    return start_configuration(layout, clearance_m=clearance_m)
 
 
 class RobotScene:
@@ -331,11 +325,10 @@ class RobotScene:
         self.T_world_base = cfg.T_world_base
         self.T_base_world = np.linalg.inv(self.T_world_base)
         self.scene = get_scene(task)
-        cx, cy = cfg.table_center_xy
-        c_world = self.T_world_base @ np.array([cx, cy, cfg.table_height_m, 1.0])
+        c_world = self.T_world_base @ np.array([*cfg.layout.table_center_base, 1.0])
         n_build = cfg.n_points * (VISIBLE_CANDIDATES if cfg.obs == "oracle" else 1)
         self.spec = self.scene.build(rng, table_height=float(c_world[2]), origin_xy=(float(c_world[0]), float(c_world[1])),
-                                     yaw=cfg.scene_yaw, distractors=cfg.distractors, frame="world",
+                                     yaw=cfg.layout.scene_yaw, distractors=cfg.distractors, frame="world",
                                      placement=placement, n_points=n_build)
         self.mjcf = robot_fragments(self.T_world_base, RobotConfig()).insert_into(self.spec.mjcf)
         m = self.model = mujoco.MjModel.from_xml_string(self.mjcf, self.spec.assets)
@@ -357,7 +350,7 @@ class RobotScene:
         T_park = np.eye(4)
         T_park[:3, 3] = park
         proxy.set_targets(d, park + HandProxy.OPEN_TIPS_PALM, T_park, teleport=True)
-        start = _start_configuration(cfg.table_height_m, tuple(cfg.table_center_xy), cfg.start_clearance_m)
+        start = _start_configuration(cfg.layout, cfg.start_clearance_m)
         self.start_demo = None
         if cfg.start == "demo":
             start, self.start_demo = self._demo_start(start, start_rng or np.random.default_rng(0))
@@ -388,7 +381,7 @@ class RobotScene:
         P = self._surface_points_world()
         groups = np.array([1, 1, 1, 0, 0, 0], np.uint8)  # what the cameras render: scene and robot visuals
         seen_by = []
-        for cam in make_table_rgbd_pair((*cfg.table_center_xy, cfg.table_height_m)):
+        for cam in make_table_rgbd_pair(cfg.layout.table_center_base):
             T_wc = self.T_world_base @ cam.T_base_camera
             eye = T_wc[:3, 3]
             pc = (P - eye) @ T_wc[:3, :3]  # camera frame (OpenCV: z forward)
@@ -704,4 +697,5 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
 
 def config_dict(config: RolloutConfig) -> dict:
     """The config as a JSON-able dict."""
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()}
+    d = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()}
+    return {**d, "layout": config.layout.as_dict()}

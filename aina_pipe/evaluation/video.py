@@ -45,8 +45,8 @@ class _Recorder:
     def _camera(self, sim):
         cam = self.mj.MjvCamera()
         cam.type = self.mj.mjtCamera.mjCAMERA_FREE
-        cx, cy = sim.config.table_center_xy
-        look = self.camera_args.get("lookat", (cx * 0.9, cy, sim.config.table_height_m + 0.1))
+        cx, cy, cz = sim.config.layout.table_center_base
+        look = self.camera_args.get("lookat", (cx * 0.9, cy, cz + 0.1))
         cam.lookat[:] = (sim.T_world_base @ np.array([*look, 1.0]))[:3]
         cam.distance = self.camera_args.get("distance", 1.3)
         cam.azimuth = self.camera_args.get("azimuth", 25.0)

@@ -55,7 +55,7 @@ def _render(task: str, seed: int, config, qpos: np.ndarray, width: int, height: 
         raise ValueError(f"task {task} seed {seed}: recorded states have {qpos.shape[1:]} coordinates, "
                          f"the rebuilt scene {m.nq}")
     cams = [_scaled(c, width, height) for c in
-            make_table_rgbd_pair((*config.table_center_xy, config.table_height_m))]
+            make_table_rgbd_pair(config.layout.table_center_base)]
     frames = {c.name: np.zeros((len(qpos), height, width, 3), np.uint8) for c in cams}
     noise = np.random.default_rng(seed)
     for t, state in enumerate(qpos):

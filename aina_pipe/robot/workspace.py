@@ -15,8 +15,7 @@ from functools import lru_cache
 import numpy as np
 
 from aina_pipe.robot.model import ARM_HOME, HAND_PREGRASP, HOME_Q13
-
-TABLE_CENTER_XY = (0.55, 0.0)  # the in-scene recordings' table centre in the base frame
+from aina_pipe.world.layout import SceneLayout
 
 
 def approach_rotation(pitch: float, yaw: float = 0.0, roll: float = 0.0) -> np.ndarray:
@@ -46,13 +45,15 @@ def pregrasp_fingertips(centroid, R_base_hand) -> np.ndarray:
     return np.asarray(centroid, dtype=float) + _pregrasp_tips_hand() @ np.asarray(R_base_hand).T
 
 
-def start_configuration(table_height: float, *, table_center_xy=TABLE_CENTER_XY, clearance_m: float = 0.30,
+def start_configuration(layout: SceneLayout = SceneLayout(), *, clearance_m: float = 0.30,
                         pitch: float = math.radians(45.0), ik=None):
     """IK result (its ``q`` the start q13) with the pre-grasp hand's fingertips centred
-    ``clearance_m`` above the table centre, palm down, fingers pitched ``pitch``; solved from
-    ``HOME_Q13`` without velocity limits.  Check its ``residual_m``: high tables are out of reach."""
+    ``clearance_m`` above the centre of ``layout``'s table, palm down, fingers pitched ``pitch``;
+    solved from ``HOME_Q13`` without velocity limits.  Check its ``residual_m``: high tables are
+    out of reach."""
     from aina_pipe.robot.ik import FingertipIK
 
     ik = ik or FingertipIK(dt=None, max_iterations=200)
-    centroid = (table_center_xy[0], table_center_xy[1], table_height + clearance_m)
+    x, y, z = layout.table_center_base
+    centroid = (x, y, z + clearance_m)
     return ik.solve(pregrasp_fingertips(centroid, approach_rotation(pitch)), HOME_Q13)

@@ -75,6 +75,7 @@ from typing import Any, NamedTuple, Sequence
 import numpy as np
 
 from aina_pipe.sources.aria import AriaCameraCalibration, camera_calibration_from_dict
+from aina_pipe.world.layout import SceneLayout
 
 __all__ = [
     "AriaRig",
@@ -1041,14 +1042,15 @@ class RGBDCamera:
 
 
 def make_table_rgbd_pair(
-    table_center_base: Sequence[float] = (0.55, 0.0, 0.75),
+    table_center_base: Sequence[float] = SceneLayout().table_center_base,
     *,
     distance_m: float = 1.1,
     down_deg: float = 40.0,
     azimuths_deg: tuple[float, float] = (50.0, -50.0),
     **camera_kwargs: Any,
 ) -> tuple[RGBDCamera, RGBDCamera]:
-    """Two RGB-D cameras looking at a table region, extrinsics known in the robot base frame.
+    """Two RGB-D cameras looking at a table region, extrinsics known in the robot base frame
+    (``table_center_base`` by default the pipeline's layout's table centre).
 
     The base frame has z up and the table in front of the robot along +x. Each
     camera sits ``distance_m`` from ``table_center_base`` along its line of

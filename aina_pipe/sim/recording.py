@@ -73,6 +73,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from aina_pipe.sim import hand as H  # noqa: E402
 from aina_pipe.sim.cameras import renderers_freed  # noqa: E402
+from aina_pipe.world.layout import SceneLayout  # noqa: E402
 
 __all__ = [
     "simulate_wild_recording",
@@ -774,22 +775,22 @@ def _wild_episode(task: str, seed: int, distractors: int | None = None):
     return r, ep, layout
 
 
-def _scene_episode(task: str, seed: int, *, T_world_base=None, table_height: float = 0.75,
-                   table_center_xy=(0.55, 0.0), scene_yaw: float = -math.pi / 2,
+def _scene_episode(task: str, seed: int, *, layout: SceneLayout = SceneLayout(), T_world_base=None,
                    distractors: int | None = None):
-    """Random streams, scene and episode of an in-scene demo; the base sits at ``T_world_base``."""
+    """Random streams, scene and episode of an in-scene demo in ``layout``; the base sits at
+    ``T_world_base`` (default ``layout.T_world_base``)."""
     from aina_pipe.sim.scenes import get_scene
 
     r = _rngs(seed, task, "scene", ["scene", "layout", "motion", "cam", "det", "misc"])
-    T_wb = np.eye(4) if T_world_base is None else np.asarray(T_world_base, float)
+    T_wb = layout.T_world_base if T_world_base is None else np.asarray(T_world_base, float)
     if T_wb.shape != (4, 4) or not np.allclose(T_wb[:3, 2], [0, 0, 1], atol=1e-6):
         raise ValueError("T_world_base must be a gravity-aligned 4x4 pose (its z axis = world z)")
     base_yaw = math.atan2(T_wb[1, 0], T_wb[0, 0])
     scene = get_scene(task)
-    c_world = _apply(T_wb, np.array([table_center_xy[0], table_center_xy[1], table_height]))
+    c_world = _apply(T_wb, np.array(layout.table_center_base))
     n_distr = int(r["layout"].integers(0, 3)) if distractors is None else int(distractors)
     spec = scene.build(r["scene"], table_height=float(c_world[2]), origin_xy=(float(c_world[0]), float(c_world[1])),
-                       yaw=base_yaw + scene_yaw, distractors=n_distr, frame="world")
+                       yaw=base_yaw + layout.scene_yaw, distractors=n_distr, frame="world")
     toward_user = T_wb[:3, :3] @ np.array([-1.0, 0.0, 0.0])
     return r, _Episode(task, spec, scene, r["motion"], toward_user), T_wb
 
@@ -1075,21 +1076,17 @@ def simulate_scene_recording(
     out_dir: Path,
     *,
     rate_hz: float = 10.0,
+    layout: SceneLayout = SceneLayout(),
     T_world_base: Any = None,
-    table_height: float = 0.75,
-    table_center_xy: tuple[float, float] = (0.55, 0.0),
-    scene_yaw: float = -math.pi / 2,
     duration_s: float | None = None,
     max_frames: int | None = None,
     distractors: int | None = None,
 ) -> dict:
     """Simulate the in-scene demo of ``task`` in the robot base frame into ``out_dir``.
 
-    The robot's table (height ``table_height`` in the base frame, centre ``table_center_xy``,
-    task frame yawed by ``scene_yaw``: the default puts the person's side of the task, e.g. the
-    drawer's front, towards the robot at the origin) is simulated in a MuJoCo world where the base
-    sits at ``T_world_base`` (gravity-aligned; default identity); every output is in the base
-    frame.  Two RGB-D cameras from :func:`aina_pipe.sim.cameras.make_table_rgbd_pair`.
+    The robot's table and the task stand where ``layout`` (:class:`~aina_pipe.world.layout.SceneLayout`,
+    the pipeline's by default) puts them, in a MuJoCo world where the base sits at ``T_world_base``
+    (gravity-aligned; default ``layout.T_world_base``); every output is in the base frame.  Two RGB-D cameras from :func:`aina_pipe.sim.cameras.make_table_rgbd_pair`.
 
     Layout::
 
@@ -1105,11 +1102,10 @@ def simulate_scene_recording(
 
     wall0 = time.perf_counter()
     out = _prepare_out(out_dir)
-    r, ep, T_wb = _scene_episode(task, seed, T_world_base=T_world_base, table_height=table_height,
-                                 table_center_xy=table_center_xy, scene_yaw=scene_yaw, distractors=distractors)
+    r, ep, T_wb = _scene_episode(task, seed, layout=layout, T_world_base=T_world_base, distractors=distractors)
     scene, spec = ep.scene, ep.spec
     T_bw = _inv(T_wb)
-    cams = make_table_rgbd_pair((table_center_xy[0], table_center_xy[1], table_height))
+    cams = make_table_rgbd_pair(layout.table_center_base)
     cams = {c.name: c for c in cams}
 
     dur = ep.motion_duration + 0.2 if duration_s is None else float(duration_s)
@@ -1239,8 +1235,8 @@ def simulate_scene_recording(
         "prompts": list(scene.prompts), "rate_hz": float(rate_hz), "frames": n,
         "prompt_point_slices": _prompt_slices(point_inst, scene.prompts),
         "success": success_any, "success_final": bool(succ[-1]), "progress_max": float(ep.progress_max),
-        "table_height_m": float(table_height), "table_center_xy_m": list(table_center_xy),
-        "scene_yaw_rad": float(scene_yaw), "T_world_base": T_wb, "placement": spec.placement,
+        "table_height_m": layout.table_height, "table_center_xy_m": list(layout.table_center_xy),
+        "scene_yaw_rad": layout.scene_yaw, "T_world_base": T_wb, "placement": spec.placement,
         "instance_ids": {"background": 0, "hand": HAND_INSTANCE,
                          **{p: i for i, p in enumerate(scene.prompts, 1)}, "distractor_base": DISTRACTOR_BASE},
         "motion": {"info": ep.motion.info, "contact_fingers": list(ep.motion.contact_fingers),

@@ -35,15 +35,14 @@ def _episode_truth(task: str, kind: str, seed: int) -> dict:
     from aina_pipe.sim import recording as R
 
     from aina_pipe.geometry.align import apply_transform
+    from aina_pipe.world.layout import SceneLayout
 
     if kind == "sim_wild":
         _, ep, layout = R._wild_episode(task, seed)
         T = np.eye(4)  # Aria world
         toward_user = np.asarray(layout["toward_user"], float)
-    else:  # the pipeline's in-scene layout (stages/simulate.py): base 0.75 m up, table top at z = 0
-        T_wb = np.eye(4)
-        T_wb[2, 3] = 0.75
-        _, ep, _ = R._scene_episode(task, seed, T_world_base=T_wb, table_height=0.0)
+    else:  # the pipeline's in-scene layout (pipeline.yaml's layout:)
+        _, ep, T_wb = R._scene_episode(task, seed, layout=SceneLayout())
         T = np.linalg.inv(T_wb)  # -> robot base
         toward_user = np.array([-1.0, 0.0, 0.0])  # stages/simulate.py's in-scene person, in the base frame
     P, inst = ep.object_points()

@@ -91,8 +91,9 @@ def _table_world(table_height: float):
     import mujoco
 
     from aina_pipe.robot.model import FINGERS, robot_fragments
-    from aina_pipe.robot.workspace import TABLE_CENTER_XY
+    from aina_pipe.world.layout import SceneLayout
 
+    TABLE_CENTER_XY = SceneLayout().table_center_xy
     hx, hy = TABLE_HALF
     xml = ('<mujoco><compiler angle="radian" autolimits="true"/><worldbody>'
            f'<geom name="table" type="box" size="{hx} {hy} 0.02" '
@@ -145,11 +146,12 @@ def bench_workspace(heights=tuple(np.round(np.arange(-0.10, 0.751, 0.05), 3))) -
     from aina_pipe.robot import model as M
     from aina_pipe.robot.ik import FingertipIK
     from aina_pipe.robot.workspace import start_configuration
+    from aina_pipe.world.layout import SceneLayout
 
     ik = FingertipIK(dt=None, max_iterations=200)
     out = {}
     for h in heights:
-        start = start_configuration(float(h), ik=ik)
+        start = start_configuration(SceneLayout(table_height=float(h)), ik=ik)
         row = out[f"{h:.2f}"] = {
             "from_home": workspace_reachability(float(h), M.HOME_Q13, ik=ik),
             "from_start": workspace_reachability(float(h), start.q, ik=ik),
@@ -166,12 +168,14 @@ def bench_tracking(table_height: float = 0.0, max_periods: int = 60) -> dict:
     from aina_pipe.robot import model as M
     from aina_pipe.robot.ik import FingertipIK
     from aina_pipe.robot.workspace import approach_rotation, pregrasp_fingertips, start_configuration
+    from aina_pipe.world.layout import SceneLayout
 
     ik = FingertipIK()
     grid = [(x, y, table_height + z) for x in np.linspace(*REGION_X, 5) for y in np.linspace(*REGION_Y, 5)
             for z in np.linspace(*REGION_DZ, 4)]
     out = {"table_height": table_height}
-    for name, q_start in (("from_home", M.HOME_Q13), ("from_start", start_configuration(table_height).q)):
+    start = start_configuration(SceneLayout(table_height=table_height))
+    for name, q_start in (("from_home", M.HOME_Q13), ("from_start", start.q)):
         periods = []
         for p in grid:
             F = pregrasp_fingertips(p, approach_rotation(math.radians(30), math.atan2(p[1], p[0])))

@@ -241,14 +241,13 @@ def bench_demo_success(limit: int | None = None) -> dict:
     sys.path.insert(0, str(REPO))
     from aina_pipe.metrics import wilson_interval
     from aina_pipe.sim.recording import demo_outcome
+    from aina_pipe.world.layout import SceneLayout
 
     out = {}
     for task in ("toaster", "drawer", "toy"):
         recs = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())["recordings"][:limit]
         t = time.perf_counter()
-        T_wb = np.eye(4)
-        T_wb[2, 3] = 0.75  # the pipeline's in-scene layout (stages/simulate.py): table top at z = 0 in the base frame
-        scene_kw = {"T_world_base": T_wb, "table_height": 0.0}
+        scene_kw = {"layout": SceneLayout()}  # the pipeline's in-scene layout (pipeline.yaml's layout:)
         ok = {r["id"]: demo_outcome(task, r["seed"], r["kind"], **(scene_kw if r["kind"] == "sim_scene" else {}))["success"]
               for r in recs}
         k = sum(ok.values())
