@@ -44,7 +44,7 @@ def run_stage(fn, tmp: Path, **inputs) -> tuple[FakeEntry, dict]:
 
 
 def gen2_front_calibrations():
-    from aina_pipe.sim.cameras import read_calibration_snapshot
+    from aina_pipe.sim.aria_rig import read_calibration_snapshot
 
     c = read_calibration_snapshot()
     return c["slam-front-left"], c["slam-front-right"]

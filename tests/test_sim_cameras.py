@@ -1,4 +1,4 @@
-"""Simulated cameras (aina_pipe.sim.cameras): real MuJoCo rendering checked against geometry
+"""Simulated cameras (aina_pipe.sim.cameras, aria_rig, rgbd_camera, sensor_noise): real MuJoCo rendering checked against geometry
 and the real Aria Gen 2 calibration (projectaria_tools)."""
 from __future__ import annotations
 
@@ -14,7 +14,10 @@ mujoco = pytest.importorskip("mujoco")
 cv2 = pytest.importorskip("cv2")
 pytest.importorskip("projectaria_tools")
 
+from aina_pipe.sim import aria_rig as A  # noqa: E402
 from aina_pipe.sim import cameras as C  # noqa: E402
+from aina_pipe.sim import rgbd_camera as D  # noqa: E402
+from aina_pipe.sim import sensor_noise as N  # noqa: E402
 
 SCENE = """
 <mujoco>
@@ -56,7 +59,7 @@ def scene():
 
 @pytest.fixture(scope="module")
 def rig():
-    return C.load_aria_gen2_rig()
+    return A.load_aria_gen2_rig()
 
 
 def to_camera(T_world_camera, p_world):
@@ -78,27 +81,27 @@ def test_rig_gen2_geometry(rig):
     assert rig.baseline_m == pytest.approx(0.136, abs=0.002)
     assert rig.stereo_axis_angle_deg == pytest.approx(36.5, abs=0.5)
     np.testing.assert_allclose(rig.T_device_camera("slam_left"), np.eye(4), atol=1e-12)  # device origin
-    assert (rig.rgb.width, rig.rgb.height) == C.DEFAULT_RGB_SIZE
+    assert (rig.rgb.width, rig.rgb.height) == A.DEFAULT_RGB_SIZE
 
 
 def test_snapshot_rig_equals_vrs_rig(rig, tmp_path):
-    snap = C.load_aria_gen2_rig(snapshot_only=True)
+    snap = A.load_aria_gen2_rig(snapshot_only=True)
     assert snap.source.endswith("aria_gen2_calibration.json")
     assert snap.baseline_m == pytest.approx(0.136, abs=0.002)
-    if not C.DEFAULT_GEN2_VRS.is_file():
-        pytest.skip(f"{C.DEFAULT_GEN2_VRS} absent: cannot compare the snapshot with the VRS")
+    if not A.DEFAULT_GEN2_VRS.is_file():
+        pytest.skip(f"{A.DEFAULT_GEN2_VRS} absent: cannot compare the snapshot with the VRS")
     for name in ("slam_left", "slam_right", "rgb"):
         a, b = snap.cameras[name], rig.cameras[name]
         np.testing.assert_array_equal(a.params, b.params)
         np.testing.assert_allclose(a.T_device_camera, b.T_device_camera, atol=1e-12)
         assert a.valid_radius_px == b.valid_radius_px
     # the embedded file is what the regenerating function writes today
-    out = C.write_calibration_snapshot(C.DEFAULT_GEN2_VRS, tmp_path / "snap.json")
-    assert out.read_text() == C.SNAPSHOT_PATH.read_text()
+    out = A.write_calibration_snapshot(A.DEFAULT_GEN2_VRS, tmp_path / "snap.json")
+    assert out.read_text() == A.SNAPSHOT_PATH.read_text()
 
 
 def test_rgb_rescale_is_consistent(rig):
-    full = C.read_calibration_snapshot()["camera-rgb"]
+    full = A.read_calibration_snapshot()["camera-rgb"]
     s = rig.rgb.width / full.width
     pts = np.array([[0.1, 0.05, 1.0], [-0.4, 0.3, 0.8], [0.0, 0.0, 2.0]])
     np.testing.assert_allclose(rig.rgb.project(pts), (full.project(pts) + 0.5) * s - 0.5, atol=1e-6)
@@ -282,7 +285,7 @@ def test_fisheye_render_region_renders_only_those_pixels(scene, rig):
 
 
 def test_remap_tables_cached(rig):
-    cal = C.load_aria_gen2_rig(snapshot_only=True).slam_right  # a fresh calibration object
+    cal = A.load_aria_gen2_rig(snapshot_only=True).slam_right  # a fresh calibration object
     t0 = time.perf_counter()
     a = C.fisheye_remap(cal, oversample=1.1)
     t1 = time.perf_counter()
@@ -299,8 +302,8 @@ def test_remap_tables_cached(rig):
 def test_realsense_noise_grows_with_depth_squared():
     rng = np.random.default_rng(0)
     kw = dict(baseline_m=0.05, focal_px=383.0, subpixel=0.08, dropout=0.0)
-    near = C.realsense_depth_noise(np.full((300, 300), 0.5, np.float32), rng, **kw)
-    far = C.realsense_depth_noise(np.full((300, 300), 1.0, np.float32), rng, **kw)
+    near = N.realsense_depth_noise(np.full((300, 300), 0.5, np.float32), rng, **kw)
+    far = N.realsense_depth_noise(np.full((300, 300), 1.0, np.float32), rng, **kw)
     s_near, s_far = near[near > 0].std(), far[far > 0].std()
     assert s_far / s_near == pytest.approx(4.0, rel=0.12)
     assert s_far == pytest.approx(1.0**2 * 0.08 / (383.0 * 0.05), rel=0.1)
@@ -313,7 +316,7 @@ def test_realsense_holes_at_edges_and_dropouts():
     z = np.full((100, 200), 1.0, np.float32)
     z[:, 100:] = 0.6  # a 40 cm step at column 100
     z[:5, :5] = np.nan  # no surface
-    out = C.realsense_depth_noise(z, rng, dropout=0.01)
+    out = N.realsense_depth_noise(z, rng, dropout=0.01)
     assert np.all(out[:, 98:102] == 0)  # hole along the depth edge
     assert np.all(out[:4, :4] == 0)
     interior = np.r_[10:90]
@@ -325,44 +328,44 @@ def test_realsense_holes_at_edges_and_dropouts():
 def test_add_sensor_noise():
     rng = np.random.default_rng(2)
     img = np.full((200, 300), 100, np.uint8)
-    out = C.add_sensor_noise(img, rng, vignetting=0.3)
+    out = N.add_sensor_noise(img, rng, vignetting=0.3)
     assert out.shape == img.shape and out.dtype == np.uint8
     centre, corner = out[90:110, 140:160].astype(float), out[:10, :10].astype(float)
     assert centre.mean() == pytest.approx(100, abs=1.5) and corner.mean() < 0.8 * centre.mean()
     assert 0.5 < centre.std() < 5
-    bright = C.add_sensor_noise(img, rng, exposure=2.0, vignetting=0.0)
+    bright = N.add_sensor_noise(img, rng, exposure=2.0, vignetting=0.0)
     assert bright.astype(float).mean() == pytest.approx(200, abs=2)
-    rgb = C.add_sensor_noise(np.full((20, 30, 3), 50, np.uint8), rng, gain=2.0, vignetting=0.0)
+    rgb = N.add_sensor_noise(np.full((20, 30, 3), 50, np.uint8), rng, gain=2.0, vignetting=0.0)
     assert rgb.shape == (20, 30, 3) and rgb.astype(float).mean() == pytest.approx(100, abs=2)
     # shot + read noise: variance signal * 255 / full_well + read_noise^2 (DN), times gain^2
     for level, gain in ((20, 1.0), (200, 1.0), (120, 2.0)):
-        flat = C.add_sensor_noise(np.full((400, 400), level, np.uint8), rng, vignetting=0.0, gain=gain)
+        flat = N.add_sensor_noise(np.full((400, 400), level, np.uint8), rng, vignetting=0.0, gain=gain)
         want = gain * math.sqrt(level * 255 / 4000 + 1.5 ** 2)
         assert flat.astype(float).std() == pytest.approx(want, rel=0.06)
-    dark = C.add_sensor_noise(np.zeros((100, 100), np.uint8), rng, vignetting=0.0)
+    dark = N.add_sensor_noise(np.zeros((100, 100), np.uint8), rng, vignetting=0.0)
     assert dark.min() == 0 and dark.astype(float).mean() < 1.0  # read noise only, clipped at 0
 
 
 def test_highlight_limited_exposure_keeps_a_bright_surface_out_of_saturation():
     rng = np.random.default_rng(3)
     img = np.clip(rng.normal(200, 20, (300, 300)), 0, 255).astype(np.uint8)  # a lit white surface with texture
-    clipped = C.add_sensor_noise(img, rng, exposure=1.5, gain=1.2)
+    clipped = N.add_sensor_noise(img, rng, exposure=1.5, gain=1.2)
     assert (clipped == 255).mean() > 0.5                                     # the drawn exposure blows it out
-    e = C.highlight_limited_exposure(img, 1.5, 1.2)
+    e = N.highlight_limited_exposure(img, 1.5, 1.2)
     assert 0.7 < e < 1.5
-    kept = C.add_sensor_noise(img, rng, exposure=e, gain=1.2)
+    kept = N.add_sensor_noise(img, rng, exposure=e, gain=1.2)
     assert (kept == 255).mean() < 0.02 and kept.std() > 10                   # texture survives
     dark = np.full((100, 100), 80, np.uint8)
-    assert C.highlight_limited_exposure(dark, 1.3, 1.2) == 1.3               # never raised, untouched when dim
+    assert N.highlight_limited_exposure(dark, 1.3, 1.2) == 1.3               # never raised, untouched when dim
     masked = dark.copy()
     masked[:, :50] = 255                                                     # bright, but outside the valid area
     valid = np.zeros_like(masked, bool)
     valid[:, 50:] = True
-    assert C.highlight_limited_exposure(masked, 1.3, 1.2, valid_mask=valid) == 1.3
-    assert C.highlight_limited_exposure(masked, 1.3, 1.2) < 1.0
+    assert N.highlight_limited_exposure(masked, 1.3, 1.2, valid_mask=valid) == 1.3
+    assert N.highlight_limited_exposure(masked, 1.3, 1.2) < 1.0
     rgb = np.zeros((50, 50, 3), np.uint8)
     rgb[..., 0] = 240                                                        # RGB: the brightest channel decides
-    assert C.highlight_limited_exposure(rgb, 1.3, 1.0, vignetting=0.0) == pytest.approx(250 / 240)
+    assert N.highlight_limited_exposure(rgb, 1.3, 1.0, vignetting=0.0) == pytest.approx(250 / 240)
 
 
 # ---------------------------------------------------------------- in-scene RGB-D rig
@@ -371,7 +374,7 @@ def test_highlight_limited_exposure_keeps_a_bright_surface_out_of_saturation():
 def test_rgbd_pair_sees_the_table(scene):
     model, data, ids = scene
     centre = np.array([0.6, 0.0, 0.0])
-    left, right = C.make_table_rgbd_pair(centre, distance_m=0.8, down_deg=50.0)
+    left, right = D.make_table_rgbd_pair(centre, distance_m=0.8, down_deg=50.0)
     for cam in (left, right):
         T = cam.T_base_camera
         off = centre - T[:3, 3]

@@ -307,7 +307,7 @@ def test_unusable_frames_everywhere_is_a_clear_error(tmp_path, calibs, fill):
 
 
 def test_wrong_camera_calibration_is_refused(tmp_path, calibs, plane_images):
-    from aina_pipe.sim.cameras import read_calibration_snapshot
+    from aina_pipe.sim.aria_rig import read_calibration_snapshot
     from stages.rectify import rectify
 
     ing = _ingest_entry(calibs, *plane_images)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from aina_pipe.geometry.triangulate import projection_matrix, reprojection_errors, triangulate_dlt
-from aina_pipe.sim.cameras import make_table_rgbd_pair
+from aina_pipe.sim.rgbd_camera import make_table_rgbd_pair
 from stereo_fixtures import FakeEntry, run_stage
 
 

@@ -16,7 +16,7 @@ def test_the_pipelines_layout_block_is_scene_layouts_defaults():
 
 
 def test_the_in_scene_cameras_default_to_the_layouts_table():
-    from aina_pipe.sim.cameras import make_table_rgbd_pair
+    from aina_pipe.sim.rgbd_camera import make_table_rgbd_pair
 
     layout = SceneLayout()
     for default, explicit in zip(make_table_rgbd_pair(), make_table_rgbd_pair(layout.table_center_base)):

@@ -63,7 +63,7 @@ class CameraObserver:
     def __init__(self, sim, n_points: int, rng: np.random.Generator, *, reference: dict | None = None,
                  params: PerceptionParams = PerceptionParams()):
         from aina_pipe.perception.track import LKParams, LKTracker
-        from aina_pipe.sim.cameras import make_table_rgbd_pair
+        from aina_pipe.sim.rgbd_camera import make_table_rgbd_pair
 
         cfg = sim.config
         self.sim, self.rng, self.p = sim, rng, params

@@ -23,7 +23,7 @@ One episode (:func:`run_episode`):
    position yet are masked out), otherwise the same
    physical points every step, at their true positions plus fresh N(0, ``obs_noise_m``) noise per
    coordinate, all marked visible — chosen at the start by ``obs``: ``"oracle"`` the
-   surface points the in-scene RGB-D pair (:func:`~aina_pipe.sim.cameras.make_table_rgbd_pair`,
+   surface points the in-scene RGB-D pair (:func:`~aina_pipe.sim.rgbd_camera.make_table_rgbd_pair`,
    the cameras of the in-scene demo) sees unoccluded in its images after the settle, split
    evenly over the cameras and each camera's prompts, as the track stage splits the in-scene
    demo's query points (the training clouds are those visible sides: on the toaster their
@@ -375,7 +375,7 @@ class RobotScene:
         the cameras that see some prompt, each camera's share evenly over the prompts it sees
         (drawn with replacement only if a prompt shows fewer points); nothing seen at all: the
         whole surface."""
-        from aina_pipe.sim.cameras import make_table_rgbd_pair
+        from aina_pipe.sim.rgbd_camera import make_table_rgbd_pair
 
         mj, m, d, cfg = self.mj, self.model, self.data, self.config
         P = self._surface_points_world()

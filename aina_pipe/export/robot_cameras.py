@@ -3,11 +3,11 @@
 A rollout keeps MuJoCo's whole ``qpos`` at the start of every control step (the replay stage's
 ``rollout_qpos``); the scene of (task, seed, RolloutConfig) is rebuilt exactly as the rollout built
 it (:class:`~aina_pipe.evaluation.rollout.RobotScene`, the episode's seeded streams), each state is
-set and the two cameras of :func:`~aina_pipe.sim.cameras.make_table_rgbd_pair` (front_left,
+set and the two cameras of :func:`~aina_pipe.sim.rgbd_camera.make_table_rgbd_pair` (front_left,
 front_right: the in-scene recordings' cameras, extrinsics in the robot base frame) render it, with
 their sensor noise, at ``width`` x ``height`` px (the intrinsics scaled from 640 x 480).
 Rendering is headless through EGL, as :mod:`aina_pipe.evaluation.video`'s, and takes the colour
-pass alone: :class:`~aina_pipe.sim.cameras.RGBDCamera` also renders the id/depth pass, twice the
+pass alone: :class:`~aina_pipe.sim.rgbd_camera.RGBDCamera` also renders the id/depth pass, twice the
 time, and an RGB-only method there would change the key of every simulation cached.
 """
 from __future__ import annotations
@@ -46,7 +46,7 @@ def _render(task: str, seed: int, config, qpos: np.ndarray, width: int, height: 
     import mujoco
 
     from aina_pipe.evaluation.rollout import RobotScene, episode_rngs
-    from aina_pipe.sim.cameras import make_table_rgbd_pair
+    from aina_pipe.sim.rgbd_camera import make_table_rgbd_pair
 
     rngs = episode_rngs(task, seed)
     sim = RobotScene(task, rngs["scene"], config, start_rng=rngs["start"])
@@ -72,6 +72,7 @@ def _colour(cam, model, data, rng, T_world_base) -> np.ndarray:
     import mujoco
 
     from aina_pipe.sim import cameras as C
+    from aina_pipe.sim.sensor_noise import add_sensor_noise
 
     T = np.asarray(T_world_base, float) @ cam.T_base_camera
     rgb = np.empty((cam.height, cam.width, 3), np.uint8)
@@ -83,7 +84,7 @@ def _colour(cam, model, data, rng, T_world_base) -> np.ndarray:
         C._set_gl_camera(r.scene, model, T, cam.K, cam.width, cam.height)
         mujoco.mjr_render(r.rect, r.scene, r.ctx)
         mujoco.mjr_readPixels(rgb, None, r.rect, r.ctx)
-    return C.add_sensor_noise(np.ascontiguousarray(rgb[::-1]), rng, vignetting=0.1) if cam.rgb_noise else rgb[::-1]
+    return add_sensor_noise(np.ascontiguousarray(rgb[::-1]), rng, vignetting=0.1) if cam.rgb_noise else rgb[::-1]
 
 
 def _scaled(cam, width: int, height: int):

@@ -1,15 +1,7 @@
-"""Simulated cameras: Aria Gen 2 fisheye rig and in-scene RGB-D cameras, rendered with MuJoCo.
+"""Camera rendering with MuJoCo: pinhole and fisheye images, depth and segmentation.
 
 What is here
 ------------
-- :func:`load_aria_gen2_rig`: the front SLAM pair (512x512 Fisheye624) and the RGB
-  camera (reduced resolution, intrinsics rescaled by projectaria_tools'
-  ``CameraCalibration.rescale``) of the real Gen 2 sample, with their
-  ``T_device_camera``. Read from the sample VRS with the project's reader
-  (:func:`aina_pipe.sources.aria.read_aria_device_calibration`) when it is
-  there, else from the embedded snapshot ``data/aria_gen2_calibration.json``
-  (an exact JSON copy of the same numbers; :func:`write_calibration_snapshot`
-  regenerates it).
 - :func:`render_pinhole`: RGB, metric z-depth and geom/body segmentation from an
   arbitrary OpenCV camera pose and intrinsics: one colour pass and one id-colour pass whose read
   returns segment ids and the depth buffer together (`mujoco.Renderer` needs three passes).
@@ -18,11 +10,12 @@ What is here
   area cannot be covered by one pinhole, several cube faces) and remapping every
   fisheye pixel through the calibration's ``unproject``; the remap tables are
   cached per (calibration, render parameters) (:func:`fisheye_remap`).
-- Sensor models: :func:`add_sensor_noise` (exposure, gain, shot + read noise,
-  vignetting), :func:`highlight_limited_exposure` (auto-exposure's highlight protection)
-  and :func:`realsense_depth_noise` (stereo depth noise growing with depth^2, holes at
-  depth edges and random dropouts, 1 mm quantisation).
-- :class:`RGBDCamera` and :func:`make_table_rgbd_pair` for the in-scene rig.
+- Pose helpers (:func:`look_at`, :func:`intrinsics_from_fov`, :func:`mujoco_camera_pose`) and
+  the cached offscreen contexts (:func:`renderers_freed`, :func:`close_renderers`).
+
+The cameras rendered with them: the Aria Gen 2 rig (:mod:`aina_pipe.sim.aria_rig`), the in-scene
+RGB-D pair (:mod:`aina_pipe.sim.rgbd_camera`); their sensor models are in
+:mod:`aina_pipe.sim.sensor_noise`.
 
 Conventions
 -----------
@@ -63,203 +56,31 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import json
 import math
 import os
 import threading
 from dataclasses import dataclass, field
-from functools import lru_cache
-from pathlib import Path
-from typing import Any, NamedTuple, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
-from aina_pipe.sources.aria import AriaCameraCalibration, camera_calibration_from_dict
-from aina_pipe.world.layout import SceneLayout
+from aina_pipe.sources.aria import AriaCameraCalibration
 
 __all__ = [
-    "AriaRig",
     "FisheyeRemap",
-    "RGBDCamera",
-    "RGBDFrame",
     "R_CV_MUJOCO",
-    "SNAPSHOT_PATH",
-    "DEFAULT_GEN2_VRS",
-    "add_sensor_noise",
     "close_renderers",
     "fisheye_remap",
-    "highlight_limited_exposure",
     "intrinsics_from_fov",
-    "load_aria_gen2_rig",
     "look_at",
-    "make_table_rgbd_pair",
     "mujoco_camera_pose",
-    "read_calibration_snapshot",
-    "realsense_depth_noise",
     "render_fisheye",
     "render_pinhole",
     "renderers_freed",
-    "rescale_calibration",
-    "write_calibration_snapshot",
 ]
-
-SNAPSHOT_PATH = Path(__file__).resolve().parent / "data" / "aria_gen2_calibration.json"
-#: The Gen 2 sample next to the repository (``../shared``); optional.
-DEFAULT_GEN2_VRS = (
-    Path(__file__).resolve().parents[3] / "shared" / "data" / "aria" / "gen2" / "aria_gen2_unit_test_sequence.vrs"
-)
-GEN2_LABELS = {"slam_left": "slam-front-left", "slam_right": "slam-front-right", "rgb": "camera-rgb"}
-#: 2016x1512 / 3: keeps the full field of view and the 4:3 aspect.
-DEFAULT_RGB_SIZE = (672, 504)
 
 #: Maps OpenCV camera coordinates to MuJoCo camera coordinates (and back: it is its own inverse).
 R_CV_MUJOCO = np.diag([1.0, -1.0, -1.0])
-
-
-# --------------------------------------------------------------------------------------
-# Aria Gen 2 rig
-# --------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, eq=False)
-class AriaRig:
-    """The simulated Aria Gen 2 cameras: calibrations (with live projectaria_tools objects)."""
-
-    slam_left: AriaCameraCalibration
-    slam_right: AriaCameraCalibration
-    rgb: AriaCameraCalibration
-    source: str  # the VRS path or the snapshot path the numbers came from
-
-    @property
-    def cameras(self) -> dict[str, AriaCameraCalibration]:
-        return {"slam_left": self.slam_left, "slam_right": self.slam_right, "rgb": self.rgb}
-
-    def T_device_camera(self, name: str) -> np.ndarray:
-        """(4, 4) camera -> device for ``slam_left`` / ``slam_right`` / ``rgb``."""
-        return self.cameras[name].T_device_camera.copy()
-
-    @property
-    def T_left_right(self) -> np.ndarray:
-        """(4, 4): maps points in the right front SLAM camera frame to the left one."""
-        return np.linalg.inv(self.slam_left.T_device_camera) @ self.slam_right.T_device_camera
-
-    @property
-    def baseline_m(self) -> float:
-        return float(np.linalg.norm(self.T_left_right[:3, 3]))
-
-    @property
-    def stereo_axis_angle_deg(self) -> float:
-        """Angle between the two front SLAM cameras' optical axes, degrees."""
-        zl = self.slam_left.T_device_camera[:3, 2]
-        zr = self.slam_right.T_device_camera[:3, 2]
-        return math.degrees(math.acos(float(np.clip(zl @ zr, -1.0, 1.0))))
-
-
-def write_calibration_snapshot(
-    vrs_path: str | os.PathLike[str] = DEFAULT_GEN2_VRS,
-    out_path: str | os.PathLike[str] = SNAPSHOT_PATH,
-) -> Path:
-    """Regenerate the embedded calibration snapshot from a Gen 2 VRS file.
-
-    Writes the front SLAM pair and the RGB camera at full resolution, each as
-    :meth:`AriaCameraCalibration.to_dict` (model, params, size,
-    T_device_camera, valid radius, ...). Python's JSON float repr round-trips
-    float64 exactly, so the snapshot gives the same numbers as the VRS.
-    """
-    from aina_pipe.sources.aria import read_aria_device_calibration
-
-    dev = read_aria_device_calibration(vrs_path)
-    missing = [lab for lab in GEN2_LABELS.values() if lab not in dev.cameras]
-    if missing:
-        raise ValueError(f"{vrs_path}: no calibration for {missing} (cameras: {sorted(dev.cameras)})")
-    try:
-        from importlib.metadata import version
-
-        pat_version = version("projectaria-tools")
-    except Exception:  # pragma: no cover - metadata missing
-        pat_version = "unknown"
-    doc = {
-        "description": "Aria Gen 2 factory calibration (front SLAM pair + RGB) of the projectaria_tools "
-        "sample aria_gen2_unit_test_sequence.vrs, as AriaCameraCalibration.to_dict(); regenerate with "
-        "aina_pipe.sim.cameras.write_calibration_snapshot().",
-        "source": Path(vrs_path).name,
-        "projectaria_tools": pat_version,
-        "device_version": dev.device_version,
-        "origin_label": dev.origin_label,
-        "cameras": {lab: dev.cameras[lab].to_dict() for lab in GEN2_LABELS.values()},
-    }
-    out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=1) + "\n")
-    return out
-
-
-def read_calibration_snapshot(path: str | os.PathLike[str] = SNAPSHOT_PATH) -> dict[str, AriaCameraCalibration]:
-    """Label -> calibration from a snapshot written by :func:`write_calibration_snapshot`."""
-    doc = json.loads(Path(path).read_text())
-    return {lab: camera_calibration_from_dict(d) for lab, d in doc["cameras"].items()}
-
-
-def rescale_calibration(calib: AriaCameraCalibration, width: int, height: int) -> AriaCameraCalibration:
-    """The calibration for the image resized to ``width`` x ``height`` (same aspect ratio).
-
-    Uses projectaria_tools' ``CameraCalibration.rescale``, which scales focal
-    length, principal point (pixel-centre convention: ``(c + 0.5) s - 0.5``)
-    and valid radius consistently.
-    """
-    if (width, height) == (calib.width, calib.height):
-        return calib
-    sx, sy = width / calib.width, height / calib.height
-    if abs(sx - sy) * max(calib.width, calib.height) > 1.0:
-        raise ValueError(
-            f"{calib.label}: {width}x{height} does not keep the aspect ratio of {calib.width}x{calib.height}"
-        )
-    scaled = calib.calib.rescale(np.array([width, height], dtype=np.int32), float(sx))
-    return AriaCameraCalibration.from_projectaria(scaled)
-
-
-def load_aria_gen2_rig(
-    vrs_path: str | os.PathLike[str] | None = None,
-    *,
-    rgb_size: tuple[int, int] | None = DEFAULT_RGB_SIZE,
-    snapshot_path: str | os.PathLike[str] = SNAPSHOT_PATH,
-    snapshot_only: bool = False,
-) -> AriaRig:
-    """The Aria Gen 2 front SLAM pair and RGB camera of the real sample recording.
-
-    Args:
-        vrs_path: a Gen 2 VRS file to read the calibration from. ``None``: the
-            sample in ``../shared`` (:data:`DEFAULT_GEN2_VRS`) if it exists, else
-            the embedded snapshot (same numbers).
-        rgb_size: (width, height) of the simulated RGB camera (default 672x504 =
-            full 2016x1512 / 3); ``None`` keeps the full resolution.
-        snapshot_path: the snapshot to fall back on.
-        snapshot_only: ignore any VRS file and use the snapshot.
-    """
-    if snapshot_only:
-        vrs_path = None
-    elif vrs_path is None and DEFAULT_GEN2_VRS.is_file():
-        vrs_path = DEFAULT_GEN2_VRS
-    if vrs_path is not None:
-        from aina_pipe.sources.aria import read_aria_device_calibration
-
-        cams = read_aria_device_calibration(vrs_path).cameras
-        source = str(vrs_path)
-    else:
-        cams = read_calibration_snapshot(snapshot_path)
-        source = str(snapshot_path)
-    missing = [lab for lab in GEN2_LABELS.values() if lab not in cams]
-    if missing:
-        raise ValueError(f"{source}: no calibration for {missing} (cameras: {sorted(cams)})")
-    rgb = cams[GEN2_LABELS["rgb"]]
-    if rgb_size is not None:
-        rgb = rescale_calibration(rgb, *rgb_size)
-    return AriaRig(
-        slam_left=cams[GEN2_LABELS["slam_left"]],
-        slam_right=cams[GEN2_LABELS["slam_right"]],
-        rgb=rgb,
-        source=source,
-    )
 
 
 # --------------------------------------------------------------------------------------
@@ -840,233 +661,3 @@ def render_fisheye(
         image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
         image[~table.valid] = 0
     return image, depth, segm
-
-
-# --------------------------------------------------------------------------------------
-# Sensor models
-# --------------------------------------------------------------------------------------
-
-
-def add_sensor_noise(
-    img: np.ndarray,
-    rng: np.random.Generator,
-    *,
-    exposure: float = 1.0,
-    gain: float = 1.0,
-    read_noise: float = 1.5,
-    vignetting: float = 0.25,
-    full_well: float = 4000.0,
-    valid_mask: np.ndarray | None = None,
-) -> np.ndarray:
-    """Simple camera sensor model on an 8-bit rendered image (grey (H, W) or RGB (H, W, 3)).
-
-    ``signal = img * exposure * (1 - vignetting * (r / r_max)^2)`` (r from the image
-    centre, r_max the half diagonal), then photon shot noise (``full_well`` electrons at
-    255 DN), analogue ``gain``, Gaussian read noise (``read_noise`` DN before gain), rounding
-    and clipping to uint8. Pixels outside ``valid_mask`` (e.g. a fisheye's valid radius) stay 0.
-    Shot noise is drawn as its normal limit, N(λ, λ) electrons for λ = signal · full_well / 255:
-    λ ≥ 15 above 1 DN, where the Poisson and normal laws differ by less than the 8-bit
-    rounding, and one normal draw per pixel is 8× faster than a Poisson and a normal.
-    """
-    if exposure < 0 or gain <= 0 or read_noise < 0 or not 0 <= vignetting < 1 or full_well <= 0:
-        raise ValueError("exposure >= 0, gain > 0, read_noise >= 0, 0 <= vignetting < 1, full_well > 0")
-    x = np.asarray(img)
-    if x.ndim not in (2, 3):
-        raise ValueError(f"img must be (H, W) or (H, W, C), got shape {x.shape}")
-    vig = _vignetting_map(x.shape[0], x.shape[1], float(vignetting))
-    signal = x.astype(np.float32) * (vig[..., None] if x.ndim == 3 else vig)
-    signal *= np.float32(exposure)
-    np.maximum(signal, 0.0, out=signal)  # DN (before gain)
-    sigma = np.sqrt(signal * np.float32(255.0 / full_well) + np.float32(read_noise ** 2))  # DN: shot + read
-    out = signal + sigma * rng.standard_normal(signal.shape, dtype=np.float32)
-    out *= np.float32(gain)
-    out = np.clip(np.rint(out), 0, 255).astype(np.uint8)
-    if valid_mask is not None:
-        out[~np.asarray(valid_mask, dtype=bool)] = 0
-    return out
-
-
-def highlight_limited_exposure(
-    img: np.ndarray,
-    exposure: float,
-    gain: float = 1.0,
-    *,
-    vignetting: float = 0.25,
-    valid_mask: np.ndarray | None = None,
-    clip_fraction: float = 0.01,
-    white_dn: float = 250.0,
-) -> float:
-    """``exposure`` lowered (never raised) so that at most ``clip_fraction`` of the valid pixels
-    of the rendered 8-bit ``img`` reach ``white_dn`` in :func:`add_sensor_noise`'s noise-free
-    signal (``img * exposure * vignetting map * gain``; RGB: the brightest channel).
-
-    Auto-exposure's highlight protection: a camera that exposes by itself (Aria's do) does not
-    leave a large bright surface clipped to a flat 255 — without this, a white drawer under a
-    drawn exposure × gain of up to 1.7 lost half its pixels, and its texture, to saturation.
-    """
-    if not 0 < clip_fraction < 1 or white_dn <= 0 or gain <= 0:
-        raise ValueError("0 < clip_fraction < 1, white_dn > 0, gain > 0")
-    x = np.asarray(img)
-    grey = x if x.ndim == 2 else x.max(axis=2)
-    signal = grey.astype(np.float32) * _vignetting_map(grey.shape[0], grey.shape[1], float(vignetting))
-    values = signal[np.asarray(valid_mask, dtype=bool)] if valid_mask is not None else signal.ravel()
-    if values.size == 0:
-        return float(exposure)
-    k = int((1.0 - clip_fraction) * (values.size - 1))
-    high = float(np.partition(values, k)[k])  # the (1 - clip_fraction) quantile, O(n)
-    if high <= 0:
-        return float(exposure)
-    return float(min(exposure, white_dn / (high * gain)))
-
-
-@lru_cache(maxsize=16)
-def _vignetting_map(h: int, w: int, vignetting: float) -> np.ndarray:
-    """(h, w) float32 gain 1 - vignetting * (r / r_max)^2 (read-only, cached per size)."""
-    yy, xx = np.mgrid[0:h, 0:w]
-    r2 = ((xx - (w - 1) / 2) ** 2 + (yy - (h - 1) / 2) ** 2) / (((w - 1) / 2) ** 2 + ((h - 1) / 2) ** 2)
-    vig = (1.0 - vignetting * r2).astype(np.float32)
-    vig.setflags(write=False)
-    return vig
-
-
-def realsense_depth_noise(
-    depth: np.ndarray,
-    rng: np.random.Generator,
-    baseline_m: float = 0.05,
-    focal_px: float = 383.0,
-    subpixel: float = 0.08,
-    *,
-    edge_threshold_m: float = 0.03,
-    edge_width_px: int = 1,
-    dropout: float = 0.003,
-    min_depth_m: float = 0.17,
-    max_depth_m: float = 6.0,
-    depth_unit_m: float = 0.001,
-) -> np.ndarray:
-    """RealSense-D4xx-like measured depth from true z-depth. Invalid pixels are 0 (RealSense convention).
-
-    - Noise in disparity: ``d = f B / z + N(0, subpixel)``, ``z' = f B / d``, so
-      ``sigma_z ~ z^2 * subpixel / (f B)`` (D435: B = 50 mm, f ~ 383 px at 640x480,
-      subpixel RMS ~ 0.08 px).
-    - Holes at depth edges: a pixel is invalid if the true depth within its 3x3
-      neighbourhood spans more than ``edge_threshold_m`` (or it touches a pixel
-      with no depth), dilated by ``edge_width_px``; plus random dropouts
-      (fraction ``dropout``) and out-of-range depths (< ``min_depth_m`` or > ``max_depth_m``).
-    - Quantisation to ``depth_unit_m`` (1 mm: the Z16 format's default unit).
-
-    Args:
-        depth: (H, W) true depth in metres (NaN / <= 0 = no surface).
-    Returns:
-        (H, W) float32 metres, 0 where invalid.
-    """
-    z = np.asarray(depth, dtype=np.float64)
-    if z.ndim != 2:
-        raise ValueError(f"depth must be (H, W), got shape {z.shape}")
-    if baseline_m <= 0 or focal_px <= 0 or subpixel < 0:
-        raise ValueError("baseline_m and focal_px must be > 0, subpixel >= 0")
-    fb = focal_px * baseline_m
-    has = np.isfinite(z) & (z > 0)
-    import cv2
-
-    # local depth range in 3x3; a neighbour without depth makes an edge (inf span)
-    k3 = np.ones((3, 3), np.uint8)
-    zmax = cv2.dilate(np.where(has, z, np.inf).astype(np.float32), k3, borderType=cv2.BORDER_REPLICATE)
-    zmin = cv2.erode(np.where(has, z, -np.inf).astype(np.float32), k3, borderType=cv2.BORDER_REPLICATE)
-    edge = ~((zmax - zmin) <= edge_threshold_m)
-    if edge_width_px > 0:
-        k = np.ones((2 * edge_width_px + 1,) * 2, np.uint8)
-        edge = cv2.dilate(edge.astype(np.uint8), k).astype(bool)
-    disp = fb / np.where(has, z, 1.0)
-    disp = disp + rng.normal(0.0, subpixel, size=z.shape)
-    ok = has & ~edge & (disp > 0) & (rng.random(z.shape) >= dropout)
-    zn = np.where(ok, fb / np.where(disp > 0, disp, 1.0), 0.0)
-    ok &= (zn >= min_depth_m) & (zn <= max_depth_m)
-    zn = np.where(ok, np.rint(zn / depth_unit_m) * depth_unit_m, 0.0)
-    return zn.astype(np.float32)
-
-
-# --------------------------------------------------------------------------------------
-# In-scene RGB-D cameras
-# --------------------------------------------------------------------------------------
-
-#: RealSense D435 colour camera at 640x480 (depth aligned to colour), typical factory intrinsics.
-D435_COLOR_K = np.array([[615.0, 0.0, 319.5], [0.0, 615.0, 239.5], [0.0, 0.0, 1.0]])
-
-
-class RGBDFrame(NamedTuple):
-    rgb: np.ndarray  # (H, W, 3) uint8
-    depth: np.ndarray  # (H, W) float32 metres, measured (noisy), 0 = invalid
-    depth_true: np.ndarray  # (H, W) float32 metres along z, NaN = no surface
-    seg: np.ndarray  # (H, W) int32 geom (or body) ids, -1 = none
-
-
-@dataclass(eq=False)
-class RGBDCamera:
-    """A RealSense-like RGB-D camera with known extrinsics in the robot base frame.
-
-    ``T_base_camera`` maps camera (OpenCV) -> robot base. Rendering assumes the
-    MuJoCo world is the robot base frame unless ``T_world_base`` is given.
-    Depth is registered to the colour camera (same K); its noise uses the depth
-    imager's ``depth_focal_px`` and ``baseline_m``.
-    """
-
-    width: int = 640
-    height: int = 480
-    K: np.ndarray = field(default_factory=lambda: D435_COLOR_K.copy())
-    T_base_camera: np.ndarray = field(default_factory=lambda: np.eye(4))
-    name: str = "rgbd"
-    depth_focal_px: float = 383.0
-    baseline_m: float = 0.05
-    subpixel: float = 0.08
-    edge_threshold_m: float = 0.03
-    dropout: float = 0.003
-    rgb_noise: bool = True
-
-    def __post_init__(self) -> None:
-        self.K = np.asarray(self.K, dtype=np.float64)
-        self.T_base_camera = _check_pose(self.T_base_camera)
-
-    def render(
-        self, model, data, rng: np.random.Generator | None = None, *, T_world_base: Any = None, seg: str = "geom"
-    ) -> RGBDFrame:
-        rng = np.random.default_rng() if rng is None else rng
-        T = self.T_base_camera if T_world_base is None else np.asarray(T_world_base, float) @ self.T_base_camera
-        rgb, depth_true, segm = render_pinhole(model, data, T, self.width, self.height, K=self.K, seg=seg)
-        depth = realsense_depth_noise(
-            depth_true, rng, baseline_m=self.baseline_m, focal_px=self.depth_focal_px, subpixel=self.subpixel,
-            edge_threshold_m=self.edge_threshold_m, dropout=self.dropout,
-        )
-        if self.rgb_noise:
-            rgb = add_sensor_noise(rgb, rng, vignetting=0.1)
-        return RGBDFrame(rgb, depth, depth_true, segm)
-
-
-def make_table_rgbd_pair(
-    table_center_base: Sequence[float] = SceneLayout().table_center_base,
-    *,
-    distance_m: float = 1.1,
-    down_deg: float = 40.0,
-    azimuths_deg: tuple[float, float] = (50.0, -50.0),
-    **camera_kwargs: Any,
-) -> tuple[RGBDCamera, RGBDCamera]:
-    """Two RGB-D cameras looking at a table region, extrinsics known in the robot base frame
-    (``table_center_base`` by default the pipeline's layout's table centre).
-
-    The base frame has z up and the table in front of the robot along +x. Each
-    camera sits ``distance_m`` from ``table_center_base`` along its line of
-    sight, ``down_deg`` below horizontal, at azimuth ``azimuths_deg`` about the
-    table centre (0 deg = on the far side of the table along +x, positive
-    towards +y = the robot's left), and looks at the table centre: the default
-    is a front-left and a front-right camera, 100 deg apart, far and high enough that both see
-    the demonstrator's hand over the table in most frames (85% on the toaster demo; at 0.75 m
-    and 50 deg down the left camera saw it in 15%).
-    """
-    if not 0.0 < down_deg < 90.0:
-        raise ValueError(f"down_deg must be in (0, 90), got {down_deg}")
-    c = np.asarray(table_center_base, dtype=np.float64)
-    cams = []
-    for az, name in zip(azimuths_deg, ("front_left", "front_right")):
-        a, e = math.radians(az), math.radians(down_deg)
-        eye = c + distance_m * np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
-        cams.append(RGBDCamera(T_base_camera=look_at(eye, c), name=name, **camera_kwargs))
-    return cams[0], cams[1]

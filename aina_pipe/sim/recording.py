@@ -26,7 +26,7 @@ How a recording is made
    object motion comes only from contacts.  Task progress/success are sampled every
    :data:`PROGRESS_EVERY` physics steps (a press shorter than a frame interval still counts).
 3. At ``rate_hz`` the visible hand is set to the planned landmarks and the cameras render
-   (:func:`aina_pipe.sim.cameras.render_fisheye` / :class:`~aina_pipe.sim.cameras.RGBDCamera`).
+   (:func:`aina_pipe.sim.cameras.render_fisheye` / :class:`~aina_pipe.sim.rgbd_camera.RGBDCamera`).
 
 Ground truth (``gt.zarr``, a zarr v3 group; every array has ``frame``/``units`` attrs)
 ------------------------------------------------------------------------------------
@@ -858,8 +858,9 @@ def simulate_wild_recording(
     Returns a summary dict: frames, seconds, bytes, success, progress_max, sim_fps, wall_s, out_dir.
     """
     from aina_pipe.geometry.rectify import fisheye_pixels_read
-    from aina_pipe.sim.cameras import (add_sensor_noise, fisheye_remap, highlight_limited_exposure,
-                                       load_aria_gen2_rig, render_fisheye)
+    from aina_pipe.sim.aria_rig import load_aria_gen2_rig
+    from aina_pipe.sim.cameras import fisheye_remap, render_fisheye
+    from aina_pipe.sim.sensor_noise import add_sensor_noise, highlight_limited_exposure
 
     wall0 = time.perf_counter()
     out = _prepare_out(out_dir)
@@ -1086,7 +1087,8 @@ def simulate_scene_recording(
 
     The robot's table and the task stand where ``layout`` (:class:`~aina_pipe.world.layout.SceneLayout`,
     the pipeline's by default) puts them, in a MuJoCo world where the base sits at ``T_world_base``
-    (gravity-aligned; default ``layout.T_world_base``); every output is in the base frame.  Two RGB-D cameras from :func:`aina_pipe.sim.cameras.make_table_rgbd_pair`.
+    (gravity-aligned; default ``layout.T_world_base``); every output is in the base frame.  Two
+    RGB-D cameras from :func:`aina_pipe.sim.rgbd_camera.make_table_rgbd_pair`.
 
     Layout::
 
@@ -1098,7 +1100,7 @@ def simulate_scene_recording(
     u_20,v_20`` — true landmark projections + N(0, 2 px) per axis, whole-hand misses (score 0, all
     NaN) and single-keypoint misses (NaN), keypoints outside the image NaN.
     """
-    from aina_pipe.sim.cameras import make_table_rgbd_pair
+    from aina_pipe.sim.rgbd_camera import make_table_rgbd_pair
 
     wall0 = time.perf_counter()
     out = _prepare_out(out_dir)
