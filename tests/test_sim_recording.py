@@ -19,7 +19,10 @@ pytest.importorskip("mujoco")
 pytest.importorskip("projectaria_tools")
 zarr = pytest.importorskip("zarr")
 
+from aina_pipe.sim import mps_csv  # noqa: E402
 from aina_pipe.sim import recording as R  # noqa: E402
+from aina_pipe.sim.episode import demo_outcome  # noqa: E402
+from aina_pipe.sim.recording_files import GroundTruth  # noqa: E402
 from aina_pipe.sources.aria import (  # noqa: E402
     camera_calibration_from_dict,
     read_mps_hand_tracking,
@@ -190,9 +193,9 @@ def test_mps_headers_match_real_samples():
     if not SHARED_MPS.is_dir():
         pytest.skip(f"real MPS samples not found at {SHARED_MPS}")
     hdr = (SHARED_MPS / "hand_tracking" / "hand_tracking_results_v2.csv").read_text().splitlines()[0]
-    assert R.mps_hand_tracking_header() == hdr
+    assert mps_csv.mps_hand_tracking_header() == hdr
     traj = (SHARED_MPS / "trajectory" / "closed_loop_trajectory_geo_available.csv").read_text().splitlines()[0]
-    assert traj.startswith(R.mps_trajectory_header() + ",")
+    assert traj.startswith(mps_csv.mps_trajectory_header() + ",")
 
 
 def test_wild_same_seed_identical_other_seed_differs(wild, tmp_path):
@@ -339,7 +342,7 @@ def test_quick_preset_demos_succeed(task, kind, seed):
     from aina_pipe.world.layout import SceneLayout
 
     kw = {"layout": SceneLayout()} if kind == "sim_scene" else {}  # the in-scene layout the pipeline simulates
-    out = R.demo_outcome(task, seed, kind, **kw)
+    out = demo_outcome(task, seed, kind, **kw)
     assert out["success"], (task, kind, seed, out)
     if task != "toaster":  # the lever springs back when released; drawer and toy stay put
         assert out["success_final"], (task, kind, seed, out)
@@ -382,7 +385,7 @@ def test_camera_streams_write_every_frame_in_batches_and_refuse_a_skipped_one(tm
     class Cam:
         width, height = 6, 4
 
-    gt = R._GT(tmp_path / "gt.zarr")
+    gt = GroundTruth(tmp_path / "gt.zarr")
     depth, mask = gt.camera_streams({"cam": Cam()}, 37, "z-depth")  # 37 = 2 batches of 16 and 5 left over
     frames = np.random.default_rng(0).random((37, 4, 6)).astype(np.float32)
     for k in range(37):

@@ -103,11 +103,11 @@ def test_simulated_recordings_flow_through_simulate_and_ingest(tmp_path):
 
 def _mps_dir(root: Path, name: str, T_world_device: np.ndarray, ts_ns: np.ndarray) -> Path:
     """An MPS folder whose closed-loop trajectory holds the given poses (z up, gravity -z)."""
-    from aina_pipe.sim.recording import _write_trajectory_csv
+    from aina_pipe.sim.mps_csv import write_trajectory_csv
 
     (root / name / "slam").mkdir(parents=True)
     path = root / name / "slam" / "closed_loop_trajectory.csv"
-    _write_trajectory_csv(path, ts_ns, 0, T_world_device, "vio")
+    write_trajectory_csv(path, ts_ns, 0, T_world_device, "vio")
     return path
 
 

@@ -1,7 +1,7 @@
 """Scripted policies for tests and benchmarks: a replay of a demo's fingertips and "do nothing".
 
 :func:`scene_demo` takes the in-scene demo of (task, seed) exactly as the recording simulator
-plans it (``aina_pipe.sim.recording._scene_episode`` in the evaluation's layout) and returns its
+plans it (``aina_pipe.sim.episode.scene_episode`` in the evaluation's layout) and returns its
 human fingertip trajectory sampled at the control rate, in the robot base frame, with the
 wrist poses and the fingers that touch the object.
 
@@ -88,10 +88,10 @@ def scene_demo(task: str, seed: int, config: RolloutConfig = RolloutConfig(), *,
     ``grasp_prompt`` (a pick and place: the toy, anchored on its bowl) also records that
     prompt's points and the transport weights for ``ScriptedReplay(relative="phases")``."""
     from aina_pipe.evaluation.rollout import RobotScene, episode_rngs
-    from aina_pipe.sim.recording import _scene_episode
+    from aina_pipe.sim.episode import scene_episode
 
     T_wb = config.T_world_base
-    _, ep, _ = _scene_episode(task, seed, layout=config.layout)
+    _, ep, _ = scene_episode(task, seed, layout=config.layout)
     T_bw = np.linalg.inv(T_wb)
     pl = ep.spec.placement
     placement = {"xy": tuple(pl["object_xy_task"]), "yaw": float(pl["object_yaw_task"])}

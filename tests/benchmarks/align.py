@@ -32,17 +32,17 @@ GT_FRAME = {"toaster": "T_world_object", "drawer": "T_world_object", "toy": "T_w
 
 
 def _episode_truth(task: str, kind: str, seed: int) -> dict:
-    from aina_pipe.sim import recording as R
+    from aina_pipe.sim import episode as E
 
     from aina_pipe.geometry.align import apply_transform
     from aina_pipe.world.layout import SceneLayout
 
     if kind == "sim_wild":
-        _, ep, layout = R._wild_episode(task, seed)
+        _, ep, layout = E.wild_episode(task, seed)
         T = np.eye(4)  # Aria world
         toward_user = np.asarray(layout["toward_user"], float)
     else:  # the pipeline's in-scene layout (pipeline.yaml's layout:)
-        _, ep, T_wb = R._scene_episode(task, seed, layout=SceneLayout())
+        _, ep, T_wb = E.scene_episode(task, seed, layout=SceneLayout())
         T = np.linalg.inv(T_wb)  # -> robot base
         toward_user = np.array([-1.0, 0.0, 0.0])  # stages/simulate.py's in-scene person, in the base frame
     P, inst = ep.object_points()

@@ -240,7 +240,7 @@ def bench_demo_success(limit: int | None = None) -> dict:
 
     sys.path.insert(0, str(REPO))
     from aina_pipe.metrics import wilson_interval
-    from aina_pipe.sim.recording import demo_outcome
+    from aina_pipe.sim.episode import demo_outcome
     from aina_pipe.world.layout import SceneLayout
 
     out = {}
