@@ -561,138 +561,199 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
     called after each control step's physics with the :class:`RobotScene` and the step's
     record (``row``: one step of :data:`STEP_FIELDS`), e.g. to render.  Never raises for what the
     policy or the IK do: see the module docstring for the end reasons."""
-    from aina_pipe.robot.contact import ContactPush
-    from aina_pipe.robot.grasp import apply_grasp_heuristic
-    from aina_pipe.robot.ik import FingertipIK
+    run = _EpisodeRun(task, seed, config or RolloutConfig(), placement)
+    run.reset_policy(policy)
+    for step in range(run.planned_steps()):
+        if not run.control_step(policy, step, on_step):
+            break
+    return run.result()
 
-    cfg = config or RolloutConfig()
-    rngs = episode_rngs(task, seed)
-    sim = RobotScene(task, rngs["scene"], cfg, placement=placement, start_rng=rngs["start"])
-    ik = FingertipIK(dt=cfg.control_dt)
-    if cfg.hand_orientation_cost > 0:
-        ik.set_hand_orientation(np.asarray(cfg.hand_orientation, float), cfg.hand_orientation_cost)
-    kin = ik.kin
-    observer, reason, detail = None, HORIZON, ""
-    point_prompt = sim.point_prompt
-    if cfg.obs == "perception":
+
+class _EpisodeRun:
+    """One episode of :func:`run_episode` in progress: the scene, the IK, the observer, the
+    executor and the per-step record; ``reason`` / ``detail`` say how it ended (HORIZON while it runs)."""
+
+    def __init__(self, task: str, seed: int, cfg: RolloutConfig, placement: dict | None):
+        from aina_pipe.robot.contact import ContactPush
+        from aina_pipe.robot.ik import FingertipIK
+
+        self.task, self.seed, self.cfg = task, seed, cfg
+        self.rngs = episode_rngs(task, seed)
+        self.sim = RobotScene(task, self.rngs["scene"], cfg, placement=placement, start_rng=self.rngs["start"])
+        self.ik = FingertipIK(dt=cfg.control_dt)
+        if cfg.hand_orientation_cost > 0:
+            self.ik.set_hand_orientation(np.asarray(cfg.hand_orientation, float), cfg.hand_orientation_cost)
+        self.kin = self.ik.kin
+        self.reason, self.detail = HORIZON, ""
+        self.observer, self.point_prompt = self._open_observer()
+        self.n_points = cfg.n_points if cfg.obs == "perception" else len(self.sim.point_prompt)
+        self.unreachable_steps = max(1, int(round(cfg.unreachable_s * cfg.control_hz)))
+        self.mask = np.ones(self.n_points, bool)
+        self.hist_obj: deque[np.ndarray] = deque(maxlen=cfg.obs_frames)
+        self.hist_tip: deque[np.ndarray] = deque(maxlen=cfg.obs_frames)
+        self.executor = _Executor(cfg)
+        self.pusher = ContactPush(push_m=cfg.push_m, radius_m=cfg.push_radius_m,
+                                  window=max(1, int(round(cfg.push_window_s * cfg.control_hz))))
+        self.rec = {k: [] for k in STEP_FIELDS}
+        self.plans, self.plan_steps = [], []
+        self.far_for = 0
+        self.q = self.sim.joints()
+
+    def end(self, reason: str, detail: str = "") -> bool:
+        """End the episode with ``reason``; False (the control loop stops)."""
+        self.reason, self.detail = reason, detail
+        return False
+
+    def _open_observer(self):
+        """(the perception observer or None, which prompt each observed point belongs to); a
+        perception failure ends the episode before its first step."""
+        sim, cfg = self.sim, self.cfg
+        if cfg.obs != "perception":
+            return None, sim.point_prompt
         from aina_pipe.evaluation.perception import CameraObserver
         from aina_pipe.perception.segment import SegmentationError
         from aina_pipe.perception.track import TrackingError
 
         try:
-            observer = CameraObserver(sim, cfg.n_points, rngs["obs"],
+            observer = CameraObserver(sim, cfg.n_points, self.rngs["obs"],
                                       reference=dict(cfg.perception_reference) if cfg.perception_reference else None)
-            point_prompt = observer.prompt_of_point
+            return observer, observer.prompt_of_point
         except (SegmentationError, TrackingError, ValueError) as e:
-            reason, detail = PERCEPTION_ERROR, f"{type(e).__name__}: {e}"
-    n_points = cfg.n_points if cfg.obs == "perception" else len(sim.point_prompt)
-    unreachable_steps = max(1, int(round(cfg.unreachable_s * cfg.control_hz)))
-    mask = np.ones(n_points, bool)
-    hist_obj: deque[np.ndarray] = deque(maxlen=cfg.obs_frames)
-    hist_tip: deque[np.ndarray] = deque(maxlen=cfg.obs_frames)
-    executor = _Executor(cfg)
-    pusher = ContactPush(push_m=cfg.push_m, radius_m=cfg.push_radius_m,
-                         window=max(1, int(round(cfg.push_window_s * cfg.control_hz))))
-    rec = {k: [] for k in STEP_FIELDS}
-    plans, plan_steps = [], []
-    far_for = 0
-    q = sim.joints()
-    try:
-        if hasattr(policy, "reset") and reason == HORIZON:
-            policy.reset(EpisodeStart(task, int(seed), cfg.control_dt, cfg.steps_per_call, sim.prompts,
-                                      point_prompt.copy(), q.copy(), kin.fingertips(q)))
-    except Exception as e:  # noqa: BLE001 - a policy bug ends the episode, not the evaluation
-        reason, detail = POLICY_ERROR, f"reset: {type(e).__name__}: {e}"
-    for step in range(int(round(cfg.horizon_s * cfg.control_hz)) if reason == HORIZON else 0):
+            self.end(PERCEPTION_ERROR, f"{type(e).__name__}: {e}")
+            return None, sim.point_prompt
+
+    def reset_policy(self, policy) -> None:
+        """A stateful policy's ``reset(EpisodeStart)``; a policy that raises ends the episode."""
+        cfg, q = self.cfg, self.q
+        try:
+            if hasattr(policy, "reset") and self.reason == HORIZON:
+                policy.reset(EpisodeStart(self.task, int(self.seed), cfg.control_dt, cfg.steps_per_call,
+                                          self.sim.prompts, self.point_prompt.copy(), q.copy(), self.kin.fingertips(q)))
+        except Exception as e:  # noqa: BLE001 - a policy bug ends the episode, not the evaluation
+            self.end(POLICY_ERROR, f"reset: {type(e).__name__}: {e}")
+
+    def planned_steps(self) -> int:
+        return int(round(self.cfg.horizon_s * self.cfg.control_hz)) if self.reason == HORIZON else 0
+
+    def control_step(self, policy, step: int, on_step: Callable | None) -> bool:
+        """Observe, call the policy when due, pick the targets, solve the IK, run the physics and
+        record the step; False once the episode has ended."""
+        cfg, sim = self.cfg, self.sim
         t_start = time.perf_counter()
-        if observer is not None:
-            obj, _ = observer.observe()
-        else:
-            obj = sim.object_points_base()
-            if cfg.obs_noise_m > 0:
-                obj = obj + rngs["obs"].normal(0.0, cfg.obs_noise_m, obj.shape)
-        q_seen, qpos_seen, tips = q, sim.data.qpos.copy(), kin.fingertips(q)
+        obj = self._observe()
+        q_seen, qpos_seen, tips = self.q, sim.data.qpos.copy(), self.kin.fingertips(self.q)
         if step == 0 and cfg.hand_orientation_cost > 0 and cfg.hand_orientation_reference is not None:
-            ik.set_hand_orientation(_turned_with_object(cfg, obj, point_prompt), cfg.hand_orientation_cost)
-        hist_obj.extend([obj] * (cfg.obs_frames if not hist_obj else 1))
-        hist_tip.extend([tips] * (cfg.obs_frames if not hist_tip else 1))
+            self.ik.set_hand_orientation(_turned_with_object(cfg, obj, self.point_prompt), cfg.hand_orientation_cost)
+        self.hist_obj.extend([obj] * (cfg.obs_frames if not self.hist_obj else 1))
+        self.hist_tip.extend([tips] * (cfg.obs_frames if not self.hist_tip else 1))
         t_policy = 0.0
-        if executor.due(step):
-            t0 = time.perf_counter()
-            history = np.stack(hist_obj)
-            if observer is not None:  # points without a 3D position in some history frame stay out
-                mask = np.isfinite(history).all(axis=(0, 2))
-                history = np.where(mask[None, :, None], history, 0.0)
-            try:
-                out = policy(history, mask.copy(), np.stack(hist_tip))
-            except Exception as e:  # noqa: BLE001
-                reason, detail = POLICY_ERROR, f"step {step}: {type(e).__name__}: {e}"
-                break
-            t_policy = (time.perf_counter() - t0) * 1e3
-            plan, bad, why = _check_plan(out, len(plans[0]) if plans else None)
-            if plan is None:
-                reason, detail = bad, f"step {step}: {why}"
-                break
-            plans.append(plan)
-            plan_steps.append(step)
-            executor.add(step, plan)
-        predicted = executor.target(step)
+        if self.executor.due(step):
+            t_policy = self._call_policy(policy, step)
+            if t_policy is None:
+                return False
+        predicted = self.executor.target(step)
+        target, weights = self._targets(predicted, obj)
+        t0 = time.perf_counter()
+        try:
+            sol = self.ik.solve(target, self.q, weights=weights)
+        except Exception as e:  # noqa: BLE001
+            return self.end(IK_ERROR, f"step {step}: {type(e).__name__}: {e}")
+        t_ik = (time.perf_counter() - t0) * 1e3
+        t0 = time.perf_counter()
+        stable = sim.step(sol.q)
+        t_phys = (time.perf_counter() - t0) * 1e3
+        self.q = q = sim.joints() if stable else sol.q
+        row = {"object_points": obj, "observed_q": q_seen, "observed_fingertips": tips, "sim_qpos": qpos_seen,
+               "predicted": predicted, "targets": target,
+               "ik_weights": np.ones(5) if weights is None else weights, "ik_fingertips": sol.fingertips,
+               "ik_residual": sol.residual_m, "q_target": sol.q, "q": q,
+               "achieved": self.kin.fingertips(q), "progress": sim.progress(), "ms_policy": t_policy, "ms_ik": t_ik,
+               "ms_physics": t_phys}
+        row["ms_step"] = (time.perf_counter() - t_start) * 1e3 - t_policy
+        for k, v in row.items():
+            self.rec[k].append(v)
+        if on_step is not None:
+            on_step(sim, step, row)
+        return self._goes_on(step, stable, sol.residual_m.max())
+
+    def _observe(self) -> np.ndarray:
+        """This step's object points (N, 3), base frame: perceived, or true + N(0, obs_noise_m)."""
+        if self.observer is not None:
+            obj, _ = self.observer.observe()
+            return obj
+        obj = self.sim.object_points_base()
+        if self.cfg.obs_noise_m > 0:
+            obj = obj + self.rngs["obs"].normal(0.0, self.cfg.obs_noise_m, obj.shape)
+        return obj
+
+    def _call_policy(self, policy, step: int) -> float | None:
+        """Call the policy on the history and hand its plan to the executor: the call's ms, or None
+        when the policy raised or returned a bad plan (the episode has ended)."""
+        t0 = time.perf_counter()
+        history = np.stack(self.hist_obj)
+        if self.observer is not None:  # points without a 3D position in some history frame stay out
+            self.mask = np.isfinite(history).all(axis=(0, 2))
+            history = np.where(self.mask[None, :, None], history, 0.0)
+        try:
+            out = policy(history, self.mask.copy(), np.stack(self.hist_tip))
+        except Exception as e:  # noqa: BLE001
+            self.end(POLICY_ERROR, f"step {step}: {type(e).__name__}: {e}")
+            return None
+        t_policy = (time.perf_counter() - t0) * 1e3
+        plan, bad, why = _check_plan(out, len(self.plans[0]) if self.plans else None)
+        if plan is None:
+            self.end(bad, f"step {step}: {why}")
+            return None
+        self.plans.append(plan)
+        self.plan_steps.append(step)
+        self.executor.add(step, plan)
+        return t_policy
+
+    def _targets(self, predicted: np.ndarray, obj: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The IK's fingertip targets (5, 3) from this step's predictions (contact push, grasp
+        heuristic) and its per-fingertip weights (None: uniform)."""
+        from aina_pipe.robot.grasp import apply_grasp_heuristic
+
+        cfg = self.cfg
         target = predicted
         if cfg.push_m > 0:
-            target, _ = pusher(predicted, obj)
+            target, _ = self.pusher(predicted, obj)
         if cfg.grasp_heuristic:
             target = apply_grasp_heuristic(target, threshold_m=cfg.grasp_threshold_m, gain=cfg.grasp_gain)
         weights = None
         if cfg.ik_weighting == "contact":
             weights = contact_weights(predicted, obj[np.isfinite(obj).all(axis=1)], radius_m=cfg.contact_radius_m,
                                       far_weight=cfg.far_weight, thumb=cfg.contact_thumb)
-        t0 = time.perf_counter()
-        try:
-            sol = ik.solve(target, q, weights=weights)
-        except Exception as e:  # noqa: BLE001
-            reason, detail = IK_ERROR, f"step {step}: {type(e).__name__}: {e}"
-            break
-        t_ik = (time.perf_counter() - t0) * 1e3
-        t0 = time.perf_counter()
-        stable = sim.step(sol.q)
-        t_phys = (time.perf_counter() - t0) * 1e3
-        q = sim.joints() if stable else sol.q
-        row = {"object_points": obj, "observed_q": q_seen, "observed_fingertips": tips, "sim_qpos": qpos_seen,
-               "predicted": predicted, "targets": target,
-               "ik_weights": np.ones(5) if weights is None else weights, "ik_fingertips": sol.fingertips,
-               "ik_residual": sol.residual_m, "q_target": sol.q, "q": q,
-               "achieved": kin.fingertips(q), "progress": sim.progress(), "ms_policy": t_policy, "ms_ik": t_ik,
-               "ms_physics": t_phys}
-        row["ms_step"] = (time.perf_counter() - t_start) * 1e3 - t_policy
-        for k, v in row.items():
-            rec[k].append(v)
-        if on_step is not None:
-            on_step(sim, step, row)
+        return target, weights
+
+    def _goes_on(self, step: int, stable: bool, worst_residual_m: float) -> bool:
+        """Whether the episode continues after this step's physics (else its end reason is set)."""
+        cfg = self.cfg
         if not stable:
-            reason, detail = PHYSICS_UNSTABLE, f"step {step}: non-finite state or MuJoCo instability warning"
-            break
-        if cfg.stop_on_success and sim.success_any:
-            reason = SUCCESS
-            break
-        far_for = far_for + 1 if sol.residual_m.max() > cfg.unreachable_m else 0
-        if far_for >= unreachable_steps:
-            reason = IK_UNREACHABLE
-            detail = (f"step {step}: worst fingertip residual above {cfg.unreachable_m} m for "
-                      f"{cfg.unreachable_s} s (now {sol.residual_m.max():.3f} m)")
-            break
-    if reason == HORIZON and sim.success_any:
-        reason = SUCCESS
-    sizes = {"N": n_points, "Q": sim.model.nq}
-    steps = {k: (np.asarray(v, float) if v else np.zeros((0, *(sizes.get(d, d) for d in shp))))
-             for (k, v), shp in zip(rec.items(), STEP_FIELDS.values())}
-    tp = len(plans[0]) if plans else 1
-    return RolloutResult(
-        task=task, seed=int(seed), success=bool(sim.success_any), success_final=sim.success(),
-        progress_max=float(sim.progress_max), reason=reason, detail=detail, control_dt=cfg.control_dt,
-        placement=sim.spec.placement, start_residual_m=sim.start_residual_m, steps=steps,
-        plans=np.asarray(plans, float) if plans else np.zeros((0, tp, 5, 3)),
-        plan_steps=np.asarray(plan_steps, int), point_prompt=point_prompt, prompts=sim.prompts,
-        start_demo=sim.start_demo)
+            return self.end(PHYSICS_UNSTABLE, f"step {step}: non-finite state or MuJoCo instability warning")
+        if cfg.stop_on_success and self.sim.success_any:
+            return self.end(SUCCESS, self.detail)
+        self.far_for = self.far_for + 1 if worst_residual_m > cfg.unreachable_m else 0
+        if self.far_for >= self.unreachable_steps:
+            return self.end(IK_UNREACHABLE, f"step {step}: worst fingertip residual above {cfg.unreachable_m} m for "
+                                            f"{cfg.unreachable_s} s (now {worst_residual_m:.3f} m)")
+        return True
+
+    def result(self) -> RolloutResult:
+        sim, plans = self.sim, self.plans
+        if self.reason == HORIZON and sim.success_any:
+            self.reason = SUCCESS
+        sizes = {"N": self.n_points, "Q": sim.model.nq}
+        steps = {k: (np.asarray(v, float) if v else np.zeros((0, *(sizes.get(d, d) for d in shp))))
+                 for (k, v), shp in zip(self.rec.items(), STEP_FIELDS.values())}
+        tp = len(plans[0]) if plans else 1
+        return RolloutResult(
+            task=self.task, seed=int(self.seed), success=bool(sim.success_any), success_final=sim.success(),
+            progress_max=float(sim.progress_max), reason=self.reason, detail=self.detail,
+            control_dt=self.cfg.control_dt, placement=sim.spec.placement, start_residual_m=sim.start_residual_m,
+            steps=steps, plans=np.asarray(plans, float) if plans else np.zeros((0, tp, 5, 3)),
+            plan_steps=np.asarray(self.plan_steps, int), point_prompt=self.point_prompt, prompts=sim.prompts,
+            start_demo=sim.start_demo)
 
 
 def config_dict(config: RolloutConfig) -> dict:
