@@ -195,6 +195,20 @@ def _summary(out: Path, task: str, seed: int, n: int, t_rel: np.ndarray, ep, wal
             "wall_s": wall, "render_s": render_s, "sim_fps": n / wall if wall > 0 else float("nan")}
 
 
+def _write_hand_and_task(g, fr: _Frames, ep, frame: str, wrist: str) -> None:
+    """gt.zarr's per-frame hand (landmarks, fingertips, the wrist pose named ``wrist``, the physical
+    fingertips) in ``frame`` ("world" | "robot_base"), and the task's progress, success and phase."""
+    g("hand_landmarks", fr.LM, attrs={"frame": frame, "units": "m", "order": "Aria 21 landmarks"})
+    g("fingertips", fr.LM[:, list(H.FINGERTIP_INDICES)], attrs={"frame": frame, "units": "m",
+                                                                 "order": "thumb, index, middle, ring, pinky"})
+    g(wrist, fr.T_wrist, attrs={"frame": f"{frame} <- wrist (hand.py wrist frame)", "units": "m"})
+    g("proxy_fingertips", fr.proxyF, attrs={"frame": frame, "units": "m",
+                                            "note": "physical fingertip spheres (stop at contacts)"})
+    g("progress", fr.progress, attrs={"frame": "-", "units": "fraction"})
+    g("success_frame", fr.succ, attrs={"frame": "-", "units": "bool"})
+    g("phase", fr.phase, attrs={"frame": "-", "units": "index into attrs phases", "phases": list(ep.phases)})
+
+
 def _motion_attrs(ep) -> dict:
     return {"info": ep.motion.info, "contact_fingers": list(ep.motion.contact_fingers), "duration_s": ep.motion_duration}
 
@@ -450,17 +464,9 @@ def _write_wild_ground_truth(gt: GroundTruth, fr: _Frames, task: str, seed: int,
     g("point_instance", point_inst, attrs={"frame": "-", "units": "instance id (1..K = prompts)"})
     g("object_visible", np.any(np.stack([fr.vis[lab] for lab in labels if lab.startswith("slam")]), axis=0),
       attrs={"frame": "-", "units": "bool", "note": "visible (unoccluded) in either front SLAM camera"})
-    g("hand_landmarks", fr.LM, attrs={"frame": "world", "units": "m", "order": "Aria 21 landmarks"})
-    g("fingertips", fr.LM[:, list(H.FINGERTIP_INDICES)], attrs={"frame": "world", "units": "m",
-                                                                 "order": "thumb, index, middle, ring, pinky"})
-    g("T_world_wrist", fr.T_wrist, attrs={"frame": "world <- wrist (hand.py wrist frame)", "units": "m"})
-    g("proxy_fingertips", fr.proxyF, attrs={"frame": "world", "units": "m",
-                                            "note": "physical fingertip spheres (stop at contacts)"})
+    _write_hand_and_task(g, fr, ep, "world", "T_world_wrist")
     g("hand_tracked", tracked, attrs={"frame": "-", "units": "bool",
                                       "note": "rows of the MPS hand csv with the right hand"})
-    g("progress", fr.progress, attrs={"frame": "-", "units": "fraction"})
-    g("success_frame", fr.succ, attrs={"frame": "-", "units": "bool"})
-    g("phase", fr.phase, attrs={"frame": "-", "units": "index into attrs phases", "phases": list(ep.phases)})
     for lab in labels:
         g(f"cameras/{lab}/tracks_2d", fr.tracks[lab], attrs={"frame": lab, "units": "px",
                                                              "note": "pixel centres at integer coords; NaN = not projectable"})
@@ -638,15 +644,7 @@ def _write_scene_ground_truth(gt: GroundTruth, fr: _Frames, task: str, seed: int
     g("point_instance", point_inst, attrs={"frame": "-", "units": "instance id (1..K = prompts)"})
     g("object_visible", np.any(np.stack([fr.vis[lab] for lab in cams]), axis=0),
       attrs={"frame": "-", "units": "bool", "note": "visible (unoccluded) in either RGB-D camera"})
-    g("hand_landmarks", fr.LM, attrs={"frame": "robot_base", "units": "m", "order": "Aria 21 landmarks"})
-    g("fingertips", fr.LM[:, list(H.FINGERTIP_INDICES)], attrs={"frame": "robot_base", "units": "m",
-                                                                 "order": "thumb, index, middle, ring, pinky"})
-    g("T_base_wrist", fr.T_wrist, attrs={"frame": "robot_base <- wrist (hand.py wrist frame)", "units": "m"})
-    g("proxy_fingertips", fr.proxyF, attrs={"frame": "robot_base", "units": "m",
-                                            "note": "physical fingertip spheres (stop at contacts)"})
-    g("progress", fr.progress, attrs={"frame": "-", "units": "fraction"})
-    g("success_frame", fr.succ, attrs={"frame": "-", "units": "bool"})
-    g("phase", fr.phase, attrs={"frame": "-", "units": "index into attrs phases", "phases": list(ep.phases)})
+    _write_hand_and_task(g, fr, ep, "robot_base", "T_base_wrist")
     for lab, c in cams.items():
         g(f"cameras/{lab}/tracks_2d", fr.tracks[lab], attrs={"frame": lab, "units": "px"})
         g(f"cameras/{lab}/in_image", fr.in_img[lab], attrs={"frame": lab, "units": "bool"})

@@ -55,6 +55,8 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
+from aina_pipe.world.hand_topology import LANDMARK_NAMES, NUM_LANDMARKS
+
 from .errors import RecordingError
 from .gravity import level_world
 
@@ -93,17 +95,7 @@ VIO_HIGH_FREQ_LABEL = "vio_high_frequency"
 VIO_LABEL = "vio"
 
 # Aria's 21-landmark order (projectaria_tools.core.mps.hand_tracking.HandLandmark).
-HAND_LANDMARK_NAMES: tuple[str, ...] = (
-    "thumb_fingertip", "index_fingertip", "middle_fingertip", "ring_fingertip", "pinky_fingertip",
-    "wrist",
-    "thumb_intermediate", "thumb_distal",
-    "index_proximal", "index_intermediate", "index_distal",
-    "middle_proximal", "middle_intermediate", "middle_distal",
-    "ring_proximal", "ring_intermediate", "ring_distal",
-    "pinky_proximal", "pinky_intermediate", "pinky_distal",
-    "palm_center",
-)
-NUM_HAND_LANDMARKS = 21
+HAND_LANDMARK_NAMES, NUM_HAND_LANDMARKS = LANDMARK_NAMES, NUM_LANDMARKS
 FINGERTIP_INDICES: tuple[int, ...] = (0, 1, 2, 3, 4)  # thumb, index, middle, ring, pinky
 WRIST_INDEX = 5
 PALM_CENTER_INDEX = 20
