@@ -23,6 +23,7 @@ from aina_pipe.sim import mps_csv  # noqa: E402
 from aina_pipe.sim import recording as R  # noqa: E402
 from aina_pipe.sim.episode import demo_outcome  # noqa: E402
 from aina_pipe.sim.recording_files import GroundTruth  # noqa: E402
+from aina_pipe.world.layout import SceneLayout  # noqa: E402
 from aina_pipe.sources.aria import (  # noqa: E402
     camera_calibration_from_dict,
     read_mps_hand_tracking,
@@ -257,8 +258,8 @@ def test_scene_layout_reprojection_and_depth(scene):
     g = zarr.open_group(str(out / "gt.zarr"), mode="r")
     O = g["object_points"][:]
     assert O.shape == (SCENE_FRAMES, 500, 3)
-    # object on the robot's table, in the base frame
-    assert abs(np.median(O[0][:, 2]) - 0.75) < 0.2 and 0.2 < np.median(O[0][:, 0]) < 0.9
+    # object on the robot's table (the pipeline's layout), in the base frame
+    assert abs(np.median(O[0][:, 2]) - SceneLayout().table_height) < 0.2 and 0.2 < np.median(O[0][:, 0]) < 0.9
     for lab in ("front_left", "front_right"):
         c = cal["cameras"][lab]
         K, T_bc = np.asarray(c["K"]), np.asarray(c["T_base_camera"])
@@ -339,8 +340,6 @@ def _quick_recordings():
 def test_quick_preset_demos_succeed(task, kind, seed):
     """Every demo of the quick preset does its task in the physics (lever pressed, drawer
     opened, toy lifted and dropped into the bowl, at rest), by contact alone."""
-    from aina_pipe.world.layout import SceneLayout
-
     kw = {"layout": SceneLayout()} if kind == "sim_scene" else {}  # the in-scene layout the pipeline simulates
     out = demo_outcome(task, seed, kind, **kw)
     assert out["success"], (task, kind, seed, out)
@@ -349,10 +348,11 @@ def test_quick_preset_demos_succeed(task, kind, seed):
 
 
 def test_scene_ground_truth_is_in_the_base_frame(scene, tmp_path):
-    """Moving the robot base in the simulated world changes nothing in base-frame outputs."""
+    """Moving the robot base in the simulated world (turned and shifted, at the layout's height)
+    changes nothing in base-frame outputs."""
     out, _ = scene
     c, s_ = np.cos(0.8), np.sin(0.8)
-    T_wb = np.array([[c, -s_, 0, 1.5], [s_, c, 0, -0.7], [0, 0, 1, 0.0], [0, 0, 0, 1]])
+    T_wb = np.array([[c, -s_, 0, 1.5], [s_, c, 0, -0.7], [0, 0, 1, SceneLayout().base_height], [0, 0, 0, 1]])
     moved = tmp_path / "moved"
     R.simulate_scene_recording("toaster", 0, moved, max_frames=1, T_world_base=T_wb)
     g0 = zarr.open_group(str(out / "gt.zarr"), mode="r")
