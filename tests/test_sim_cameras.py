@@ -1,5 +1,5 @@
-"""Simulated cameras (aina_pipe.sim.cameras, aria_rig, rgbd_camera, sensor_noise): real MuJoCo rendering checked against geometry
-and the real Aria Gen 2 calibration (projectaria_tools)."""
+"""Simulated cameras (aina_pipe.sim.cameras, aria_rig, rgbd_camera, sensor_noise): real MuJoCo
+rendering checked against geometry and the real Aria Gen 2 calibration (projectaria_tools)."""
 from __future__ import annotations
 
 import math

@@ -2,8 +2,8 @@
 
 Layout: the in-scene recordings' (``config.layout``, :class:`~aina_pipe.world.layout.SceneLayout`,
 pipeline.yaml's `layout:` block): the robot base ``layout.base_height`` up in the MuJoCo world, the
-table and the task frame where the layout puts them in the base frame.  Every array a rollout records or hands to the policy is
-in the **robot base frame**, metres; joint vectors are q13 (``ACTUATED_JOINTS`` order), radians.
+table and the task frame where the layout puts them in the base frame.  Every array a rollout
+records or hands to the policy is in the **robot base frame**, metres; joint vectors are q13 (``ACTUATED_JOINTS`` order), radians.
 
 One episode (:func:`run_episode`):
 

@@ -68,7 +68,8 @@ class HeadMotion:
         # wobble about the device's own axes: yaw about up, pitch about right, roll about forward
         fwd_w, up_w = R @ self.fwd_dev, R @ self.up_dev
         right_w = np.cross(fwd_w, up_w)
-        dR = axis_angle_rotation(up_w, ang[0]) @ axis_angle_rotation(right_w, ang[1]) @ axis_angle_rotation(fwd_w, ang[2] + self.roll0)
+        dR = axis_angle_rotation(up_w, ang[0]) @ axis_angle_rotation(right_w, ang[1]) \
+            @ axis_angle_rotation(fwd_w, ang[2] + self.roll0)
         T = np.eye(4)
         T[:3, :3] = dR @ R
         T[:3, 3] = eye

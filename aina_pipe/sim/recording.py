@@ -184,7 +184,8 @@ class _Frames:
         return cls(O=np.zeros((n, N, 3)), LM=np.zeros((n, 21, 3)), T_wrist=np.zeros((n, 4, 4)),
                    proxyF=np.zeros((n, 5, 3)), progress=np.zeros(n, np.float32), succ=np.zeros(n, bool),
                    phase=np.zeros(n, np.int8), tracks={lab: np.full((n, N, 2), np.nan) for lab in cams},
-                   in_img={lab: np.zeros((n, N), bool) for lab in cams}, vis={lab: np.zeros((n, N), bool) for lab in cams},
+                   in_img={lab: np.zeros((n, N), bool) for lab in cams},
+                   vis={lab: np.zeros((n, N), bool) for lab in cams},
                    hand2d={lab: np.full((n, 21, 2), np.nan) for lab in cams})
 
 
@@ -210,7 +211,8 @@ def _write_hand_and_task(g, fr: _Frames, ep, frame: str, wrist: str) -> None:
 
 
 def _motion_attrs(ep) -> dict:
-    return {"info": ep.motion.info, "contact_fingers": list(ep.motion.contact_fingers), "duration_s": ep.motion_duration}
+    return {"info": ep.motion.info, "contact_fingers": list(ep.motion.contact_fingers),
+            "duration_s": ep.motion_duration}
 
 
 def _instance_ids(prompts) -> dict:
