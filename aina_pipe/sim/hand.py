@@ -93,8 +93,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from aina_pipe.sources.mps import (FINGERTIP_INDICES, HAND_LANDMARK_NAMES, NUM_HAND_LANDMARKS, PALM_CENTER_INDEX,
-                                   WRIST_INDEX)
+from aina_pipe.world.hand_topology import (BONES, FINGER_LANDMARKS, FINGER_NAMES, FINGERTIP_INDICES,  # noqa: F401
+                                           LANDMARK_NAMES, NUM_LANDMARKS, PALM_CENTER_INDEX, WRIST_INDEX)
 
 __all__ = [
     "LANDMARK_NAMES", "NUM_LANDMARKS", "FINGERTIP_INDICES", "WRIST_INDEX", "PALM_CENTER_INDEX",
@@ -104,29 +104,6 @@ __all__ = [
     "joint_frames", "open_hand", "relaxed", "pinch", "power_grasp", "pointing", "hook", "grip",
     "GRIP_STYLES", "grip_centre", "grip_aperture", "closure_for_aperture", "make_T", "look_rotation",
 ]
-
-# ----------------------------------------------------------------------------- landmark table
-# Aria's 21-landmark order, whose home is the MPS hand tracking reader
-LANDMARK_NAMES, NUM_LANDMARKS = HAND_LANDMARK_NAMES, NUM_HAND_LANDMARKS
-FINGER_NAMES: tuple[str, ...] = ("thumb", "index", "middle", "ring", "pinky")
-# Landmarks of each finger from proximal to tip (thumb: MCP, IP, tip; others: MCP, PIP, DIP, tip).
-FINGER_LANDMARKS: dict[str, tuple[int, ...]] = {
-    "thumb": (6, 7, 0),
-    "index": (8, 9, 10, 1),
-    "middle": (11, 12, 13, 2),
-    "ring": (14, 15, 16, 3),
-    "pinky": (17, 18, 19, 4),
-}
-# Skeleton segments between landmarks (for rendering with capsules and for checks). The
-# wrist->MCP and MCP->MCP segments are rigid; wrist->thumb MCP spans the CMC joint.
-BONES: tuple[tuple[int, int], ...] = (
-    (5, 6), (6, 7), (7, 0),
-    (5, 8), (8, 9), (9, 10), (10, 1),
-    (5, 11), (11, 12), (12, 13), (13, 2),
-    (5, 14), (14, 15), (15, 16), (16, 3),
-    (5, 17), (17, 18), (18, 19), (19, 4),
-    (8, 11), (11, 14), (14, 17),
-)
 
 DIP_PIP_RATIO = 2.0 / 3.0
 
