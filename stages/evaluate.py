@@ -24,7 +24,7 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
              hand_orientation_follows_object: bool = False, start_object: str = "anchor",
              push_m_by_task: dict | None = None, grasp_closure: str = "threshold", closure_reach_m: float = 0.015,
              closure_squeeze_m: float = 0.005, closure_release_m: float = 0.01,
-             videos: int = 2, rerun_episodes: int = 3, jobs: int = 2):
+             videos: int = 2, rerun_episodes: int = 3, jobs: int = 2, layout: dict | None = None):
     import json
     import time
 
@@ -45,7 +45,7 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
         push_m=push_m, push_radius_m=push_radius_m, start=start, hand_orientation_cost=hand_orientation_cost,
         hand_orientation_follows_object=hand_orientation_follows_object, start_object=start_object,
         push_m_by_task=push_m_by_task, grasp_closure=grasp_closure, closure_reach_m=closure_reach_m,
-        closure_squeeze_m=closure_squeeze_m, closure_release_m=closure_release_m,
+        closure_squeeze_m=closure_squeeze_m, closure_release_m=closure_release_m, layout=layout,
         augment=augment, scene=scene, scene_hand=scene_hand))
     reference = _prompt_sizes(scene_segment, name) if obs == "perception" else None
     if reference:
@@ -153,6 +153,7 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
                    start: str, hand_orientation_cost: float = 0.0, hand_orientation_follows_object: bool = False,
                    start_object: str = "anchor", push_m_by_task: dict | None = None, grasp_closure: str = "threshold",
                    closure_reach_m: float = 0.015, closure_squeeze_m: float = 0.005, closure_release_m: float = 0.01,
+                   layout: dict | None = None,
                    augment=None, scene=None, scene_hand=None):
     """The :class:`~aina_pipe.evaluation.rollout.RolloutConfig` of the evaluate stage's rollout
     parameters (the replay stage runs the same), a clear error naming the task for a bad value.
@@ -163,7 +164,8 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
     ``hand_orientation_cost`` > 0 the prior's orientation from the in-scene retarget entry
     (``scene_hand``); ``push_m_by_task`` {task: m} overrides ``push_m`` for the tasks it names;
     ``grasp_closure="object"`` closes the hand on the prompt the training episodes pick (none on a
-    task that picks nothing: the threshold heuristic there)."""
+    task that picks nothing: the threshold heuristic there); ``layout`` the `layout:` block (None:
+    :class:`~aina_pipe.world.layout.SceneLayout`'s)."""
     import numpy as np
 
     from aina_pipe.evaluation.replay import demo_start_offsets, training_episodes
@@ -207,7 +209,8 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
                              horizon_s=horizon_s, grasp_heuristic=grasp_heuristic,
                              grasp_threshold_m=grasp_threshold_m, push_m=push_m, push_radius_m=push_radius_m,
                              grasp_closure=grasp_closure, closure_reach_m=closure_reach_m,
-                             closure_squeeze_m=closure_squeeze_m, closure_release_m=closure_release_m, **extra)
+                             closure_squeeze_m=closure_squeeze_m, closure_release_m=closure_release_m,
+                             layout=layout, **extra)
     except ValueError as e:
         raise ValueError(f"task {name}: bad rollout parameter: {e}") from None
 

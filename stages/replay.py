@@ -41,7 +41,7 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
            push_m: float = 0.0, push_radius_m: float = 0.03, start: str = "demo", hand_orientation_cost: float = 0.0,
            hand_orientation_follows_object: bool = False, start_object: str = "anchor",
            push_m_by_task: dict | None = None, grasp_closure: str = "threshold", closure_reach_m: float = 0.015,
-           closure_squeeze_m: float = 0.005, closure_release_m: float = 0.01,
+           closure_squeeze_m: float = 0.005, closure_release_m: float = 0.01, layout: dict | None = None,
            register: str = "anchor", grasp_reference: str = "cloud", jobs: int = 2):
     import json
 
@@ -69,7 +69,7 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
                          hand_orientation_follows_object=hand_orientation_follows_object, start_object=start_object,
                          push_m_by_task=push_m_by_task, grasp_closure=grasp_closure,
                          closure_reach_m=closure_reach_m, closure_squeeze_m=closure_squeeze_m,
-                         closure_release_m=closure_release_m, augment=augment,
+                         closure_release_m=closure_release_m, layout=layout, augment=augment,
                          scene=scene, scene_hand=scene_hand)
     anchor, points = scene_anchor_cloud(task, scene) if scene else (_anchor_index(task), None)
     eps = training_episodes(augment, dt=1.0 / cfg.control_hz, anchor_prompt=anchor, scene_anchor_points=points,

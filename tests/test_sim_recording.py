@@ -19,7 +19,11 @@ pytest.importorskip("mujoco")
 pytest.importorskip("projectaria_tools")
 zarr = pytest.importorskip("zarr")
 
+from aina_pipe.sim import mps_csv  # noqa: E402
 from aina_pipe.sim import recording as R  # noqa: E402
+from aina_pipe.sim.episode import demo_outcome  # noqa: E402
+from aina_pipe.sim.recording_files import GroundTruth  # noqa: E402
+from aina_pipe.world.layout import SceneLayout  # noqa: E402
 from aina_pipe.sources.aria import (  # noqa: E402
     camera_calibration_from_dict,
     read_mps_hand_tracking,
@@ -190,9 +194,9 @@ def test_mps_headers_match_real_samples():
     if not SHARED_MPS.is_dir():
         pytest.skip(f"real MPS samples not found at {SHARED_MPS}")
     hdr = (SHARED_MPS / "hand_tracking" / "hand_tracking_results_v2.csv").read_text().splitlines()[0]
-    assert R.mps_hand_tracking_header() == hdr
+    assert mps_csv.mps_hand_tracking_header() == hdr
     traj = (SHARED_MPS / "trajectory" / "closed_loop_trajectory_geo_available.csv").read_text().splitlines()[0]
-    assert traj.startswith(R.mps_trajectory_header() + ",")
+    assert traj.startswith(mps_csv.mps_trajectory_header() + ",")
 
 
 def test_wild_same_seed_identical_other_seed_differs(wild, tmp_path):
@@ -254,8 +258,8 @@ def test_scene_layout_reprojection_and_depth(scene):
     g = zarr.open_group(str(out / "gt.zarr"), mode="r")
     O = g["object_points"][:]
     assert O.shape == (SCENE_FRAMES, 500, 3)
-    # object on the robot's table, in the base frame
-    assert abs(np.median(O[0][:, 2]) - 0.75) < 0.2 and 0.2 < np.median(O[0][:, 0]) < 0.9
+    # object on the robot's table (the pipeline's layout), in the base frame
+    assert abs(np.median(O[0][:, 2]) - SceneLayout().table_height) < 0.2 and 0.2 < np.median(O[0][:, 0]) < 0.9
     for lab in ("front_left", "front_right"):
         c = cal["cameras"][lab]
         K, T_bc = np.asarray(c["K"]), np.asarray(c["T_base_camera"])
@@ -336,25 +340,19 @@ def _quick_recordings():
 def test_quick_preset_demos_succeed(task, kind, seed):
     """Every demo of the quick preset does its task in the physics (lever pressed, drawer
     opened, toy lifted and dropped into the bowl, at rest), by contact alone."""
-    import inspect
-
-    from stages.simulate import simulate
-
-    d = {k: v.default for k, v in inspect.signature(simulate).parameters.items()}
-    T_world_base = np.eye(4)
-    T_world_base[2, 3] = d["base_height_scene"]  # the in-scene layout the pipeline simulates
-    kw = {"T_world_base": T_world_base, "table_height": d["table_height_scene"]} if kind == "sim_scene" else {}
-    out = R.demo_outcome(task, seed, kind, **kw)
+    kw = {"layout": SceneLayout()} if kind == "sim_scene" else {}  # the in-scene layout the pipeline simulates
+    out = demo_outcome(task, seed, kind, **kw)
     assert out["success"], (task, kind, seed, out)
     if task != "toaster":  # the lever springs back when released; drawer and toy stay put
         assert out["success_final"], (task, kind, seed, out)
 
 
 def test_scene_ground_truth_is_in_the_base_frame(scene, tmp_path):
-    """Moving the robot base in the simulated world changes nothing in base-frame outputs."""
+    """Moving the robot base in the simulated world (turned and shifted, at the layout's height)
+    changes nothing in base-frame outputs."""
     out, _ = scene
     c, s_ = np.cos(0.8), np.sin(0.8)
-    T_wb = np.array([[c, -s_, 0, 1.5], [s_, c, 0, -0.7], [0, 0, 1, 0.0], [0, 0, 0, 1]])
+    T_wb = np.array([[c, -s_, 0, 1.5], [s_, c, 0, -0.7], [0, 0, 1, SceneLayout().base_height], [0, 0, 0, 1]])
     moved = tmp_path / "moved"
     R.simulate_scene_recording("toaster", 0, moved, max_frames=1, T_world_base=T_wb)
     g0 = zarr.open_group(str(out / "gt.zarr"), mode="r")
@@ -387,7 +385,7 @@ def test_camera_streams_write_every_frame_in_batches_and_refuse_a_skipped_one(tm
     class Cam:
         width, height = 6, 4
 
-    gt = R._GT(tmp_path / "gt.zarr")
+    gt = GroundTruth(tmp_path / "gt.zarr")
     depth, mask = gt.camera_streams({"cam": Cam()}, 37, "z-depth")  # 37 = 2 batches of 16 and 5 left over
     frames = np.random.default_rng(0).random((37, 4, 6)).astype(np.float32)
     for k in range(37):

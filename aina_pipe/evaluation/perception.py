@@ -63,11 +63,11 @@ class CameraObserver:
     def __init__(self, sim, n_points: int, rng: np.random.Generator, *, reference: dict | None = None,
                  params: PerceptionParams = PerceptionParams()):
         from aina_pipe.perception.track import LKParams, LKTracker
-        from aina_pipe.sim.cameras import make_table_rgbd_pair
+        from aina_pipe.sim.rgbd_camera import make_table_rgbd_pair
 
         cfg = sim.config
         self.sim, self.rng, self.p = sim, rng, params
-        self.cameras = make_table_rgbd_pair((*cfg.table_center_xy, cfg.table_height_m))
+        self.cameras = make_table_rgbd_pair(cfg.layout.table_center_base)
         self.is_robot = np.zeros(sim.model.nbody + 1, bool)  # indexed by body id + 1 (-1: no body)
         self.is_robot[_robot_bodies(sim.model) + 1] = True
         frames = [self._render(c) for c in self.cameras]

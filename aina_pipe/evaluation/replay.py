@@ -1,7 +1,7 @@
 """Scripted policies for tests and benchmarks: a replay of a demo's fingertips and "do nothing".
 
 :func:`scene_demo` takes the in-scene demo of (task, seed) exactly as the recording simulator
-plans it (``aina_pipe.sim.recording._scene_episode`` in the evaluation's layout) and returns its
+plans it (``aina_pipe.sim.episode.scene_episode`` in the evaluation's layout) and returns its
 human fingertip trajectory sampled at the control rate, in the robot base frame, with the
 wrist poses and the fingers that touch the object.
 
@@ -36,6 +36,7 @@ import numpy as np
 
 from aina_pipe.evaluation.rollout import EpisodeStart, RolloutConfig
 from aina_pipe.robot.retarget import TASK_HAND
+from aina_pipe.sim.keyframes import min_jerk
 
 
 @dataclass(frozen=True)
@@ -88,11 +89,10 @@ def scene_demo(task: str, seed: int, config: RolloutConfig = RolloutConfig(), *,
     ``grasp_prompt`` (a pick and place: the toy, anchored on its bowl) also records that
     prompt's points and the transport weights for ``ScriptedReplay(relative="phases")``."""
     from aina_pipe.evaluation.rollout import RobotScene, episode_rngs
-    from aina_pipe.sim.recording import _scene_episode
+    from aina_pipe.sim.episode import scene_episode
 
     T_wb = config.T_world_base
-    _, ep, _ = _scene_episode(task, seed, T_world_base=T_wb, table_height=config.table_height_m,
-                              table_center_xy=config.table_center_xy, scene_yaw=config.scene_yaw)
+    _, ep, _ = scene_episode(task, seed, layout=config.layout)
     T_bw = np.linalg.inv(T_wb)
     pl = ep.spec.placement
     placement = {"xy": tuple(pl["object_xy_task"]), "yaw": float(pl["object_yaw_task"])}
@@ -159,12 +159,6 @@ def trim_approach(demo: SceneDemo, before_contact_s: float = 1.0) -> SceneDemo:
     cut = {f: getattr(demo, f)[k:] for f in ("fingertips", "T_base_wrist", "T_base_hand", "q_hand", "transport")
            if getattr(demo, f) is not None}
     return replace(demo, phases=demo.phases[k:], **cut)
-
-
-def min_jerk(n: int) -> np.ndarray:
-    """(n,) min-jerk profile from 0 towards 1 (1 excluded)."""
-    tau = np.arange(n) / max(n, 1)
-    return 10 * tau ** 3 - 15 * tau ** 4 + 6 * tau ** 5
 
 
 @dataclass(frozen=True)
@@ -421,7 +415,7 @@ class ScriptedReplay:
         F0 = self.start.start_fingertips
         path = float(np.linalg.norm(F[0] - F0, axis=1).max())
         n = max(int(np.ceil(max(path / self.lead_in_speed, self.min_lead_in_s) / self.demo.dt)), 1)
-        s = min_jerk(n)
+        s = min_jerk(np.arange(n) / n)  # from 0 towards 1, 1 excluded
         if not self.demo.retargeted:
             return F0[None] + s[:, None, None] * (F[0] - F0)[None]
         from scipy.spatial.transform import Rotation, Slerp

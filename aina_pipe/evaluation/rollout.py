@@ -1,11 +1,9 @@
 """Closed-loop rollouts of a fingertip policy on the Kinova Gen3 + Ability Hand in MuJoCo.
 
-Layout (the in-scene recordings' layout, ``stages/simulate.py``): the robot base sits at
-``T_world_base`` = a translation ``base_height_m`` (0.75 m) up in the MuJoCo world; in the base
-frame the table top is at z = ``table_height_m`` (0) with its centre at ``table_center_xy``
-(0.55, 0) m and the task frame yawed by ``scene_yaw`` (-pi/2: the person's side of the task, e.g.
-the drawer's front, towards the robot).  Every array a rollout records or hands to the policy is
-in the **robot base frame**, metres; joint vectors are q13 (``ACTUATED_JOINTS`` order), radians.
+Layout: the in-scene recordings' (``config.layout``, :class:`~aina_pipe.world.layout.SceneLayout`,
+pipeline.yaml's `layout:` block): the robot base ``layout.base_height`` up in the MuJoCo world, the
+table and the task frame where the layout puts them in the base frame.  Every array a rollout
+records or hands to the policy is in the **robot base frame**, metres; joint vectors are q13 (``ACTUATED_JOINTS`` order), radians.
 
 One episode (:func:`run_episode`):
 
@@ -25,7 +23,7 @@ One episode (:func:`run_episode`):
    position yet are masked out), otherwise the same
    physical points every step, at their true positions plus fresh N(0, ``obs_noise_m``) noise per
    coordinate, all marked visible — chosen at the start by ``obs``: ``"oracle"`` the
-   surface points the in-scene RGB-D pair (:func:`~aina_pipe.sim.cameras.make_table_rgbd_pair`,
+   surface points the in-scene RGB-D pair (:func:`~aina_pipe.sim.rgbd_camera.make_table_rgbd_pair`,
    the cameras of the in-scene demo) sees unoccluded in its images after the settle, split
    evenly over the cameras and each camera's prompts, as the track stage splits the in-scene
    demo's query points (the training clouds are those visible sides: on the toaster their
@@ -56,7 +54,6 @@ before the episode's first step (stateful policies such as the scripted replay u
 
 from __future__ import annotations
 
-import math
 import time
 import zlib
 from collections import deque
@@ -67,6 +64,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from aina_pipe.sim.cameras import renderers_freed
+from aina_pipe.world.layout import SceneLayout
 
 
 EVAL_STREAM = 0xE7A1  # separates evaluation seeds from the recordings' seed streams
@@ -135,10 +133,7 @@ class RolloutConfig:
     settle_s: float = 0.3
     check_every: int = 5
     distractors: int = 0
-    base_height_m: float = 0.75
-    table_height_m: float = 0.0
-    table_center_xy: tuple[float, float] = (0.55, 0.0)
-    scene_yaw: float = -math.pi / 2
+    layout: SceneLayout = SceneLayout()
     start_clearance_m: float = 0.30
     start: str = "above_table"
     start_offsets: tuple | None = None
@@ -156,6 +151,7 @@ class RolloutConfig:
     perception_reference: tuple | None = None
 
     def __post_init__(self):
+        object.__setattr__(self, "layout", SceneLayout.of(self.layout))  # its dict form (asdict, JSON) too
         if self.obs not in OBSERVATIONS:
             raise ValueError(f"obs must be one of {OBSERVATIONS}, got {self.obs!r}")
         if self.grasp_closure not in GRASP_CLOSURES:
@@ -204,9 +200,7 @@ class RolloutConfig:
 
     @property
     def T_world_base(self) -> np.ndarray:
-        T = np.eye(4)
-        T[2, 3] = self.base_height_m
-        return T
+        return self.layout.T_world_base
 
 
 @dataclass(frozen=True)
@@ -319,10 +313,10 @@ def episode_rngs(task: str, seed: int) -> dict[str, np.random.Generator]:
 
 
 @lru_cache(maxsize=8)
-def _start_configuration(table_height_m: float, table_center_xy: tuple, clearance_m: float):
+def _start_configuration(layout: SceneLayout, clearance_m: float):
     from aina_pipe.robot.workspace import start_configuration
 
-    return start_configuration(table_height_m, table_center_xy=table_center_xy, clearance_m=clearance_m)
+    return start_configuration(layout, clearance_m=clearance_m)
 
 
 class RobotScene:
@@ -345,11 +339,10 @@ class RobotScene:
         self.T_world_base = cfg.T_world_base
         self.T_base_world = np.linalg.inv(self.T_world_base)
         self.scene = get_scene(task)
-        cx, cy = cfg.table_center_xy
-        c_world = self.T_world_base @ np.array([cx, cy, cfg.table_height_m, 1.0])
+        c_world = self.T_world_base @ np.array([*cfg.layout.table_center_base, 1.0])
         n_build = cfg.n_points * (VISIBLE_CANDIDATES if cfg.obs == "oracle" else 1)
         self.spec = self.scene.build(rng, table_height=float(c_world[2]), origin_xy=(float(c_world[0]), float(c_world[1])),
-                                     yaw=cfg.scene_yaw, distractors=cfg.distractors, frame="world",
+                                     yaw=cfg.layout.scene_yaw, distractors=cfg.distractors, frame="world",
                                      placement=placement, n_points=n_build)
         self.mjcf = robot_fragments(self.T_world_base, RobotConfig()).insert_into(self.spec.mjcf)
         m = self.model = mujoco.MjModel.from_xml_string(self.mjcf, self.spec.assets)
@@ -371,7 +364,7 @@ class RobotScene:
         T_park = np.eye(4)
         T_park[:3, 3] = park
         proxy.set_targets(d, park + HandProxy.OPEN_TIPS_PALM, T_park, teleport=True)
-        start = _start_configuration(cfg.table_height_m, tuple(cfg.table_center_xy), cfg.start_clearance_m)
+        start = _start_configuration(cfg.layout, cfg.start_clearance_m)
         self.start_demo = None
         if cfg.start == "demo":
             start, self.start_demo = self._demo_start(start, start_rng or np.random.default_rng(0))
@@ -396,13 +389,13 @@ class RobotScene:
         the cameras that see some prompt, each camera's share evenly over the prompts it sees
         (drawn with replacement only if a prompt shows fewer points); nothing seen at all: the
         whole surface."""
-        from aina_pipe.sim.cameras import make_table_rgbd_pair
+        from aina_pipe.sim.rgbd_camera import make_table_rgbd_pair
 
         mj, m, d, cfg = self.mj, self.model, self.data, self.config
         P = self._surface_points_world()
         groups = np.array([1, 1, 1, 0, 0, 0], np.uint8)  # what the cameras render: scene and robot visuals
         seen_by = []
-        for cam in make_table_rgbd_pair((*cfg.table_center_xy, cfg.table_height_m)):
+        for cam in make_table_rgbd_pair(cfg.layout.table_center_base):
             T_wc = self.T_world_base @ cam.T_base_camera
             eye = T_wc[:3, 3]
             pc = (P - eye) @ T_wc[:3, :3]  # camera frame (OpenCV: z forward)
@@ -582,147 +575,210 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
     called after each control step's physics with the :class:`RobotScene` and the step's
     record (``row``: one step of :data:`STEP_FIELDS`), e.g. to render.  Never raises for what the
     policy or the IK do: see the module docstring for the end reasons."""
-    from aina_pipe.robot.closure import ObjectClosure
-    from aina_pipe.robot.contact import ContactPush
-    from aina_pipe.robot.grasp import apply_grasp_heuristic
-    from aina_pipe.robot.ik import FingertipIK
+    run = _EpisodeRun(task, seed, config or RolloutConfig(), placement)
+    run.reset_policy(policy)
+    for step in range(run.planned_steps()):
+        if not run.control_step(policy, step, on_step):
+            break
+    return run.result()
 
-    cfg = config or RolloutConfig()
-    rngs = episode_rngs(task, seed)
-    sim = RobotScene(task, rngs["scene"], cfg, placement=placement, start_rng=rngs["start"])
-    ik = FingertipIK(dt=cfg.control_dt)
-    if cfg.hand_orientation_cost > 0:
-        ik.set_hand_orientation(np.asarray(cfg.hand_orientation, float), cfg.hand_orientation_cost)
-    kin = ik.kin
-    observer, reason, detail = None, HORIZON, ""
-    point_prompt = sim.point_prompt
-    if cfg.obs == "perception":
+
+class _EpisodeRun:
+    """One episode of :func:`run_episode` in progress: the scene, the IK, the observer, the
+    executor and the per-step record; ``reason`` / ``detail`` say how it ended (HORIZON while it runs)."""
+
+    def __init__(self, task: str, seed: int, cfg: RolloutConfig, placement: dict | None):
+        from aina_pipe.robot.contact import ContactPush
+        from aina_pipe.robot.ik import FingertipIK
+
+        self.task, self.seed, self.cfg = task, seed, cfg
+        self.rngs = episode_rngs(task, seed)
+        self.sim = RobotScene(task, self.rngs["scene"], cfg, placement=placement, start_rng=self.rngs["start"])
+        self.ik = FingertipIK(dt=cfg.control_dt)
+        if cfg.hand_orientation_cost > 0:
+            self.ik.set_hand_orientation(np.asarray(cfg.hand_orientation, float), cfg.hand_orientation_cost)
+        self.kin = self.ik.kin
+        self.reason, self.detail = HORIZON, ""
+        self.observer, self.point_prompt = self._open_observer()
+        self.n_points = cfg.n_points if cfg.obs == "perception" else len(self.sim.point_prompt)
+        self.unreachable_steps = max(1, int(round(cfg.unreachable_s * cfg.control_hz)))
+        self.mask = np.ones(self.n_points, bool)
+        self.hist_obj: deque[np.ndarray] = deque(maxlen=cfg.obs_frames)
+        self.hist_tip: deque[np.ndarray] = deque(maxlen=cfg.obs_frames)
+        self.executor = _Executor(cfg)
+        self.pusher = ContactPush(push_m=cfg.push_m, radius_m=cfg.push_radius_m,
+                                  window=max(1, int(round(cfg.push_window_s * cfg.control_hz))))
+        self.closure = None
+        if cfg.grasp_closure == "object" and cfg.grasp_prompt is not None:
+            from aina_pipe.robot.closure import ObjectClosure
+
+            self.closure = ObjectClosure(reach_m=cfg.closure_reach_m, squeeze_m=cfg.closure_squeeze_m,
+                                         release_m=cfg.closure_release_m)
+        self.rec = {k: [] for k in STEP_FIELDS}
+        self.plans, self.plan_steps = [], []
+        self.far_for = 0
+        self.q = self.sim.joints()
+
+    def end(self, reason: str, detail: str = "") -> bool:
+        """End the episode with ``reason``; False (the control loop stops)."""
+        self.reason, self.detail = reason, detail
+        return False
+
+    def _open_observer(self):
+        """(the perception observer or None, which prompt each observed point belongs to); a
+        perception failure ends the episode before its first step."""
+        sim, cfg = self.sim, self.cfg
+        if cfg.obs != "perception":
+            return None, sim.point_prompt
         from aina_pipe.evaluation.perception import CameraObserver
         from aina_pipe.perception.segment import SegmentationError
         from aina_pipe.perception.track import TrackingError
 
         try:
-            observer = CameraObserver(sim, cfg.n_points, rngs["obs"],
+            observer = CameraObserver(sim, cfg.n_points, self.rngs["obs"],
                                       reference=dict(cfg.perception_reference) if cfg.perception_reference else None)
-            point_prompt = observer.prompt_of_point
+            return observer, observer.prompt_of_point
         except (SegmentationError, TrackingError, ValueError) as e:
-            reason, detail = PERCEPTION_ERROR, f"{type(e).__name__}: {e}"
-    n_points = cfg.n_points if cfg.obs == "perception" else len(sim.point_prompt)
-    unreachable_steps = max(1, int(round(cfg.unreachable_s * cfg.control_hz)))
-    mask = np.ones(n_points, bool)
-    hist_obj: deque[np.ndarray] = deque(maxlen=cfg.obs_frames)
-    hist_tip: deque[np.ndarray] = deque(maxlen=cfg.obs_frames)
-    executor = _Executor(cfg)
-    pusher = ContactPush(push_m=cfg.push_m, radius_m=cfg.push_radius_m,
-                         window=max(1, int(round(cfg.push_window_s * cfg.control_hz))))
-    closure = None
-    if cfg.grasp_closure == "object" and cfg.grasp_prompt is not None:
-        closure = ObjectClosure(reach_m=cfg.closure_reach_m, squeeze_m=cfg.closure_squeeze_m,
-                                release_m=cfg.closure_release_m)
-    rec = {k: [] for k in STEP_FIELDS}
-    plans, plan_steps = [], []
-    far_for = 0
-    q = sim.joints()
-    try:
-        if hasattr(policy, "reset") and reason == HORIZON:
-            policy.reset(EpisodeStart(task, int(seed), cfg.control_dt, cfg.steps_per_call, sim.prompts,
-                                      point_prompt.copy(), q.copy(), kin.fingertips(q)))
-    except Exception as e:  # noqa: BLE001 - a policy bug ends the episode, not the evaluation
-        reason, detail = POLICY_ERROR, f"reset: {type(e).__name__}: {e}"
-    for step in range(int(round(cfg.horizon_s * cfg.control_hz)) if reason == HORIZON else 0):
+            self.end(PERCEPTION_ERROR, f"{type(e).__name__}: {e}")
+            return None, sim.point_prompt
+
+    def reset_policy(self, policy) -> None:
+        """A stateful policy's ``reset(EpisodeStart)``; a policy that raises ends the episode."""
+        cfg, q = self.cfg, self.q
+        try:
+            if hasattr(policy, "reset") and self.reason == HORIZON:
+                policy.reset(EpisodeStart(self.task, int(self.seed), cfg.control_dt, cfg.steps_per_call,
+                                          self.sim.prompts, self.point_prompt.copy(), q.copy(), self.kin.fingertips(q)))
+        except Exception as e:  # noqa: BLE001 - a policy bug ends the episode, not the evaluation
+            self.end(POLICY_ERROR, f"reset: {type(e).__name__}: {e}")
+
+    def planned_steps(self) -> int:
+        return int(round(self.cfg.horizon_s * self.cfg.control_hz)) if self.reason == HORIZON else 0
+
+    def control_step(self, policy, step: int, on_step: Callable | None) -> bool:
+        """Observe, call the policy when due, pick the targets, solve the IK, run the physics and
+        record the step; False once the episode has ended."""
+        cfg, sim = self.cfg, self.sim
         t_start = time.perf_counter()
-        if observer is not None:
-            obj, _ = observer.observe()
-        else:
-            obj = sim.object_points_base()
-            if cfg.obs_noise_m > 0:
-                obj = obj + rngs["obs"].normal(0.0, cfg.obs_noise_m, obj.shape)
-        q_seen, qpos_seen, tips = q, sim.data.qpos.copy(), kin.fingertips(q)
+        obj = self._observe()
+        q_seen, qpos_seen, tips = self.q, sim.data.qpos.copy(), self.kin.fingertips(self.q)
         if step == 0 and cfg.hand_orientation_cost > 0 and cfg.hand_orientation_reference is not None:
-            ik.set_hand_orientation(_turned_with_object(cfg, obj, point_prompt), cfg.hand_orientation_cost)
-        hist_obj.extend([obj] * (cfg.obs_frames if not hist_obj else 1))
-        hist_tip.extend([tips] * (cfg.obs_frames if not hist_tip else 1))
+            self.ik.set_hand_orientation(_turned_with_object(cfg, obj, self.point_prompt), cfg.hand_orientation_cost)
+        self.hist_obj.extend([obj] * (cfg.obs_frames if not self.hist_obj else 1))
+        self.hist_tip.extend([tips] * (cfg.obs_frames if not self.hist_tip else 1))
         t_policy = 0.0
-        if executor.due(step):
-            t0 = time.perf_counter()
-            history = np.stack(hist_obj)
-            if observer is not None:  # points without a 3D position in some history frame stay out
-                mask = np.isfinite(history).all(axis=(0, 2))
-                history = np.where(mask[None, :, None], history, 0.0)
-            try:
-                out = policy(history, mask.copy(), np.stack(hist_tip))
-            except Exception as e:  # noqa: BLE001
-                reason, detail = POLICY_ERROR, f"step {step}: {type(e).__name__}: {e}"
-                break
-            t_policy = (time.perf_counter() - t0) * 1e3
-            plan, bad, why = _check_plan(out, len(plans[0]) if plans else None)
-            if plan is None:
-                reason, detail = bad, f"step {step}: {why}"
-                break
-            plans.append(plan)
-            plan_steps.append(step)
-            executor.add(step, plan)
-        predicted = executor.target(step)
+        if self.executor.due(step):
+            t_policy = self._call_policy(policy, step)
+            if t_policy is None:
+                return False
+        predicted = self.executor.target(step)
+        target, weights = self._targets(predicted, obj)
+        t0 = time.perf_counter()
+        try:
+            sol = self.ik.solve(target, self.q, weights=weights)
+        except Exception as e:  # noqa: BLE001
+            return self.end(IK_ERROR, f"step {step}: {type(e).__name__}: {e}")
+        t_ik = (time.perf_counter() - t0) * 1e3
+        t0 = time.perf_counter()
+        stable = sim.step(sol.q)
+        t_phys = (time.perf_counter() - t0) * 1e3
+        self.q = q = sim.joints() if stable else sol.q
+        row = {"object_points": obj, "observed_q": q_seen, "observed_fingertips": tips, "sim_qpos": qpos_seen,
+               "predicted": predicted, "targets": target,
+               "ik_weights": np.ones(5) if weights is None else weights, "ik_fingertips": sol.fingertips,
+               "ik_residual": sol.residual_m, "q_target": sol.q, "q": q,
+               "achieved": self.kin.fingertips(q), "progress": sim.progress(), "ms_policy": t_policy, "ms_ik": t_ik,
+               "ms_physics": t_phys}
+        row["ms_step"] = (time.perf_counter() - t_start) * 1e3 - t_policy
+        for k, v in row.items():
+            self.rec[k].append(v)
+        if on_step is not None:
+            on_step(sim, step, row)
+        return self._goes_on(step, stable, sol.residual_m.max())
+
+    def _observe(self) -> np.ndarray:
+        """This step's object points (N, 3), base frame: perceived, or true + N(0, obs_noise_m)."""
+        if self.observer is not None:
+            obj, _ = self.observer.observe()
+            return obj
+        obj = self.sim.object_points_base()
+        if self.cfg.obs_noise_m > 0:
+            obj = obj + self.rngs["obs"].normal(0.0, self.cfg.obs_noise_m, obj.shape)
+        return obj
+
+    def _call_policy(self, policy, step: int) -> float | None:
+        """Call the policy on the history and hand its plan to the executor: the call's ms, or None
+        when the policy raised or returned a bad plan (the episode has ended)."""
+        t0 = time.perf_counter()
+        history = np.stack(self.hist_obj)
+        if self.observer is not None:  # points without a 3D position in some history frame stay out
+            self.mask = np.isfinite(history).all(axis=(0, 2))
+            history = np.where(self.mask[None, :, None], history, 0.0)
+        try:
+            out = policy(history, self.mask.copy(), np.stack(self.hist_tip))
+        except Exception as e:  # noqa: BLE001
+            self.end(POLICY_ERROR, f"step {step}: {type(e).__name__}: {e}")
+            return None
+        t_policy = (time.perf_counter() - t0) * 1e3
+        plan, bad, why = _check_plan(out, len(self.plans[0]) if self.plans else None)
+        if plan is None:
+            self.end(bad, f"step {step}: {why}")
+            return None
+        self.plans.append(plan)
+        self.plan_steps.append(step)
+        self.executor.add(step, plan)
+        return t_policy
+
+    def _targets(self, predicted: np.ndarray, obj: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The IK's fingertip targets (5, 3) from this step's predictions (contact push, closure on
+        the picked object or the grasp heuristic) and its per-fingertip weights (None: uniform)."""
+        from aina_pipe.robot.grasp import apply_grasp_heuristic
+
+        cfg = self.cfg
         target = predicted
         if cfg.push_m > 0:
-            target, _ = pusher(predicted, obj)
-        if closure is not None:
-            target = closure(target, obj[point_prompt == cfg.grasp_prompt])
+            target, _ = self.pusher(predicted, obj)
+        if self.closure is not None:
+            target = self.closure(target, obj[self.point_prompt == cfg.grasp_prompt])
         elif cfg.grasp_heuristic:
             target = apply_grasp_heuristic(target, threshold_m=cfg.grasp_threshold_m, gain=cfg.grasp_gain)
         weights = None
         if cfg.ik_weighting == "contact":
             weights = contact_weights(predicted, obj[np.isfinite(obj).all(axis=1)], radius_m=cfg.contact_radius_m,
                                       far_weight=cfg.far_weight, thumb=cfg.contact_thumb)
-        t0 = time.perf_counter()
-        try:
-            sol = ik.solve(target, q, weights=weights)
-        except Exception as e:  # noqa: BLE001
-            reason, detail = IK_ERROR, f"step {step}: {type(e).__name__}: {e}"
-            break
-        t_ik = (time.perf_counter() - t0) * 1e3
-        t0 = time.perf_counter()
-        stable = sim.step(sol.q)
-        t_phys = (time.perf_counter() - t0) * 1e3
-        q = sim.joints() if stable else sol.q
-        row = {"object_points": obj, "observed_q": q_seen, "observed_fingertips": tips, "sim_qpos": qpos_seen,
-               "predicted": predicted, "targets": target,
-               "ik_weights": np.ones(5) if weights is None else weights, "ik_fingertips": sol.fingertips,
-               "ik_residual": sol.residual_m, "q_target": sol.q, "q": q,
-               "achieved": kin.fingertips(q), "progress": sim.progress(), "ms_policy": t_policy, "ms_ik": t_ik,
-               "ms_physics": t_phys}
-        row["ms_step"] = (time.perf_counter() - t_start) * 1e3 - t_policy
-        for k, v in row.items():
-            rec[k].append(v)
-        if on_step is not None:
-            on_step(sim, step, row)
+        return target, weights
+
+    def _goes_on(self, step: int, stable: bool, worst_residual_m: float) -> bool:
+        """Whether the episode continues after this step's physics (else its end reason is set)."""
+        cfg = self.cfg
         if not stable:
-            reason, detail = PHYSICS_UNSTABLE, f"step {step}: non-finite state or MuJoCo instability warning"
-            break
-        if cfg.stop_on_success and sim.success_any:
-            reason = SUCCESS
-            break
-        far_for = far_for + 1 if sol.residual_m.max() > cfg.unreachable_m else 0
-        if far_for >= unreachable_steps:
-            reason = IK_UNREACHABLE
-            detail = (f"step {step}: worst fingertip residual above {cfg.unreachable_m} m for "
-                      f"{cfg.unreachable_s} s (now {sol.residual_m.max():.3f} m)")
-            break
-    if reason == HORIZON and sim.success_any:
-        reason = SUCCESS
-    sizes = {"N": n_points, "Q": sim.model.nq}
-    steps = {k: (np.asarray(v, float) if v else np.zeros((0, *(sizes.get(d, d) for d in shp))))
-             for (k, v), shp in zip(rec.items(), STEP_FIELDS.values())}
-    tp = len(plans[0]) if plans else 1
-    return RolloutResult(
-        task=task, seed=int(seed), success=bool(sim.success_any), success_final=sim.success(),
-        progress_max=float(sim.progress_max), reason=reason, detail=detail, control_dt=cfg.control_dt,
-        placement=sim.spec.placement, start_residual_m=sim.start_residual_m, steps=steps,
-        plans=np.asarray(plans, float) if plans else np.zeros((0, tp, 5, 3)),
-        plan_steps=np.asarray(plan_steps, int), point_prompt=point_prompt, prompts=sim.prompts,
-        start_demo=sim.start_demo)
+            return self.end(PHYSICS_UNSTABLE, f"step {step}: non-finite state or MuJoCo instability warning")
+        if cfg.stop_on_success and self.sim.success_any:
+            return self.end(SUCCESS, self.detail)
+        self.far_for = self.far_for + 1 if worst_residual_m > cfg.unreachable_m else 0
+        if self.far_for >= self.unreachable_steps:
+            return self.end(IK_UNREACHABLE, f"step {step}: worst fingertip residual above {cfg.unreachable_m} m for "
+                                            f"{cfg.unreachable_s} s (now {worst_residual_m:.3f} m)")
+        return True
+
+    def result(self) -> RolloutResult:
+        sim, plans = self.sim, self.plans
+        if self.reason == HORIZON and sim.success_any:
+            self.reason = SUCCESS
+        sizes = {"N": self.n_points, "Q": sim.model.nq}
+        steps = {k: (np.asarray(v, float) if v else np.zeros((0, *(sizes.get(d, d) for d in shp))))
+                 for (k, v), shp in zip(self.rec.items(), STEP_FIELDS.values())}
+        tp = len(plans[0]) if plans else 1
+        return RolloutResult(
+            task=self.task, seed=int(self.seed), success=bool(sim.success_any), success_final=sim.success(),
+            progress_max=float(sim.progress_max), reason=self.reason, detail=self.detail,
+            control_dt=self.cfg.control_dt, placement=sim.spec.placement, start_residual_m=sim.start_residual_m,
+            steps=steps, plans=np.asarray(plans, float) if plans else np.zeros((0, tp, 5, 3)),
+            plan_steps=np.asarray(self.plan_steps, int), point_prompt=self.point_prompt, prompts=sim.prompts,
+            start_demo=sim.start_demo)
 
 
 def config_dict(config: RolloutConfig) -> dict:
     """The config as a JSON-able dict."""
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()}
+    d = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()}
+    return {**d, "layout": config.layout.as_dict()}

@@ -3,8 +3,8 @@
 Everything here is deterministic given an ``np.random.Generator``: the same seed
 gives identical arrays, two seeds give different demos. Only numpy and scipy.
 
-Trajectory primitive
---------------------
+Trajectory primitive (:mod:`aina_pipe.sim.keyframes`)
+-----------------------------------------------------
 Point-to-point **minimum-jerk** segments (Flash & Hogan 1985):
 ``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵``, τ = t / duration, so velocity and acceleration are
 zero at both ends of every segment. A motion is a chain of keyframes (wrist pose,
@@ -45,9 +45,9 @@ Per-demo variation (:class:`MotionStyle`, all drawn from the generator)
   (p = 0.3), plus an initial rest of 0.1–0.4 s.
 - hand orientation: yaw ±25°, roll ±15–20° and task-dependent pitch ranges.
 - grasp style and aperture: toaster ``point`` / ``point2`` (index or index+middle);
-  drawer ``hook`` / ``hook2``; toy ``pinch`` / ``tripod`` / ``power`` (``power`` for
-  objects too big to pinch), pre-shape aperture object size + 2–4 cm, squeeze
-  6–12 mm below the object size.
+  drawer ``hook`` / ``hook2``; toy ``pinch`` / ``tripod`` / ``power_sphere``
+  (``power_sphere`` for objects too big to pinch), pre-shape aperture the grasp's
+  + the squeeze + 1–2.5 cm (whole-hand grasps 3–5 cm), squeeze 6–12 mm.
 - retreat: 15–30 cm towards the user within ±50° azimuth, 10–60° elevation.
 - physiological tremor (optional, default on): two sinusoids at 8–12 Hz with random
   direction and phase, 0.3–1.0 mm total amplitude, on the wrist position.
@@ -61,6 +61,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from aina_pipe.sim import hand as H
+from aina_pipe.sim.keyframes import (PHASES, HandMotion, Keyframe, min_jerk, min_jerk_acceleration,  # noqa: F401
+                                      min_jerk_path, min_jerk_segment, min_jerk_velocity, slerp_min_jerk,
+                                      synthesize)
 
 __all__ = [
     "PHASES", "MAX_SPEED", "min_jerk", "min_jerk_velocity", "min_jerk_acceleration",
@@ -69,183 +72,12 @@ __all__ = [
     "plan_task", "TASK_PLANNERS",
 ]
 
-PHASES: tuple[str, ...] = ("approach", "contact", "act", "release", "retreat")
 UP = np.array([0.0, 0.0, 1.0])
 DEFAULT_TOWARD_USER = np.array([-1.0, 0.0, 0.0])
 MAX_SPEED = 1.3          # m/s, cap on any landmark's frame-to-frame speed
 _WRIST_SPEED = 1.0       # m/s, peak wrist speed used to lower-bound segment durations
 _ROT_SPEED = 2.5         # rad/s, peak wrist angular speed
 _JOINT_SPEED = 4.0       # rad/s, peak finger joint speed
-
-
-# ----------------------------------------------------------------------------- minimum jerk
-def min_jerk(tau) -> np.ndarray:
-    """Minimum-jerk time scaling s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ (τ clipped to [0, 1])."""
-    t = np.clip(np.asarray(tau, dtype=np.float64), 0.0, 1.0)
-    return t ** 3 * (10.0 - 15.0 * t + 6.0 * t * t)
-
-
-def min_jerk_velocity(tau, duration: float = 1.0) -> np.ndarray:
-    """ds/dt of :func:`min_jerk` for a segment of ``duration`` seconds."""
-    t = np.clip(np.asarray(tau, dtype=np.float64), 0.0, 1.0)
-    return 30.0 * t ** 2 * (1.0 - t) ** 2 / duration
-
-
-def min_jerk_acceleration(tau, duration: float = 1.0) -> np.ndarray:
-    """d²s/dt² of :func:`min_jerk` for a segment of ``duration`` seconds."""
-    t = np.clip(np.asarray(tau, dtype=np.float64), 0.0, 1.0)
-    return 60.0 * t * (1.0 - t) * (1.0 - 2.0 * t) / duration ** 2
-
-
-def min_jerk_segment(p0, p1, duration: float, t) -> np.ndarray:
-    """Positions (N, D) of a rest-to-rest minimum-jerk move p0 → p1 at times ``t`` (s from start)."""
-    p0, p1 = np.atleast_1d(np.asarray(p0, float)), np.atleast_1d(np.asarray(p1, float))
-    s = min_jerk(np.asarray(t, float) / duration)
-    return p0 + s[:, None] * (p1 - p0)
-
-
-def _segment_index(times: np.ndarray, durations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Segment index and normalised time τ for each sample time (last sample in the last segment)."""
-    ends = np.cumsum(durations)
-    starts = ends - durations
-    k = np.clip(np.searchsorted(ends, times, side="right"), 0, len(durations) - 1)
-    tau = (times - starts[k]) / durations[k]
-    return k, np.clip(tau, 0.0, 1.0)
-
-
-def min_jerk_path(waypoints, durations, t) -> np.ndarray:
-    """Multi-segment minimum-jerk path through ``waypoints`` (K+1, D) with ``durations`` (K,).
-
-    The hand is at rest at every waypoint (zero velocity and acceleration at all segment
-    ends). ``t`` are sample times in seconds from the first waypoint; returns (N, D).
-    """
-    W = np.asarray(waypoints, float)
-    d = np.asarray(durations, float)
-    if W.ndim == 1:
-        W = W[:, None]
-    if len(W) != len(d) + 1:
-        raise ValueError("need one more waypoint than durations")
-    if np.any(d <= 0):
-        raise ValueError("segment durations must be positive")
-    k, tau = _segment_index(np.asarray(t, float), d)
-    s = min_jerk(tau)
-    return W[k] + s[:, None] * (W[k + 1] - W[k])
-
-
-def slerp_min_jerk(R0, R1, duration: float, t) -> Rotation:
-    """Orientations from R0 to R1 by slerp with minimum-jerk time scaling (scipy Rotations)."""
-    r = Rotation.concatenate([_as_rot(R0), _as_rot(R1)])
-    return Slerp([0.0, 1.0], r)(min_jerk(np.asarray(t, float) / duration))
-
-
-def _as_rot(R) -> Rotation:
-    return R if isinstance(R, Rotation) else Rotation.from_matrix(np.asarray(R, float)[:3, :3])
-
-
-# ----------------------------------------------------------------------------- keyframes -> frames
-@dataclass
-class Keyframe:
-    """A rest pose of the hand, reached from the previous keyframe in ``duration`` s."""
-
-    T_world_wrist: np.ndarray
-    q: np.ndarray            # (20,) joint vector (hand.JOINT_NAMES)
-    duration: float          # 0 for the first keyframe
-    phase: str
-
-
-@dataclass
-class HandMotion:
-    """A sampled hand motion: per-frame poses, landmarks and phase labels.
-
-    ``landmarks`` (T, 21, 3) and ``fingertips`` (T, 5, 3) are world-frame metres in
-    Aria's order (thumb..pinky for fingertips); ``times`` (T,) seconds from the start;
-    ``phases`` (T,) strings from :data:`PHASES`. ``contact_fingers`` are the fingertip
-    indices (0 = thumb … 4 = pinky) that touch the object; ``effector`` (T, 3) is the
-    task's effector point (pressing fingertip(s) mean, or the grip centre); ``info``
-    records every sampled variation parameter.
-    """
-
-    times: np.ndarray
-    poses: list
-    landmarks: np.ndarray
-    fingertips: np.ndarray
-    phases: np.ndarray
-    rate: float
-    task: str = ""
-    contact_fingers: tuple[int, ...] = ()
-    effector: np.ndarray | None = None
-    shape: H.HandShape | None = None
-    keyframes: list = field(default_factory=list)
-    info: dict = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return len(self.times)
-
-    @property
-    def T_world_wrist(self) -> np.ndarray:
-        """(T, 4, 4) wrist poses."""
-        return np.stack([p.T_world_wrist for p in self.poses])
-
-    @property
-    def joints(self) -> np.ndarray:
-        """(T, 20) joint angles (hand.JOINT_NAMES order)."""
-        return np.stack([p.joint_vector() for p in self.poses])
-
-    def phase_mask(self, phase: str) -> np.ndarray:
-        if phase not in PHASES:
-            raise ValueError(f"unknown phase {phase!r}; phases are {PHASES}")
-        return self.phases == phase
-
-    def phase_span(self, phase: str) -> tuple[int, int]:
-        """(first, last+1) frame indices of a phase (phases are contiguous)."""
-        idx = np.nonzero(self.phase_mask(phase))[0]
-        if len(idx) == 0:
-            return (0, 0)
-        return int(idx[0]), int(idx[-1]) + 1
-
-    def speeds(self) -> np.ndarray:
-        """(T-1, 21) frame-to-frame landmark speeds, m/s."""
-        return np.linalg.norm(np.diff(self.landmarks, axis=0), axis=-1) / np.diff(self.times)[:, None]
-
-
-def _tremor(times: np.ndarray, params: dict | None) -> np.ndarray:
-    if not params:
-        return np.zeros((len(times), 3))
-    out = np.zeros((len(times), 3))
-    for amp, f, phi, u in zip(params["amp"], params["freq"], params["phase"], params["dir"]):
-        out += amp * np.sin(2 * np.pi * f * times + phi)[:, None] * np.asarray(u)[None, :]
-    return out
-
-
-def synthesize(keyframes: list[Keyframe], rate: float = 30.0, shape: H.HandShape | None = None,
-               tremor: dict | None = None) -> tuple[np.ndarray, list, np.ndarray]:
-    """Sample keyframes at ``rate`` Hz: (times (T,), poses list[HandPose], phases (T,) str)."""
-    if len(keyframes) < 2:
-        raise ValueError("a motion needs at least two keyframes")
-    shape = H.DEFAULT_SHAPE if shape is None else shape
-    d = np.array([k.duration for k in keyframes[1:]], float)
-    total = float(d.sum())
-    n = int(np.floor(total * rate + 1e-9)) + 1
-    times = np.arange(n) / rate
-    k, tau = _segment_index(times, d)
-    s = min_jerk(tau)
-    P = np.stack([kf.T_world_wrist[:3, 3] for kf in keyframes])
-    Q = np.stack([np.asarray(kf.q, float) for kf in keyframes])
-    pos = P[k] + s[:, None] * (P[k + 1] - P[k]) + _tremor(times, tremor)
-    q = Q[k] + s[:, None] * (Q[k + 1] - Q[k])
-    rots = np.empty((n, 3, 3))
-    for j in range(len(d)):
-        m = k == j
-        if np.any(m):
-            r = Rotation.from_matrix(np.stack([keyframes[j].T_world_wrist[:3, :3],
-                                               keyframes[j + 1].T_world_wrist[:3, :3]]))
-            rots[m] = Slerp([0.0, 1.0], r)(s[m]).as_matrix()
-    poses = []
-    for i in range(n):
-        T = H.make_T(rots[i], pos[i])
-        poses.append(H.HandPose.from_vector(q[i], T, shape))
-    phases = np.array([keyframes[j + 1].phase for j in k], dtype="<U8")
-    return times, poses, phases
 
 
 # ----------------------------------------------------------------------------- variation
@@ -633,6 +465,175 @@ def plan_drawer(targets: dict, rng: np.random.Generator, rate: float = 30.0, sha
 
 
 # ----------------------------------------------------------------------------- toy
+_TOY_GRIPS = ("pinch", "pinch_pad", "tripod", "power", "power_sphere")
+
+
+@dataclass(frozen=True)
+class _Toy:
+    """The toy as the planner sees it (world frame, m): centre ``G`` (the grasp point), ``place``
+    point, ``size``, half extents ``semi`` (3,) in the object frame, ``R_obj`` world <- object,
+    and the fingertip pads' contact radius ``pad``."""
+
+    G: np.ndarray
+    place: np.ndarray
+    size: float
+    semi: np.ndarray
+    R_obj: np.ndarray
+    pad: float
+
+    @classmethod
+    def from_targets(cls, targets: dict) -> "_Toy":
+        size = float(targets["object_size"])
+        return cls(G=_vec(targets, "grasp_point"), place=_vec(targets, "place_point"), size=size,
+                   semi=0.5 * np.asarray(targets.get("object_extents", (size, size, size)), float),
+                   R_obj=np.asarray(targets.get("object_rotation", np.eye(3)), float),
+                   pad=float(targets.get("fingertip_radius", 0.0)))
+
+    @property
+    def narrow(self) -> float:
+        """Direction (rad, about up) of the toy's shortest horizontal chord."""
+        thetas = np.linspace(0.0, np.pi, 90, endpoint=False)
+        dirs = np.stack([np.cos(thetas), np.sin(thetas), np.zeros_like(thetas)], axis=1) @ self.R_obj
+        return float(thetas[np.argmax(np.linalg.norm(dirs / self.semi, axis=1))])
+
+    @property
+    def support_z(self) -> float:
+        """Height of the toy's bottom: the table."""
+        return self.G[2] - float(np.linalg.norm(self.R_obj[2] * self.semi))
+
+    def pad_depths(self, pose, gs: str, R: np.ndarray, centre_w: np.ndarray) -> np.ndarray:
+        """How far the thumb and each opposing pad press into the toy (m, < 0: a gap) with the
+        grip centre at ``centre_w`` (the toy as its ellipsoid, radial distance)."""
+        lm = H._local_landmarks(pose)
+        tips = (lm[[0, *H.opposing_fingers(gs)]] - H.grip_centre(pose, gs, frame="wrist")) @ R.T + centre_w
+        q = (tips - self.G) @ self.R_obj
+        k = np.linalg.norm(q / self.semi, axis=1)
+        return self.pad - (1.0 - 1.0 / k) * np.linalg.norm(q, axis=1)
+
+
+@dataclass(frozen=True)
+class _ToyGrip:
+    """A planned grip: the closed pose and its closure, the hand rotation (world <- wrist), its
+    pitch (rad) and the grip centre (world, m)."""
+
+    closed: H.HandPose
+    closure: float
+    R: np.ndarray
+    pitch: float
+    centre: np.ndarray
+
+
+def _toy_grip_style(st: MotionStyle, grip_style: str | None) -> str:
+    gs = ("pinch", "tripod", "power_sphere")[min(2, int(st.u["style"] * 3))] if grip_style is None else grip_style
+    if gs not in _TOY_GRIPS:
+        raise ValueError(f"toy grip_style {gs!r} is not a grasp")
+    return gs
+
+
+def _toy_squeeze(st: MotionStyle) -> float:
+    """How far (m) the grip closes beyond the toy's chord: each pad presses in by half of it."""
+    return _lerp(0.006, 0.012, st.u["squeeze"])
+
+
+def _plan_toy_grip(toy: _Toy, gs: str, st: MotionStyle, shape: H.HandShape, tu) -> _ToyGrip:
+    """The grip of style ``gs``: the grip centre 4–10 mm below the toy's centre, the closed grip's
+    axis within ±5° of horizontal and across the toy's narrow side (±10°); the centre slides along
+    the axis until the thumb and the opposing pads press in equally, and the closure is the one
+    where they press ``squeeze / 2``."""
+    squeeze = _toy_squeeze(st)
+    tilt = np.radians(_lerp(-5.0, 5.0, st.pitch_u))
+    drop = _lerp(0.004, 0.010, st.u["hover"])  # grip centre below the toy's centre
+    aim = np.radians(_lerp(-10.0, 10.0, st.u["depth"]))  # grip axis vs the toy's narrow side
+    narrow = toy.narrow
+    opp = list(H.opposing_fingers(gs))
+    c = H.closure_for_aperture(gs, max(toy.size - squeeze, 0.0), shape)
+    centre_w = toy.G - UP * drop
+    for _ in range(3):
+        closed = H.grip(gs, c, shape)
+        lm = H._local_landmarks(closed)
+        axis = lm[opp].mean(axis=0) - lm[0]
+        pitch = _level_pitch(axis, tu) + tilt
+        # yaw the hand (about up, which turns the grip axis by the same angle) so the grip
+        # goes across the toy's narrow side, as people orient their hand to an object
+        a0 = _hand_rotation(-tu, pitch, st.yaw, st.roll) @ axis
+        turn = (narrow - np.arctan2(a0[1], a0[0]) + np.pi / 2) % np.pi - np.pi / 2 + aim
+        R = _hand_rotation(-tu, pitch, st.yaw + turn, st.roll)
+        a_w = _unit(R @ axis)
+        cs = np.linspace(0.0, 1.0, 101)
+        press = []
+        for ci in cs:
+            pose = H.grip(gs, float(ci), shape)
+            d = toy.pad_depths(pose, gs, R, centre_w)
+            shift = 0.5 * (d[1:].mean() - d[0])          # + along the axis: toward the fingers
+            d = toy.pad_depths(pose, gs, R, centre_w + shift * a_w)
+            press.append((min(d[0], d[1:].mean()), shift))
+        k = next((i for i, (p, _) in enumerate(press) if p >= 0.5 * squeeze), len(cs) - 1)
+        c, shift = float(cs[k]), press[k][1]
+    centre_w = centre_w + shift * a_w
+    return _ToyGrip(H.grip(gs, c, shape), c, R, pitch, centre_w)
+
+
+def _toy_preshape_aperture(grip: _ToyGrip, gs: str, st: MotionStyle, shape: H.HandShape) -> tuple[float, float]:
+    """(pre-shape aperture, the style's widest aperture), m: the grasp's aperture plus the squeeze
+    plus a clearance beyond the pads' contact (1–2.5 cm; whole-hand grasps 3–5 cm)."""
+    clearance = (_lerp(0.03, 0.05, st.u["preshape"]) if gs.startswith("power")
+                 else _lerp(0.01, 0.025, st.u["preshape"]))
+    pre_ap = H.grip_aperture(grip.closed, gs) + _toy_squeeze(st) + clearance
+    return pre_ap, H.grip_aperture(H.grip(gs, 0.0, shape), gs)
+
+
+def _toy_grasp(toy: _Toy, gs: str, st: MotionStyle, shape: H.HandShape, tu):
+    """(style, grip, pre-shape closure, pre-shape aperture): a pinch or tripod the hand cannot
+    open wide enough for becomes a whole-hand ``power_sphere``."""
+    grip = _plan_toy_grip(toy, gs, st, shape, tu)
+    pre_ap, max_ap = _toy_preshape_aperture(grip, gs, st, shape)
+    if pre_ap > max_ap and not gs.startswith("power"):
+        gs = "power_sphere"
+        grip = _plan_toy_grip(toy, gs, st, shape, tu)
+        pre_ap, max_ap = _toy_preshape_aperture(grip, gs, st, shape)
+    pre_ap = min(pre_ap, max_ap - 0.002)
+    return gs, grip, H.closure_for_aperture(gs, pre_ap, shape), pre_ap
+
+
+def _toy_pick(pl: _Planner, toy: _Toy, grip: _ToyGrip, pre, st: MotionStyle, tu) -> tuple[np.ndarray, float]:
+    """Approach, descend and close on the toy, its lowest landmark kept above the table; returns
+    the grip centre used and how far it was lifted for that (m)."""
+    R, Gc = grip.R, grip.centre
+    Tg = pl.wrist_for(R, grip.closed, Gc)
+    low = (H._local_landmarks(grip.closed) @ Tg[:3, :3].T + Tg[:3, 3])[:, 2].min()
+    lift_fix = float(np.clip(toy.support_z + toy.pad + 0.002 - low, 0.0, 0.3 * toy.size))
+    Gc = Gc + UP * lift_fix
+    above = Gc + UP * _lerp(0.06, 0.09, st.u["hover"])
+    via_dir = _direction(tu, st.approach_azimuth, max(st.approach_elevation, np.radians(30)))
+    pl.reach(pre, R, above, "approach", via_dir=via_dir, avoid=(-UP,))
+    pl.hold(st.hesitate_contact, "approach")
+    pl.add(pre, R, Gc, "contact", slow=1.2)
+    pl.add(grip.closed, R, Gc, "contact", duration=_lerp(0.25, 0.5, st.u["seg"]) * st.speed)
+    pl.hold(_lerp(0.05, 0.2, st.u["hold"]), "contact")
+    return Gc, lift_fix
+
+
+def _toy_carry_and_drop(pl: _Planner, toy: _Toy, grip: _ToyGrip, Gc: np.ndarray, gs: str, c_pre: float,
+                        st: MotionStyle, shape: H.HandShape, tu) -> tuple[float, float]:
+    """Lift 10–20 cm, carry (turning up to ±0.2 rad about up) to 6–12 cm above the place point,
+    open and retreat; returns (lift, release height), m."""
+    lift = _lerp(0.10, 0.20, st.u["lift"])
+    top = Gc + UP * lift
+    pl.add(grip.closed, grip.R, top, "act", slow=1.1)
+    release_h = _lerp(0.06, 0.12, st.u["release_h"])
+    over = toy.place + UP * release_h
+    carry_z = max(top[2], over[2] + 0.02)
+    R_carry = _rot_about(UP, _lerp(-0.2, 0.2, st.u["lateral"])) @ grip.R
+    carry = np.array([toy.place[0], toy.place[1], carry_z])
+    pl.add(grip.closed, R_carry, carry, "act")
+    pl.add(grip.closed, R_carry, over, "act")
+    pl.hold(_lerp(0.05, 0.25, st.u["extra"]), "act")
+    opened = H.grip(gs, max(0.0, c_pre - 0.1), shape)
+    pl.add(opened, R_carry, over + UP * 0.01, "release", duration=_lerp(0.25, 0.45, st.u["seg"]) * st.speed)
+    _retreat(pl, over, tu)
+    return lift, release_h
+
+
 def plan_toy(targets: dict, rng: np.random.Generator, rate: float = 30.0, shape: H.HandShape | None = None,
              toward_user=None, tremor: bool = True, style: MotionStyle | None = None,
              grip_style: str | None = None) -> HandMotion:
@@ -640,126 +641,31 @@ def plan_toy(targets: dict, rng: np.random.Generator, rate: float = 30.0, shape:
     optionally ``object_extents`` (3,) full extents in the object frame, ``object_rotation``
     (3, 3) world <- object, and ``fingertip_radius`` m (the pads' contact radius).
 
-    Pre-shape (aperture = size + 2–4 cm) above the toy, descend to a grip centre 0–6 mm below the
-    toy's centre with the grip axis within ±5° of horizontal (fingers above the equator squeeze
-    the toy into the table and slide off when lifting), close until each pad presses 3–6 mm into
-    the toy's chord along the grip axis, lift 10–20 cm, carry to 6–12 cm above ``place_point``,
-    open, retreat. ``effector`` is the grip centre (mid thumb tip / opposing tips);
-    ``contact_fingers`` are the thumb plus the opposing fingers.
+    Pre-shape (aperture = the grasp's + the squeeze + 1–2.5 cm, 3–5 cm for whole-hand grasps)
+    6–9 cm above the toy, descend to a grip centre 4–10 mm below the toy's centre with the grip
+    axis within ±5° of horizontal (fingers above the equator squeeze the toy into the table and
+    slide off when lifting), close until each pad presses 3–6 mm into the toy's chord along the
+    grip axis, lift 10–20 cm, carry to 6–12 cm above ``place_point``, open, retreat. ``effector``
+    is the grip centre (mid thumb tip / opposing tips); ``contact_fingers`` are the thumb plus the
+    opposing fingers.
     """
     shape, st, tu = _prepare(rng, shape, style, tremor, toward_user)
-    G = _vec(targets, "grasp_point")
-    Pp = _vec(targets, "place_point")
-    size = float(targets["object_size"])
-    semi = 0.5 * np.asarray(targets.get("object_extents", (size, size, size)), float)
-    R_obj = np.asarray(targets.get("object_rotation", np.eye(3)), float)
-    pad = float(targets.get("fingertip_radius", 0.0))
-    if grip_style is None:
-        gs = ("pinch", "tripod", "power_sphere")[min(2, int(st.u["style"] * 3))]
-    else:
-        gs = grip_style
-    if gs not in ("pinch", "pinch_pad", "tripod", "power", "power_sphere"):
-        raise ValueError(f"toy grip_style {gs!r} is not a grasp")
-    squeeze = _lerp(0.006, 0.012, st.u["squeeze"])
-    tilt = np.radians(_lerp(-5.0, 5.0, st.pitch_u))
-    drop = _lerp(0.004, 0.010, st.u["hover"])  # grip centre below the toy's centre
-    aim = np.radians(_lerp(-10.0, 10.0, st.u["depth"]))  # grip axis vs the toy's narrow side
-    thetas = np.linspace(0.0, np.pi, 90, endpoint=False)
-    dirs = np.stack([np.cos(thetas), np.sin(thetas), np.zeros_like(thetas)], axis=1) @ R_obj
-    narrow = float(thetas[np.argmax(np.linalg.norm(dirs / semi, axis=1))])  # the shortest chord
-
-    def pad_depths(pose, gs, R, centre_w):
-        """How far the thumb and each opposing pad press into the toy (m, < 0: a gap) with the
-        grip centre at ``centre_w`` (the toy as its ellipsoid, radial distance)."""
-        lm = H._local_landmarks(pose)
-        tips = (lm[[0, *H.opposing_fingers(gs)]] - H.grip_centre(pose, gs, frame="wrist")) @ R.T + centre_w
-        q = (tips - G) @ R_obj
-        k = np.linalg.norm(q / semi, axis=1)
-        return pad - (1.0 - 1.0 / k) * np.linalg.norm(q, axis=1)
-
-    def plan_grip(gs):
-        """Closed pose, closure, hand rotation and grip centre for style ``gs``: the closed grip's
-        axis sets the pitch; the centre slides along the axis until the thumb and the opposing
-        pads press in equally, and the closure is the one where they press ``squeeze / 2``."""
-        opp = list(H.opposing_fingers(gs))
-        c = H.closure_for_aperture(gs, max(size - squeeze, 0.0), shape)
-        centre_w = G - UP * drop
-        for _ in range(3):
-            closed = H.grip(gs, c, shape)
-            lm = H._local_landmarks(closed)
-            axis = lm[opp].mean(axis=0) - lm[0]
-            pitch = _level_pitch(axis, tu) + tilt
-            # yaw the hand (about up, which turns the grip axis by the same angle) so the grip
-            # goes across the toy's narrow side, as people orient their hand to an object
-            a0 = _hand_rotation(-tu, pitch, st.yaw, st.roll) @ axis
-            turn = (narrow - np.arctan2(a0[1], a0[0]) + np.pi / 2) % np.pi - np.pi / 2 + aim
-            R = _hand_rotation(-tu, pitch, st.yaw + turn, st.roll)
-            a_w = _unit(R @ axis)
-            cs = np.linspace(0.0, 1.0, 101)
-            press = []
-            for ci in cs:
-                pose = H.grip(gs, float(ci), shape)
-                d = pad_depths(pose, gs, R, centre_w)
-                shift = 0.5 * (d[1:].mean() - d[0])          # + along the axis: toward the fingers
-                d = pad_depths(pose, gs, R, centre_w + shift * a_w)
-                press.append((min(d[0], d[1:].mean()), shift))
-            k = next((i for i, (p, _) in enumerate(press) if p >= 0.5 * squeeze), len(cs) - 1)
-            c, shift = float(cs[k]), press[k][1]
-        centre_w = centre_w + shift * a_w
-        return H.grip(gs, c, shape), c, R, pitch, centre_w
-
-    def clearance(gs):  # pre-shape aperture beyond the pads' contact: whole-hand grasps open wider
-        return _lerp(0.03, 0.05, st.u["preshape"]) if gs.startswith("power") else _lerp(0.01, 0.025, st.u["preshape"])
-
-    closed, c_grasp, R, pitch, Gc = plan_grip(gs)
-    pre_ap = H.grip_aperture(closed, gs) + squeeze + clearance(gs)
-    max_ap = H.grip_aperture(H.grip(gs, 0.0, shape), gs)
-    if pre_ap > max_ap and not gs.startswith("power"):
-        gs = "power_sphere"
-        closed, c_grasp, R, pitch, Gc = plan_grip(gs)
-        pre_ap = H.grip_aperture(closed, gs) + squeeze + clearance(gs)
-        max_ap = H.grip_aperture(H.grip(gs, 0.0, shape), gs)
-    pre_ap = min(pre_ap, max_ap - 0.002)
-    c_pre = H.closure_for_aperture(gs, pre_ap, shape)
+    toy = _Toy.from_targets(targets)
+    gs, grip, c_pre, pre_ap = _toy_grasp(toy, _toy_grip_style(st, grip_style), st, shape, tu)
     pre = H.grip(gs, c_pre, shape)
     fingers = (0, *H.opposing_fingers(gs))
 
     def centre(pose):
         return H.grip_centre(pose, gs, frame="wrist")
     pl = _Planner(shape, st, centre)
-    support_z = G[2] - float(np.linalg.norm(R_obj[2] * semi))  # the toy's bottom: the table
-    sample_start(pl, G, tu, support_z=support_z)
-
-    # keep the lowest landmark above the support by lifting a little
-    Tg = pl.wrist_for(R, closed, Gc)
-    low = (H._local_landmarks(closed) @ Tg[:3, :3].T + Tg[:3, 3])[:, 2].min()
-    lift_fix = float(np.clip(support_z + pad + 0.002 - low, 0.0, 0.3 * size))
-    Gc = Gc + UP * lift_fix
-    above = Gc + UP * _lerp(0.06, 0.09, st.u["hover"])
-    via_dir = _direction(tu, st.approach_azimuth, max(st.approach_elevation, np.radians(30)))
-    pl.reach(pre, R, above, "approach", via_dir=via_dir, avoid=(-UP,))
-    pl.hold(st.hesitate_contact, "approach")
-    pl.add(pre, R, Gc, "contact", slow=1.2)
-    pl.add(closed, R, Gc, "contact", duration=_lerp(0.25, 0.5, st.u["seg"]) * st.speed)
-    pl.hold(_lerp(0.05, 0.2, st.u["hold"]), "contact")
-    lift = _lerp(0.10, 0.20, st.u["lift"])
-    top = Gc + UP * lift
-    pl.add(closed, R, top, "act", slow=1.1)
-    release_h = _lerp(0.06, 0.12, st.u["release_h"])
-    over = Pp + UP * release_h
-    carry_z = max(top[2], over[2] + 0.02)
-    R_carry = _rot_about(UP, _lerp(-0.2, 0.2, st.u["lateral"])) @ R
-    carry = np.array([Pp[0], Pp[1], carry_z])
-    pl.add(closed, R_carry, carry, "act")
-    pl.add(closed, R_carry, over, "act")
-    pl.hold(_lerp(0.05, 0.25, st.u["extra"]), "act")
-    opened = H.grip(gs, max(0.0, c_pre - 0.1), shape)
-    pl.add(opened, R_carry, over + UP * 0.01, "release", duration=_lerp(0.25, 0.45, st.u["seg"]) * st.speed)
-    _retreat(pl, over, tu)
+    sample_start(pl, toy.G, tu, support_z=toy.support_z)
+    Gc, lift_fix = _toy_pick(pl, toy, grip, pre, st, tu)
+    lift, release_h = _toy_carry_and_drop(pl, toy, grip, Gc, gs, c_pre, st, shape, tu)
     return pl.motion(rate, "toy", fingers, {
-        "grip_style": gs, "closure_pre": c_pre, "closure_grasp": c_grasp, "pre_aperture": pre_ap,
-        "grasp_aperture": H.grip_aperture(closed, gs), "squeeze": squeeze, "lift": lift,
-        "release_height": release_h, "pitch": float(pitch), "lift_fix": lift_fix, "targets": _jsonable(targets)})
+        "grip_style": gs, "closure_pre": c_pre, "closure_grasp": grip.closure, "pre_aperture": pre_ap,
+        "grasp_aperture": H.grip_aperture(grip.closed, gs), "squeeze": _toy_squeeze(st), "lift": lift,
+        "release_height": release_h, "pitch": float(grip.pitch), "lift_fix": lift_fix,
+        "targets": _jsonable(targets)})
 
 
 def _level_pitch(axis_local, toward_user) -> float:
