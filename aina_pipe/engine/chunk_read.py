@@ -14,6 +14,7 @@ indexing) go through zarr.
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +24,7 @@ import numpy as np
 from aina_pipe.engine.crc import crc32c
 
 _POOL: ThreadPoolExecutor | None = None
+_LOCAL = threading.local()
 
 
 class ChunkDamage(Exception):
@@ -102,34 +104,35 @@ class FrameChunks:
         path = self.file(i)
         try:
             with open(path, "rb", buffering=0) as f:
-                if whole and not self.compressed:
-                    self._read_raw_into(f, dest, path)
-                    return
-                data = f.read()
+                body_len = os.fstat(f.fileno()).st_size - (4 if self.checksummed else 0)
+                if not self.compressed and body_len != chunk_bytes:
+                    raise ChunkDamage(f"{self._key(path)} has the wrong size")
+                body = dest if whole and not self.compressed else _scratch(max(body_len, 0))
+                self._read_checked(f, memoryview(body), path)
         except FileNotFoundError:
             raise ChunkDamage(f"{self._key(path)} is missing") from None
-        body = self._checked_body(memoryview(data), path)
+        if whole and not self.compressed:
+            return
         if self.compressed:
             from numcodecs import blosc
 
             try:
-                if _blosc_sizes(body) != (chunk_bytes, len(body)):
+                if _blosc_sizes(memoryview(body)) != (chunk_bytes, len(body)):
                     raise ChunkDamage(f"{self._key(path)} decompresses to the wrong size")
                 if whole:
                     blosc.decompress(body, dest)
                     return
-                body = memoryview(blosc.decompress(body))
+                body = np.frombuffer(blosc.decompress(body), np.uint8)
             except (RuntimeError, ValueError) as exc:
                 raise ChunkDamage(f"{self._key(path)} does not decompress ({exc})") from None
-        if len(body) != chunk_bytes:
-            raise ChunkDamage(f"{self._key(path)} has the wrong size ({len(body)} bytes, not {chunk_bytes})")
         offset = (a - i * self.chunk) * self.frame_bytes
-        dest[:] = np.frombuffer(body, np.uint8, count=len(dest), offset=offset)
+        dest[:] = body[offset:offset + len(dest)]
 
-    def _read_raw_into(self, f, dest: np.ndarray, path: Path) -> None:
-        """An uncompressed whole chunk read straight into `dest`, then its trailer checked."""
-        view, got, crc = memoryview(dest), 0, 0
-        while got < len(view):  # in pieces that stay in cache for their checksum
+    def _read_checked(self, f, view: memoryview, path: Path) -> None:
+        """The rest of file `f` into `view` (exactly: its body) and then its trailer, the body
+        checksummed in pieces while each is in cache."""
+        got, crc = 0, 0
+        while got < len(view):
             n = f.readinto(view[got:got + _PIECE])
             if not n:
                 break
@@ -137,25 +140,22 @@ class FrameChunks:
                 crc = crc32c(view[got:got + n], crc)
             got += n
         tail = f.read(5)
-        if got != len(dest) or len(tail) != (4 if self.checksummed else 0):
+        if got != len(view) or len(tail) != (4 if self.checksummed else 0):
             raise ChunkDamage(f"{self._key(path)} has the wrong size")
         if self.checksummed and crc.to_bytes(4, "little") != tail:
             raise ChunkDamage(f"{self._key(path)} fails its crc32c checksum")
 
-    def _checked_body(self, data: memoryview, path: Path) -> memoryview:
-        """The chunk's bytes without the trailer, after checking it."""
-        if not self.checksummed:
-            return data
-        if len(data) < 4:
-            raise ChunkDamage(f"{self._key(path)} has the wrong size")
-        body, tail = data[:-4], data[-4:]
-        if crc32c(body).to_bytes(4, "little") != bytes(tail):
-            raise ChunkDamage(f"{self._key(path)} fails its crc32c checksum")
-        return body
-
     def _key(self, path: Path) -> str:
         """The chunk's name in the entry, e.g. depth/c/3/0/0."""
         return f"{self.directory.name}/{path.relative_to(self.directory)}"
+
+
+def _scratch(nbytes: int) -> np.ndarray:
+    """This thread's reusable read buffer, `nbytes` long (no page faults on every chunk)."""
+    buf = getattr(_LOCAL, "buf", None)
+    if buf is None or len(buf) < nbytes:
+        _LOCAL.buf = buf = np.empty(max(nbytes, 1 << 20), np.uint8)
+    return buf[:nbytes]
 
 
 def _blosc_sizes(frame: memoryview) -> tuple[int, int]:
