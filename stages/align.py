@@ -34,10 +34,10 @@ from __future__ import annotations
 
 
 def align(recording, task, ingest, unproject, scene, out, segment=None, scene_segment=None, scene_ingest=None, *,
-          keypoints: str = "landmarks", centroid_frames: int = 3, refine_search_deg: float = 90.0, object_fit: str = "hull",
-          height_from: str = "support_plane", fit_prompts: str = "anchor",
-          head_in_base_m: tuple = (0.15, 0.0, 0.48), doubt_min_yaw_contrast: float = 0.1,
-          doubt_max_object_fit_m: float = 0.015, doubt_max_plane_tilt_deg: float = 2.0):
+          keypoints: str, centroid_frames: int, refine_search_deg: float, object_fit: str,
+          height_from: str, fit_prompts: str,
+          head_in_base_m: tuple, doubt_min_yaw_contrast: float,
+          doubt_max_object_fit_m: float, doubt_max_plane_tilt_deg: float):
     import numpy as np
 
     from aina_pipe.geometry.align import (align_wild_to_scene, alignment_doubts, apply_transform,

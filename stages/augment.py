@@ -37,11 +37,11 @@ VARIANTS = {  # variant -> (train on the in-scene demo, how in-the-wild demos en
 }
 
 
-def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str = "aina", fingertips: str = "robot",
-            num_points: int = 500, obs_frames: int = 10,
-            pred_frames: int = 30, val_fraction: float = 0.1, seed: int = 0, translate_m: tuple = (0.3, 0.3, 0.3),
-            scale: tuple = (0.8, 1.2), yaw_deg: float = 60.0, fingertip_noise_m: float = 0.02,
-            drop_doubtful: bool = True, wild_view: str = "scene"):
+def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str, fingertips: str,
+            num_points: int, obs_frames: int,
+            pred_frames: int, val_fraction: float, seed: int, translate_m: tuple,
+            scale: tuple, yaw_deg: float, fingertip_noise_m: float,
+            drop_doubtful: bool, wild_view: str):
     import numpy as np
 
     from aina_pipe.dataset.augment import AugmentationSpec

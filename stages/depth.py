@@ -11,7 +11,7 @@ VALID, OUTSIDE_OVERLAP, NO_MATCH, TOO_FAR, TOO_NEAR, BAD_FRAME = range(6)
 REASONS = ["valid", "outside overlap", "no stereo match", "beyond max range", "nearer than min range", "frame unusable"]
 
 
-def depth(recording, rectify, disparity, out, *, min_depth_m: float = 0.2, max_depth_m: float = 2.5):
+def depth(recording, rectify, disparity, out, *, min_depth_m: float, max_depth_m: float):
     import numpy as np
 
     from aina_pipe.perception.stereo import depth_from_disparity

@@ -9,15 +9,15 @@ aina_pipe.perception.backends).
 from __future__ import annotations
 
 
-def disparity(recording, rectify, out, *, backend: str = "sgbm", min_depth_m: float = 0.25,
-              max_depth_m: float = 2.5, block_size: int = 7, p1_factor: int = 8, p2_factor: int = 64,
-              uniqueness_ratio: int = 5, speckle_window_size: int = 100, speckle_range: int = 2,
-              lr_check: bool = True, lr_max_diff_px: float = 2.0, lr_check_scale: float = 0.5,
-              fill_holes: bool = False, fill_same_surface_px: float = 1.0,
-              normalize: str = "clahe", clahe_clip: float = 4.0,
-              denoise_sigma_px: float = 0.0, wls: bool = False, wls_lambda: float = 2000.0, wls_sigma: float = 0.8,
-              wls_min_confidence: float = 0.0,
-              weights_path: str | None = None, code_path: str | None = None):
+def disparity(recording, rectify, out, *, backend: str, min_depth_m: float,
+              max_depth_m: float, block_size: int, p1_factor: int, p2_factor: int,
+              uniqueness_ratio: int, speckle_window_size: int, speckle_range: int,
+              lr_check: bool, lr_max_diff_px: float, lr_check_scale: float,
+              fill_holes: bool, fill_same_surface_px: float,
+              normalize: str, clahe_clip: float,
+              denoise_sigma_px: float, wls: bool, wls_lambda: float, wls_sigma: float,
+              wls_min_confidence: float,
+              weights_path: str | None, code_path: str | None):
     import numpy as np
 
     from aina_pipe.perception.stereo import disparity_range, make_matcher

@@ -16,13 +16,14 @@ from __future__ import annotations
 import dataclasses
 
 def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene_segment=None, scene=None, *,
-             episodes: int = 50, start: str = "demo",
-             seed0: int = 100_000, obs: str = "perception",
-             obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 1,
-             horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
-             push_m: float = 0.0, push_radius_m: float = 0.03, hand_orientation_cost: float = 0.0,
-             hand_orientation_follows_object: bool = False, start_object: str = "anchor",
-             push_m_by_task: dict | None = None, videos: int = 2, rerun_episodes: int = 3, jobs: int = 2):
+             episodes: int, start: str,
+             seed0: int, obs: str,
+             obs_noise_m: float, execution: str, execute_steps: int,
+             horizon_s: float, grasp_heuristic: bool, grasp_threshold_m: float,
+             push_m: float, push_radius_m: float, hand_orientation_cost: float,
+             hand_orientation_follows_object: bool, start_object: str,
+             push_m_by_task: dict | None, perception: dict, perception_stride_px: int, videos: int,
+             rerun_episodes: int, jobs: int):
     import json
     import time
 
@@ -42,7 +43,8 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
         horizon_s=horizon_s, grasp_heuristic=grasp_heuristic, grasp_threshold_m=grasp_threshold_m,
         push_m=push_m, push_radius_m=push_radius_m, start=start, hand_orientation_cost=hand_orientation_cost,
         hand_orientation_follows_object=hand_orientation_follows_object, start_object=start_object,
-        push_m_by_task=push_m_by_task, augment=augment, scene=scene, scene_hand=scene_hand))
+        push_m_by_task=push_m_by_task, perception=perception, perception_stride_px=perception_stride_px,
+        augment=augment, scene=scene, scene_hand=scene_hand))
     reference = _prompt_sizes(scene_segment, name) if obs == "perception" else None
     if reference:
         cfg["perception_reference"] = reference
@@ -146,9 +148,9 @@ def _prompt_sizes(scene_segment, task_name: str) -> tuple:
 
 def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execute_steps: int, horizon_s: float,
                    grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
-                   start: str, hand_orientation_cost: float = 0.0, hand_orientation_follows_object: bool = False,
-                   start_object: str = "anchor", push_m_by_task: dict | None = None, augment=None, scene=None,
-                   scene_hand=None):
+                   start: str, hand_orientation_cost: float, hand_orientation_follows_object: bool,
+                   start_object: str, push_m_by_task: dict | None, perception: dict, perception_stride_px: int,
+                   augment=None, scene=None, scene_hand=None):
     """The :class:`~aina_pipe.evaluation.rollout.RolloutConfig` of the evaluate stage's rollout
     parameters (the replay stage runs the same), a clear error naming the task for a bad value.
     ``start="demo"`` takes the start offsets from the training episodes of ``augment``, each
@@ -156,7 +158,9 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
     ``start_object="grasp"`` relative to the object a pick and place picks (the toy; its points in
     each episode, :func:`~aina_pipe.evaluation.replay.training_episodes` ``phases``) where it has one;
     ``hand_orientation_cost`` > 0 the prior's orientation from the in-scene retarget entry
-    (``scene_hand``); ``push_m_by_task`` {task: m} overrides ``push_m`` for the tasks it names."""
+    (``scene_hand``); ``push_m_by_task`` {task: m} overrides ``push_m`` for the tasks it names;
+    ``perception`` ({segment, track, unproject: params}) and ``perception_stride_px`` configure
+    obs=perception (aina_pipe.params.rollout)."""
     import numpy as np
 
     from aina_pipe.evaluation.replay import demo_start_offsets, training_episodes
@@ -194,7 +198,8 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
     try:
         return RolloutConfig(obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
                              horizon_s=horizon_s, grasp_heuristic=grasp_heuristic,
-                             grasp_threshold_m=grasp_threshold_m, push_m=push_m, push_radius_m=push_radius_m, **extra)
+                             grasp_threshold_m=grasp_threshold_m, push_m=push_m, push_radius_m=push_radius_m,
+                             perception=perception, perception_stride_px=perception_stride_px, **extra)
     except ValueError as e:
         raise ValueError(f"task {name}: bad rollout parameter: {e}") from None
 

@@ -17,9 +17,9 @@ from __future__ import annotations
 BACKENDS = ("auto", "recording", "mediapipe", "hamer")
 
 
-def hands2d(recording, ingest, out, *, backend: str = "auto", min_score: float = 0.3,
-            weights_path: str | None = None, code_path: str | None = None, data_path: str | None = None,
-            box_margin: float = 0.0):
+def hands2d(recording, ingest, out, *, backend: str, min_score: float,
+            weights_path: str | None, code_path: str | None, data_path: str | None,
+            box_margin: float):
     import numpy as np
 
     rid = recording["id"]

@@ -25,8 +25,8 @@ from pathlib import Path
 HANDS = ("auto", "mps", "stereo_mediapipe")
 
 
-def ingest(recording, simulate, out, *, rate_hz: float = 10.0, max_frames: int | None = None,
-           rgb_scale: float = 0.25, hands: str = "auto"):
+def ingest(recording, simulate, out, *, rate_hz: float, max_frames: int | None,
+           rgb_scale: float, hands: str):
     kind = recording.get("kind")
     if hands not in HANDS:
         raise ValueError(f"recording {recording['id']}: unknown ingest.hands={hands!r} (available: {', '.join(HANDS)})")

@@ -20,12 +20,12 @@ FRONT_PAIRS = {("slam-front-left", "slam-front-right"), ("camera-slam-left", "ca
 REAL_KINDS = ("aria_vrs",)   # recordings whose calibration may be off (rectify.refine_extrinsics=auto)
 
 
-def rectify(recording, ingest, out, *, focal_scale: float = 1.25, width: int = 512, height: int = 512,
-            min_depth_m: float = 0.25, min_overlap: float = 0.2, dark_level: float = 8.0, saturated_level: float = 247.0,
-            min_contrast: float = 2.0, online_calibration: bool = True, online_max_spread_deg: float = 0.1,
-            refine_extrinsics="auto", refine_frames: int = 8, refine_detector: str = "sift",
-            refine_ratio: float = 0.8, refine_inlier_px: float = 2.0, refine_min_matches: int = 100,
-            refine_max_deg: float = 2.0, refine_focal: bool = False):
+def rectify(recording, ingest, out, *, focal_scale: float, width: int, height: int,
+            min_depth_m: float, min_overlap: float, dark_level: float, saturated_level: float,
+            min_contrast: float, online_calibration: bool, online_max_spread_deg: float,
+            refine_extrinsics, refine_frames: int, refine_detector: str,
+            refine_ratio: float, refine_inlier_px: float, refine_min_matches: int,
+            refine_max_deg: float, refine_focal: bool):
     import numpy as np
 
     from aina_pipe.geometry.rectify import build_stereo_rectification, right_margin_for

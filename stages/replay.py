@@ -34,14 +34,14 @@ attrs ``rollout_config`` the RolloutConfig they ran with (it rebuilds each seed'
 from __future__ import annotations
 
 
-def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, seed0: int = 100_000,
-           episodes: str = "all", obs: str = "oracle", obs_noise_m: float = 0.003, execution: str = "receding",
-           execute_steps: int = 10,
-           horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
-           push_m: float = 0.0, push_radius_m: float = 0.03, start: str = "demo", hand_orientation_cost: float = 0.0,
-           hand_orientation_follows_object: bool = False, start_object: str = "anchor",
-           push_m_by_task: dict | None = None, register: str = "anchor", grasp_reference: str = "cloud",
-           jobs: int = 2):
+def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int, seed0: int,
+           episodes: str, obs: str, obs_noise_m: float, execution: str,
+           execute_steps: int,
+           horizon_s: float, grasp_heuristic: bool, grasp_threshold_m: float,
+           push_m: float, push_radius_m: float, start: str, hand_orientation_cost: float,
+           hand_orientation_follows_object: bool, start_object: str,
+           push_m_by_task: dict | None, perception: dict, perception_stride_px: int, register: str,
+           grasp_reference: str, jobs: int):
     import json
 
     import numpy as np
@@ -66,8 +66,8 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int = 10, 
                          push_m=push_m, push_radius_m=push_radius_m, start=start,
                          hand_orientation_cost=hand_orientation_cost,
                          hand_orientation_follows_object=hand_orientation_follows_object, start_object=start_object,
-                         push_m_by_task=push_m_by_task,
-                         augment=augment,
+                         push_m_by_task=push_m_by_task, perception=perception,
+                         perception_stride_px=perception_stride_px, augment=augment,
                          scene=scene, scene_hand=scene_hand)
     anchor, points = scene_anchor_cloud(task, scene) if scene else (_anchor_index(task), None)
     eps = training_episodes(augment, dt=1.0 / cfg.control_hz, anchor_prompt=anchor, scene_anchor_points=points,

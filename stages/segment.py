@@ -13,17 +13,17 @@ Grounded-SAM 2 from local weights in every view's frame: aina_pipe.perception.ne
 from __future__ import annotations
 
 
-def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=None, *, backend: str = "classical",
-            plane_distance_m: float = 0.008, min_height_m: float = 0.012, max_height_m: float = 0.5,
-            cluster_eps_m: float = 0.02, min_cluster_points: int = 40, min_object_points: int = 120,
-            min_object_extent_m: float = 0.025, dwell_frames: int = 5,
-            contact_radius_m: float = 0.04, place_radius_m: float = 0.12, hand_exclusion_m: float = 0.04,
-            merge_gap_m: float = 0.04, inner_floor_margin_m: float = 0.025, extent_margin_m: float = 0.02,
-            close_px: int = 5, grow_px: int = 50, grabcut_iters: int = 4,
-            code_path: str | None = None, gdino_weights_path: str | None = None, sam2_weights_path: str | None = None,
-            gdino_config: str = "grounding_dino/groundingdino/config/GroundingDINO_SwinT_OGC.py",
-            sam2_config: str = "configs/sam2.1/sam2.1_hiera_l.yaml", box_threshold: float = 0.35,
-            text_threshold: float = 0.25):
+def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=None, *, backend: str,
+            plane_distance_m: float, min_height_m: float, max_height_m: float,
+            cluster_eps_m: float, min_cluster_points: int, min_object_points: int,
+            min_object_extent_m: float, dwell_frames: int,
+            contact_radius_m: float, place_radius_m: float, hand_exclusion_m: float,
+            merge_gap_m: float, inner_floor_margin_m: float, extent_margin_m: float,
+            close_px: int, grow_px: int, grabcut_iters: int,
+            code_path: str | None, gdino_weights_path: str | None, sam2_weights_path: str | None,
+            gdino_config: str,
+            sam2_config: str, box_threshold: float,
+            text_threshold: float):
     import numpy as np
 
     from aina_pipe.perception import segment as S

@@ -14,11 +14,11 @@ scene — marks the points it covers as occluded and carries the object it holds
 from __future__ import annotations
 
 
-def track(recording, ingest, segment, out, rectify=None, triangulate=None, *, backend: str = "lk",
-          num_points: int = 500, grid_px: int = 4, seed: int = 0, window_px: int = 51, levels: int = 3,
-          fb_max_px: float = 1.0, patch_px: int = 15, ncc_min: float = 0.6, redetect_radius_px: int = 24,
-          motion_model: bool = True, motion_ransac_px: float = 3.0, hand_occlusion: bool = True,
-          min_visible_fraction: float = 0.05, weights_path: str | None = None, code_path: str | None = None):
+def track(recording, ingest, segment, out, rectify=None, triangulate=None, *, backend: str,
+          num_points: int, grid_px: int, seed: int, window_px: int, levels: int,
+          fb_max_px: float, patch_px: int, ncc_min: float, redetect_radius_px: int,
+          motion_model: bool, motion_ransac_px: float, hand_occlusion: bool,
+          min_visible_fraction: float, weights_path: str | None, code_path: str | None):
     import numpy as np
 
     from aina_pipe.perception.track import HandSilhouette, LKParams, LKTracker, TrackingError, sample_queries

@@ -11,7 +11,7 @@ dropped (valid = False); both are counted in the attrs. Other landmarks may be N
 from __future__ import annotations
 
 
-def triangulate(recording, ingest, hands2d, out, *, max_gap_frames: int = 3, max_reprojection_px: float = 15.0):
+def triangulate(recording, ingest, hands2d, out, *, max_gap_frames: int, max_reprojection_px: float):
     import numpy as np
 
     from aina_pipe.geometry.triangulate import projection_matrix, reprojection_errors, triangulate_dlt

@@ -12,8 +12,8 @@ triangulated; NaN where the hand is not tracked), fingertips_valid (T,) bool, ha
 from __future__ import annotations
 
 
-def unproject(recording, ingest, track, out, rectify=None, depth=None, triangulate=None, *, fill_radius_px: int = 3,
-              max_gap_frames: int = 3, occlusion_margin_m: float = 0.03, min_visible_fraction: float = 0.05):
+def unproject(recording, ingest, track, out, rectify=None, depth=None, triangulate=None, *, fill_radius_px: int,
+              max_gap_frames: int, occlusion_margin_m: float, min_visible_fraction: float):
     import numpy as np
 
     from aina_pipe.geometry.unproject import unproject_tracks

@@ -11,21 +11,30 @@ so a cached `aina status` does not import Hydra at all. Configs that read the
 environment or the clock (${oc.env:…}, ${now:…}), and configs holding a URL with
 credentials (never written to disk), are composed afresh every time.
 
+A stage that names a ``params_class`` (``module:Class``, a dataclass of ``aina_pipe.params``)
+takes its defaults from that class: the defaults list's ``stage_params`` entry is the class
+defaults of every such stage, which pipeline.yaml then overrides (so its links between stages,
+``${stages.<stage>.params.<param>}``, see every parameter). The resolved params are checked and
+coerced by the class (every parameter present, each of its declared type, range and choices).
+
 Mistakes are one ConfigError line: a malformed YAML file (its name and line), an unknown
-task or stage parameter, a parameter whose value does not have the type of its value in
-pipeline.yaml (a number for a number, a list for a list; null is always accepted).
+task or stage parameter, a parameter of the wrong type or value (``<stage>.<param>``; for a stage
+without a params_class: not the type of its value in pipeline.yaml, null always accepted).
 """
 from __future__ import annotations
 
 import hashlib
 import json
 import os
+import re
 from pathlib import Path
 
 from aina_pipe.engine.redact import has_userinfo, redact_text
 
 PIPELINE_FILE = "pipeline.yaml"
 REGISTRY_DIR = "data_registry"
+STAGE_PARAMS = "stage_params"  # the defaults-list entry holding the params classes' defaults
+_PARAMS_CLASS = re.compile(rb"params_class:\s*['\"]?([\w.]+):")
 
 
 class ConfigError(ValueError):
@@ -65,8 +74,10 @@ def _inputs_digest(root: Path, overrides: list[str]) -> str | None:
     when a file or override uses a resolver that reads the environment or the clock."""
     from importlib import metadata
 
-    h = hashlib.sha256(b"aina-compose-v2\0")
+    h = hashlib.sha256(b"aina-compose-v3\0")
     h.update(Path(__file__).read_bytes())
+    for f in _params_sources(root):
+        h.update(str(f).encode() + b"\0" + f.read_bytes() + b"\0")
     for dist in ("hydra-core", "omegaconf"):
         try:
             h.update(metadata.version(dist).encode())
@@ -82,6 +93,40 @@ def _inputs_digest(root: Path, overrides: list[str]) -> str | None:
         return None
     h.update(json.dumps(overrides).encode())
     return h.hexdigest()
+
+
+def _params_sources(root: Path) -> list[Path]:
+    """The Python files of the packages holding pipeline.yaml's params classes (their defaults
+    enter the composed config), found without importing them."""
+    from importlib.util import find_spec
+
+    try:
+        modules = set(_PARAMS_CLASS.findall((root / PIPELINE_FILE).read_bytes()))
+    except OSError:
+        return []
+    dirs = set()
+    for module in sorted(m.decode() for m in modules):
+        top, *rest = module.split(".")
+        spec = find_spec(top)
+        if spec is None or not spec.submodule_search_locations:
+            continue
+        dirs.add(Path(list(spec.submodule_search_locations)[0]).joinpath(*rest[:-1]))
+    return [f for d in sorted(dirs) for f in sorted(d.glob("*.py"))]
+
+
+def params_classes(pipeline_yaml: dict) -> dict:
+    """{stage: its params class} for the stages of pipeline.yaml that name one."""
+    from aina_pipe.params.base import ParamError, load_class
+
+    out = {}
+    for stage, body in (pipeline_yaml.get("stages") or {}).items():
+        path = (body or {}).get("params_class")
+        if path:
+            try:
+                out[stage] = load_class(str(path))
+            except ParamError as exc:
+                raise ConfigError(f"{PIPELINE_FILE}: stage {stage}: {exc}") from None
+    return out
 
 
 def translate_overrides(overrides: list[str], pipeline_yaml: dict) -> list[str]:
@@ -112,8 +157,14 @@ def translate_overrides(overrides: list[str], pipeline_yaml: dict) -> list[str]:
 
 
 def _check_param_known(stage: str, param: str, body: dict | None) -> None:
-    """An override of a stage parameter pipeline.yaml does not declare is a typo (+ adds one)."""
+    """An override of a stage parameter neither pipeline.yaml nor the stage's params class
+    declares is a typo (+ adds one, to a stage without a params class)."""
     declared = list(((body or {}).get("params") or {}))
+    if (body or {}).get("params_class"):
+        from dataclasses import fields
+
+        cls = params_classes({"stages": {stage: body}})[stage]
+        declared = [f.name for f in fields(cls)] + [p for p in declared if p not in {f.name for f in fields(cls)}]
     if param not in declared:
         known = f"its params: {', '.join(declared)}" if declared else "it declares no params"
         raise ConfigError(f"unknown parameter {stage}.{param} ({known}; +{stage}.{param}=… adds one)")
@@ -135,10 +186,43 @@ def _fits(value, declared) -> bool:
     return True
 
 
-def check_param_types(pipeline_yaml: dict, resolved: dict) -> None:
-    """Every stage parameter must have the type of its value in pipeline.yaml."""
+def check_params(pipeline_yaml: dict, resolved: dict, classes: dict) -> None:
+    """Every stage's resolved params checked and coerced (in place) by its params class."""
+    from aina_pipe.params.base import ParamError
+
+    for stage, cls in classes.items():
+        body = (resolved.get("stages") or {}).get(stage) or {}
+        try:
+            body["params"] = cls.from_config(body.get("params")).to_dict()
+        except ParamError as exc:
+            raise ConfigError(str(exc)) from None
+
+
+def stage_params(root: Path, stage: str, overrides: list[str] = (), **values) -> dict:
+    """One stage's params as `aina run` composes them (pipeline.yaml, its params class, the
+    overrides), then ``values`` over them, checked by the class: what tests and benchmarks that
+    call a stage function directly pass it."""
+    cfg = compose_config(Path(root), list(overrides))
+    params = dict(cfg["stages"][stage].get("params") or {})
+    params.update(values)
+    classes = params_classes(_load_yaml(Path(root) / PIPELINE_FILE, Path(root)) or {})
+    if stage in classes:
+        from aina_pipe.params.base import ParamError
+
+        try:
+            params = classes[stage].from_config(params).to_dict()
+        except ParamError as exc:
+            raise ConfigError(str(exc)) from None
+    return params
+
+
+def check_param_types(pipeline_yaml: dict, resolved: dict, classes: dict | None = None) -> None:
+    """Every parameter of a stage without a params class must have the type of its value in
+    pipeline.yaml."""
     bad = []
     for stage, body in (pipeline_yaml.get("stages") or {}).items():
+        if stage in (classes or {}):
+            continue
         given = ((resolved.get("stages") or {}).get(stage) or {}).get("params") or {}
         for param, declared in ((body or {}).get("params") or {}).items():
             if param in given and not _fits(given[param], declared):
@@ -218,6 +302,8 @@ def _compose_with_hydra(root: Path, overrides: list[str]) -> dict:
     raw = _load_yaml(root / PIPELINE_FILE, root) or {}
     hydra_overrides = translate_overrides(overrides, raw)
     _check_task(root, overrides)
+    classes = params_classes(raw)
+    _store_stage_params(raw, classes)
     try:
         with initialize_config_dir(config_dir=str(root), version_base="1.3", job_name="aina"):
             cfg = compose(config_name=PIPELINE_FILE.removesuffix(".yaml"), overrides=hydra_overrides)
@@ -230,5 +316,21 @@ def _compose_with_hydra(root: Path, overrides: list[str]) -> dict:
     choice = next((o.split("=", 1)[1] for o in reversed(hydra_overrides) if o.startswith(f"{REGISTRY_DIR}@task=")), None)
     if choice and task.get("name") != choice:
         raise ConfigError(f"{REGISTRY_DIR}/{choice}.yaml must say name: {choice} (it says {task.get('name')!r})")
-    check_param_types(raw, resolved)
+    check_params(raw, resolved, classes)
+    check_param_types(raw, resolved, classes)
     return resolved
+
+
+def _store_stage_params(raw: dict, classes: dict) -> None:
+    """Register the params classes' defaults as the config ``stage_params``, which pipeline.yaml's
+    defaults list must name before ``_self_`` when a stage has a params class."""
+    if not classes:
+        return
+    from hydra.core.config_store import ConfigStore
+
+    listed = [d for d in raw.get("defaults") or [] if d == STAGE_PARAMS]
+    if not listed:
+        raise ConfigError(f"{PIPELINE_FILE}: stages name a params_class, so its defaults list must hold "
+                          f"'- {STAGE_PARAMS}' before '- _self_'")
+    node = {"stages": {stage: {"params": cls.defaults()} for stage, cls in classes.items()}}
+    ConfigStore.instance().store(name=STAGE_PARAMS, node=node)

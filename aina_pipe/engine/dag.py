@@ -45,6 +45,7 @@ class StageSpec:
     versions: tuple[str, ...] = ()  # third-party distributions whose version changes results
     viz: str | None = None          # "module:function" logging an entry to Rerun
     task_fields: tuple[str, ...] | None = None  # registry fields the stage reads (None: the whole record)
+    params_class: str | None = None  # "module:Class" whose defaults and checks the params went through
 
     @property
     def module(self) -> str:
@@ -208,7 +209,8 @@ class TaskFields(dict):
 def _parse_stage(name: str, body: dict) -> StageSpec:
     check_name("stage", name)
     where = f"stage {name!r} in pipeline.yaml"
-    unknown = set(body) - {"fn", "per", "inputs", "params", "roles", "source", "versions", "viz", "task_fields"}
+    unknown = set(body) - {"fn", "per", "inputs", "params", "roles", "source", "versions", "viz", "task_fields",
+                          "params_class"}
     if unknown:
         raise PipelineError(f"{where}: unknown field(s) {sorted(unknown)}")
     fn = body.get("fn")
@@ -238,7 +240,8 @@ def _parse_stage(name: str, body: dict) -> StageSpec:
     return StageSpec(name=name, fn=fn, per=per, inputs=tuple(inputs), params=dict(params),
                      roles=_as_tuple(body.get("roles"), f"{where}: roles"),
                      source=body.get("source"), versions=_as_tuple(body.get("versions"), f"{where}: versions") or (),
-                     viz=body.get("viz"), task_fields=_as_tuple(body.get("task_fields"), f"{where}: task_fields"))
+                     viz=body.get("viz"), task_fields=_as_tuple(body.get("task_fields"), f"{where}: task_fields"),
+                     params_class=body.get("params_class"))
 
 
 def _toposort(specs: dict[str, StageSpec]) -> dict[str, StageSpec]:

@@ -30,6 +30,7 @@ def _strip_docstrings(tree: ast.AST) -> ast.AST:
 
 
 DISPLAY_ONLY_FUNCTIONS = frozenset({"visualize"})
+_INFO_VERSION = 2  # of the memoised per-file record (2: signatures mark required keyword-only parameters)
 
 
 def _result_relevant(tree: ast.Module) -> ast.Module:
@@ -49,7 +50,8 @@ def normalised_ast_hash(source: str, filename: str = "<src>") -> str:
 
 
 def _signature(fn: ast.FunctionDef) -> list[tuple[str, str | None]]:
-    """[(parameter, type of its literal default or None)], '**' for a **kwargs catch-all."""
+    """[(parameter, type of its literal default or None; "required" for a keyword-only one without
+    a default)], '**' for a **kwargs catch-all."""
     a = fn.args
     positional = [*a.posonlyargs, *a.args]
     defaults: dict[str, ast.expr] = dict(zip([p.arg for p in positional][len(positional) - len(a.defaults):], a.defaults))
@@ -57,7 +59,9 @@ def _signature(fn: ast.FunctionDef) -> list[tuple[str, str | None]]:
     out = []
     for p in (*positional, *a.kwonlyargs):
         d = defaults.get(p.arg)
-        out.append((p.arg, type(d.value).__name__ if isinstance(d, ast.Constant) and d.value is not None else None))
+        kind = type(d.value).__name__ if isinstance(d, ast.Constant) and d.value is not None else None
+        required = p in a.kwonlyargs and p.arg not in defaults
+        out.append((p.arg, "required" if required else kind))
     if a.kwarg:
         out.append(("**", None))
     return out
@@ -135,7 +139,7 @@ class CodeFingerprinter:
         st = os.stat(path)
         rel = str(path.relative_to(self.root))
         info = self._memo.get(rel)
-        if info and info["size"] == st.st_size and info["mtime_ns"] == st.st_mtime_ns and "stage_hash" in info:
+        if info and info["size"] == st.st_size and info["mtime_ns"] == st.st_mtime_ns and info.get("v") == _INFO_VERSION:
             self._infos[module] = info
             return info
         source = path.read_text()
@@ -146,7 +150,7 @@ class CodeFingerprinter:
         full_imports = self._imports(tree, module, is_package)
         stage_tree = _result_relevant(tree)
         info = {
-            "size": st.st_size, "mtime_ns": st.st_mtime_ns,
+            "v": _INFO_VERSION, "size": st.st_size, "mtime_ns": st.st_mtime_ns,
             "hash": full_hash, "imports": full_imports,
             "stage_hash": _dump_hash(stage_tree), "stage_imports": self._imports(stage_tree, module, is_package),
             "functions": functions,
@@ -180,7 +184,8 @@ class CodeFingerprinter:
         return [a for a, _ in self._signature(module, function)]
 
     def function_defaults(self, module: str, function: str) -> dict[str, str]:
-        """{parameter: type name of its literal default} ("float", "int", ...)."""
+        """{parameter: type name of its literal default} ("float", "int", ...; "required": keyword-only
+        without a default)."""
         return {a: t for a, t in self._signature(module, function) if t}
 
     def _signature(self, module: str, function: str) -> list:

@@ -17,6 +17,7 @@ from aina_pipe.engine.keys import canonical, key_of
 from aina_pipe.engine.store import Store, brief, write_json_atomic
 
 _VERSIONS: dict[str, str] = {}
+_CONTEXT = ("recording", "task", "out")  # what the engine passes a stage besides its inputs and params
 
 
 def package_version(dist: str, project_root: Path | None = None) -> str:
@@ -162,6 +163,12 @@ class Planner:
             return PlannedNode(node, None, None, deps=deps, error=(
                 f"stage {spec.name}: {spec.fn} takes no argument(s) {unknown} (its arguments: {sorted(accepted)})"))
         defaults = self.code.function_defaults(spec.module, spec.function)
+        missing = sorted(a for a, t in defaults.items()
+                         if t == "required" and a not in spec.params and a not in inputs and a not in _CONTEXT)
+        if missing:
+            return PlannedNode(node, None, None, deps=deps, error=(
+                f"stage {spec.name}: {spec.fn} needs parameter(s) {missing} that neither pipeline.yaml nor a "
+                f"params_class gives"))
         params = {k: _coerce(v, defaults.get(k)) for k, v in spec.params.items()}
         context = {}
         if "recording" in args and spec.per == "recording":

@@ -5,14 +5,14 @@ First step (after the settle): both cameras' depth (mm-quantised, 0 = invalid, a
 stores it) is lifted to the base frame with the robot's own pixels removed (self-filtering: the
 robot renders its model at its measured joints, as a real system masks itself from its
 URDF), the support plane is fitted, the objects standing on it are clustered
-(``aina_pipe.perception.segment``: the segment stage's functions and defaults), each prompt is
+(``aina_pipe.perception.segment``: the segment stage's functions and parameters), each prompt is
 given the cluster whose size is nearest the one the in-scene demo's segmentation measured for
 it (``reference``: prompt → extent in m; without one, a single-prompt task takes the largest
 cluster), and masks are grown by GrabCut. Query points are sampled on the masks and split over
 the views as the track stage does. Every step: LK tracking in each view
 (:class:`~aina_pipe.perception.track.LKTrack`) and the depth lift
 (:class:`~aina_pipe.geometry.unproject.TrackLifter`), with the track and unproject stages'
-defaults; points the robot occludes keep their last position, as the dataset's do. Points
+parameters (:class:`PerceptionParams`); points the robot occludes keep their last position, as the dataset's do. Points
 with no 3D position yet are masked out of the policy's input.
 
 Frames: base frame (m); pixels of each camera's 640 x 480 image.
@@ -23,36 +23,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from aina_pipe.params.segment import SegmentParams
+from aina_pipe.params.track import TrackParams
+from aina_pipe.params.unproject import UnprojectParams
 from aina_pipe.perception.segment import SegmentationError
 
 
 @dataclass(frozen=True)
 class PerceptionParams:
-    """The segment / track / unproject stages' defaults (pipeline.yaml), but for the stride."""
+    """The closed loop's perception: the segment / track / unproject stages' parameters (the
+    evaluate stage's ``perception``, which pipeline.yaml links to theirs) and the stride of the
+    plane fit and clustering (``stride_px``: every 2nd pixel is 4x faster than the stage's every pixel)."""
 
-    plane_distance_m: float = 0.008
-    min_height_m: float = 0.012
-    max_height_m: float = 0.5
-    cluster_eps_m: float = 0.02
-    min_cluster_points: int = 40
-    min_object_points: int = 300
-    min_object_extent_m: float = 0.04
-    merge_gap_m: float = 0.04
-    close_px: int = 5
-    grow_px: int = 50
-    grabcut_iters: int = 4
-    grid_px: int = 4
-    seed: int = 0
-    window_px: int = 51
-    levels: int = 3
-    fb_max_px: float = 1.0
-    patch_px: int = 15
-    ncc_min: float = 0.6
-    redetect_radius_px: int = 24
-    fill_radius_px: int = 3
-    max_gap_frames: int = 3
-    occlusion_margin_m: float = 0.03
-    segment_stride_px: int = 2  # the plane fit and clusters from every 2nd pixel (the stage: every pixel; 4x faster)
+    segment: SegmentParams
+    track: TrackParams
+    unproject: UnprojectParams
+    stride_px: int
+
+    @classmethod
+    def from_config(cls, perception: dict | None, stride_px: int) -> "PerceptionParams":
+        """From ``{segment, track, unproject: params}`` (None: those stages' defaults)."""
+        p = perception or {}
+        return cls(SegmentParams.from_config(p.get("segment")), TrackParams.from_config(p.get("track")),
+                   UnprojectParams.from_config(p.get("unproject")), int(stride_px))
 
 
 class CameraObserver:
@@ -61,8 +54,8 @@ class CameraObserver:
     prompt (index into ``prompts``)."""
 
     def __init__(self, sim, n_points: int, rng: np.random.Generator, *, reference: dict | None = None,
-                 params: PerceptionParams = PerceptionParams()):
-        from aina_pipe.perception.track import LKParams, LKTracker
+                 params: PerceptionParams):
+        from aina_pipe.perception.track import LKTracker, lk_params
         from aina_pipe.sim.cameras import make_table_rgbd_pair
 
         cfg = sim.config
@@ -72,9 +65,7 @@ class CameraObserver:
         self.is_robot[_robot_bodies(sim.model) + 1] = True
         frames = [self._render(c) for c in self.cameras]
         masks = self._segment(frames, list(sim.prompts), reference)
-        self._start_tracks(frames, masks, n_points, LKTracker(LKParams(
-            window_px=params.window_px, levels=params.levels, fb_max_px=params.fb_max_px, patch_px=params.patch_px,
-            ncc_min=params.ncc_min, redetect_radius_px=params.redetect_radius_px)))
+        self._start_tracks(frames, masks, n_points, LKTracker(lk_params(params.track.to_dict())))
         self._first = frames
 
     def _render(self, cam):
@@ -93,10 +84,10 @@ class CameraObserver:
         """Masks (V, K, H, W) bool of the prompts in the first frame of each view."""
         from aina_pipe.perception import segment as S
 
-        p = self.p
+        p, stride = self.p.segment, self.p.stride_px
         pts, pix = [], []
         for vi, (cam, (_, depth, _)) in enumerate(zip(self.cameras, frames)):
-            P, uv = S.depth_to_world(depth, cam.K, cam.T_base_camera, stride=p.segment_stride_px)
+            P, uv = S.depth_to_world(depth, cam.K, cam.T_base_camera, stride=stride)
             pts.append(P)
             pix.append(np.c_[uv, np.full(len(uv), vi)])
         points, pixels = np.concatenate(pts), np.concatenate(pix)
@@ -114,7 +105,7 @@ class CameraObserver:
         from aina_pipe.geometry.unproject import TrackLifter
         from aina_pipe.perception.track import TrackingError, sample_queries
 
-        p = self.p
+        p, lift = self.p.track, self.p.unproject
         seen = [vi for vi in range(len(frames)) if masks[vi].any(axis=(1, 2)).all()]
         seen = seen or [vi for vi in range(len(frames)) if masks[vi].any()]
         if not seen:
@@ -125,8 +116,8 @@ class CameraObserver:
             keep = masks[vi].any(axis=(1, 2))
             q, owner = sample_queries(masks[vi][keep], share, seed=p.seed + vi, grid_px=p.grid_px)
             owners.append(np.flatnonzero(keep)[owner])
-            lifter = TrackLifter(share, fill_radius_px=p.fill_radius_px, max_gap=p.max_gap_frames,
-                                 occlusion_margin_m=p.occlusion_margin_m)
+            lifter = TrackLifter(share, fill_radius_px=lift.fill_radius_px, max_gap=lift.max_gap_frames,
+                                 occlusion_margin_m=lift.occlusion_margin_m)
             self.views.append((vi, tracker.start(frames[vi][0], q, owners[-1]), lifter))
         self.prompt_of_point = np.concatenate(owners).astype(np.int64)
 
@@ -144,8 +135,9 @@ class CameraObserver:
         return np.concatenate(pts), np.concatenate(vis)
 
 
-def name_clusters_by_size(clusters, prompts: list[str], reference: dict | None, *, min_points: int = 300,
-                          min_extent_m: float = 0.04) -> dict[str, int]:
+def name_clusters_by_size(clusters, prompts: list[str], reference: dict | None, *,
+                          min_points: int = SegmentParams.min_object_points,
+                          min_extent_m: float = SegmentParams.min_object_extent_m) -> dict[str, int]:
     """prompt → cluster index: the assignment (each cluster once) whose extents are nearest, in
     log ratio, to ``reference`` {prompt: extent m} (the in-scene demo's segmentation); without a
     reference a single prompt takes the cluster with the most points. Clusters below

@@ -66,11 +66,11 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from aina_pipe.params.rollout import OBSERVATIONS, RolloutParams
 from aina_pipe.sim.cameras import renderers_freed
 
 
 EVAL_STREAM = 0xE7A1  # separates evaluation seeds from the recordings' seed streams
-OBSERVATIONS = ("oracle", "oracle_surface", "perception")
 STARTS = ("above_table", "demo")
 VISIBLE_CANDIDATES = 8  # oracle: surface points sampled per observed point, before the visibility test
 VISIBLE_TOL_M = 0.006   # a ray from the camera must hit within this of the point for it to count as seen
@@ -80,6 +80,9 @@ SUCCESS, HORIZON = "success", "horizon"
 POLICY_ERROR, BAD_SHAPE, NAN_PREDICTION = "policy_error", "bad_prediction_shape", "nan_prediction"
 IK_ERROR, IK_UNREACHABLE, PHYSICS_UNSTABLE = "ik_error", "ik_unreachable", "physics_unstable"
 PERCEPTION_ERROR = "perception_error"
+
+
+_STAGE = RolloutParams  # the rollout settings the evaluate / replay stages expose: their defaults live there
 
 
 @dataclass(frozen=True)
@@ -105,20 +108,20 @@ class RolloutConfig:
     ``anchor_prompt``; the toy's demos start relative to the toy they pick, not the bowl).
     """
 
-    horizon_s: float = 15.0
+    horizon_s: float = _STAGE.horizon_s
     control_hz: float = 10.0
-    obs: str = "oracle"
+    obs: str = "oracle"  # the fast observation; the evaluate / replay stages pass theirs
     n_points: int = 500
-    obs_noise_m: float = 0.003
+    obs_noise_m: float = _STAGE.obs_noise_m
     obs_frames: int = 10
-    execution: str = "receding"
-    execute_steps: int = 1
+    execution: str = _STAGE.execution
+    execute_steps: int = _STAGE.execute_steps
     ensemble_decay: float = 0.01
-    grasp_heuristic: bool = True
-    grasp_threshold_m: float = 0.05
+    grasp_heuristic: bool = _STAGE.grasp_heuristic
+    grasp_threshold_m: float = _STAGE.grasp_threshold_m
     grasp_gain: float = 0.3
-    push_m: float = 0.0
-    push_radius_m: float = 0.03
+    push_m: float = _STAGE.push_m
+    push_radius_m: float = _STAGE.push_radius_m
     push_window_s: float = 0.5
     unreachable_m: float = 0.08
     unreachable_s: float = 2.0
@@ -131,12 +134,12 @@ class RolloutConfig:
     table_center_xy: tuple[float, float] = (0.55, 0.0)
     scene_yaw: float = -math.pi / 2
     start_clearance_m: float = 0.30
-    start: str = "above_table"
+    start: str = "above_table"  # needs no training episodes; the stages pass theirs ("demo" + start_offsets)
     start_offsets: tuple | None = None
     start_max_residual_m: float = 0.015
     park_offset_m: tuple[float, float, float] = (-2.0, 0.0, 0.5)
     ik_weighting: str = "uniform"
-    hand_orientation_cost: float = 0.0
+    hand_orientation_cost: float = 0.0  # off: > 0 needs hand_orientation, which the stages derive and pass
     hand_orientation: tuple | None = None
     hand_orientation_reference: tuple | None = None
     anchor_prompt: int = 0
@@ -145,6 +148,8 @@ class RolloutConfig:
     far_weight: float = 0.05
     contact_thumb: bool = False
     perception_reference: tuple | None = None
+    perception: dict | None = None  # obs=perception: {segment, track, unproject: params}; None = their defaults
+    perception_stride_px: int = _STAGE.perception_stride_px
 
     def __post_init__(self):
         if self.obs not in OBSERVATIONS:
@@ -582,13 +587,14 @@ def run_episode(task: str, policy: Policy | Callable, seed: int, config: Rollout
     observer, reason, detail = None, HORIZON, ""
     point_prompt = sim.point_prompt
     if cfg.obs == "perception":
-        from aina_pipe.evaluation.perception import CameraObserver
+        from aina_pipe.evaluation.perception import CameraObserver, PerceptionParams
         from aina_pipe.perception.segment import SegmentationError
         from aina_pipe.perception.track import TrackingError
 
         try:
             observer = CameraObserver(sim, cfg.n_points, rngs["obs"],
-                                      reference=dict(cfg.perception_reference) if cfg.perception_reference else None)
+                                      reference=dict(cfg.perception_reference) if cfg.perception_reference else None,
+                                      params=PerceptionParams.from_config(cfg.perception, cfg.perception_stride_px))
             point_prompt = observer.prompt_of_point
         except (SegmentationError, TrackingError, ValueError) as e:
             reason, detail = PERCEPTION_ERROR, f"{type(e).__name__}: {e}"

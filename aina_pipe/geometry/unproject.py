@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from aina_pipe.params.unproject import UnprojectParams as _UNP  # the unproject stage's: the defaults here
+
 FILL_NONE, FILL_SPACE, FILL_TIME = 0, 1, 2
 
 
@@ -62,7 +64,8 @@ class TrackLifter:
     where the point was is an occluder in front of it, not the point. Points keep their last
     known position while unseen (NaN before the first)."""
 
-    def __init__(self, n: int, *, fill_radius_px: int = 3, max_gap: int = 3, occlusion_margin_m: float = 0.03):
+    def __init__(self, n: int, *, fill_radius_px: int = _UNP.fill_radius_px, max_gap: int = _UNP.max_gap_frames,
+                 occlusion_margin_m: float = _UNP.occlusion_margin_m):
         self.fill_radius_px, self.max_gap, self.occlusion_margin_m = fill_radius_px, max_gap, occlusion_margin_m
         self.last = np.full((n, 3), np.nan)
         self.last_t = np.full(n, -10**9)

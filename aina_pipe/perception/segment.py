@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from aina_pipe.params.segment import SegmentParams as _SEG  # the segment stage's parameters: the defaults here
+
 
 class SegmentationError(ValueError):
     """A prompt could not be matched to any object (per recording)."""
@@ -53,7 +55,7 @@ def depth_to_world(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, st
     return lift_pixels(uv, z[ok], K, T_world_cam), uv
 
 
-def fit_support_plane(points: np.ndarray, *, distance_m: float = 0.008, max_tilt_deg: float = 15.0,
+def fit_support_plane(points: np.ndarray, *, distance_m: float = _SEG.plane_distance_m, max_tilt_deg: float = 15.0,
                       tries: int = 10, min_inliers: int = 500, floor_gap_m: float = 0.3, floor_ratio: float = 0.25,
                       seed: int = 0):
     """The support surface: the largest near-horizontal plane (:func:`ransac_plane`) among the
@@ -122,9 +124,10 @@ def ransac_plane(points: np.ndarray, distance_m: float, rng: np.random.Generator
 
 
 def objects_on_plane(points: np.ndarray, pixels: np.ndarray, normal: np.ndarray, d: float, inliers: np.ndarray, *,
-                     min_height_m: float = 0.012, max_height_m: float = 0.5, footprint_margin_m: float = 0.03,
-                     eps_m: float = 0.02, min_points: int = 30, exclude: np.ndarray | None = None,
-                     exclude_radius_m: float = 0.04) -> list[Cluster]:
+                     min_height_m: float = _SEG.min_height_m, max_height_m: float = _SEG.max_height_m,
+                     footprint_margin_m: float = 0.03, eps_m: float = _SEG.cluster_eps_m,
+                     min_points: int = _SEG.min_cluster_points, exclude: np.ndarray | None = None,
+                     exclude_radius_m: float = _SEG.hand_exclusion_m) -> list[Cluster]:
     """Clusters (DBSCAN) of the points between min and max height above the plane, inside the
     plane inliers' footprint (their xy bounding box + margin), away from ``exclude`` points
     (e.g. the hand's landmarks)."""
@@ -175,10 +178,11 @@ def first_sustained(mask: np.ndarray, frames: int) -> int | None:
     return None
 
 
-def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.ndarray, *, contact_radius_m: float = 0.04,
-                  place_radius_m: float = 0.12, hints: dict | None = None, merge_gap_m: float | None = None,
-                  min_extent_m: float = 0.03, min_object_points: int = 800,
-                  dwell_frames: int = 5) -> dict[str, dict]:
+def name_clusters(clusters: list[Cluster], prompts: list[str], fingertips: np.ndarray, *,
+                  contact_radius_m: float = _SEG.contact_radius_m, place_radius_m: float = _SEG.place_radius_m,
+                  hints: dict | None = None, merge_gap_m: float | None = None,
+                  min_extent_m: float = _SEG.min_object_extent_m, min_object_points: int = _SEG.min_object_points,
+                  dwell_frames: int = _SEG.dwell_frames) -> dict[str, dict]:
     """Which cluster each prompt names (see the module docstring). The first prompt: the object
     the fingertips first stay in contact with for ``dwell_frames`` frames (a hand passing over a
     distractor does not count); each later prompt: among the rest, the place the hand lingers
@@ -346,10 +350,12 @@ def _joined(clusters: list[Cluster], index: int, members: set[int]) -> Cluster:
 
 
 def prompt_masks(images: list[np.ndarray], points: np.ndarray, pixels: np.ndarray, objects: list[Cluster], *,
-                 background_gap_m: float = 0.04, close_px: int = 5, grow_px: int = 25,
-                 grabcut_iters: int = 4, min_pixels: int = 10, plane: tuple[np.ndarray, float] | None = None,
-                 min_height_m: float = 0.012, inner_floor_margin_m: float = 0.025,
-                 cameras: list[tuple[np.ndarray, np.ndarray]] | None = None, extent_margin_m: float = 0.02) -> np.ndarray:
+                 background_gap_m: float = _SEG.merge_gap_m, close_px: int = _SEG.close_px,
+                 grow_px: int = _SEG.grow_px, grabcut_iters: int = _SEG.grabcut_iters, min_pixels: int = 10,
+                 plane: tuple[np.ndarray, float] | None = None, min_height_m: float = _SEG.min_height_m,
+                 inner_floor_margin_m: float = _SEG.inner_floor_margin_m,
+                 cameras: list[tuple[np.ndarray, np.ndarray]] | None = None,
+                 extent_margin_m: float = _SEG.extent_margin_m) -> np.ndarray:
     """Masks (V, K, H, W) bool of ``objects`` (K clusters, pixels (n, 3) u, v, view) in each
     view's ``images``. ``points`` (M, 3) / ``pixels`` (M, 3) are every pixel with depth: those
     farther than ``background_gap_m`` from an object's points — other objects, the floor beyond
@@ -434,8 +440,9 @@ def inside_footprint(xy: np.ndarray, footprint_xy: np.ndarray, margin_m: float) 
     return (xy @ eq[:, :2].T + eq[:, 2]).max(axis=1) <= -margin_m
 
 
-def cluster_mask(cluster: Cluster, image: np.ndarray, background: np.ndarray, *, close_px: int = 5,
-                 grow_px: int = 25, grabcut_iters: int = 4) -> np.ndarray:
+def cluster_mask(cluster: Cluster, image: np.ndarray, background: np.ndarray, *,
+                 close_px: int = _SEG.close_px, grow_px: int = _SEG.grow_px,
+                 grabcut_iters: int = _SEG.grabcut_iters) -> np.ndarray:
     """(H, W) bool mask of a cluster: its pixels (closed, holes filled) grown by GrabCut over the
     image to the parts stereo left without depth (e.g. a face only one camera sees well), and
     trimmed by it at their rim (depth spread onto the background by block matching).

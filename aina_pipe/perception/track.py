@@ -19,12 +19,14 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from aina_pipe.params.track import TrackParams as _TRK  # the track stage's parameters: the defaults here
+
 
 class TrackingError(ValueError):
     """Tracking cannot start or produced nothing usable (per recording)."""
 
 
-def sample_queries(masks: np.ndarray, n: int, *, seed: int = 0, grid_px: int = 4, erode_px: int = 3):
+def sample_queries(masks: np.ndarray, n: int, *, seed: int = _TRK.seed, grid_px: int = _TRK.grid_px, erode_px: int = 3):
     """``n`` query points spread over the prompts' masks (K, H, W) bool: n // K per prompt (the
     remainder to the first ones), drawn without replacement from each eroded mask on a
     ``grid_px`` grid (AINA's 4 px), repeated only when a mask has fewer grid points than its share.
@@ -55,19 +57,22 @@ def sample_queries(masks: np.ndarray, n: int, *, seed: int = 0, grid_px: int = 4
 
 @dataclass(frozen=True)
 class LKParams:
-    window_px: int = 21
-    levels: int = 3
-    fb_max_px: float = 1.0        # forward–backward disagreement above this = lost
-    patch_px: int = 11            # appearance template side
-    ncc_min: float = 0.75         # template match needed to stay / become visible again
-    redetect_radius_px: int = 24  # search radius around the neighbour-predicted position
+    """The LK tracker's settings: those the track stage exposes default to its parameters
+    (aina_pipe.params.track, documented there), the rest are the tracker's own."""
+
+    window_px: int = _TRK.window_px
+    levels: int = _TRK.levels
+    fb_max_px: float = _TRK.fb_max_px
+    patch_px: int = _TRK.patch_px
+    ncc_min: float = _TRK.ncc_min
+    redetect_radius_px: int = _TRK.redetect_radius_px
     redetect_ncc_min: float = 0.8  # template match needed to come back (stricter than to stay)
     redetect_margin: float = 0.1  # ... and by this much better than any other place in the window
     neighbours: int = 8
     anchor: bool = True           # refine each step against the query frame (LK from it, no drift)
     anchor_max_px: float = 3.0    # accept the anchored position only this close to the step's estimate (px)
-    motion_model: bool = True     # an object's points follow one motion from the query frame (RANSAC)
-    motion_ransac_px: float = 3.0  # a visible point further than this from its object's motion has drifted
+    motion_model: bool = _TRK.motion_model
+    motion_ransac_px: float = _TRK.motion_ransac_px
     motion_min_points: int = 6    # visible points needed to fit an object's motion
     homography_min_points: int = 40  # a homography from this many visible points, an affine map below
     carry_radius_px: float = 60.0  # an object this close to the hand (median, px) may move with it ...
