@@ -6,6 +6,7 @@
     aina ls [STAGE] | aina show STAGE ITEM | aina verify | aina gc | aina history STAGE
     aina inspect STAGE [ITEM] [--spawn | --serve] [--out FILE.rrd]
     aina export lerobot [training | robot] [key=value ...]
+    aina params [STAGE] [key=value ...] [--json]
 
 Overrides are Hydra's (`task=drawer`, `track.num_points=300`, `cache.dir=/data/aina`).
 Heavy libraries are imported only by the commands that need them.
@@ -228,6 +229,46 @@ def cmd_history(args) -> int:
     for r in rows[-args.last:]:
         table.add_row(_t.strftime("%Y-%m-%d %H:%M:%S", _t.localtime(r["time"])), r["run_id"], r["stage"], r["item"],
                       r["status"], f"{r['seconds']:.3f}", f"{r['peak_rss_mb']:.0f}", r["host"])
+    _console().print(table)
+    return 0
+
+
+# -- params ------------------------------------------------------------------------------
+def cmd_params(args) -> int:
+    """A stage's parameters: type, value under the overrides, default (where it differs), help."""
+    from aina_pipe.engine.config import PIPELINE_FILE, _load_yaml, compose_config, find_project_root, params_classes
+    from aina_pipe.params import describe
+
+    plain, overrides = _split_positional(args.args, 1, ("STAGE",))
+    root = find_project_root()
+    classes = params_classes(_load_yaml(root / PIPELINE_FILE, root) or {})
+    if not plain:
+        rows = [{"stage": st, "params_class": f"{c.__module__}:{c.__name__}", "params": len(describe(c))}
+                for st, c in classes.items()]
+        if args.json:
+            print(json.dumps(rows, indent=1))
+        else:
+            print("\n".join(f"{r['stage']:<18} {r['params']:>3} params  {r['params_class']}" for r in rows))
+            print("aina params STAGE lists one stage's")
+        return 0
+    stage = plain[0]
+    if stage not in classes:
+        raise SystemExit(f"aina params: no stage {stage!r} with a params_class (stages: {', '.join(classes)})")
+    values = compose_config(root, overrides)["stages"][stage]["params"]
+    rows = describe(classes[stage], values)
+    if args.json:
+        print(json.dumps(rows, indent=1, default=str))
+        return 0
+    from rich.table import Table
+
+    table = Table(title=f"{stage} · {classes[stage].__module__}:{classes[stage].__name__}", show_lines=False)
+    for col in ("param", "type", "value", "help"):
+        table.add_column(col, overflow="fold")
+    for r in rows:
+        value = json.dumps(r["value"], default=str)
+        if r["value"] != r["default"]:
+            value += f"  (default {json.dumps(r['default'], default=str)})"
+        table.add_row(r["name"], r["type"], value, r["doc"])
     _console().print(table)
     return 0
 
@@ -573,6 +614,9 @@ def build_parser() -> argparse.ArgumentParser:
     x = add("export", cmd_export, "the task's training set and robot episodes as LeRobot datasets (cached stages)",
             "lerobot [training|robot] [overrides]")
     x.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    pa = add("params", cmd_params, "a stage's parameters: type, value, default and help (no STAGE: the stages)",
+             "[STAGE] [overrides]")
+    pa.add_argument("--json", action="store_true")
     return p
 
 

@@ -167,7 +167,9 @@ def _check_param_known(stage: str, param: str, body: dict | None) -> None:
         declared = [f.name for f in fields(cls)] + [p for p in declared if p not in {f.name for f in fields(cls)}]
     if param not in declared:
         known = f"its params: {', '.join(declared)}" if declared else "it declares no params"
-        raise ConfigError(f"unknown parameter {stage}.{param} ({known}; +{stage}.{param}=… adds one)")
+        hint = f"; `aina params {stage}` lists them" if (body or {}).get("params_class") else \
+            f"; +{stage}.{param}=… adds one"
+        raise ConfigError(f"unknown parameter {stage}.{param} ({known}{hint})")
 
 
 def _fits(value, declared) -> bool:
