@@ -33,6 +33,15 @@ def repo_project(root: Path, task: str, registry: str) -> Path:
     return root
 
 
+def stage_params(stage: str, *overrides: str, **values) -> dict:
+    """The params `aina run` passes `stage` in this checkout (pipeline.yaml composed with its
+    params class and `overrides`, e.g. "task=toy"), `values` over them, checked by the class:
+    what a test that calls a stage function directly gives it."""
+    from aina_pipe.engine.config import stage_params as composed
+
+    return composed(REPO, stage, list(overrides), **values)
+
+
 def make_raw(project: Path, frames: int = 12, points: int = 40) -> dict[str, np.ndarray]:
     raw = {}
     (project / "raw").mkdir(exist_ok=True)

@@ -31,12 +31,17 @@ class FakeEntry:
 
 
 def run_stage(fn, tmp: Path, **inputs) -> tuple[FakeEntry, dict]:
-    """Call a stage function with the real EntryWriter; return its output as an entry + attrs."""
+    """Call a stage function (of stages/<stage>.py) with the real EntryWriter and the params `aina run`
+    gives it, the keyword arguments that are params over them; return its output as an entry + attrs."""
+    from conftest import stage_params
+
     from aina_pipe.engine.writer import EntryWriter
 
+    params = stage_params(fn.__module__.rpartition(".")[2])
+    params = stage_params(fn.__module__.rpartition(".")[2], **{k: v for k, v in inputs.items() if k in params})
     tmp.mkdir(parents=True, exist_ok=True)
     out = EntryWriter(tmp, checkpoint_dir=tmp.with_name(tmp.name + ".checkpoint"))
-    fn(out=out, **inputs)
+    fn(out=out, **{**inputs, **params})
     out.finish()
     g = zarr.open_group(str(tmp), mode="r")
     arrays = {k: g[k][...] for k in g.array_keys()}

@@ -4,34 +4,43 @@ import pytest
 
 from aina_pipe.evaluation.ablation import PAPER, VARIANT_ROWS, ablation_markdown
 from stages.augment import VARIANTS
+from conftest import stage_params
 from stages.evaluate import evaluate
 from stereo_fixtures import FakeEntry
+
+from aina_pipe.engine.config import ConfigError
+
+
+def _evaluate(task, train, **values):
+    """The evaluate stage on the params `aina run` gives it, ``values`` over them."""
+    inputs = {k: values.pop(k) for k in ("scene_segment", "scene_hand", "scene") if k in values}
+    return evaluate(task=task, train=train, out=None, **inputs, **stage_params("evaluate", **values))
 
 
 def test_unavailable_observation_and_missing_success_criterion_are_clear_errors():
     train = FakeEntry({}, {"variant": "aina"})
-    with pytest.raises(ValueError, match="toaster: evaluate.obs='lidar' is not available"):
-        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="lidar")
+    toaster = {"name": "toaster", "success": "lever down"}
+    with pytest.raises(ConfigError, match="evaluate.obs='lidar': must be one of 'oracle', 'oracle_surface'"):
+        _evaluate(toaster, train, obs="lidar")
     with pytest.raises(ValueError, match="obs=perception names the objects by the in-scene demo's segmentation"):
-        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="perception",
-                 scene_segment={}, start="above_table")
+        _evaluate(toaster, train, obs="perception", scene_segment={}, start="above_table", hand_orientation_cost=0.0)
     with pytest.raises(ValueError, match="start=demo needs the training set"):
-        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="oracle")
-    with pytest.raises(ValueError, match="start='home' is not available"):
-        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="oracle", start="home")
-    with pytest.raises(ValueError, match="toaster: bad rollout parameter: push_m must be >= 0"):
-        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="oracle",
-                 start="above_table", push_m=-1.0)
+        _evaluate(toaster, train, obs="oracle")
+    with pytest.raises(ConfigError, match="evaluate.start='home': must be one of 'demo', 'above_table'"):
+        _evaluate(toaster, train, obs="oracle", start="home")
+    with pytest.raises(ConfigError, match=r"evaluate.push_m=-1.0: must be >= 0"):
+        _evaluate(toaster, train, obs="oracle", start="above_table", push_m=-1.0)
+    with pytest.raises(ValueError, match="toaster: evaluate.hand_orientation_cost needs the in-scene demo's retarget"):
+        _evaluate(toaster, train, obs="oracle", start="above_table")
     with pytest.raises(ValueError, match="wiping: the registry gives no success criterion"):
-        evaluate(task={"name": "wiping"}, train=train, out=None)
+        _evaluate({"name": "wiping"}, train)
     import numpy as np
 
     scene_hand = {"scene-000": FakeEntry({"fingertips": np.zeros((2, 5, 3)), "T_frame_hand": np.stack([np.eye(4)] * 2)},
                                          {"contact_map": {"index": "index"}})}
     with pytest.raises(ValueError, match="follows_object needs the in-scene demo's unproject entry"):
-        evaluate(task={"name": "toaster", "success": "lever down"}, train=train, out=None, obs="oracle",
-                 hand_orientation_cost=0.05, hand_orientation_follows_object=True, scene_hand=scene_hand, scene={},
-                 start="above_table")
+        _evaluate(toaster, train, obs="oracle", hand_orientation_cost=0.05, hand_orientation_follows_object=True,
+                  scene_hand=scene_hand, scene={}, start="above_table")
 
 
 def test_ablation_rows_are_the_paper_table_and_every_variant():
@@ -48,9 +57,12 @@ def test_ablation_rows_are_the_paper_table_and_every_variant():
 def test_the_contact_push_can_be_set_per_task():
     from stages.evaluate import rollout_config
 
-    kw = dict(obs="oracle", obs_noise_m=0.003, execution="receding", execute_steps=10, horizon_s=1.0,
-              grasp_heuristic=True, grasp_threshold_m=0.05, push_m=0.02, push_radius_m=0.03, start="above_table",
-              push_m_by_task={"toy": 0.0})
+    import inspect
+
+    accepted = inspect.signature(rollout_config).parameters
+    kw = {k: v for k, v in stage_params("evaluate", obs="oracle", horizon_s=1.0, push_m=0.02, start="above_table",
+                                        hand_orientation_cost=0.0, push_m_by_task={"toy": 0.0}).items()
+          if k in accepted}
     assert rollout_config({"name": "toy", "success": "in the bowl"}, **kw).push_m == 0.0
     assert rollout_config({"name": "toaster", "success": "lever down"}, **kw).push_m == 0.02
 
@@ -75,7 +87,7 @@ def test_the_stage_draws_each_episodes_progress_next_to_its_report(tmp_path):
 
     run_stage(evaluate, tmp_path / "entry", task={"name": "toaster", "success": "lever down"},
               train=Train({}, {"variant": "aina"}), obs="oracle", start="above_table", episodes=2,
-              horizon_s=0.3, videos=0, rerun_episodes=0, jobs=1)
+              horizon_s=0.3, videos=0, rerun_episodes=0, jobs=1, hand_orientation_cost=0.0)
     report = tmp_path / "entry" / "report"
     assert "(progress.png)" in (report / "results.md").read_text()
     from PIL import Image

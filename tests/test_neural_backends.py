@@ -535,7 +535,7 @@ def test_hands2d_stage_names_the_missing_weights(tmp_path):
                         "rgb_cam": np.zeros((2, 20, 20, 3), np.uint8)}, {"cameras": ["cam"]}, {"hands2d": {"cameras": ["cam"]}})
     with pytest.raises(BackendUnavailable, match="hands2d.weights_path"):
         run_stage(hands2d_stage, tmp_path / "h", recording={"id": "scene-h"}, ingest=ingest, backend="hamer")
-    with pytest.raises(ValueError, match="scene-h: unknown hands2d backend 'openpose' .*mediapipe"):
+    with pytest.raises(ValueError, match="hands2d.backend='openpose': must be one of .*'mediapipe'"):
         run_stage(hands2d_stage, tmp_path / "h2", recording={"id": "scene-h"}, ingest=ingest, backend="openpose")
 
 

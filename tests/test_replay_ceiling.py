@@ -150,7 +150,10 @@ def test_replay_stage_scores_each_training_episode_on_the_evaluation_seeds(tmp_p
     """The in-scene demo retargeted to the robot (the simulator's truth), stored as a training
     episode, replays to success; an episode that never comes near the object fails; both are
     reported per episode and by source."""
+    from conftest import stage_params
     from stages.replay import replay
+
+    from aina_pipe.engine.config import ConfigError
 
     demo = trim_approach(retarget_to_robot(scene_demo("toaster", 1000, simulate=False)))
     F = demo.fingertips
@@ -159,12 +162,12 @@ def test_replay_stage_scores_each_training_episode_on_the_evaluation_seeds(tmp_p
     entry = _augment_entry([(O, F, "in_scene", "train"), (O, away, "aligned", "train")])
     task = {"name": "toaster", "success": "lever down", "prompts": ["toaster"]}
     _, attrs = run_stage(replay, tmp_path / "r", task=task, augment=entry, seeds=1, seed0=5, execute_steps=10,
-                         start="above_table", jobs=1)
+                         start="above_table", hand_orientation_cost=0.0, jobs=1)
     assert [e["successes"] for e in attrs["episodes"]] == [1, 0]
     assert attrs["successes"] == 1 and attrs["n"] == 2
     assert attrs["by_source"]["in_scene"]["successes"] == 1 and attrs["by_source"]["aligned"]["successes"] == 0
-    with pytest.raises(ValueError, match="replay.episodes must be one of"):
-        replay(task=task, augment=entry, out=None, episodes="some")
+    with pytest.raises(ConfigError, match="replay.episodes='some': must be one of 'all', 'in_scene'"):
+        stage_params("replay", episodes="some")
 
 
 def test_scene_view_moves_the_robots_view_of_the_object_through_the_wild_tracks():

@@ -336,11 +336,9 @@ def _quick_recordings():
 def test_quick_preset_demos_succeed(task, kind, seed):
     """Every demo of the quick preset does its task in the physics (lever pressed, drawer
     opened, toy lifted and dropped into the bowl, at rest), by contact alone."""
-    import inspect
+    from conftest import stage_params
 
-    from stages.simulate import simulate
-
-    d = {k: v.default for k, v in inspect.signature(simulate).parameters.items()}
+    d = stage_params("simulate")
     T_world_base = np.eye(4)
     T_world_base[2, 3] = d["base_height_scene"]  # the in-scene layout the pipeline simulates
     kw = {"T_world_base": T_world_base, "table_height": d["table_height_scene"]} if kind == "sim_scene" else {}
@@ -369,11 +367,13 @@ def test_scene_ground_truth_is_in_the_base_frame(scene, tmp_path):
 @pytest.mark.parametrize("bad", [{"focal_scale": 1.25}, "1.25", {"focal_scale": 1.25, "width": 512, "height": 512,
                                                                 "min_depth_m": 0.25, "size": 3}])
 def test_a_malformed_render_for_rectify_is_a_clear_error(bad):
+    from conftest import stage_params
     from stages.simulate import simulate
 
     with pytest.raises(ValueError, match=r"wild-007: simulate.render_for_rectify must be null or give exactly "
                                          r"focal_scale, width, height, min_depth_m"):
-        simulate({"id": "wild-007", "kind": "sim_wild", "seed": 1}, {"name": "toaster"}, None, render_for_rectify=bad)
+        simulate({"id": "wild-007", "kind": "sim_wild", "seed": 1}, {"name": "toaster"}, None,
+                 **{**stage_params("simulate"), "render_for_rectify": bad})  # past the params class's type check
 
 
 def test_refuses_to_overwrite_unrelated_folder(tmp_path):

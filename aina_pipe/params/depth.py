@@ -11,7 +11,7 @@ class DepthParams(StageParams):
     stage = "depth"
 
     min_depth_m: float = param(0.2, gt=0)  # depths outside [min, max] are invalid
-    max_depth_m: float = param(2.5, gt=0)
+    max_depth_m: float = param(2.5, gt=0)  # m
 
     def check(self) -> None:
         if self.max_depth_m <= self.min_depth_m:

@@ -12,13 +12,13 @@ class RectifyParams(StageParams):
 
     focal_scale: float = param(1.25, gt=0)  # rectified focal = scale x SLAM focal
     width: int = param(512, ge=16)  # rectified image size, px
-    height: int = param(512, ge=16)
+    height: int = param(512, ge=16)  # px
     min_depth_m: float = param(0.25, gt=0)  # the right image extends f*B/min_depth columns to the left (near
     # points stay matchable)
     min_overlap: float = param(0.2, ge=0, le=1)  # fraction of the rectified image both cameras must see
     dark_level: float = param(8.0, ge=0)  # frames darker / brighter (mean) or flatter (std) than this are flagged
-    saturated_level: float = param(247.0, le=255)
-    min_contrast: float = param(2.0, ge=0)
+    saturated_level: float = param(247.0, le=255)  # mean grey level above which a frame is flagged saturated
+    min_contrast: float = param(2.0, ge=0)  # grey-level std below which a frame is flagged flat
     online_calibration: bool = param(True)  # rectify with the MPS folder's slam/online_calibration.jsonl when
     # there is one
     online_max_spread_deg: float = param(0.1, ge=0)  # ... one robust estimate for the recording when its

@@ -36,10 +36,10 @@ class RolloutParams(StageParams):
     horizon_s: float = param(15.0, gt=0)  # episode length, s
     grasp_heuristic: bool = param(True)  # thumb within grasp_threshold_m of a finger: pull those fingertips
     # together
-    grasp_threshold_m: float = param(0.05, gt=0)
+    grasp_threshold_m: float = param(0.05, gt=0)  # m
     push_m: float = param(0.02, ge=0)  # fingertips within push_radius_m of the object pushed this far along
     # their motion (aina_pipe.robot.contact; 0 = off; docs/closed-loop.md)
-    push_radius_m: float = param(0.03, gt=0)
+    push_radius_m: float = param(0.03, gt=0)  # m
     push_m_by_task: dict[str, float] = param({"toy": 0.0})  # {task: m} over push_m: pushed along the carry, the
     # toy's fingers run ahead of it and drop it (docs/closed-loop.md); {} pushes the toy too
     hand_orientation_cost: float = param(0.05, ge=0)  # IK prior towards the in-scene demo's retargeted hand at
@@ -85,7 +85,8 @@ class ReplayParams(RolloutParams):
     obs: str = param("oracle", choices=OBSERVATIONS)  # the data's ceiling, not perception's (obs=perception
     # costs ~30 s an episode)
     seeds: int = param(10, ge=1)  # placements per training episode: seed0 .. + seeds - 1
-    episodes: str = param("all", choices=("all", "in_scene", "aligned", "fixed_offset", "train", "val"))
+    episodes: str = param("all", choices=("all", "in_scene", "aligned", "fixed_offset", "train", "val"))  # which
+    # training episodes: by source (in_scene | aligned | fixed_offset) or split (train | val)
     register: str = param("phases", choices=("phases", "anchor"))  # phases: a pick and place (the toy) follows
     # the picked object until it grasps it, the anchor (its bowl) while it carries and drops it | anchor: every
     # frame by the anchor object

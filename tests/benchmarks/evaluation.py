@@ -145,7 +145,7 @@ def sweep_contact_thresholds(seeds=range(10), scale=(0.7, 1.0, 1.3), tasks=("toa
     from aina_pipe.evaluation.replay import ScriptedReplay, retarget_to_robot, scene_demo, trim_approach
     from aina_pipe.evaluation.rollout import RolloutConfig
 
-    base = RolloutConfig(execute_steps=10)
+    base = RolloutConfig()  # the evaluate stage's rollout settings (aina_pipe.params.rollout)
     out = {}
     for task in tasks:
         robot = trim_approach(retarget_to_robot(scene_demo(task, _in_scene_seed(task), simulate=False)))

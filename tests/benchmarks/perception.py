@@ -27,9 +27,10 @@ VRS = Path(os.environ.get("AINA_SHARED_DIR", REPO.parent / "shared")) / "data/ar
 
 
 def _stage_params(name: str) -> dict:
-    import yaml
+    """The stage's params as `aina run` composes them (pipeline.yaml + its params class, links resolved)."""
+    from aina_pipe.engine.config import stage_params
 
-    return dict(yaml.safe_load((REPO / "pipeline.yaml").read_text())["stages"][name]["params"])
+    return stage_params(REPO, name)
 
 
 def _timed(fn, repeats: int = 5) -> tuple[object, float]:

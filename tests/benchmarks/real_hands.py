@@ -25,9 +25,10 @@ VRS = REPO.parent / "shared/data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
 
 
 def _params(stage: str) -> dict:
-    import yaml
+    """The stage's params as `aina run` composes them (pipeline.yaml + its params class, links resolved)."""
+    from aina_pipe.engine.config import stage_params
 
-    return dict(yaml.safe_load((REPO / "pipeline.yaml").read_text())["stages"][stage].get("params") or {})
+    return stage_params(REPO, stage)
 
 
 def _mediapipe_missing() -> str | None:

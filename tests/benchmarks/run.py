@@ -208,15 +208,15 @@ def bench_simulation(workdir: Path, frames: int = 30) -> dict:
     from its second recording on (rectification and remap tables: ~5 s once per process)."""
     import functools
 
-    import yaml
-
     os.environ.setdefault("MUJOCO_GL", "egl")
     sys.path.insert(0, str(REPO))
     try:
         from aina_pipe.sim.recording import simulate_scene_recording, simulate_wild_recording
     except ImportError as exc:
         return {"skipped": str(exc)}
-    rect = yaml.safe_load((REPO / "pipeline.yaml").read_text())["stages"]["rectify"]["params"]
+    from aina_pipe.engine.config import stage_params
+
+    rect = stage_params(REPO, "rectify")
     for_rect = {k: rect[k] for k in ("focal_scale", "width", "height", "min_depth_m")}
     variants = {"wild_whole_fisheye": functools.partial(simulate_wild_recording, render_for_rectification=None),
                 "wild": functools.partial(simulate_wild_recording, render_for_rectification=for_rect),
