@@ -34,10 +34,9 @@ from __future__ import annotations
 
 
 def align(recording, task, ingest, unproject, scene, out, segment=None, scene_segment=None, scene_ingest=None, *,
-          keypoints: str, centroid_frames: int, refine_search_deg: float, object_fit: str,
-          height_from: str, fit_prompts: str,
-          head_in_base_m: tuple, doubt_min_yaw_contrast: float,
-          doubt_max_object_fit_m: float, doubt_max_plane_tilt_deg: float):
+          keypoints: str, centroid_frames: int, refine_search_deg: float, object_fit: str, height_from: str,
+          fit_prompts: str, head_in_base_m: tuple, doubt_min_yaw_contrast: float, doubt_max_object_fit_m: float,
+          doubt_max_plane_tilt_deg: float):
     import numpy as np
 
     from aina_pipe.geometry.align import (align_wild_to_scene, alignment_doubts, apply_transform,

@@ -37,11 +37,9 @@ VARIANTS = {  # variant -> (train on the in-scene demo, how in-the-wild demos en
 }
 
 
-def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str, fingertips: str,
-            num_points: int, obs_frames: int,
-            pred_frames: int, val_fraction: float, seed: int, translate_m: tuple,
-            scale: tuple, yaw_deg: float, fingertip_noise_m: float,
-            drop_doubtful: bool, wild_view: str):
+def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str, fingertips: str, num_points: int,
+            obs_frames: int, pred_frames: int, val_fraction: float, seed: int, translate_m: tuple, scale: tuple,
+            yaw_deg: float, fingertip_noise_m: float, drop_doubtful: bool, wild_view: str):
     import numpy as np
 
     from aina_pipe.dataset.augment import AugmentationSpec

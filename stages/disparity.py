@@ -9,15 +9,12 @@ aina_pipe.perception.backends).
 from __future__ import annotations
 
 
-def disparity(recording, rectify, out, *, backend: str, min_depth_m: float,
-              max_depth_m: float, block_size: int, p1_factor: int, p2_factor: int,
-              uniqueness_ratio: int, speckle_window_size: int, speckle_range: int,
-              lr_check: bool, lr_max_diff_px: float, lr_check_scale: float,
-              fill_holes: bool, fill_same_surface_px: float,
-              normalize: str, clahe_clip: float,
-              denoise_sigma_px: float, wls: bool, wls_lambda: float, wls_sigma: float,
-              wls_min_confidence: float,
-              weights_path: str | None, code_path: str | None):
+def disparity(recording, rectify, out, *, backend: str, min_depth_m: float, max_depth_m: float, block_size: int,
+              p1_factor: int, p2_factor: int, uniqueness_ratio: int, speckle_window_size: int, speckle_range: int,
+              lr_check: bool, lr_max_diff_px: float, lr_check_scale: float, fill_holes: bool,
+              fill_same_surface_px: float, normalize: str, clahe_clip: float, denoise_sigma_px: float, wls: bool,
+              wls_lambda: float, wls_sigma: float, wls_min_confidence: float, weights_path: str | None,
+              code_path: str | None):
     import numpy as np
 
     from aina_pipe.perception.stereo import disparity_range, make_matcher

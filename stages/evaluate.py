@@ -16,12 +16,9 @@ from __future__ import annotations
 import dataclasses
 
 def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene_segment=None, scene=None, *,
-             episodes: int, start: str,
-             seed0: int, obs: str,
-             obs_noise_m: float, execution: str, execute_steps: int,
-             horizon_s: float, grasp_heuristic: bool, grasp_threshold_m: float,
-             push_m: float, push_radius_m: float, hand_orientation_cost: float,
-             hand_orientation_follows_object: bool, start_object: str,
+             episodes: int, start: str, seed0: int, obs: str, obs_noise_m: float, execution: str, execute_steps: int,
+             horizon_s: float, grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
+             hand_orientation_cost: float, hand_orientation_follows_object: bool, start_object: str,
              push_m_by_task: dict | None, perception: dict, perception_stride_px: int, videos: int,
              rerun_episodes: int, jobs: int):
     import json

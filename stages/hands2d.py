@@ -17,9 +17,8 @@ from __future__ import annotations
 BACKENDS = ("auto", "recording", "mediapipe", "hamer")
 
 
-def hands2d(recording, ingest, out, *, backend: str, min_score: float,
-            weights_path: str | None, code_path: str | None, data_path: str | None,
-            box_margin: float):
+def hands2d(recording, ingest, out, *, backend: str, min_score: float, weights_path: str | None, code_path: str | None,
+            data_path: str | None, box_margin: float):
     import numpy as np
 
     rid = recording["id"]

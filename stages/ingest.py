@@ -25,8 +25,7 @@ from pathlib import Path
 HANDS = ("auto", "mps", "stereo_mediapipe")
 
 
-def ingest(recording, simulate, out, *, rate_hz: float, max_frames: int | None,
-           rgb_scale: float, hands: str):
+def ingest(recording, simulate, out, *, rate_hz: float, max_frames: int | None, rgb_scale: float, hands: str):
     kind = recording.get("kind")
     if hands not in HANDS:
         raise ValueError(f"recording {recording['id']}: unknown ingest.hands={hands!r} (available: {', '.join(HANDS)})")

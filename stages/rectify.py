@@ -20,11 +20,10 @@ FRONT_PAIRS = {("slam-front-left", "slam-front-right"), ("camera-slam-left", "ca
 REAL_KINDS = ("aria_vrs",)   # recordings whose calibration may be off (rectify.refine_extrinsics=auto)
 
 
-def rectify(recording, ingest, out, *, focal_scale: float, width: int, height: int,
-            min_depth_m: float, min_overlap: float, dark_level: float, saturated_level: float,
-            min_contrast: float, online_calibration: bool, online_max_spread_deg: float,
-            refine_extrinsics, refine_frames: int, refine_detector: str,
-            refine_ratio: float, refine_inlier_px: float, refine_min_matches: int,
+def rectify(recording, ingest, out, *, focal_scale: float, width: int, height: int, min_depth_m: float,
+            min_overlap: float, dark_level: float, saturated_level: float, min_contrast: float,
+            online_calibration: bool, online_max_spread_deg: float, refine_extrinsics, refine_frames: int,
+            refine_detector: str, refine_ratio: float, refine_inlier_px: float, refine_min_matches: int,
             refine_max_deg: float, refine_focal: bool):
     import numpy as np
 

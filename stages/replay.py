@@ -34,14 +34,11 @@ attrs ``rollout_config`` the RolloutConfig they ran with (it rebuilds each seed'
 from __future__ import annotations
 
 
-def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int, seed0: int,
-           episodes: str, obs: str, obs_noise_m: float, execution: str,
-           execute_steps: int,
-           horizon_s: float, grasp_heuristic: bool, grasp_threshold_m: float,
-           push_m: float, push_radius_m: float, start: str, hand_orientation_cost: float,
-           hand_orientation_follows_object: bool, start_object: str,
-           push_m_by_task: dict | None, perception: dict, perception_stride_px: int, register: str,
-           grasp_reference: str, jobs: int):
+def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int, seed0: int, episodes: str, obs: str,
+           obs_noise_m: float, execution: str, execute_steps: int, horizon_s: float, grasp_heuristic: bool,
+           grasp_threshold_m: float, push_m: float, push_radius_m: float, start: str, hand_orientation_cost: float,
+           hand_orientation_follows_object: bool, start_object: str, push_m_by_task: dict | None, perception: dict,
+           perception_stride_px: int, register: str, grasp_reference: str, jobs: int):
     import json
 
     import numpy as np

@@ -20,9 +20,8 @@ retargeting moved it; a mapped finger moves by the others' average misfit only).
 """
 from __future__ import annotations
 
-def retarget(recording, task, unproject, out, *, contact_style: dict | None,
-             pitch_offset_deg: dict | None, contact_radius_m: float, min_contact_frames: int,
-             fill_palm: tuple | list):
+def retarget(recording, task, unproject, out, *, contact_style: dict | None, pitch_offset_deg: dict | None,
+             contact_radius_m: float, min_contact_frames: int, fill_palm: tuple | list):
     import numpy as np
 
     from aina_pipe.robot.model import FINGERTIP_NAMES as FINGERS

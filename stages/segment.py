@@ -14,16 +14,12 @@ from __future__ import annotations
 
 
 def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=None, *, backend: str,
-            plane_distance_m: float, min_height_m: float, max_height_m: float,
-            cluster_eps_m: float, min_cluster_points: int, min_object_points: int,
-            min_object_extent_m: float, dwell_frames: int,
-            contact_radius_m: float, place_radius_m: float, hand_exclusion_m: float,
-            merge_gap_m: float, inner_floor_margin_m: float, extent_margin_m: float,
-            close_px: int, grow_px: int, grabcut_iters: int,
-            code_path: str | None, gdino_weights_path: str | None, sam2_weights_path: str | None,
-            gdino_config: str,
-            sam2_config: str, box_threshold: float,
-            text_threshold: float):
+            plane_distance_m: float, min_height_m: float, max_height_m: float, cluster_eps_m: float,
+            min_cluster_points: int, min_object_points: int, min_object_extent_m: float, dwell_frames: int,
+            contact_radius_m: float, place_radius_m: float, hand_exclusion_m: float, merge_gap_m: float,
+            inner_floor_margin_m: float, extent_margin_m: float, close_px: int, grow_px: int, grabcut_iters: int,
+            code_path: str | None, gdino_weights_path: str | None, sam2_weights_path: str | None, gdino_config: str,
+            sam2_config: str, box_threshold: float, text_threshold: float):
     import numpy as np
 
     from aina_pipe.perception import segment as S

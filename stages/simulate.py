@@ -19,8 +19,8 @@ from __future__ import annotations
 TIMINGS = ("wall_s", "render_s", "sim_fps")  # of the simulator's summary: into the manifest's timings, not attrs
 
 
-def simulate(recording, task, out, *, rate_hz: float, render_rgb: bool,
-             render_for_rectify: dict | None, table_height_scene: float, base_height_scene: float):
+def simulate(recording, task, out, *, rate_hz: float, render_rgb: bool, render_for_rectify: dict | None,
+             table_height_scene: float, base_height_scene: float):
     kind = recording.get("kind")
     if kind not in ("sim_wild", "sim_scene"):
         out.set_attrs(passthrough=True, kind=kind)

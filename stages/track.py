@@ -14,10 +14,9 @@ scene — marks the points it covers as occluded and carries the object it holds
 from __future__ import annotations
 
 
-def track(recording, ingest, segment, out, rectify=None, triangulate=None, *, backend: str,
-          num_points: int, grid_px: int, seed: int, window_px: int, levels: int,
-          fb_max_px: float, patch_px: int, ncc_min: float, redetect_radius_px: int,
-          motion_model: bool, motion_ransac_px: float, hand_occlusion: bool,
+def track(recording, ingest, segment, out, rectify=None, triangulate=None, *, backend: str, num_points: int,
+          grid_px: int, seed: int, window_px: int, levels: int, fb_max_px: float, patch_px: int, ncc_min: float,
+          redetect_radius_px: int, motion_model: bool, motion_ransac_px: float, hand_occlusion: bool,
           min_visible_fraction: float, weights_path: str | None, code_path: str | None):
     import numpy as np
 

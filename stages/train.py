@@ -12,9 +12,8 @@ median and bias where the held-out targets touch the object, aina_pipe.policy.ba
 from __future__ import annotations
 
 
-def train(task, augment, out, *, preset: str, seed: int, max_epochs: int | None,
-          device: str, preset_overrides: dict | None, checkpoint_every_s: float,
-          threads: int):
+def train(task, augment, out, *, preset: str, seed: int, max_epochs: int | None, device: str,
+          preset_overrides: dict | None, checkpoint_every_s: float, threads: int):
     import time
 
     import numpy as np

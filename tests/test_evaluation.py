@@ -299,7 +299,7 @@ def test_perception_observes_the_object_where_it_is_and_names_the_prompts(task, 
     """obs=perception's first observation: every prompt's points lie on that prompt's true surface
     (median 5 mm, 95% within 2 cm: depth noise and mask edges), the toy's and the bowl's points
     are told apart by size, and the same seed observes the same points (toaster)."""
-    from aina_pipe.evaluation.perception import CameraObserver
+    from aina_pipe.evaluation.perception import CameraObserver, PerceptionParams
     from aina_pipe.evaluation.rollout import RobotScene, episode_rngs
     from scipy.spatial import cKDTree
 
@@ -310,7 +310,8 @@ def test_perception_observes_the_object_where_it_is_and_names_the_prompts(task, 
     for _ in range(2):
         rngs = episode_rngs(task, seed)
         sim = RobotScene(task, rngs["scene"], cfg)
-        ob = CameraObserver(sim, 500, rngs["obs"], reference=reference)
+        ob = CameraObserver(sim, 500, rngs["obs"], reference=reference,
+                            params=PerceptionParams.from_config(cfg.perception, cfg.perception_stride_px))
         obs.append((ob.observe(), ob.prompt_of_point))
     (P, V), prompt = obs[0]
     if task == "toaster":  # the toy's observation once differed between two builds on a loaded machine (not found)
