@@ -359,7 +359,7 @@ def test_dataset_leaves_out_demos_whose_alignment_is_doubted(tmp_path):
 
 
 def test_unknown_variant_is_a_clear_error(tmp_path):
-    with pytest.raises(ValueError, match="unknown dataset variant 'best'"):
+    with pytest.raises(ValueError, match="augment.variant='best': must be one of 'aina', 'in_scene_only'"):
         _dataset(tmp_path, "best")
 
 

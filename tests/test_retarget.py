@@ -167,7 +167,7 @@ def test_retarget_stage_outputs(tmp_path):
     assert a2["pitch_offset_deg"] == 45.0 and a2["contact_style"] == "fingers"
     _, a3 = run_stage(retarget_stage, tmp_path / "r3", recording={"id": "x"}, task={"name": "kettle"}, unproject=up)
     assert a3["contact_style"] == "fingers" and a3["pitch_offset_deg"] == 0.0
-    with pytest.raises(ValueError, match="wild-007.*contact_style.*'poke'"):
+    with pytest.raises(ValueError, match=r"retarget.contact_style=\{'toaster': 'poke'\}: each style must be"):
         run_stage(retarget_stage, tmp_path / "r4", recording={"id": "wild-007"}, task={"name": "toaster"},
                   unproject=up, contact_style={"toaster": "poke"})
     blind = FakeEntry({**{k: np.asarray(up[k]) for k in up.keys()}, "fingertips_valid": np.zeros(30, bool)},

@@ -308,7 +308,7 @@ def test_a_toy_split_into_pieces_is_judged_whole_and_its_pieces_are_not_the_bowl
     pts = np.concatenate([table, *pieces, bowl])
     pix = np.c_[np.arange(len(pts)) % 512, np.arange(len(pts)) // 512 % 512]
     n, d, inl = S.fit_support_plane(pts)
-    clusters = S.objects_on_plane(pts, pix, n, d, inl)
+    clusters = S.objects_on_plane(pts, pix, n, d, inl, min_points=30)  # the scene keeps 30-point specks
     toy = [i for i, c in enumerate(clusters) if abs(c.centroid[1]) < 0.05]
     assert len(toy) >= 3 and all(len(clusters[i].points) < 300 for i in toy)
     # the hand grasps the toy at its middle piece, lifts it over its last piece (longer than it
