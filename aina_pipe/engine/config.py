@@ -163,8 +163,8 @@ def _check_param_known(stage: str, param: str, body: dict | None) -> None:
     if (body or {}).get("params_class"):
         from dataclasses import fields
 
-        cls = params_classes({"stages": {stage: body}})[stage]
-        declared = [f.name for f in fields(cls)] + [p for p in declared if p not in {f.name for f in fields(cls)}]
+        names = [f.name for f in fields(params_classes({"stages": {stage: body}})[stage])]
+        declared = names + [p for p in declared if p not in names]
     if param not in declared:
         known = f"its params: {', '.join(declared)}" if declared else "it declares no params"
         hint = f"; `aina params {stage}` lists them" if (body or {}).get("params_class") else \
@@ -188,34 +188,31 @@ def _fits(value, declared) -> bool:
     return True
 
 
-def check_params(pipeline_yaml: dict, resolved: dict, classes: dict) -> None:
+def check_params(resolved: dict, classes: dict) -> None:
     """Every stage's resolved params checked and coerced (in place) by its params class."""
-    from aina_pipe.params.base import ParamError
-
     for stage, cls in classes.items():
         body = (resolved.get("stages") or {}).get(stage) or {}
-        try:
-            body["params"] = cls.from_config(body.get("params")).to_dict()
-        except ParamError as exc:
-            raise ConfigError(str(exc)) from None
+        body["params"] = _checked(cls, body.get("params"))
+
+
+def _checked(cls, params: dict | None) -> dict:
+    """``params`` through the class: complete, coerced, or a ConfigError naming ``<stage>.<param>``."""
+    from aina_pipe.params.base import ParamError
+
+    try:
+        return cls.from_config(params).to_dict()
+    except ParamError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def stage_params(root: Path, stage: str, overrides: list[str] = (), **values) -> dict:
     """One stage's params as `aina run` composes them (pipeline.yaml, its params class, the
     overrides), then ``values`` over them, checked by the class: what tests and benchmarks that
     call a stage function directly pass it."""
-    cfg = compose_config(Path(root), list(overrides))
-    params = dict(cfg["stages"][stage].get("params") or {})
-    params.update(values)
-    classes = params_classes(_load_yaml(Path(root) / PIPELINE_FILE, Path(root)) or {})
-    if stage in classes:
-        from aina_pipe.params.base import ParamError
-
-        try:
-            params = classes[stage].from_config(params).to_dict()
-        except ParamError as exc:
-            raise ConfigError(str(exc)) from None
-    return params
+    root = Path(root)
+    params = {**(compose_config(root, list(overrides))["stages"][stage].get("params") or {}), **values}
+    classes = params_classes(_load_yaml(root / PIPELINE_FILE, root) or {})
+    return _checked(classes[stage], params) if stage in classes else params
 
 
 def check_param_types(pipeline_yaml: dict, resolved: dict, classes: dict | None = None) -> None:
@@ -318,7 +315,7 @@ def _compose_with_hydra(root: Path, overrides: list[str]) -> dict:
     choice = next((o.split("=", 1)[1] for o in reversed(hydra_overrides) if o.startswith(f"{REGISTRY_DIR}@task=")), None)
     if choice and task.get("name") != choice:
         raise ConfigError(f"{REGISTRY_DIR}/{choice}.yaml must say name: {choice} (it says {task.get('name')!r})")
-    check_params(raw, resolved, classes)
+    check_params(resolved, classes)
     check_param_types(raw, resolved, classes)
     return resolved
 

@@ -122,8 +122,8 @@ def _try(value, tp) -> tuple[bool, Any]:
             return True, int(value)
         return isinstance(value, int), value
     if tp is float:
-        return isinstance(value, (int, float)) and not isinstance(value, bool), float(value) if isinstance(
-            value, (int, float)) and not isinstance(value, bool) else value
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        return number, float(value) if number else value
     if tp is str:
         return isinstance(value, str), value
     if tp is list or origin is list:
