@@ -51,7 +51,9 @@ def test_scripted_replay_of_in_scene_demo_succeeds(demos, task):
     demo = demo_of(demos, task)
     assert demo.success, "the human in-scene demo itself must succeed"
     robot = trim_approach(retarget_to_robot(demo))
-    r = run_episode(task, ScriptedReplay(robot, relative="none"), 0, placement=demo.placement)
+    # no contact push: it moves the targets past what the demo did
+    r = run_episode(task, ScriptedReplay(robot, relative="none"), 0, RolloutConfig(push_m=0.0),
+                    placement=demo.placement)
     assert r.success and r.reason == "success", r.summary()
     assert r.start_residual_m < 1e-3
     # the retargeted fingertips are the robot's own: the IK tracks them closely
@@ -119,7 +121,7 @@ def test_nan_midway_ends_the_episode_after_the_good_steps():
         calls.append(1)
         return hold_still(obs_objects, obs_mask, obs_fingertips) * (np.nan if len(calls) > 5 else 1.0)
 
-    r = run_episode("toaster", policy, 0, RolloutConfig(horizon_s=3.0))
+    r = run_episode("toaster", policy, 0, RolloutConfig(horizon_s=3.0, execute_steps=1))  # a call every step
     assert r.reason == "nan_prediction" and r.n_steps == 5 and "step 5" in r.detail
 
 

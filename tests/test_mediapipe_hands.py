@@ -51,7 +51,7 @@ def _aria_ingest(tmp, **params):
 def test_ingest_hands_names_a_bad_setting_and_a_missing_mediapipe(tmp_path, monkeypatch):
     from aina_pipe.perception.backends import BackendUnavailable
 
-    with pytest.raises(ValueError, match=r"recording gen2: unknown ingest.hands='openpose' \(available: auto, mps"):
+    with pytest.raises(ValueError, match=r"ingest.hands='openpose': must be one of 'auto', 'mps', 'stereo_mediapipe'"):
         _aria_ingest(tmp_path / "a", hands="openpose")
     if not VRS.is_file():
         pytest.skip(f"Aria sample not found at {VRS}")
