@@ -16,15 +16,12 @@ from __future__ import annotations
 import dataclasses
 
 def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene_segment=None, scene=None, *,
-             episodes: int = 50, start: str = "demo",
-             seed0: int = 100_000, obs: str = "perception",
-             obs_noise_m: float = 0.003, execution: str = "receding", execute_steps: int = 1,
-             horizon_s: float = 15.0, grasp_heuristic: bool = True, grasp_threshold_m: float = 0.05,
-             push_m: float = 0.0, push_radius_m: float = 0.03, hand_orientation_cost: float = 0.0,
-             hand_orientation_follows_object: bool = False, start_object: str = "anchor",
-             push_m_by_task: dict | None = None, grasp_closure: str = "threshold", closure_reach_m: float = 0.015,
-             closure_squeeze_m: float = 0.005, closure_release_m: float = 0.01,
-             videos: int = 2, rerun_episodes: int = 3, jobs: int = 2, layout: dict | None = None):
+             episodes: int, start: str, seed0: int, obs: str, obs_noise_m: float, execution: str, execute_steps: int,
+             horizon_s: float, grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
+             hand_orientation_cost: float, hand_orientation_follows_object: bool, start_object: str,
+             push_m_by_task: dict | None, perception: dict, perception_stride_px: int, grasp_closure: str,
+             closure_reach_m: float, closure_squeeze_m: float, closure_release_m: float, layout: dict, videos: int,
+             rerun_episodes: int, jobs: int):
     import json
     import time
 
@@ -44,8 +41,9 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
         horizon_s=horizon_s, grasp_heuristic=grasp_heuristic, grasp_threshold_m=grasp_threshold_m,
         push_m=push_m, push_radius_m=push_radius_m, start=start, hand_orientation_cost=hand_orientation_cost,
         hand_orientation_follows_object=hand_orientation_follows_object, start_object=start_object,
-        push_m_by_task=push_m_by_task, grasp_closure=grasp_closure, closure_reach_m=closure_reach_m,
-        closure_squeeze_m=closure_squeeze_m, closure_release_m=closure_release_m, layout=layout,
+        push_m_by_task=push_m_by_task, perception=perception, perception_stride_px=perception_stride_px,
+        grasp_closure=grasp_closure, closure_reach_m=closure_reach_m, closure_squeeze_m=closure_squeeze_m,
+        closure_release_m=closure_release_m, layout=layout,
         augment=augment, scene=scene, scene_hand=scene_hand))
     reference = _prompt_sizes(scene_segment, name) if obs == "perception" else None
     if reference:
@@ -150,10 +148,10 @@ def _prompt_sizes(scene_segment, task_name: str) -> tuple:
 
 def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execute_steps: int, horizon_s: float,
                    grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
-                   start: str, hand_orientation_cost: float = 0.0, hand_orientation_follows_object: bool = False,
-                   start_object: str = "anchor", push_m_by_task: dict | None = None, grasp_closure: str = "threshold",
-                   closure_reach_m: float = 0.015, closure_squeeze_m: float = 0.005, closure_release_m: float = 0.01,
-                   layout: dict | None = None,
+                   start: str, hand_orientation_cost: float, hand_orientation_follows_object: bool,
+                   start_object: str, push_m_by_task: dict | None, perception: dict, perception_stride_px: int,
+                   grasp_closure: str, closure_reach_m: float, closure_squeeze_m: float, closure_release_m: float,
+                   layout: dict,
                    augment=None, scene=None, scene_hand=None):
     """The :class:`~aina_pipe.evaluation.rollout.RolloutConfig` of the evaluate stage's rollout
     parameters (the replay stage runs the same), a clear error naming the task for a bad value.
@@ -163,9 +161,10 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
     each episode, :func:`~aina_pipe.evaluation.replay.training_episodes` ``phases``) where it has one;
     ``hand_orientation_cost`` > 0 the prior's orientation from the in-scene retarget entry
     (``scene_hand``); ``push_m_by_task`` {task: m} overrides ``push_m`` for the tasks it names;
-    ``grasp_closure="object"`` closes the hand on the prompt the training episodes pick (none on a
-    task that picks nothing: the threshold heuristic there); ``layout`` the `layout:` block (None:
-    :class:`~aina_pipe.world.layout.SceneLayout`'s)."""
+    ``perception`` ({segment, track, unproject: params}) and ``perception_stride_px`` configure
+    obs=perception (aina_pipe.params.rollout); ``grasp_closure="object"`` closes the hand on the
+    prompt the training episodes pick (none on a task that picks nothing: the threshold heuristic
+    there); ``layout`` the `layout:` block (:class:`~aina_pipe.world.layout.SceneLayout`)."""
     import numpy as np
 
     from aina_pipe.evaluation.replay import demo_start_offsets, training_episodes
@@ -208,6 +207,7 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
         return RolloutConfig(obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
                              horizon_s=horizon_s, grasp_heuristic=grasp_heuristic,
                              grasp_threshold_m=grasp_threshold_m, push_m=push_m, push_radius_m=push_radius_m,
+                             perception=perception, perception_stride_px=perception_stride_px,
                              grasp_closure=grasp_closure, closure_reach_m=closure_reach_m,
                              closure_squeeze_m=closure_squeeze_m, closure_release_m=closure_release_m,
                              layout=layout, **extra)

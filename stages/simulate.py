@@ -18,8 +18,8 @@ from __future__ import annotations
 TIMINGS = ("wall_s", "render_s", "sim_fps")  # of the simulator's summary: into the manifest's timings, not attrs
 
 
-def simulate(recording, task, out, *, rate_hz: float = 10.0, render_rgb: bool = False,
-             render_for_rectify: dict | None = None, layout: dict | None = None):
+def simulate(recording, task, out, *, rate_hz: float, render_rgb: bool, render_for_rectify: dict | None,
+             layout: dict):
     kind = recording.get("kind")
     if kind not in ("sim_wild", "sim_scene"):
         out.set_attrs(passthrough=True, kind=kind)

@@ -51,7 +51,9 @@ def test_scripted_replay_of_in_scene_demo_succeeds(demos, task):
     demo = demo_of(demos, task)
     assert demo.success, "the human in-scene demo itself must succeed"
     robot = trim_approach(retarget_to_robot(demo))
-    r = run_episode(task, ScriptedReplay(robot, relative="none"), 0, placement=demo.placement)
+    # no contact push: it moves the targets past what the demo did
+    r = run_episode(task, ScriptedReplay(robot, relative="none"), 0, RolloutConfig(push_m=0.0),
+                    placement=demo.placement)
     assert r.success and r.reason == "success", r.summary()
     assert r.start_residual_m < 1e-3
     # the retargeted fingertips are the robot's own: the IK tracks them closely
@@ -119,7 +121,7 @@ def test_nan_midway_ends_the_episode_after_the_good_steps():
         calls.append(1)
         return hold_still(obs_objects, obs_mask, obs_fingertips) * (np.nan if len(calls) > 5 else 1.0)
 
-    r = run_episode("toaster", policy, 0, RolloutConfig(horizon_s=3.0))
+    r = run_episode("toaster", policy, 0, RolloutConfig(horizon_s=3.0, execute_steps=1))  # a call every step
     assert r.reason == "nan_prediction" and r.n_steps == 5 and "step 5" in r.detail
 
 
@@ -299,7 +301,7 @@ def test_perception_observes_the_object_where_it_is_and_names_the_prompts(task, 
     """obs=perception's first observation: every prompt's points lie on that prompt's true surface
     (median 5 mm, 95% within 2 cm: depth noise and mask edges), the toy's and the bowl's points
     are told apart by size, and the same seed observes the same points (toaster)."""
-    from aina_pipe.evaluation.perception import CameraObserver
+    from aina_pipe.evaluation.perception import CameraObserver, PerceptionParams
     from aina_pipe.evaluation.rollout import RobotScene, episode_rngs
     from scipy.spatial import cKDTree
 
@@ -310,7 +312,8 @@ def test_perception_observes_the_object_where_it_is_and_names_the_prompts(task, 
     for _ in range(2):
         rngs = episode_rngs(task, seed)
         sim = RobotScene(task, rngs["scene"], cfg)
-        ob = CameraObserver(sim, 500, rngs["obs"], reference=reference)
+        ob = CameraObserver(sim, 500, rngs["obs"], reference=reference,
+                            params=PerceptionParams.from_config(cfg.perception, cfg.perception_stride_px))
         obs.append((ob.observe(), ob.prompt_of_point))
     (P, V), prompt = obs[0]
     if task == "toaster":  # the toy's observation once differed between two builds on a loaded machine (not found)

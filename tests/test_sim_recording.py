@@ -340,8 +340,10 @@ def _quick_recordings():
 def test_quick_preset_demos_succeed(task, kind, seed):
     """Every demo of the quick preset does its task in the physics (lever pressed, drawer
     opened, toy lifted and dropped into the bowl, at rest), by contact alone."""
-    kw = {"layout": SceneLayout()} if kind == "sim_scene" else {}  # the in-scene layout the pipeline simulates
-    out = demo_outcome(task, seed, kind, **kw)
+    from conftest import stage_params
+
+    layout = SceneLayout.of(stage_params("simulate")["layout"])  # the in-scene layout the pipeline simulates
+    out = demo_outcome(task, seed, kind, **({"layout": layout} if kind == "sim_scene" else {}))
     assert out["success"], (task, kind, seed, out)
     if task != "toaster":  # the lever springs back when released; drawer and toy stay put
         assert out["success_final"], (task, kind, seed, out)
@@ -367,11 +369,13 @@ def test_scene_ground_truth_is_in_the_base_frame(scene, tmp_path):
 @pytest.mark.parametrize("bad", [{"focal_scale": 1.25}, "1.25", {"focal_scale": 1.25, "width": 512, "height": 512,
                                                                 "min_depth_m": 0.25, "size": 3}])
 def test_a_malformed_render_for_rectify_is_a_clear_error(bad):
+    from conftest import stage_params
     from stages.simulate import simulate
 
     with pytest.raises(ValueError, match=r"wild-007: simulate.render_for_rectify must be null or give exactly "
                                          r"focal_scale, width, height, min_depth_m"):
-        simulate({"id": "wild-007", "kind": "sim_wild", "seed": 1}, {"name": "toaster"}, None, render_for_rectify=bad)
+        simulate({"id": "wild-007", "kind": "sim_wild", "seed": 1}, {"name": "toaster"}, None,
+                 **{**stage_params("simulate"), "render_for_rectify": bad})  # past the params class's type check
 
 
 def test_refuses_to_overwrite_unrelated_folder(tmp_path):

@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields
 
-import numpy as np
 
 
 @dataclass(frozen=True)
@@ -26,7 +25,11 @@ class SceneLayout:
     scene_yaw: float = -math.pi / 2
 
     def __post_init__(self):
-        xy = tuple(float(v) for v in np.ravel(self.table_center_xy))
+        try:  # numbers, a list or an array of 2 (no numpy import: the params classes import this module)
+            xy = tuple(float(v) for v in (self.table_center_xy.tolist() if hasattr(self.table_center_xy, "tolist")
+                                          else self.table_center_xy))
+        except (TypeError, ValueError):
+            xy = ()
         if len(xy) != 2:
             raise ValueError(f"layout.table_center_xy must be 2 numbers (x, y), got {self.table_center_xy!r}")
         object.__setattr__(self, "table_center_xy", xy)
@@ -55,8 +58,10 @@ class SceneLayout:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 
     @property
-    def T_world_base(self) -> np.ndarray:
+    def T_world_base(self) -> "np.ndarray":
         """(4, 4) base -> MuJoCo world: ``base_height`` up."""
+        import numpy as np
+
         T = np.eye(4)
         T[2, 3] = self.base_height
         return T
