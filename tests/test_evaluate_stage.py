@@ -67,15 +67,25 @@ def test_the_contact_push_can_be_set_per_task():
     assert rollout_config({"name": "toaster", "success": "lever down"}, **kw).push_m == 0.02
 
 
+def _rollout_kwargs(**values) -> dict:
+    """rollout_config's keywords as the evaluate stage gets them (composed like `aina run`)."""
+    import inspect
+
+    from stages.evaluate import rollout_config
+
+    accepted = inspect.signature(rollout_config).parameters
+    composed = stage_params("evaluate", obs="oracle", horizon_s=1.0, start="above_table", hand_orientation_cost=0.0)
+    return {k: v for k, v in composed.items() if k in accepted and k not in values}
+
+
 def test_a_bad_grasp_closure_is_one_line_naming_the_task():
     from stages.evaluate import rollout_config
 
-    kw = dict(obs="oracle", obs_noise_m=0.003, execution="receding", execute_steps=10, horizon_s=1.0,
-              grasp_heuristic=True, grasp_threshold_m=0.05, push_m=0.02, push_radius_m=0.03, start="above_table")
+    kw = _rollout_kwargs(grasp_closure=None)
     with pytest.raises(ValueError, match="toy: bad rollout parameter: grasp_closure must be one of"):
         rollout_config({"name": "toy", "success": "in the bowl"}, grasp_closure="magnet", **kw)
     with pytest.raises(ValueError, match="toy: bad rollout parameter: closure_reach_m must be > 0"):
-        rollout_config({"name": "toy", "success": "in the bowl"}, grasp_closure="object", closure_reach_m=0.0, **kw)
+        rollout_config({"name": "toy", "success": "in the bowl"}, grasp_closure="object", **{**kw, "closure_reach_m": 0.0})
     # without a training set nothing says which prompt is picked: the threshold heuristic closes the hand
     assert rollout_config({"name": "toy", "success": "in the bowl"}, grasp_closure="object", **kw).grasp_prompt is None
 
@@ -140,7 +150,6 @@ def test_the_layout_block_reaches_the_evaluated_scene():
 def test_a_bad_layout_is_a_one_line_error():
     from stages.evaluate import rollout_config
 
-    kw = dict(obs="oracle", obs_noise_m=0.003, execution="receding", execute_steps=10, horizon_s=1.0,
-              grasp_heuristic=True, grasp_threshold_m=0.05, push_m=0.02, push_radius_m=0.03, start="above_table")
+    kw = _rollout_kwargs(layout=None)
     with pytest.raises(ValueError, match="toaster: bad rollout parameter: layout: unknown key.*base_hieght"):
         rollout_config({"name": "toaster", "success": "lever down"}, layout={"base_hieght": 1.0}, **kw)
