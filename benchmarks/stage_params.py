@@ -1,5 +1,5 @@
-"""Stage parameters as `aina run` composes them: pipeline.yaml, the task's registry and the
-overrides through Hydra, interpolations (`${…}`) resolved."""
+"""Stage parameters and task configs as `aina run` composes them, for the benchmarks that call
+stage functions directly (the engine's stage_params: pipeline.yaml, the params class, overrides)."""
 from __future__ import annotations
 
 import sys
@@ -12,9 +12,9 @@ def stage_params(stage: str, overrides: tuple[str, ...] = ()) -> dict:
     """The resolved params of ``stage`` under these Hydra overrides (e.g. ``("task=drawer",)``)."""
     if str(REPO) not in sys.path:
         sys.path.insert(0, str(REPO))
-    from aina_pipe.engine.config import compose_config
+    from aina_pipe.engine.config import stage_params as composed
 
-    return dict(compose_config(REPO, list(overrides))["stages"][stage].get("params") or {})
+    return dict(composed(REPO, stage, list(overrides)))
 
 
 def task_config(task: str) -> dict:

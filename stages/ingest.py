@@ -25,8 +25,7 @@ from pathlib import Path
 HANDS = ("auto", "mps", "stereo_mediapipe")
 
 
-def ingest(recording, simulate, out, *, rate_hz: float = 10.0, max_frames: int | None = None,
-           rgb_scale: float = 0.25, hands: str = "auto"):
+def ingest(recording, simulate, out, *, rate_hz: float, max_frames: int | None, rgb_scale: float, hands: str):
     kind = recording.get("kind")
     if hands not in HANDS:
         raise ValueError(f"recording {recording['id']}: unknown ingest.hands={hands!r} (available: {', '.join(HANDS)})")
@@ -253,7 +252,7 @@ def visualize(rec, entry, simulate=None):
     import numpy as np
     import rerun as rr
 
-    from aina_pipe.sim.hand import BONES
+    from aina_pipe.world.hand_topology import BONES
 
     base = "ingest"
     images = [n for n in entry.keys() if n.startswith(("slam_", "rgb_"))]

@@ -11,7 +11,7 @@ dropped (valid = False); both are counted in the attrs. Other landmarks may be N
 from __future__ import annotations
 
 
-def triangulate(recording, ingest, hands2d, out, *, max_gap_frames: int = 3, max_reprojection_px: float = 15.0):
+def triangulate(recording, ingest, hands2d, out, *, max_gap_frames: int, max_reprojection_px: float):
     import numpy as np
 
     from aina_pipe.geometry.triangulate import projection_matrix, reprojection_errors, triangulate_dlt
@@ -63,7 +63,7 @@ def visualize(rec, entry, ingest=None, hands2d=None):
     import rerun as rr
 
     from aina_pipe.geometry.triangulate import projection_matrix
-    from aina_pipe.sim.hand import BONES
+    from aina_pipe.world.hand_topology import BONES
 
     L = np.asarray(entry["landmarks"])
     cams = entry.array_attrs("reprojection_error").get("cameras", [])

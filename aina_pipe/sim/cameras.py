@@ -1,15 +1,7 @@
-"""Simulated cameras: Aria Gen 2 fisheye rig and in-scene RGB-D cameras, rendered with MuJoCo.
+"""Camera rendering with MuJoCo: pinhole and fisheye images, depth and segmentation.
 
 What is here
 ------------
-- :func:`load_aria_gen2_rig`: the front SLAM pair (512x512 Fisheye624) and the RGB
-  camera (reduced resolution, intrinsics rescaled by projectaria_tools'
-  ``CameraCalibration.rescale``) of the real Gen 2 sample, with their
-  ``T_device_camera``. Read from the sample VRS with the project's reader
-  (:func:`aina_pipe.sources.aria.read_aria_device_calibration`) when it is
-  there, else from the embedded snapshot ``data/aria_gen2_calibration.json``
-  (an exact JSON copy of the same numbers; :func:`write_calibration_snapshot`
-  regenerates it).
 - :func:`render_pinhole`: RGB, metric z-depth and geom/body segmentation from an
   arbitrary OpenCV camera pose and intrinsics: one colour pass and one id-colour pass whose read
   returns segment ids and the depth buffer together (`mujoco.Renderer` needs three passes).
@@ -18,11 +10,12 @@ What is here
   area cannot be covered by one pinhole, several cube faces) and remapping every
   fisheye pixel through the calibration's ``unproject``; the remap tables are
   cached per (calibration, render parameters) (:func:`fisheye_remap`).
-- Sensor models: :func:`add_sensor_noise` (exposure, gain, shot + read noise,
-  vignetting), :func:`highlight_limited_exposure` (auto-exposure's highlight protection)
-  and :func:`realsense_depth_noise` (stereo depth noise growing with depth^2, holes at
-  depth edges and random dropouts, 1 mm quantisation).
-- :class:`RGBDCamera` and :func:`make_table_rgbd_pair` for the in-scene rig.
+- Pose helpers (:func:`look_at`, :func:`intrinsics_from_fov`, :func:`mujoco_camera_pose`) and
+  the cached offscreen contexts (:func:`renderers_freed`, :func:`close_renderers`).
+
+The cameras rendered with them: the Aria Gen 2 rig (:mod:`aina_pipe.sim.aria_rig`), the in-scene
+RGB-D pair (:mod:`aina_pipe.sim.rgbd_camera`); their sensor models are in
+:mod:`aina_pipe.sim.sensor_noise`.
 
 Conventions
 -----------
@@ -63,202 +56,31 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import json
 import math
 import os
 import threading
 from dataclasses import dataclass, field
-from functools import lru_cache
-from pathlib import Path
-from typing import Any, NamedTuple, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
-from aina_pipe.sources.aria import AriaCameraCalibration, camera_calibration_from_dict
+from aina_pipe.sources.aria import AriaCameraCalibration
 
 __all__ = [
-    "AriaRig",
     "FisheyeRemap",
-    "RGBDCamera",
-    "RGBDFrame",
     "R_CV_MUJOCO",
-    "SNAPSHOT_PATH",
-    "DEFAULT_GEN2_VRS",
-    "add_sensor_noise",
     "close_renderers",
     "fisheye_remap",
-    "highlight_limited_exposure",
     "intrinsics_from_fov",
-    "load_aria_gen2_rig",
     "look_at",
-    "make_table_rgbd_pair",
     "mujoco_camera_pose",
-    "read_calibration_snapshot",
-    "realsense_depth_noise",
     "render_fisheye",
     "render_pinhole",
     "renderers_freed",
-    "rescale_calibration",
-    "write_calibration_snapshot",
 ]
-
-SNAPSHOT_PATH = Path(__file__).resolve().parent / "data" / "aria_gen2_calibration.json"
-#: The Gen 2 sample next to the repository (``../shared``); optional.
-DEFAULT_GEN2_VRS = (
-    Path(__file__).resolve().parents[3] / "shared" / "data" / "aria" / "gen2" / "aria_gen2_unit_test_sequence.vrs"
-)
-GEN2_LABELS = {"slam_left": "slam-front-left", "slam_right": "slam-front-right", "rgb": "camera-rgb"}
-#: 2016x1512 / 3: keeps the full field of view and the 4:3 aspect.
-DEFAULT_RGB_SIZE = (672, 504)
 
 #: Maps OpenCV camera coordinates to MuJoCo camera coordinates (and back: it is its own inverse).
 R_CV_MUJOCO = np.diag([1.0, -1.0, -1.0])
-
-
-# --------------------------------------------------------------------------------------
-# Aria Gen 2 rig
-# --------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, eq=False)
-class AriaRig:
-    """The simulated Aria Gen 2 cameras: calibrations (with live projectaria_tools objects)."""
-
-    slam_left: AriaCameraCalibration
-    slam_right: AriaCameraCalibration
-    rgb: AriaCameraCalibration
-    source: str  # the VRS path or the snapshot path the numbers came from
-
-    @property
-    def cameras(self) -> dict[str, AriaCameraCalibration]:
-        return {"slam_left": self.slam_left, "slam_right": self.slam_right, "rgb": self.rgb}
-
-    def T_device_camera(self, name: str) -> np.ndarray:
-        """(4, 4) camera -> device for ``slam_left`` / ``slam_right`` / ``rgb``."""
-        return self.cameras[name].T_device_camera.copy()
-
-    @property
-    def T_left_right(self) -> np.ndarray:
-        """(4, 4): maps points in the right front SLAM camera frame to the left one."""
-        return np.linalg.inv(self.slam_left.T_device_camera) @ self.slam_right.T_device_camera
-
-    @property
-    def baseline_m(self) -> float:
-        return float(np.linalg.norm(self.T_left_right[:3, 3]))
-
-    @property
-    def stereo_axis_angle_deg(self) -> float:
-        """Angle between the two front SLAM cameras' optical axes, degrees."""
-        zl = self.slam_left.T_device_camera[:3, 2]
-        zr = self.slam_right.T_device_camera[:3, 2]
-        return math.degrees(math.acos(float(np.clip(zl @ zr, -1.0, 1.0))))
-
-
-def write_calibration_snapshot(
-    vrs_path: str | os.PathLike[str] = DEFAULT_GEN2_VRS,
-    out_path: str | os.PathLike[str] = SNAPSHOT_PATH,
-) -> Path:
-    """Regenerate the embedded calibration snapshot from a Gen 2 VRS file.
-
-    Writes the front SLAM pair and the RGB camera at full resolution, each as
-    :meth:`AriaCameraCalibration.to_dict` (model, params, size,
-    T_device_camera, valid radius, ...). Python's JSON float repr round-trips
-    float64 exactly, so the snapshot gives the same numbers as the VRS.
-    """
-    from aina_pipe.sources.aria import read_aria_device_calibration
-
-    dev = read_aria_device_calibration(vrs_path)
-    missing = [lab for lab in GEN2_LABELS.values() if lab not in dev.cameras]
-    if missing:
-        raise ValueError(f"{vrs_path}: no calibration for {missing} (cameras: {sorted(dev.cameras)})")
-    try:
-        from importlib.metadata import version
-
-        pat_version = version("projectaria-tools")
-    except Exception:  # pragma: no cover - metadata missing
-        pat_version = "unknown"
-    doc = {
-        "description": "Aria Gen 2 factory calibration (front SLAM pair + RGB) of the projectaria_tools "
-        "sample aria_gen2_unit_test_sequence.vrs, as AriaCameraCalibration.to_dict(); regenerate with "
-        "aina_pipe.sim.cameras.write_calibration_snapshot().",
-        "source": Path(vrs_path).name,
-        "projectaria_tools": pat_version,
-        "device_version": dev.device_version,
-        "origin_label": dev.origin_label,
-        "cameras": {lab: dev.cameras[lab].to_dict() for lab in GEN2_LABELS.values()},
-    }
-    out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=1) + "\n")
-    return out
-
-
-def read_calibration_snapshot(path: str | os.PathLike[str] = SNAPSHOT_PATH) -> dict[str, AriaCameraCalibration]:
-    """Label -> calibration from a snapshot written by :func:`write_calibration_snapshot`."""
-    doc = json.loads(Path(path).read_text())
-    return {lab: camera_calibration_from_dict(d) for lab, d in doc["cameras"].items()}
-
-
-def rescale_calibration(calib: AriaCameraCalibration, width: int, height: int) -> AriaCameraCalibration:
-    """The calibration for the image resized to ``width`` x ``height`` (same aspect ratio).
-
-    Uses projectaria_tools' ``CameraCalibration.rescale``, which scales focal
-    length, principal point (pixel-centre convention: ``(c + 0.5) s - 0.5``)
-    and valid radius consistently.
-    """
-    if (width, height) == (calib.width, calib.height):
-        return calib
-    sx, sy = width / calib.width, height / calib.height
-    if abs(sx - sy) * max(calib.width, calib.height) > 1.0:
-        raise ValueError(
-            f"{calib.label}: {width}x{height} does not keep the aspect ratio of {calib.width}x{calib.height}"
-        )
-    scaled = calib.calib.rescale(np.array([width, height], dtype=np.int32), float(sx))
-    return AriaCameraCalibration.from_projectaria(scaled)
-
-
-def load_aria_gen2_rig(
-    vrs_path: str | os.PathLike[str] | None = None,
-    *,
-    rgb_size: tuple[int, int] | None = DEFAULT_RGB_SIZE,
-    snapshot_path: str | os.PathLike[str] = SNAPSHOT_PATH,
-    snapshot_only: bool = False,
-) -> AriaRig:
-    """The Aria Gen 2 front SLAM pair and RGB camera of the real sample recording.
-
-    Args:
-        vrs_path: a Gen 2 VRS file to read the calibration from. ``None``: the
-            sample in ``../shared`` (:data:`DEFAULT_GEN2_VRS`) if it exists, else
-            the embedded snapshot (same numbers).
-        rgb_size: (width, height) of the simulated RGB camera (default 672x504 =
-            full 2016x1512 / 3); ``None`` keeps the full resolution.
-        snapshot_path: the snapshot to fall back on.
-        snapshot_only: ignore any VRS file and use the snapshot.
-    """
-    if snapshot_only:
-        vrs_path = None
-    elif vrs_path is None and DEFAULT_GEN2_VRS.is_file():
-        vrs_path = DEFAULT_GEN2_VRS
-    if vrs_path is not None:
-        from aina_pipe.sources.aria import read_aria_device_calibration
-
-        cams = read_aria_device_calibration(vrs_path).cameras
-        source = str(vrs_path)
-    else:
-        cams = read_calibration_snapshot(snapshot_path)
-        source = str(snapshot_path)
-    missing = [lab for lab in GEN2_LABELS.values() if lab not in cams]
-    if missing:
-        raise ValueError(f"{source}: no calibration for {missing} (cameras: {sorted(cams)})")
-    rgb = cams[GEN2_LABELS["rgb"]]
-    if rgb_size is not None:
-        rgb = rescale_calibration(rgb, *rgb_size)
-    return AriaRig(
-        slam_left=cams[GEN2_LABELS["slam_left"]],
-        slam_right=cams[GEN2_LABELS["slam_right"]],
-        rgb=rgb,
-        source=source,
-    )
 
 
 # --------------------------------------------------------------------------------------
@@ -675,10 +497,7 @@ def fisheye_remap(
     hit = _REMAP_CACHE.get(key)
     if hit is not None:
         return hit
-    if calib.model == "LINEAR":
-        f_fish = float(np.mean(calib.focal_lengths))
-    else:
-        f_fish = float(calib.focal_lengths[0])
+    f_fish = float(np.mean(calib.focal_lengths)) if calib.model == "LINEAR" else float(calib.focal_lengths[0])
     f = f_fish * float(oversample)
     h, w = calib.height, calib.width
     rays = _unproject_grid(calib)
@@ -689,19 +508,7 @@ def fisheye_remap(
     with np.errstate(divide="ignore", invalid="ignore"):
         tx, ty = r[:, 0] / r[:, 2], r[:, 1] / r[:, 2]
     lim = math.tan(math.radians(max_half_fov_deg))
-    inside = None  # with a region: which of the valid rays it keeps
-    if region is not None:
-        if np.shape(region) != (h, w):
-            raise ValueError(f"{calib.label}: the render region is {np.shape(region)}, the image {(h, w)}")
-        inside = region[valid]
-        if not inside.any():
-            raise ValueError(f"{calib.label}: no valid pixel inside the render region")
-    face_index = np.full((h, w), -1, dtype=np.int8)
-    map_x = np.full((h, w), -1.0, dtype=np.float32)
-    map_y = np.full((h, w), -1.0, dtype=np.float32)
-    depth_scale = np.full((h, w), np.nan, dtype=np.float32)
-    margin = 2
-    faces: list[_Face] = []
+    inside = None if region is None else _region_of_valid(calib, region, valid)  # the valid rays it keeps
     with np.errstate(divide="ignore", invalid="ignore"):
         single = bool(np.all(r[:, 2] > 1e-6)) and np.abs(tx).max() <= lim and np.abs(ty).max() <= lim
     # the faces are laid out for the whole image; a region then renders only its own pixels
@@ -709,68 +516,126 @@ def fisheye_remap(
     if inside is not None:
         valid &= region
         r, tx, ty = r[inside], tx[inside], ty[inside]
+    maps = _FaceMaps.empty(h, w)
     if single:
-        x0, x1, y0, y1 = whole
-        fw = int(math.ceil(x1 - x0)) + 2 * margin + 1
-        fh = int(math.ceil(y1 - y0)) + 2 * margin + 1
-        K = np.array([[f, 0.0, margin - x0], [0.0, f, margin - y0], [0.0, 0.0, 1.0]])
-        if inside is not None:  # a window of the same pixel grid (whole pixels): what it renders is unchanged
-            px, py = f * tx + K[0, 2], f * ty + K[1, 2]
-            ax, ay = max(0, int(math.floor(px.min())) - margin), max(0, int(math.floor(py.min())) - margin)
-            fw = min(fw, int(math.ceil(px.max())) + margin + 1) - ax
-            fh = min(fh, int(math.ceil(py.max())) + margin + 1) - ay
-            K = K - np.array([[0.0, 0.0, ax], [0.0, 0.0, ay], [0.0, 0.0, 0.0]])
-        faces.append(_Face(np.eye(3), K, fw, fh))
-        face_index[valid] = 0
-        map_x[valid] = f * tx + K[0, 2]
-        map_y[valid] = f * ty + K[1, 2]
-        depth_scale[valid] = 1.0
+        faces = [_pinhole_face(f, whole, tx, ty, inside is not None, valid, maps)]
     else:
-        axes = [np.array(a, dtype=np.float64) for a in ((0, 0, 1), (1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0))]
-        dots = np.stack([r @ a for a in axes], axis=1)
-        choice = np.argmax(dots, axis=1)
-        behind = dots.max(axis=1) < 0.3  # pointing backwards (> ~107 deg off axis): not rendered
-        if behind.any():
-            rows, cols = np.unravel_index(np.flatnonzero(valid.ravel())[behind], (h, w))
-            valid[rows, cols] = False
-            r, choice = r[~behind], choice[~behind]
-        size = int(math.ceil(2 * f)) + 2 * margin + 1
-        c = (size - 1) / 2.0
-        K = np.array([[f, 0.0, c], [0.0, f, c], [0.0, 0.0, 1.0]])
-        flat = np.flatnonzero(valid.ravel())
-        for k, a in enumerate(axes):
-            sel = choice == k
-            if not sel.any():
-                continue
-            R = _frame_with_z(a)
-            q = r[sel] @ R  # ray in face coordinates
-            idx = len(faces)
-            faces.append(_Face(R, K, size, size))
-            rows, cols = np.unravel_index(flat[sel], (h, w))
-            face_index[rows, cols] = idx
-            map_x[rows, cols] = f * q[:, 0] / q[:, 2] + c
-            map_y[rows, cols] = f * q[:, 1] / q[:, 2] + c
-            depth_scale[rows, cols] = r[sel][:, 2] / q[:, 2]
-    face_maps, face_pixels, face_samples = [], [], []
-    for k, face in enumerate(faces):
-        m = face_index == k
-        gl_y = np.where(m, (face.height - 1) - map_y, -1).astype(np.float32)  # OpenGL rows run bottom up
-        face_maps.append((np.where(m, map_x, -1).astype(np.float32), gl_y))
-        face_pixels.append(np.flatnonzero(m))
-        ix = np.clip(np.rint(map_x[m]).astype(np.int64), 0, face.width - 1)
-        iy = np.clip(np.rint(gl_y[m]).astype(np.int64), 0, face.height - 1)
-        face_samples.append(iy * face.width + ix)
-    table = FisheyeRemap(
-        width=w, height=h, faces=tuple(faces), face_index=face_index, map_x=map_x, map_y=map_y,
-        depth_scale=depth_scale, rays=rays.astype(np.float32), face_maps=tuple(face_maps),
-        face_pixels=tuple(face_pixels), face_samples=tuple(face_samples),
-    )
-    for arr in (face_index, map_x, map_y, depth_scale, *face_pixels, *face_samples,
-                *(a for pair in face_maps for a in pair)):
-        arr.setflags(write=False)
+        faces = _cube_faces(f, r, valid, maps)
+    table = _remap_table(w, h, faces, maps, rays)
     if len(_REMAP_CACHE) >= _REMAP_CACHE_MAX:
         _REMAP_CACHE.pop(next(iter(_REMAP_CACHE)))
     _REMAP_CACHE[key] = table
+    return table
+
+
+_FACE_MARGIN = 2  # px of each rendered face beyond the outermost ray it serves
+
+
+@dataclass
+class _FaceMaps:
+    """Per fisheye pixel (H, W): the face it samples (-1: none), where on that face (px, OpenCV
+    rows top down) and the ratio of the fisheye ray's z to the face's (depth along the face's axis
+    to depth along the camera's)."""
+
+    face_index: np.ndarray
+    map_x: np.ndarray
+    map_y: np.ndarray
+    depth_scale: np.ndarray
+
+    @classmethod
+    def empty(cls, h: int, w: int) -> "_FaceMaps":
+        return cls(np.full((h, w), -1, dtype=np.int8), np.full((h, w), -1.0, dtype=np.float32),
+                   np.full((h, w), -1.0, dtype=np.float32), np.full((h, w), np.nan, dtype=np.float32))
+
+
+def _region_of_valid(calib: AriaCameraCalibration, region: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Which of the ``valid`` pixels' rays the render ``region`` keeps (checked: its shape, not empty)."""
+    if np.shape(region) != (calib.height, calib.width):
+        raise ValueError(f"{calib.label}: the render region is {np.shape(region)}, the image "
+                         f"{(calib.height, calib.width)}")
+    inside = region[valid]
+    if not inside.any():
+        raise ValueError(f"{calib.label}: no valid pixel inside the render region")
+    return inside
+
+
+def _pinhole_face(f: float, whole: tuple, tx: np.ndarray, ty: np.ndarray, windowed: bool, valid: np.ndarray,
+                  maps: _FaceMaps) -> _Face:
+    """One pinhole along the optical axis, its frustum tight around the whole image's rays
+    (``whole``: x0, x1, y0, y1 in px at focal ``f``) or, ``windowed``, a window of the same pixel
+    grid around the region's rays ``tx``, ``ty`` (x/z, y/z), so what it renders is unchanged."""
+    margin = _FACE_MARGIN
+    x0, x1, y0, y1 = whole
+    fw = int(math.ceil(x1 - x0)) + 2 * margin + 1
+    fh = int(math.ceil(y1 - y0)) + 2 * margin + 1
+    K = np.array([[f, 0.0, margin - x0], [0.0, f, margin - y0], [0.0, 0.0, 1.0]])
+    if windowed:
+        px, py = f * tx + K[0, 2], f * ty + K[1, 2]
+        ax, ay = max(0, int(math.floor(px.min())) - margin), max(0, int(math.floor(py.min())) - margin)
+        fw = min(fw, int(math.ceil(px.max())) + margin + 1) - ax
+        fh = min(fh, int(math.ceil(py.max())) + margin + 1) - ay
+        K = K - np.array([[0.0, 0.0, ax], [0.0, 0.0, ay], [0.0, 0.0, 0.0]])
+    maps.face_index[valid] = 0
+    maps.map_x[valid] = f * tx + K[0, 2]
+    maps.map_y[valid] = f * ty + K[1, 2]
+    maps.depth_scale[valid] = 1.0
+    return _Face(np.eye(3), K, fw, fh)
+
+
+def _cube_faces(f: float, r: np.ndarray, valid: np.ndarray, maps: _FaceMaps) -> list[_Face]:
+    """Up to 5 cube faces (front, +-x, +-y; 90 deg each, focal ``f``), each valid pixel's ray ``r``
+    sampling the face it points into most; rays pointing backwards (> ~107 deg off axis) are
+    dropped from ``valid``."""
+    h, w = valid.shape
+    axes = [np.array(a, dtype=np.float64) for a in ((0, 0, 1), (1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0))]
+    dots = np.stack([r @ a for a in axes], axis=1)
+    choice = np.argmax(dots, axis=1)
+    behind = dots.max(axis=1) < 0.3
+    if behind.any():
+        rows, cols = np.unravel_index(np.flatnonzero(valid.ravel())[behind], (h, w))
+        valid[rows, cols] = False
+        r, choice = r[~behind], choice[~behind]
+    size = int(math.ceil(2 * f)) + 2 * _FACE_MARGIN + 1
+    c = (size - 1) / 2.0
+    K = np.array([[f, 0.0, c], [0.0, f, c], [0.0, 0.0, 1.0]])
+    flat = np.flatnonzero(valid.ravel())
+    faces: list[_Face] = []
+    for k, a in enumerate(axes):
+        sel = choice == k
+        if not sel.any():
+            continue
+        R = _frame_with_z(a)
+        q = r[sel] @ R  # ray in face coordinates
+        idx = len(faces)
+        faces.append(_Face(R, K, size, size))
+        rows, cols = np.unravel_index(flat[sel], (h, w))
+        maps.face_index[rows, cols] = idx
+        maps.map_x[rows, cols] = f * q[:, 0] / q[:, 2] + c
+        maps.map_y[rows, cols] = f * q[:, 1] / q[:, 2] + c
+        maps.depth_scale[rows, cols] = r[sel][:, 2] / q[:, 2]
+    return faces
+
+
+def _remap_table(w: int, h: int, faces: list[_Face], maps: _FaceMaps, rays: np.ndarray) -> FisheyeRemap:
+    """The read-only remap table: per face its cv2 remap maps (OpenGL rows, bottom up), the fisheye
+    pixels it serves and the nearest face pixel each of them samples."""
+    face_maps, face_pixels, face_samples = [], [], []
+    for k, face in enumerate(faces):
+        m = maps.face_index == k
+        gl_y = np.where(m, (face.height - 1) - maps.map_y, -1).astype(np.float32)  # OpenGL rows run bottom up
+        face_maps.append((np.where(m, maps.map_x, -1).astype(np.float32), gl_y))
+        face_pixels.append(np.flatnonzero(m))
+        ix = np.clip(np.rint(maps.map_x[m]).astype(np.int64), 0, face.width - 1)
+        iy = np.clip(np.rint(gl_y[m]).astype(np.int64), 0, face.height - 1)
+        face_samples.append(iy * face.width + ix)
+    table = FisheyeRemap(
+        width=w, height=h, faces=tuple(faces), face_index=maps.face_index, map_x=maps.map_x, map_y=maps.map_y,
+        depth_scale=maps.depth_scale, rays=rays.astype(np.float32), face_maps=tuple(face_maps),
+        face_pixels=tuple(face_pixels), face_samples=tuple(face_samples),
+    )
+    for arr in (maps.face_index, maps.map_x, maps.map_y, maps.depth_scale, *face_pixels, *face_samples,
+                *(a for pair in face_maps for a in pair)):
+        arr.setflags(write=False)
     return table
 
 
@@ -839,232 +704,3 @@ def render_fisheye(
         image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
         image[~table.valid] = 0
     return image, depth, segm
-
-
-# --------------------------------------------------------------------------------------
-# Sensor models
-# --------------------------------------------------------------------------------------
-
-
-def add_sensor_noise(
-    img: np.ndarray,
-    rng: np.random.Generator,
-    *,
-    exposure: float = 1.0,
-    gain: float = 1.0,
-    read_noise: float = 1.5,
-    vignetting: float = 0.25,
-    full_well: float = 4000.0,
-    valid_mask: np.ndarray | None = None,
-) -> np.ndarray:
-    """Simple camera sensor model on an 8-bit rendered image (grey (H, W) or RGB (H, W, 3)).
-
-    ``signal = img * exposure * (1 - vignetting * (r / r_max)^2)`` (r from the image
-    centre, r_max the half diagonal), then photon shot noise (``full_well`` electrons at
-    255 DN), analogue ``gain``, Gaussian read noise (``read_noise`` DN before gain), rounding
-    and clipping to uint8. Pixels outside ``valid_mask`` (e.g. a fisheye's valid radius) stay 0.
-    Shot noise is drawn as its normal limit, N(λ, λ) electrons for λ = signal · full_well / 255:
-    λ ≥ 15 above 1 DN, where the Poisson and normal laws differ by less than the 8-bit
-    rounding, and one normal draw per pixel is 8× faster than a Poisson and a normal.
-    """
-    if exposure < 0 or gain <= 0 or read_noise < 0 or not 0 <= vignetting < 1 or full_well <= 0:
-        raise ValueError("exposure >= 0, gain > 0, read_noise >= 0, 0 <= vignetting < 1, full_well > 0")
-    x = np.asarray(img)
-    if x.ndim not in (2, 3):
-        raise ValueError(f"img must be (H, W) or (H, W, C), got shape {x.shape}")
-    vig = _vignetting_map(x.shape[0], x.shape[1], float(vignetting))
-    signal = x.astype(np.float32) * (vig[..., None] if x.ndim == 3 else vig)
-    signal *= np.float32(exposure)
-    np.maximum(signal, 0.0, out=signal)  # DN (before gain)
-    sigma = np.sqrt(signal * np.float32(255.0 / full_well) + np.float32(read_noise ** 2))  # DN: shot + read
-    out = signal + sigma * rng.standard_normal(signal.shape, dtype=np.float32)
-    out *= np.float32(gain)
-    out = np.clip(np.rint(out), 0, 255).astype(np.uint8)
-    if valid_mask is not None:
-        out[~np.asarray(valid_mask, dtype=bool)] = 0
-    return out
-
-
-def highlight_limited_exposure(
-    img: np.ndarray,
-    exposure: float,
-    gain: float = 1.0,
-    *,
-    vignetting: float = 0.25,
-    valid_mask: np.ndarray | None = None,
-    clip_fraction: float = 0.01,
-    white_dn: float = 250.0,
-) -> float:
-    """``exposure`` lowered (never raised) so that at most ``clip_fraction`` of the valid pixels
-    of the rendered 8-bit ``img`` reach ``white_dn`` in :func:`add_sensor_noise`'s noise-free
-    signal (``img * exposure * vignetting map * gain``; RGB: the brightest channel).
-
-    Auto-exposure's highlight protection: a camera that exposes by itself (Aria's do) does not
-    leave a large bright surface clipped to a flat 255 — without this, a white drawer under a
-    drawn exposure × gain of up to 1.7 lost half its pixels, and its texture, to saturation.
-    """
-    if not 0 < clip_fraction < 1 or white_dn <= 0 or gain <= 0:
-        raise ValueError("0 < clip_fraction < 1, white_dn > 0, gain > 0")
-    x = np.asarray(img)
-    grey = x if x.ndim == 2 else x.max(axis=2)
-    signal = grey.astype(np.float32) * _vignetting_map(grey.shape[0], grey.shape[1], float(vignetting))
-    values = signal[np.asarray(valid_mask, dtype=bool)] if valid_mask is not None else signal.ravel()
-    if values.size == 0:
-        return float(exposure)
-    k = int((1.0 - clip_fraction) * (values.size - 1))
-    high = float(np.partition(values, k)[k])  # the (1 - clip_fraction) quantile, O(n)
-    if high <= 0:
-        return float(exposure)
-    return float(min(exposure, white_dn / (high * gain)))
-
-
-@lru_cache(maxsize=16)
-def _vignetting_map(h: int, w: int, vignetting: float) -> np.ndarray:
-    """(h, w) float32 gain 1 - vignetting * (r / r_max)^2 (read-only, cached per size)."""
-    yy, xx = np.mgrid[0:h, 0:w]
-    r2 = ((xx - (w - 1) / 2) ** 2 + (yy - (h - 1) / 2) ** 2) / (((w - 1) / 2) ** 2 + ((h - 1) / 2) ** 2)
-    vig = (1.0 - vignetting * r2).astype(np.float32)
-    vig.setflags(write=False)
-    return vig
-
-
-def realsense_depth_noise(
-    depth: np.ndarray,
-    rng: np.random.Generator,
-    baseline_m: float = 0.05,
-    focal_px: float = 383.0,
-    subpixel: float = 0.08,
-    *,
-    edge_threshold_m: float = 0.03,
-    edge_width_px: int = 1,
-    dropout: float = 0.003,
-    min_depth_m: float = 0.17,
-    max_depth_m: float = 6.0,
-    depth_unit_m: float = 0.001,
-) -> np.ndarray:
-    """RealSense-D4xx-like measured depth from true z-depth. Invalid pixels are 0 (RealSense convention).
-
-    - Noise in disparity: ``d = f B / z + N(0, subpixel)``, ``z' = f B / d``, so
-      ``sigma_z ~ z^2 * subpixel / (f B)`` (D435: B = 50 mm, f ~ 383 px at 640x480,
-      subpixel RMS ~ 0.08 px).
-    - Holes at depth edges: a pixel is invalid if the true depth within its 3x3
-      neighbourhood spans more than ``edge_threshold_m`` (or it touches a pixel
-      with no depth), dilated by ``edge_width_px``; plus random dropouts
-      (fraction ``dropout``) and out-of-range depths (< ``min_depth_m`` or > ``max_depth_m``).
-    - Quantisation to ``depth_unit_m`` (1 mm: the Z16 format's default unit).
-
-    Args:
-        depth: (H, W) true depth in metres (NaN / <= 0 = no surface).
-    Returns:
-        (H, W) float32 metres, 0 where invalid.
-    """
-    z = np.asarray(depth, dtype=np.float64)
-    if z.ndim != 2:
-        raise ValueError(f"depth must be (H, W), got shape {z.shape}")
-    if baseline_m <= 0 or focal_px <= 0 or subpixel < 0:
-        raise ValueError("baseline_m and focal_px must be > 0, subpixel >= 0")
-    fb = focal_px * baseline_m
-    has = np.isfinite(z) & (z > 0)
-    import cv2
-
-    # local depth range in 3x3; a neighbour without depth makes an edge (inf span)
-    k3 = np.ones((3, 3), np.uint8)
-    zmax = cv2.dilate(np.where(has, z, np.inf).astype(np.float32), k3, borderType=cv2.BORDER_REPLICATE)
-    zmin = cv2.erode(np.where(has, z, -np.inf).astype(np.float32), k3, borderType=cv2.BORDER_REPLICATE)
-    edge = ~((zmax - zmin) <= edge_threshold_m)
-    if edge_width_px > 0:
-        k = np.ones((2 * edge_width_px + 1,) * 2, np.uint8)
-        edge = cv2.dilate(edge.astype(np.uint8), k).astype(bool)
-    disp = fb / np.where(has, z, 1.0)
-    disp = disp + rng.normal(0.0, subpixel, size=z.shape)
-    ok = has & ~edge & (disp > 0) & (rng.random(z.shape) >= dropout)
-    zn = np.where(ok, fb / np.where(disp > 0, disp, 1.0), 0.0)
-    ok &= (zn >= min_depth_m) & (zn <= max_depth_m)
-    zn = np.where(ok, np.rint(zn / depth_unit_m) * depth_unit_m, 0.0)
-    return zn.astype(np.float32)
-
-
-# --------------------------------------------------------------------------------------
-# In-scene RGB-D cameras
-# --------------------------------------------------------------------------------------
-
-#: RealSense D435 colour camera at 640x480 (depth aligned to colour), typical factory intrinsics.
-D435_COLOR_K = np.array([[615.0, 0.0, 319.5], [0.0, 615.0, 239.5], [0.0, 0.0, 1.0]])
-
-
-class RGBDFrame(NamedTuple):
-    rgb: np.ndarray  # (H, W, 3) uint8
-    depth: np.ndarray  # (H, W) float32 metres, measured (noisy), 0 = invalid
-    depth_true: np.ndarray  # (H, W) float32 metres along z, NaN = no surface
-    seg: np.ndarray  # (H, W) int32 geom (or body) ids, -1 = none
-
-
-@dataclass(eq=False)
-class RGBDCamera:
-    """A RealSense-like RGB-D camera with known extrinsics in the robot base frame.
-
-    ``T_base_camera`` maps camera (OpenCV) -> robot base. Rendering assumes the
-    MuJoCo world is the robot base frame unless ``T_world_base`` is given.
-    Depth is registered to the colour camera (same K); its noise uses the depth
-    imager's ``depth_focal_px`` and ``baseline_m``.
-    """
-
-    width: int = 640
-    height: int = 480
-    K: np.ndarray = field(default_factory=lambda: D435_COLOR_K.copy())
-    T_base_camera: np.ndarray = field(default_factory=lambda: np.eye(4))
-    name: str = "rgbd"
-    depth_focal_px: float = 383.0
-    baseline_m: float = 0.05
-    subpixel: float = 0.08
-    edge_threshold_m: float = 0.03
-    dropout: float = 0.003
-    rgb_noise: bool = True
-
-    def __post_init__(self) -> None:
-        self.K = np.asarray(self.K, dtype=np.float64)
-        self.T_base_camera = _check_pose(self.T_base_camera)
-
-    def render(
-        self, model, data, rng: np.random.Generator | None = None, *, T_world_base: Any = None, seg: str = "geom"
-    ) -> RGBDFrame:
-        rng = np.random.default_rng() if rng is None else rng
-        T = self.T_base_camera if T_world_base is None else np.asarray(T_world_base, float) @ self.T_base_camera
-        rgb, depth_true, segm = render_pinhole(model, data, T, self.width, self.height, K=self.K, seg=seg)
-        depth = realsense_depth_noise(
-            depth_true, rng, baseline_m=self.baseline_m, focal_px=self.depth_focal_px, subpixel=self.subpixel,
-            edge_threshold_m=self.edge_threshold_m, dropout=self.dropout,
-        )
-        if self.rgb_noise:
-            rgb = add_sensor_noise(rgb, rng, vignetting=0.1)
-        return RGBDFrame(rgb, depth, depth_true, segm)
-
-
-def make_table_rgbd_pair(
-    table_center_base: Sequence[float] = (0.55, 0.0, 0.75),
-    *,
-    distance_m: float = 1.1,
-    down_deg: float = 40.0,
-    azimuths_deg: tuple[float, float] = (50.0, -50.0),
-    **camera_kwargs: Any,
-) -> tuple[RGBDCamera, RGBDCamera]:
-    """Two RGB-D cameras looking at a table region, extrinsics known in the robot base frame.
-
-    The base frame has z up and the table in front of the robot along +x. Each
-    camera sits ``distance_m`` from ``table_center_base`` along its line of
-    sight, ``down_deg`` below horizontal, at azimuth ``azimuths_deg`` about the
-    table centre (0 deg = on the far side of the table along +x, positive
-    towards +y = the robot's left), and looks at the table centre: the default
-    is a front-left and a front-right camera, 100 deg apart, far and high enough that both see
-    the demonstrator's hand over the table in most frames (85% on the toaster demo; at 0.75 m
-    and 50 deg down the left camera saw it in 15%).
-    """
-    if not 0.0 < down_deg < 90.0:
-        raise ValueError(f"down_deg must be in (0, 90), got {down_deg}")
-    c = np.asarray(table_center_base, dtype=np.float64)
-    cams = []
-    for az, name in zip(azimuths_deg, ("front_left", "front_right")):
-        a, e = math.radians(az), math.radians(down_deg)
-        eye = c + distance_m * np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
-        cams.append(RGBDCamera(T_base_camera=look_at(eye, c), name=name, **camera_kwargs))
-    return cams[0], cams[1]
