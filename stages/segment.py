@@ -37,15 +37,13 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
     if not usable.size:
         raise ValueError(f"recording {rid}: no frame has both usable depth and a camera pose{no_pose_reason(ingest)}")
     t0 = int(usable[0])
-    pts, pix, owner = [], [], []
+    depths = []
     for i, v in enumerate(views):
         z = np.asarray(v.depth[t0]).copy()
         z[_hand_pixels(ingest, v, i, hand, t0, z.shape)] = np.nan  # the hand is not an object
-        p, q = S.depth_to_world(z, v.K, v.T_frame_cam[t0])
-        pts.append(p)
-        pix.append(q)
-        owner.append(np.full(len(p), i))
-    points, pixels, view_of = np.concatenate(pts), np.concatenate(pix), np.concatenate(owner)
+        depths.append(z)
+    cameras = [(v.K, v.T_frame_cam[t0]) for v in views]
+    points, pixels = S.lift_views(depths, cameras)
     if len(points) < 1000:
         raise ValueError(f"recording {rid}: frame {t0} has only {len(points)} pixels with depth: nothing to segment")
     try:
@@ -80,7 +78,7 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
         return
     try:
         exclude = S.hand_points(hand[t0]) if hand is not None else None
-        clusters = S.objects_on_plane(points, np.c_[pixels, view_of], n, d, inliers, min_height_m=min_height_m,
+        clusters = S.objects_on_plane(points, pixels, n, d, inliers, min_height_m=min_height_m,
                                       max_height_m=max_height_m, eps_m=cluster_eps_m, min_points=min_cluster_points,
                                       exclude=exclude, exclude_radius_m=hand_exclusion_m)
         if tips is None:
@@ -91,13 +89,13 @@ def segment(recording, task, ingest, out, rectify=None, depth=None, triangulate=
                                  dwell_frames=dwell_frames)
     except S.SegmentationError as exc:
         raise S.SegmentationError(f"recording {rid}: {exc}") from None
-    objects = {p: S.merge_fragments(clusters, chosen[p]["cluster"], merge_gap_m) for p in prompts}
-    for p, obj in objects.items():
+    objects, masks = S.object_masks([v.image(t0) for v in views], points, pixels, clusters,
+                                    [chosen[p]["cluster"] for p in prompts], plane=(n, d), cameras=cameras,
+                                    merge_gap_m=merge_gap_m, close_px=close_px, grow_px=grow_px,
+                                    grabcut_iters=grabcut_iters, min_height_m=min_height_m,
+                                    inner_floor_margin_m=inner_floor_margin_m, extent_margin_m=extent_margin_m)
+    for p, obj in zip(prompts, objects):
         chosen[p]["points_merged"] = int(len(obj.points))
-    masks = S.prompt_masks([v.image(t0) for v in views], points, np.c_[pixels, view_of], [objects[p] for p in prompts],
-                           background_gap_m=merge_gap_m, close_px=close_px, grow_px=grow_px, grabcut_iters=grabcut_iters,
-                           plane=(n, d), min_height_m=min_height_m, inner_floor_margin_m=inner_floor_margin_m,
-                           cameras=[(v.K, v.T_frame_cam[t0]) for v in views], extent_margin_m=extent_margin_m)
     for k, p in enumerate(prompts):
         chosen[p]["mask_pixels_per_view"] = [int(masks[vi, k].sum()) for vi in range(len(views))]
     out.write("masks", masks, frame="image", views=[v.name for v in views], prompts=prompts, at_frame=t0)

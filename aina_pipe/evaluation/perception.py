@@ -84,22 +84,20 @@ class CameraObserver:
         """Masks (V, K, H, W) bool of the prompts in the first frame of each view."""
         from aina_pipe.perception import segment as S
 
-        p, stride = self.p.segment, self.p.stride_px
-        pts, pix = [], []
-        for vi, (cam, (_, depth, _)) in enumerate(zip(self.cameras, frames)):
-            P, uv = S.depth_to_world(depth, cam.K, cam.T_base_camera, stride=stride)
-            pts.append(P)
-            pix.append(np.c_[uv, np.full(len(uv), vi)])
-        points, pixels = np.concatenate(pts), np.concatenate(pix)
+        p = self.p.segment
+        cameras = [(cam.K, cam.T_base_camera) for cam in self.cameras]
+        points, pixels = S.lift_views([depth for _, depth, _ in frames], cameras, stride=self.p.stride_px)
         n, d, inliers = S.fit_support_plane(points, distance_m=p.plane_distance_m)
         clusters = S.objects_on_plane(points, pixels, n, d, inliers, min_height_m=p.min_height_m,
                                       max_height_m=p.max_height_m, eps_m=p.cluster_eps_m,
                                       min_points=p.min_cluster_points)
         chosen = name_clusters_by_size(clusters, prompts, reference, min_points=p.min_object_points,
                                        min_extent_m=p.min_object_extent_m)
-        objects = [S.merge_fragments(clusters, chosen[pr], p.merge_gap_m) for pr in prompts]
-        return S.prompt_masks([rgb for _, _, rgb in frames], points, pixels, objects, background_gap_m=p.merge_gap_m,
-                              close_px=p.close_px, grow_px=p.grow_px, grabcut_iters=p.grabcut_iters)
+        _, masks = S.object_masks([rgb for _, _, rgb in frames], points, pixels, clusters, [chosen[pr] for pr in prompts],
+                                  plane=(n, d), cameras=cameras, merge_gap_m=p.merge_gap_m, close_px=p.close_px,
+                                  grow_px=p.grow_px, grabcut_iters=p.grabcut_iters, min_height_m=p.min_height_m,
+                                  inner_floor_margin_m=p.inner_floor_margin_m, extent_margin_m=p.extent_margin_m)
+        return masks
 
     def _start_tracks(self, frames, masks, n_points: int, tracker) -> None:
         from aina_pipe.geometry.unproject import TrackLifter

@@ -333,6 +333,32 @@ def fragment_members(clusters: list[Cluster], index: int, gap_m: float) -> set[i
     return members
 
 
+def lift_views(depths: list[np.ndarray], cameras: list[tuple[np.ndarray, np.ndarray]], *, stride: int = 1):
+    """One frame's depth pixels of every view (depth m along the camera z, NaN invalid; cameras
+    (K, T_world_cam)) as points (N, 3) in their common world frame, m, and pixels (N, 3) int
+    (u, v, view): what the plane fit, the clusters and the masks read."""
+    pts, pix = [], []
+    for vi, (depth, (K, T)) in enumerate(zip(depths, cameras)):
+        P, uv = depth_to_world(depth, K, T, stride=stride)
+        pts.append(P)
+        pix.append(np.c_[uv, np.full(len(uv), vi)])
+    return np.concatenate(pts), np.concatenate(pix)
+
+
+def object_masks(images: list[np.ndarray], points: np.ndarray, pixels: np.ndarray, clusters: list[Cluster],
+                 picks: list[int], *, plane: tuple[np.ndarray, float], cameras: list[tuple[np.ndarray, np.ndarray]],
+                 merge_gap_m: float, close_px: int, grow_px: int, grabcut_iters: int, min_height_m: float,
+                 inner_floor_margin_m: float, extent_margin_m: float) -> tuple[list[Cluster], np.ndarray]:
+    """The picked cluster of each prompt joined with its fragments, and their masks (V, K, H, W)
+    bool in every view (:func:`prompt_masks` with the support plane and the cameras, so the
+    inner-floor and extent rules run): the segment stage and the closed loop both end here."""
+    objects = [merge_fragments(clusters, k, merge_gap_m) for k in picks]
+    masks = prompt_masks(images, points, pixels, objects, background_gap_m=merge_gap_m, close_px=close_px,
+                         grow_px=grow_px, grabcut_iters=grabcut_iters, plane=plane, min_height_m=min_height_m,
+                         inner_floor_margin_m=inner_floor_margin_m, cameras=cameras, extent_margin_m=extent_margin_m)
+    return objects, masks
+
+
 def merge_fragments(clusters: list[Cluster], index: int, gap_m: float) -> Cluster:
     """The cluster ``index`` joined with its pieces (:func:`fragment_members`): one object that
     stereo holes split (e.g. a white box)."""
