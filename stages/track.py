@@ -20,7 +20,7 @@ def track(recording, ingest, segment, out, rectify=None, triangulate=None, *, ba
           min_visible_fraction: float, weights_path: str | None, code_path: str | None):
     import numpy as np
 
-    from aina_pipe.perception.track import HandSilhouette, LKParams, LKTracker, TrackingError, sample_queries
+    from aina_pipe.perception.track import HandSilhouette, LKParams, LKTracker, TrackingError, queries_per_view
     from aina_pipe.perception.views import hand_in_frame, recording_views
 
     rid = recording["id"]
@@ -29,11 +29,10 @@ def track(recording, ingest, segment, out, rectify=None, triangulate=None, *, ba
     masks = np.asarray(segment["masks"])                      # (V, K, H, W)
     t0 = int(segment.attrs.get("frame", 0))
     views, _ = recording_views(ingest, rectify)
-    seen = [vi for vi in range(len(views)) if masks[vi].any(axis=(1, 2)).all()]  # views that see every prompt
-    if not seen:
-        seen = [vi for vi in range(len(views)) if masks[vi].any()]
-    if not seen:
-        raise TrackingError(f"recording {rid}: every mask is empty: no query points")
+    try:
+        queries_of = queries_per_view(masks, num_points, seed=seed, grid_px=grid_px, view_names=[v.name for v in views])
+    except TrackingError as exc:
+        raise TrackingError(f"recording {rid}: {exc}") from None
     if backend == "cotracker":
         from aina_pipe.perception.neural import CoTrackerTracker
 
@@ -44,14 +43,8 @@ def track(recording, ingest, segment, out, rectify=None, triangulate=None, *, ba
                                      motion_model=motion_model, motion_ransac_px=motion_ransac_px))
     landmarks = hand_in_frame(ingest, triangulate)[1] if hand_occlusion else None
     parts = []
-    for j, vi in enumerate(seen):  # N split over the views, each view's share over its prompts
-        share = num_points // len(seen) + (1 if j < num_points % len(seen) else 0)
-        keep = masks[vi].any(axis=(1, 2))
-        try:
-            q, owner = sample_queries(masks[vi][keep], share, seed=seed + vi, grid_px=grid_px)
-        except TrackingError as exc:
-            raise TrackingError(f"recording {rid}: view {views[vi].name}: {exc}") from None
-        owner = np.flatnonzero(keep)[owner].astype(np.int16)
+    for vi, q, owner in queries_of:
+        owner, share = owner.astype(np.int16), len(q)
         hand = None if landmarks is None else HandSilhouette.in_view(landmarks, views[vi].T_frame_cam, views[vi].K,
                                                                      views[vi].size)
         tr, vis = tracker.track(views[vi].grey, q, t0, groups=owner, hand=hand)

@@ -101,22 +101,15 @@ class CameraObserver:
 
     def _start_tracks(self, frames, masks, n_points: int, tracker) -> None:
         from aina_pipe.geometry.unproject import TrackLifter
-        from aina_pipe.perception.track import TrackingError, sample_queries
+        from aina_pipe.perception.track import queries_per_view
 
         p, lift = self.p.track, self.p.unproject
-        seen = [vi for vi in range(len(frames)) if masks[vi].any(axis=(1, 2)).all()]
-        seen = seen or [vi for vi in range(len(frames)) if masks[vi].any()]
-        if not seen:
-            raise TrackingError("every mask is empty: no query points")
         self.views, owners = [], []
-        for j, vi in enumerate(seen):  # N split over the views, each view's share over its prompts
-            share = n_points // len(seen) + (1 if j < n_points % len(seen) else 0)
-            keep = masks[vi].any(axis=(1, 2))
-            q, owner = sample_queries(masks[vi][keep], share, seed=p.seed + vi, grid_px=p.grid_px)
-            owners.append(np.flatnonzero(keep)[owner])
-            lifter = TrackLifter(share, fill_radius_px=lift.fill_radius_px, max_gap=lift.max_gap_frames,
+        for vi, q, owner in queries_per_view(masks, n_points, seed=p.seed, grid_px=p.grid_px):
+            owners.append(owner)
+            lifter = TrackLifter(len(q), fill_radius_px=lift.fill_radius_px, max_gap=lift.max_gap_frames,
                                  occlusion_margin_m=lift.occlusion_margin_m)
-            self.views.append((vi, tracker.start(frames[vi][0], q, owners[-1]), lifter))
+            self.views.append((vi, tracker.start(frames[vi][0], q, owner), lifter))
         self.prompt_of_point = np.concatenate(owners).astype(np.int64)
 
     def observe(self) -> tuple[np.ndarray, np.ndarray]:

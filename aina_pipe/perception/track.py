@@ -79,6 +79,28 @@ class LKParams:
     carry_margin: float = 0.05    # ... when its templates match this much better there (median NCC)
 
 
+
+def queries_per_view(masks: np.ndarray, num_points: int, *, seed: int, grid_px: int,
+                     view_names: list[str] | None = None) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """The query points of the first frame's masks (V, K, H, W) bool: [(view, queries (n, 2) px,
+    prompt index of each)] over the views that see every prompt (else any), ``num_points`` split
+    over those views and each view's share over its prompts (:func:`sample_queries`, seeded
+    ``seed + view``): what the track stage and the closed loop both track."""
+    seen = [vi for vi in range(len(masks)) if masks[vi].any(axis=(1, 2)).all()]
+    seen = seen or [vi for vi in range(len(masks)) if masks[vi].any()]
+    if not seen:
+        raise TrackingError("every mask is empty: no query points")
+    out = []
+    for j, vi in enumerate(seen):
+        share = num_points // len(seen) + (1 if j < num_points % len(seen) else 0)
+        keep = masks[vi].any(axis=(1, 2))
+        try:
+            q, owner = sample_queries(masks[vi][keep], share, seed=seed + vi, grid_px=grid_px)
+        except TrackingError as exc:
+            raise TrackingError(f"view {view_names[vi] if view_names else vi}: {exc}") from None
+        out.append((vi, q, np.flatnonzero(keep)[owner]))
+    return out
+
 def lk_params(params: dict) -> LKParams:
     """LKParams from the track stage's parameters (pipeline.yaml; the keys LKParams does not know,
     such as ``backend`` or ``num_points``, are ignored)."""
