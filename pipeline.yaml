@@ -125,6 +125,9 @@ stages:
              {stage: segment, roles: [in_scene], as: scene_segment}, {stage: ingest, roles: [in_scene], as: scene_ingest}]
     versions: [scipy, open3d-cpu, opencv-contrib-python-headless]
     params_class: aina_pipe.params.align:AlignParams
+    params:
+      contact_style: ${stages.retarget.params.contact_style}        # which tasks press (their press weighs in)
+      contact_radius_m: ${stages.retarget.params.contact_radius_m}  # what counts as the press's contact
   retarget:               # the person's fingertips mapped onto the Ability Hand (wrist pose + per-finger joints)
     fn: stages.retarget:retarget
     task_fields: [name]

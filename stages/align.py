@@ -36,19 +36,21 @@ from __future__ import annotations
 def align(recording, task, ingest, unproject, scene, out, segment=None, scene_segment=None, scene_ingest=None, *,
           keypoints: str, centroid_frames: int, refine_search_deg: float, object_fit: str, height_from: str,
           fit_prompts: str, head_in_base_m: tuple, doubt_min_yaw_contrast: float, doubt_max_object_fit_m: float,
-          doubt_max_plane_tilt_deg: float):
+          doubt_max_plane_tilt_deg: float, press_weight: float, doubt_max_press_m: float, contact_style: dict | None,
+          contact_radius_m: float):
     import numpy as np
 
     from aina_pipe.geometry import align_inputs as ai
     from aina_pipe.geometry.align import align_wild_to_scene, alignment_doubts, apply_transform
+    from aina_pipe.robot.retarget import task_contact_style
 
     rid = recording["id"]
     scene_id, sc = ai.the_scene_demo(scene, rid)
     if keypoints not in ai.KEYPOINTS:
         raise ValueError(f"align.keypoints must be 'landmarks' (all 21 both demos have) or 'fingertips', got {keypoints!r}")
     arrays = {k: np.asarray(unproject[k]) for k in ("object_points", "object_visible", "hand_landmarks",
-                                                     "fingertips_valid")}
-    s_arrays = {k: np.asarray(sc[k]) for k in ("object_points", "object_visible", "hand_landmarks")}
+                                                     "fingertips", "fingertips_valid")}
+    s_arrays = {k: np.asarray(sc[k]) for k in ("object_points", "object_visible", "hand_landmarks", "fingertips")}
     if fit_prompts not in ai.FIT_PROMPTS:
         raise ValueError(f"align.fit_prompts must be 'anchor' (the task's anchor_prompt, else its first) or 'all', "
                          f"got {fit_prompts!r}")
@@ -66,6 +68,8 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
     object_fit, hull_points = ai.choose_object_fit(
         object_fit, heights, scene_ingest.get(scene_id) if scene_ingest else None, s_segment,
         prompts.index(anchor) if fit_prompts == "anchor" and anchor else None, notes)
+    press = ai.press_points((arrays, s_arrays), fit, scene_id, notes, radius_m=contact_radius_m) \
+        if task_contact_style(task["name"], contact_style) == "press" else None
     try:
         a = align_wild_to_scene(arrays["object_points"], arrays["object_visible"], arrays["hand_landmarks"],
                                 s_arrays["object_points"], s_arrays["object_visible"], s_arrays["hand_landmarks"],
@@ -73,10 +77,11 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
                                 centroid_frames=centroid_frames, refine_search_deg=refine_search_deg,
                                 object_fit=object_fit, wild_fit=fit[0], scene_fit=fit[1], fit_yaw=fit_yaw,
                                 wild_plane_height=heights[0], scene_plane_height=heights[1],
-                                scene_hull_points=hull_points)
+                                scene_hull_points=hull_points, press=press, press_weight=press_weight)
     except ValueError as exc:
         raise ValueError(f"recording {rid} (aligning to {scene_id}): {exc}") from None
-    doubts = alignment_doubts(a, min_yaw_contrast=doubt_min_yaw_contrast, max_object_fit_m=doubt_max_object_fit_m)
+    doubts = alignment_doubts(a, min_yaw_contrast=doubt_min_yaw_contrast, max_object_fit_m=doubt_max_object_fit_m,
+                              max_press_offset_m=doubt_max_press_m)
     doubts += ai.plane_doubts({"its": segment, f"{scene_id}'s": s_segment}, doubt_max_plane_tilt_deg)
     T = ai.with_table_height(a.T_base_world, height_from, heights, notes)
     notes += ai.hand_frame_notes(a)
@@ -104,6 +109,9 @@ def align(recording, task, ingest, unproject, scene, out, segment=None, scene_se
                   scene_hand_frame=a.scene_hand_frame, keypoints_used=a.keypoints, notes=notes, doubts=doubts,
                   hull_footprint_base=None if a.hull is None else a.hull.footprint.tolist(),
                   hull_z_base=None if a.hull is None else [heights[1], heights[1] + a.hull.top_m],
+                  press_world=None if press is None else press[0].tolist(),
+                  scene_press_base=None if press is None else press[1].tolist(),
+                  press_offset_m=None if press is None else a.press_offset_m, press_weight=press_weight,
                   pivot="vertical axis through the in-the-wild first-frames object centroid")
 
 

@@ -27,11 +27,11 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None, pit
     from aina_pipe.robot.model import FINGERTIP_NAMES as FINGERS
     from aina_pipe.robot.retarget import (CONTACT_STYLES, TASK_HAND, WRIST_LANDMARKS, TaskHand, contact_fingers,
                                           contact_map, fill_palm as fill_palm_landmarks, finger_contacts,
-                                          retarget_fingertips, tucked_fingers, wrist_frames)
+                                          retarget_fingertips, task_contact_style, tucked_fingers, wrist_frames)
 
     rid, name = recording["id"], task["name"]
     hand = TASK_HAND.get(name, TaskHand("fingers", 0.0))
-    style = (contact_style or {}).get(name, hand.contact)
+    style = task_contact_style(name, contact_style)
     if style not in CONTACT_STYLES:
         raise ValueError(f"recording {rid}: retarget.contact_style for task {name!r} must be one of "
                          f"{CONTACT_STYLES}, got {style!r}")

@@ -276,8 +276,9 @@ def _without_specks(points: np.ndarray, ratio: float) -> np.ndarray:
 def register_on_hull(wild_points: np.ndarray, hull: ObjectHull, wild_pivot: np.ndarray, scene_pivot: np.ndarray,
                      yaw0: float, *, search_deg: float = 60.0, step_deg: float = 3.0,
                      offset_range_m: float | None = None, offset_step_m: float = 0.015, cap_m: float = 0.02,
-                     starts: int = 5, grid_points: int = 400,
-                     fit_yaw: bool = True) -> tuple[float, np.ndarray, float, float]:
+                     starts: int = 5, grid_points: int = 400, fit_yaw: bool = True,
+                     press: tuple[np.ndarray, np.ndarray] | None = None, press_weight: float = 0.0,
+                     press_cap_m: float = 0.03) -> tuple[float, np.ndarray, float, float]:
     """Yaw and horizontal offset that put a partial object cloud onto the faces of the in-scene
     object's hull.
 
@@ -295,8 +296,18 @@ def register_on_hull(wild_points: np.ndarray, hull: ObjectHull, wild_pivot: np.n
     is not pulled towards the middle of the other: its front face must lie on the hull's front
     face. ``fit_yaw=False`` keeps ``yaw0`` and fits δ only (a round object fixes no yaw).
 
-    Returns (yaw rad, δ (3,) with δz = 0 in m, cost m, contrast): the contrast is (median - min) /
-    min of the best cost per yaw (nan without a yaw search): how sharply the shape picks a yaw.
+    ``press`` = (the demo's press point, in ``wild_points``' frame and heights; the in-scene demo's,
+    in the in-scene frame), both (3,): what the shape leaves free is decided by the press landing
+    where the in-scene one does. A partial cloud of a box seen along its long side can slide along
+    it at no cost (the toaster seen by the glasses: the fit's cost varies by 0.3 mm over ±3 cm
+    there), which moves a 4 cm lever's press off the lever. The objective gains ``press_weight`` ×
+    the horizontal distance between the placed press and the in-scene one, capped at
+    ``press_cap_m`` (a press elsewhere pulls no further): 0.1 makes a 1 cm press offset cost 1 mm
+    of face distance, which decides a flat direction and hardly moves one the shape fixes.
+
+    Returns (yaw rad, δ (3,) with δz = 0 in m, cost m, contrast): the cost is the faces' alone; the
+    contrast is (median - min) / min of the best face cost per yaw (nan without a yaw search): how
+    sharply the shape picks a yaw.
     """
     from scipy.optimize import minimize
 
@@ -335,9 +346,38 @@ def register_on_hull(wild_points: np.ndarray, hull: ObjectHull, wild_pivot: np.n
         results.append(minimize(objective, x0, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-6}))
     best = min(results, key=lambda r: r.fun)
     yaw, delta = (float(best.x[0]), best.x[1:]) if fit_yaw else (float(yaw0), best.x)
+    cost = float(best.fun)
+    if press is not None and press_weight > 0.0:
+        delta = _offset_with_press(lambda d: objective(np.r_[yaw, d] if fit_yaw else d), placed, yaw, delta, press,
+                                   press_weight, press_cap_m, wild_pivot)
+        cost = objective(np.r_[yaw, delta] if fit_yaw else delta)
     per_yaw = costs.min(axis=1)
     contrast = float((np.median(per_yaw) - per_yaw.min()) / max(per_yaw.min(), 1e-9)) if fit_yaw else float("nan")
-    return yaw, np.array([delta[0], delta[1], 0.0]), float(best.fun), contrast
+    return yaw, np.array([delta[0], delta[1], 0.0]), cost, contrast
+
+
+def _offset_with_press(face_cost, placed, yaw: float, delta: np.ndarray, press, weight: float, cap_m: float,
+                       wild_pivot) -> np.ndarray:
+    """The offset (2,) near ``delta`` minimising ``face_cost(offset)`` + ``weight`` × the capped
+    horizontal distance of the placed wild press from the in-scene one, at the fitted ``yaw`` (the
+    shape picks the yaw; the press only decides the slide the faces leave free). Nelder–Mead from
+    ``delta`` and from the offset that puts the press exactly on the in-scene one."""
+    from scipy.optimize import minimize
+
+    if weight < 0.0:
+        raise ValueError(f"press_weight must be >= 0, got {weight}")
+    p = np.asarray(press[0], float).copy()[None]
+    p[:, :2] -= np.asarray(wild_pivot, float)[:2]
+    target = np.asarray(press[1], float)[:2]
+
+    def total(d):
+        miss = float(np.linalg.norm(placed(yaw, d, p)[0, :2] - target))
+        return face_cost(d) + weight * min(miss, cap_m)
+
+    snap = target - placed(yaw, np.zeros(2), p)[0, :2]
+    runs = [minimize(total, x0, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-7})
+            for x0 in (np.asarray(delta, float), snap)]
+    return min(runs, key=lambda r: r.fun).x
 
 
 @dataclass
@@ -358,9 +398,11 @@ class Alignment:
     object_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # δ added to c_s ("yaw_xy")
     yaw_contrast: float = float("nan")  # how sharply the object fit picked its yaw ("yaw_xy", "hull")
     hull: "ObjectHull | None" = None     # the in-scene object's hull the wild cloud was registered onto ("hull")
+    press_offset_m: float = float("nan")  # horizontal distance of the aligned press from the in-scene one (press given)
 
 
-def alignment_doubts(a: Alignment, *, min_yaw_contrast: float, max_object_fit_m: float) -> list[str]:
+def alignment_doubts(a: Alignment, *, min_yaw_contrast: float, max_object_fit_m: float,
+                     max_press_offset_m: float = float("inf")) -> list[str]:
     """Why the object fit of an alignment should not be trusted (empty: no doubt).
 
     A yaw the shape barely picks (``yaw_contrast`` under ``min_yaw_contrast``: the best yaw's cost
@@ -368,7 +410,9 @@ def alignment_doubts(a: Alignment, *, min_yaw_contrast: float, max_object_fit_m:
     fit (``object_fit_m`` over ``max_object_fit_m``, m) is a guess: on the simulated drawer, a
     cloud put 4.7 cm off in height (its table read at the frame's origin) gave contrast 0.025 and
     17.5 mm, the 49 right fits 0.20-3.7 and 2-10 mm (the toaster's 50: at least 0.37, at most 9.7 mm).
-    Checks that did not run (no object fit, no yaw search) raise no doubt.
+    An aligned press more than ``max_press_offset_m`` (m, horizontal) from the in-scene demo's
+    presses somewhere else on the object (a misplaced fit, or a demo that pressed elsewhere).
+    Checks that did not run (no object fit, no yaw search, no press) raise no doubt.
     """
     doubts = []
     if np.isfinite(a.yaw_contrast) and a.yaw_contrast < min_yaw_contrast:
@@ -376,6 +420,9 @@ def alignment_doubts(a: Alignment, *, min_yaw_contrast: float, max_object_fit_m:
     if np.isfinite(a.object_fit_m) and a.object_fit_m > max_object_fit_m:
         doubts.append(f"object fit {a.object_fit_m * 1000:.1f} mm > {max_object_fit_m * 1000:.1f} mm: "
                       "the cloud does not lie on the in-scene object")
+    if np.isfinite(a.press_offset_m) and a.press_offset_m > max_press_offset_m:
+        doubts.append(f"press {a.press_offset_m * 100:.1f} cm > {max_press_offset_m * 100:.1f} cm from the in-scene "
+                      "demo's: it presses elsewhere on the object")
     return doubts
 
 
@@ -383,7 +430,8 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
                         keypoints=None, required=(0, 1, 2, 3, 4), centroid_frames: int = 3,
                         refine_search_deg: float = 0.0, object_fit: str = "yaw", wild_fit=None, scene_fit=None,
                         fit_yaw: bool = True, wild_plane_height: float | None = None,
-                        scene_plane_height: float | None = None, scene_hull_points=None) -> Alignment:
+                        scene_plane_height: float | None = None, scene_hull_points=None, press=None,
+                        press_weight: float = 0.0) -> Alignment:
     """AINA's alignment of one in-the-wild demo to the in-scene demo.
 
     Object points (T, N, 3) with visibility (T, N) and hand keypoints (T, K, 3) (NaN = not
@@ -402,6 +450,9 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
     in-scene object's every measured pixel at the first frame, else from its tracked points there).
     ``wild_fit`` / ``scene_fit`` (N,) bool choose the object points the centroids and the object
     fit use (default all): the anchor prompt's, when the demos place several objects differently.
+    ``press`` = (the wild demo's press point (3,), world; the in-scene demo's (3,), base) or None:
+    the ``"hull"`` fit weighs the press's landing by ``press_weight`` (:func:`register_on_hull`),
+    and ``press_offset_m`` reports how far from the in-scene press the aligned one lands.
     """
     if object_fit not in ("yaw", "yaw_xy", "yaw_then_xy", "hull"):
         raise ValueError(f"object_fit must be 'yaw', 'yaw_xy', 'yaw_then_xy' or 'hull', got {object_fit!r}")
@@ -442,7 +493,8 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
             hull = ObjectHull((B if scene_hull_points is None else np.asarray(scene_hull_points, float))
                               - [0.0, 0.0, scene_plane_height])
             yaw, offset, fit, contrast = register_on_hull(A - [0.0, 0.0, wild_plane_height], hull, c_w, c_s, yaw,
-                                                          search_deg=refine_search_deg, fit_yaw=fit_yaw)
+                                                          search_deg=refine_search_deg, fit_yaw=fit_yaw,
+                                                          press=press, press_weight=press_weight)
         else:
             if object_fit == "yaw_then_xy" and fit_yaw:
                 yaw, _ = refine_yaw_on_objects(A, B, yaw, search_deg=refine_search_deg)
@@ -452,8 +504,11 @@ def align_wild_to_scene(wild_points, wild_visible, wild_hand, scene_points, scen
             # B ~ R(p - mean A) + mean B + delta = R(p - c_w) + target, heights kept from the centroids
             target = B.mean(axis=0) + delta + rot_z(yaw) @ (c_w - A.mean(axis=0))
             offset = np.array([target[0] - c_s[0], target[1] - c_s[1], 0.0])
-    return Alignment(yaw_about_pivot(yaw, c_w, c_s + offset), yaw, rms, yaw_rms, tilt, c_w, c_s, hw, hs, kp.tolist(),
-                     hand_yaw, fit, offset, contrast, hull)
+    T = yaw_about_pivot(yaw, c_w, c_s + offset)
+    press_offset = float("nan") if press is None else \
+        float(np.linalg.norm((apply_transform(T, press[0]) - np.asarray(press[1], float))[:2]))
+    return Alignment(T, yaw, rms, yaw_rms, tilt, c_w, c_s, hw, hs, kp.tolist(), hand_yaw, fit, offset, contrast, hull,
+                     press_offset)
 
 
 def head_frame_to_workspace(T_world_device0: np.ndarray, device_forward: np.ndarray,

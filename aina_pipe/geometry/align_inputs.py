@@ -114,6 +114,21 @@ def scene_object_pixels(scene_ingest, scene_segment, prompt: int | None, stride:
     return points if len(points) >= 100 else None
 
 
+def press_points(demos, fit, scene_id: str, notes: list, *, radius_m: float):
+    """(the wild demo's press (3,), its frame; the in-scene demo's (3,), base) from ``demos`` (their
+    arrays: fingertips, object_points, object_visible) and the anchor masks ``fit``
+    (:func:`aina_pipe.robot.retarget.press_point`), or None, noted, when either demo touches nothing."""
+    from aina_pipe.robot.retarget import press_point
+
+    found = [press_point(d["fingertips"], d["object_points"][:, m], d["object_visible"][:, m], radius_m=radius_m)
+             for d, m in zip(demos, fit)]
+    missing = [who for who, p in zip(("its", f"{scene_id}'s"), found) if p is None]
+    if missing:
+        notes.append(f"no press found in {' and '.join(missing)} fingertips: the object fit does not weigh it")
+        return None
+    return found[0], found[1]
+
+
 def choose_object_fit(object_fit: str, heights, scene_ingest, scene_segment, prompt: int | None, notes: list):
     """(object fit, in-scene hull points or None): the ``hull`` fit needs both support planes (else
     ``yaw_xy``) and builds the hull from the in-scene object's measured pixels when there are depth

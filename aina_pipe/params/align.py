@@ -31,6 +31,13 @@ class AlignParams(StageParams):
     doubt_max_object_fit_m: float = param(0.015, gt=0)  # ... or the fitted cloud stays this far from the
     # in-scene object (mean capped distance)
     doubt_max_plane_tilt_deg: float = param(2.0, gt=0)  # ... or a demo's support plane is this far off level
+    press_weight: float = param(0.1, ge=0)  # press tasks (contact style press: the toaster): the hull fit also
+    # weighs the press landing where the in-scene demo's does, m of face distance per m of press offset (capped
+    # at 3 cm); it decides the slide along a box the glasses saw only the long side of; 0 = the object alone
+    doubt_max_press_m: float = param(0.02, gt=0)  # attrs.doubts when the aligned press lands this far (m,
+    # horizontally) from the in-scene demo's
+    contact_style: dict[str, str] = param({})  # {task: fingers | press}: the retarget stage's (pipeline.yaml)
+    contact_radius_m: float = param(0.03, gt=0)  # fingertip-to-object contact distance: the retarget stage's
 
     def check(self) -> None:
         if len(self.head_in_base_m) != 3:

@@ -65,6 +65,12 @@ class TaskHand:
 # lever is down 80 % (the person's fingertips are independent spheres in the demo).  A task not
 # listed gets ``TaskHand("fingers", 0.0)``.
 TASK_HAND = {"toaster": TaskHand("press", 30.0), "drawer": TaskHand("fingers", 50.0), "toy": TaskHand("fingers", 0.0)}
+
+
+def task_contact_style(task: str, overrides: dict | None = None) -> str:
+    """The contact style of ``task``: ``overrides`` (the retarget stage's ``contact_style``
+    {task: style}) over :data:`TASK_HAND`'s, ``"fingers"`` for a task not listed."""
+    return (overrides or {}).get(task, TASK_HAND.get(task, TaskHand("fingers", 0.0)).contact)
 # Aria landmark indices (aina_pipe.sources.aria.HAND_LANDMARK_NAMES)
 WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP = 5, 8, 11, 17
 WRIST_LANDMARKS = (WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP)  # what wrist_frames needs
@@ -190,6 +196,27 @@ def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_f
         sel = np.ones(len(F), bool)
     z = np.nanmean(F[sel][..., 2], axis=0)
     return {1: 1 + int(np.nanargmin(z))}
+
+
+def press_point(fingertips, object_points, object_visible, *, radius_m: float = 0.03,
+                bottom_band_m: float = 0.01) -> np.ndarray | None:
+    """Where a press demo presses (3,), in the recording's frame (m): the presser (the finger
+    :func:`contact_map` ``"press"`` puts the robot's index on) at the bottom of its press — the
+    median x, y of its positions over the contact frames (:func:`finger_contacts` within
+    ``radius_m``) that lie within ``bottom_band_m`` of its lowest, and that lowest z. None when no
+    fingertip touches the object. ``fingertips`` (T, 5, 3), ``object_points`` (T, N, 3),
+    ``object_visible`` (T, N)."""
+    F = np.asarray(fingertips, float)
+    contacts = finger_contacts(F, object_points, object_visible, radius_m=radius_m)
+    frames = contacts.any(axis=1)
+    if not frames.any():
+        return None
+    presser = contact_map("press", (), F, frames)[1]
+    P = F[frames & np.isfinite(F[:, presser]).all(axis=1), presser]
+    if not len(P):
+        return None
+    bottom = P[P[:, 2] <= P[:, 2].min() + bottom_band_m]
+    return np.array([np.median(bottom[:, 0]), np.median(bottom[:, 1]), P[:, 2].min()])
 
 
 def tucked_fingers(style: str, cmap: dict[int, int]) -> tuple[int, ...]:
