@@ -8,8 +8,9 @@ Variants (the rows of the paper's Table I; ``variant=…``):
   scene_train_wild      in-scene demo + in-the-wild demos by the fixed offset (not aligned)
 Validation is the same for every variant: held-out in-the-wild recordings (split by recording,
 seeded), aligned to the in-scene demo, never augmented. ``drop_doubtful`` (default) leaves out
-every demo that enters through its alignment while the align stage doubts it (attrs
-``dropped_doubtful``: recording -> reasons); the split is drawn before, so it does not move.
+every demo that enters through its alignment while the align stage doubts it (a line in the job
+log each; attrs ``dropped_doubtful``: recording -> reasons, and ``n_dropped_doubtful``); the split
+is drawn before, so it does not move.
 Objects of the aligned wild demos (``wild_view=…``): ``scene`` (default) the in-scene cameras'
 cloud of the object moved through the wild demo's tracks (aina_pipe.dataset.views: the view the
 robot has at deployment; the glasses see another side, 5-9 cm off in centroid on the toaster);
@@ -99,6 +100,7 @@ def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str, fin
         uses_alignment = rid in val_ids or wild_mode == "aligned"
         if uses_alignment and drop_doubtful and a.attrs.get("doubts"):
             dropped[rid] = list(a.attrs["doubts"])
+            print(f"augment {task['name']}: {rid} left out, doubtfully aligned: {'; '.join(dropped[rid])}", flush=True)
             continue
         if uses_alignment:
             T = np.asarray(a["T_base_world"])
@@ -150,7 +152,7 @@ def augment(task, align, scene, wild, out, robot_hand=None, *, variant: str, fin
                   pred_frames=int(pred_frames), num_points=int(num_points), seed=int(seed),
                   augmentation=spec.to_dict(), frame="robot_base", units="m",
                   val_recordings=sorted(val_ids & set(names)), filled_fingertip_frames=filled,
-                  dropped_doubtful=dropped,
+                  dropped_doubtful=dropped, n_dropped_doubtful=len(dropped),
                   windows={"train": int(lengths[np.asarray(splits) == 0].sum()),
                            "val": int(lengths[np.asarray(splits) == 1].sum())})
 

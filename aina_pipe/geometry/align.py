@@ -313,6 +313,8 @@ def register_on_hull(wild_points: np.ndarray, hull: ObjectHull, wild_pivot: np.n
 
     if cap_m <= 0.0:
         raise ValueError(f"cap_m must be > 0, got {cap_m}")
+    if press_weight < 0.0:
+        raise ValueError(f"press_weight must be >= 0, got {press_weight}")
     a = np.asarray(wild_points, float).copy()
     a[:, :2] -= np.asarray(wild_pivot, float)[:2]
 
@@ -364,8 +366,6 @@ def _offset_with_press(face_cost, placed, yaw: float, delta: np.ndarray, press, 
     ``delta`` and from the offset that puts the press exactly on the in-scene one."""
     from scipy.optimize import minimize
 
-    if weight < 0.0:
-        raise ValueError(f"press_weight must be >= 0, got {weight}")
     p = np.asarray(press[0], float).copy()[None]
     p[:, :2] -= np.asarray(wild_pivot, float)[:2]
     target = np.asarray(press[1], float)[:2]

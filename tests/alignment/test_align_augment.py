@@ -329,7 +329,7 @@ def test_alignment_doubts_name_a_weak_yaw_and_a_cloud_off_the_object():
     assert len(doubts) == 2 and "yaw contrast 0.020" in doubts[0] and "18.0 mm" in doubts[1]
 
 
-def test_dataset_leaves_out_demos_whose_alignment_is_doubted(tmp_path):
+def test_dataset_leaves_out_demos_whose_alignment_is_doubted(tmp_path, capsys):
     """The align stage's doubts (here forced by an unreachable contrast bar) take a demo out of
     every split that uses its alignment, and only there; the seeded split does not move."""
     scene, ingest, unproject, _ = _wild_entries(5)
@@ -349,8 +349,12 @@ def test_dataset_leaves_out_demos_whose_alignment_is_doubted(tmp_path):
 
     kept = dataset("aina", drop_doubtful=False)
     assert kept["val_recordings"] == ["wild-002", "wild-004"] and kept["dropped_doubtful"] == {}
+    capsys.readouterr()
     aina = dataset("aina")
     assert set(aina["recordings"]) == set(kept["recordings"]) - doubted and aina["val_recordings"] == ["wild-004"]
+    assert aina["n_dropped_doubtful"] == 2 and kept["n_dropped_doubtful"] == 0
+    logged = capsys.readouterr().out
+    assert all(f"{rid} left out, doubtfully aligned: yaw contrast" in logged for rid in doubted), logged
     assert set(aina["dropped_doubtful"]) == doubted and "contrast" in aina["dropped_doubtful"]["wild-003"][0]
     fixed = dataset("scene_train_wild")  # trains on the fixed offset (no alignment); validates aligned
     assert "wild-003" in fixed["recordings"] and set(fixed["dropped_doubtful"]) == {"wild-002"}
@@ -397,6 +401,48 @@ def _box_surface(rng, size=(0.28, 0.16, 0.2), n=3000):
     N[np.arange(n), axis] = sign
     P[:, 2] += size[2] / 2
     return P, N
+
+
+def test_a_press_decides_the_slide_the_hull_leaves_free_along_a_box():
+    """The toaster's case: the glasses see the box's near long side and its top, but not its ends
+    (stereo finds them at a grazing angle), so the hull's faces hold the cloud anywhere along the
+    long axis (cm). The demo's press, on a lever at one end, landing where the in-scene demo's
+    does decides it; the yaw stays the shape's, and a press elsewhere on the object is capped
+    (it pulls no further) and reported."""
+    rng = np.random.default_rng(3)
+    P, N = _box_surface(rng, size=(0.28, 0.17, 0.19), n=6000)
+    seen_scene = np.einsum("ij,ij->i", np.array([0.9, 0.6, 0.8]) - P, N) > 0
+    seen_wild = (N[:, 1] < -0.5) | (N[:, 2] > 0.5)
+    seen_wild &= np.abs(P[:, 0]) < 0.115  # not the ends: a 23 cm strip of a 28 cm box
+    press = np.array([0.159, 0.0, 0.08])  # on the lever, beyond the +x end face
+    table_w, table_s = 0.71, 0.0
+    yaw_true, off = 0.7, np.array([1.3, -2.1, table_w])
+    to_w = lambda X: X @ rot_z(yaw_true).T + off  # noqa: E731
+    _, _, H = scene_demo()
+    Hw = to_w(H[:1])
+    A, B = to_w(P[seen_wild])[None], P[seen_scene][None]
+    VA, VB = np.ones(A.shape[:2], bool), np.ones(B.shape[:2], bool)
+    kw = dict(centroid_frames=1, refine_search_deg=60, object_fit="hull", wild_plane_height=table_w,
+              scene_plane_height=table_s)
+    T_true = np.linalg.inv(yaw_about_pivot(yaw_true, np.zeros(3), off - [0, 0, table_w]))
+    at_press = lambda a: np.linalg.norm((apply_transform(a.T_base_world, to_w(press)) - press)[:2])  # noqa: E731
+    alone = align_wild_to_scene(A, VA, Hw, B, VB, H[:1], **kw)
+    pressed = align_wild_to_scene(A, VA, Hw, B, VB, H[:1], press=(to_w(press), press), press_weight=0.1, **kw)
+    assert at_press(alone) > 0.005  # the faces left it somewhere along the box
+    assert at_press(pressed) < 0.002 and pressed.press_offset_m < 0.002
+    assert np.allclose(pressed.T_base_world[:3, :3], alone.T_base_world[:3, :3])  # the shape's yaw
+    assert abs(pressed.object_fit_m - alone.object_fit_m) < 0.0005  # the slide is free
+    assert np.allclose(apply_transform(pressed.T_base_world, to_w(press))[:2],
+                       apply_transform(T_true, to_w(press))[:2], atol=0.002)
+    assert alignment_doubts(pressed, min_yaw_contrast=0.1, max_object_fit_m=0.015, max_press_offset_m=0.02) == []
+    elsewhere = press + [-0.25, 0.0, 0.0]  # a press at the other end: capped, no pull, doubted
+    far = align_wild_to_scene(A, VA, Hw, B, VB, H[:1], press=(to_w(press), elsewhere), press_weight=0.1, **kw)
+    assert np.allclose(far.T_base_world, alone.T_base_world, atol=1e-3)
+    assert far.press_offset_m > 0.2
+    doubts = alignment_doubts(far, min_yaw_contrast=0.1, max_object_fit_m=0.015, max_press_offset_m=0.02)
+    assert len(doubts) == 1 and "presses elsewhere" in doubts[0]
+    with pytest.raises(ValueError, match="press_weight"):
+        align_wild_to_scene(A, VA, Hw, B, VB, H[:1], press=(to_w(press), press), press_weight=-1.0, **kw)
 
 
 def test_upward_surface_registration_removes_the_view_bias_of_the_centroids():

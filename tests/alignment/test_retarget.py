@@ -8,7 +8,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from aina_pipe.robot.retarget import (R_WRIST_HAND, contact_fingers, contact_map, finger_contacts, finger_tables,
-                                      hand_fingertips, pitch_rotation, retarget_fingertips, wrist_frames)
+                                      hand_fingertips, pitch_rotation, press_point, retarget_fingertips, wrist_frames)
 from aina_pipe.sim import hand as H
 from stages.retarget import retarget as retarget_stage
 from stereo_fixtures import FakeEntry, run_stage
@@ -200,3 +200,26 @@ def test_a_frame_missing_one_palm_landmark_takes_it_from_the_rigid_palm_of_the_n
     np.testing.assert_allclose(filled[1, INDEX_MCP], L[1, INDEX_MCP], atol=1e-9)
     np.testing.assert_allclose(wrist_frames(filled), wrist_frames(L), atol=1e-9)
     assert np.isnan(lost[1, INDEX_MCP]).all()               # the input is left alone
+
+
+def test_a_press_point_is_the_pressers_bottom_while_in_contact():
+    """The middle finger (the lowest in contact) pushes a lever 7 cm down at (0.30, -0.12); the
+    thumb, lower still, never is the presser, and frames out of contact do not count."""
+    rng = np.random.default_rng(2)
+    T = 40
+    F = np.full((T, 5, 3), np.nan)
+    F[:, :, 0], F[:, :, 1] = 0.30 + 0.03 * np.arange(5), -0.12
+    z = np.r_[np.linspace(0.30, 0.15, 15), np.linspace(0.15, 0.08, 10), np.full(5, 0.08), np.linspace(0.08, 0.3, 10)]
+    F[:, :, 2] = z[:, None] + 0.03
+    F[:, 2, 0] = 0.30
+    F[:, 2, 2] = z
+    F[:, 0, 2] = z - 0.05  # the thumb below the knob, out of contact
+    F[:, 2, :2] += rng.normal(0, 0.002, (T, 2))  # stereo noise on the presser
+    F[20, 2] = np.nan
+    knob = np.array([0.30, -0.12, 0.15]) + rng.normal(0, 0.005, (30, 3))  # moves down with the lever
+    O = np.repeat(knob[None], T, axis=0)
+    O[:, :, 2] -= np.clip(0.15 - z, 0.0, None)[:, None] + 0.01
+    V = np.ones(O.shape[:2], bool)
+    p = press_point(F, O, V, radius_m=0.03)
+    assert np.allclose(p[:2], [0.30, -0.12], atol=0.002) and p[2] == pytest.approx(0.08, abs=1e-6)
+    assert press_point(F + [0.0, 0.0, 1.0], O, V) is None  # nothing touches the object
