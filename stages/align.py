@@ -18,7 +18,11 @@ and the centroids use the anchor prompt's points (``fit_prompts: anchor``: the r
 ``anchor_prompt``, the object that stays put — the toy task's bowl, which the evaluation fixes
 too; by default the first prompt), not every object's, whose layout differs in every demo; the
 registry's ``align_yaw: hand`` keeps the hand's yaw and fits the offset only (a round bowl says
-nothing about the yaw).
+nothing about the yaw). A press task (``contact_style`` ``press``, as the retarget stage resolves
+it: the toaster) refines the hull fit's offset at its yaw with ``press_weight`` × the distance
+from the demo's press to the in-scene demo's (aina_pipe.robot.retarget.press_point): the glasses'
+view of a box's long side and top slides along it at no cost, which moves the press off a 4 cm
+lever.
 
 Outputs (frame ``robot_base``, m): object_points (T, N, 3), object_visible (T, N),
 fingertips (T, 5, 3), fingertips_valid (T,), hand_landmarks (T, 21, 3); T_base_world (4, 4)
@@ -26,8 +30,9 @@ the alignment; T_base_world_fixed (4, 4) the "fixed camera-to-workspace offset" 
 dataset variants that do not align (the first-frame head pose put at ``head_in_base_m`` looking
 along +x). Attrs: yaw, Kabsch residuals, the frames and keypoints used, notes, and ``doubts``:
 why the alignment should not be trusted (a yaw the shape barely picks, a cloud that stays off the
-in-scene object: aina_pipe.geometry.alignment_doubts; a support plane off level, so probably not the
-table), empty when there is none; the augment stage
+in-scene object, a press more than ``doubt_max_press_m`` from the in-scene one:
+aina_pipe.geometry.alignment_doubts; a support plane off level, so probably not the table), empty
+when there is none; ``press_world`` / ``scene_press_base`` / ``press_offset_m`` (press tasks); the augment stage
 leaves doubtful demos out of the training set (``augment.drop_doubtful``).
 """
 from __future__ import annotations
