@@ -37,6 +37,8 @@ def _timed(fn, repeats: int = 5) -> tuple[object, float]:
 
 
 def bench_motorcycle() -> dict:
+    from dataclasses import replace
+
     import cv2
     from skimage import data
 
@@ -45,21 +47,25 @@ def bench_motorcycle() -> dict:
 
     l, r, gt = data.stereo_motorcycle()
     L, R = cv2.cvtColor(l, cv2.COLOR_RGB2GRAY), cv2.cvtColor(r, cv2.COLOR_RGB2GRAY)
+    # sgbm_block3_*: OpenCV's customary settings (block 3, P2 = 32·b², uniqueness 10, no normalisation,
+    # the check at full resolution within 1 px); pipeline_defaults*: the disparity stage's, composed as `aina run` does
+    block3 = SGBMParams.of_stage(stage_params("disparity"), num_disparities=64, block_size=3, p1_factor=8,
+                                 p2_factor=32, uniqueness_ratio=10, normalize="none", lr_check_scale=1.0,
+                                 lr_max_diff_px=1.0)
     variants = {
-        "sgbm_block3_no_lr_check": SGBMParams(num_disparities=64, lr_check=False),
-        "sgbm_block3_lr_check": SGBMParams(num_disparities=64),
-        "sgbm_block3_half_resolution_lr_check": SGBMParams(num_disparities=64, lr_check_scale=0.5, lr_max_diff_px=2.0),
-        "sgbm_block3_wls": SGBMParams(num_disparities=64, wls=True),
-        "sgbm_block3_lr_check_fill_holes": SGBMParams(num_disparities=64, fill_holes=True),
+        "sgbm_block3_no_lr_check": replace(block3, lr_check=False),
+        "sgbm_block3_lr_check": block3,
+        "sgbm_block3_half_resolution_lr_check": replace(block3, lr_check_scale=0.5, lr_max_diff_px=2.0),
+        "sgbm_block3_wls": replace(block3, wls=True),
+        "sgbm_block3_lr_check_fill_holes": replace(block3, fill_holes=True),
     }
-    defaults = dict(num_disparities=64, block_size=7, p1=8 * 49, p2=64 * 49, uniqueness_ratio=5, normalize="clahe",
-                    clahe_clip=4.0, denoise_sigma_px=0.0, lr_check_scale=0.5, lr_max_diff_px=2.0)
-    variants["pipeline_defaults"] = SGBMParams(**defaults)
+    pipeline = SGBMParams.of_stage(stage_params("disparity"), num_disparities=64)
+    variants["pipeline_defaults"] = pipeline
     # disparity.lr_check_scale=1: the pipeline's settings (its 2 px tolerance) with the right view matched at full resolution
-    variants["pipeline_defaults_full_lr_check"] = SGBMParams(**{**defaults, "lr_check_scale": 1.0})
-    variants["pipeline_defaults_full_lr_check_1px"] = SGBMParams(**{**defaults, "lr_check_scale": 1.0, "lr_max_diff_px": 1.0})
-    variants["pipeline_defaults_blur_1.5px"] = SGBMParams(**{**defaults, "denoise_sigma_px": 1.5})  # the default until 2026-12-20
-    variants["pipeline_defaults_fill_holes"] = SGBMParams(**defaults, fill_holes=True)
+    variants["pipeline_defaults_full_lr_check"] = replace(pipeline, lr_check_scale=1.0)
+    variants["pipeline_defaults_full_lr_check_1px"] = replace(pipeline, lr_check_scale=1.0, lr_max_diff_px=1.0)
+    variants["pipeline_defaults_blur_1.5px"] = replace(pipeline, denoise_sigma_px=1.5)
+    variants["pipeline_defaults_fill_holes"] = replace(pipeline, fill_holes=True)
     out = {"image": "Middlebury 2014 Motorcycle, quarter resolution 741x500 (skimage)", "threshold_px": 2.0}
     for name, params in variants.items():
         m = SGBMMatcher(params)

@@ -21,9 +21,8 @@ def disparity(recording, rectify, out, *, backend: str, min_depth_m: float, max_
 
     f, B = float(rectify.attrs["f_px"]), float(rectify.attrs["baseline_m"])
     lo, num = disparity_range(f, B, min_depth_m, max_depth_m)
-    b2 = block_size * block_size
     matcher = make_matcher(backend, min_disparity=lo, num_disparities=num, block_size=block_size,
-                           p1=p1_factor * b2, p2=p2_factor * b2, normalize=normalize, clahe_clip=clahe_clip,
+                           p1_factor=p1_factor, p2_factor=p2_factor, normalize=normalize, clahe_clip=clahe_clip,
                            denoise_sigma_px=denoise_sigma_px, uniqueness_ratio=uniqueness_ratio, speckle_window_size=speckle_window_size,
                            speckle_range=speckle_range, lr_check=lr_check, lr_max_diff_px=lr_max_diff_px,
                            lr_check_scale=lr_check_scale, fill_holes=fill_holes,

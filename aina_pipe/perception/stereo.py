@@ -9,9 +9,11 @@ is an adapter over local weights (:mod:`aina_pipe.perception.backends`).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
+
+from aina_pipe.params.disparity import DisparityParams as _DSP  # the disparity stage's parameters: the defaults here
 
 
 def disparity_range(f_px: float, baseline_m: float, min_depth_m: float, max_depth_m: float) -> tuple[int, int]:
@@ -28,8 +30,10 @@ def disparity_range(f_px: float, baseline_m: float, min_depth_m: float, max_dept
 
 @dataclass(frozen=True)
 class SGBMParams:
-    """OpenCV StereoSGBM settings (P1/P2 default to 8·b² and 32·b² for grey images).
+    """OpenCV StereoSGBM settings: those the disparity stage exposes default to its parameters
+    (aina_pipe.params.disparity, documented there), the rest are the matcher's own.
 
+    ``p1_factor`` / ``p2_factor``: SGBM's smoothness penalties per block area, P = factor · block².
     ``lr_check``: the right view is matched too (SGBM on the mirrored pair) and left pixels whose
     disparity the right view does not confirm within ``lr_max_diff_px`` (full-resolution px) are
     invalid (occlusions, mismatches). OpenCV's own ``disp12MaxDiff`` is not applied in 3-way mode.
@@ -41,27 +45,27 @@ class SGBMParams:
     (:func:`fill_disparity_holes`), runs touching the image's side from their one neighbour.
     """
 
-    min_disparity: int = 0
+    min_disparity: int = 0           # the search range, px (the stage sizes it from its depth range)
     num_disparities: int = 64
-    block_size: int = 3
-    p1: int | None = None
-    p2: int | None = None
-    uniqueness_ratio: int = 10
-    speckle_window_size: int = 100
-    speckle_range: int = 2
+    block_size: int = _DSP.block_size
+    p1_factor: int = _DSP.p1_factor
+    p2_factor: int = _DSP.p2_factor
+    uniqueness_ratio: int = _DSP.uniqueness_ratio
+    speckle_window_size: int = _DSP.speckle_window_size
+    speckle_range: int = _DSP.speckle_range
     pre_filter_cap: int = 63
-    lr_check: bool = True
-    lr_max_diff_px: float = 1.0
-    lr_check_scale: float = 1.0      # 1 | 0.5: resolution of the right-view match the check uses
-    fill_holes: bool = False
-    fill_same_surface_px: float = 1.0  # a gap whose two sides differ by at most this is one surface
-    wls: bool = False
-    wls_lambda: float = 2000.0
-    wls_sigma: float = 0.8
-    wls_min_confidence: float = 0.0  # 0..255: WLS output below this confidence stays invalid (0 = dense)
-    normalize: str = "none"          # photometric normalisation of each image: none | clahe | equalize
-    clahe_clip: float = 2.0
-    denoise_sigma_px: float = 0.0    # Gaussian pre-smoothing against sensor noise (0 = off)
+    lr_check: bool = _DSP.lr_check
+    lr_max_diff_px: float = _DSP.lr_max_diff_px
+    lr_check_scale: float = _DSP.lr_check_scale
+    fill_holes: bool = _DSP.fill_holes
+    fill_same_surface_px: float = _DSP.fill_same_surface_px
+    wls: bool = _DSP.wls
+    wls_lambda: float = _DSP.wls_lambda
+    wls_sigma: float = _DSP.wls_sigma
+    wls_min_confidence: float = _DSP.wls_min_confidence
+    normalize: str = _DSP.normalize
+    clahe_clip: float = _DSP.clahe_clip
+    denoise_sigma_px: float = _DSP.denoise_sigma_px
 
     def __post_init__(self):
         if self.num_disparities <= 0 or self.num_disparities % 16:
@@ -80,6 +84,13 @@ class SGBMParams:
     def to_dict(self) -> dict:
         return asdict(self)
 
+    @classmethod
+    def of_stage(cls, params: dict, **values) -> SGBMParams:
+        """The settings of the disparity stage's ``params`` (the fields they share by name; e.g.
+        ``stage_params("disparity")``, composed as `aina run` does), ``values`` over them."""
+        names = {f.name for f in fields(cls)}
+        return cls(**{**{k: v for k, v in params.items() if k in names}, **values})
+
 
 class SGBMMatcher:
     """Disparity of rectified uint8 pairs (left reference), float32 px, NaN invalid.
@@ -97,15 +108,12 @@ class SGBMMatcher:
         import cv2
 
         self.params = p = params
-        b2 = p.block_size * p.block_size
         self._pad = p.min_disparity + p.num_disparities
         def sgbm(lo: int, num: int, block: int, speckle_window: int):
             """SGBM 3-way with these search and window settings, P1/P2 per block area as ``p`` says."""
             area = block * block
             return cv2.StereoSGBM_create(
-                minDisparity=lo, numDisparities=num, blockSize=block,
-                P1=8 * area if p.p1 is None else int(round(p.p1 * area / b2)),
-                P2=32 * area if p.p2 is None else int(round(p.p2 * area / b2)),
+                minDisparity=lo, numDisparities=num, blockSize=block, P1=p.p1_factor * area, P2=p.p2_factor * area,
                 disp12MaxDiff=-1, preFilterCap=p.pre_filter_cap, uniquenessRatio=p.uniqueness_ratio,
                 speckleWindowSize=speckle_window, speckleRange=p.speckle_range, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
 

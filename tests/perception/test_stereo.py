@@ -3,6 +3,7 @@ handling of bad input. Uses the real Gen 2 front SLAM calibrations and projectar
 import numpy as np
 import pytest
 
+from conftest import stage_params
 from stereo_fixtures import FakeEntry, gen2_front_calibrations, render_plane_pair, run_stage
 
 pytest.importorskip("projectaria_tools.core", reason="projectaria-tools is not installed")
@@ -20,6 +21,11 @@ def calibs():
 @pytest.fixture(scope="module")
 def rect(calibs):
     return build_stereo_rectification(*calibs, focal_scale=1.25, width=512, height=512)
+
+
+def _sgbm(**values) -> "SGBMParams":
+    """The SGBM settings the disparity stage runs (composed as `aina run` does), ``values`` over them."""
+    return SGBMParams.of_stage(stage_params("disparity"), **values)
 
 
 def _bilinear(m, uv):
@@ -154,7 +160,7 @@ def test_plane_depth_is_recovered_through_rectify_disparity_depth(rect_margin, c
     left, right = render_plane_pair(*calibs, depth_m, R_rect_left=rect.R_left_rect.T)
     rl, rr = rect.rectify_pair(left, right)
     lo, num = disparity_range(rect.f_px, rect.baseline_m, 0.3, 2.0)
-    d = SGBMMatcher(SGBMParams(min_disparity=lo, num_disparities=num)).compute(rl, rr)
+    d = SGBMMatcher(_sgbm(min_disparity=lo, num_disparities=num)).compute(rl, rr)
     z = depth_from_disparity(d, rect.f_px, rect.baseline_m)
     # the plane z = depth in the rect frame has constant depth on every rectified pixel; with the
     # right margin even the left band (x < f·B/Z) is matched
@@ -210,12 +216,13 @@ def test_hole_filling_interpolates_one_surface_and_gives_occlusions_the_backgrou
     assert np.isnan(f[2]).all()                         # nothing to fill a row from
     assert np.array_equal(f[np.isfinite(d)], d[np.isfinite(d)])   # measured pixels untouched
     with pytest.raises(ValueError, match="choose one"):
-        SGBMParams(fill_holes=True, wls=True)
+        _sgbm(fill_holes=True, wls=True)
 
 
 def test_motorcycle_sgbm_quality_floor():
-    """Real Middlebury ground truth (skimage): the default settings stay well under the 15% bad-2.0
-    target (missing counted as error) with WLS, and under 16% with the plain left-right check."""
+    """Real Middlebury ground truth (skimage), the disparity stage's settings: well under the 15%
+    bad-2.0 target (missing counted as error) with WLS or hole filling, and under 18% with its
+    plain (half-resolution) left-right check."""
     import cv2
     from skimage import data
 
@@ -223,11 +230,11 @@ def test_motorcycle_sgbm_quality_floor():
 
     l, r, gt = data.stereo_motorcycle()
     L, R = cv2.cvtColor(l, cv2.COLOR_RGB2GRAY), cv2.cvtColor(r, cv2.COLOR_RGB2GRAY)
-    wls = stereo_bad_rate(SGBMMatcher(SGBMParams(num_disparities=64, wls=True)).compute(L, R), gt)
-    lr = stereo_bad_rate(SGBMMatcher(SGBMParams(num_disparities=64)).compute(L, R), gt)
+    wls = stereo_bad_rate(SGBMMatcher(_sgbm(num_disparities=64, wls=True)).compute(L, R), gt)
+    lr = stereo_bad_rate(SGBMMatcher(_sgbm(num_disparities=64)).compute(L, R), gt)
     assert wls["bad"] < 0.12 and wls["density"] > 0.99
-    assert lr["bad"] < 0.16 and lr["bad_on_estimated"] < 0.06 and lr["density"] > 0.85
-    filled = stereo_bad_rate(SGBMMatcher(SGBMParams(num_disparities=64, fill_holes=True)).compute(L, R), gt)
+    assert lr["bad"] < 0.18 and lr["bad_on_estimated"] < 0.07 and lr["density"] > 0.85
+    filled = stereo_bad_rate(SGBMMatcher(_sgbm(num_disparities=64, fill_holes=True)).compute(L, R), gt)
     assert filled["density"] == 1.0 and filled["bad"] < lr["bad"] - 0.03
 
 
@@ -242,7 +249,7 @@ def test_half_resolution_lr_check_sees_the_right_view_as_the_full_one():
 
     l, r, gt = data.stereo_motorcycle()
     L, R = cv2.cvtColor(l, cv2.COLOR_RGB2GRAY), cv2.cvtColor(r, cv2.COLOR_RGB2GRAY)
-    full, half = (SGBMMatcher(SGBMParams(num_disparities=64, lr_check_scale=s, lr_max_diff_px=2.0)) for s in (1.0, 0.5))
+    full, half = (SGBMMatcher(_sgbm(num_disparities=64, lr_check_scale=s, lr_max_diff_px=2.0)) for s in (1.0, 0.5))
     pad = full._pad
     lp, rp = (cv2.copyMakeBorder(x, 0, 0, pad, 0, cv2.BORDER_REPLICATE) for x in (L, R))
     d_full, d_half = full._right_view_disparity(lp, rp), half._right_view_disparity(lp, rp)
@@ -250,12 +257,12 @@ def test_half_resolution_lr_check_sees_the_right_view_as_the_full_one():
     both = np.isfinite(d_full) & np.isfinite(d_half)
     assert both.mean() > 0.6
     assert np.median(np.abs(d_full[both] - d_half[both])) < 0.5 and (np.abs(d_full[both] - d_half[both]) < 2).mean() > 0.85
-    unchecked = stereo_bad_rate(SGBMMatcher(SGBMParams(num_disparities=64, lr_check=False)).compute(L, R), gt)
+    unchecked = stereo_bad_rate(SGBMMatcher(_sgbm(num_disparities=64, lr_check=False)).compute(L, R), gt)
     checked = stereo_bad_rate(half.compute(L, R), gt)
     assert checked["bad_on_estimated"] < unchecked["bad_on_estimated"] - 0.005
     assert checked["density"] > 0.85 and checked["bad"] < 0.18
     with pytest.raises(ValueError, match="lr_check_scale"):
-        SGBMParams(lr_check_scale=0.3)
+        _sgbm(lr_check_scale=0.3)
 
 
 # ---------------------------------------------------------------- the stages and bad input
