@@ -10,7 +10,8 @@
 # (a file in data_registry/). Stages of later issues (rectify ... evaluate) are added here as they land.
 defaults:
   - data_registry@task: toaster
-  - stage_params          # every stage's parameter defaults, from its params_class (aina_pipe/params)
+  - stage_params          # every stage's parameter defaults, from its params_class (aina_pipe/params),
+                          # and the layout's (layout_class)
   - _self_
 
 cache:
@@ -31,12 +32,9 @@ exclude: []              # recordings (ids or globs) left out of the task, e.g. 
 variant: aina             # training-set variant (the paper's Table I): aina | in_scene_only | wild_only |
                           # scene_transform_wild | scene_train_wild — each its own cached dataset
 
-layout:                   # the in-scene layout (aina_pipe.world.layout), read by simulate, replay and evaluate;
-                          # robot base frame (z up, x forward), m, rad
-  base_height: 0.75       # the robot base above the simulated floor
-  table_height: 0.0       # the table top in the base frame (0: the arm mounted level with it)
-  table_center_xy: [0.55, 0.0]  # the table's centre in the base frame
-  scene_yaw: -1.5707963267948966  # the task frame's yaw in the base frame (-pi/2: the person's side towards the robot)
+layout_class: aina_pipe.world.layout:SceneLayout  # `layout:`, the in-scene layout simulate, replay and evaluate read
+                          # (robot base frame, m, rad): its fields' defaults, composed with stage_params;
+                          # override layout.<field>=…, `aina params layout` lists them
 
 targets:                  # named groups for `aina run <target>` / make
   dataset: [augment]

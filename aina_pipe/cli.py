@@ -235,26 +235,35 @@ def cmd_history(args) -> int:
 
 # -- params ------------------------------------------------------------------------------
 def cmd_params(args) -> int:
-    """A stage's parameters: type, value under the overrides, default (where it differs), help."""
-    from aina_pipe.engine.config import PIPELINE_FILE, _load_yaml, compose_config, find_project_root, params_classes
+    """A stage's parameters (or a top-level block's, e.g. the layout): type, value under the
+    overrides, default (where it differs), help."""
+    from aina_pipe.engine.config import (PIPELINE_FILE, _load_yaml, block_classes, compose_config, find_project_root,
+                                         params_classes)
     from aina_pipe.params import describe
 
     plain, overrides = _split_positional(args.args, 1, ("STAGE",))
     root = find_project_root()
-    classes = params_classes(_load_yaml(root / PIPELINE_FILE, root) or {})
+    raw = _load_yaml(root / PIPELINE_FILE, root) or {}
+    classes, blocks = params_classes(raw), block_classes(raw)
     if not plain:
         rows = [{"stage": st, "params_class": f"{c.__module__}:{c.__name__}", "params": len(describe(c))}
                 for st, c in classes.items()]
+        rows += [{"block": b, "params_class": f"{c.__module__}:{c.__name__}", "params": len(describe(c))}
+                 for b, c in blocks.items()]
         if args.json:
             print(json.dumps(rows, indent=1))
         else:
-            print("\n".join(f"{r['stage']:<18} {r['params']:>3} params  {r['params_class']}" for r in rows))
+            print("\n".join(f"{r.get('stage') or r['block']:<18} {r['params']:>3} params  {r['params_class']}"
+                            for r in rows))
             print("aina params STAGE lists one stage's")
         return 0
     stage = plain[0]
-    if stage not in classes:
-        raise SystemExit(f"aina params: no stage {stage!r} with a params_class (stages: {', '.join(classes)})")
-    values = compose_config(root, overrides)["stages"][stage]["params"]
+    if stage not in classes and stage not in blocks:
+        raise SystemExit(f"aina params: no stage {stage!r} with a params_class (stages: {', '.join(classes)}; "
+                         f"blocks: {', '.join(blocks)})")
+    composed = compose_config(root, overrides)
+    classes = {**classes, **blocks}
+    values = composed[stage] if stage in blocks else composed["stages"][stage]["params"]
     rows = describe(classes[stage], values)
     if args.json:
         print(json.dumps(rows, indent=1, default=str))

@@ -22,9 +22,10 @@ from pathlib import Path
 import numpy as np
 from stage_params import stage_params, task_config
 
+from aina_pipe.sources.shared import GEN2_SAMPLE_VRS, aria_sample
+
 REPO = Path(__file__).resolve().parents[1]
-# beside the repository; AINA_SHARED_DIR points elsewhere (a clone outside the project folder)
-VRS = Path(os.environ.get("AINA_SHARED_DIR", REPO.parent / "shared")) / "data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
+VRS = aria_sample(*GEN2_SAMPLE_VRS)
 
 
 def _timed(fn, repeats: int = 5) -> tuple[object, float]:

@@ -6,6 +6,8 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # the benchmarks import aina_pipe from this checkout
+    sys.path.insert(0, str(REPO))
 
 
 def stage_params(stage: str, overrides: tuple[str, ...] = ()) -> dict:

@@ -16,6 +16,9 @@ takes its defaults from that class: the defaults list's ``stage_params`` entry i
 defaults of every such stage, which pipeline.yaml then overrides (so its links between stages,
 ``${stages.<stage>.params.<param>}``, see every parameter). The resolved params are checked and
 coerced by the class (every parameter present, each of its declared type, range and choices).
+A top-level ``<block>_class: module:Class`` (``layout_class``: the in-scene layout) adds the block
+``<block>`` to that entry: the class's ``defaults()``, checked after composing by its ``of(mapping)``,
+so pipeline.yaml holds no copy and ``<block>.<field>=…`` overrides it.
 
 Mistakes are one ConfigError line: a malformed YAML file (its name and line), an unknown
 task or stage parameter, a parameter of the wrong type or value (``<stage>.<param>``; for a stage
@@ -34,7 +37,8 @@ from aina_pipe.engine.redact import has_userinfo, redact_text
 PIPELINE_FILE = "pipeline.yaml"
 REGISTRY_DIR = "data_registry"
 STAGE_PARAMS = "stage_params"  # the defaults-list entry holding the params classes' defaults
-_PARAMS_CLASS = re.compile(rb"params_class:\s*['\"]?([\w.]+):")
+_PARAMS_CLASS = re.compile(rb"_class:\s*['\"]?([\w.]+):")  # a stage's params_class or a top-level <block>_class
+BLOCK_CLASS = "_class"  # a top-level `<block>_class: module:Class` registers the block <block> from Class's defaults
 
 
 class ConfigError(ValueError):
@@ -129,9 +133,23 @@ def params_classes(pipeline_yaml: dict) -> dict:
     return out
 
 
+def block_classes(pipeline_yaml: dict) -> dict:
+    """{block: its class} for pipeline.yaml's top-level ``<block>_class: module:Class`` entries."""
+    from aina_pipe.params.base import ParamError, load_dataclass
+
+    out = {}
+    for key, path in pipeline_yaml.items():
+        if isinstance(key, str) and key.endswith(BLOCK_CLASS) and isinstance(path, str):
+            try:
+                out[key.removesuffix(BLOCK_CLASS)] = load_dataclass(path)
+            except ParamError as exc:
+                raise ConfigError(f"{PIPELINE_FILE}: {key}: {exc}") from None
+    return out
+
+
 def translate_overrides(overrides: list[str], pipeline_yaml: dict) -> list[str]:
-    stages = pipeline_yaml.get("stages") or {}
-    top = set(pipeline_yaml) - {"defaults"}
+    stages, blocks = pipeline_yaml.get("stages") or {}, block_classes(pipeline_yaml)
+    top = (set(pipeline_yaml) | set(blocks)) - {"defaults"}
     out = []
     for o in overrides:
         if "=" not in o:
@@ -148,6 +166,8 @@ def translate_overrides(overrides: list[str], pipeline_yaml: dict) -> list[str]:
             prefix = "++"
         else:
             head = key.split(".", 1)[0]
+            if head in blocks and "." in key and "+" not in prefix:
+                _check_field_known(head, key.split(".")[1], blocks[head])
             if head in stages and head not in top and "." in key:
                 if "+" not in prefix:
                     _check_param_known(head, key.split(".")[1], stages[head])
@@ -172,6 +192,16 @@ def _check_param_known(stage: str, param: str, body: dict | None) -> None:
         raise ConfigError(f"unknown parameter {stage}.{param} ({known}{hint})")
 
 
+def _check_field_known(block: str, name: str, cls: type) -> None:
+    """An override of a field the block's class does not declare is a typo."""
+    from dataclasses import fields
+
+    names = [f.name for f in fields(cls)]
+    if name not in names:
+        raise ConfigError(f"unknown parameter {block}.{name} (its fields: {', '.join(names)}; "
+                          f"`aina params {block}` lists them)")
+
+
 def _fits(value, declared) -> bool:
     """Whether an override's value has the type of the value pipeline.yaml declares."""
     if declared is None or value is None or (isinstance(declared, str) and "${" in declared):
@@ -193,6 +223,16 @@ def check_params(resolved: dict, classes: dict) -> None:
     for stage, cls in classes.items():
         body = (resolved.get("stages") or {}).get(stage) or {}
         body["params"] = _checked(cls, body.get("params"))
+
+
+def check_blocks(resolved: dict, blocks: dict) -> None:
+    """Every registered top-level block checked and normalised (in place) by its class's ``of``."""
+    for name, cls in blocks.items():
+        try:
+            resolved[name] = cls.of(resolved.get(name)).as_dict()
+        except (TypeError, ValueError) as exc:
+            text = str(exc)
+            raise ConfigError(text if text.startswith(name) else f"{name}: {text}") from None
 
 
 def _checked(cls, params: dict | None) -> dict:
@@ -301,8 +341,8 @@ def _compose_with_hydra(root: Path, overrides: list[str]) -> dict:
     raw = _load_yaml(root / PIPELINE_FILE, root) or {}
     hydra_overrides = translate_overrides(overrides, raw)
     _check_task(root, overrides)
-    classes = params_classes(raw)
-    _store_stage_params(raw, classes)
+    classes, blocks = params_classes(raw), block_classes(raw)
+    _store_stage_params(raw, classes, blocks)
     try:
         with initialize_config_dir(config_dir=str(root), version_base="1.3", job_name="aina"):
             cfg = compose(config_name=PIPELINE_FILE.removesuffix(".yaml"), overrides=hydra_overrides)
@@ -315,21 +355,23 @@ def _compose_with_hydra(root: Path, overrides: list[str]) -> dict:
     choice = next((o.split("=", 1)[1] for o in reversed(hydra_overrides) if o.startswith(f"{REGISTRY_DIR}@task=")), None)
     if choice and task.get("name") != choice:
         raise ConfigError(f"{REGISTRY_DIR}/{choice}.yaml must say name: {choice} (it says {task.get('name')!r})")
+    check_blocks(resolved, blocks)
     check_params(resolved, classes)
     check_param_types(raw, resolved, classes)
     return resolved
 
 
-def _store_stage_params(raw: dict, classes: dict) -> None:
-    """Register the params classes' defaults as the config ``stage_params``, which pipeline.yaml's
-    defaults list must name before ``_self_`` when a stage has a params class."""
-    if not classes:
+def _store_stage_params(raw: dict, classes: dict, blocks: dict) -> None:
+    """Register the params classes' defaults and the top-level blocks' (``<block>_class``) as the
+    config ``stage_params``, which pipeline.yaml's defaults list must name before ``_self_``."""
+    if not classes and not blocks:
         return
     from hydra.core.config_store import ConfigStore
 
     listed = [d for d in raw.get("defaults") or [] if d == STAGE_PARAMS]
     if not listed:
-        raise ConfigError(f"{PIPELINE_FILE}: stages name a params_class, so its defaults list must hold "
-                          f"'- {STAGE_PARAMS}' before '- _self_'")
-    node = {"stages": {stage: {"params": cls.defaults()} for stage, cls in classes.items()}}
+        raise ConfigError(f"{PIPELINE_FILE}: stages name a params_class (or a block a <block>_class), so its defaults "
+                          f"list must hold '- {STAGE_PARAMS}' before '- _self_'")
+    node = {name: cls.defaults() for name, cls in blocks.items()}
+    node["stages"] = {stage: {"params": cls.defaults()} for stage, cls in classes.items()}
     ConfigStore.instance().store(name=STAGE_PARAMS, node=node)

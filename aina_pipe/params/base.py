@@ -85,6 +85,20 @@ def load_class(path: str) -> type[StageParams]:
     return cls
 
 
+def load_dataclass(path: str) -> type:
+    """The dataclass named ``module.path:ClassName`` with ``defaults()`` (its fields' dict form),
+    ``of(mapping)`` (an instance, checked) and ``as_dict()``: a top-level block of pipeline.yaml
+    (``layout_class``)."""
+    module, _, name = path.partition(":")
+    try:
+        cls = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as exc:
+        raise ParamError(f"{path!r} cannot be loaded: {exc}") from None
+    if not (dataclasses.is_dataclass(cls) and all(callable(getattr(cls, m, None)) for m in ("defaults", "of", "as_dict"))):
+        raise ParamError(f"{path!r} is not a dataclass with defaults(), of() and as_dict()")
+    return cls
+
+
 def _type_name(tp) -> str:
     if tp is type(None):
         return "null"

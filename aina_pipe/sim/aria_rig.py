@@ -16,12 +16,11 @@ import numpy as np
 
 from aina_pipe.sources.aria import AriaCameraCalibration, camera_calibration_from_dict
 from aina_pipe.sources.aria_calibration import FrontStereoPair
+from aina_pipe.sources.shared import GEN2_SAMPLE_VRS, aria_sample
 
 SNAPSHOT_PATH = Path(__file__).resolve().parent / "data" / "aria_gen2_calibration.json"
-#: The Gen 2 sample next to the repository (``../shared``); optional.
-DEFAULT_GEN2_VRS = (
-    Path(__file__).resolve().parents[3] / "shared" / "data" / "aria" / "gen2" / "aria_gen2_unit_test_sequence.vrs"
-)
+#: The Gen 2 sample in the shared data (:mod:`aina_pipe.sources.shared`); optional.
+DEFAULT_GEN2_VRS = aria_sample(*GEN2_SAMPLE_VRS)
 GEN2_LABELS = {"slam_left": "slam-front-left", "slam_right": "slam-front-right", "rgb": "camera-rgb"}
 #: 2016x1512 / 3: keeps the full field of view and the 4:3 aspect.
 DEFAULT_RGB_SIZE = (672, 504)
@@ -126,7 +125,7 @@ def load_aria_gen2_rig(
 
     Args:
         vrs_path: a Gen 2 VRS file to read the calibration from. ``None``: the
-            sample in ``../shared`` (:data:`DEFAULT_GEN2_VRS`) if it exists, else
+            shared sample (:data:`DEFAULT_GEN2_VRS`) if it exists, else
             the embedded snapshot (same numbers).
         rgb_size: (width, height) of the simulated RGB camera (default 672x504 =
             full 2016x1512 / 3); ``None`` keeps the full resolution.

@@ -14,15 +14,16 @@ import math
 from dataclasses import asdict, dataclass, fields
 
 
-
 @dataclass(frozen=True)
 class SceneLayout:
-    """The in-scene layout (see the module docstring); these defaults are the pipeline's."""
+    """The in-scene layout (see the module docstring); these defaults are the pipeline's: pipeline.yaml's
+    ``layout_class`` registers them as its `layout:` block (override ``layout.<field>=…``)."""
 
-    base_height: float = 0.75
-    table_height: float = 0.0
-    table_center_xy: tuple[float, float] = (0.55, 0.0)
-    scene_yaw: float = -math.pi / 2
+    base_height: float = 0.75  # the robot base above the simulated floor, m
+    table_height: float = 0.0  # the table top in the base frame, m (0: the arm mounted level with it)
+    table_center_xy: tuple[float, float] = (0.55, 0.0)  # the table's centre in the base frame, m
+    scene_yaw: float = -math.pi / 2  # the task frame's yaw in the base frame, rad (-pi/2: the person's side
+    # towards the robot)
 
     def __post_init__(self):
         try:  # numbers, a list or an array of 2 (no numpy import: the params classes import this module)
@@ -52,6 +53,11 @@ class SceneLayout:
         if unknown:
             raise ValueError(f"layout: unknown key(s) {', '.join(unknown)}; the layout has {', '.join(sorted(known))}")
         return cls(**dict(value))
+
+    @classmethod
+    def defaults(cls) -> dict:
+        """The default layout's dict form (the `layout:` block pipeline.yaml composes)."""
+        return cls().as_dict()
 
     def as_dict(self) -> dict:
         """JSON-able fields (``table_center_xy`` as a list)."""

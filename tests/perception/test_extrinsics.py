@@ -1,18 +1,17 @@
 """Stereo calibration on real recordings: a rectified frame that small calibration changes move
 little (Gen 1 and Gen 2), the right camera's rotation refined from matched features, and MPS
 online calibration. Uses projectaria_tools and the real samples in ../shared/data/aria."""
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from aina_pipe.sources.shared import aria_sample
 from stereo_fixtures import gen2_front_calibrations
 
 pytest.importorskip("projectaria_tools.core", reason="projectaria-tools is not installed")
 
-# beside the repository; AINA_SHARED_DIR points elsewhere (a clone outside the project's folder)
-ARIA = Path(os.environ.get("AINA_SHARED_DIR", Path(__file__).resolve().parents[3] / "shared")) / "data/aria"
+ARIA = aria_sample()
 ONLINE = ARIA / "gen1_mps/trajectory/online_calibration.jsonl"
 
 

@@ -9,10 +9,11 @@ import pytest
 
 from aina_pipe.sources.errors import RecordingError
 from aina_pipe.sources.gravity import level_world
+from aina_pipe.sources.shared import GEN2_SAMPLE_VRS, aria_sample
 from trajectory_fixtures import R_YUP_ZUP, drop_gravity_columns, rotate_trajectory_csv
 
 REPO = Path(__file__).resolve().parents[2]
-GEN1_TRAJ = REPO.parent / "shared/data/aria/gen1_mps/trajectory/closed_loop_trajectory_geo_available.csv"
+GEN1_TRAJ = aria_sample("gen1_mps", "trajectory", "closed_loop_trajectory_geo_available.csv")
 
 
 def test_a_y_up_world_is_turned_z_up_and_a_z_up_one_is_left_exactly():
@@ -116,7 +117,7 @@ def test_the_10_hz_vio_stream_gives_its_gravity_too(monkeypatch):
     pytest.importorskip("projectaria_tools.core")
     from aina_pipe.sources import aria
 
-    vrs = REPO.parent / "shared/data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
+    vrs = aria_sample(*GEN2_SAMPLE_VRS)
     if not vrs.is_file():
         pytest.skip(f"Aria sample not found at {vrs}")
     monkeypatch.setattr(aria, "VIO_HIGH_FREQ_LABEL", "no-such-stream")

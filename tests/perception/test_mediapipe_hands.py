@@ -9,11 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from aina_pipe.sources.shared import GEN2_SAMPLE_VRS, aria_sample
 from stereo_fixtures import gen2_front_calibrations, run_stage
 
 pytest.importorskip("projectaria_tools.core", reason="projectaria-tools is not installed")
 REPO = Path(__file__).resolve().parents[2]
-VRS = REPO.parent / "shared/data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
+VRS = aria_sample(*GEN2_SAMPLE_VRS)
 needs_sample = pytest.mark.skipif(not VRS.is_file(), reason=f"Aria sample not found at {VRS}")
 
 

@@ -23,6 +23,7 @@ from aina_pipe.sim import mps_csv  # noqa: E402
 from aina_pipe.sim import recording as R  # noqa: E402
 from aina_pipe.sim.episode import demo_outcome  # noqa: E402
 from aina_pipe.sim.recording_files import GroundTruth  # noqa: E402
+from aina_pipe.sources.shared import aria_sample  # noqa: E402
 from aina_pipe.world.layout import SceneLayout  # noqa: E402
 from aina_pipe.sources.aria import (  # noqa: E402
     camera_calibration_from_dict,
@@ -30,7 +31,7 @@ from aina_pipe.sources.aria import (  # noqa: E402
     read_mps_trajectory,
 )
 
-SHARED_MPS = Path(__file__).resolve().parents[3] / "shared" / "data" / "aria" / "gen1_mps"
+SHARED_MPS = aria_sample("gen1_mps")
 WILD_FRAMES = 4
 SCENE_FRAMES = 4
 

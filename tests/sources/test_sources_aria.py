@@ -18,7 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-DATA = Path(__file__).resolve().parents[3] / "shared/data/aria"
+from aina_pipe.sources.shared import aria_sample
+
+DATA = aria_sample()
 GEN2_VRS = DATA / "gen2/aria_gen2_unit_test_sequence.vrs"
 MPS_DIR = DATA / "gen1_mps"
 MPS_TRAJ = MPS_DIR / "trajectory/closed_loop_trajectory_geo_available.csv"

@@ -1,5 +1,6 @@
-"""The in-scene layout has one home: SceneLayout's defaults are pipeline.yaml's `layout:` block,
-and the library's defaults (the simulator, the in-scene cameras, the robot's start) follow it."""
+"""The in-scene layout has one home: SceneLayout's defaults, which the config registers as the
+`layout:` block (pipeline.yaml holds no copy), and the library's defaults (the simulator, the
+in-scene cameras, the robot's start) follow it."""
 import math
 
 import numpy as np
@@ -9,10 +10,35 @@ import yaml
 from aina_pipe.world.layout import SceneLayout
 from conftest import REPO
 
+LAYOUT_READERS = ("simulate", "replay", "evaluate")  # the stages whose scenes stand where the layout says
 
-def test_the_pipelines_layout_block_is_scene_layouts_defaults():
-    block = yaml.safe_load((REPO / "pipeline.yaml").read_text())["layout"]
-    assert SceneLayout.of(block) == SceneLayout()
+
+def test_every_layout_override_reaches_simulate_replay_and_evaluate():
+    """Each field overridden on the command line arrives, as given, in every stage that builds the
+    in-scene world (and in the simulator's SceneLayout); the defaults come from the class alone."""
+    from aina_pipe.engine.config import compose_config
+
+    assert "layout" not in yaml.safe_load((REPO / "pipeline.yaml").read_text())  # no second copy
+    stages = compose_config(REPO, ["task=toaster"])["stages"]
+    for stage in LAYOUT_READERS:
+        assert SceneLayout.of(stages[stage]["params"]["layout"]) == SceneLayout(), stage
+    moved = {"base_height": 0.9, "table_height": -0.05, "table_center_xy": [0.5, 0.12], "scene_yaw": 0.3}
+    for field, value in moved.items():
+        text = f"[{value[0]},{value[1]}]" if isinstance(value, list) else str(value)
+        stages = compose_config(REPO, ["task=toaster", f"layout.{field}={text}"])["stages"]
+        expected = SceneLayout.of({field: value})
+        for stage in LAYOUT_READERS:
+            got = stages[stage]["params"]["layout"]
+            assert got[field] == pytest.approx(value) and SceneLayout.of(got) == expected, (stage, field)
+
+
+def test_an_unknown_or_bad_layout_override_is_one_line_naming_it():
+    from aina_pipe.engine.config import ConfigError, compose_config
+
+    with pytest.raises(ConfigError, match=r"unknown parameter layout.base_hieght \(its fields: base_height"):
+        compose_config(REPO, ["layout.base_hieght=1"])
+    with pytest.raises(ConfigError, match="layout.base_height must be a finite number"):
+        compose_config(REPO, ["layout.base_height=high"])
 
 
 def test_the_in_scene_cameras_default_to_the_layouts_table():
