@@ -33,18 +33,17 @@ GT_FRAME = {"toaster": "T_world_object", "drawer": "T_world_object", "toy": "T_w
 
 def _episode_truth(task: str, kind: str, seed: int) -> dict:
     from aina_pipe.sim import episode as E
+    from stage_params import scene_layout
 
     from aina_pipe.geometry.align import apply_transform
-    from aina_pipe.world.layout import SceneLayout
 
     if kind == "sim_wild":
-        _, ep, layout = E.wild_episode(task, seed)
+        _, ep, _ = E.wild_episode(task, seed)
         T = np.eye(4)  # Aria world
-        toward_user = np.asarray(layout["toward_user"], float)
-    else:  # the pipeline's in-scene layout (pipeline.yaml's layout:)
-        _, ep, T_wb = E.scene_episode(task, seed, layout=SceneLayout())
+    else:  # the in-scene layout the simulate stage composes
+        _, ep, T_wb = E.scene_episode(task, seed, layout=scene_layout((f"task={task}",)))
         T = np.linalg.inv(T_wb)  # -> robot base
-        toward_user = np.array([-1.0, 0.0, 0.0])  # stages/simulate.py's in-scene person, in the base frame
+    toward_user = T[:3, :3] @ ep.toward_user
     P, inst = ep.object_points()
     return {"T_world_obj": T @ np.asarray(ep.spec.placement[GT_FRAME[task]], float), "points": apply_transform(T, P),
             "prompt": np.asarray(inst) - 1, "landmarks": apply_transform(T, ep.hand_state(0.0)["landmarks"]),

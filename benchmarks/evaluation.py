@@ -61,6 +61,17 @@ def _in_scene_seed(task: str) -> int:
     return int(next(r["seed"] for r in doc["recordings"] if r["role"] == "in_scene"))
 
 
+def _rollout(task: str) -> dict:
+    """RolloutConfig fields of the evaluate stage's rollout of ``task`` (composed as `aina run` does)
+    for the scripted baselines: the oracle observation, the start above the table and no
+    hand-orientation prior (those need the dataset's demos)."""
+    import dataclasses
+
+    from stage_params import rollout_config
+
+    return dataclasses.asdict(rollout_config(task, obs="oracle", start="above_table", hand_orientation_cost=0.0))
+
+
 def _rate(out: dict) -> dict:
     return {"successes": out["successes"], "n": out["n"], "rate": out["success_rate"],
             "wilson_95": [round(x, 3) for x in out["wilson_95"]], "reasons": out["reasons"],
@@ -81,24 +92,25 @@ def _timing(results) -> dict:
 def bench_evaluation(seeds=range(10), videos: Path | None = None, n_videos: int = 2) -> dict:
     from aina_pipe.evaluation.evaluate import evaluate_policy
     from aina_pipe.evaluation.replay import ScriptedReplay, hold_still, retarget_to_robot, scene_demo, trim_approach
-    from aina_pipe.evaluation.rollout import run_episode
+    from aina_pipe.evaluation.rollout import RolloutConfig, run_episode
 
     seeds = list(seeds)
     out = {"seeds": seeds, "load_average_1min": os.getloadavg()[0], "tasks": {}}
     t_all = time.perf_counter()
     for task in TASKS:
         t0 = time.perf_counter()
-        demo = scene_demo(task, _in_scene_seed(task))
+        cfg = _rollout(task)
+        demo = scene_demo(task, _in_scene_seed(task), RolloutConfig(**cfg))
         robot = trim_approach(retarget_to_robot(demo))
-        own = run_episode(task, ScriptedReplay(robot, relative="none"), 0, placement=demo.placement)
-        rel = evaluate_policy(task, ScriptedReplay(robot), seeds, return_results=True)
-        pose = evaluate_policy(task, ScriptedReplay(robot, relative="pose"), seeds)
-        pose_perc = evaluate_policy(task, ScriptedReplay(robot, relative="pose"), seeds, obs="perception", jobs=2,
-                                    return_results=True) if task in PERCEPTION_TASKS else None
-        human = evaluate_policy(task, ScriptedReplay(trim_approach(demo)), seeds)
-        human_c = evaluate_policy(task, ScriptedReplay(trim_approach(demo)), seeds, ik_weighting="contact")
-        rel_c = evaluate_policy(task, ScriptedReplay(robot), seeds, ik_weighting="contact")
-        still = evaluate_policy(task, hold_still, seeds)
+        own = run_episode(task, ScriptedReplay(robot, relative="none"), 0, RolloutConfig(**cfg), placement=demo.placement)
+        rel = evaluate_policy(task, ScriptedReplay(robot), seeds, return_results=True, **cfg)
+        pose = evaluate_policy(task, ScriptedReplay(robot, relative="pose"), seeds, **cfg)
+        pose_perc = evaluate_policy(task, ScriptedReplay(robot, relative="pose"), seeds, jobs=2, return_results=True,
+                                    **{**cfg, "obs": "perception"}) if task in PERCEPTION_TASKS else None
+        human = evaluate_policy(task, ScriptedReplay(trim_approach(demo)), seeds, **cfg)
+        human_c = evaluate_policy(task, ScriptedReplay(trim_approach(demo)), seeds, **{**cfg, "ik_weighting": "contact"})
+        rel_c = evaluate_policy(task, ScriptedReplay(robot), seeds, **{**cfg, "ik_weighting": "contact"})
+        still = evaluate_policy(task, hold_still, seeds, **cfg)
         row = {"demo_seed": demo.seed, "grip_style": demo.info.get("grip_style"), "demo_success": demo.success,
                "replay_own_placement": {"success": own.success, "reason": own.reason,
                                         "progress_max": round(own.progress_max, 3)},
@@ -145,15 +157,16 @@ def sweep_contact_thresholds(seeds=range(10), scale=(0.7, 1.0, 1.3), tasks=("toa
     from aina_pipe.evaluation.replay import ScriptedReplay, retarget_to_robot, scene_demo, trim_approach
     from aina_pipe.evaluation.rollout import RolloutConfig
 
-    base = RolloutConfig()  # the evaluate stage's rollout settings (aina_pipe.params.rollout)
     out = {}
     for task in tasks:
-        robot = trim_approach(retarget_to_robot(scene_demo(task, _in_scene_seed(task), simulate=False)))
+        base = _rollout(task)  # the evaluate stage's rollout settings
+        robot = trim_approach(retarget_to_robot(scene_demo(task, _in_scene_seed(task), RolloutConfig(**base),
+                                                           simulate=False)))
         row = {}
         for f in scale:
-            res = evaluate_policy(task, ScriptedReplay(robot, relative="pose"), seeds, execute_steps=10,
-                                  grasp_threshold_m=f * base.grasp_threshold_m, push_m=f * base.push_m,
-                                  push_radius_m=f * base.push_radius_m)
+            res = evaluate_policy(task, ScriptedReplay(robot, relative="pose"), seeds,
+                                  **{**base, "grasp_threshold_m": f * base["grasp_threshold_m"], "push_m": f * base["push_m"],
+                                     "push_radius_m": f * base["push_radius_m"]})
             row[f"x{f:g}"] = _rate(res)
         out[task] = row
     return out
@@ -169,15 +182,16 @@ def sweep_pitch_offset(demo_seeds=SWEEP_DEMO_SEEDS, pitch_deg=SWEEP_PITCH_DEG) -
     import math
 
     from aina_pipe.evaluation.replay import ScriptedReplay, retarget_to_robot, scene_demo, trim_approach
-    from aina_pipe.evaluation.rollout import run_episode
+    from aina_pipe.evaluation.rollout import RolloutConfig, run_episode
 
     out = {}
     for task, seeds in demo_seeds.items():
-        demos = [scene_demo(task, s, simulate=False) for s in seeds]
+        config = RolloutConfig(**_rollout(task))
+        demos = [scene_demo(task, s, config, simulate=False) for s in seeds]
         out[task] = {}
         for deg in pitch_deg[task]:
             ok = [run_episode(task, ScriptedReplay(trim_approach(retarget_to_robot(d, pitch_offset=math.radians(deg))),
-                                                   relative="none"), d.seed, placement=d.placement).success
+                                                   relative="none"), d.seed, config, placement=d.placement).success
                   for d in demos]
             out[task][deg] = {"successes": int(sum(ok)), "n": len(ok),
                               "failed_demo_seeds": [d.seed for d, o in zip(demos, ok) if not o]}

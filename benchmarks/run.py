@@ -249,13 +249,13 @@ def bench_demo_success(limit: int | None = None) -> dict:
     sys.path.insert(0, str(REPO))
     from aina_pipe.metrics import wilson_interval
     from aina_pipe.sim.episode import demo_outcome
-    from aina_pipe.world.layout import SceneLayout
+    from stage_params import scene_layout
 
     out = {}
     for task in ("toaster", "drawer", "toy"):
         recs = yaml.safe_load((REPO / "data_registry" / f"{task}.yaml").read_text())["recordings"][:limit]
         t = time.perf_counter()
-        scene_kw = {"layout": SceneLayout()}  # the pipeline's in-scene layout (pipeline.yaml's layout:)
+        scene_kw = {"layout": scene_layout((f"task={task}",))}  # the in-scene layout the simulate stage composes
         ok = {r["id"]: demo_outcome(task, r["seed"], r["kind"], **(scene_kw if r["kind"] == "sim_scene" else {}))["success"]
               for r in recs}
         k = sum(ok.values())

@@ -13,13 +13,20 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from aina_pipe.params.augment import AugmentParams
+
+
+_AUG = AugmentParams.defaults()  # the augment stage's parameters: the defaults here
+
 
 @dataclass(frozen=True)
 class AugmentationSpec:
-    translate_m: tuple = (0.3, 0.3, 0.3)  # U(-a, a) per axis, m
-    scale: tuple = (0.8, 1.2)             # U(lo, hi)
-    yaw_deg: float = 60.0                 # U(-a, a) about gravity (z)
-    fingertip_noise_m: float = 0.02       # U(-a, a) per coordinate, observed fingertips only
+    """The augmentation's ranges (the augment stage's parameters, documented in aina_pipe.params.augment)."""
+
+    translate_m: tuple = tuple(_AUG["translate_m"])  # U(-a, a) per axis, m
+    scale: tuple = tuple(_AUG["scale"])              # U(lo, hi)
+    yaw_deg: float = _AUG["yaw_deg"]                 # U(-a, a) about gravity (z)
+    fingertip_noise_m: float = _AUG["fingertip_noise_m"]  # U(-a, a) per coordinate, observed fingertips only
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}

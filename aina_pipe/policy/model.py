@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from aina_pipe.params.augment import AugmentParams as _AUG  # the training set's shape: the defaults here
 from aina_pipe.policy.vector_neurons import VNPointEncoder
 
 N_FINGERTIPS = 5
@@ -32,9 +33,9 @@ class PolicyPreset:
     ``epochs`` epochs.  ``lr_schedule``: ``"constant"`` or ``"cosine"`` (decayed to 0 over the run)."""
 
     name: str
-    n_points: int = 500
-    obs_frames: int = 10
-    pred_frames: int = 30
+    n_points: int = _AUG.num_points  # the training set's shape (the train stage passes its augment entry's)
+    obs_frames: int = _AUG.obs_frames
+    pred_frames: int = _AUG.pred_frames
     vn_channels: int = 64
     width: int = 512
     layers: int = 4

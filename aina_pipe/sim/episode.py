@@ -41,6 +41,7 @@ class Episode:
 
         self.mj = mujoco
         self.task, self.spec, self.scene = task, spec, scene
+        self.toward_user = np.asarray(toward_user, float)  # where the person stands, from the target (world)
         self.spec_mjcf = add_visible_hand(spec.mjcf)
         self.model = mujoco.MjModel.from_xml_string(self.spec_mjcf, spec.assets)
         self.data = mujoco.MjData(self.model)
