@@ -73,13 +73,18 @@ class StageParams:
         return cls().to_dict()
 
 
-def load_class(path: str) -> type[StageParams]:
-    """The class named ``module.path:ClassName``."""
+def _load(path: str, what: str):
+    """The object named ``module.path:Name``; a ParamError saying ``what`` could not be loaded."""
     module, _, name = path.partition(":")
     try:
-        cls = getattr(importlib.import_module(module), name)
+        return getattr(importlib.import_module(module), name)
     except (ImportError, AttributeError) as exc:
-        raise ParamError(f"params_class {path!r} cannot be loaded: {exc}") from None
+        raise ParamError(f"{what}{path!r} cannot be loaded: {exc}") from None
+
+
+def load_class(path: str) -> type[StageParams]:
+    """The class named ``module.path:ClassName``."""
+    cls = _load(path, "params_class ")
     if not (isinstance(cls, type) and issubclass(cls, StageParams)):
         raise ParamError(f"params_class {path!r} is not a StageParams dataclass")
     return cls
@@ -89,11 +94,7 @@ def load_dataclass(path: str) -> type:
     """The dataclass named ``module.path:ClassName`` with ``defaults()`` (its fields' dict form),
     ``of(mapping)`` (an instance, checked) and ``as_dict()``: a top-level block of pipeline.yaml
     (``layout_class``)."""
-    module, _, name = path.partition(":")
-    try:
-        cls = getattr(importlib.import_module(module), name)
-    except (ImportError, AttributeError) as exc:
-        raise ParamError(f"{path!r} cannot be loaded: {exc}") from None
+    cls = _load(path, "")
     if not (dataclasses.is_dataclass(cls) and all(callable(getattr(cls, m, None)) for m in ("defaults", "of", "as_dict"))):
         raise ParamError(f"{path!r} is not a dataclass with defaults(), of() and as_dict()")
     return cls

@@ -61,3 +61,14 @@ def test_layout_round_trips_through_its_json_form_and_names_bad_fields():
         SceneLayout(table_height="high")
     with pytest.raises(ValueError, match=r"layout.table_center_xy must be 2 numbers"):
         SceneLayout(table_center_xy=(0.5,))
+
+
+def test_a_layout_class_that_is_not_one_is_a_one_line_error(tmp_path):
+    from aina_pipe.engine.config import ConfigError, compose_config
+    from conftest import repo_project
+
+    root = repo_project(tmp_path / "p", "toaster", (REPO / "data_registry" / "toaster.yaml").read_text())
+    text = (root / "pipeline.yaml").read_text()
+    (root / "pipeline.yaml").write_text(text.replace("aina_pipe.world.layout:SceneLayout", "aina_pipe.world.layout:math"))
+    with pytest.raises(ConfigError, match=r"pipeline.yaml: layout_class: 'aina_pipe.world.layout:math' is not a dataclass"):
+        compose_config(root, ["task=toaster"])
