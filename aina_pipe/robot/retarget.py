@@ -198,21 +198,28 @@ def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_f
     return {1: 1 + int(np.nanargmin(z))}
 
 
-def press_point(fingertips, object_points, object_visible, *, radius_m: float = 0.03,
+def press_point(fingertips, object_points, object_visible, *, radius_m: float = 0.03, reach_m: float = 0.05,
                 bottom_band_m: float = 0.01) -> np.ndarray | None:
     """Where a press demo presses (3,), in the recording's frame (m): the presser (the finger
-    :func:`contact_map` ``"press"`` puts the robot's index on) at the bottom of its press — the
-    median x, y of its positions over the contact frames (:func:`finger_contacts` within
-    ``radius_m``) that lie within ``bottom_band_m`` of its lowest, and that lowest z. None when no
-    fingertip touches the object. ``fingertips`` (T, 5, 3), ``object_points`` (T, N, 3),
-    ``object_visible`` (T, N)."""
+    :func:`contact_map` ``"press"`` puts the robot's index on, from the frames it touches the
+    object: :func:`finger_contacts` within ``radius_m``) at the bottom of its press — the median
+    x, y of its positions that lie within ``bottom_band_m`` of its lowest, and that lowest z, over
+    the frames it is within ``reach_m`` horizontally of a point the object ever shows (a lever
+    pushed down leaves the tracked points: a partial cloud often lacks it and the face it sticks
+    out of). None when no fingertip touches the object. ``fingertips`` (T, 5, 3),
+    ``object_points`` (T, N, 3), ``object_visible`` (T, N)."""
+    from scipy.spatial import cKDTree
+
     F = np.asarray(fingertips, float)
-    contacts = finger_contacts(F, object_points, object_visible, radius_m=radius_m)
-    frames = contacts.any(axis=1)
+    O = np.asarray(object_points, float)
+    V = np.asarray(object_visible, bool) & np.isfinite(O).all(axis=-1)
+    frames = finger_contacts(F, O, V, radius_m=radius_m).any(axis=1)
     if not frames.any():
         return None
     presser = contact_map("press", (), F, frames)[1]
-    P = F[frames & np.isfinite(F[:, presser]).all(axis=1), presser]
+    P = F[np.isfinite(F[:, presser]).all(axis=1), presser]
+    near, _ = cKDTree(np.unique(np.round(O[V][:, :2], 3), axis=0)).query(P[:, :2], distance_upper_bound=reach_m)
+    P = P[np.isfinite(near)]
     if not len(P):
         return None
     bottom = P[P[:, 2] <= P[:, 2].min() + bottom_band_m]
