@@ -176,6 +176,7 @@ stages:
       closure_reach_m: ${stages.evaluate.params.closure_reach_m}
       closure_squeeze_m: ${stages.evaluate.params.closure_squeeze_m}
       closure_release_m: ${stages.evaluate.params.closure_release_m}
+      grip_centring_m: ${stages.evaluate.params.grip_centring_m}
       layout: ${stages.evaluate.params.layout}
       perception: ${stages.evaluate.params.perception}
       perception_stride_px: ${stages.evaluate.params.perception_stride_px}

@@ -126,6 +126,7 @@ class RolloutConfig:
     closure_reach_m: float = _STAGE.closure_reach_m
     closure_squeeze_m: float = _STAGE.closure_squeeze_m
     closure_release_m: float = _STAGE.closure_release_m
+    grip_centring_m: float = _STAGE.grip_centring_m
     push_m: float = _STAGE.push_m
     push_radius_m: float = _STAGE.push_radius_m
     push_window_s: float = 0.5
@@ -181,8 +182,9 @@ class RolloutConfig:
         if not (self.push_m >= 0 and self.push_radius_m > 0 and self.push_window_s > 0):
             raise ValueError(f"push_m must be >= 0, push_radius_m and push_window_s > 0, got "
                              f"{self.push_m}, {self.push_radius_m}, {self.push_window_s}")
-        if self.closure_squeeze_m < 0:
-            raise ValueError(f"closure_squeeze_m must be >= 0, got {self.closure_squeeze_m}")
+        if self.closure_squeeze_m < 0 or self.grip_centring_m < 0:
+            raise ValueError(f"closure_squeeze_m and grip_centring_m must be >= 0, got {self.closure_squeeze_m}, "
+                             f"{self.grip_centring_m}")
         for name in ("horizon_s", "control_hz", "unreachable_s", "unreachable_m", "grasp_threshold_m",
                      "closure_reach_m", "closure_release_m"):
             if not getattr(self, name) > 0:
@@ -618,6 +620,11 @@ class _EpisodeRun:
 
             self.closure = ObjectClosure(reach_m=cfg.closure_reach_m, squeeze_m=cfg.closure_squeeze_m,
                                          release_m=cfg.closure_release_m)
+        self.centring = None
+        if cfg.grip_centring_m > 0 and cfg.grasp_prompt is not None:
+            from aina_pipe.robot.approach import GripCentring
+
+            self.centring = GripCentring(band_m=cfg.grip_centring_m)
         self.rec = {k: [] for k in STEP_FIELDS}
         self.plans, self.plan_steps = [], []
         self.far_for = 0
@@ -743,6 +750,8 @@ class _EpisodeRun:
         target = predicted
         if cfg.push_m > 0:
             target, _ = self.pusher(predicted, obj)
+        if self.centring is not None:
+            target = self.centring(target, obj[self.point_prompt == cfg.grasp_prompt])
         if self.closure is not None:
             target = self.closure(target, obj[self.point_prompt == cfg.grasp_prompt])
         elif cfg.grasp_heuristic:

@@ -56,6 +56,9 @@ class RolloutParams(StageParams):
     closure_reach_m: float = param(0.015, gt=0)  # object: a pair engages within this of the object's width, m
     closure_squeeze_m: float = param(0.005, ge=0)  # object: each fingertip commanded this far inside its surface, m
     closure_release_m: float = param(0.01, gt=0)  # object: released when the prediction opens by this much, m
+    grip_centring_m: float = param(0.03, ge=0)  # a pick (the toy): the predicted grip moved in the table plane
+    # onto the picked object's centre as it comes down through the band 1-2x this above the object's top, m
+    # (aina_pipe.robot.approach; docs/closed-loop.md); 0 = off: the grip where the fingertips put it
     layout: dict = param(SceneLayout().as_dict())  # the in-scene layout (pipeline.yaml links it to `layout:`)
     perception: dict = param(perception_defaults())  # obs=perception: {segment, track, unproject: that stage's
     # parameters}; pipeline.yaml links them to the stages', so the robot perceives as the dataset does

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from aina_pipe.robot import model as M
+from aina_pipe.robot.approach import GripCentring, grip_centre, object_box
 from aina_pipe.robot.closure import ObjectClosure
 from aina_pipe.robot.grasp import apply_grasp_heuristic, grasp_engaged
 from aina_pipe.robot.ik import FingertipIK, solve_ik, solve_ik_dls
@@ -447,6 +448,60 @@ def test_object_closure_parameters_move_the_decision():
     assert np.array_equal(closure(_grip(0.07), np.full((5, 3), np.nan)), _grip(0.07))  # object lost: let go
     with pytest.raises(ValueError, match="reach_m"):
         ObjectClosure(reach_m=0.0)
+
+
+# ------------------------------------------------------------------ the grasp approach: grip centring
+
+
+def test_grip_centring_brings_an_off_centre_grip_down_onto_the_object_and_lets_it_go_when_lifted():
+    ball = _ball() + [0.0, 0.0, 0.032]  # resting on a table at z = 0: top at 6.4 cm, centre at 3.2 cm
+    off = np.array([0.025, -0.02])  # the grip centre 3.2 cm off the ball in the table plane (a wild demo's)
+    centring = GripCentring(band_m=0.03)
+
+    def at(z):  # the grip with its centre at (off, z)
+        F = _grip(0.08)
+        return F + [*(off - grip_centre(F)[:2]), z - grip_centre(F)[2]]
+
+    top = np.percentile(ball[:, 2], 98)
+    high = at(top + 0.07)
+    assert np.array_equal(centring(high, ball), high)                       # above the band: as predicted
+    half = centring(at(top + 0.045), ball)                                  # half-way through the band
+    assert np.allclose(grip_centre(half)[:2], off / 2, atol=0.004)
+    for z in (top + 0.03, 0.03):                                            # below it: over the ball's centre
+        out = centring(at(z), ball)
+        assert np.linalg.norm(grip_centre(out)[:2]) < 0.004 and np.isclose(grip_centre(out)[2], z)
+        assert np.allclose(out - at(z), out[0] - at(z)[0])                  # the whole hand moves, in x and y
+    lifted = centring(at(0.06), ball + [0.03, 0.0, 0.03])   # the ball moved (touched): the shift is held,
+    assert centring.held and np.linalg.norm(grip_centre(lifted)[:2]) < 0.004  # not chasing the ball
+    assert np.array_equal(centring(at(top + 0.07), ball), at(top + 0.07))   # lifted out of the band: ended
+    assert centring.armed and centring.rest is None and not centring.held
+
+
+@pytest.mark.parametrize("F", [_grip(0.08) + [0.12, 0.0, 0.05],  # coming down 10 cm beside the ball
+                               _grip(0.08) + [0.025, 0.0, 0.2]])  # still far above it
+def test_grip_centring_leaves_a_hand_that_is_not_coming_down_onto_the_object(F):
+    ball = _ball() + [0.0, 0.0, 0.032]
+    assert np.array_equal(GripCentring()(F, ball), F)
+
+
+def test_grip_centring_pulls_a_hand_passing_beside_the_object_in_no_further_than_it_predicts():
+    ball = _ball() + [0.0, 0.0, 0.032]
+    r = object_box(ball)[2]
+    offsets = []
+    for d in np.linspace(0.0, 2.5 * r, 11):  # a low hand at distance d from the ball (new rollouts)
+        F = _grip(0.08) + [d - grip_centre(_grip(0.08))[0], -grip_centre(_grip(0.08))[1], 0.03]
+        offsets.append(np.linalg.norm(grip_centre(GripCentring()(F, ball))[:2]))
+    assert np.all(np.diff(offsets) >= -1e-5) and offsets[0] < 0.004 and np.isclose(offsets[-1], 2.5 * r, atol=0.004)
+
+
+def test_grip_centring_band_sets_where_the_grip_starts_to_move():
+    ball = _ball() + [0.0, 0.0, 0.032]
+    F = _grip(0.08) + [0.03, 0.0, 0.11]  # grip centre 4.6 cm above the ball's top, 1.3 cm off it
+    assert np.array_equal(GripCentring(band_m=0.02)(F, ball), F)          # below 2 x 2 cm: not yet
+    assert not np.allclose(GripCentring(band_m=0.04)(F, ball), F)         # within 2 x 4 cm: moving
+    assert np.array_equal(GripCentring()(F, np.full((5, 3), np.nan)), F)  # no object seen: as predicted
+    with pytest.raises(ValueError, match="band_m"):
+        GripCentring(band_m=0.0)
 
 
 def test_rendering_works_after_mujoco_was_first_imported_for_kinematics():
