@@ -388,6 +388,27 @@ class _AroundTheToy:
         return np.repeat(F[None], 30, axis=0)
 
 
+class _BesideTheToy(_AroundTheToy):
+    """A grip at the toy's height whose centre sits 3 cm off the toy in y (a wild demo's)."""
+
+    def __call__(self, obs_objects, obs_mask, obs_fingertips):
+        return super().__call__(obs_objects, obs_mask, obs_fingertips) + [0.0, 0.03, 0.0]
+
+
+def test_grip_centring_puts_a_picks_grip_over_the_toy_and_leaves_it_off_when_nothing_is_picked():
+    from aina_pipe.robot.approach import grip_centre
+
+    cfg = dict(horizon_s=0.3, n_points=200, obs_noise_m=0.0, stop_on_success=False)
+    centred = run_episode("toy", _BesideTheToy(), 4, RolloutConfig(grasp_prompt=0, **cfg))
+    toy = np.median(centred.object_points[0][centred.point_prompt == 0], axis=0)
+    off = lambda F: np.linalg.norm(grip_centre(F)[:2] - toy[:2])  # noqa: E731
+    assert off(centred.predicted[0]) > 0.025 and off(centred.targets[0]) < 0.012
+    assert np.allclose(centred.targets[0] - centred.predicted[0], centred.targets[0, 0] - centred.predicted[0, 0])
+    for off_cfg in (dict(grasp_prompt=0, grip_centring_m=0.0), dict(grasp_prompt=None)):
+        plain = run_episode("toy", _BesideTheToy(), 4, RolloutConfig(**off_cfg, **cfg))
+        np.testing.assert_array_equal(plain.targets, plain.predicted)
+
+
 def test_object_closure_closes_on_the_picked_toy_and_leaves_a_task_without_one_alone():
     cfg = dict(horizon_s=0.3, n_points=200, obs_noise_m=0.0, stop_on_success=False)
     heuristic = run_episode("toy", _AroundTheToy(), 4, RolloutConfig(**cfg))
