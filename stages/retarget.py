@@ -26,7 +26,7 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None, pit
 
     from aina_pipe.robot.model import FINGERTIP_NAMES as FINGERS
     from aina_pipe.robot.retarget import (CONTACT_STYLES, TASK_HAND, WRIST_LANDMARKS, TaskHand, contact_fingers,
-                                          contact_map, fill_palm as fill_palm_landmarks, finger_contacts,
+                                          contact_map, fill_palm as fill_palm_landmarks, finger_distances,
                                           retarget_fingertips, tucked_fingers, wrist_frames)
 
     rid, name = recording["id"], task["name"]
@@ -48,8 +48,9 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None, pit
     O = np.asarray(unproject["object_points"], np.float64)
     V = np.asarray(unproject["object_visible"], bool)
     F_ok = np.where(ok[:, None, None], F, np.nan)
-    contacts = finger_contacts(F_ok, O, V, radius_m=contact_radius_m)
-    fingers = contact_fingers(contacts, min_contact_frames)
+    distances = finger_distances(F_ok, O, V)
+    contacts = distances <= contact_radius_m
+    fingers = contact_fingers(contacts, min_contact_frames, distances)
     cmap = contact_map(style, fingers, F_ok, contacts.any(axis=1) & ok)
     T_wrist = wrist_frames(np.where(ok[:, None, None], L, np.nan))
     tucked = tucked_fingers(style, cmap)

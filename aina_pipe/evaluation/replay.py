@@ -35,7 +35,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from aina_pipe.evaluation.rollout import EpisodeStart, RolloutConfig
-from aina_pipe.robot.retarget import TASK_HAND
+from aina_pipe.robot.retarget import CONTACT_SLACK_M, TASK_HAND
 from aina_pipe.sim.keyframes import min_jerk
 
 
@@ -194,9 +194,6 @@ class TrainingEpisode:
 
 
 ALIGNED_SOURCES = ("in_scene", "aligned")  # episodes in the in-scene demo's frame (augment's sources)
-# A hand that never comes within the contact radius (a drawer's hook: the handle is not in the cloud,
-# its fingertips stay 3-5 cm from the nearest point) is in contact within this of its closest approach.
-CONTACT_SLACK_M = 0.01
 
 
 def training_episodes(entry, *, dt: float, anchor_prompt: int = 0, contact_radius_m: float = 0.03,

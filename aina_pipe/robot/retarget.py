@@ -17,7 +17,8 @@ steps alternate a few times.  The output is what the robot can reach exactly (gi
 reaches the hand pose), with the task-relevant fingertips where the person had theirs.
 
 Which fingers matter comes from the data (:func:`finger_contacts` / :func:`contact_fingers`:
-fingertips that come within ``radius_m`` of the object points) and the task's contact style (:func:`contact_map`):
+fingertips that come within ``radius_m`` of the object points, or when none does those within
+:data:`CONTACT_SLACK_M` of the hand's closest approach) and the task's contact style (:func:`contact_map`):
 ``"fingers"`` maps each contact finger onto itself; ``"press"`` maps the robot's index onto the
 human's lowest finger while in contact (a press is made with the robot's index whatever finger the
 person used: the index is the hand's outermost finger on the thumb side, so the rest of the
@@ -68,6 +69,9 @@ TASK_HAND = {"toaster": TaskHand("press", 30.0), "drawer": TaskHand("fingers", 5
 # Aria landmark indices (aina_pipe.sources.aria.HAND_LANDMARK_NAMES)
 WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP = 5, 8, 11, 17
 WRIST_LANDMARKS = (WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP)  # what wrist_frames needs
+# A hand whose contact the cameras do not see (a drawer's hook: the handle is hidden from the in-scene
+# cameras, its fingertips stay 3-5 cm from the nearest point) is in contact within this of its closest approach.
+CONTACT_SLACK_M = 0.01
 
 
 @lru_cache(maxsize=1)
@@ -151,26 +155,43 @@ def _rigid(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     return Vt.T @ D @ U.T, ca, cb
 
 
-def finger_contacts(fingertips, object_points, object_visible, *, radius_m: float = 0.03) -> np.ndarray:
-    """(T, 5) bool: fingertip within ``radius_m`` of a visible object point in that frame.
-    ``fingertips`` (T, 5, 3), ``object_points`` (T, N, 3), ``object_visible`` (T, N), one frame, m."""
+def finger_distances(fingertips, object_points, object_visible) -> np.ndarray:
+    """(T, 5) each fingertip's distance to the nearest visible object point in that frame (inf where
+    the fingertip or every point is unknown).  ``fingertips`` (T, 5, 3), ``object_points`` (T, N, 3),
+    ``object_visible`` (T, N), one frame, m."""
     from scipy.spatial import cKDTree
 
     F = np.asarray(fingertips, float)
     O = np.asarray(object_points, float)
     V = np.asarray(object_visible, bool) & np.isfinite(O).all(axis=-1)
-    out = np.zeros(F.shape[:2], bool)
+    out = np.full(F.shape[:2], np.inf)
     for t in range(len(F)):
         ok = np.isfinite(F[t]).all(axis=1)
         if ok.any() and V[t].any():
-            d, _ = cKDTree(O[t][V[t]]).query(F[t][ok], distance_upper_bound=radius_m)
-            out[t, np.flatnonzero(ok)] = np.isfinite(d)
+            out[t, np.flatnonzero(ok)] = cKDTree(O[t][V[t]]).query(F[t][ok])[0]
     return out
 
 
-def contact_fingers(contacts, min_frames: int = 3) -> tuple[int, ...]:
-    """Fingers (0–4) in contact (:func:`finger_contacts`, (T, 5)) on at least ``min_frames`` frames."""
-    return tuple(int(i) for i in np.flatnonzero(np.asarray(contacts, bool).sum(axis=0) >= min_frames))
+def finger_contacts(fingertips, object_points, object_visible, *, radius_m: float = 0.03) -> np.ndarray:
+    """(T, 5) bool: fingertip within ``radius_m`` of a visible object point in that frame
+    (:func:`finger_distances`)."""
+    return finger_distances(fingertips, object_points, object_visible) <= radius_m
+
+
+def contact_fingers(contacts, min_frames: int = 3, distances=None, *, slack_m: float = CONTACT_SLACK_M
+                    ) -> tuple[int, ...]:
+    """Fingers (0–4) in contact (:func:`finger_contacts`, (T, 5)) on at least ``min_frames`` frames.
+    None is, and ``distances`` (T, 5) (:func:`finger_distances`) are given: the fingers whose
+    closest approach lies within ``slack_m`` of the hand's — what touches a part the cameras do not
+    see (the in-scene cameras look at the drawer from behind: its handle is hidden by the carcass,
+    and the hooking fingertips stay 3.7–4.7 cm from the nearest point, the thumb 7.7 cm)."""
+    found = tuple(int(i) for i in np.flatnonzero(np.asarray(contacts, bool).sum(axis=0) >= min_frames))
+    if found or distances is None:
+        return found
+    closest = np.asarray(distances, float).min(axis=0)  # (5,)
+    if not np.isfinite(closest).any():
+        return ()
+    return tuple(int(i) for i in np.flatnonzero(closest <= closest.min() + slack_m))
 
 
 def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_frames=None) -> dict[int, int]:

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from aina_pipe.robot.retarget import (R_WRIST_HAND, contact_fingers, contact_map, finger_contacts, finger_tables,
-                                      hand_fingertips, pitch_rotation, retarget_fingertips, wrist_frames)
+from aina_pipe.robot.retarget import (R_WRIST_HAND, contact_fingers, contact_map, finger_contacts, finger_distances,
+                                      finger_tables, hand_fingertips, pitch_rotation, retarget_fingertips,
+                                      wrist_frames)
 from aina_pipe.sim import hand as H
 from stages.retarget import retarget as retarget_stage
 from stereo_fixtures import FakeEntry, run_stage
@@ -123,6 +124,29 @@ def test_contacts_and_contact_maps():
     assert contact_map("press", (), F, np.zeros(T, bool)) == {1: 2}
     with pytest.raises(ValueError, match="contact style"):
         contact_map("poke", (1,))
+
+
+def test_contact_fingers_of_an_unseen_contact():
+    """No fingertip within the radius (a hook on a handle the cameras do not see): the fingers whose
+    closest approach lies within CONTACT_SLACK_M of the hand's are the contact fingers."""
+    T = 6
+    O = np.zeros((T, 1, 3))
+    V = np.ones((T, 1), bool)
+    F = np.full((T, 5, 3), 0.5)
+    F[3] = 0.0
+    F[3, :, 0] = [0.077, 0.046, 0.037, 0.047, 0.066]  # the in-scene drawer hook's closest approach, m
+    F[1, 2] = np.nan  # an unknown fingertip is infinitely far
+    d = finger_distances(F, O, V)
+    assert np.isinf(d[1, 2]) and np.allclose(d[3], [0.077, 0.046, 0.037, 0.047, 0.066])
+    c = d <= 0.03
+    assert not c.any()
+    assert contact_fingers(c, 3) == ()  # without the distances: none, as before
+    assert contact_fingers(c, 3, d) == (1, 2, 3)
+    assert contact_fingers(c, 3, d, slack_m=0.0) == (2,)
+    assert contact_fingers(np.zeros((T, 5), bool), 3, np.full((T, 5), np.inf)) == ()
+    F[2:5, 0] = 0.0  # a finger that does touch decides, however near the others come
+    d = finger_distances(F, O, V)
+    assert contact_fingers(d <= 0.03, 3, d) == (0,)
 
 
 def _unproject_entry(n=30, seed=4):
