@@ -31,20 +31,23 @@ def contact_error_cm(pred, target, objects, mask, *, radius_m: float = 0.03) -> 
 
     ``pred`` / ``target`` (W, Tp, 5, 3) fingertips, ``objects`` (W, N, 3) each window's object
     points (the last observed frame), ``mask`` (W, N) the real ones; metres, one frame.  A contact
-    is a (window, frame, fingertip) whose target lies within ``radius_m`` of an object point.
+    is a (window, frame, fingertip) whose target lies within ``radius_m`` of an object point, or,
+    when no target does, within :data:`~aina_pipe.robot.retarget.CONTACT_SLACK_M` of the closest
+    target's distance (a drawer's hook on the handle the in-scene cameras do not see).
     Returns ``contacts`` (their count), ``median_cm`` (median error norm), ``bias_cm`` (the mean
     error vector, x / y / z), ``abs_bias_cm`` (its norm); NaN figures without contacts."""
+    from aina_pipe.robot.retarget import CONTACT_SLACK_M
+
     pred, target = np.asarray(pred, np.float64), np.asarray(target, np.float64)
     P, M = np.asarray(objects, np.float64), np.asarray(mask, bool)
-    errs = []
+    dist = np.full(target.shape[:3], np.inf)  # (W, Tp, 5)
     for w in range(len(target)):
         pts = P[w][M[w]]
-        if not len(pts):
-            continue
-        d2 = ((target[w][:, :, None, :] - pts[None, None]) ** 2).sum(-1).min(axis=-1)  # (Tp, 5)
-        near = d2 <= radius_m ** 2
-        errs.append((pred[w] - target[w])[near])
-    E = np.concatenate(errs) if errs else np.zeros((0, 3))
+        if len(pts):
+            dist[w] = np.sqrt(((target[w][:, :, None, :] - pts[None, None]) ** 2).sum(-1).min(axis=-1))
+    closest = float(dist.min()) if dist.size else np.inf
+    reach = max(radius_m, closest + CONTACT_SLACK_M) if np.isfinite(closest) else radius_m
+    E = (pred - target)[dist <= reach]
     if not len(E):
         return {"contacts": 0, "median_cm": float("nan"), "bias_cm": [float("nan")] * 3, "abs_bias_cm": float("nan")}
     bias = 100.0 * E.mean(axis=0)

@@ -296,3 +296,26 @@ def test_constant_velocity_is_exact_on_linear_motion_and_metrics():
     shifted[:, -1] += np.array([0.0, 0.04, 0.0])                            # last frame 5 cm off
     ade, fde = ade_fde_cm(track[:, 10:], shifted)
     assert fde == pytest.approx(5.0) and ade == pytest.approx((29 * 3.0 + 5.0) / 30)
+
+
+def test_contact_error_at_contact_frames_and_at_an_unseen_contact():
+    """The error where a target touches the object points; when no target comes within the radius
+    (a hook on a handle the cameras do not see), where it comes within 1 cm of the closest approach."""
+    from aina_pipe.policy.baselines import contact_error_cm
+
+    objects, mask = np.zeros((1, 2, 3)), np.array([[True, False]])  # one real point at the origin
+    target = np.full((1, 3, 5, 3), 0.5)
+    target[0, 1, 1] = [0.0, 0.0, 0.02]  # the index touches at frame 1
+    pred = target.copy()
+    pred[0, 1, 1, 2] += 0.01  # 1 cm high there, 5 cm off where nothing touches
+    pred[0, 0, 0, 0] += 0.05
+    r = contact_error_cm(pred, target, objects, mask)
+    assert r["contacts"] == 1 and abs(r["median_cm"] - 1.0) < 1e-9 and np.allclose(r["bias_cm"], [0, 0, 1])
+    target[0, 1, 1] = [0.0, 0.0, 0.045]  # the hook: 4.5 cm from the nearest point, the middle 5 cm
+    target[0, 1, 2] = [0.0, 0.0, 0.05]
+    pred = target.copy()
+    pred[0, 1, 1, 2] += 0.01
+    pred[0, 1, 2, 2] += 0.03
+    r = contact_error_cm(pred, target, objects, mask)
+    assert r["contacts"] == 2 and abs(r["median_cm"] - 2.0) < 1e-9
+    assert contact_error_cm(pred, target, objects, np.zeros((1, 2), bool))["contacts"] == 0
