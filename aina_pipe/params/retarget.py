@@ -10,7 +10,7 @@ from aina_pipe.params.base import ParamError, StageParams, param
 class RetargetParams(StageParams):
     stage = "retarget"
 
-    contact_style: dict[str, str] = param({})  # {task: fingers | press} over the measured defaults
+    contact_style: dict[str, str] = param({})  # {task: fingers | press | hook} over the measured defaults
     # (aina_pipe/robot/retarget.py TASK_HAND)
     pitch_offset_deg: dict[str, float] = param({})  # {task: deg} robot hand pitched down vs the wrist, e.g.
     # +retarget.pitch_offset_deg.toaster=45
@@ -20,6 +20,8 @@ class RetargetParams(StageParams):
     # palm of the nearest complete frame (the toy's in-scene index MCP is lost over the bowl: no release) | []
 
     def check(self) -> None:
-        bad = {t: s for t, s in self.contact_style.items() if s not in ("fingers", "press")}
+        from aina_pipe.robot.retarget import CONTACT_STYLES
+
+        bad = {t: s for t, s in self.contact_style.items() if s not in CONTACT_STYLES}
         if bad:
-            raise ParamError(f"retarget.contact_style={bad!r}: each style must be fingers or press")
+            raise ParamError(f"retarget.contact_style={bad!r}: each style must be one of {', '.join(CONTACT_STYLES)}")

@@ -25,7 +25,10 @@ person used: the index is the hand's outermost finger on the thumb side, so the 
 hand stays clear of the object the lever sticks out of) and tucks every other finger
 (:func:`tucked_fingers`: fingers curled, thumb into the palm — a pointing hand), since a
 free finger placed where the person's was meets the object before the press is down (the
-thumb's phalanx on the toaster's top, measured).
+thumb's phalanx on the toaster's top, measured).  ``"hook"`` maps each contact finger onto itself
+and tucks the others: the robot's pinky, placed where the person's curled one was, landed on top
+of the drawer's handle bar and held the hook above it (the in-scene demo's training episode
+replayed on 0 of 10 placements with them free, 9 of 10 with thumb and pinky tucked).
 
 Frames: any one right-handed frame with z up (world or robot base), metres, radians; fingers
 in Aria's order thumb, index, middle, ring, pinky (0–4); the wrist frame is Aria's / the
@@ -41,7 +44,7 @@ import numpy as np
 
 # robot hand axes in the human wrist frame (columns): x = -radial, y (palm normal) = -dorsal, z = distal
 R_WRIST_HAND = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-CONTACT_STYLES = ("fingers", "press")
+CONTACT_STYLES = ("fingers", "press", "hook")
 
 
 @dataclass(frozen=True)
@@ -65,7 +68,7 @@ class TaskHand:
 # the thumb (beside the pressing index, over the toaster) meet the toaster's top before the
 # lever is down 80 % (the person's fingertips are independent spheres in the demo).  A task not
 # listed gets ``TaskHand("fingers", 0.0)``.
-TASK_HAND = {"toaster": TaskHand("press", 30.0), "drawer": TaskHand("fingers", 50.0), "toy": TaskHand("fingers", 0.0)}
+TASK_HAND = {"toaster": TaskHand("press", 30.0), "drawer": TaskHand("hook", 50.0), "toy": TaskHand("fingers", 0.0)}
 # Aria landmark indices (aina_pipe.sources.aria.HAND_LANDMARK_NAMES)
 WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP = 5, 8, 11, 17
 WRIST_LANDMARKS = (WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP)  # what wrist_frames needs
@@ -196,14 +199,14 @@ def contact_fingers(contacts, min_frames: int = 3, distances=None, *, slack_m: f
 
 def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_frames=None) -> dict[int, int]:
     """{robot finger: human finger} for a contact ``style`` (see the module docstring).
-    ``"fingers"``: each contact finger onto itself (every finger if none touched).  ``"press"``:
+    ``"fingers"`` / ``"hook"``: each contact finger onto itself (every finger if none touched).  ``"press"``:
     the robot's index onto the person's lowest finger (index..pinky, min mean z) over the
     ``contact_frames`` (T,) bool — whatever the contact test found (tracked clouds are noisy: a
     thumb resting near the object can be the only finger "in contact") — or over every frame
     when there is none; needs ``fingertips`` (T, 5, 3)."""
     if style not in CONTACT_STYLES:
         raise ValueError(f"contact style must be one of {CONTACT_STYLES}, got {style!r}")
-    if style == "fingers":
+    if style in ("fingers", "hook"):
         return {i: i for i in (fingers or range(5))}
     F = np.asarray(fingertips, float)[:, 1:]
     sel = np.asarray(contact_frames, bool) if contact_frames is not None else np.zeros(len(F), bool)
@@ -214,11 +217,11 @@ def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_f
 
 
 def tucked_fingers(style: str, cmap: dict[int, int]) -> tuple[int, ...]:
-    """Robot fingers (0 = thumb .. 4) a contact ``style`` holds tucked: for ``"press"`` every finger
-    the contact map does not place, none for ``"fingers"`` (hooks and grasps use the whole hand)."""
+    """Robot fingers (0 = thumb .. 4) a contact ``style`` holds tucked: for ``"press"`` and ``"hook"``
+    every finger the contact map does not place, none for ``"fingers"`` (grasps use the whole hand)."""
     if style not in CONTACT_STYLES:
         raise ValueError(f"contact style must be one of {CONTACT_STYLES}, got {style!r}")
-    return tuple(i for i in range(5) if i not in cmap) if style == "press" else ()
+    return tuple(i for i in range(5) if i not in cmap) if style in ("press", "hook") else ()
 
 
 def tucked_joints() -> tuple[float, float, float]:

@@ -16,7 +16,8 @@ from aina_pipe.evaluation.rollout import RobotScene, RolloutConfig, episode_rngs
 from aina_pipe.evaluation.replay import hold_still  # noqa: E402
 from aina_pipe.policy.model import PointPolicy, get_preset  # noqa: E402
 from aina_pipe.robot.contact import ContactPush, fingertips_in_contact, motion_directions  # noqa: E402
-from aina_pipe.robot.retarget import retarget_fingertips, tucked_fingers, tucked_joints  # noqa: E402
+from aina_pipe.robot.retarget import (TASK_HAND, contact_map, retarget_fingertips, tucked_fingers,  # noqa: E402
+                                      tucked_joints)
 from stereo_fixtures import FakeEntry, run_stage  # noqa: E402
 
 
@@ -49,6 +50,9 @@ def test_contact_push_moves_touching_fingers_along_their_last_motion_and_keeps_p
 
 def test_a_press_hand_tucks_every_finger_it_does_not_place():
     assert tucked_fingers("press", {1: 2}) == (0, 2, 3, 4)
+    assert tucked_fingers("hook", {1: 1, 2: 2, 3: 3}) == (0, 4)  # the drawer's hook: thumb and pinky clear
+    assert contact_map("hook", (1, 2, 3)) == {1: 1, 2: 2, 3: 3}
+    assert TASK_HAND["drawer"].contact == "hook"
     assert tucked_fingers("fingers", {1: 1, 2: 2}) == ()
     rng = np.random.default_rng(0)
     F = rng.normal(0, 0.05, (6, 5, 3)) + [0.5, 0.0, 0.2]
