@@ -17,8 +17,8 @@ steps alternate a few times.  The output is what the robot can reach exactly (gi
 reaches the hand pose), with the task-relevant fingertips where the person had theirs.
 
 Which fingers matter comes from the data (:func:`finger_contacts` / :func:`contact_fingers`:
-fingertips that come within ``radius_m`` of the object points, or when none does those within
-:data:`CONTACT_SLACK_M` of the hand's closest approach) and the task's contact style (:func:`contact_map`):
+fingertips that come within ``radius_m`` of the object points, or when none does those nearer
+than the widest gap between the fingers' closest approaches) and the task's contact style (:func:`contact_map`):
 ``"fingers"`` maps each contact finger onto itself; ``"press"`` maps the robot's index onto the
 human's lowest finger while in contact (a press is made with the robot's index whatever finger the
 person used: the index is the hand's outermost finger on the thumb side, so the rest of the
@@ -73,7 +73,8 @@ TASK_HAND = {"toaster": TaskHand("press", 30.0), "drawer": TaskHand("hook", 50.0
 WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP = 5, 8, 11, 17
 WRIST_LANDMARKS = (WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP)  # what wrist_frames needs
 # A hand whose contact the cameras do not see (a drawer's hook: the handle is hidden from the in-scene
-# cameras, its fingertips stay 3-5 cm from the nearest point) is in contact within this of its closest approach.
+# cameras, its fingertips stay 3-5 cm from the nearest point) is in contact within this of its closest
+# approach (the replay's contact frame, val_contact_error).
 CONTACT_SLACK_M = 0.01
 
 
@@ -181,20 +182,23 @@ def finger_contacts(fingertips, object_points, object_visible, *, radius_m: floa
     return finger_distances(fingertips, object_points, object_visible) <= radius_m
 
 
-def contact_fingers(contacts, min_frames: int = 3, distances=None, *, slack_m: float = CONTACT_SLACK_M
-                    ) -> tuple[int, ...]:
+def contact_fingers(contacts, min_frames: int = 3, distances=None) -> tuple[int, ...]:
     """Fingers (0–4) in contact (:func:`finger_contacts`, (T, 5)) on at least ``min_frames`` frames.
-    None is, and ``distances`` (T, 5) (:func:`finger_distances`) are given: the fingers whose
-    closest approach lies within ``slack_m`` of the hand's — what touches a part the cameras do not
-    see (the in-scene cameras look at the drawer from behind: its handle is hidden by the carcass,
-    and the hooking fingertips stay 3.7–4.7 cm from the nearest point, the thumb 7.7 cm)."""
+    None is, and ``distances`` (T, 5) (:func:`finger_distances`) are given: the fingers nearer than
+    the widest gap between the fingers' closest approaches, sorted — what touches a part the cameras
+    do not see (the in-scene cameras look at the drawer from behind: its handle is hidden by the
+    carcass, and the hooking fingertips come to 3.7, 4.6 and 4.7 cm of the nearest point, the
+    pinky and thumb to 6.6 and 7.7 cm)."""
     found = tuple(int(i) for i in np.flatnonzero(np.asarray(contacts, bool).sum(axis=0) >= min_frames))
     if found or distances is None:
         return found
     closest = np.asarray(distances, float).min(axis=0)  # (5,)
-    if not np.isfinite(closest).any():
-        return ()
-    return tuple(int(i) for i in np.flatnonzero(closest <= closest.min() + slack_m))
+    seen = np.flatnonzero(np.isfinite(closest))
+    if len(seen) < 2:
+        return tuple(int(i) for i in seen)
+    order = seen[np.argsort(closest[seen])]
+    cut = int(np.argmax(np.diff(closest[order]))) + 1
+    return tuple(sorted(int(i) for i in order[:cut]))
 
 
 def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_frames=None) -> dict[int, int]:

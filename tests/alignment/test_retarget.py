@@ -127,8 +127,8 @@ def test_contacts_and_contact_maps():
 
 
 def test_contact_fingers_of_an_unseen_contact():
-    """No fingertip within the radius (a hook on a handle the cameras do not see): the fingers whose
-    closest approach lies within CONTACT_SLACK_M of the hand's are the contact fingers."""
+    """No fingertip within the radius (a hook on a handle the cameras do not see): the fingers
+    nearer than the widest gap between the fingers' closest approaches are the contact fingers."""
     T = 6
     O = np.zeros((T, 1, 3))
     V = np.ones((T, 1), bool)
@@ -142,7 +142,8 @@ def test_contact_fingers_of_an_unseen_contact():
     assert not c.any()
     assert contact_fingers(c, 3) == ()  # without the distances: none, as before
     assert contact_fingers(c, 3, d) == (1, 2, 3)
-    assert contact_fingers(c, 3, d, slack_m=0.0) == (2,)
+    F[3, :, 0] = [0.077, 0.06, 0.037, 0.062, 0.066]  # the middle alone reaches in
+    assert contact_fingers(c, 3, finger_distances(F, O, V)) == (2,)
     assert contact_fingers(np.zeros((T, 5), bool), 3, np.full((T, 5), np.inf)) == ()
     F[2:5, 0] = 0.0  # a finger that does touch decides, however near the others come
     d = finger_distances(F, O, V)
