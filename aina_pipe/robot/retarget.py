@@ -28,7 +28,7 @@ free finger placed where the person's was meets the object before the press is d
 thumb's phalanx on the toaster's top, measured).  ``"hook"`` maps each contact finger onto itself
 and tucks the others: the robot's pinky, placed where the person's curled one was, landed on top
 of the drawer's handle bar and held the hook above it (the in-scene demo's training episode
-replayed on 0 of 10 placements with them free, 9 of 10 with thumb and pinky tucked).
+replayed on 0 of 10 placements with them free, 10 of 10 with thumb and pinky tucked).
 
 Frames: any one right-handed frame with z up (world or robot base), metres, radians; fingers
 in Aria's order thumb, index, middle, ring, pinky (0–4); the wrist frame is Aria's / the
@@ -66,8 +66,9 @@ class TaskHand:
 # human's pitch the robot's hooked fingers (two segments, longer than a person's curled three)
 # catch the drawer's front panel on the way down behind the handle; the palm's radial edge and
 # the thumb (beside the pressing index, over the toaster) meet the toaster's top before the
-# lever is down 80 % (the person's fingertips are independent spheres in the demo).  A task not
-# listed gets ``TaskHand("fingers", 0.0)``.
+# lever is down 80 % (the person's fingertips are independent spheres in the demo).  The drawer's
+# row has the hook's fingers free; tucked (``"hook"``), 50° replays the training set's in-scene
+# episode on 10 of 10 placements (docs/closed-loop.md).  A task not listed gets ``TaskHand("fingers", 0.0)``.
 TASK_HAND = {"toaster": TaskHand("press", 30.0), "drawer": TaskHand("hook", 50.0), "toy": TaskHand("fingers", 0.0)}
 # Aria landmark indices (aina_pipe.sources.aria.HAND_LANDMARK_NAMES)
 WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP = 5, 8, 11, 17
