@@ -2,7 +2,8 @@
 
 From the unprojected hand landmarks: wrist poses (aina_pipe.robot.retarget.wrist_frames), the
 fingers that touch the object (fingertips within ``contact_radius_m`` of visible object points on
-``min_contact_frames`` frames), the task's contact style and robot-hand pitch offset (per task
+``min_contact_frames`` frames; when none does, those nearer than the widest gap between the fingers'
+closest approaches: a drawer's handle is hidden from the in-scene cameras), the task's contact style and robot-hand pitch offset (per task
 name: aina_pipe.robot.retarget.TASK_HAND, measured; ``contact_style`` / ``pitch_offset_deg``
 {task: value} override it, e.g. ``+retarget.pitch_offset_deg.toaster=45``), then per frame the robot hand pose and joints whose
 fingertips the robot can reach exactly (aina_pipe.robot.retarget.retarget_fingertips).  The
@@ -26,7 +27,7 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None, pit
 
     from aina_pipe.robot.model import FINGERTIP_NAMES as FINGERS
     from aina_pipe.robot.retarget import (CONTACT_STYLES, TASK_HAND, WRIST_LANDMARKS, TaskHand, contact_fingers,
-                                          contact_map, fill_palm as fill_palm_landmarks, finger_contacts,
+                                          contact_map, fill_palm as fill_palm_landmarks, finger_distances,
                                           retarget_fingertips, task_contact_style, tucked_fingers, wrist_frames)
 
     rid, name = recording["id"], task["name"]
@@ -48,8 +49,9 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None, pit
     O = np.asarray(unproject["object_points"], np.float64)
     V = np.asarray(unproject["object_visible"], bool)
     F_ok = np.where(ok[:, None, None], F, np.nan)
-    contacts = finger_contacts(F_ok, O, V, radius_m=contact_radius_m)
-    fingers = contact_fingers(contacts, min_contact_frames)
+    distances = finger_distances(F_ok, O, V)
+    contacts = distances <= contact_radius_m
+    fingers = contact_fingers(contacts, min_contact_frames, distances)
     cmap = contact_map(style, fingers, F_ok, contacts.any(axis=1) & ok)
     T_wrist = wrist_frames(np.where(ok[:, None, None], L, np.nan))
     tucked = tucked_fingers(style, cmap)

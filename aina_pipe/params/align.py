@@ -36,7 +36,7 @@ class AlignParams(StageParams):
     # at 3 cm); it decides the slide along a box the glasses saw only the long side of; 0 = the object alone
     doubt_max_press_m: float = param(0.02, gt=0)  # attrs.doubts when the aligned press lands this far (m,
     # horizontally) from the in-scene demo's
-    contact_style: dict[str, str] = param({})  # {task: fingers | press}: the retarget stage's (pipeline.yaml)
+    contact_style: dict[str, str] = param({})  # {task: style}: the retarget stage's (pipeline.yaml); press weighs in
     contact_radius_m: float = param(0.03, gt=0)  # fingertip-to-object contact distance: the retarget stage's
 
     def check(self) -> None:

@@ -17,14 +17,18 @@ steps alternate a few times.  The output is what the robot can reach exactly (gi
 reaches the hand pose), with the task-relevant fingertips where the person had theirs.
 
 Which fingers matter comes from the data (:func:`finger_contacts` / :func:`contact_fingers`:
-fingertips that come within ``radius_m`` of the object points) and the task's contact style (:func:`contact_map`):
+fingertips that come within ``radius_m`` of the object points, or when none does those nearer
+than the widest gap between the fingers' closest approaches) and the task's contact style (:func:`contact_map`):
 ``"fingers"`` maps each contact finger onto itself; ``"press"`` maps the robot's index onto the
 human's lowest finger while in contact (a press is made with the robot's index whatever finger the
 person used: the index is the hand's outermost finger on the thumb side, so the rest of the
 hand stays clear of the object the lever sticks out of) and tucks every other finger
 (:func:`tucked_fingers`: fingers curled, thumb into the palm — a pointing hand), since a
 free finger placed where the person's was meets the object before the press is down (the
-thumb's phalanx on the toaster's top, measured).
+thumb's phalanx on the toaster's top, measured).  ``"hook"`` maps each contact finger onto itself
+and tucks the others: the robot's pinky, placed where the person's curled one was, landed on top
+of the drawer's handle bar and held the hook above it (the in-scene demo's training episode
+replayed on 0 of 10 placements with them free, 10 of 10 with thumb and pinky tucked).
 
 Frames: any one right-handed frame with z up (world or robot base), metres, radians; fingers
 in Aria's order thumb, index, middle, ring, pinky (0–4); the wrist frame is Aria's / the
@@ -40,7 +44,7 @@ import numpy as np
 
 # robot hand axes in the human wrist frame (columns): x = -radial, y (palm normal) = -dorsal, z = distal
 R_WRIST_HAND = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-CONTACT_STYLES = ("fingers", "press")
+CONTACT_STYLES = ("fingers", "press", "hook")
 
 
 @dataclass(frozen=True)
@@ -62,9 +66,10 @@ class TaskHand:
 # human's pitch the robot's hooked fingers (two segments, longer than a person's curled three)
 # catch the drawer's front panel on the way down behind the handle; the palm's radial edge and
 # the thumb (beside the pressing index, over the toaster) meet the toaster's top before the
-# lever is down 80 % (the person's fingertips are independent spheres in the demo).  A task not
-# listed gets ``TaskHand("fingers", 0.0)``.
-TASK_HAND = {"toaster": TaskHand("press", 30.0), "drawer": TaskHand("fingers", 50.0), "toy": TaskHand("fingers", 0.0)}
+# lever is down 80 % (the person's fingertips are independent spheres in the demo).  The drawer's
+# row has the hook's fingers free; tucked (``"hook"``), 50° replays the training set's in-scene
+# episode on 10 of 10 placements (docs/closed-loop.md).  A task not listed gets ``TaskHand("fingers", 0.0)``.
+TASK_HAND = {"toaster": TaskHand("press", 30.0), "drawer": TaskHand("hook", 50.0), "toy": TaskHand("fingers", 0.0)}
 
 
 def task_contact_style(task: str, overrides: dict | None = None) -> str:
@@ -74,6 +79,10 @@ def task_contact_style(task: str, overrides: dict | None = None) -> str:
 # Aria landmark indices (aina_pipe.sources.aria.HAND_LANDMARK_NAMES)
 WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP = 5, 8, 11, 17
 WRIST_LANDMARKS = (WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP)  # what wrist_frames needs
+# A hand whose contact the cameras do not see (a drawer's hook: the handle is hidden from the in-scene
+# cameras, its fingertips stay 3-5 cm from the nearest point) is in contact within this of its closest
+# approach (the replay's contact frame, val_contact_error).
+CONTACT_SLACK_M = 0.01
 
 
 @lru_cache(maxsize=1)
@@ -157,38 +166,58 @@ def _rigid(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     return Vt.T @ D @ U.T, ca, cb
 
 
-def finger_contacts(fingertips, object_points, object_visible, *, radius_m: float = 0.03) -> np.ndarray:
-    """(T, 5) bool: fingertip within ``radius_m`` of a visible object point in that frame.
-    ``fingertips`` (T, 5, 3), ``object_points`` (T, N, 3), ``object_visible`` (T, N), one frame, m."""
+def finger_distances(fingertips, object_points, object_visible) -> np.ndarray:
+    """(T, 5) each fingertip's distance to the nearest visible object point in that frame (inf where
+    the fingertip or every point is unknown).  ``fingertips`` (T, 5, 3), ``object_points`` (T, N, 3),
+    ``object_visible`` (T, N), one frame, m."""
     from scipy.spatial import cKDTree
 
     F = np.asarray(fingertips, float)
     O = np.asarray(object_points, float)
     V = np.asarray(object_visible, bool) & np.isfinite(O).all(axis=-1)
-    out = np.zeros(F.shape[:2], bool)
+    out = np.full(F.shape[:2], np.inf)
     for t in range(len(F)):
         ok = np.isfinite(F[t]).all(axis=1)
         if ok.any() and V[t].any():
-            d, _ = cKDTree(O[t][V[t]]).query(F[t][ok], distance_upper_bound=radius_m)
-            out[t, np.flatnonzero(ok)] = np.isfinite(d)
+            out[t, np.flatnonzero(ok)] = cKDTree(O[t][V[t]]).query(F[t][ok])[0]
     return out
 
 
-def contact_fingers(contacts, min_frames: int = 3) -> tuple[int, ...]:
-    """Fingers (0–4) in contact (:func:`finger_contacts`, (T, 5)) on at least ``min_frames`` frames."""
-    return tuple(int(i) for i in np.flatnonzero(np.asarray(contacts, bool).sum(axis=0) >= min_frames))
+def finger_contacts(fingertips, object_points, object_visible, *, radius_m: float = 0.03) -> np.ndarray:
+    """(T, 5) bool: fingertip within ``radius_m`` of a visible object point in that frame
+    (:func:`finger_distances`)."""
+    return finger_distances(fingertips, object_points, object_visible) <= radius_m
+
+
+def contact_fingers(contacts, min_frames: int = 3, distances=None) -> tuple[int, ...]:
+    """Fingers (0–4) in contact (:func:`finger_contacts`, (T, 5)) on at least ``min_frames`` frames.
+    None is, and ``distances`` (T, 5) (:func:`finger_distances`) are given: the fingers nearer than
+    the widest gap between the fingers' closest approaches, sorted — what touches a part the cameras
+    do not see (the in-scene cameras look at the drawer from behind: its handle is hidden by the
+    carcass, and the hooking fingertips come to 3.7, 4.6 and 4.7 cm of the nearest point, the
+    pinky and thumb to 6.6 and 7.7 cm)."""
+    found = tuple(int(i) for i in np.flatnonzero(np.asarray(contacts, bool).sum(axis=0) >= min_frames))
+    if found or distances is None:
+        return found
+    closest = np.asarray(distances, float).min(axis=0)  # (5,)
+    seen = np.flatnonzero(np.isfinite(closest))
+    if len(seen) < 2:
+        return tuple(int(i) for i in seen)
+    order = seen[np.argsort(closest[seen])]
+    cut = int(np.argmax(np.diff(closest[order]))) + 1
+    return tuple(sorted(int(i) for i in order[:cut]))
 
 
 def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_frames=None) -> dict[int, int]:
     """{robot finger: human finger} for a contact ``style`` (see the module docstring).
-    ``"fingers"``: each contact finger onto itself (every finger if none touched).  ``"press"``:
+    ``"fingers"`` / ``"hook"``: each contact finger onto itself (every finger if none touched).  ``"press"``:
     the robot's index onto the person's lowest finger (index..pinky, min mean z) over the
     ``contact_frames`` (T,) bool — whatever the contact test found (tracked clouds are noisy: a
     thumb resting near the object can be the only finger "in contact") — or over every frame
     when there is none; needs ``fingertips`` (T, 5, 3)."""
     if style not in CONTACT_STYLES:
         raise ValueError(f"contact style must be one of {CONTACT_STYLES}, got {style!r}")
-    if style == "fingers":
+    if style in ("fingers", "hook"):
         return {i: i for i in (fingers or range(5))}
     F = np.asarray(fingertips, float)[:, 1:]
     sel = np.asarray(contact_frames, bool) if contact_frames is not None else np.zeros(len(F), bool)
@@ -227,11 +256,11 @@ def press_point(fingertips, object_points, object_visible, *, radius_m: float = 
 
 
 def tucked_fingers(style: str, cmap: dict[int, int]) -> tuple[int, ...]:
-    """Robot fingers (0 = thumb .. 4) a contact ``style`` holds tucked: for ``"press"`` every finger
-    the contact map does not place, none for ``"fingers"`` (hooks and grasps use the whole hand)."""
+    """Robot fingers (0 = thumb .. 4) a contact ``style`` holds tucked: for ``"press"`` and ``"hook"``
+    every finger the contact map does not place, none for ``"fingers"`` (grasps use the whole hand)."""
     if style not in CONTACT_STYLES:
         raise ValueError(f"contact style must be one of {CONTACT_STYLES}, got {style!r}")
-    return tuple(i for i in range(5) if i not in cmap) if style == "press" else ()
+    return tuple(i for i in range(5) if i not in cmap) if style in ("press", "hook") else ()
 
 
 def tucked_joints() -> tuple[float, float, float]:
