@@ -177,6 +177,7 @@ stages:
       closure_reach_m: ${stages.evaluate.params.closure_reach_m}
       closure_squeeze_m: ${stages.evaluate.params.closure_squeeze_m}
       closure_release_m: ${stages.evaluate.params.closure_release_m}
+      contact_radius_m: ${stages.evaluate.params.contact_radius_m}
       grip_centring_m: ${stages.evaluate.params.grip_centring_m}
       layout: ${stages.evaluate.params.layout}
       perception: ${stages.evaluate.params.perception}
@@ -195,6 +196,7 @@ stages:
         segment: ${stages.segment.params}
         track: ${stages.track.params}
         unproject: ${stages.unproject.params}
+      contact_radius_m: ${stages.retarget.params.contact_radius_m}  # what counts as contact for the starts
       layout: ${layout}     # the in-scene layout simulate puts the task in
   lerobot_training:       # the training set as a LeRobot dataset (v3), written by LeRobot 0.4.4 in .venv-lerobot
     fn: stages.lerobot_training:lerobot_training

@@ -21,7 +21,7 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
              hand_orientation_cost: float, hand_orientation_follows_object: bool, start_object: str,
              push_m_by_task: dict | None, perception: dict, perception_stride_px: int, grasp_closure: str,
              closure_reach_m: float, closure_squeeze_m: float, closure_release_m: float, grip_centring_m: float,
-             layout: dict, videos: int, rerun_episodes: int, jobs: int):
+             contact_radius_m: float, layout: dict, videos: int, rerun_episodes: int, jobs: int):
     import json
     import time
 
@@ -43,8 +43,8 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
         hand_orientation_follows_object=hand_orientation_follows_object, start_object=start_object,
         push_m_by_task=push_m_by_task, perception=perception, perception_stride_px=perception_stride_px,
         grasp_closure=grasp_closure, closure_reach_m=closure_reach_m, closure_squeeze_m=closure_squeeze_m,
-        closure_release_m=closure_release_m, grip_centring_m=grip_centring_m, layout=layout,
-        augment=augment, scene=scene, scene_hand=scene_hand))
+        closure_release_m=closure_release_m, grip_centring_m=grip_centring_m, contact_radius_m=contact_radius_m,
+        layout=layout, augment=augment, scene=scene, scene_hand=scene_hand))
     reference = _prompt_sizes(scene_segment, name) if obs == "perception" else None
     if reference:
         cfg["perception_reference"] = reference
@@ -151,7 +151,7 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
                    start: str, hand_orientation_cost: float, hand_orientation_follows_object: bool,
                    start_object: str, push_m_by_task: dict | None, perception: dict, perception_stride_px: int,
                    grasp_closure: str, closure_reach_m: float, closure_squeeze_m: float, closure_release_m: float,
-                   grip_centring_m: float, layout: dict,
+                   grip_centring_m: float, contact_radius_m: float, layout: dict,
                    augment=None, scene=None, scene_hand=None):
     """The :class:`~aina_pipe.evaluation.rollout.RolloutConfig` of the evaluate stage's rollout
     parameters (the replay stage runs the same), a clear error naming the task for a bad value.
@@ -176,10 +176,12 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
     if start not in STARTS:
         raise ValueError(f"task {name}: start={start!r} is not available; starts: {STARTS}")
     push_m = float((push_m_by_task or {}).get(name, push_m))
+    dt = 1.0 / RolloutConfig.control_hz  # the training episodes sampled every control period
     extra = {}
     if (grasp_closure == "object" or grip_centring_m > 0) and augment is not None:
         anchor, points = scene_anchor_cloud(task, scene) if scene else (_anchor_index(task), None)
-        extra["grasp_prompt"] = _start_prompt(training_episodes(augment, dt=0.1, anchor_prompt=anchor,
+        extra["grasp_prompt"] = _start_prompt(training_episodes(augment, dt=dt, anchor_prompt=anchor,
+                                                                contact_radius_m=contact_radius_m,
                                                                 scene_anchor_points=points, phases=True))
     if start == "demo":
         if augment is None:
@@ -187,8 +189,8 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
         anchor, points = scene_anchor_cloud(task, scene) if scene else (_anchor_index(task), None)
         if start_object not in START_OBJECTS:
             raise ValueError(f"task {name}: start_object must be one of {START_OBJECTS}, got {start_object!r}")
-        eps = training_episodes(augment, dt=0.1, anchor_prompt=anchor, scene_anchor_points=points,
-                                phases=start_object == "grasp")
+        eps = training_episodes(augment, dt=dt, anchor_prompt=anchor, contact_radius_m=contact_radius_m,
+                                scene_anchor_points=points, phases=start_object == "grasp")
         picked = _start_prompt(eps)
         if picked is not None:  # the starts of the episodes that pick it, relative to it
             eps = [ep for ep in eps if ep.grasp_prompt == picked]

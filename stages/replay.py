@@ -39,8 +39,8 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int, seed0
            grasp_threshold_m: float, push_m: float, push_radius_m: float, start: str, hand_orientation_cost: float,
            hand_orientation_follows_object: bool, start_object: str, push_m_by_task: dict | None, perception: dict,
            perception_stride_px: int, grasp_closure: str, closure_reach_m: float, closure_squeeze_m: float,
-           closure_release_m: float, grip_centring_m: float, layout: dict, register: str, grasp_reference: str,
-           jobs: int):
+           closure_release_m: float, grip_centring_m: float, contact_radius_m: float, layout: dict, register: str,
+           grasp_reference: str, jobs: int):
     import json
 
     import numpy as np
@@ -68,10 +68,12 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int, seed0
                          push_m_by_task=push_m_by_task, perception=perception,
                          perception_stride_px=perception_stride_px, grasp_closure=grasp_closure,
                          closure_reach_m=closure_reach_m, closure_squeeze_m=closure_squeeze_m,
-                         closure_release_m=closure_release_m, grip_centring_m=grip_centring_m, layout=layout,
-                         augment=augment, scene=scene, scene_hand=scene_hand)
+                         closure_release_m=closure_release_m, grip_centring_m=grip_centring_m,
+                         contact_radius_m=contact_radius_m, layout=layout, augment=augment, scene=scene,
+                         scene_hand=scene_hand)
     anchor, points = scene_anchor_cloud(task, scene) if scene else (_anchor_index(task), None)
-    eps = training_episodes(augment, dt=1.0 / cfg.control_hz, anchor_prompt=anchor, scene_anchor_points=points,
+    eps = training_episodes(augment, dt=1.0 / cfg.control_hz, anchor_prompt=anchor,
+                            contact_radius_m=contact_radius_m, scene_anchor_points=points,
                             phases=register == "phases", grasp_reference=grasp_reference)
     eps = [e for e in eps if episodes == "all" or e.source == episodes or e.split == episodes]
     if not eps:

@@ -196,7 +196,7 @@ class TrainingEpisode:
 ALIGNED_SOURCES = ("in_scene", "aligned")  # episodes in the in-scene demo's frame (augment's sources)
 
 
-def training_episodes(entry, *, dt: float, anchor_prompt: int = 0, contact_radius_m: float = 0.03,
+def training_episodes(entry, *, dt: float, contact_radius_m: float, anchor_prompt: int = 0,
                       before_contact_s: float = 1.0, scene_anchor_points=None,
                       phases: bool = False, grasp_reference: str = "cloud") -> list[TrainingEpisode]:
     """Every episode of the augment ``entry`` (train and val) as it holds them, from

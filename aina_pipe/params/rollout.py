@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from aina_pipe.params.base import ParamError, StageParams, checked_layout, param
+from aina_pipe.params.retarget import RetargetParams
 from aina_pipe.params.segment import SegmentParams
 from aina_pipe.params.track import TrackParams
 from aina_pipe.params.unproject import UnprojectParams
@@ -59,6 +60,9 @@ class RolloutParams(StageParams):
     grip_centring_m: float = param(0.03, ge=0)  # a pick (the toy): the predicted grip moved in the table plane
     # onto the picked object's centre as it comes down through the band 1-2x this above the object's top, m
     # (aina_pipe.robot.approach; docs/closed-loop.md); 0 = off: the grip where the fingertips put it
+    contact_radius_m: float = param(RetargetParams.contact_radius_m, gt=0)  # a fingertip this near its object
+    # touches it: a demo start and a replay begin 1 s before a training episode's first such frame (pipeline.yaml
+    # links it to the retarget stage's)
     layout: dict = param(SceneLayout().as_dict())  # the in-scene layout (pipeline.yaml links it to `layout:`)
     perception: dict = param(perception_defaults())  # obs=perception: {segment, track, unproject: that stage's
     # parameters}; pipeline.yaml links them to the stages', so the robot perceives as the dataset does

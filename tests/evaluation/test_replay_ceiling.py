@@ -96,7 +96,7 @@ def test_training_episodes_start_before_contact_and_register_through_the_scene_c
     assert eps[0].start == first - 10 and len(eps[0].fingertips) == 40 - eps[0].start
     np.testing.assert_allclose(eps[0].anchor, O[0].mean(axis=0))
     scene_cloud = np.array([[1.0, 1.0, 0.0]])
-    eps = training_episodes(entry, dt=0.1, scene_anchor_points=scene_cloud)
+    eps = training_episodes(entry, dt=0.1, contact_radius_m=0.03, scene_anchor_points=scene_cloud)
     assert all(np.array_equal(e.anchor_points, scene_cloud) for e in eps)
     off = demo_start_offsets(eps)
     assert off.shape == (1, 5, 3)                        # the train split only
@@ -222,11 +222,12 @@ def test_a_pick_and_place_follows_the_picked_object_until_the_grasp_and_the_anch
     w = transport_weights(F, O[0, :2], O[0, 2:])
     assert w[:15].max() == 0.0 and w[-1] == pytest.approx(1.0) and np.all(np.diff(w) >= 0)
     entry = _augment_entry([(O, F, "in_scene", "train")], prompt)
-    ep, = training_episodes(entry, dt=0.1, anchor_prompt=1, phases=True)
+    ep, = training_episodes(entry, dt=0.1, contact_radius_m=0.03, anchor_prompt=1, phases=True)
     assert ep.grasp_prompt == 0 and len(ep.transport) == len(ep.fingertips)
     np.testing.assert_allclose(ep.grasp_points, O[ep.start, :2])
-    assert training_episodes(entry, dt=0.1, anchor_prompt=1)[0].transport is None   # phases off: as before
-    assert training_episodes(entry, dt=0.1, anchor_prompt=0, phases=True)[0].transport is None  # touches its anchor
+    at = dict(dt=0.1, contact_radius_m=0.03)
+    assert training_episodes(entry, **at, anchor_prompt=1)[0].transport is None   # phases off: as before
+    assert training_episodes(entry, **at, anchor_prompt=0, phases=True)[0].transport is None  # touches its anchor
     now = np.concatenate([O[ep.start, :2] + [0.1, -0.05, 0.0], O[ep.start, 2:]])   # the toy elsewhere, the bowl put
     start = EpisodeStart("toy", 0, 0.1, 10, ("pink toy", "bowl"), prompt, np.zeros(13), F[ep.start])
     replay = ScriptedReplay(ep, relative="phases", min_lead_in_s=0.1, lead_in_speed=100.0)
@@ -244,9 +245,10 @@ def test_an_aligned_pick_can_take_its_object_from_under_its_grip_as_the_in_scene
     seen_off = O.copy()
     seen_off[:, :2, 0] += 0.01                      # a wild view: the toy's cloud 1 cm off where the hand grips it
     entry = _augment_entry([(O, F, "in_scene", "train"), (seen_off, F, "aligned", "train")], prompt)
-    scene, wild = training_episodes(entry, dt=0.1, anchor_prompt=1, phases=True, grasp_reference="hand")
+    scene, wild = training_episodes(entry, dt=0.1, contact_radius_m=0.03, anchor_prompt=1, phases=True,
+                                    grasp_reference="hand")
     np.testing.assert_allclose(wild.grasp_points.mean(axis=0)[:2], scene.grasp_points.mean(axis=0)[:2], atol=1e-6)
-    _, as_held = training_episodes(entry, dt=0.1, anchor_prompt=1, phases=True)
+    _, as_held = training_episodes(entry, dt=0.1, contact_radius_m=0.03, anchor_prompt=1, phases=True)
     assert as_held.grasp_points.mean(axis=0)[0] == pytest.approx(scene.grasp_points.mean(axis=0)[0] + 0.01, abs=1e-6)
     with pytest.raises(ValueError, match="grasp_reference"):
-        training_episodes(entry, dt=0.1, grasp_reference="bowl")
+        training_episodes(entry, dt=0.1, contact_radius_m=0.03, grasp_reference="bowl")

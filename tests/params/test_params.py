@@ -55,7 +55,10 @@ def test_composing_fills_every_param_from_the_class_and_links_the_closed_loop_pe
                                                        "track": TrackParams.defaults(),
                                                        "unproject": UnprojectParams.defaults()}
     changed = compose_config(REPO, ["task=toaster", "segment.grow_px=30", "track.window_px=31",
-                                    "+evaluate.push_m_by_task.drawer=0.01", "ingest.rate_hz=5"])["stages"]
+                                    "+evaluate.push_m_by_task.drawer=0.01", "ingest.rate_hz=5",
+                                    "retarget.contact_radius_m=0.025"])["stages"]
+    for stage in ("align", "evaluate", "replay"):  # what counts as contact is the retarget stage's
+        assert changed[stage]["params"]["contact_radius_m"] == 0.025
     for stage in ("evaluate", "replay"):  # a segment / track change reaches the robot
         assert changed[stage]["params"]["perception"]["segment"]["grow_px"] == 30
         assert changed[stage]["params"]["perception"]["track"]["window_px"] == 31
