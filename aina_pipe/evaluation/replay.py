@@ -35,6 +35,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from aina_pipe.evaluation.rollout import EpisodeStart, RolloutConfig
+from aina_pipe.params.augment import AugmentParams as _AUG  # the plans' length: the policy's
 from aina_pipe.robot.retarget import CONTACT_SLACK_M, TASK_HAND
 from aina_pipe.sim.keyframes import min_jerk
 
@@ -354,7 +355,7 @@ class ScriptedReplay:
     by ``transport`` (the approach and grasp follow the toy, the carry and drop the bowl; a demo
     without them replays as ``"centroid"``); ``"none"`` as recorded."""
 
-    def __init__(self, demo: SceneDemo, *, relative: str = "centroid", pred_frames: int = 30,
+    def __init__(self, demo: SceneDemo, *, relative: str = "centroid", pred_frames: int = _AUG.pred_frames,
                  lead_in_speed: float = 0.25, min_lead_in_s: float = 1.0, pose_search_deg: float = 60.0):
         if relative not in REPLAY_ANCHORS:
             raise ValueError(f"relative must be one of {REPLAY_ANCHORS}, got {relative!r}")
@@ -437,6 +438,6 @@ class ScriptedReplay:
         return self.trajectory[idx].copy()
 
 
-def hold_still(obs_objects, obs_mask, obs_fingertips, pred_frames: int = 30) -> np.ndarray:
+def hold_still(obs_objects, obs_mask, obs_fingertips, pred_frames: int = _AUG.pred_frames) -> np.ndarray:
     """The "do nothing" baseline: the last observed fingertips (5, 3) repeated ``pred_frames`` times."""
     return np.repeat(np.asarray(obs_fingertips, float)[-1:], pred_frames, axis=0)

@@ -63,6 +63,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from aina_pipe.params.augment import AugmentParams as _AUG  # the training windows' shape
 from aina_pipe.params.rollout import GRASP_CLOSURES, OBSERVATIONS, RolloutParams
 from aina_pipe.sim.cameras import renderers_freed
 from aina_pipe.world.layout import SceneLayout
@@ -112,9 +113,9 @@ class RolloutConfig:
     horizon_s: float = _STAGE.horizon_s
     control_hz: float = 10.0
     obs: str = "oracle"  # the fast observation; the evaluate / replay stages pass theirs
-    n_points: int = 500
+    n_points: int = _AUG.num_points  # the evaluate stage sets these two from the policy
     obs_noise_m: float = _STAGE.obs_noise_m
-    obs_frames: int = 10
+    obs_frames: int = _AUG.obs_frames
     execution: str = _STAGE.execution
     execute_steps: int = _STAGE.execute_steps
     ensemble_decay: float = 0.01

@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from aina_pipe.params.augment import AugmentParams as _AUG  # Tp: the training windows' prediction length
 
-def constant_velocity(obs_fingertips, pred_frames: int = 30) -> np.ndarray:
+
+def constant_velocity(obs_fingertips, pred_frames: int = _AUG.pred_frames) -> np.ndarray:
     """Extrapolate the last observed step: obs_fingertips (..., To, 5, 3) with To ≥ 2 →
     (..., pred_frames, 5, 3), frame k (0-based, k = 0 is frame t) = F[-1] + (k + 1)(F[-1] − F[-2])."""
     obs = np.asarray(obs_fingertips, dtype=np.float64)
