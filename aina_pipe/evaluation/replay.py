@@ -36,7 +36,7 @@ import numpy as np
 
 from aina_pipe.evaluation.rollout import EpisodeStart, RolloutConfig
 from aina_pipe.params.augment import AugmentParams as _AUG  # the plans' length: the policy's
-from aina_pipe.robot.retarget import CONTACT_SLACK_M, TASK_HAND
+from aina_pipe.robot.retarget import TASK_HAND, contact_reach
 from aina_pipe.sim.keyframes import min_jerk
 
 
@@ -202,9 +202,10 @@ def training_episodes(entry, *, dt: float, contact_radius_m: float, anchor_promp
                       phases: bool = False, grasp_reference: str = "cloud") -> list[TrainingEpisode]:
     """Every episode of the augment ``entry`` (train and val) as it holds them, from
     ``before_contact_s`` before the first frame where a fingertip comes within
-    ``contact_radius_m`` of the episode's object points, or within :data:`CONTACT_SLACK_M` of its
-    closest approach when it never does (the person's reach before it starts where the robot's
-    base is; :func:`trim_approach` for the in-scene demo).  ``anchor_points``:
+    :func:`~aina_pipe.robot.retarget.contact_reach` of the episode's object points:
+    ``contact_radius_m``, or a slack past its closest approach when it never comes that near (the
+    person's reach before it starts where the robot's base is; :func:`trim_approach` for the
+    in-scene demo).  ``anchor_points``:
     for the episodes in the in-scene demo's frame (:data:`ALIGNED_SOURCES`) ``scene_anchor_points``
     (M, 3) when given — the in-scene cameras' view of the anchor object, the view an evaluation
     observes, so the placement is registered like with like (a wild demo's cloud is the side the
@@ -236,7 +237,7 @@ def training_episodes(entry, *, dt: float, contact_radius_m: float, anchor_promp
         if not sel.any():
             sel = masks[e]
         d = np.linalg.norm(F[:, :, None, :] - O[:, None, masks[e], :], axis=-1).min(axis=(1, 2))  # (T,)
-        first = int(np.argmax(d <= max(contact_radius_m, d.min() + CONTACT_SLACK_M)))
+        first = int(np.argmax(d <= contact_reach(d.min(), contact_radius_m)))
         k = max(0, first - int(round(before_contact_s / dt)))
         anchor = O[k][sel]
         grasp = {}
@@ -303,7 +304,7 @@ def transport_weights(F, grasp_points, place_points, *, contact_radius_m: float 
     F = np.asarray(F, float)
     G = np.asarray(grasp_points, float).reshape(-1, 3)
     d = np.linalg.norm(F[:, :, None, :] - G[None, None], axis=-1).min(axis=(1, 2))
-    near = d <= max(contact_radius_m, d.min() + CONTACT_SLACK_M)
+    near = d <= contact_reach(d.min(), contact_radius_m)
     c = int(np.argmax(near))
     h = F.mean(axis=1)
     span = (np.asarray(place_points, float).reshape(-1, 3).mean(axis=0) - h[c])[:2]

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from aina_pipe.params.augment import AugmentParams as _AUG  # Tp: the training windows' prediction length
+from aina_pipe.params.retarget import RetargetParams as _RETARGET  # what counts as contact
 
 
 def constant_velocity(obs_fingertips, pred_frames: int = _AUG.pred_frames) -> np.ndarray:
@@ -28,17 +29,18 @@ def ade_fde_cm(pred, target) -> tuple[float, float]:
     return float(error_cm.mean()), float(error_cm[..., -1, :].mean())
 
 
-def contact_error_cm(pred, target, objects, mask, *, radius_m: float = 0.03) -> dict:
+def contact_error_cm(pred, target, objects, mask, *, radius_m: float = _RETARGET.contact_radius_m) -> dict:
     """Fingertip error where the target touches the object: the press, the hook, the grasp.
 
     ``pred`` / ``target`` (W, Tp, 5, 3) fingertips, ``objects`` (W, N, 3) each window's object
     points (the last observed frame), ``mask`` (W, N) the real ones; metres, one frame.  A contact
-    is a (window, frame, fingertip) whose target lies within ``radius_m`` of an object point, or,
-    when no target does, within :data:`~aina_pipe.robot.retarget.CONTACT_SLACK_M` of the closest
-    target's distance (a drawer's hook on the handle the in-scene cameras do not see).
+    is a (window, frame, fingertip) whose target lies within
+    :func:`~aina_pipe.robot.retarget.contact_reach` of an object point: ``radius_m``, or the
+    closest target's distance plus its slack when that is farther (a drawer's hook on the handle
+    the in-scene cameras do not see).
     Returns ``contacts`` (their count), ``median_cm`` (median error norm), ``bias_cm`` (the mean
     error vector, x / y / z), ``abs_bias_cm`` (its norm); NaN figures without contacts."""
-    from aina_pipe.robot.retarget import CONTACT_SLACK_M
+    from aina_pipe.robot.retarget import contact_reach
 
     pred, target = np.asarray(pred, np.float64), np.asarray(target, np.float64)
     P, M = np.asarray(objects, np.float64), np.asarray(mask, bool)
@@ -48,7 +50,7 @@ def contact_error_cm(pred, target, objects, mask, *, radius_m: float = 0.03) -> 
         if len(pts):
             dist[w] = np.sqrt(((target[w][:, :, None, :] - pts[None, None]) ** 2).sum(-1).min(axis=-1))
     closest = float(dist.min()) if dist.size else np.inf
-    reach = max(radius_m, closest + CONTACT_SLACK_M) if np.isfinite(closest) else radius_m
+    reach = contact_reach(closest, radius_m) if np.isfinite(closest) else radius_m
     E = (pred - target)[dist <= reach]
     if not len(E):
         return {"contacts": 0, "median_cm": float("nan"), "bias_cm": [float("nan")] * 3, "abs_bias_cm": float("nan")}

@@ -85,6 +85,13 @@ WRIST_LANDMARKS = (WRIST, INDEX_MCP, MIDDLE_MCP, PINKY_MCP)  # what wrist_frames
 CONTACT_SLACK_M = 0.01
 
 
+def contact_reach(closest_m: float, radius_m: float) -> float:
+    """The distance (m) within which a fingertip counts as in contact: ``radius_m``, or the closest
+    approach ``closest_m`` plus :data:`CONTACT_SLACK_M` when that is farther (a contact the
+    cameras do not see)."""
+    return max(float(radius_m), float(closest_m) + CONTACT_SLACK_M)
+
+
 @lru_cache(maxsize=1)
 def hand_kinematics():
     """(kinematics, q13 at ARM_HOME with the hand open, T_base_hand there) — shared, built once."""
