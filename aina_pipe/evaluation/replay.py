@@ -36,6 +36,7 @@ import numpy as np
 
 from aina_pipe.evaluation.rollout import EpisodeStart, RolloutConfig
 from aina_pipe.params.augment import AugmentParams as _AUG  # the plans' length: the policy's
+from aina_pipe.params.retarget import RetargetParams as _RETARGET  # what counts as contact
 from aina_pipe.robot.retarget import TASK_HAND, contact_reach
 from aina_pipe.sim.keyframes import min_jerk
 
@@ -293,7 +294,8 @@ def _grasp_phase(O, F, mask, prompt, anchor_prompt: int, first: int, k: int, con
     return {"grasp_prompt": touched, "grasp_points": O[k][held], "transport": w}
 
 
-def transport_weights(F, grasp_points, place_points, *, contact_radius_m: float = 0.03) -> np.ndarray:
+def transport_weights(F, grasp_points, place_points, *,
+                      contact_radius_m: float = _RETARGET.contact_radius_m) -> np.ndarray:
     """(T,) how far each frame of a pick-and-place is registered to the place object rather than
     the object picked: 0 until a fingertip of ``F`` (T, 5, 3) comes within ``contact_radius_m`` of
     ``grasp_points`` (M, 3) (the approach and the grasp act on the picked object), then the

@@ -42,6 +42,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from aina_pipe.params.retarget import RetargetParams as _RETARGET  # what counts as contact
+
 # robot hand axes in the human wrist frame (columns): x = -radial, y (palm normal) = -dorsal, z = distal
 R_WRIST_HAND = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 CONTACT_STYLES = ("fingers", "press", "hook")
@@ -190,7 +192,8 @@ def finger_distances(fingertips, object_points, object_visible) -> np.ndarray:
     return out
 
 
-def finger_contacts(fingertips, object_points, object_visible, *, radius_m: float = 0.03) -> np.ndarray:
+def finger_contacts(fingertips, object_points, object_visible, *,
+                    radius_m: float = _RETARGET.contact_radius_m) -> np.ndarray:
     """(T, 5) bool: fingertip within ``radius_m`` of a visible object point in that frame
     (:func:`finger_distances`)."""
     return finger_distances(fingertips, object_points, object_visible) <= radius_m
@@ -234,8 +237,8 @@ def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_f
     return {1: 1 + int(np.nanargmin(z))}
 
 
-def press_point(fingertips, object_points, object_visible, *, radius_m: float = 0.03, reach_m: float = 0.05,
-                bottom_band_m: float = 0.01) -> np.ndarray | None:
+def press_point(fingertips, object_points, object_visible, *, radius_m: float = _RETARGET.contact_radius_m,
+                reach_m: float = 0.05, bottom_band_m: float = 0.01) -> np.ndarray | None:
     """Where a press demo presses (3,), in the recording's frame (m): the presser (the finger
     :func:`contact_map` ``"press"`` puts the robot's index on, from the frames it touches the
     object: :func:`finger_contacts` within ``radius_m``) at the bottom of its press — the median
