@@ -9,7 +9,9 @@ The composed, resolved config is memoised as JSON under the user cache dir,
 keyed by the contents of every YAML file that can take part and the overrides,
 so a cached `aina status` does not import Hydra at all. Configs that read the
 environment or the clock (${oc.env:…}, ${now:…}), and configs holding a URL with
-credentials (never written to disk), are composed afresh every time.
+credentials (never written to disk), are composed afresh every time. ``${shared:<path>}`` is a
+path under the shared data folder (``aina_pipe.sources.shared``: ``$AINA_SHARED_DIR`` or
+``../shared`` beside the checkout); that folder enters the memo's key.
 
 A stage that names a ``params_class`` (``module:Class``, a dataclass of ``aina_pipe.params``)
 takes its defaults from that class: the defaults list's ``stage_params`` entry is the class
@@ -78,8 +80,11 @@ def _inputs_digest(root: Path, overrides: list[str]) -> str | None:
     when a file or override uses a resolver that reads the environment or the clock."""
     from importlib import metadata
 
+    from aina_pipe.sources.shared import shared_dir
+
     h = hashlib.sha256(b"aina-compose-v3\0")
     h.update(Path(__file__).read_bytes())
+    h.update(str(shared_dir()).encode() + b"\0")  # what ${shared:…} resolves against
     for f in _params_sources(root):
         h.update(str(f).encode() + b"\0" + f.read_bytes() + b"\0")
     for dist in ("hydra-core", "omegaconf"):
@@ -295,6 +300,15 @@ def compose_config(root: Path, overrides: list[str] = ()) -> dict:
     return cfg
 
 
+def _register_resolvers() -> None:
+    """``${shared:<path>}``: ``<path>`` under the shared data folder, absolute."""
+    from omegaconf import OmegaConf
+
+    from aina_pipe.sources.shared import shared_dir
+
+    OmegaConf.register_new_resolver("shared", lambda path="": str(shared_dir() / str(path)), replace=True)
+
+
 def _load_yaml(path: Path, root: Path):
     """A YAML file's content; a ConfigError naming the file and line if it is malformed."""
     import yaml
@@ -339,6 +353,7 @@ def _compose_with_hydra(root: Path, overrides: list[str]) -> dict:
     from omegaconf.errors import OmegaConfBaseException
 
     raw = _load_yaml(root / PIPELINE_FILE, root) or {}
+    _register_resolvers()
     hydra_overrides = translate_overrides(overrides, raw)
     _check_task(root, overrides)
     classes, blocks = params_classes(raw), block_classes(raw)

@@ -11,3 +11,15 @@ def test_the_shared_data_follows_the_variable_else_sits_beside_the_checkout(monk
     assert aria_sample(*GEN2_SAMPLE_VRS) == tmp_path / "data/aria/gen2/aria_gen2_unit_test_sequence.vrs"
     monkeypatch.delenv("AINA_SHARED_DIR")
     assert shared_dir() == Path(REPO).resolve().parent / "shared"
+
+
+def test_the_sample_registry_reads_its_recording_from_the_shared_folder(monkeypatch, tmp_path):
+    from aina_pipe.engine.config import compose_config
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))  # the composed config's memo
+    paths = {}
+    for name in ("a", "b", "a"):  # the memo must not hand one folder's path to another
+        monkeypatch.setenv("AINA_SHARED_DIR", str(tmp_path / name))
+        task = compose_config(Path(REPO), ["task=aria_sample"])["task"]
+        paths[name] = task["recordings"][0]["path"]
+        assert paths[name] == str(tmp_path / name / "data/aria/gen2/aria_gen2_unit_test_sequence.vrs")
