@@ -33,6 +33,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from aina_pipe.params.rollout import RolloutParams as _STAGE  # the band's default: the rollout's
+
 GRIP_FINGERS = (1, 2)  # index and middle: the fingertips the grip centre opposes to the thumb
 MOVED_M = 0.01  # the object's observed centre or top this far from where it lay: touched (noise moves them <= 4.4 mm)
 
@@ -55,7 +57,7 @@ class GripCentring:
     rollout at a time: it remembers whether it is armed, where the object lay when the centring
     began (``rest``: xy centre and top) and, once the object is touched, the shift it holds."""
 
-    def __init__(self, *, band_m: float = 0.03, min_points: int = 10):
+    def __init__(self, *, band_m: float = _STAGE.grip_centring_m, min_points: int = 10):
         if not (band_m > 0 and int(min_points) >= 1):
             raise ValueError(f"band_m must be > 0 and min_points >= 1, got {band_m}, {min_points}")
         self.band_m, self.min_points = float(band_m), int(min_points)

@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from aina_pipe.params.rollout import RolloutParams as _STAGE  # the closure's lengths: the rollout's
+
 
 def straddle(thumb, finger, points) -> tuple[float, float, float, np.ndarray]:
     """``(lambda, distance of the centre from the axis, width along the axis, unit axis (3,))`` of
@@ -47,8 +49,8 @@ class ObjectClosure:
     at a time: it remembers per finger (index..pinky) whether its pair with the thumb is engaged,
     the object's width along the pair's axis when it engaged and the pair's smallest surplus since."""
 
-    def __init__(self, *, reach_m: float = 0.015, squeeze_m: float = 0.005, release_m: float = 0.01,
-                 min_points: int = 10):
+    def __init__(self, *, reach_m: float = _STAGE.closure_reach_m, squeeze_m: float = _STAGE.closure_squeeze_m,
+                 release_m: float = _STAGE.closure_release_m, min_points: int = 10):
         if not (reach_m > 0 and squeeze_m >= 0 and release_m > 0 and int(min_points) >= 1):
             raise ValueError(f"reach_m and release_m must be > 0, squeeze_m >= 0 and min_points >= 1, got "
                              f"{reach_m}, {squeeze_m}, {release_m}, {min_points}")

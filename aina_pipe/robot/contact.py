@@ -20,6 +20,8 @@ from collections import deque
 
 import numpy as np
 
+from aina_pipe.params.rollout import RolloutParams as _STAGE  # the push's defaults: the rollout's
+
 
 def motion_directions(recent_targets, *, min_motion_m: float = 0.005) -> np.ndarray:
     """Unit directions (5, 3) from the oldest to the newest of ``recent_targets`` (K, 5, 3),
@@ -49,7 +51,7 @@ class ContactPush:
     direction it travelled at least ``min_motion_m`` in over them, so a press held at the bottom
     keeps pushing down until the plan moves the fingertip elsewhere."""
 
-    def __init__(self, *, push_m: float = 0.01, radius_m: float = 0.03, window: int = 5,
+    def __init__(self, *, push_m: float = _STAGE.push_m, radius_m: float = _STAGE.push_radius_m, window: int = 5,
                  min_motion_m: float = 0.005):
         if not (push_m >= 0 and radius_m > 0 and min_motion_m >= 0 and int(window) >= 1):
             raise ValueError(f"push_m and min_motion_m must be >= 0, radius_m > 0 and window >= 1, got "
