@@ -173,6 +173,7 @@ stages:
       hand_orientation_follows_object: ${stages.evaluate.params.hand_orientation_follows_object}
       start_object: ${stages.evaluate.params.start_object}
       push_m_by_task: ${stages.evaluate.params.push_m_by_task}
+      grasp_threshold_m_by_task: ${stages.evaluate.params.grasp_threshold_m_by_task}
       grasp_closure: ${stages.evaluate.params.grasp_closure}
       closure_reach_m: ${stages.evaluate.params.closure_reach_m}
       closure_squeeze_m: ${stages.evaluate.params.closure_squeeze_m}

@@ -19,8 +19,8 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
              episodes: int, start: str, seed0: int, obs: str, obs_noise_m: float, execution: str, execute_steps: int,
              horizon_s: float, grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
              hand_orientation_cost: float, hand_orientation_follows_object: bool, start_object: str,
-             push_m_by_task: dict | None, perception: dict, perception_stride_px: int, grasp_closure: str,
-             closure_reach_m: float, closure_squeeze_m: float, closure_release_m: float, grip_centring_m: float,
+             push_m_by_task: dict | None, grasp_threshold_m_by_task: dict | None, perception: dict,
+             perception_stride_px: int, grasp_closure: str, closure_reach_m: float, closure_squeeze_m: float, closure_release_m: float, grip_centring_m: float,
              contact_radius_m: float, layout: dict, videos: int, rerun_episodes: int, jobs: int):
     import json
     import time
@@ -41,7 +41,8 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
         horizon_s=horizon_s, grasp_heuristic=grasp_heuristic, grasp_threshold_m=grasp_threshold_m,
         push_m=push_m, push_radius_m=push_radius_m, start=start, hand_orientation_cost=hand_orientation_cost,
         hand_orientation_follows_object=hand_orientation_follows_object, start_object=start_object,
-        push_m_by_task=push_m_by_task, perception=perception, perception_stride_px=perception_stride_px,
+        push_m_by_task=push_m_by_task, grasp_threshold_m_by_task=grasp_threshold_m_by_task, perception=perception,
+        perception_stride_px=perception_stride_px,
         grasp_closure=grasp_closure, closure_reach_m=closure_reach_m, closure_squeeze_m=closure_squeeze_m,
         closure_release_m=closure_release_m, grip_centring_m=grip_centring_m, contact_radius_m=contact_radius_m,
         layout=layout, augment=augment, scene=scene, scene_hand=scene_hand))
@@ -149,7 +150,8 @@ def _prompt_sizes(scene_segment, task_name: str) -> tuple:
 def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execute_steps: int, horizon_s: float,
                    grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
                    start: str, hand_orientation_cost: float, hand_orientation_follows_object: bool,
-                   start_object: str, push_m_by_task: dict | None, perception: dict, perception_stride_px: int,
+                   start_object: str, push_m_by_task: dict | None,
+                   grasp_threshold_m_by_task: dict | None, perception: dict, perception_stride_px: int,
                    grasp_closure: str, closure_reach_m: float, closure_squeeze_m: float, closure_release_m: float,
                    grip_centring_m: float, contact_radius_m: float, layout: dict,
                    augment=None, scene=None, scene_hand=None):
@@ -160,7 +162,8 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
     ``start_object="grasp"`` relative to the object a pick and place picks (the toy; its points in
     each episode, :func:`~aina_pipe.evaluation.replay.training_episodes` ``phases``) where it has one;
     ``hand_orientation_cost`` > 0 the prior's orientation from the in-scene retarget entry
-    (``scene_hand``); ``push_m_by_task`` {task: m} overrides ``push_m`` for the tasks it names;
+    (``scene_hand``); ``push_m_by_task`` and ``grasp_threshold_m_by_task`` {task: m} override ``push_m``
+    and ``grasp_threshold_m`` for the tasks they name;
     ``perception`` ({segment, track, unproject: params}) and ``perception_stride_px`` configure
     obs=perception (aina_pipe.params.rollout); ``grasp_closure="object"`` closes the hand on the
     prompt the training episodes pick (none on a task that picks nothing: the threshold heuristic
@@ -176,6 +179,7 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
     if start not in STARTS:
         raise ValueError(f"task {name}: start={start!r} is not available; starts: {STARTS}")
     push_m = float((push_m_by_task or {}).get(name, push_m))
+    grasp_threshold_m = float((grasp_threshold_m_by_task or {}).get(name, grasp_threshold_m))
     dt = 1.0 / RolloutConfig.control_hz  # the training episodes sampled every control period
     extra = {}
     if (grasp_closure == "object" or grip_centring_m > 0) and augment is not None:

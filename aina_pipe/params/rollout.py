@@ -43,6 +43,8 @@ class RolloutParams(StageParams):
     push_m: float = param(0.02, ge=0)  # fingertips within push_radius_m of the object pushed this far along
     # their motion (aina_pipe.robot.contact; 0 = off; docs/closed-loop.md)
     push_radius_m: float = param(0.03, gt=0)  # m
+    grasp_threshold_m_by_task: dict[str, float] = param({"toy": 0.07})  # {task: m} over grasp_threshold_m: the toy
+    # is 6.4 cm across, its grips' thumb-finger gaps 5.8-7.5 cm, which 5 cm never closes (docs/closed-loop.md)
     push_m_by_task: dict[str, float] = param({"toy": 0.0})  # {task: m} over push_m: pushed along the carry, the
     # toy's fingers run ahead of it and drop it (docs/closed-loop.md); {} pushes the toy too
     hand_orientation_cost: float = param(0.05, ge=0)  # IK prior towards the in-scene demo's retargeted hand at

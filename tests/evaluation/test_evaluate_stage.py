@@ -67,6 +67,19 @@ def test_the_contact_push_can_be_set_per_task():
     assert rollout_config({"name": "toaster", "success": "lever down"}, **kw).push_m == 0.02
 
 
+def test_the_grasp_threshold_can_be_set_per_task():
+    from stages.evaluate import rollout_config
+
+    import inspect
+
+    accepted = inspect.signature(rollout_config).parameters
+    kw = {k: v for k, v in stage_params("evaluate", obs="oracle", horizon_s=1.0, start="above_table",
+                                        hand_orientation_cost=0.0).items() if k in accepted}
+    assert kw["grasp_threshold_m_by_task"] == {"toy": 0.07}  # the default: the toy's grips are 5.8-7.5 cm wide
+    assert rollout_config({"name": "toy", "success": "in the bowl"}, **kw).grasp_threshold_m == 0.07
+    assert rollout_config({"name": "drawer", "success": "open"}, **kw).grasp_threshold_m == kw["grasp_threshold_m"]
+
+
 def _rollout_kwargs(**values) -> dict:
     """rollout_config's keywords as the evaluate stage gets them (composed like `aina run`)."""
     import inspect
