@@ -81,6 +81,11 @@ class RolloutParams(StageParams):
         checked = {k: cls.from_config(self.perception[k]).to_dict() for k, cls in PERCEPTION_STAGES.items()}
         object.__setattr__(self, "perception", checked)
         object.__setattr__(self, "layout", checked_layout(self.stage, self.layout))
+        for name, ok, rule in (("grasp_threshold_m_by_task", lambda v: v > 0, "> 0"),
+                               ("push_m_by_task", lambda v: v >= 0, ">= 0")):
+            bad = {t: v for t, v in getattr(self, name).items() if not ok(v)}
+            if bad:
+                raise ParamError(f"{self.stage}.{name}={bad!r}: each value must be {rule} (m)")
 
 
 @dataclass(frozen=True)

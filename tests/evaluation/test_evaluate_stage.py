@@ -78,6 +78,8 @@ def test_the_grasp_threshold_can_be_set_per_task():
     assert kw["grasp_threshold_m_by_task"] == {"toy": 0.07}  # the default: the toy's grips are 5.8-7.5 cm wide
     assert rollout_config({"name": "toy", "success": "in the bowl"}, **kw).grasp_threshold_m == 0.07
     assert rollout_config({"name": "drawer", "success": "open"}, **kw).grasp_threshold_m == kw["grasp_threshold_m"]
+    with pytest.raises(ConfigError, match=r"evaluate.grasp_threshold_m_by_task=\{'toy': -0.01\}: each value must be > 0"):
+        stage_params("evaluate", grasp_threshold_m_by_task={"toy": -0.01})
 
 
 def _rollout_kwargs(**values) -> dict:
