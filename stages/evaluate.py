@@ -20,8 +20,9 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
              horizon_s: float, grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
              hand_orientation_cost: float, hand_orientation_follows_object: bool, start_object: str,
              push_m_by_task: dict | None, grasp_threshold_m_by_task: dict | None, perception: dict,
-             perception_stride_px: int, grasp_closure: str, closure_reach_m: float, closure_squeeze_m: float, closure_release_m: float, grip_centring_m: float,
-             contact_radius_m: float, layout: dict, videos: int, rerun_episodes: int, jobs: int):
+             perception_stride_px: int, grasp_closure: str, closure_reach_m: float, closure_squeeze_m: float,
+             closure_release_m: float, grip_centring_m: float, contact_radius_m: float, layout: dict, videos: int,
+             rerun_episodes: int, jobs: int):
     import json
     import time
 
