@@ -292,6 +292,13 @@ def alignment(res: dict | None) -> str:
     return table(["yaw median / max; translation median at the object centroid", *TASKS], rows)
 
 
+def contact_error(c: dict | None) -> str:
+    """``median; (bx, by, bz)`` in cm of a contact-error summary, or a dash."""
+    if not c or not c.get("contacts"):
+        return "—"
+    return f"{f(c.get('median_cm'), '.1f')}; (" + ", ".join(f(b, '+.1f') for b in c.get("bias_cm") or []) + ")"
+
+
 def learning(res: dict | None) -> str:
     tr, pol, rob = get(res, "training"), get(res, "policy"), get(res, "robot")
     if not (tr or pol or rob):
@@ -304,6 +311,12 @@ def learning(res: dict | None) -> str:
                                    ("constant_velocity", "constant velocity"))]
         parts.append("**Policy** (`training`: the cached `train` stage, quick preset; val ADE / FDE, cm):\n\n"
                      + table(["quick preset", *TASKS], rows))
+        contact = [[label] + [contact_error(get(tr, t, "model", key)) for t in TASKS]
+                   for key, label in (("val_contact_error", "the whole plan (Tp frames)"),
+                                      ("val_contact_error_executed", "the executed chunk (`evaluate.execute_steps`)"))]
+        parts.append("Its error at the held-out demos' contacts (the press, the hook, the grasp: target fingertips "
+                     "touching the object): median; mean error vector x / y / z, cm:\n\n"
+                     + table(["held-out contacts", *TASKS], contact))
     if pol:
         c, pa = get(pol, "presets", "cpu") or {}, get(pol, "presets", "paper") or {}
         parts.append(f"Parameters (`policy`): `cpu` {f(c.get('parameters'), '.3g', 1e-6)} M "

@@ -1,5 +1,6 @@
 """Policy validation error on the simulated tasks (the cached `train` stage, quick preset):
-the model vs the same model without object points vs constant velocity, per task.
+the model vs the same model without object points vs constant velocity, per task; the error at
+the held-out contacts over the whole horizon and over the chunk the closed loop executes.
 Standalone: `.venv/bin/python benchmarks/training.py [--preset quick]`."""
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ def built_entry(ctx, stage: str):
 
 def bench_training(preset: str | None = "quick", variant: str = "aina") -> dict:
     from aina_pipe.engine.project import Context
+    from aina_pipe.policy.baselines import held_out_contact_error
 
     out = {}
     for task in TASKS:
@@ -34,6 +36,9 @@ def bench_training(preset: str | None = "quick", variant: str = "aina") -> dict:
             a = {**trained.attrs, **trained.timings}
             row[label] = {k: a.get(k) for k in ("val_ade_cm", "val_fde_cm", "val_contact_error", "train_windows",
                                                  "val_windows", "train_windows_per_s", "wall_s", "parameters", "epochs")}
+            executed = ctx.cfg["stages"]["evaluate"]["params"]["execute_steps"]  # the chunk the closed loop runs
+            row[label]["executed_frames"] = executed
+            row[label]["val_contact_error_executed"] = held_out_contact_error(trained, executed)
             row["constant_velocity"] = {"val_ade_cm": a.get("constant_velocity_ade_cm"),
                                         "val_fde_cm": a.get("constant_velocity_fde_cm")}
         out[task] = row

@@ -32,6 +32,7 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
     from aina_pipe.evaluation.video import log_rollout_rerun, record_rollout_video
     from aina_pipe.evaluation.rollout import OBSERVATIONS, RolloutConfig
     from aina_pipe.plots import episode_progress
+    from aina_pipe.policy.baselines import held_out_contact_error
     from aina_pipe.policy.io import FingertipPolicy
 
     name = task["name"]
@@ -98,6 +99,13 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
              + ("(the in-scene RGB-D pair through segment / track / lift)" if obs == "perception"
                 else f"(noise {1000 * obs_noise_m:.0f} mm)") + f", execution `{execution}`, "
              f"horizon {horizon_s:.0f} s, seeds {seeds[0]}–{seeds[-1]}; success: {task['success']}."]
+    executed_error = held_out_contact_error(train, execute_steps if execution == "receding" else None)
+    if executed_error and executed_error["contacts"]:
+        b = executed_error["bias_cm"]
+        lines += ["", f"The policy at the held-out demos' contacts over the frames it executes (the first "
+                      f"{execute_steps if execution == 'receding' else 'all'} of each plan): median error "
+                      f"{executed_error['median_cm']:.1f} cm, bias ({b[0]:+.1f}, {b[1]:+.1f}, {b[2]:+.1f}) cm "
+                      f"over {executed_error['contacts']} contacts."]
     ceiling = _replay_ceiling(replay)
     if ceiling:
         clo, chi = ceiling["wilson_95"]
@@ -125,6 +133,7 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
     out.set_attrs(task=name, variant=train.attrs.get("variant"), successes=res["successes"], n=res["n"],
                   success_rate=res["success_rate"], wilson_95=res["wilson_95"], reasons=res["reasons"],
                   progress_max_mean=progress_mean, replay_ceiling=ceiling,
+                  executed_contact_error=executed_error,
                   config=res["config"], seeds=[seeds[0], seeds[-1]])
     out.set_timings(wall_s=res["wall_s"])
 

@@ -7,7 +7,9 @@ where it stopped. Outputs: ``policy/policy.safetensors`` (weights, normaliser, p
 pickle), ``plots/training_curves.png``; arrays ``history_*`` (per epoch: train/val loss in
 normalised units, val ADE/FDE in cm); attrs: the preset, parameter count, final validation
 ADE/FDE against the constant-velocity baseline, the error at contact frames (``val_contact_error``:
-median and bias where the held-out targets touch the object, aina_pipe.policy.baselines), throughput.
+median and bias where the held-out targets touch the object, over the whole horizon;
+aina_pipe.policy.baselines), throughput; arrays ``val_contact_errors`` / ``val_contact_frames`` (each
+held-out contact's error and horizon frame: `evaluate` scores the chunk it executes).
 """
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ def train(task, augment, out, *, preset: str, seed: int, max_epochs: int | None,
     import torch
 
     from aina_pipe.dataset.torch_dataset import WindowArrays, as_torch_dataset
-    from aina_pipe.policy.baselines import ade_fde_cm, constant_velocity, contact_error_cm
+    from aina_pipe.policy.baselines import ade_fde_cm, constant_velocity, contact_errors, summarize_contact_errors
     from aina_pipe.policy.io import FingertipPolicy
     from aina_pipe.policy.io import save_policy
     from aina_pipe.policy.model import get_preset
@@ -70,7 +72,11 @@ def train(task, augment, out, *, preset: str, seed: int, max_epochs: int | None,
             objects.append(w["obs_objects"][-1])
             masks.append(w["obs_mask"])
         cv = ade_fde_cm(np.stack(preds), np.stack(targets))
-        contact = contact_error_cm(np.stack(model_preds), np.stack(targets), np.stack(objects), np.stack(masks))
+        errors, frames = contact_errors(np.stack(model_preds), np.stack(targets), np.stack(objects), np.stack(masks))
+        out.write("val_contact_errors", errors.astype(np.float32), frame="robot_base", units="m",
+                  meaning="predicted - target fingertip at each held-out contact")
+        out.write("val_contact_frames", frames, meaning="each contact's horizon frame, 0 = the first predicted")
+        contact = summarize_contact_errors(errors, frames)
     last = hist[-1] if hist else {}
     windows_trained = len(train_ds) * len(hist) if result.resumed_at_epoch is None else None  # this run's share only
     out.set_attrs(task=task["name"], variant=a["variant"], preset=p.to_json(), seed=seed, epochs=n_epochs,

@@ -29,8 +29,8 @@ def ade_fde_cm(pred, target) -> tuple[float, float]:
     return float(error_cm.mean()), float(error_cm[..., -1, :].mean())
 
 
-def contact_error_cm(pred, target, objects, mask, *, radius_m: float = _RETARGET.contact_radius_m) -> dict:
-    """Fingertip error where the target touches the object: the press, the hook, the grasp.
+def contact_errors(pred, target, objects, mask, *, radius_m: float = _RETARGET.contact_radius_m):
+    """The prediction errors where the target touches the object: the press, the hook, the grasp.
 
     ``pred`` / ``target`` (W, Tp, 5, 3) fingertips, ``objects`` (W, N, 3) each window's object
     points (the last observed frame), ``mask`` (W, N) the real ones; metres, one frame.  A contact
@@ -38,8 +38,8 @@ def contact_error_cm(pred, target, objects, mask, *, radius_m: float = _RETARGET
     :func:`~aina_pipe.robot.retarget.contact_reach` of an object point: ``radius_m``, or the
     closest target's distance plus its slack when that is farther (a drawer's hook on the handle
     the in-scene cameras do not see).
-    Returns ``contacts`` (their count), ``median_cm`` (median error norm), ``bias_cm`` (the mean
-    error vector, x / y / z), ``abs_bias_cm`` (its norm); NaN figures without contacts."""
+    Returns ``(errors (C, 3) pred − target in m, frames (C,) each contact's horizon frame k,
+    0-based from the first predicted frame)``."""
     from aina_pipe.robot.retarget import contact_reach
 
     pred, target = np.asarray(pred, np.float64), np.asarray(target, np.float64)
@@ -51,9 +51,38 @@ def contact_error_cm(pred, target, objects, mask, *, radius_m: float = _RETARGET
             dist[w] = np.sqrt(((target[w][:, :, None, :] - pts[None, None]) ** 2).sum(-1).min(axis=-1))
     closest = float(dist.min()) if dist.size else np.inf
     reach = contact_reach(closest, radius_m) if np.isfinite(closest) else radius_m
-    E = (pred - target)[dist <= reach]
+    touching = dist <= reach
+    frames = np.broadcast_to(np.arange(target.shape[1])[None, :, None], touching.shape)[touching]
+    return (pred - target)[touching], frames.astype(np.int32)
+
+
+def summarize_contact_errors(errors, frames, *, first_frames: int | None = None) -> dict:
+    """``contacts`` (count), ``median_cm`` (median error norm), ``bias_cm`` (the mean error vector,
+    x / y / z), ``abs_bias_cm`` (its norm) of :func:`contact_errors`' output, over the contacts in
+    the first ``first_frames`` predicted frames (None: all; the closed loop executes the first
+    ``evaluate.execute_steps`` of each plan); NaN figures without contacts."""
+    E, k = np.asarray(errors, np.float64).reshape(-1, 3), np.asarray(frames).reshape(-1)
+    if first_frames is not None:
+        E = E[k < int(first_frames)]
     if not len(E):
         return {"contacts": 0, "median_cm": float("nan"), "bias_cm": [float("nan")] * 3, "abs_bias_cm": float("nan")}
     bias = 100.0 * E.mean(axis=0)
     return {"contacts": int(len(E)), "median_cm": float(100.0 * np.median(np.linalg.norm(E, axis=1))),
             "bias_cm": [round(float(b), 3) for b in bias], "abs_bias_cm": float(np.linalg.norm(bias))}
+
+
+def contact_error_cm(pred, target, objects, mask, *, radius_m: float = _RETARGET.contact_radius_m,
+                     first_frames: int | None = None) -> dict:
+    """:func:`summarize_contact_errors` of :func:`contact_errors` (arguments as theirs)."""
+    return summarize_contact_errors(*contact_errors(pred, target, objects, mask, radius_m=radius_m),
+                                    first_frames=first_frames)
+
+
+def held_out_contact_error(train_entry, first_frames: int | None = None) -> dict | None:
+    """:func:`summarize_contact_errors` of a `train` entry's held-out contacts (its
+    ``val_contact_errors`` / ``val_contact_frames``) over the first ``first_frames`` predicted
+    frames (None: all); None for an entry without them."""
+    if "val_contact_errors" not in train_entry.keys():
+        return None
+    return summarize_contact_errors(np.asarray(train_entry["val_contact_errors"]),
+                                    np.asarray(train_entry["val_contact_frames"]), first_frames=first_frames)

@@ -42,7 +42,10 @@ def test_partial_json_renders_what_it_has():
                "pipeline": {"overrides": ["preset=quick"], "tasks": {"toaster": {
                    "wall_s": 300.0, "executed": 20, "stage_s": {"simulate": 40.0, "track": 10.0}, "failed": [],
                    "evaluate": {"successes": 3, "n": 10, "wilson_95": [0.1, 0.6]}}}}}
+    contact = {"contacts": 12, "median_cm": 2.84, "bias_cm": [-0.6, -1.2, 1.9]}
     full = {"noop_large": {"recordings": 500, "entries": 3502, "noop_run_s": 0.33, "status_s": 0.28},
+            "training": {"toaster": {"model": {"val_ade_cm": 6.2, "val_fde_cm": 9.4, "val_contact_error": contact,
+                                               "val_contact_error_executed": {**contact, "median_cm": 1.5}}}},
             "ablation": {"overrides": ["task=toaster"], "task": "toaster",
                          "rows": [{"variant": "aina", "row": "AINA", "successes": 13, "n": 50, "paper": 0.86},
                                   {"variant": "wild_only", "row": "In-The-Wild Only", "error": "train[toaster]: boom"}]}}
@@ -51,4 +54,6 @@ def test_partial_json_renders_what_it_has():
     assert "(3502 entries) (`make bench-full`) | 0.33 s / 0.28 s" in page
     assert "3/10 (10–60%)" in page and "| 40 s |" in page and "| 10 s |" in page
     assert "| AINA | 13/50 | 86% |" in page and "train[toaster]: boom" in page
+    assert "| the whole plan (Tp frames) | 2.8; (-0.6, -1.2, +1.9) | — | — |" in page
+    assert "| the executed chunk (`evaluate.execute_steps`) | 1.5; (-0.6, -1.2, +1.9) | — | — |" in page
     assert "Not measured: `make bench-full` has not written its JSON." in page  # perception etc.

@@ -1,5 +1,6 @@
 """The evaluate stage's bad inputs and the ablation report's shape (the rollouts themselves are
 tested in test_evaluation.py)."""
+import numpy as np
 import pytest
 
 from aina_pipe.evaluation.ablation import PAPER, VARIANT_ROWS, ablation_markdown
@@ -123,11 +124,17 @@ def test_the_stage_draws_each_episodes_progress_next_to_its_report(tmp_path):
         def files(self, name):
             return tmp_path / "train" / name
 
-    run_stage(evaluate, tmp_path / "entry", task={"name": "toaster", "success": "lever down"},
-              train=Train({}, {"variant": "aina"}), obs="oracle", start="above_table", episodes=2,
-              horizon_s=0.3, videos=0, rerun_episodes=0, jobs=1, hand_orientation_cost=0.0)
+    # held-out contacts 1 cm high in the first two frames of the plan, 5 cm in the third
+    errors = np.array([[0.0, 0.0, 0.01], [0.0, 0.0, 0.01], [0.0, 0.0, 0.05]], np.float32)
+    train = Train({"val_contact_errors": errors, "val_contact_frames": np.array([0, 1, 2])}, {"variant": "aina"})
+    _, attrs = run_stage(evaluate, tmp_path / "entry", task={"name": "toaster", "success": "lever down"},
+                         train=train, obs="oracle", start="above_table", episodes=2, execute_steps=2,
+                         horizon_s=0.3, videos=0, rerun_episodes=0, jobs=1, hand_orientation_cost=0.0)
     report = tmp_path / "entry" / "report"
     assert "(progress.png)" in (report / "results.md").read_text()
+    executed = attrs["executed_contact_error"]  # the chunk the robot executes: the first 2 frames
+    assert executed["contacts"] == 2 and np.allclose(executed["bias_cm"], [0, 0, 1], atol=1e-5)
+    assert "median error 1.0 cm" in (report / "results.md").read_text()
     from PIL import Image
 
     with Image.open(report / "progress.png") as image:

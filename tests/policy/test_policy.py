@@ -319,3 +319,20 @@ def test_contact_error_at_contact_frames_and_at_an_unseen_contact():
     r = contact_error_cm(pred, target, objects, mask)
     assert r["contacts"] == 2 and abs(r["median_cm"] - 2.0) < 1e-9
     assert contact_error_cm(pred, target, objects, np.zeros((1, 2), bool))["contacts"] == 0
+
+
+def test_contact_error_over_the_first_frames_of_the_plan():
+    """``first_frames`` scores only the contacts in the leading predicted frames (the executed chunk)."""
+    from aina_pipe.policy.baselines import contact_error_cm, contact_errors, summarize_contact_errors
+
+    objects, mask = np.zeros((1, 1, 3)), np.ones((1, 1), bool)
+    target = np.full((1, 4, 5, 3), 0.5)
+    target[0, :, 1] = [0.0, 0.0, 0.01]  # the index touches in every frame
+    pred = target.copy()
+    pred[0, :, 1, 2] += np.array([0.01, 0.01, 0.05, 0.05])  # 1 cm high early, 5 cm late
+    errors, frames = contact_errors(pred, target, objects, mask)
+    assert list(frames) == [0, 1, 2, 3] and np.allclose(errors[:, 2], [0.01, 0.01, 0.05, 0.05])
+    early = contact_error_cm(pred, target, objects, mask, first_frames=2)
+    assert early["contacts"] == 2 and np.allclose(early["bias_cm"], [0, 0, 1])
+    assert summarize_contact_errors(errors, frames)["bias_cm"] == [0.0, 0.0, 3.0]
+    assert summarize_contact_errors(errors, frames, first_frames=0)["contacts"] == 0
