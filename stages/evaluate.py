@@ -99,13 +99,14 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
              + ("(the in-scene RGB-D pair through segment / track / lift)" if obs == "perception"
                 else f"(noise {1000 * obs_noise_m:.0f} mm)") + f", execution `{execution}`, "
              f"horizon {horizon_s:.0f} s, seeds {seeds[0]}–{seeds[-1]}; success: {task['success']}."]
-    executed_error = held_out_contact_error(train, execute_steps if execution == "receding" else None)
+    executed_frames = execute_steps if execution == "receding" else None  # ensembling blends every frame
+    executed_error = held_out_contact_error(train, executed_frames)
     if executed_error and executed_error["contacts"]:
         b = executed_error["bias_cm"]
-        lines += ["", f"The policy at the held-out demos' contacts over the frames it executes (the first "
-                      f"{execute_steps if execution == 'receding' else 'all'} of each plan): median error "
-                      f"{executed_error['median_cm']:.1f} cm, bias ({b[0]:+.1f}, {b[1]:+.1f}, {b[2]:+.1f}) cm "
-                      f"over {executed_error['contacts']} contacts."]
+        which = f"the first {executed_frames}" if executed_frames else "every frame"
+        lines += ["", f"The policy at the held-out demos' contacts over the frames it executes ({which} of each "
+                      f"plan): median error {executed_error['median_cm']:.1f} cm, bias ({b[0]:+.1f}, {b[1]:+.1f}, "
+                      f"{b[2]:+.1f}) cm over {executed_error['contacts']} contacts."]
     ceiling = _replay_ceiling(replay)
     if ceiling:
         clo, chi = ceiling["wilson_95"]
