@@ -20,6 +20,7 @@ N_FINGERTIPS = 5
 
 
 LR_SCHEDULES = ("constant", "cosine")
+RESIDUAL_ANCHORS = ("fingertip", "centroid")
 
 
 @dataclass(frozen=True)
@@ -30,7 +31,13 @@ class PolicyPreset:
     ``residual``: the head predicts each future fingertip as an offset from the last observed
     one (False: absolute positions, as in the paper).  ``steps``: training length in optimizer
     steps (the epochs follow from the training set's size, :meth:`epochs_for`); None trains
-    ``epochs`` epochs.  ``lr_schedule``: ``"constant"`` or ``"cosine"`` (decayed to 0 over the run)."""
+    ``epochs`` epochs.  ``lr_schedule``: ``"constant"`` or ``"cosine"`` (decayed to 0 over the run).
+    ``residual_anchor``: what a residual offset starts from — ``"fingertip"`` (each its own last
+    observed position) or ``"centroid"`` (the last observed five's centroid: the plan starts at the
+    hand and its shape is the network's own, not the observed one moved, so a grasp squeeze the
+    controller adds does not compound from plan to plan).  ``shape_loss_weight``: a hand-shape
+    term added to the MSE with this weight — the error of each fingertip relative to the five's
+    centroid (0: the paper's plain MSE)."""
 
     name: str
     n_points: int = _AUG.num_points  # the training set's shape (the train stage passes its augment entry's)
@@ -52,12 +59,18 @@ class PolicyPreset:
     weight_decay: float = 1e-4
     epochs: int = 2000
     steps: int | None = None
+    residual_anchor: str = "fingertip"
+    shape_loss_weight: float = 0.0
 
     def __post_init__(self):
         if self.steps is not None and int(self.steps) < 1:
             raise ValueError(f"steps must be >= 1 or None, got {self.steps}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        if self.residual_anchor not in RESIDUAL_ANCHORS:
+            raise ValueError(f"residual_anchor must be one of {RESIDUAL_ANCHORS}, got {self.residual_anchor!r}")
+        if float(self.shape_loss_weight) < 0:
+            raise ValueError(f"shape_loss_weight must be >= 0, got {self.shape_loss_weight}")
         if int(self.epochs) < 1 or int(self.batch_size) < 1:
             raise ValueError(f"epochs and batch_size must be >= 1, got {self.epochs}, {self.batch_size}")
 
@@ -217,7 +230,10 @@ class PointPolicy(nn.Module):
             padding = torch.cat([~mask, padding], dim=1)
         encoded = self.transformer(tokens, src_key_padding_mask=padding)[:, -N_FINGERTIPS:]
         out = self.head(encoded).reshape(batch, N_FINGERTIPS, -1, 3).transpose(1, 2)
-        return out + obs_fingertips[:, -1:] if self.preset.residual else out
+        if not self.preset.residual:
+            return out
+        last = obs_fingertips[:, -1:]                                          # (B, 1, 5, 3)
+        return out + (last if self.preset.residual_anchor == "fingertip" else last.mean(dim=2, keepdim=True))
 
 
 def parameter_count(model: nn.Module) -> int:

@@ -61,6 +61,17 @@ def model_inputs(batch: dict, normalizer: Normalizer, device: torch.device) -> t
     return objects, batch["obs_mask"].to(device, torch.bool), fingertips
 
 
+def fingertip_loss(pred_n: torch.Tensor, target_n: torch.Tensor, shape_weight: float = 0.0) -> torch.Tensor:
+    """MSE of (B, Tp, 5, 3) normalised fingertips, plus ``shape_weight`` times the MSE of each
+    fingertip relative to the five's centroid: the hand's shape (the grasp's aperture), a few cm
+    of trajectories that move tens of cm, which the plain MSE barely weighs."""
+    loss = torch.nn.functional.mse_loss(pred_n, target_n)
+    if shape_weight > 0:
+        loss = loss + shape_weight * torch.nn.functional.mse_loss(pred_n - pred_n.mean(dim=2, keepdim=True),
+                                                                  target_n - target_n.mean(dim=2, keepdim=True))
+    return loss
+
+
 @torch.no_grad()
 def evaluate(model: PointPolicy, normalizer: Normalizer, dataset, *, batch_size: int = 64,
              device: torch.device | str = "cpu") -> dict[str, float]:
@@ -150,7 +161,7 @@ def train_policy(train_ds, val_ds, *, preset: PolicyPreset, seed: int, checkpoin
             for batch in loader:
                 pred_n = model(*model_inputs(batch, normalizer, device))
                 target_n = normalizer.normalize(batch["target_fingertips"].to(device, torch.float32))
-                loss = torch.nn.functional.mse_loss(pred_n, target_n)
+                loss = fingertip_loss(pred_n, target_n, preset.shape_loss_weight)
                 if not torch.isfinite(loss):
                     raise FloatingPointError(f"training loss is {loss.item()} at epoch {epoch + 1}, "
                                              f"step {position['step'] + 1}")

@@ -13,7 +13,7 @@ from aina_pipe.policy.baselines import ade_fde_cm, constant_velocity
 from aina_pipe.policy.io import FingertipPolicy, PolicyFileError, load_policy, save_policy
 from aina_pipe.policy.model import Normalizer, PointPolicy, PolicyPreset
 from aina_pipe.policy.synthetic import ReachDataset
-from aina_pipe.policy.training import evaluate, train_policy
+from aina_pipe.policy.training import evaluate, fingertip_loss, train_policy
 from aina_pipe.policy.vector_neurons import VNLeakyReLU, VNLinear, VNPointEncoder
 
 torch.set_num_threads(1)  # tiny models: a second thread only adds waiting on a shared machine
@@ -113,6 +113,38 @@ def test_normalizer_uses_real_points_only():
     points = torch.cat(points).double()
     assert torch.allclose(normalizer.mean.double(), points.mean(0), atol=1e-6)
     assert torch.allclose(normalizer.std.double(), points.std(0, unbiased=False), atol=1e-6)
+
+
+def test_shape_loss_weighs_the_hand_shape_not_its_place():
+    g = torch.Generator().manual_seed(0)
+    target = torch.randn(4, 30, 5, 3, generator=g)
+    moved = target + torch.randn(4, 30, 1, 3, generator=g)  # the same hand shape elsewhere
+    opened = target.clone()
+    opened[:, :, 0] -= 0.5  # the thumb away from the fingers: the aperture changed
+    plain = torch.nn.functional.mse_loss
+    assert fingertip_loss(moved, target, 0.0) == plain(moved, target)
+    assert torch.isclose(fingertip_loss(moved, target, 4.0), plain(moved, target))  # a rigid shift: no shape error
+    assert fingertip_loss(opened, target, 4.0) > fingertip_loss(opened, target, 0.0) + 0.1
+    with pytest.raises(ValueError, match="shape_loss_weight"):
+        PolicyPreset(name="x", shape_loss_weight=-1.0)
+
+
+@pytest.mark.parametrize("anchor", ["fingertip", "centroid"])
+def test_residual_offsets_start_from_their_anchor(anchor):
+    preset = PolicyPreset(name="x", n_points=8, width=32, layers=1, heads=2, ff_width=32, head_hidden=16,
+                          vn_channels=8, residual=True, residual_anchor=anchor)
+    model = PointPolicy(preset).eval()
+    with torch.no_grad():  # a head that predicts no offset
+        model.head[-1].weight.zero_()
+        model.head[-1].bias.zero_()
+    g = torch.Generator().manual_seed(1)
+    tips = torch.randn(2, preset.obs_frames, 5, 3, generator=g)
+    out = model(torch.randn(2, preset.obs_frames, 8, 3, generator=g), torch.ones(2, 8, dtype=torch.bool), tips)
+    last = tips[:, -1:]
+    expected = last if anchor == "fingertip" else last.mean(dim=2, keepdim=True)
+    assert torch.allclose(out, expected.expand_as(out))
+    with pytest.raises(ValueError, match="residual_anchor"):
+        PolicyPreset(name="x", residual_anchor="wrist")
 
 
 def test_overfits_a_tiny_dataset(tmp_path):
