@@ -166,6 +166,7 @@ stages:
       horizon_s: ${stages.evaluate.params.horizon_s}
       grasp_heuristic: ${stages.evaluate.params.grasp_heuristic}
       grasp_threshold_m: ${stages.evaluate.params.grasp_threshold_m}
+      grasp_on_touch: ${stages.evaluate.params.grasp_on_touch}
       push_m: ${stages.evaluate.params.push_m}
       push_radius_m: ${stages.evaluate.params.push_radius_m}
       start: ${stages.evaluate.params.start}

@@ -17,7 +17,8 @@ import dataclasses
 
 def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene_segment=None, scene=None, *,
              episodes: int, start: str, seed0: int, obs: str, obs_noise_m: float, execution: str, execute_steps: int,
-             horizon_s: float, grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
+             horizon_s: float, grasp_heuristic: bool, grasp_threshold_m: float, grasp_on_touch: bool, push_m: float,
+             push_radius_m: float,
              hand_orientation_cost: float, hand_orientation_follows_object: bool, start_object: str,
              push_m_by_task: dict | None, grasp_threshold_m_by_task: dict | None, perception: dict,
              perception_stride_px: int, grasp_closure: str, closure_reach_m: float, closure_squeeze_m: float,
@@ -41,6 +42,7 @@ def evaluate(task, train, out, replay=None, augment=None, scene_hand=None, scene
     cfg = dataclasses.asdict(rollout_config(
         task, obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
         horizon_s=horizon_s, grasp_heuristic=grasp_heuristic, grasp_threshold_m=grasp_threshold_m,
+        grasp_on_touch=grasp_on_touch,
         push_m=push_m, push_radius_m=push_radius_m, start=start, hand_orientation_cost=hand_orientation_cost,
         hand_orientation_follows_object=hand_orientation_follows_object, start_object=start_object,
         push_m_by_task=push_m_by_task, grasp_threshold_m_by_task=grasp_threshold_m_by_task, perception=perception,
@@ -159,7 +161,8 @@ def _prompt_sizes(scene_segment, task_name: str) -> tuple:
 
 
 def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execute_steps: int, horizon_s: float,
-                   grasp_heuristic: bool, grasp_threshold_m: float, push_m: float, push_radius_m: float,
+                   grasp_heuristic: bool, grasp_threshold_m: float, grasp_on_touch: bool, push_m: float,
+                   push_radius_m: float,
                    start: str, hand_orientation_cost: float, hand_orientation_follows_object: bool,
                    start_object: str, push_m_by_task: dict | None,
                    grasp_threshold_m_by_task: dict | None, perception: dict, perception_stride_px: int,
@@ -223,7 +226,8 @@ def rollout_config(task, *, obs: str, obs_noise_m: float, execution: str, execut
     try:
         return RolloutConfig(obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
                              horizon_s=horizon_s, grasp_heuristic=grasp_heuristic,
-                             grasp_threshold_m=grasp_threshold_m, push_m=push_m, push_radius_m=push_radius_m,
+                             grasp_threshold_m=grasp_threshold_m, grasp_on_touch=grasp_on_touch, push_m=push_m,
+                             push_radius_m=push_radius_m,
                              perception=perception, perception_stride_px=perception_stride_px,
                              grasp_closure=grasp_closure, closure_reach_m=closure_reach_m,
                              closure_squeeze_m=closure_squeeze_m, closure_release_m=closure_release_m,

@@ -36,9 +36,9 @@ from __future__ import annotations
 
 def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int, seed0: int, episodes: str, obs: str,
            obs_noise_m: float, execution: str, execute_steps: int, horizon_s: float, grasp_heuristic: bool,
-           grasp_threshold_m: float, push_m: float, push_radius_m: float, start: str, hand_orientation_cost: float,
-           hand_orientation_follows_object: bool, start_object: str, push_m_by_task: dict | None,
-           grasp_threshold_m_by_task: dict | None, perception: dict,
+           grasp_threshold_m: float, grasp_on_touch: bool, push_m: float, push_radius_m: float, start: str,
+           hand_orientation_cost: float, hand_orientation_follows_object: bool, start_object: str,
+           push_m_by_task: dict | None, grasp_threshold_m_by_task: dict | None, perception: dict,
            perception_stride_px: int, grasp_closure: str, closure_reach_m: float, closure_squeeze_m: float,
            closure_release_m: float, grip_centring_m: float, contact_radius_m: float, layout: dict, register: str,
            grasp_reference: str, jobs: int):
@@ -63,7 +63,7 @@ def replay(task, augment, out, scene=None, scene_hand=None, *, seeds: int, seed0
         raise ValueError(f"task {name}: replay.seeds must be >= 1, got {seeds}")
     cfg = rollout_config(task, obs=obs, obs_noise_m=obs_noise_m, execution=execution, execute_steps=execute_steps,
                          horizon_s=horizon_s, grasp_heuristic=grasp_heuristic, grasp_threshold_m=grasp_threshold_m,
-                         push_m=push_m, push_radius_m=push_radius_m, start=start,
+                         grasp_on_touch=grasp_on_touch, push_m=push_m, push_radius_m=push_radius_m, start=start,
                          hand_orientation_cost=hand_orientation_cost,
                          hand_orientation_follows_object=hand_orientation_follows_object, start_object=start_object,
                          push_m_by_task=push_m_by_task, grasp_threshold_m_by_task=grasp_threshold_m_by_task,

@@ -91,7 +91,8 @@ class RolloutConfig:
     ``execution``: ``"receding"`` (execute ``execute_steps`` predictions per policy call) or
     ``"ensemble"`` (temporal ensembling, a call every step).  ``grasp_*``: the AINA grasp
     heuristic (:func:`~aina_pipe.robot.grasp.apply_grasp_heuristic`; ``grasp_heuristic=False``
-    turns it off).  ``grasp_closure="object"`` with a ``grasp_prompt`` (a pick and place: the
+    turns it off; ``grasp_on_touch``: a pair engages only while its thumb or finger touches
+    something, :meth:`RobotScene.fingertips_touching`).  ``grasp_closure="object"`` with a ``grasp_prompt`` (a pick and place: the
     prompt picked, the toy) closes the hand on that prompt's observed points instead
     (:class:`~aina_pipe.robot.closure.ObjectClosure` with the ``closure_*`` lengths); ``"threshold"``
     or no ``grasp_prompt``: the heuristic.  ``park_offset_m``: where the human hand proxy waits, relative to the base.
@@ -122,6 +123,7 @@ class RolloutConfig:
     grasp_heuristic: bool = _STAGE.grasp_heuristic
     grasp_threshold_m: float = _STAGE.grasp_threshold_m
     grasp_gain: float = 0.3
+    grasp_on_touch: bool = _STAGE.grasp_on_touch
     grasp_closure: str = _STAGE.grasp_closure
     grasp_prompt: int | None = None
     closure_reach_m: float = _STAGE.closure_reach_m
@@ -338,7 +340,8 @@ class RobotScene:
                  placement: dict | None = None, start_rng: np.random.Generator | None = None):
         import mujoco
 
-        from aina_pipe.robot.model import ACTUATED_JOINTS, PIP_JOINTS, RobotConfig, pip_from_mcp, robot_fragments
+        from aina_pipe.robot.model import (ACTUATED_JOINTS, FINGERTIP_NAMES, PIP_JOINTS, RobotConfig, pip_from_mcp,
+                                           robot_fragments)
         from aina_pipe.sim.scenes import HandProxy, get_scene
 
         self.mj, self.config = mujoco, config
@@ -358,6 +361,7 @@ class RobotScene:
         self.pip_adr = np.array([m.jnt_qposadr[m.joint(j).id] for j in PIP_JOINTS])
         self.mcp_in_q13 = np.arange(7, 11)
         self.actuator_ids = np.array([m.actuator(j).id for j in ACTUATED_JOINTS])
+        self.tip_geoms = np.array([m.geom(f"{n}_tip_geom").id for n in FINGERTIP_NAMES])
         self._pip_from_mcp = pip_from_mcp
         prompts = self.scene.prompts
         self.prompts = tuple(prompts)
@@ -489,6 +493,12 @@ class RobotScene:
 
     def progress(self) -> float:
         return float(self.scene.progress(self.model, self.data))
+
+    def fingertips_touching(self) -> np.ndarray:
+        """(5,) bool, thumb..pinky: that fingertip's distal geom is in contact with anything (the
+        robot's own geoms do not collide with each other: an object, the table)."""
+        touched = self.data.contact.geom.ravel() if self.data.ncon else np.zeros(0, int)
+        return np.isin(self.tip_geoms, touched)
 
     def success(self) -> bool:
         return bool(self.scene.success(self.model, self.data))
@@ -756,7 +766,8 @@ class _EpisodeRun:
         if self.closure is not None:
             target = self.closure(target, obj[self.point_prompt == cfg.grasp_prompt])
         elif cfg.grasp_heuristic:
-            target = apply_grasp_heuristic(target, threshold_m=cfg.grasp_threshold_m, gain=cfg.grasp_gain)
+            target = apply_grasp_heuristic(target, threshold_m=cfg.grasp_threshold_m, gain=cfg.grasp_gain,
+                                           touching=self.sim.fingertips_touching() if cfg.grasp_on_touch else None)
         weights = None
         if cfg.ik_weighting == "contact":
             weights = contact_weights(predicted, obj[np.isfinite(obj).all(axis=1)], radius_m=cfg.contact_radius_m,

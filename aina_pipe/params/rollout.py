@@ -40,6 +40,9 @@ class RolloutParams(StageParams):
     grasp_heuristic: bool = param(True)  # thumb within grasp_threshold_m of a finger: pull those fingertips
     # together
     grasp_threshold_m: float = param(0.05, gt=0)  # m
+    grasp_on_touch: bool = param(False)  # the heuristic pulls a pair together only while its thumb or finger
+    # touches something (the Ability Hand's fingertip sensors); in free air the hand keeps the shape the policy
+    # plans, which a policy observing its own fingertips would otherwise copy as it closes (docs/closed-loop.md)
     push_m: float = param(0.02, ge=0)  # fingertips within push_radius_m of the object pushed this far along
     # their motion (aina_pipe.robot.contact; 0 = off; docs/closed-loop.md)
     push_radius_m: float = param(0.03, gt=0)  # m

@@ -19,13 +19,17 @@ def grasp_engaged(F, threshold_m: float = 0.05) -> np.ndarray:
     return np.linalg.norm(F[..., 1:, :] - F[..., :1, :], axis=-1) < threshold_m
 
 
-def apply_grasp_heuristic(F, *, threshold_m: float = 0.05, gain: float = 0.3) -> np.ndarray:
+def apply_grasp_heuristic(F, *, threshold_m: float = 0.05, gain: float = 0.3, touching=None) -> np.ndarray:
     """``F`` (..., 5, 3) with engaged fingertips moved ``gain`` (0..1) of the way to their
-    centroid (a new array; ``F`` is unchanged)."""
+    centroid (a new array; ``F`` is unchanged). ``touching`` ((..., 5) bool, thumb..pinky; None:
+    not used): a finger engages only while it or the thumb touches something."""
     if not 0.0 <= gain <= 1.0:
         raise ValueError(f"gain must be in [0, 1], got {gain}")
     F = _check(F)
     engaged = grasp_engaged(F, threshold_m)
+    if touching is not None:
+        touching = np.asarray(touching, bool)
+        engaged = engaged & (touching[..., 1:] | touching[..., :1])
     members = np.concatenate([engaged.any(axis=-1, keepdims=True), engaged], axis=-1)  # (..., 5)
     w = members[..., None].astype(float)
     count = np.maximum(w.sum(axis=-2, keepdims=True), 1.0)

@@ -215,6 +215,23 @@ def test_oracle_observes_what_the_in_scene_cameras_see():
         RolloutConfig(hand_orientation_cost=0.05)
 
 
+def test_fingertips_touching_sees_an_object_on_the_thumb():
+    """In free air no fingertip touches anything; the toy put on the thumb's tip touches the thumb only."""
+    import mujoco
+
+    from aina_pipe.evaluation.rollout import RobotScene, episode_rngs
+
+    sim = RobotScene("toy", episode_rngs("toy", 0)["scene"], RolloutConfig(n_points=100))
+    assert not sim.fingertips_touching().any()
+    thumb = sim.data.geom_xpos[sim.tip_geoms[0]]
+    toy_joint = next(j for j in range(sim.model.njnt) if sim.model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE)
+    adr = sim.model.jnt_qposadr[toy_joint]
+    sim.data.qpos[adr:adr + 3] = thumb + np.array([0.0, 0.0, 0.03])  # the toy's centre 3 cm over the thumb tip
+    mujoco.mj_forward(sim.model, sim.data)
+    touching = sim.fingertips_touching()
+    assert touching[0] and not touching[1:].any()
+
+
 def test_hand_orientation_prior_turns_with_the_observed_object():
     """The prior demonstrated on one placement is turned by the yaw between the demo's anchor points
     and the ones observed now: a toaster turned by 0.4 rad turns the prior by 0.4 rad (±2°); too few

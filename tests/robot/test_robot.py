@@ -369,6 +369,19 @@ def test_grasp_heuristic_leaves_open_hands_and_respects_parameters():
     assert np.allclose(out[0, 0], out[0, 1]) and np.array_equal(out[1], batch[1])
 
 
+def test_grasp_heuristic_on_touch_engages_only_touching_pairs():
+    F = _hand(0.04)
+    none, thumb, index, middle = (np.eye(5, dtype=bool)[k] if k is not None else np.zeros(5, bool)
+                                  for k in (None, 0, 1, 2))
+    assert np.array_equal(apply_grasp_heuristic(F, touching=none), F)  # in free air: the shape as planned
+    squeezed = apply_grasp_heuristic(F)
+    assert np.allclose(apply_grasp_heuristic(F, touching=thumb), squeezed)
+    assert np.allclose(apply_grasp_heuristic(F, touching=index), squeezed)
+    assert np.array_equal(apply_grasp_heuristic(F, touching=middle), F)  # the middle finger is not in the pair
+    batch = apply_grasp_heuristic(np.stack([F, F]), touching=np.stack([none, thumb]))
+    assert np.array_equal(batch[0], F) and np.allclose(batch[1], squeezed)
+
+
 @pytest.mark.parametrize("F, kw, match", [
     (np.zeros((4, 3)), {}, "shape"),
     (np.full((5, 3), np.nan), {}, "non-finite"),
