@@ -92,8 +92,8 @@ class RolloutConfig:
     ``"ensemble"`` (temporal ensembling, a call every step).  ``grasp_*``: the AINA grasp
     heuristic (:func:`~aina_pipe.robot.grasp.apply_grasp_heuristic`; ``grasp_heuristic=False``
     turns it off; ``grasp_on_touch``: a pair engages only while its thumb or finger touches
-    something, :meth:`RobotScene.fingertips_touching`).  ``grasp_closure="object"`` with a ``grasp_prompt`` (a pick and place: the
-    prompt picked, the toy) closes the hand on that prompt's observed points instead
+    something, :meth:`RobotScene.fingertips_touching`).  ``grasp_closure="object"`` with a
+    ``grasp_prompt`` (a pick and place: the prompt picked, the toy) closes the hand on that prompt's observed points instead
     (:class:`~aina_pipe.robot.closure.ObjectClosure` with the ``closure_*`` lengths); ``"threshold"``
     or no ``grasp_prompt``: the heuristic.  ``park_offset_m``: where the human hand proxy waits, relative to the base.
     ``ik_weighting``: ``"uniform"`` (every fingertip's IK position cost 1) or ``"contact"``
@@ -495,8 +495,8 @@ class RobotScene:
         return float(self.scene.progress(self.model, self.data))
 
     def fingertips_touching(self) -> np.ndarray:
-        """(5,) bool, thumb..pinky: that fingertip's distal geom is in contact with anything (the
-        robot's own geoms do not collide with each other: an object, the table)."""
+        """(5,) bool, thumb..pinky: that fingertip's distal geom is in contact with anything — an
+        object or the table, since the robot's geoms do not collide with one another."""
         touched = self.data.contact.geom.ravel() if self.data.ncon else np.zeros(0, int)
         return np.isin(self.tip_geoms, touched)
 
