@@ -277,6 +277,8 @@ def cmd_params(args) -> int:
         value = json.dumps(r["value"], default=str)
         if r["value"] != r["default"]:
             value += f"  (default {json.dumps(r['default'], default=str)})"
+        if not r["keyed"]:
+            value += "  (not keyed)"
         table.add_row(r["name"], r["type"], value, r["doc"])
     _console().print(table)
     return 0

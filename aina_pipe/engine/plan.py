@@ -114,6 +114,7 @@ class Planner:
         self.code = CodeFingerprinter(self.project_root, store.layout.memo / "code.json")
         self.sources = SourceHasher(store.layout.memo / "sources.json")
         self._code_cache: dict[str, dict] = {}
+        self._unkeyed: dict[str, frozenset[str]] = {}
 
     def code_record(self, spec: StageSpec) -> dict:
         if spec.name not in self._code_cache:
@@ -122,6 +123,14 @@ class Planner:
                 "versions": {d: package_version(d, self.project_root) for d in sorted(spec.versions)},
             }
         return self._code_cache[spec.name]
+
+    def keyed_params(self, spec: StageSpec) -> dict:
+        """The params that enter the key: all but those the params class declares ``keyed=False``."""
+        if spec.name not in self._unkeyed:
+            from aina_pipe.params.base import load_class
+
+            self._unkeyed[spec.name] = frozenset(load_class(spec.params_class).unkeyed() if spec.params_class else ())
+        return {k: v for k, v in spec.params.items() if k not in self._unkeyed[spec.name]}
 
     def plan(self, nodes: list[Node]) -> dict[Node, PlannedNode]:
         """Plan `nodes` (topologically ordered, closed under dependencies)."""
@@ -154,8 +163,8 @@ class Planner:
         try:
             args = self.code.function_args(spec.module, spec.function)
             record = {"stage": spec.name, "fn": spec.fn, "code": self.code_record(spec),
-                      "params": canonical(spec.params), "inputs": input_keys}
-        except (LookupError, SyntaxError, OSError) as exc:
+                      "params": canonical(self.keyed_params(spec)), "inputs": input_keys}
+        except (LookupError, SyntaxError, OSError, ValueError) as exc:
             return PlannedNode(node, None, None, error=f"stage {spec.name}: {exc}", deps=deps)
         accepted = set(args) - {"**"}
         unknown = [k for k in [*spec.params, *inputs] if k not in accepted] if "**" not in args else []

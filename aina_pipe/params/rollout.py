@@ -73,7 +73,8 @@ class RolloutParams(StageParams):
     # parameters}; pipeline.yaml links them to the stages', so the robot perceives as the dataset does
     perception_stride_px: int = param(2, ge=1)  # obs=perception: the plane fit and clusters from every
     # stride-th pixel (the segment stage: every pixel; 4x faster)
-    jobs: int = param(2, ge=1)  # episodes in parallel processes (results do not depend on it)
+    jobs: int = param(2, ge=1, keyed=False)  # episodes in parallel processes (results do not depend on it: not
+    # in the cache key)
 
     def check(self) -> None:
         missing = [k for k in PERCEPTION_STAGES if k not in self.perception]

@@ -154,3 +154,26 @@ def test_the_compose_memo_follows_the_params_classes(tmp_path, monkeypatch):
 
     files = config._params_sources(REPO)
     assert Path(REPO / "aina_pipe" / "params" / "segment.py") in files
+
+
+def test_an_unkeyed_param_stays_out_of_the_key(toy):
+    """`param(..., keyed=False)` (how a stage runs, e.g. evaluate.jobs): changing it reuses the entries;
+    changing a keyed param of the same class recomputes."""
+    (toy.root / "toystages" / "smooth_params.py").write_text(
+        "from dataclasses import dataclass\n"
+        "from aina_pipe.params.base import StageParams, param\n\n\n"
+        "@dataclass(frozen=True)\n"
+        "class SmoothParams(StageParams):\n"
+        "    stage = 'smooth'\n\n"
+        "    window: int = param(3, ge=1)  # frames\n"
+        "    fail_items: list = param([])  # recordings that fail\n"
+        "    sleep_s: float = param(0.0, ge=0, keyed=False)  # pause per frame, s\n")
+    toy.edit("pipeline.yaml", "  - data_registry@task: demo\n", "  - data_registry@task: demo\n  - stage_params\n")
+    toy.edit("pipeline.yaml", "    inputs: [ingest]\n    params:\n      window: 3\n      fail_items: []\n      sleep_s: 0.0\n",
+             "    inputs: [ingest]\n    params_class: toystages.smooth_params:SmoothParams\n")
+    first = toy.run_json("smooth")
+    assert {s for s, _ in toy.executed(first)} == {"ingest", "smooth"}
+    assert toy.executed(toy.run_json("smooth", "smooth.sleep_s=0.001")) == set()
+    assert {s for s, _ in toy.executed(toy.run_json("smooth", "smooth.window=5"))} == {"smooth"}
+    assert EvaluateParams.unkeyed() == ReplayParams.unkeyed() == ("jobs",)
+    assert TrackParams.unkeyed() == ()
