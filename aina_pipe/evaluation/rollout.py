@@ -98,7 +98,7 @@ class RolloutConfig:
     or no ``grasp_prompt``: the heuristic.  ``park_offset_m``: where the human hand proxy waits, relative to the base.
     ``ik_weighting``: ``"uniform"`` (every fingertip's IK position cost 1) or ``"contact"``
     (:func:`contact_weights` each step, from the step's predicted fingertips, before the grasp
-    heuristic, and the observed object points: the fingers within ``contact_radius_m`` of the
+    heuristic, and the observed object points: the fingers within ``ik_contact_radius_m`` of the
     object weigh 1 and the rest ``far_weight``; the thumb counts as a contact finger only with
     ``contact_thumb``).  ``hand_orientation_cost`` > 0: the IK also pulls the hand base towards
     ``hand_orientation`` (3x3 nested tuple, base frame; e.g. the in-scene demo's retargeted hand at
@@ -151,7 +151,7 @@ class RolloutConfig:
     hand_orientation_reference: tuple | None = None
     anchor_prompt: int = 0
     start_prompt: int | None = None
-    contact_radius_m: float = 0.04
+    ik_contact_radius_m: float = 0.04
     far_weight: float = 0.05
     contact_thumb: bool = False
     perception_reference: tuple | None = None
@@ -179,9 +179,9 @@ class RolloutConfig:
         if self.hand_orientation_reference is not None and np.shape(self.hand_orientation_reference)[1:] != (3,):
             raise ValueError(f"hand_orientation_reference must be (M, 3) points, got shape "
                              f"{np.shape(self.hand_orientation_reference)}")
-        if not (self.contact_radius_m > 0 and 0 < self.far_weight <= 1):
-            raise ValueError(f"contact_radius_m must be > 0 and far_weight in (0, 1], got "
-                             f"{self.contact_radius_m}, {self.far_weight}")
+        if not (self.ik_contact_radius_m > 0 and 0 < self.far_weight <= 1):
+            raise ValueError(f"ik_contact_radius_m must be > 0 and far_weight in (0, 1], got "
+                             f"{self.ik_contact_radius_m}, {self.far_weight}")
         if not (self.push_m >= 0 and self.push_radius_m > 0 and self.push_window_s > 0):
             raise ValueError(f"push_m must be >= 0, push_radius_m and push_window_s > 0, got "
                              f"{self.push_m}, {self.push_radius_m}, {self.push_window_s}")
@@ -536,8 +536,8 @@ class _Executor:
         return np.tensordot(w / w.sum(), np.stack(rows), axes=1)
 
 
-def contact_weights(F, object_points, *, radius_m: float = 0.04, far_weight: float = 0.05,
-                    thumb: bool = False) -> np.ndarray:
+def contact_weights(F, object_points, *, radius_m: float = RolloutConfig.ik_contact_radius_m,
+                    far_weight: float = RolloutConfig.far_weight, thumb: bool = False) -> np.ndarray:
     """Per-fingertip IK weights (5,) for fingertips ``F`` (5, 3) and object points (N, 3), same
     frame, m: 1 for the fingers (index..pinky, and the thumb if ``thumb``) within ``radius_m``
     of some object point, ``far_weight`` for the others and the thumb; all 1 if no such finger
@@ -770,7 +770,7 @@ class _EpisodeRun:
                                            touching=self.sim.fingertips_touching() if cfg.grasp_on_touch else None)
         weights = None
         if cfg.ik_weighting == "contact":
-            weights = contact_weights(predicted, obj[np.isfinite(obj).all(axis=1)], radius_m=cfg.contact_radius_m,
+            weights = contact_weights(predicted, obj[np.isfinite(obj).all(axis=1)], radius_m=cfg.ik_contact_radius_m,
                                       far_weight=cfg.far_weight, thumb=cfg.contact_thumb)
         return target, weights
 
