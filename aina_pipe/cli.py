@@ -277,7 +277,7 @@ def cmd_params(args) -> int:
         value = json.dumps(r["value"], default=str)
         if r["value"] != r["default"]:
             value += f"  (default {json.dumps(r['default'], default=str)})"
-        if not r["keyed"]:
+        if r["name"] in getattr(classes[stage], "unkeyed", ()):
             value += "  (not keyed)"
         table.add_row(r["name"], r["type"], value, r["doc"])
     _console().print(table)

@@ -106,6 +106,23 @@ class PlannedNode:
     params: dict = field(default_factory=dict)  # as the stage receives them (typed like its defaults)
 
 
+def unkeyed_params(params_class: str | None) -> frozenset[str]:
+    """The fields a params class (``module:Class``) names in its ``unkeyed`` tuple (none without a
+    class); a name that is not a field is an error."""
+    if not params_class:
+        return frozenset()
+    from dataclasses import fields
+
+    from aina_pipe.params.base import load_class
+
+    cls = load_class(params_class)
+    names = frozenset(getattr(cls, "unkeyed", ()))
+    unknown = sorted(names - {f.name for f in fields(cls)})
+    if unknown:
+        raise ValueError(f"{params_class}.unkeyed names {unknown}, which are not its fields")
+    return names
+
+
 class Planner:
     def __init__(self, pipeline: Pipeline, store: Store, project_root: Path):
         self.pipeline = pipeline
@@ -125,11 +142,9 @@ class Planner:
         return self._code_cache[spec.name]
 
     def keyed_params(self, spec: StageSpec) -> dict:
-        """The params that enter the key: all but those the params class declares ``keyed=False``."""
+        """The params that enter the key: all but those its params class names ``unkeyed``."""
         if spec.name not in self._unkeyed:
-            from aina_pipe.params.base import load_class
-
-            self._unkeyed[spec.name] = frozenset(load_class(spec.params_class).unkeyed() if spec.params_class else ())
+            self._unkeyed[spec.name] = unkeyed_params(spec.params_class)
         return {k: v for k, v in spec.params.items() if k not in self._unkeyed[spec.name]}
 
     def plan(self, nodes: list[Node]) -> dict[Node, PlannedNode]:

@@ -25,13 +25,12 @@ class ParamError(ValueError):
     """A stage parameter of the wrong type or value: one line naming ``<stage>.<param>``."""
 
 
-def param(default, *, choices=None, ge=None, gt=None, le=None, lt=None, each_ge=None, keyed=True):
+def param(default, *, choices=None, ge=None, gt=None, le=None, lt=None, each_ge=None):
     """A parameter field: ``default`` (lists and dicts are copied per instance), the values it may
     take (``choices``), bounds (``ge`` >=, ``gt`` >, ``le`` <=, ``lt`` <) and, for a list, a lower
-    bound on each element (``each_ge``). ``keyed=False``: how the stage runs, not what it computes
-    (e.g. worker processes), so the value stays out of the entry's cache key."""
+    bound on each element (``each_ge``)."""
     meta = {"choices": tuple(choices) if choices is not None else None,
-            "ge": ge, "gt": gt, "le": le, "lt": lt, "each_ge": each_ge, "keyed": keyed}
+            "ge": ge, "gt": gt, "le": le, "lt": lt, "each_ge": each_ge}
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda d=default: copy.deepcopy(d), metadata=meta)
     return field(default=default, metadata=meta)
@@ -39,7 +38,10 @@ def param(default, *, choices=None, ge=None, gt=None, le=None, lt=None, each_ge=
 
 @dataclass(frozen=True)
 class StageParams:
-    """One stage's parameters; subclasses set ``stage`` and declare fields with :func:`param`."""
+    """One stage's parameters; subclasses set ``stage`` and declare fields with :func:`param`.
+    A subclass's ``unkeyed`` (a tuple of field names, class attribute) names the parameters that
+    change how the stage runs, not what it computes (e.g. worker processes): the planner leaves
+    them out of the stage's cache keys."""
 
     stage: ClassVar[str] = ""
 
@@ -72,11 +74,6 @@ class StageParams:
     @classmethod
     def defaults(cls) -> dict:
         return cls().to_dict()
-
-    @classmethod
-    def unkeyed(cls) -> tuple[str, ...]:
-        """The parameters declared ``keyed=False``: left out of the stage's cache keys."""
-        return tuple(f.name for f in fields(cls) if not f.metadata.get("keyed", True))
 
 
 def _load(path: str, what: str):
@@ -215,12 +212,10 @@ def _comments(source: str, names: set[str]) -> dict[str, str]:
 
 
 def describe(cls: type[StageParams], values: dict | None = None) -> list[dict]:
-    """[{name, type, default, value, keyed, doc}] of a stage's parameters (``value``: the composed
-    one; ``keyed``: whether it enters the cache key)."""
+    """[{name, type, default, value, doc}] of a stage's parameters (``value``: the composed one)."""
     hints, docs, defaults = typing.get_type_hints(cls), field_docs(cls), cls.defaults()
     return [{"name": f.name, "type": _type_name(hints[f.name]), "default": defaults[f.name],
-             "value": (values or {}).get(f.name, defaults[f.name]), "keyed": f.metadata.get("keyed", True),
-             "doc": docs.get(f.name, "")}
+             "value": (values or {}).get(f.name, defaults[f.name]), "doc": docs.get(f.name, "")}
             for f in fields(cls)]
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 from aina_pipe.params.base import ParamError, StageParams, checked_layout, param
 from aina_pipe.params.retarget import RetargetParams
@@ -23,6 +24,7 @@ def perception_defaults() -> dict:
 
 @dataclass(frozen=True)
 class RolloutParams(StageParams):
+    unkeyed: ClassVar[tuple[str, ...]] = ("jobs",)  # out of the cache key (StageParams)
     seed0: int = param(100_000, ge=0)  # episode seeds seed0 .. seed0 + episodes - 1 (the same for every policy
     # compared)
     start: str = param("demo", choices=("demo", "above_table"))  # demo: the hand where a training demo's was
@@ -73,8 +75,8 @@ class RolloutParams(StageParams):
     # parameters}; pipeline.yaml links them to the stages', so the robot perceives as the dataset does
     perception_stride_px: int = param(2, ge=1)  # obs=perception: the plane fit and clusters from every
     # stride-th pixel (the segment stage: every pixel; 4x faster)
-    jobs: int = param(2, ge=1, keyed=False)  # episodes in parallel processes (results do not depend on it: not
-    # in the cache key)
+    jobs: int = param(2, ge=1)  # episodes in parallel processes (results do not depend on it: not in the cache
+    # key)
 
     def check(self) -> None:
         missing = [k for k in PERCEPTION_STAGES if k not in self.perception]

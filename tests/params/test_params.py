@@ -12,6 +12,7 @@ from conftest import REPO, repo_project, stage_params
 
 from aina_pipe import cli
 from aina_pipe.engine.config import ConfigError, compose_config
+from aina_pipe.engine.plan import unkeyed_params
 from aina_pipe.params import ParamError, field_docs, load_class
 from aina_pipe.params.rollout import EvaluateParams, ReplayParams
 from aina_pipe.params.segment import SegmentParams
@@ -157,17 +158,19 @@ def test_the_compose_memo_follows_the_params_classes(tmp_path, monkeypatch):
 
 
 def test_an_unkeyed_param_stays_out_of_the_key(toy):
-    """`param(..., keyed=False)` (how a stage runs, e.g. evaluate.jobs): changing it reuses the entries;
-    changing a keyed param of the same class recomputes."""
+    """A params class's `unkeyed` (how a stage runs, e.g. evaluate.jobs): changing one reuses the
+    entries; changing a keyed param of the same class recomputes."""
     (toy.root / "toystages" / "smooth_params.py").write_text(
         "from dataclasses import dataclass\n"
+        "from typing import ClassVar\n"
         "from aina_pipe.params.base import StageParams, param\n\n\n"
         "@dataclass(frozen=True)\n"
         "class SmoothParams(StageParams):\n"
-        "    stage = 'smooth'\n\n"
+        "    stage = 'smooth'\n"
+        "    unkeyed: ClassVar[tuple] = ('sleep_s',)\n\n"
         "    window: int = param(3, ge=1)  # frames\n"
         "    fail_items: list = param([])  # recordings that fail\n"
-        "    sleep_s: float = param(0.0, ge=0, keyed=False)  # pause per frame, s\n")
+        "    sleep_s: float = param(0.0, ge=0)  # pause per frame, s\n")
     toy.edit("pipeline.yaml", "  - data_registry@task: demo\n", "  - data_registry@task: demo\n  - stage_params\n")
     toy.edit("pipeline.yaml", "    inputs: [ingest]\n    params:\n      window: 3\n      fail_items: []\n      sleep_s: 0.0\n",
              "    inputs: [ingest]\n    params_class: toystages.smooth_params:SmoothParams\n")
@@ -175,5 +178,9 @@ def test_an_unkeyed_param_stays_out_of_the_key(toy):
     assert {s for s, _ in toy.executed(first)} == {"ingest", "smooth"}
     assert toy.executed(toy.run_json("smooth", "smooth.sleep_s=0.001")) == set()
     assert {s for s, _ in toy.executed(toy.run_json("smooth", "smooth.window=5"))} == {"smooth"}
-    assert EvaluateParams.unkeyed() == ReplayParams.unkeyed() == ("jobs",)
-    assert TrackParams.unkeyed() == ()
+    assert unkeyed_params("aina_pipe.params.rollout:EvaluateParams") == {"jobs"} == \
+        unkeyed_params("aina_pipe.params.rollout:ReplayParams")
+    assert unkeyed_params("aina_pipe.params.track:TrackParams") == set()
+    toy.edit("toystages/smooth_params.py", "('sleep_s',)", "('sleep',)")
+    proc = toy.aina("run", "smooth", check=False)
+    assert proc.returncode != 0 and "unkeyed names ['sleep']" in proc.stdout + proc.stderr
