@@ -23,7 +23,8 @@ retargeting moved it; a mapped finger moves by the others' average misfit only).
 from __future__ import annotations
 
 def retarget(recording, task, unproject, out, *, contact_style: dict | None, pitch_offset_deg: dict | None,
-             contact_radius_m: float, min_contact_frames: int, fill_palm: tuple | list):
+             contact_radius_m: float, min_contact_frames: int, hook_fingers: list, hook_fingers_if_contact: list,
+             fill_palm: tuple | list):
     import numpy as np
 
     from aina_pipe.robot.model import FINGERTIP_NAMES as FINGERS
@@ -53,7 +54,8 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None, pit
     distances = finger_distances(F_ok, O, V)
     contacts = distances <= contact_radius_m
     fingers = contact_fingers(contacts, min_contact_frames, distances)
-    cmap = contact_map(style, fingers, F_ok, contacts.any(axis=1) & ok)
+    cmap = contact_map(style, fingers, F_ok, contacts.any(axis=1) & ok, hook_fingers=hook_fingers,
+                       hook_fingers_if_contact=hook_fingers_if_contact)
     T_wrist = wrist_frames(np.where(ok[:, None, None], L, np.nan))
     tucked = tucked_fingers(style, cmap)
     R, T_hand, q_hand, valid = retarget_fingertips(F_ok, T_wrist, cmap, pitch_offset=np.radians(pitch_deg),

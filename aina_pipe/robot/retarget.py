@@ -25,10 +25,16 @@ person used: the index is the hand's outermost finger on the thumb side, so the 
 hand stays clear of the object the lever sticks out of) and tucks every other finger
 (:func:`tucked_fingers`: fingers curled, thumb into the palm — a pointing hand), since a
 free finger placed where the person's was meets the object before the press is down (the
-thumb's phalanx on the toaster's top, measured).  ``"hook"`` maps each contact finger onto itself
-and tucks the others: the robot's pinky, placed where the person's curled one was, landed on top
-of the drawer's handle bar and held the hook above it (the in-scene demo's training episode
-replayed on 0 of 10 placements with them free, 10 of 10 with thumb and pinky tucked).
+thumb's phalanx on the toaster's top, measured).  ``"hook"`` hooks with the robot's index and
+middle, and its ring where the person's ring is a contact finger, each onto the person's same
+finger, and tucks the thumb and pinky (the retarget stage's ``hook_fingers``, ``hook_fingers_if_contact``): the robot's pinky, placed where the
+person's curled one was, landed on top of the drawer's handle bar and held the hook above it (the
+in-scene demo's training episode replayed on 0 of 10 placements with them free, 10 of 10 with
+thumb and pinky tucked); and the contact test, run on the glasses' view of the handle, is no
+guide to which fingers hook: on the drawer's 50 simulated wild demos (whose person hooks with the
+index and middle, or those and the ring) it names the thumb on 24, the pinky on 5, and misses the
+index or the middle on 19.  ``"hook_contact"`` maps each contact finger onto itself and tucks the
+others.
 
 Frames: any one right-handed frame with z up (world or robot base), metres, radians; fingers
 in Aria's order thumb, index, middle, ring, pinky (0–4); the wrist frame is Aria's / the
@@ -46,7 +52,7 @@ from aina_pipe.params.retarget import RetargetParams as _RETARGET  # what counts
 
 # robot hand axes in the human wrist frame (columns): x = -radial, y (palm normal) = -dorsal, z = distal
 R_WRIST_HAND = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-CONTACT_STYLES = ("fingers", "press", "hook")
+CONTACT_STYLES = ("fingers", "press", "hook", "hook_contact")
 
 
 @dataclass(frozen=True)
@@ -218,17 +224,31 @@ def contact_fingers(contacts, min_frames: int = 3, distances=None) -> tuple[int,
     return tuple(sorted(int(i) for i in order[:cut]))
 
 
-def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_frames=None) -> dict[int, int]:
+def finger_indices(names) -> tuple[int, ...]:
+    """Finger names (thumb .. pinky) as indices 0-4."""
+    from aina_pipe.robot.model import FINGERTIP_NAMES
+
+    return tuple(FINGERTIP_NAMES.index(n) for n in names)
+
+
+def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_frames=None, *,
+                hook_fingers=tuple(_RETARGET().hook_fingers),
+                hook_fingers_if_contact=tuple(_RETARGET().hook_fingers_if_contact)) -> dict[int, int]:
     """{robot finger: human finger} for a contact ``style`` (see the module docstring).
-    ``"fingers"`` / ``"hook"``: each contact finger onto itself (every finger if none touched).  ``"press"``:
+    ``"fingers"`` / ``"hook_contact"``: each contact finger onto itself (every finger if none touched).
+    ``"hook"``: ``hook_fingers``, and those of ``hook_fingers_if_contact`` among ``fingers`` (names),
+    each onto itself.  ``"press"``:
     the robot's index onto the person's lowest finger (index..pinky, min mean z) over the
     ``contact_frames`` (T,) bool — whatever the contact test found (tracked clouds are noisy: a
     thumb resting near the object can be the only finger "in contact") — or over every frame
     when there is none; needs ``fingertips`` (T, 5, 3)."""
     if style not in CONTACT_STYLES:
         raise ValueError(f"contact style must be one of {CONTACT_STYLES}, got {style!r}")
-    if style in ("fingers", "hook"):
+    if style in ("fingers", "hook_contact"):
         return {i: i for i in (fingers or range(5))}
+    if style == "hook":
+        extra = set(finger_indices(hook_fingers_if_contact)) & set(fingers or ())
+        return {i: i for i in sorted({*finger_indices(hook_fingers), *extra})}
     F = np.asarray(fingertips, float)[:, 1:]
     sel = np.asarray(contact_frames, bool) if contact_frames is not None else np.zeros(len(F), bool)
     if not (sel & np.isfinite(F).all(axis=(1, 2))).any():
@@ -266,11 +286,11 @@ def press_point(fingertips, object_points, object_visible, *, radius_m: float = 
 
 
 def tucked_fingers(style: str, cmap: dict[int, int]) -> tuple[int, ...]:
-    """Robot fingers (0 = thumb .. 4) a contact ``style`` holds tucked: for ``"press"`` and ``"hook"``
+    """Robot fingers (0 = thumb .. 4) a contact ``style`` holds tucked: for ``"press"`` and the hooks
     every finger the contact map does not place, none for ``"fingers"`` (grasps use the whole hand)."""
     if style not in CONTACT_STYLES:
         raise ValueError(f"contact style must be one of {CONTACT_STYLES}, got {style!r}")
-    return tuple(i for i in range(5) if i not in cmap) if style in ("press", "hook") else ()
+    return tuple(i for i in range(5) if i not in cmap) if style in ("press", "hook", "hook_contact") else ()
 
 
 def tucked_joints() -> tuple[float, float, float]:

@@ -73,6 +73,7 @@ def test_composing_fills_every_param_from_the_class_and_links_the_closed_loop_pe
     ("track.backend=raft", "track.backend='raft': must be one of 'lk', 'cotracker'"),
     ("disparity.max_depth_m=0.1", "disparity.max_depth_m=0.1: must be > min_depth_m (0.25)"),
     ("replay.seeds=0", "replay.seeds=0: must be >= 1"),
+    ("retarget.hook_fingers=[index,wrist]", "retarget.hook_fingers=['index', 'wrist']: ['wrist'] not among thumb,"),
     ("segment.grow=3", "unknown parameter segment.grow (its params: backend,"),
     ("+segment.grow=3", "unknown parameter segment.grow (its params: backend,"),
 ])
