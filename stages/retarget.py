@@ -4,7 +4,7 @@ From the unprojected hand landmarks: wrist poses (aina_pipe.robot.retarget.wrist
 fingers that touch the object (fingertips within ``contact_radius_m`` of visible object points on
 ``min_contact_frames`` frames; when none does, those nearer than the widest gap between the fingers'
 closest approaches: a drawer's handle is hidden from the in-scene cameras), the task's contact
-style and robot-hand pitch offset (per task name: aina_pipe.robot.retarget.TASK_HAND, measured;
+style (a ``hook`` hooks with ``hook_fingers``) and robot-hand pitch offset (per task name: aina_pipe.robot.retarget.TASK_HAND, measured;
 ``contact_style`` / ``pitch_offset_deg`` {task: value} override it, e.g.
 ``+retarget.pitch_offset_deg.toaster=45``), then per frame the robot hand pose and joints whose
 fingertips the robot can reach exactly (aina_pipe.robot.retarget.retarget_fingertips).  The
@@ -23,8 +23,7 @@ retargeting moved it; a mapped finger moves by the others' average misfit only).
 from __future__ import annotations
 
 def retarget(recording, task, unproject, out, *, contact_style: dict | None, pitch_offset_deg: dict | None,
-             contact_radius_m: float, min_contact_frames: int, hook_fingers: list, hook_fingers_if_contact: list,
-             fill_palm: tuple | list):
+             contact_radius_m: float, min_contact_frames: int, hook_fingers: list, fill_palm: tuple | list):
     import numpy as np
 
     from aina_pipe.robot.model import FINGERTIP_NAMES as FINGERS
@@ -54,8 +53,7 @@ def retarget(recording, task, unproject, out, *, contact_style: dict | None, pit
     distances = finger_distances(F_ok, O, V)
     contacts = distances <= contact_radius_m
     fingers = contact_fingers(contacts, min_contact_frames, distances)
-    cmap = contact_map(style, fingers, F_ok, contacts.any(axis=1) & ok, hook_fingers=hook_fingers,
-                       hook_fingers_if_contact=hook_fingers_if_contact)
+    cmap = contact_map(style, fingers, F_ok, contacts.any(axis=1) & ok, hook_fingers=hook_fingers)
     T_wrist = wrist_frames(np.where(ok[:, None, None], L, np.nan))
     tucked = tucked_fingers(style, cmap)
     R, T_hand, q_hand, valid = retarget_fingertips(F_ok, T_wrist, cmap, pitch_offset=np.radians(pitch_deg),

@@ -16,9 +16,9 @@ class RetargetParams(StageParams):
     # +retarget.pitch_offset_deg.toaster=45
     contact_radius_m: float = param(0.03, gt=0)  # fingertip-to-object distance that counts as contact
     min_contact_frames: int = param(3, ge=1)  # contact must last this long
-    hook_fingers: list[str] = param(["index", "middle"])  # contact style hook (the drawer): the robot fingers that
-    # hook, each placed where the person's same finger is, whatever the contact test finds; the rest tucked
-    hook_fingers_if_contact: list[str] = param(["ring"])  # hook: and these where the person's is a contact finger
+    hook_fingers: list[str] = param(["index", "middle", "ring"])  # contact style hook (the drawer): the robot
+    # fingers that hook, each placed where the person's same finger is, whatever the contact test finds; the rest
+    # tucked (docs/closed-loop.md)
     fill_palm: list[str] = param(["toy"])  # tasks whose frames missing one palm landmark take it from the rigid
     # palm of the nearest complete frame (the toy's in-scene index MCP is lost over the bowl: no release) | []
 
@@ -30,9 +30,9 @@ class RetargetParams(StageParams):
             raise ParamError(f"retarget.contact_style={bad!r}: each style must be one of {', '.join(CONTACT_STYLES)}")
         from aina_pipe.robot.model import FINGERTIP_NAMES
 
-        for name in ("hook_fingers", "hook_fingers_if_contact"):
-            unknown = [f for f in getattr(self, name) if f not in FINGERTIP_NAMES]
-            if unknown:
-                raise ParamError(f"retarget.{name}={getattr(self, name)!r}: {unknown} not among {', '.join(FINGERTIP_NAMES)}")
+        unknown = [f for f in self.hook_fingers if f not in FINGERTIP_NAMES]
+        if unknown:
+            raise ParamError(f"retarget.hook_fingers={self.hook_fingers!r}: {unknown} not among "
+                             f"{', '.join(FINGERTIP_NAMES)}")
         if not self.hook_fingers:
             raise ParamError("retarget.hook_fingers=[]: a hook needs at least one finger")

@@ -25,9 +25,9 @@ person used: the index is the hand's outermost finger on the thumb side, so the 
 hand stays clear of the object the lever sticks out of) and tucks every other finger
 (:func:`tucked_fingers`: fingers curled, thumb into the palm — a pointing hand), since a
 free finger placed where the person's was meets the object before the press is down (the
-thumb's phalanx on the toaster's top, measured).  ``"hook"`` hooks with the robot's index and
-middle, and its ring where the person's ring is a contact finger, each onto the person's same
-finger, and tucks the thumb and pinky (the retarget stage's ``hook_fingers``, ``hook_fingers_if_contact``): the robot's pinky, placed where the
+thumb's phalanx on the toaster's top, measured).  ``"hook"`` hooks with the robot's index,
+middle and ring, each onto the person's same finger, and tucks the thumb and pinky (the retarget
+stage's ``hook_fingers``): the robot's pinky, placed where the
 person's curled one was, landed on top of the drawer's handle bar and held the hook above it (the
 in-scene demo's training episode replayed on 0 of 10 placements with them free, 10 of 10 with
 thumb and pinky tucked); and the contact test, run on the glasses' view of the handle, is no
@@ -232,12 +232,10 @@ def finger_indices(names) -> tuple[int, ...]:
 
 
 def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_frames=None, *,
-                hook_fingers=tuple(_RETARGET().hook_fingers),
-                hook_fingers_if_contact=tuple(_RETARGET().hook_fingers_if_contact)) -> dict[int, int]:
+                hook_fingers=tuple(_RETARGET().hook_fingers)) -> dict[int, int]:
     """{robot finger: human finger} for a contact ``style`` (see the module docstring).
     ``"fingers"`` / ``"hook_contact"``: each contact finger onto itself (every finger if none touched).
-    ``"hook"``: ``hook_fingers``, and those of ``hook_fingers_if_contact`` among ``fingers`` (names),
-    each onto itself.  ``"press"``:
+    ``"hook"``: ``hook_fingers`` (names), each onto itself, whatever ``fingers`` holds.  ``"press"``:
     the robot's index onto the person's lowest finger (index..pinky, min mean z) over the
     ``contact_frames`` (T,) bool — whatever the contact test found (tracked clouds are noisy: a
     thumb resting near the object can be the only finger "in contact") — or over every frame
@@ -247,8 +245,7 @@ def contact_map(style: str, fingers: tuple[int, ...], fingertips=None, contact_f
     if style in ("fingers", "hook_contact"):
         return {i: i for i in (fingers or range(5))}
     if style == "hook":
-        extra = set(finger_indices(hook_fingers_if_contact)) & set(fingers or ())
-        return {i: i for i in sorted({*finger_indices(hook_fingers), *extra})}
+        return {i: i for i in sorted(finger_indices(hook_fingers))}
     F = np.asarray(fingertips, float)[:, 1:]
     sel = np.asarray(contact_frames, bool) if contact_frames is not None else np.zeros(len(F), bool)
     if not (sel & np.isfinite(F).all(axis=(1, 2))).any():

@@ -52,10 +52,10 @@ def test_a_press_hand_tucks_every_finger_it_does_not_place():
     assert tucked_fingers("press", {1: 2}) == (0, 2, 3, 4)
     assert tucked_fingers("hook", {1: 1, 2: 2, 3: 3}) == (0, 4)  # the drawer's hook: thumb and pinky clear
     assert contact_map("hook", (1, 2, 3)) == {1: 1, 2: 2, 3: 3}
-    # the hook is the index and middle (+ the ring in contact), whatever else the contact test names
-    assert contact_map("hook", (0, 2)) == contact_map("hook", (1, 2, 4)) == contact_map("hook", ()) == {1: 1, 2: 2}
-    assert contact_map("hook", (1, 2, 3, 4)) == {1: 1, 2: 2, 3: 3}
-    assert contact_map("hook", (0, 4), hook_fingers=["index"], hook_fingers_if_contact=["pinky"]) == {1: 1, 4: 4}
+    # the hook is the index, middle and ring, whatever the contact test names
+    assert contact_map("hook", (0, 2)) == contact_map("hook", (1, 2, 3, 4)) == contact_map("hook", ()) == \
+        {1: 1, 2: 2, 3: 3}
+    assert contact_map("hook", (0,), hook_fingers=["pinky", "index"]) == {1: 1, 4: 4}
     assert contact_map("hook_contact", (0, 2)) == {0: 0, 2: 2} and tucked_fingers("hook_contact", {0: 0, 2: 2}) == (1, 3, 4)
     assert TASK_HAND["drawer"].contact == "hook"
     assert tucked_fingers("fingers", {1: 1, 2: 2}) == ()
