@@ -4,8 +4,8 @@ From the unprojected hand landmarks: wrist poses (aina_pipe.robot.retarget.wrist
 fingers that touch the object (fingertips within ``contact_radius_m`` of visible object points on
 ``min_contact_frames`` frames; when none does, those nearer than the widest gap between the fingers'
 closest approaches: a drawer's handle is hidden from the in-scene cameras), the task's contact
-style (a ``hook`` hooks with ``hook_fingers``) and robot-hand pitch offset (per task name: aina_pipe.robot.retarget.TASK_HAND, measured;
-``contact_style`` / ``pitch_offset_deg`` {task: value} override it, e.g.
+style (a ``hook`` hooks with ``hook_fingers``) and robot-hand pitch offset (per task name:
+aina_pipe.robot.retarget.TASK_HAND, measured; ``contact_style`` / ``pitch_offset_deg`` {task: value} override it, e.g.
 ``+retarget.pitch_offset_deg.toaster=45``), then per frame the robot hand pose and joints whose
 fingertips the robot can reach exactly (aina_pipe.robot.retarget.retarget_fingertips).  The
 training set uses these fingertips by default (``augment.fingertips=robot``; ``human`` = AINA,

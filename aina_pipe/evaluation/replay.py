@@ -37,7 +37,7 @@ import numpy as np
 from aina_pipe.evaluation.rollout import EpisodeStart, RolloutConfig
 from aina_pipe.params.augment import AugmentParams as _AUG  # the plans' length: the policy's
 from aina_pipe.params.retarget import RetargetParams as _RETARGET  # what counts as contact
-from aina_pipe.robot.retarget import TASK_HAND, contact_reach
+from aina_pipe.robot.retarget import TASK_HAND, TaskHand, contact_map, contact_reach
 from aina_pipe.sim.keyframes import min_jerk
 
 
@@ -128,9 +128,12 @@ def default_contact_map(demo: SceneDemo) -> dict[int, int]:
     (the toaster, ``info["presser"]``) is made with the robot's index whatever finger the person
     pressed with: the index is the hand's outermost finger on the thumb side, so the rest of the
     hand stays clear of the object the lever sticks out of (pressing with the middle finger puts
-    the index on top of the toaster); otherwise each contact finger on itself."""
+    the index on top of the toaster); a hook (the drawer) with the retarget stage's hook fingers
+    (:func:`aina_pipe.robot.retarget.contact_map`); otherwise each contact finger on itself."""
     if "presser" in demo.info:
         return {1: int(demo.info["presser"])}
+    if TASK_HAND.get(demo.task, TaskHand("fingers", 0.0)).contact == "hook":
+        return contact_map("hook", tuple(demo.contact_fingers or ()))
     return {i: i for i in (demo.contact_fingers or range(5))}
 
 
@@ -142,7 +145,7 @@ def retarget_to_robot(demo: SceneDemo, *, contact_map: dict[int, int] | None = N
     fingertips are placed on which human ones on average (default :func:`default_contact_map`);
     ``pitch_offset`` (rad) turns the robot hand about its lateral axis, fingers towards the
     palm, relative to the human wrist (default :data:`ROBOT_PITCH_OFFSET` of the task)."""
-    from aina_pipe.robot.retarget import TaskHand, retarget_fingertips, tucked_fingers
+    from aina_pipe.robot.retarget import retarget_fingertips, tucked_fingers
 
     pitch = ROBOT_PITCH_OFFSET.get(demo.task, 0.0) if pitch_offset is None else float(pitch_offset)
     cmap = contact_map or default_contact_map(demo)

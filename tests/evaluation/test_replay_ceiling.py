@@ -10,8 +10,8 @@ import torch
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from aina_pipe.evaluation.replay import (demo_start_offsets, retarget_to_robot, scene_demo,  # noqa: E402
-                                         training_episodes, trim_approach)
+from aina_pipe.evaluation.replay import (default_contact_map, demo_start_offsets, retarget_to_robot,  # noqa: E402
+                                         scene_demo, training_episodes, trim_approach)
 from aina_pipe.evaluation.rollout import RobotScene, RolloutConfig, episode_rngs, run_episode  # noqa: E402
 from aina_pipe.evaluation.replay import hold_still  # noqa: E402
 from aina_pipe.policy.model import PointPolicy, get_preset  # noqa: E402
@@ -56,6 +56,10 @@ def test_a_press_hand_tucks_every_finger_it_does_not_place():
     assert contact_map("hook", (0, 2)) == contact_map("hook", (1, 2, 3, 4)) == contact_map("hook", ()) == \
         {1: 1, 2: 2, 3: 3}
     assert contact_map("hook", (0,), hook_fingers=["pinky", "index"]) == {1: 1, 4: 4}
+    # a demo hooked with two fingers: the robot's hook has three
+    hook2 = next(d for d in (scene_demo("drawer", seed, simulate=False) for seed in range(2000, 2010))
+                 if tuple(d.contact_fingers) == (1, 2))
+    assert default_contact_map(hook2) == {1: 1, 2: 2, 3: 3}
     assert contact_map("hook_contact", (0, 2)) == {0: 0, 2: 2} and tucked_fingers("hook_contact", {0: 0, 2: 2}) == (1, 3, 4)
     assert TASK_HAND["drawer"].contact == "hook"
     assert tucked_fingers("fingers", {1: 1, 2: 2}) == ()
