@@ -3,15 +3,16 @@
 From the unprojected hand landmarks: wrist poses (aina_pipe.robot.retarget.wrist_frames), the
 fingers that touch the object (fingertips within ``contact_radius_m`` of visible object points on
 ``min_contact_frames`` frames; when none does, those nearer than the widest gap between the fingers'
-closest approaches: a drawer's handle is hidden from the in-scene cameras), the task's contact
-style (a ``hook`` hooks with ``hook_fingers``) and robot-hand pitch offset (per task name:
-aina_pipe.robot.retarget.TASK_HAND, measured; ``contact_style`` / ``pitch_offset_deg`` {task: value} override it, e.g.
-``+retarget.pitch_offset_deg.toaster=45``), then per frame the robot hand pose and joints whose
-fingertips the robot can reach exactly (aina_pipe.robot.retarget.retarget_fingertips).  The
-training set uses these fingertips by default (``augment.fingertips=robot``; ``human`` = AINA,
-the person's fingertips as they are).  For the tasks in ``fill_palm`` a palm landmark a frame
-lacks is put where the rigid palm of the nearest complete frame says
-(:func:`aina_pipe.robot.retarget.fill_palm`), so one occluded MCP joint does not cost the wrist pose.
+closest approaches: a drawer's handle is hidden from the in-scene cameras), the task's contact style
+(a ``hook`` hooks with ``hook_fingers``) and robot-hand pitch offset (per task name:
+aina_pipe.robot.retarget.TASK_HAND, measured; ``contact_style`` / ``pitch_offset_deg`` {task: value}
+override it, e.g. ``+retarget.pitch_offset_deg.toaster=45``), then per frame the robot hand pose and
+joints whose fingertips the robot can reach exactly (aina_pipe.robot.retarget.retarget_fingertips).
+The training set uses these fingertips by default (``augment.fingertips=robot``; ``human`` = AINA,
+the person's fingertips as they are). For the tasks in ``fill_palm`` a palm landmark a frame lacks
+is put where the rigid palm of the nearest complete frame says
+(:func:`aina_pipe.robot.retarget.fill_palm`), so one occluded MCP joint does not cost the wrist
+pose.
 
 Outputs, in the unproject stage's frame (``world`` in the wild, ``robot_base`` in scene), m:
 fingertips (T, 5, 3) the robot's, fingertips_valid (T,), T_frame_hand (T, 4, 4) robot hand-base
