@@ -21,13 +21,17 @@ N_FINGERTIPS = 5
 
 LR_SCHEDULES = ("constant", "cosine")
 RESIDUAL_ANCHORS = ("fingertip", "centroid")
+OBJECT_SAMPLINGS = ("random", "farthest")
 
 
 @dataclass(frozen=True)
 class PolicyPreset:
     """Model and training hyper-parameters. ``object_tokens``: how many of the real object
     points become tokens (a random subset per sample while training, a fixed-seed subset in
-    eval mode); None keeps all N. ``use_objects=False`` is the no-objects ablation.
+    eval mode); None keeps all N. ``object_sampling``: how that subset is drawn — ``"random"``
+    (uniformly) or ``"farthest"`` (farthest-point sampling on the last observed frame, from a random
+    start while training and from the point farthest from the centroid in eval mode: the subset
+    covers the object's extremes, its edges and corners, in every sample). ``use_objects=False`` is the no-objects ablation.
     ``residual``: the head predicts each future fingertip as an offset from the last observed
     one (False: absolute positions, as in the paper).  ``steps``: training length in optimizer
     steps (the epochs follow from the training set's size, :meth:`epochs_for`); None trains
@@ -51,6 +55,7 @@ class PolicyPreset:
     dropout: float = 0.1
     head_hidden: int = 256
     object_tokens: int | None = None
+    object_sampling: str = "random"
     use_objects: bool = True
     residual: bool = False
     batch_size: int = 32
@@ -67,6 +72,8 @@ class PolicyPreset:
             raise ValueError(f"steps must be >= 1 or None, got {self.steps}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        if self.object_sampling not in OBJECT_SAMPLINGS:
+            raise ValueError(f"object_sampling must be one of {OBJECT_SAMPLINGS}, got {self.object_sampling!r}")
         if self.residual_anchor not in RESIDUAL_ANCHORS:
             raise ValueError(f"residual_anchor must be one of {RESIDUAL_ANCHORS}, got {self.residual_anchor!r}")
         if float(self.shape_loss_weight) < 0:
@@ -207,12 +214,12 @@ class PointPolicy(nn.Module):
         k = self.preset.object_tokens
         if k is None or k >= objects.shape[2]:
             return objects, mask
-        if self.training:
-            scores = torch.rand(mask.shape, device=mask.device)
+        if self.preset.object_sampling == "farthest":
+            index = farthest_point_indices(objects[:, -1], mask, k, random_start=self.training)
         else:
-            generator = torch.Generator(device=mask.device).manual_seed(0)
+            generator = None if self.training else torch.Generator(device=mask.device).manual_seed(0)
             scores = torch.rand(mask.shape, generator=generator, device=mask.device)
-        index = torch.where(mask, scores, scores - 2.0).topk(k, dim=1).indices  # real points first
+            index = torch.where(mask, scores, scores - 2.0).topk(k, dim=1).indices  # real points first
         picked = objects.gather(2, index[:, None, :, None].expand(-1, objects.shape[1], -1, 3))
         return picked, mask.gather(1, index)
 
@@ -234,6 +241,30 @@ class PointPolicy(nn.Module):
             return out
         last = obs_fingertips[:, -1:]                                          # (B, 1, 5, 3)
         return out + (last if self.preset.residual_anchor == "fingertip" else last.mean(dim=2, keepdim=True))
+
+
+def farthest_point_indices(points: torch.Tensor, mask: torch.Tensor, k: int, *, random_start: bool) -> torch.Tensor:
+    """(B, k) indices into ``points`` (B, N, 3) by farthest-point sampling over the real points
+    (``mask`` (B, N)), then the absent ones where fewer than ``k`` are real. The first is a random
+    real point (``random_start``, the global RNG) or the real point farthest from their centroid."""
+    batch = torch.arange(points.shape[0], device=points.device)
+    points = torch.where(mask[..., None], points, 0.0)                     # absent points may hold NaN
+    real = mask.float()[..., None]
+    if random_start:
+        start = torch.where(mask, torch.rand(mask.shape, device=mask.device), -1.0).argmax(dim=1)
+    else:
+        centroid = (points * real).sum(1, keepdim=True) / real.sum(1, keepdim=True).clamp_min(1.0)
+        start = torch.where(mask, ((points - centroid) ** 2).sum(-1), -1.0).argmax(dim=1)
+    # each point's squared distance to the chosen set; absent points -1, chosen ones -2: the real
+    # points go first, then the absent ones, none twice
+    nearest = torch.where(mask, torch.inf, -1.0)
+    picks = [start]
+    for _ in range(k - 1):
+        nearest[batch, picks[-1]] = -2.0
+        step = ((points - points[batch, picks[-1]][:, None]) ** 2).sum(-1)
+        nearest = torch.where(nearest >= 0, torch.minimum(nearest, step), nearest)
+        picks.append(nearest.argmax(dim=1))
+    return torch.stack(picks, dim=1)
 
 
 def parameter_count(model: nn.Module) -> int:

@@ -11,7 +11,7 @@ import torch
 
 from aina_pipe.policy.baselines import ade_fde_cm, constant_velocity
 from aina_pipe.policy.io import FingertipPolicy, PolicyFileError, load_policy, save_policy
-from aina_pipe.policy.model import Normalizer, PointPolicy, PolicyPreset
+from aina_pipe.policy.model import Normalizer, PointPolicy, PolicyPreset, farthest_point_indices
 from aina_pipe.policy.synthetic import ReachDataset
 from aina_pipe.policy.training import evaluate, fingertip_loss, train_policy
 from aina_pipe.policy.vector_neurons import VNLeakyReLU, VNLinear, VNPointEncoder
@@ -100,6 +100,39 @@ def test_masked_points_change_nothing_and_fewer_points_work():
                               every_point(objects[:1], mask[:1], fingertips[:1]), atol=1e-5)
         blind = PointPolicy(dataclasses.replace(TINY, use_objects=False)).eval()
         assert torch.equal(blind(objects, mask, fingertips), blind(real, mask, fingertips))
+
+
+def test_farthest_point_sampling_takes_the_extremes_real_points_first():
+    # 40 points bunched near the origin, two far ends of a line, 6 absent ones holding NaN
+    torch.manual_seed(0)
+    points = torch.rand(1, 48, 3) * 0.01
+    points[0, 7], points[0, 23] = torch.tensor([1.0, 0.0, 0.0]), torch.tensor([-1.0, 0.0, 0.0])
+    mask = torch.ones(1, 48, dtype=torch.bool)
+    mask[0, 42:] = False
+    points[0, 42:] = float("nan")
+    for random_start in (False, True):
+        index = farthest_point_indices(points, mask, 4, random_start=random_start)[0].tolist()
+        assert {7, 23} <= set(index)                                    # both ends, from any start
+    every = farthest_point_indices(points, mask, 48, random_start=True)[0]
+    assert sorted(every.tolist()) == list(range(48))                    # each point once
+    assert mask[0, every[:42]].all() and not mask[0, every[42:]].any()  # the real points first
+
+
+def test_farthest_object_sampling_ignores_the_order_of_the_points():
+    torch.manual_seed(0)
+    batch = torch.utils.data.default_collate([ReachDataset(8, n_points=40)[i] for i in range(2)])
+    objects, mask, fingertips = batch["obs_objects"], batch["obs_mask"], batch["obs_fingertips"]
+    order = torch.randperm(objects.shape[2])
+    outputs = {}
+    for sampling in ("random", "farthest"):
+        model = PointPolicy(dataclasses.replace(TINY, object_sampling=sampling)).eval()
+        with torch.no_grad():
+            outputs[sampling] = (model(objects, mask, fingertips),
+                                 model(objects[:, :, order], mask[:, order], fingertips))
+    assert not torch.allclose(*outputs["random"], atol=1e-5)   # another random subset of the points
+    assert torch.allclose(*outputs["farthest"], atol=1e-5)     # the same subset
+    with pytest.raises(ValueError, match="object_sampling"):
+        dataclasses.replace(TINY, object_sampling="poisson")
 
 
 def test_normalizer_uses_real_points_only():
