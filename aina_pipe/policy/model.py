@@ -105,13 +105,15 @@ class PolicyPreset:
 PRESETS: dict[str, PolicyPreset] = {
     "paper": PolicyPreset(name="paper"),
     # Measured (benchmarks/policy.py, N = 500): ~250 training windows/s on one CPU thread;
-    # 64 random object tokens (69 in all instead of 505) are what makes it fast, since the
-    # transformer's cost grows with the token count.  Its length is counted in optimizer steps,
+    # 64 object tokens (69 in all instead of 505) are what makes it fast, since the transformer's
+    # cost grows with the token count; drawn by farthest-point sampling, they keep the object's
+    # edges, from which a handle the cameras do not see is located (docs/closed-loop.md: the
+    # drawer's hook 4 cm short with a random subset).  Its length is counted in optimizer steps,
     # so a 4-demo set trains as long as a 50-demo one; residual outputs, the rate decayed over the
     # run (docs/closed-loop.md: both underfit the press at a constant rate).
     "cpu": PolicyPreset(name="cpu", width=128, layers=2, heads=4, ff_width=256, dropout=0.1,
-                        object_tokens=64, batch_size=64, lr=1e-3, epochs=30, steps=2000, residual=True,
-                        lr_schedule="cosine"),
+                        object_tokens=64, object_sampling="farthest", batch_size=64, lr=1e-3, epochs=30,
+                        steps=2000, residual=True, lr_schedule="cosine"),
 }
 
 
