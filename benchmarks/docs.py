@@ -320,7 +320,10 @@ def learning(res: dict | None) -> str:
     if pol:
         c, pa = get(pol, "presets", "cpu") or {}, get(pol, "presets", "paper") or {}
         parts.append(f"Parameters (`policy`): `cpu` {f(c.get('parameters'), '.3g', 1e-6)} M "
-                     f"({f(c.get('train_samples_per_s_1_thread'), '.0f')} training windows/s on one thread), "
+                     f"({f(c.get('train_samples_per_s_1_thread'), '.0f')} training windows/s on one thread"
+                     + (f"; {f(c['train_samples_per_s_1_thread_random_tokens'], '.0f')} with a uniform object-token "
+                        "subset instead of farthest-point" if "train_samples_per_s_1_thread_random_tokens" in c else "")
+                     + "), "
                      f"`paper` {f(pa.get('parameters'), '.4g', 1e-6)} M ({f(pa.get('train_samples_per_s'), '.2f')} windows/s).")
     if rob:
         parts.append(f"IK (`robot`, {rob.get('targets')} reachable targets): "

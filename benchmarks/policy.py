@@ -2,7 +2,8 @@
 
 - parameter counts and training throughput (samples/s, data loading included, N = 500
   synthetic windows) of the "cpu" and "paper" presets with 2 CPU threads, and of the cpu
-  preset with 1 thread (on a busy machine 1 thread is much faster than 2);
+  preset with 1 thread (on a busy machine 1 thread is much faster than 2), with its
+  farthest-point object tokens and with a uniform subset;
 - on a synthetic reaching task whose future depends on the object's position
   (aina_pipe.policy.synthetic.ReachDataset), the val ADE/FDE (cm) of the cpu-preset model
   against the same model without object tokens, constant velocity and holding still
@@ -97,6 +98,10 @@ def bench_policy(train_windows: int = 1500, val_windows: int = 400, epochs: int 
         preset["seconds_per_epoch_5000_windows"] = 5000 / preset["train_samples_per_s"]
     torch.set_num_threads(1)                        # when the cores are busy, 1 thread beats 2
     out["presets"]["cpu"]["train_samples_per_s_1_thread"] = _throughput(cpu, cpu.batch_size, 5)["train_samples_per_s"]
+    # the farthest-point token subset against a uniform one, measured in the same run
+    uniform = dataclasses.replace(cpu, object_sampling="random")
+    out["presets"]["cpu"]["train_samples_per_s_1_thread_random_tokens"] = _throughput(
+        uniform, cpu.batch_size, 5)["train_samples_per_s"]
     with tempfile.TemporaryDirectory() as tmp:
         out["reach_task"] = {"threads": 1, **bench_reach(train_windows, val_windows, epochs, Path(tmp))}
     out["load_average_1min_end"] = os.getloadavg()[0]
