@@ -27,11 +27,12 @@ OBJECT_SAMPLINGS = ("random", "farthest")
 @dataclass(frozen=True)
 class PolicyPreset:
     """Model and training hyper-parameters. ``object_tokens``: how many of the real object
-    points become tokens (a random subset per sample while training, a fixed-seed subset in
-    eval mode); None keeps all N. ``object_sampling``: how that subset is drawn — ``"random"``
-    (uniformly) or ``"farthest"`` (farthest-point sampling on the last observed frame, from a random
-    start while training and from the point farthest from the centroid in eval mode: the subset
-    covers the object's extremes, its edges and corners, in every sample). ``use_objects=False`` is the no-objects ablation.
+    points become tokens; None keeps all N. ``object_sampling``: how that subset is drawn —
+    ``"random"`` (uniformly, per sample while training, a fixed-seed subset in eval mode) or
+    ``"farthest"`` (farthest-point sampling on the last observed frame, from a random start
+    while training and from the point farthest from the centroid in eval mode: the subset covers
+    the object's extremes, its edges and corners, in every sample). ``use_objects=False`` is the
+    no-objects ablation.
     ``residual``: the head predicts each future fingertip as an offset from the last observed
     one (False: absolute positions, as in the paper).  ``steps``: training length in optimizer
     steps (the epochs follow from the training set's size, :meth:`epochs_for`); None trains
